@@ -11,9 +11,9 @@ Signal flow (all forces in N, positions in m), every arrow a connection
 between named ports (:mod:`teleop_drake.systems.ports`)::
 
     operator ─[intent = (x_ref, v_ref), external_force]─► master
-    master ─[position, hand_force]─► delay_master_to_slave ─[position, force]─► slave_controller
+    master ─[position, hand_force]─► delay_master_to_slave_{position, force} ─► slave_controller
     slave_controller ─command─► slave ─[position, velocity]─► environment ─force─► slave
-    slave ─[position, contact_force = -f_env]─► delay_slave_to_master ─► master_controller
+    slave ─[position, contact_force = -f_env]─► delay_slave_to_master_{position, force} ─► master_controller
     master_controller ─command─► master      (each controller also reads its own side)
 
 :func:`MakeTeleoperationDiagram` takes a user's controllers, environment or
@@ -703,9 +703,13 @@ def MakeTeleoperationDiagram(cfg, duration=60.0, *, master_controller=None,
         manipulator, its sensor reading the operator's force.
     measurement_channel : callable
         ``measurement_channel(builder, delay, time_step, name)`` adds one
-        direction's channel (ports ``position``, ``force`` in and out) to
-        ``builder`` and returns it; default :func:`AddMeasurementChannel`
-        (the live view, :mod:`teleop_drake.diagrams.live`, passes a
+        direction's channel to ``builder`` and returns it: anything with
+        ``GetInputPort(signal)`` and ``GetOutputPort(signal)`` for the
+        signals ``position`` and ``force`` (a system with those ports, or a
+        :class:`~teleop_drake.systems.communication.MeasurementChannel`);
+        default :func:`AddMeasurementChannel` (one ``DiscreteTimeDelay`` per
+        signal, named ``delay_master_to_slave_position`` etc.; the live view,
+        :mod:`teleop_drake.diagrams.live`, passes a
         :class:`~teleop_drake.systems.communication.VariableDelayLine`).
 
     Returns

@@ -4,7 +4,7 @@
   built on Drake's ``DiscreteTimeDelay``. This is the thesis's constant
   network delay ``Td`` (ch. 5).
 * :func:`AddMeasurementChannel` is the same delay for named scalar signals
-  (``position`` and ``force`` of one side, sent to the other).
+  (``position`` and ``force`` of one side, sent to the other), one block each.
 * :class:`VariableDelayLine` is the same channel with ``N`` a numeric
   parameter (up to a fixed buffer), so a running simulation can change the
   delay between steps (the live view, :mod:`teleop_drake.diagrams.live`).
@@ -30,7 +30,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.primitives import DiscreteTimeDelay, PassThrough
 
 __all__ = [
@@ -40,6 +40,7 @@ __all__ = [
     "DelaySchedule",
     "JitteryDelayLine",
     "JitteryDelayParams",
+    "MeasurementChannel",
     "VariableDelayLine",
     "delay_samples",
     "draw_delay_schedule",
@@ -154,39 +155,68 @@ def _delay_block(delay_sec, time_step, size):
 
 
 
+@dataclass(frozen=True)
+class MeasurementChannel:
+    """One direction's channel added by :func:`AddMeasurementChannel`: its ports by signal name.
+
+    The delay blocks sit in the caller's diagram itself (no wrapping
+    subdiagram: each nested ``Diagram`` adds its own context to every step's
+    time, state and event propagation), one per signal, named
+    ``f"{name}_{signal}"``.
+
+    Attributes
+    ----------
+    name : str
+        The channel's name, the prefix of its blocks' names.
+    blocks : dict
+        ``signal -> DiscreteTimeDelay`` (``PassThrough`` for ``N = 0``).
+    """
+
+    name: str
+    blocks: dict
+
+    def GetInputPort(self, signal):
+        """The input port (``u``) of ``signal``'s delay block."""
+        return self._block(signal).get_input_port(0)
+
+    def GetOutputPort(self, signal):
+        """The output port (``delayed_u``, or ``y`` for ``N = 0``) of ``signal``'s delay block."""
+        return self._block(signal).get_output_port(0)
+
+    def _block(self, signal):
+        if signal not in self.blocks:
+            raise ValueError(f"channel {self.name!r} carries {sorted(self.blocks)}; "
+                             f"no signal {signal!r}")
+        return self.blocks[signal]
+
+
 def AddMeasurementChannel(builder, delay_sec, time_step, name,
                           signals=("position", "force")):
-    """Add a delay line of :func:`AddDelayLine` carrying named scalar signals.
+    """Add a delay line of :func:`AddDelayLine` for each of the named scalar signals.
 
     Parameters
     ----------
     builder : DiagramBuilder
-        Receives the channel.
+        Receives the delay blocks, named ``f"{name}_{signal}"``.
     delay_sec : float
         ``Td`` (s), an integer multiple of ``time_step``, ≥ 0.
     time_step : float
         ``T`` (s), the consumer's period, > 0.
     name : str
-        The channel's name in ``builder``.
+        The channel's name.
     signals : sequence of str
-        One input and one output port per name, each of size 1; the output
-        ``signal`` is the input ``signal`` delayed by ``N = Td / T`` samples
-        (timing as :func:`AddDelayLine`).
+        One delay block per name, each of size 1; its output is its input
+        delayed by ``N = Td / T`` samples (timing as :func:`AddDelayLine`).
 
     Returns
     -------
-    Diagram
-        The channel added; the delay block of each signal is the subsystem
-        of that name.
+    MeasurementChannel
+        The ports by signal name (``GetInputPort``/``GetOutputPort``, as a
+        system's).
     """
-    b = DiagramBuilder()
-    for signal in signals:   # one block per signal: no packing (each costs a cache entry)
-        line = b.AddNamedSystem(signal, _delay_block(delay_sec, time_step, 1))
-        b.ExportInput(line.get_input_port(0), signal)
-        b.ExportOutput(line.get_output_port(0), signal)
-    channel = b.Build()
-    channel.set_name(name)
-    return builder.AddSystem(channel)
+    return MeasurementChannel(name, {
+        signal: AddDelayLine(builder, delay_sec, time_step, 1, f"{name}_{signal}")
+        for signal in signals})
 
 
 class VariableDelayLine(LeafSystem):

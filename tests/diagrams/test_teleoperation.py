@@ -22,7 +22,8 @@ def test_every_system_is_named_and_ports_exported():
     d, h = MakeTeleoperationDiagram(TeleoperationConfig(delay=0.01), duration=1.0)
     names = {s.get_name() for s in d.GetSystems()}
     for expected in ("master", "slave", "master_controller", "slave_controller", "environment",
-                     "delay_master_to_slave", "delay_slave_to_master", "operator"):
+                     "delay_master_to_slave_position", "delay_master_to_slave_force",
+                     "delay_slave_to_master_position", "delay_slave_to_master_force", "operator"):
         assert expected in names, f"{expected} missing from {sorted(names)}"
     assert d.HasOutputPort("master_state_and_force") and d.HasOutputPort("slave_state")
     assert h.delay_steps == 10

@@ -71,13 +71,13 @@ def test_contact_graph_reads_like_the_signal_flow_sketch():
             name = src_sys.get_output_port(src_port).get_name()
             edges.add((f"{src_sys.get_name()}.{name}", f"{system.get_name()}.{port.get_name()}"))
     for edge in [("operator.intent", "master.intent"),
-                 ("master.hand_force", "delay_master_to_slave.force"),
-                 ("delay_master_to_slave.force", "slave_controller.remote_force"),
+                 ("master.hand_force", "delay_master_to_slave_force.u"),
+                 ("delay_master_to_slave_force.delayed_u", "slave_controller.remote_force"),
                  ("slave_controller.command", "slave.command"),
                  ("slave.position", "environment.position"),
                  ("environment.force", "slave.environment_force"),
-                 ("slave.contact_force", "delay_slave_to_master.force"),
-                 ("delay_slave_to_master.position", "master_controller.remote_position"),
+                 ("slave.contact_force", "delay_slave_to_master_force.u"),
+                 ("delay_slave_to_master_position.delayed_u", "master_controller.remote_position"),
                  ("master_controller.command", "master.command")]:
         assert edge in edges, edge
 
@@ -369,7 +369,7 @@ def test_graph_hides_loggers_and_what_only_fed_them(tmp_path):
     assert "<B>VectorLogSink</B>" in full and "<B>VectorLogSink</B>" not in text
     assert "name=commands" in full and "name=commands" not in text   # fed only a logger
     assert text.count(" -> ") == full.count(" -> ") - 6   # 4 into loggers, 2 into commands
-    for name in ("operator", "master", "master_controller", "delay_master_to_slave",
+    for name in ("operator", "master", "master_controller", "delay_master_to_slave_force",
                  "slave_controller", "slave", "environment"):
         assert f"name={name}\n" in text
     (path,) = WriteDiagramGraphviz(d, tmp_path / "all.dot", hide=())

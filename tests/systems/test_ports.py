@@ -16,21 +16,41 @@ from teleop_drake.systems.ports import MakeNamedPortDiagram, unnamed_ports
 from .test_communication import T, _expected, _run_counter_through
 
 
+class _OnePort:
+    """A channel's ``position`` block seen through port index 0 (as _run_counter_through wires)."""
+
+    def __init__(self, channel):
+        self.channel = channel
+
+    def get_input_port(self, i):
+        return self.channel.GetInputPort("position")
+
+    def get_output_port(self, i):
+        return self.channel.GetOutputPort("position")
+
+
 @pytest.mark.parametrize("n", [0, 1, 3])
 def test_measurement_channel_delays_exactly_n_samples(n):
     """Same timing as AddDelayLine (the counter reference of test_communication)."""
     ticks = n + 20
     z = _run_counter_through(
-        lambda b: AddMeasurementChannel(b, n * T, T, "channel", signals=("position",)), ticks)
+        lambda b: _OnePort(AddMeasurementChannel(b, n * T, T, "channel", signals=("position",))),
+        ticks)
     np.testing.assert_array_equal(z, _expected(ticks, n))
 
 
-def test_measurement_channel_ports_are_the_signals():
-    channel = AddMeasurementChannel(DiagramBuilder(), 0.1, T, "delay")
-    for get, count in ((channel.get_input_port, channel.num_input_ports()),
-                       (channel.get_output_port, channel.num_output_ports())):
-        assert [get(i).get_name() for i in range(count)] == ["position", "force"]
-    assert unnamed_ports(channel) == []
+def test_measurement_channel_blocks_are_named_for_the_signals_in_the_callers_diagram():
+    builder = DiagramBuilder()
+    channel = AddMeasurementChannel(builder, 0.1, T, "delay")
+    assert sorted(channel.blocks) == ["force", "position"]
+    for signal, block in channel.blocks.items():
+        assert block.get_name() == f"delay_{signal}"
+        assert channel.GetInputPort(signal).get_name() == "u"
+        assert channel.GetOutputPort(signal).get_name() == "delayed_u"
+        assert unnamed_ports(block) == []
+    assert {s.get_name() for s in builder.GetSystems()} == {"delay_position", "delay_force"}
+    with pytest.raises(ValueError, match="no signal 'velocity'"):
+        channel.GetOutputPort("velocity")
 
 
 def test_named_port_diagram_checks_sizes_and_unnamed_ports_finds_defaults():
