@@ -331,8 +331,12 @@ def figures(r, out_dir):
         axs[1, 0].set_ylabel(axis_label("force", "N"))
         for ax in axs.flat:
             ax.grid(True)
-        legend_outside(fig, handles=axs[0, 0].get_lines() + axs[1, 0].get_lines(),
-                       where="below", ncols=4)
+        # one entry per side: the same line style carries position (top) and force (bottom)
+        legend_outside(fig, handles=axs[0, 0].get_lines(),
+                       labels=["master: xm (top), Fh (bottom)",
+                               "slave: xs" + (" (top), Fe (bottom)" if scenario == "contact"
+                                              else "")],
+                       where="below", ncols=2)
         durations = sorted({float(r["runs"][(scenario, controller, td)]["trace"]["t"][-1])
                             for td in r["delays"]})
         writer.save(fig, f"fig{fig_no}_{scenario}_{controller}.png",
