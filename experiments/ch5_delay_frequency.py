@@ -27,11 +27,9 @@ Closed forms derived here (tested against the numerics):
   derivatives adds a mass of 0.0113 kg, 11 × Td at Td = 0.001 s;
 * benchmark, ω → 0: ``Zin,min → Bm + Bs2`` (a damper, any delay) and
   ``Z-width ≈ 1/(jω (Td + 1/Ks))`` (a spring ``1/(Td + 1/Ks)``);
-* non-ideal controller, region: at each ω the largest origin-centred disk in
-  the stable set has radius ``r - |c|`` (De < 0, origin inside the circle)
-  or ``|c| - r`` (De > 0, origin outside); the region is star-shaped about
-  the origin, so it is ``{t e^{jθ}: 0 ≤ t < t_max(θ)}``, ``t_max`` the first
-  circle crossing along each ray, minimised over ω.
+* non-ideal controller, region: star-shaped about the origin; its largest
+  origin disk and its radius along each ray come from the circles
+  (:mod:`teleop_drake.twoport.region`).
 """
 
 from dataclasses import asdict, dataclass
@@ -62,6 +60,12 @@ from teleop_drake.twoport import (
     z_width,
     zin_max,
     zin_min,
+)
+from teleop_drake.twoport.region import (
+    origin_disk_radius,
+    refine_grid_minimum,
+    region_grid,
+    stability_region,
 )
 from teleop_drake.twoport.wave_variable import (
     delay_robust_input_impedance,
@@ -196,34 +200,14 @@ def pade_relative_error(x):
     return np.abs(np.tan(x) - x) / np.abs(np.tan(x))
 
 
-def _circle_distance(circle):
-    """Per ω: radius of the largest origin-centred disk in the stable set (module docstring)."""
-    ac = np.abs(circle.centre)
-    d = np.where(circle.sign < 0, circle.radius - ac, ac - circle.radius)
-    return np.where(np.isfinite(d), np.maximum(d, 0.0), 0.0)
-
-
-def region_grid(omega_min, omega_max, delay, points_per_period):
-    """Frequencies for the stability region: log-spaced to 1/Td, then linear.
-
-    The circles vary on the scale of the period π/Td of e^{-2jωTd} at high
-    frequency; ``points_per_period`` sets the linear step.
-    """
-    knee = min(1.0 / delay, omega_max)
-    low = np.logspace(np.log10(omega_min), np.log10(knee), 300)
-    n = int(np.ceil((omega_max - knee) / (np.pi / delay) * points_per_period)) + 1
-    return np.unique(np.concatenate([low, np.linspace(knee, omega_max, max(n, 2))]))
-
-
 def inscribed_radius(cfg, omega_max, points_per_period, delay=None, iterations=40):
     """Largest origin-centred disk inside the (5.23) stability region on (0, omega_max].
 
-    Every local minimum of :func:`_circle_distance` on the grid (about one per
-    period π/Td) is refined by a golden-section search between its grid
-    neighbours, all at once (one network evaluation per iteration); the
-    smallest refined value is returned. The period minima differ by ~1e-7 near
-    ``omega_max`` while a coarse grid misses each by ~1e-4, so refining only
-    the grid's smallest minimum can pick the wrong period.
+    Every local minimum of the per-ω disk radius on the grid (about one per
+    period π/Td) is refined (:func:`~teleop_drake.twoport.region.refine_grid_minimum`):
+    the period minima differ by ~1e-7 near ``omega_max`` while a coarse grid
+    misses each by ~1e-4, so refining only the grid's smallest minimum can
+    pick the wrong period.
 
     Returns
     -------
@@ -236,104 +220,13 @@ def inscribed_radius(cfg, omega_max, points_per_period, delay=None, iterations=4
     def f(x):
         out = np.empty(x.size)
         for i in range(0, x.size, 200_000):
-            out[i:i + 200_000] = _circle_distance(stability_circle(
+            out[i:i + 200_000] = origin_disk_radius(stability_circle(
                 four_channel_network(x[i:i + 200_000], arch, cfg.wave_impedance)))
         return out
 
     d = f(w)
-    k = int(np.argmin(d))
-    cand = np.flatnonzero((d[1:-1] <= d[:-2]) & (d[1:-1] <= d[2:])) + 1
-    lo, hi = w[cand - 1], w[cand + 1]
-    ratio = (np.sqrt(5) - 1) / 2
-    x1, x2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
-    f1, f2 = f(x1), f(x2)
-    for _ in range(iterations):                 # bracket × 0.618 per iteration
-        left = f1 <= f2
-        hi = np.where(left, x2, hi)
-        lo = np.where(left, lo, x1)
-        x2n = np.where(left, x1, lo + ratio * (hi - lo))
-        x1n = np.where(left, hi - ratio * (hi - lo), x2)
-        fn = f(np.where(left, x1n, x2n))
-        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-        x1, x2 = x1n, x2n
-    xs = np.concatenate([x1, x2, w[[k]]])
-    fs = np.concatenate([f1, f2, d[[k]]])
-    j = int(np.argmin(fs))
-    return float(fs[j]), float(xs[j]), float(d[k]), w.size
-
-
-def stability_region(circle, distance, n_theta, points):
-    """Star-shaped stability region from circles, and a point classification.
-
-    Parameters
-    ----------
-    circle : StabilityCircle
-        Environment stability circles, shape (n_freq,).
-    distance : ndarray, shape (n_freq,)
-        :func:`_circle_distance` of ``circle``.
-    n_theta : int
-        Number of rays.
-    points : ndarray of complex, shape (n_points,)
-        Γe points to classify (stable at every frequency or not).
-
-    Returns
-    -------
-    theta, t_max : ndarray, shape (n_theta,)
-        Ray directions (rad) and the region's radius along each.
-    binding : ndarray of int, shape (n_theta,)
-        Index of the frequency whose circle bounds each ray.
-    stable : ndarray of bool, shape (n_points,)
-
-    Notes
-    -----
-    Frequencies are visited by increasing ``distance``; a circle whose
-    stable set contains the disk of radius ``distance`` cannot change a ray
-    exit or a point inside that disk, so the scan stops once ``distance``
-    exceeds every remaining ``t_max`` and stable point.
-    """
-    theta = np.linspace(0.0, 2 * np.pi, n_theta, endpoint=False)
-    u = np.exp(1j * theta)
-    t_max = np.full(n_theta, np.inf)
-    binding = np.zeros(n_theta, dtype=int)
-    alive = np.arange(points.size)
-
-    def apply(sel):
-        nonlocal alive
-        c = circle.centre[sel, None]
-        r = circle.radius[sel, None]
-        sg = circle.sign[sel, None]
-        p = (np.conj(c) * u).real                    # |t u - c|² - r² = t² - 2pt + c0
-        c0 = np.abs(c) ** 2 - r * r
-        disc = p * p - c0
-        root = np.sqrt(np.maximum(disc, 0.0))
-        exit_inside = p + root                       # De < 0, origin inside: leave the disk
-        enter_outside = np.where((disc > 0) & (p > 0), p - root, np.inf)  # De > 0: enter it
-        first = np.where(sg < 0, exit_inside, enter_outside)
-        first = np.where(sg * c0 > 0, first, 0.0)   # origin unstable at this ω
-        k = np.argmin(first, axis=0)
-        better = first[k, np.arange(n_theta)] < t_max
-        binding[better] = sel[k[better]]
-        t_max[better] = first[k, np.arange(n_theta)][better]
-        if alive.size:
-            g = points[alive][None, :]
-            alive = alive[np.all(sg * (np.abs(g - c) ** 2 - r * r) > 0, axis=0)]
-
-    chunk = 512
-    # A strided pass over the whole band first (every phase of e^{-2jωTd}) cuts
-    # most points and rays; then every frequency by increasing distance.
-    strided = np.arange(0, distance.size, max(1, distance.size // 2048))
-    for i in range(0, strided.size, chunk):
-        apply(strided[i:i + chunk])
-    order = np.argsort(distance)
-    for i in range(0, order.size, chunk):
-        sel = order[i:i + chunk]
-        reach = max(np.max(t_max), np.max(np.abs(points[alive])) if alive.size else 0.0)
-        if distance[sel[0]] >= reach:
-            break
-        apply(sel)
-    stable = np.zeros(points.size, dtype=bool)
-    stable[alive] = True
-    return theta, t_max, binding, stable
+    radius, omega = refine_grid_minimum(f, w, d, iterations)
+    return radius, omega, float(d[int(np.argmin(d))]), w.size
 
 
 def _log_ratio(a, b):
@@ -462,7 +355,7 @@ def run(cfg, quick=False, progress=print):
     wg = region_grid(cfg.region_omega_min, cfg.region_omega_max, cfg.region_delay,
                      8 if quick else cfg.region_figure_points_per_period)
     circ = stability_circle(nonideal_network(cfg, wg, cfg.region_delay))
-    dist = _circle_distance(circ)
+    dist = origin_disk_radius(circ)
     x = np.linspace(-1.0, 1.0, 101 if quick else 201)
     pts = (x[None, :] + 1j * x[:, None]).ravel()
     pts = pts[np.abs(pts) <= 1.0]

@@ -43,6 +43,7 @@ from teleop_drake.diagrams.teleoperation import (
     MakeTeleoperationDiagram,
     TeleoperationConfig,
 )
+from teleop_drake.estimation import rmse_percent
 from teleop_drake.plotting import (
     axis_label,
     format_range,
@@ -96,13 +97,6 @@ class Ch5TimeConfig:
     divergence_limit: float = 0.15
 
 
-def rmse_percent(reference, signal):
-    """``100 ‖signal − reference‖₂ / ‖reference‖₂`` (the thesis's RMSE%, §5.7.2)."""
-    reference, signal = np.asarray(reference), np.asarray(signal)
-    den = np.sqrt(np.mean(reference**2))
-    return float(100 * np.sqrt(np.mean((signal - reference) ** 2)) / den) if den > 0 else float("nan")
-
-
 def apparent_impedance(t, v, force, omega, periods=4):
     """``F(jω)/V(jω)`` at the excitation ``omega`` (rad/s) over the last whole ``periods``.
 
@@ -132,8 +126,8 @@ def run(cfg, quick=False, progress=print):
         for controller in CONTROLLERS:
             for td in cfg.delays:
                 progress(f"{scenario}, {controller}, Td = {td:g} s")
-                diagram, handles = MakeTeleoperationDiagram(config(scenario, controller, td, cfg),
-                                                            duration=duration)
+                tcfg = config(scenario, controller, td, cfg)
+                diagram, handles = MakeTeleoperationDiagram(tcfg, duration=duration)
                 res = simulate(diagram, handles, duration, divergence_limit=cfg.divergence_limit)
                 xm, vm, fh = res.master
                 xs = res.slave[0]
@@ -142,14 +136,15 @@ def run(cfg, quick=False, progress=print):
                        "fh_peak": float(np.max(np.abs(fh))), "fh_rms": float(np.sqrt(np.mean(fh**2)))}
                 if res.status == "completed":
                     if scenario == "free":
-                        out["rmse"] = rmse_percent(xm, xs)
+                        out["rmse"] = rmse_percent(xm, xs, tcfg.time_step, exclude_sec=0.0)
                         w0 = 2 * np.pi * cfg.free_intent.frequency
                         out["impedance"] = apparent_impedance(res.t, vm, fh, w0)
                         out["impedance_model"] = complex(zin_min(four_channel_network(
                             [w0], handles.architecture))[0]) if handles.architecture else None
                     else:
                         c = fe > cfg.contact_threshold
-                        out["rmse"] = rmse_percent(fe[c], fh[c]) if c.any() else float("nan")
+                        out["rmse"] = (rmse_percent(fe, fh, tcfg.time_step, c, exclude_sec=0.0)
+                                       if c.any() else float("nan"))
                         out["fe_peak"] = float(fe.max())
                 stride = max(1, res.t.size // 2000)
                 out["trace"] = {"t": res.t[::stride], "xm": xm[::stride], "xs": xs[::stride],

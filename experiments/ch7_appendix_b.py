@@ -73,6 +73,7 @@ import numpy as np
 
 from teleop_drake.claims import make_claim
 from teleop_drake.estimation import BLMF, BLMS, EWRLS
+from teleop_drake.estimation.metrics import convergence_iterations, first_run_below
 from teleop_drake.plotting import legend_outside, series, subplots
 from teleop_drake.reproduce import ExperimentOutput, FigureWriter, experiment_main
 
@@ -87,10 +88,8 @@ __all__ = [
     "aggregate",
     "change_events",
     "claims",
-    "convergence_iterations",
     "evaluate_trial",
     "figures",
-    "first_run_below",
     "generate_trial",
     "main",
     "make_estimator",
@@ -117,7 +116,8 @@ THESIS_TABLE_B1 = {
             100: (0.054, 0.039, 0.015)},
 }
 
-# Convergence criteria of θ̂2 after the jump at k = 100 (see convergence_iterations).
+# Convergence criteria of θ̂2 after the jump at k = 100
+# (teleop_drake.estimation.metrics.convergence_iterations).
 CRITERIA = {
     "stay10": "stays within 10 % of the jump (|θ̂2 − θ2| ≤ 0.8) up to k = 600",
     "stay5": "stays within 5 % of the jump (|θ̂2 − θ2| ≤ 0.4) up to k = 600",
@@ -399,79 +399,6 @@ def track(estimator, phi, y):
         error[k] = estimator.last_error
         gain[k] = estimator.last_gain
     return Track(theta, error, gain)
-
-
-def convergence_iterations(estimate, truth, start, end, criterion, old_value):
-    """Iterations after a change at ``start`` until ``estimate`` converges to ``truth``.
-
-    Parameters
-    ----------
-    estimate : numpy.ndarray, shape (N,)
-        One parameter's estimates (row ``k`` after sample ``k``).
-    truth : float
-        True value on ``start ≤ k ≤ end``.
-    start, end : int
-        First and last sample of the segment.
-    criterion : str
-        A key of :data:`CRITERIA`: ``"stay10"``/``"stay5"`` (one plus the
-        last sample outside the band ``b |truth − old_value|``, ``b`` =
-        0.10 / 0.05), ``"first10"`` (first sample inside the 10 % band),
-        ``"rise90"`` (first sample at or beyond ``0.9 truth`` coming from
-        ``old_value``: the thesis's rise time, "the time for the estimate to
-        reach 90 percent of its final value").
-    old_value : float
-        True value before the change (band width and direction).
-
-    Returns
-    -------
-    float
-        ``k_c − start + 1`` with ``k_c`` the convergence sample: the number
-        of new-segment samples used (0 if inside the band throughout, for
-        the ``stay`` criteria); NaN if the criterion is not met by ``end``.
-    """
-    seg = np.asarray(estimate[start:end + 1], dtype=float)
-    jump = abs(truth - old_value)
-    if criterion in ("stay10", "stay5", "first10"):
-        band = (0.05 if criterion == "stay5" else 0.10) * jump
-        outside = np.abs(seg - truth) > band
-        if criterion == "first10":
-            inside = np.flatnonzero(~outside)
-            return float(inside[0] + 1) if inside.size else math.nan
-        if outside[-1]:
-            return math.nan
-        return float(np.flatnonzero(outside)[-1] + 2) if outside.any() else 0.0
-    if criterion == "rise90":
-        level = 0.9 * truth
-        reached = seg >= level if truth > old_value else seg <= level
-        hits = np.flatnonzero(reached)
-        return float(hits[0] + 1) if hits.size else math.nan
-    raise ValueError(f"criterion must be one of {sorted(CRITERIA)}; got {criterion!r}")
-
-
-def first_run_below(values, threshold, run_length):
-    """Samples until ``|values|`` first stays below ``threshold`` for ``run_length`` samples.
-
-    Parameters
-    ----------
-    values : numpy.ndarray, shape (n,)
-        E.g. prediction errors from a change on.
-    threshold : float
-        Level (1 for the text's "the error drops to less than 1").
-    run_length : int
-        Consecutive samples required.
-
-    Returns
-    -------
-    float
-        ``i + 1`` for the first run starting at index ``i``; NaN if none.
-    """
-    below = np.abs(np.asarray(values, dtype=float)) < threshold
-    count = 0
-    for i, b in enumerate(below):
-        count = count + 1 if b else 0
-        if count == run_length:
-            return float(i - run_length + 2)
-    return math.nan
 
 
 def _censored(s, key, value, limit):

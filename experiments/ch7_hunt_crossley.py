@@ -70,12 +70,12 @@ from teleop_drake.diagrams.contact_probe import (
     material_params,
 )
 from teleop_drake.estimation.contact import filtered_difference, rmse_percent
+from teleop_drake.estimation.metrics import agreement_time, settling_time
 from teleop_drake.reproduce import ExperimentOutput, experiment_main
 
 __all__ = [
     "HC_MATERIALS",
     "HC_SETS",
-    "agreement_time",
     "claims",
     "figures",
     "hc_estimator_specs",
@@ -86,7 +86,6 @@ __all__ = [
     "palpation_run",
     "reproduce",
     "run",
-    "settling_time",
     "tables",
 ]
 
@@ -97,65 +96,7 @@ HC_SETS = ("I", "II", "III")
 """Initial-value sets of Tables 7.5, 7.7, 7.9 (KV: I and III)."""
 
 
-# ------------------------------------------------------------- statistics, data sets
-
-
-def agreement_time(estimates, period, tolerance):
-    """Footnote 4: time from which the estimates of all initial sets agree.
-
-    Parameters
-    ----------
-    estimates : list of numpy.ndarray
-        One ``(M, n_params)`` array per initial set, sampled from contact
-        onset (row 0) on.
-    period : float
-        Sample period (s).
-    tolerance : float
-        Relative spread, e.g. 0.05.
-
-    Returns
-    -------
-    float
-        ``k T`` (s after onset) from which, for every parameter, the spread
-        ``(max − min) / |median|`` across the sets stays ≤ ``tolerance``
-        to the end; NaN if it exceeds it at the last sample.
-    """
-    stack = np.stack([np.asarray(e, dtype=float) for e in estimates])  # (S, M, p)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        spread = (stack.max(axis=0) - stack.min(axis=0)) / np.abs(
-            np.median(stack, axis=0)
-        )
-    bad = ~(spread <= tolerance)  # NaN counts as disagreement
-    bad = bad.any(axis=1)
-    if bad[-1]:
-        return math.nan
-    last = np.flatnonzero(bad)
-    return float((last[-1] + 1) * period) if last.size else 0.0
-
-
-def settling_time(estimate, period, tolerance):
-    """Time from which every parameter stays within a tolerance of its final value.
-
-    Parameters
-    ----------
-    estimate : numpy.ndarray
-        Shape ``(M, n_params)``, from contact onset (row 0) on.
-    period : float
-        Sample period (s).
-    tolerance : float
-        Relative band about the last row, e.g. 0.05.
-
-    Returns
-    -------
-    float
-        ``k T`` (s after onset); the value depends on the run's length
-        through its final row.
-    """
-    est = np.asarray(estimate, dtype=float)
-    final = est[-1]
-    bad = (np.abs(est - final) > tolerance * np.abs(final)).any(axis=1)
-    last = np.flatnonzero(bad)
-    return float((last[-1] + 1) * period) if last.size else 0.0
+# --------------------------------------------------------------------------- data sets
 
 
 def hc_estimator_specs(cfg, material):

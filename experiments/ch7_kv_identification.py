@@ -73,6 +73,12 @@ from teleop_drake.diagrams.contact_probe import (
     make_contact_estimator,
 )
 from teleop_drake.estimation.contact import filtered_difference, rmse_percent
+from teleop_drake.estimation.metrics import (
+    contact_episodes,
+    convergence_time,
+    detrended_std,
+    std_after_rise,
+)
 from teleop_drake.reproduce import ExperimentOutput, experiment_main
 from teleop_drake.systems.environments import KelvinVoigtParams
 
@@ -80,15 +86,12 @@ __all__ = [
     "KV_ENVIRONMENTS",
     "KV_METHODS",
     "claims",
-    "contact_episodes",
-    "convergence_time",
     "figures",
     "kv_estimator_specs",
     "kv_trial",
     "main",
     "reproduce",
     "run",
-    "std_after_rise",
     "tables",
     "time_kv_iterations",
 ]
@@ -102,7 +105,7 @@ KV_METHODS = ("BLS", "BLMF", "SPRLS", "EWRLS")
 _TABLE_7_2_LABELS = ("BLS W=50", "BLMF W=50", "EWRLS λ=0.98")
 
 
-# ------------------------------------------------------------- data sets, statistics
+# --------------------------------------------------------------------------- data sets
 
 
 def _kv_environment(name):
@@ -128,80 +131,6 @@ def _kv_environment(name):
         )
         return env, replace(ProbeControllerParams(), integral_gain=0.0)
     raise ValueError(f"name must be one of {KV_ENVIRONMENTS}; got {name!r}")
-
-
-def contact_episodes(in_contact):
-    """Maximal runs of consecutive in-contact samples.
-
-    Parameters
-    ----------
-    in_contact : array_like of bool
-        Shape ``(N,)``.
-
-    Returns
-    -------
-    list of (int, int)
-        ``(start, stop)`` index pairs (``stop`` exclusive), in time order.
-    """
-    c = np.asarray(in_contact, dtype=int)
-    edges = np.flatnonzero(np.diff(np.r_[0, c, 0]))
-    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
-
-
-def convergence_time(estimate, reference, period, band):
-    """Time until an estimate first comes within a relative band of the truth.
-
-    Parameters
-    ----------
-    estimate : array_like
-        Estimates over one contact episode, shape ``(M,)``.
-    reference : array_like
-        True values at the same samples, shape ``(M,)``, non-zero.
-    period : float
-        Sample period (s).
-    band : float
-        Relative band, e.g. 0.10.
-
-    Returns
-    -------
-    float
-        ``k T`` of the first sample ``k`` (counted from the episode's first
-        sample, 0) with ``|estimate − reference| ≤ band |reference|``; NaN if
-        none.
-    """
-    est = np.asarray(estimate, dtype=float)
-    ref = np.asarray(reference, dtype=float)
-    inside = np.flatnonzero(np.abs(est - ref) <= band * np.abs(ref))
-    return float(inside[0] * period) if inside.size else math.nan
-
-
-def std_after_rise(estimate, period, settle=1.0):
-    """Table 7.3's statistic: STD of an estimate once within 90 % of its final value.
-
-    Parameters
-    ----------
-    estimate : array_like
-        θ1 over the steady part of one contact episode, shape ``(M,)``.
-    period : float
-        Sample period (s).
-    settle : float
-        Length (s) of the end segment whose median is the "final value".
-
-    Returns
-    -------
-    float
-        Sample STD (``ddof=1``) of the estimate from its first sample within
-        ±10 % of the final value (the band ``[0.9, 1.1] ×`` final, so that an
-        onset overshoot does not count as convergence) to the end; NaN if
-        fewer than 3 samples remain.
-    """
-    est = np.asarray(estimate, dtype=float)
-    n_end = max(1, round(settle / period))
-    final = float(np.median(est[-n_end:]))
-    hits = np.flatnonzero(np.abs(est - final) <= 0.1 * abs(final))
-    if hits.size == 0 or est.size - hits[0] < 3:
-        return math.nan
-    return float(np.std(est[hits[0] :], ddof=1))
 
 
 def kv_estimator_specs(cfg, initial_covariance=None):
@@ -290,7 +219,7 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
     dict
         ``rmse`` and ``rmse_excluding_onset`` (label → %), ``convergence``
         (label → s, NaN if never), ``std_theta1`` (label → N/m, Table 7.3's
-        definition, :func:`std_after_rise`), ``steady_std_theta1`` (label →
+        definition, :func:`~teleop_drake.estimation.metrics.std_after_rise`), ``steady_std_theta1`` (label →
         N/m, about a fitted line over the last ``kv_steady_window`` s of
         steady contact: the noise alone), ``final`` (label → [K, B] at the end
         of the longest episode's steady part), ``episode`` (onset and end times, s),
@@ -337,7 +266,7 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
         )
         out["std_theta1"][label] = std_after_rise(r.params[a:b_steady, 0], period)
         n_steady = round(cfg.kv_steady_window / period)
-        out["steady_std_theta1"][label] = _detrended_std(
+        out["steady_std_theta1"][label] = detrended_std(
             t[max(a, b_steady - n_steady) : b_steady],
             r.params[max(a, b_steady - n_steady) : b_steady, 0],
         )
@@ -374,20 +303,6 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
             "error": {k: e for k, (_, e) in traces.items()},
         }
     return out
-
-
-def _detrended_std(t, values):
-    """STD (``ddof=2``) of ``values`` about their least-squares line in ``t``.
-
-    The noise of an estimate that may still creep towards its final value
-    (EWRLS with λ = 0.9967 leaves its start over ≈ 3 s time constants).
-    """
-    t = np.asarray(t, dtype=float)
-    v = np.asarray(values, dtype=float)
-    if v.size < 4:
-        return math.nan
-    residual = v - np.polyval(np.polyfit(t - t[0], v, 1), t - t[0])
-    return float(np.sqrt(np.sum(residual**2) / (v.size - 2)))
 
 
 def _kv_core_for_timing(method, window, cfg):

@@ -17,6 +17,8 @@
   difference velocity (7.18) and RMSE% (§7.6).
 * :mod:`~teleop_drake.estimation.hunt_crossley` — Hunt–Crossley single-stage
   (7.31)–(7.37) and double-stage (7.27)–(7.28) identification.
+* :mod:`~teleop_drake.estimation.metrics` — convergence, settling, agreement
+  and noise statistics of estimate trajectories (§7.4–§7.6, appendix B).
 
 The linear cores share one contract (:mod:`~teleop_drake.estimation._core`):
 ``step(phi, y)``, ``run(Phi, Y, return_errors=False)``, ``reset()``,
@@ -41,6 +43,16 @@ from .hunt_crossley import (
     log_linearisation_residual,
     thesis_forgetting_factor,
 )
+from .metrics import (
+    agreement_time,
+    contact_episodes,
+    convergence_iterations,
+    convergence_time,
+    detrended_std,
+    first_run_below,
+    settling_time,
+    std_after_rise,
+)
 from .operator_damping import OperatorDampingEstimate, min_operator_damping
 from .sprls import SPRLS, nint
 
@@ -58,12 +70,20 @@ __all__ = [
     "HuntCrossleySingleStage",
     "KelvinVoigtContactEstimator",
     "OperatorDampingEstimate",
+    "agreement_time",
     "blmf_gain",
+    "contact_episodes",
+    "convergence_iterations",
+    "convergence_time",
     "cubic_real_root",
+    "detrended_std",
     "filtered_difference",
+    "first_run_below",
     "log_linearisation_residual",
     "min_operator_damping",
     "nint",
     "rmse_percent",
+    "settling_time",
+    "std_after_rise",
     "thesis_forgetting_factor",
 ]

@@ -60,12 +60,10 @@ def test_quick_claims_pinned(pinned):
     })
 
 
-def test_rmse_and_impedance_fit():
+def test_impedance_fit():
     t = np.linspace(0, 10, 10001)
     x = 0.02 * np.sin(np.pi * t)
     v = 0.02 * np.pi * np.cos(np.pi * t)
-    assert ch5.rmse_percent(x, x) == 0.0
-    assert ch5.rmse_percent(x, 1.1 * x) == pytest.approx(10.0, rel=1e-12)
     a = -0.02 * np.pi**2 * np.sin(np.pi * t)
     z = ch5.apparent_impedance(t, v, 0.3 * a + 2.0 * v + 50.0 * x, np.pi)
     # exact sinusoids over whole periods on a 1 ms grid: Riemann-sum error ~1e-6

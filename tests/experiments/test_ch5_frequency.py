@@ -13,11 +13,11 @@ from teleop_drake.experiments import ch5_delay_frequency as ch5
 
 from teleop_drake.reproduce import to_jsonable
 from teleop_drake.twoport import (
-    StabilityCircle,
     input_reflection,
     stability_circle,
     zin_min,
 )
+from teleop_drake.twoport.region import region_grid
 
 EPS = np.finfo(float).eps
 CLAIM_IDS = {
@@ -130,7 +130,7 @@ def test_region_radius_boundary(output, claims):
     """The claimed radius is the boundary: just inside is stable, just outside is not."""
     r = output[1].results
     rad, w_at = claims["ch5.nonideal_region_inside_unit_disk"].value, r["region_radius_omega"]
-    w = ch5.region_grid(CFG.region_omega_min, CFG.region_omega_max, CFG.region_delay, 8)
+    w = region_grid(CFG.region_omega_min, CFG.region_omega_max, CFG.region_delay, 8)
     w = np.sort(np.append(w, w_at))
     tp = ch5.nonideal_network(CFG, w, CFG.region_delay)
     ring = rad * (1 - 1e-4) * np.exp(2j * np.pi * np.arange(64) / 64)
@@ -159,21 +159,6 @@ def test_region_is_star_shaped(output):
     r = output[1].results
     assert r["region_star_mismatch"] == 0
     assert r["region_ray_min"] == pytest.approx(r["region_radius"], rel=1e-3)  # ray and grid steps
-
-
-def test_stability_region_on_known_circles():
-    """Two circles: stable inside |Γ| < 0.5 and outside |Γ - 0.6| < 0.2."""
-    circ = StabilityCircle(centre=np.array([0.0, 0.6]), radius=np.array([0.5, 0.2]),
-                           sign=np.array([-1.0, 1.0]), d=np.array([-1.0, 1.0]))
-    dist = ch5._circle_distance(circ)
-    np.testing.assert_allclose(dist, [0.5, 0.4])
-    pts = np.array([0.0, 0.39, 0.41, -0.49, -0.51, 0.45j, 0.6])
-    theta, t_max, binding, stable = ch5.stability_region(circ, dist, 4, pts)
-    np.testing.assert_allclose(theta, [0, np.pi / 2, np.pi, 3 * np.pi / 2])
-    # θ = 0 enters the outer-type circle at 0.4; other rays leave the disk at 0.5
-    np.testing.assert_allclose(t_max, [0.4, 0.5, 0.5, 0.5], rtol=1e-15)
-    np.testing.assert_array_equal(binding, [1, 0, 0, 0])
-    np.testing.assert_array_equal(stable, [True, True, False, True, False, True, False])
 
 
 def test_benchmark_passive_and_comparison(output, claims):

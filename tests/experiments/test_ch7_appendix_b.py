@@ -167,22 +167,6 @@ def test_block_cores_match_an_independent_step(method, power):
         assert tr.gain[k] == pytest.approx(step, rel=1e-9, abs=1e-12)  # λ_g ≥ 0, ‖u‖ = 1
 
 
-def test_convergence_criteria_boundaries():
-    # θ2 jumps 2 → 10 at k = 100 (band 0.8 / 0.4); hand-made estimate trajectory.
-    est = np.full(601, 10.0)
-    est[:100] = 2.0
-    est[100:110] = 5.0
-    est[130] = 10.0 - 0.8 - 1e-9  # just outside the 10 % band
-    est[150] = 10.0 - 0.8 + 1e-9  # just inside
-    est[200] = 10.0 + 0.41  # outside the 5 % band only
-    iters = {c: appb.convergence_iterations(est, 10.0, 100, 600, c, 2.0)
-             for c in appb.CRITERIA}
-    assert iters == {"stay10": 32.0, "stay5": 102.0, "first10": 11.0, "rise90": 11.0}
-    est[600] = 0.0  # outside at the segment end: never converged
-    assert math.isnan(appb.convergence_iterations(est, 10.0, 100, 600, "stay10", 2.0))
-    assert appb.first_run_below([2, 0.5, 0.5, 3, 0.1, 0.2, 0.3], 1.0, 3) == 5.0
-
-
 @pytest.fixture(scope="module")
 def output(tmp_path_factory):
     out = tmp_path_factory.mktemp("appB")

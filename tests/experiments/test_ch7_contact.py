@@ -8,7 +8,6 @@ import json
 import math
 from dataclasses import replace
 
-import numpy as np
 import pytest
 from teleop_drake.experiments import ch7_contact_data as shared
 from teleop_drake.experiments import ch7_contact_estimation as ch7
@@ -199,22 +198,3 @@ def test_determinism():
     assert x == y and x["rmse"]["single I"] > 0
 
 
-def test_contact_episodes_and_convergence_time():
-    contact = np.array([0, 1, 1, 0, 0, 1, 1, 1, 0, 1], bool)
-    assert ch7_kv.contact_episodes(contact) == [(1, 3), (5, 8), (9, 10)]
-    est = np.array([0.0, 50.0, 95.0, 120.0, 101.0])
-    # first sample within 10 % of 100: index 2 (95), at 2 T
-    assert ch7_kv.convergence_time(est, np.full(5, 100.0), 0.01, 0.10) == 0.02
-    assert math.isnan(ch7_kv.convergence_time(est[:2], np.full(2, 100.0), 0.01, 0.10))
-
-
-def test_agreement_and_settling_times():
-    T = 0.5
-    a = np.array([[1.0, 10.0], [1.0, 10.0], [1.0, 10.0], [1.0, 10.0]])
-    b = np.array([[2.0, 10.0], [1.2, 10.0], [1.04, 10.0], [1.01, 10.0]])
-    # spreads (max − min)/|median|: 2/3·… > 5 % until row 2 (0.04/1.02 < 0.05)
-    assert ch7_hc.agreement_time([a, b], T, 0.05) == 1.0
-    assert math.isnan(ch7_hc.agreement_time([a, 2 * a], T, 0.05))
-    # b within 5 % of its final row (1.01) from row 2 on
-    assert ch7_hc.settling_time(b, T, 0.05) == 1.0
-    assert ch7_kv.std_after_rise(np.r_[np.zeros(5), np.full(200, 3.0)], 0.01) == 0.0
