@@ -49,10 +49,10 @@ import numpy as np
 
 from teleop_drake.diagrams.contact_probe import (
     ContactProbeConfig,
-    ProbeControllerParams,
     simulate_contact,
 )
 from teleop_drake.reproduce import FigureWriter
+from teleop_drake.systems.probe import ProbeControllerParams
 from teleop_drake.systems.sensors import SensorParams
 
 __all__ = [

@@ -22,7 +22,7 @@ Materials and settings (ours; the thesis gives none of them)
   force-sensor bias could be measured without load during the delay and
   identification starts at contact (≈ 2.35 s). 1 kHz estimators, ``P0 =
   100 I``, ``λ = 1 − 0.01 exp(−5 t_c)`` with ``t_c`` the time in contact
-  (:func:`~teleop_drake.diagrams.contact_probe.default_estimators`).
+  (:func:`~teleop_drake.estimation.contact_config.default_estimators`).
   60 s runs instead of the thesis's 120 s: the single-stage and KV
   estimates settle within ≈ 10 s here (the one-sine run of §7.6.4 is 120 s).
 * **Velocity noise**: (7.18) at 1 kHz on the 0.1 mm encoder gives
@@ -63,15 +63,17 @@ from teleop_drake import plotting
 from teleop_drake.claims import make_claim
 from teleop_drake.diagrams.contact_probe import (
     ContactEnvironmentConfig,
-    ContactEstimatorConfig,
-    ProbeTrajectoryParams,
-    default_estimators,
-    make_contact_estimator,
     material_params,
 )
 from teleop_drake.estimation.contact import filtered_difference, rmse_percent
+from teleop_drake.estimation.contact_config import (
+    ContactEstimatorConfig,
+    default_estimators,
+    make_contact_estimator,
+)
 from teleop_drake.estimation.metrics import agreement_time, settling_time
 from teleop_drake.reproduce import ExperimentOutput, experiment_main
+from teleop_drake.systems.probe import ProbeTrajectoryParams
 
 __all__ = [
     "HC_MATERIALS",

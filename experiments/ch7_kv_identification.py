@@ -65,14 +65,12 @@ from teleop_drake.experiments import ch7_contact_data as shared
 
 from teleop_drake import plotting
 from teleop_drake.claims import make_claim
-from teleop_drake.diagrams.contact_probe import (
-    ContactEnvironmentConfig,
+from teleop_drake.diagrams.contact_probe import ContactEnvironmentConfig
+from teleop_drake.estimation.contact import filtered_difference, rmse_percent
+from teleop_drake.estimation.contact_config import (
     ContactEstimatorConfig,
-    ProbeControllerParams,
-    ProbeTrajectoryParams,
     make_contact_estimator,
 )
-from teleop_drake.estimation.contact import filtered_difference, rmse_percent
 from teleop_drake.estimation.metrics import (
     contact_episodes,
     convergence_time,
@@ -81,6 +79,10 @@ from teleop_drake.estimation.metrics import (
 )
 from teleop_drake.reproduce import ExperimentOutput, experiment_main
 from teleop_drake.systems.environments import KelvinVoigtParams
+from teleop_drake.systems.probe import (
+    ProbeControllerParams,
+    ProbeTrajectoryParams,
+)
 
 __all__ = [
     "KV_ENVIRONMENTS",

@@ -115,10 +115,6 @@ from pydrake.systems.primitives import (
     Multiplexer,
 )
 
-from teleop_drake.diagrams.contact_probe import (
-    ContactEstimatorConfig,
-    make_contact_estimator,
-)
 from teleop_drake.diagrams.passivity import feedthrough_controller
 from teleop_drake.diagrams.simulation import (
     Record,
@@ -135,6 +131,10 @@ from teleop_drake.diagrams.teleoperation import (
     TeleoperationConfig,
     four_channel_architecture,
     intent_trajectory,
+)
+from teleop_drake.estimation.contact_config import (
+    ContactEstimatorConfig,
+    make_contact_estimator,
 )
 from teleop_drake.systems.communication import AddDelayLine, delay_samples
 from teleop_drake.systems.controllers import MakeFourChannelController
@@ -309,7 +309,7 @@ class AdaptiveTeleoperationConfig:
         Threshold, hysteresis, rate limit, period, initial gain.
     estimator : ContactEstimatorConfig
         The slave-side online estimator (``model="kelvin_voigt"``), built by
-        :func:`~teleop_drake.diagrams.contact_probe.make_contact_estimator`.
+        :func:`~teleop_drake.estimation.contact_config.make_contact_estimator`.
     uncertainty : EstimateUncertaintyParams
         :class:`EstimateUncertainty` settings.
     position_sensor, force_sensor : SensorParams

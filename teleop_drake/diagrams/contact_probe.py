@@ -12,15 +12,19 @@ quantised sensors and online estimators in the loop::
                                           │ −f_env = F (on the material)
                                      force_sensor ──F_m──► estimators ◄── x_m (and v)
 
+* **Reference.** :class:`~teleop_drake.systems.probe.ProbeReference`, the
+  desired penetration ``x_d(t)``
+  (:class:`~teleop_drake.systems.probe.ProbeTrajectoryParams`).
 * **Coordinates.** The probe coordinate ``x`` *is* the penetration: the
   material's surface is at ``x = 0`` (every environment's ``wall_position``
   must be 0) and ``x > 0`` is inside.
 * **Probe.** The Twin-Pantograph slave of eq. (5.24) by default
   (``m = 0.29 kg``, ``b = 0.38 N·s/m``), a continuous ``LinearSystem``
   (:func:`~teleop_drake.systems.manipulators.MakeSlavePlant`).
-* **Controller.** A discrete PID at ``T`` (1 kHz) on the measured position
-  whose output is a state: the force computed from the samples at ``t_k``
-  is held over ``[t_k, t_{k+1})``. That is the exact sampled-data wiring (an
+* **Controller.** A discrete PID
+  (:func:`~teleop_drake.systems.probe.pid_state_space`) at ``T`` (1 kHz) on
+  the measured position whose output is a state: the force computed from
+  the samples at ``t_k`` is held over ``[t_k, t_{k+1})``. That is the exact sampled-data wiring (an
   ideal ZOH with no extra delay; the controller samples its own inputs, so
   no separate sampler).
 * **Sensors.** :class:`~teleop_drake.systems.sensors.NoisyQuantizingSampler`
@@ -35,7 +39,7 @@ quantised sensors and online estimators in the loop::
   (bubble wrap, §7.4.5).
 * **Estimators.** Any number of
   :class:`~teleop_drake.systems.estimators.OnlineEstimator`\\ s, each built
-  from a :class:`ContactEstimatorConfig`.
+  from a :class:`~teleop_drake.estimation.contact_config.ContactEstimatorConfig`.
 
 :func:`simulate_contact` builds and runs it through
 :func:`~teleop_drake.diagrams.simulation.simulate` (a diverging run is a
@@ -47,7 +51,7 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     Demultiplexer,
     Gain,
@@ -57,20 +61,12 @@ from pydrake.systems.primitives import (
 )
 
 from teleop_drake.diagrams.simulation import Record, Signal, simulate
-from teleop_drake.estimation.blmf import BLMF
-from teleop_drake.estimation.blms import BLMS
-from teleop_drake.estimation.bls import BLS
-from teleop_drake.estimation.contact import (
-    OUTSIDE_CONTACT,
-    ContactEstimateRun,
-    KelvinVoigtContactEstimator,
+from teleop_drake.estimation.contact import ContactEstimateRun
+from teleop_drake.estimation.contact_config import (
+    ContactEstimatorConfig,
+    default_estimators,
+    make_contact_estimator,
 )
-from teleop_drake.estimation.ewrls import EWRLS, ExponentialForgetting
-from teleop_drake.estimation.hunt_crossley import (
-    HuntCrossleyDoubleStage,
-    HuntCrossleySingleStage,
-)
-from teleop_drake.estimation.sprls import SPRLS
 from teleop_drake.systems.environments import (
     HuntCrossleyEnvironment,
     HuntCrossleyParams,
@@ -79,6 +75,14 @@ from teleop_drake.systems.environments import (
 )
 from teleop_drake.systems.estimators import OnlineEstimator
 from teleop_drake.systems.manipulators import MakeSlavePlant, ManipulatorParams
+from teleop_drake.systems.probe import (
+    ProbeControllerParams,
+    ProbeReference,
+    ProbeTrajectoryParams,
+    check_trajectory,
+    pid_state_space,
+    probe_reference,
+)
 from teleop_drake.systems.sensors import AddNoisyQuantizingSampler, SensorParams
 from teleop_drake.systems.varying_environments import (
     DeflatingKelvinVoigtEnvironment,
@@ -87,42 +91,24 @@ from teleop_drake.systems.varying_environments import (
 from teleop_drake.validation import check_real
 
 __all__ = [
-    "CORES",
     "ENVIRONMENT_KINDS",
-    "ESTIMATOR_MODELS",
     "MATERIALS",
-    "TRAJECTORY_KINDS",
     "VELOCITY_SOURCES",
     "ContactEnvironmentConfig",
-    "ContactEstimatorConfig",
     "ContactProbeConfig",
     "ContactProbeHandles",
     "MakeContactProbeDiagram",
     "OnlineEstimateTrace",
-    "ProbeControllerParams",
-    "ProbeReference",
-    "ProbeTrajectoryParams",
-    "default_estimators",
-    "make_contact_estimator",
     "material_params",
-    "pid_state_space",
-    "probe_reference",
     "simulate_contact",
 ]
 
-TRAJECTORY_KINDS = ("sines", "square_pulses")
 ENVIRONMENT_KINDS = (
     "hunt_crossley",
     "kelvin_voigt",
     "switching",
     "deflating_kelvin_voigt",
 )
-ESTIMATOR_MODELS = (
-    "hunt_crossley_single_stage",
-    "hunt_crossley_double_stage",
-    "kelvin_voigt",
-)
-CORES = ("ewrls", "sprls", "bls", "blms", "blmf")
 VELOCITY_SOURCES = ("filtered_difference", "true")
 
 # Stand-in materials (Kc N/m^n, Bc N·s/m^(n+1), n). The thesis plots the
@@ -160,372 +146,6 @@ def material_params(name):
         raise ValueError(f"name must be one of {MATERIALS}; got {name!r}")
     kc, bc, n = _MATERIALS[name]
     return HuntCrossleyParams(stiffness=kc, damping=bc, exponent=n, wall_position=0.0)
-
-
-# --------------------------------------------------------------------------- reference
-
-
-@dataclass
-class ProbeTrajectoryParams:
-    """The desired probe position ``x_d(t)`` (m).
-
-    The defaults are §7.5.5's three sines,
-    ``x_d = 1 sin(4τ) + 1.8 sin(11τ) + 1.8 sin(15τ) + x0`` (mm), ``x0 ≈ 10 mm``,
-    after a 2 s delay.
-
-    Attributes
-    ----------
-    kind : str
-        ``"sines"`` (§7.5.5, §7.6.4) or ``"square_pulses"`` (eq. (7.25)).
-    start_position : float
-        ``x_s`` (m): the position held during the delay (and the pulses'
-        low level).
-    bias : float
-        ``x0`` (m): the mean penetration of the sines (and the pulses' high
-        level).
-    delay : float
-        ``t_0`` (s), ≥ 0: the command starts at ``t_0``.
-    ramp_duration : float
-        ``R`` (s), ≥ 0: the smooth push-in (and fade-in of the sines).
-    amplitudes : list of float
-        ``a_i`` (m), finite.
-    frequencies : list of float
-        ``ω_i`` (rad/s), finite; as many as ``amplitudes``.
-    pulse_period : float
-        ``P`` (s), > 0 (``"square_pulses"``).
-    pulse_duty : float
-        ``D`` in (0, 1]: the pulse starts rising at the period's start and
-        starts falling at ``D P`` (``"square_pulses"``).
-    pulse_edge : float
-        ``E`` (s), ≥ 0, with ``E ≤ D P`` and ``D P + E ≤ P``: duration of
-        each smoothed edge (``"square_pulses"``).
-    """
-
-    kind: str = "sines"
-    start_position: float = 0.0  # m
-    bias: float = 0.010  # m
-    delay: float = 2.0  # s
-    ramp_duration: float = 1.0  # s
-    amplitudes: list[float] = field(
-        default_factory=lambda: [1.0e-3, 1.8e-3, 1.8e-3]
-    )  # m
-    frequencies: list[float] = field(default_factory=lambda: [4.0, 11.0, 15.0])  # rad/s
-    pulse_period: float = 20.0  # s
-    pulse_duty: float = 0.5  # fraction of the period
-    pulse_edge: float = 1.0  # s
-
-    @classmethod
-    def three_sines(cls):
-        """§7.5.5: ``1 sin 4t + 1.8 sin 11t + 1.8 sin 15t + x0`` (mm), 2 s delay."""
-        return cls()
-
-    @classmethod
-    def two_sines(cls):
-        """§7.6.4: ``x0 + 1.8 sin 11t + 1.8 sin 15t`` (mm)."""
-        return cls(amplitudes=[1.8e-3, 1.8e-3], frequencies=[11.0, 15.0])
-
-    @classmethod
-    def one_sine(cls):
-        """§7.6.4: ``x0 + 1.8 sin 11t`` (mm)."""
-        return cls(amplitudes=[1.8e-3], frequencies=[11.0])
-
-    @classmethod
-    def square_pulses(cls):
-        """Eq. (7.25): smoothed square pulses ``f(t)`` plus ``a sin(20πt)``.
-
-        Our values (the thesis gives none): ``f`` between −15 mm (out of
-        contact) and +5 mm with a 20 s period, 50 % duty and 1 s edges;
-        ``a = 1 mm`` (10 Hz, §7.4.4).
-
-        Returns
-        -------
-        ProbeTrajectoryParams
-            A new instance.
-        """
-        return cls(
-            kind="square_pulses",
-            start_position=-0.015,
-            bias=0.005,
-            delay=2.0,
-            ramp_duration=1.0,
-            amplitudes=[1.0e-3],
-            frequencies=[20.0 * math.pi],
-            pulse_period=20.0,
-            pulse_duty=0.5,
-            pulse_edge=1.0,
-        )
-
-
-def _smoothstep(u):
-    """Quintic ``10u³ − 15u⁴ + 6u⁵`` on [0, 1] (C²), clipped outside."""
-    if u <= 0.0:
-        return 0.0
-    if u >= 1.0:
-        return 1.0
-    return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
-
-
-def _check_trajectory(p):
-    if p.kind not in TRAJECTORY_KINDS:
-        raise ValueError(
-            f"trajectory.kind must be one of {TRAJECTORY_KINDS}; got {p.kind!r}"
-        )
-    for name in ("start_position", "bias"):
-        check_real(f"trajectory.{name}", getattr(p, name), unit="m")
-    check_real("trajectory.delay", p.delay, low=0.0, unit="s")
-    check_real("trajectory.ramp_duration", p.ramp_duration, low=0.0, unit="s")
-    a = np.asarray(p.amplitudes, dtype=float)
-    w = np.asarray(p.frequencies, dtype=float)
-    if (
-        a.ndim != 1
-        or a.shape != w.shape
-        or not (np.all(np.isfinite(a)) and np.all(np.isfinite(w)))
-    ):
-        raise ValueError(
-            "trajectory.amplitudes (m) and trajectory.frequencies (rad/s) must "
-            f"be finite lists of one length; got {p.amplitudes!r}, "
-            f"{p.frequencies!r}"
-        )
-    if p.kind == "square_pulses":
-        period = check_real(
-            "trajectory.pulse_period", p.pulse_period, low=0.0, strict=True, unit="s"
-        )
-        duty = check_real("trajectory.pulse_duty", p.pulse_duty, low=0.0, strict=True)
-        edge = check_real("trajectory.pulse_edge", p.pulse_edge, low=0.0, unit="s")
-        if duty > 1 or edge > duty * period or duty * period + edge > period + 1e-12:
-            raise ValueError(
-                "trajectory.pulse_duty must be in (0, 1] and trajectory."
-                "pulse_edge (s) must satisfy edge <= duty·period and "
-                f"duty·period + edge <= period; got duty={duty}, edge={edge}, "
-                f"period={period}"
-            )
-
-
-def _pulse(tau, p):
-    t = tau % p.pulse_period
-    high = p.pulse_duty * p.pulse_period
-    edge = p.pulse_edge
-    if t < edge:
-        return _smoothstep(t / edge)
-    if t < high:
-        return 1.0
-    if t < high + edge:
-        return 1.0 - _smoothstep((t - high) / edge)
-    return 0.0
-
-
-def probe_reference(t, params):
-    """The desired probe position ``x_d(t)`` (m).
-
-    Parameters
-    ----------
-    t : float or array_like
-        Time (s).
-    params : ProbeTrajectoryParams
-        The trajectory.
-
-    Returns
-    -------
-    float or numpy.ndarray
-        ``x_d`` (m), the shape of ``t``.
-
-    Notes
-    -----
-    With ``τ = t − t_0``, ``s`` the quintic smoothstep ``10u³ − 15u⁴ + 6u⁵``
-    on ``u = τ/R`` (``s = 1`` for ``R = 0``, ``τ ≥ 0``) and
-    ``S(τ) = Σ a_i sin(ω_i τ)``: ``x_d = x_s`` for ``τ < 0``, and
-
-    .. math::
-
-        x_d = x_s + s(\\tau/R)\\,[x_0 - x_s + S(\\tau)]
-        \\quad\\text{(sines)},\\qquad
-        x_d = x_s + (x_0 - x_s)\\,p(\\tau) + s(\\tau/R)\\,S(\\tau)
-        \\quad\\text{(square pulses)},
-
-    where ``p`` is the periodic pulse: rising ``s(τ'/E)`` on ``[0, E)``, 1
-    up to ``D P``, falling ``1 − s((τ' − D P)/E)`` on ``[D P, D P + E)``,
-    then 0, with ``τ' = τ mod P``. Both are C² (C¹ at a hard edge ``E = 0``
-    excluded). The smoothstep realises §7.5.5's "push the robot smoothly
-    inside"; (7.25)'s "square pulses smoothed by low-pass filters" does not
-    say which filter, and finite smoothed edges keep the levels exact.
-    """
-    _check_trajectory(params)
-    a = np.asarray(params.amplitudes, dtype=float)
-    w = np.asarray(params.frequencies, dtype=float)
-    times = np.asarray(t, dtype=float)
-    out = np.empty(times.shape)
-    for index in np.ndindex(times.shape):
-        out[index] = _reference_value(float(times[index]), params, a, w)
-    return float(out) if out.ndim == 0 else out
-
-
-def _reference_value(t, p, a, w):
-    tau = t - p.delay
-    if tau < 0:
-        return p.start_position
-    ramp = 1.0 if p.ramp_duration == 0 else _smoothstep(tau / p.ramp_duration)
-    sines = float(np.dot(a, np.sin(w * tau))) if a.size else 0.0
-    if p.kind == "sines":
-        return p.start_position + ramp * (p.bias - p.start_position + sines)
-    return (
-        p.start_position + (p.bias - p.start_position) * _pulse(tau, p) + ramp * sines
-    )
-
-
-class ProbeReference(LeafSystem):
-    """Source of the desired probe position :func:`probe_reference` ``x_d(t)``.
-
-    .. pydrake_system::
-
-        name: ProbeReference
-        output_ports:
-        - position
-
-    Ports
-    -----
-    position : output, size 1 (m)
-        ``x_d(t)``; depends on time only.
-
-    Parameters
-    ----------
-    params : ProbeTrajectoryParams
-        The trajectory (copied).
-
-    Raises
-    ------
-    ValueError
-        If a trajectory field is out of range.
-    """
-
-    def __init__(self, params):
-        super().__init__()
-        _check_trajectory(params)
-        self._params = replace(
-            params,
-            amplitudes=list(params.amplitudes),
-            frequencies=list(params.frequencies),
-        )
-        self._a = np.asarray(params.amplitudes, dtype=float)
-        self._w = np.asarray(params.frequencies, dtype=float)
-        self._port = self.DeclareVectorOutputPort(
-            "position", 1, self.CalcPosition, prerequisites_of_calc={self.time_ticket()}
-        )
-
-    def get_position_output_port(self):
-        """Output port ``position`` (m)."""
-        return self._port
-
-    def params(self):
-        """A copy of the trajectory parameters."""
-        return replace(
-            self._params,
-            amplitudes=list(self._params.amplitudes),
-            frequencies=list(self._params.frequencies),
-        )
-
-    def CalcPosition(self, context, output):
-        """``x_d`` at the context's time."""
-        output.SetAtIndex(
-            0, _reference_value(context.get_time(), self._params, self._a, self._w)
-        )
-
-
-# --------------------------------------------------------------------------- controller
-
-
-@dataclass
-class ProbeControllerParams:
-    """Discrete PID position controller of the probe (our gains; the thesis gives none).
-
-    With the default probe the sampled loop's spectral radius is 0.988 in
-    free motion and 0.993 against a 1000 N/m contact stiffness (stable).
-
-    Attributes
-    ----------
-    proportional_gain : float
-        ``kp`` (N/m), ≥ 0.
-    integral_gain : float
-        ``ki`` (N/(m·s)), ≥ 0.
-    derivative_gain : float
-        ``kd`` (N·s/m), ≥ 0.
-    derivative_cutoff : float
-        Cutoff ``ω_d`` (rad/s), > 0, of the derivative's first-order filter
-        (the discretisation of
-        :class:`~teleop_drake.estimation.contact.FilteredDifference`);
-        ``inf`` is the plain backward difference. The default, 2π·100 rad/s,
-        keeps the 0.1 mm quantisation of the encoder from kicking the
-        probe.
-    """
-
-    proportional_gain: float = 2000.0  # N/m
-    integral_gain: float = 2.0e4  # N/(m·s)
-    derivative_gain: float = 30.0  # N·s/m
-    derivative_cutoff: float = 2.0 * math.pi * 100.0  # rad/s
-
-
-def pid_state_space(params, time_step):
-    """The controller's discrete realisation with a held output.
-
-    Parameters
-    ----------
-    params : ProbeControllerParams
-        Gains.
-    time_step : float
-        ``T`` (s), > 0.
-
-    Returns
-    -------
-    tuple of numpy.ndarray
-        ``(A, B, C, D)`` of ``z_{k+1} = A z_k + B w_k``, ``u = C z``, ``D = 0``,
-        with input ``w_k = [x_d(t_k), x_m(t_k)]`` and state
-        ``z = [e_{k−1}, I_{k−1}, d_{k−1}, u_{k−1}]``.
-
-    Notes
-    -----
-    With ``e_k = x_d − x_m``, ``α = exp(−ω_d T)`` and ``g = (1 − α)/T``:
-
-    .. math::
-
-        d_k = \\alpha d_{k-1} + g\\,(e_k - e_{k-1}), \\quad
-        I_k = I_{k-1} + T e_k, \\quad
-        u_k = k_p e_k + k_d d_k + k_i I_k .
-
-    ``u_k`` is a state, held over ``[t_k, t_{k+1})``: the force computed
-    from the samples at ``t_k`` acts at once, without direct feedthrough.
-    """
-    kp = check_real(
-        "controller.proportional_gain", params.proportional_gain, low=0.0, unit="N/m"
-    )
-    ki = check_real(
-        "controller.integral_gain", params.integral_gain, low=0.0, unit="N/(m·s)"
-    )
-    kd = check_real(
-        "controller.derivative_gain", params.derivative_gain, low=0.0, unit="N·s/m"
-    )
-    try:
-        cutoff = float(params.derivative_cutoff)
-    except (TypeError, ValueError):
-        cutoff = math.nan
-    if not cutoff > 0:
-        raise ValueError(
-            "controller.derivative_cutoff must be > 0 (rad/s; inf: no filter); "
-            f"got {params.derivative_cutoff!r}"
-        )
-    T = check_real("time_step", time_step, low=0.0, strict=True, unit="s")
-    alpha = 0.0 if math.isinf(cutoff) else math.exp(-cutoff * T)
-    g = (1.0 - alpha) / T
-    c = np.array([[1.0, -1.0]])
-    A = np.array(
-        [
-            [0.0, 0.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0, 0.0],
-            [-g, 0.0, alpha, 0.0],
-            [-kd * g, ki, kd * alpha, 0.0],
-        ]
-    )
-    B = np.vstack([c, T * c, g * c, (kp + kd * g + ki * T) * c])
-    C = np.array([[0.0, 0.0, 0.0, 1.0]])
-    return A, B, C, np.zeros((1, 2))
 
 
 # ----------------------------------------------------------------- environment
@@ -644,223 +264,6 @@ def _add_environment(builder, env, time_step):
     return builder.AddNamedSystem("environment", system)
 
 
-# --------------------------------------------------------------------------- estimators
-
-
-@dataclass
-class ContactEstimatorConfig:
-    """One online estimator of the experiment (default: HC single stage, Set I).
-
-    Attributes
-    ----------
-    name : str
-        Unique, non-empty; the Drake system's name and the key of the results.
-    model : str
-        ``"hunt_crossley_single_stage"``, ``"hunt_crossley_double_stage"`` or
-        ``"kelvin_voigt"``.
-    core : str
-        ``"ewrls"`` or ``"sprls"`` (HC single stage, KV), ``"bls"``,
-        ``"blms"``, ``"blmf"`` (KV only); the double stage uses EWRLS.
-    initial_stiffness : float
-        ``Kc0`` (N/mⁿ; > 0 for the single stage) or ``K0`` (N/m).
-    initial_damping : float
-        ``Bc0`` (N·s/m^(n+1)) or ``B0`` (N·s/m).
-    initial_exponent : float
-        ``n0`` (–); unused by KV.
-    forgetting_initial : float
-        ``λ0`` in (0, 1].
-    forgetting_rate : float
-        ``β_λ`` (1/s), ≥ 0, of ``λ = 1 − (1 − λ0) exp(−β_λ t_c)`` with ``t_c``
-        the time in contact
-        (:func:`~teleop_drake.estimation.hunt_crossley.thesis_forgetting_factor`);
-        0 is the constant ``λ0``. §7.6.1: ``λ0 = 0.99``, ``β_λ = 5``.
-    initial_covariance : float
-        ``p0`` (> 0) of ``P0 = p0 I`` (each stage of the double stage);
-        recursive cores only.
-    beta : float
-        SPRLS ``β`` (§7.6.5: 0.05).
-    gamma : float
-        SPRLS ``γ`` (§7.6.5: 2.5).
-    reset_forgetting_on_perturbation : bool
-        SPRLS: restart ``λ`` at ``λ0`` on a perturbation (§7.6.5 does).
-    window : int
-        Window ``W`` (samples) of BLS, BLMS and BLMF (§7.4.5: 300).
-    min_penetration : float
-        Penetration gate (m), ≥ 0.
-    force_threshold : float
-        Force gate (N), ≥ 0.
-    outside_contact : str
-        ``"hold"`` or ``"reset"``.
-    """
-
-    name: str = "hc_single_stage"
-    model: str = "hunt_crossley_single_stage"
-    core: str = "ewrls"
-    initial_stiffness: float = 0.1  # N/m^n (HC) or N/m (KV)
-    initial_damping: float = 0.0  # N·s/m^(n+1) (HC) or N·s/m (KV)
-    initial_exponent: float = 1.0  # dimensionless
-    forgetting_initial: float = 0.99  # λ0
-    forgetting_rate: float = 5.0  # 1/s
-    initial_covariance: float = 100.0  # units of θ²
-    beta: float = 0.05
-    gamma: float = 2.5
-    reset_forgetting_on_perturbation: bool = False
-    window: int = 300  # samples
-    min_penetration: float = 0.0  # m
-    force_threshold: float = 0.0  # N
-    outside_contact: str = "hold"
-
-
-def default_estimators():
-    """The three estimators of §7.6 (figs. 7.19, 7.24, 7.27), Set I initial values.
-
-    Returns
-    -------
-    list of ContactEstimatorConfig
-        ``hc_single_stage`` and ``hc_double_stage`` (``Kc0 = 0.1``, ``Bc0 = 0``,
-        ``n0 = 1``) and ``kv`` (``K0 = B0 = 0``), all EWRLS with
-        ``λ = 1 − 0.01 exp(−5 t_c)`` and ``P0 = 100 I``.
-    """
-    return [
-        ContactEstimatorConfig(name="hc_single_stage"),
-        ContactEstimatorConfig(
-            name="hc_double_stage", model="hunt_crossley_double_stage"
-        ),
-        ContactEstimatorConfig(
-            name="kv", model="kelvin_voigt", initial_stiffness=0.0, initial_damping=0.0
-        ),
-    ]
-
-
-def _forgetting(cfg, time_step):
-    lam0 = check_real(
-        f"{cfg.name}.forgetting_initial", cfg.forgetting_initial, low=0.0, strict=True
-    )
-    if lam0 > 1:
-        raise ValueError(f"{cfg.name}.forgetting_initial must be in (0, 1]; got {lam0}")
-    rate = check_real(
-        f"{cfg.name}.forgetting_rate", cfg.forgetting_rate, low=0.0, unit="1/s"
-    )
-    if rate == 0 or lam0 == 1:
-        return lam0
-    return ExponentialForgetting(lam0, rate, time_step)
-
-
-def make_contact_estimator(config, time_step):
-    """Build the numpy estimator described by ``config``.
-
-    Parameters
-    ----------
-    config : ContactEstimatorConfig
-        The estimator.
-    time_step : float
-        Sample period ``T`` (s), > 0: the forgetting schedule's time base.
-
-    Returns
-    -------
-    ContactEstimator
-        A fresh :class:`~teleop_drake.estimation.hunt_crossley.HuntCrossleySingleStage`,
-        :class:`~teleop_drake.estimation.hunt_crossley.HuntCrossleyDoubleStage`
-        or :class:`~teleop_drake.estimation.contact.KelvinVoigtContactEstimator`.
-
-    Raises
-    ------
-    ValueError
-        If a field is out of range or the model does not take the core.
-    """
-    T = check_real("time_step", time_step, low=0.0, strict=True, unit="s")
-    if config.model not in ESTIMATOR_MODELS:
-        raise ValueError(
-            f"{config.name}.model must be one of {ESTIMATOR_MODELS}; "
-            f"got {config.model!r}"
-        )
-    if config.core not in CORES:
-        raise ValueError(
-            f"{config.name}.core must be one of {CORES}; got {config.core!r}"
-        )
-    if config.outside_contact not in OUTSIDE_CONTACT:
-        raise ValueError(
-            f"{config.name}.outside_contact must be one of {OUTSIDE_CONTACT}; "
-            f"got {config.outside_contact!r}"
-        )
-    gates = {
-        "min_penetration": config.min_penetration,
-        "force_threshold": config.force_threshold,
-        "outside_contact": config.outside_contact,
-    }
-    p0 = check_real(
-        f"{config.name}.initial_covariance",
-        config.initial_covariance,
-        low=0.0,
-        strict=True,
-    )
-    if config.model == "hunt_crossley_single_stage":
-        if config.core not in ("ewrls", "sprls"):
-            raise ValueError(
-                f"{config.name}.core must be 'ewrls' or 'sprls' for the HC "
-                f"single stage; got {config.core!r}"
-            )
-        return HuntCrossleySingleStage(
-            config.initial_stiffness,
-            config.initial_damping,
-            config.initial_exponent,
-            estimator=config.core,
-            forgetting_factor=_forgetting(config, T),
-            initial_covariance=p0,
-            beta=config.beta,
-            gamma=config.gamma,
-            reset_forgetting_on_perturbation=config.reset_forgetting_on_perturbation,
-            **gates,
-        )
-    if config.model == "hunt_crossley_double_stage":
-        if config.core != "ewrls":
-            raise ValueError(
-                f"{config.name}.core must be 'ewrls' for the HC double stage; "
-                f"got {config.core!r}"
-            )
-        return HuntCrossleyDoubleStage(
-            config.initial_stiffness,
-            config.initial_damping,
-            config.initial_exponent,
-            forgetting_factor=_forgetting(config, T),
-            initial_covariance=p0,
-            exponent_initial_covariance=p0,
-            **gates,
-        )
-    theta0 = np.array(
-        [
-            check_real(
-                f"{config.name}.initial_stiffness", config.initial_stiffness, unit="N/m"
-            ),
-            check_real(
-                f"{config.name}.initial_damping", config.initial_damping, unit="N·s/m"
-            ),
-        ]
-    )
-    if config.core == "ewrls":
-        core = EWRLS(2, _forgetting(config, T), p0 * np.eye(2), theta0)
-    elif config.core == "sprls":
-        core = SPRLS(
-            2,
-            _forgetting(config, T),
-            p0 * np.eye(2),
-            theta0,
-            config.beta,
-            config.gamma,
-            reset_forgetting_on_perturbation=config.reset_forgetting_on_perturbation,
-        )
-    else:
-        core = {"bls": BLS, "blms": BLMS, "blmf": BLMF}[config.core](
-            2, config.window, theta0
-        )
-    return KelvinVoigtContactEstimator(
-        core,
-        config.force_threshold,
-        config.outside_contact,
-        min_penetration=config.min_penetration,
-    )
-
-
 # --------------------------------------------------------------------------- diagram
 
 
@@ -893,7 +296,7 @@ class ContactProbeConfig:
         2π·50 rad/s (the thesis gives none).
     estimators : list of ContactEstimatorConfig
         Online estimators in the loop (may be empty); default
-        :func:`default_estimators`.
+        :func:`~teleop_drake.estimation.contact_config.default_estimators`.
     duration : float
         s, > 0: the planned run; sizes the sensors' noise tables.
     seed : int
@@ -936,7 +339,7 @@ class ContactProbeHandles:
     probe : LinearSystem
         State and output ``[x (m), v (m/s)]``; input ``[u, f_env]`` (N).
     controller : LinearSystem
-        The PID (:func:`pid_state_space`); output ``u`` (N), held.
+        The PID (:func:`~teleop_drake.systems.probe.pid_state_space`); output ``u`` (N), held.
     reference : ProbeReference
         ``x_d(t)``.
     environment : LeafSystem
@@ -1052,7 +455,7 @@ def _check_config(cfg):
         raise TypeError(
             f"probe must be ManipulatorParams; got {type(cfg.probe).__name__}"
         )
-    _check_trajectory(cfg.trajectory)
+    check_trajectory(cfg.trajectory)
     pid_state_space(cfg.controller, T)
     if cfg.velocity_source not in VELOCITY_SOURCES:
         raise ValueError(
@@ -1250,7 +653,7 @@ def MakeContactProbeDiagram(config):
 
 @dataclass
 class OnlineEstimateTrace(ContactEstimateRun):
-    """One in-loop estimator's record on the samples (a :class:`ContactEstimateRun`).
+    """One in-loop estimator's record on the samples (a :class:`~teleop_drake.estimation.contact.ContactEstimateRun`).
 
     Attributes
     ----------

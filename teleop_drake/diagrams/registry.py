@@ -12,7 +12,6 @@ from teleop_drake.diagrams.adaptive_teleoperation import (
 )
 from teleop_drake.diagrams.contact_probe import (
     ContactEnvironmentConfig,
-    ContactEstimatorConfig,
     ContactProbeConfig,
     MakeContactProbeDiagram,
 )
@@ -35,6 +34,7 @@ from teleop_drake.diagrams.teleoperation import (
     MakeTeleoperationDiagram,
     TeleoperationConfig,
 )
+from teleop_drake.estimation.contact_config import ContactEstimatorConfig
 from teleop_drake.systems.manipulators import OperatorParams
 
 __all__ = ["DIAGRAMS", "make_diagram"]

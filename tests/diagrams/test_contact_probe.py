@@ -12,21 +12,25 @@ from scipy.signal import cont2discrete
 
 from teleop_drake.diagrams.contact_probe import (
     ContactEnvironmentConfig,
-    ContactEstimatorConfig,
     ContactProbeConfig,
     MakeContactProbeDiagram,
-    ProbeTrajectoryParams,
-    default_estimators,
-    make_contact_estimator,
     material_params,
-    pid_state_space,
-    probe_reference,
     simulate_contact,
 )
 from teleop_drake.diagrams.registry import make_diagram
 from teleop_drake.diagrams.simulation import SimulationHandles
 from teleop_drake.estimation.contact import filtered_difference, rmse_percent
+from teleop_drake.estimation.contact_config import (
+    ContactEstimatorConfig,
+    default_estimators,
+    make_contact_estimator,
+)
 from teleop_drake.systems.environments import hunt_crossley_force
+from teleop_drake.systems.probe import (
+    ProbeTrajectoryParams,
+    pid_state_space,
+    probe_reference,
+)
 from teleop_drake.systems.sensors import SensorParams, draw_sensor_noise, quantize
 
 T = 1e-3
