@@ -71,7 +71,7 @@ from pathlib import Path
 
 import numpy as np
 
-from teleop_drake.claims import make_claim
+from teleop_drake.claim_table import ClaimSpec, Measured, evaluate_claims
 from teleop_drake.estimation import BLMF, BLMS, EWRLS
 from teleop_drake.estimation.metrics import convergence_iterations, first_run_below
 from teleop_drake.plotting import legend_outside, series, subplots
@@ -87,6 +87,7 @@ __all__ = [
     "Trial",
     "aggregate",
     "change_events",
+    "claim_table",
     "claims",
     "evaluate_trial",
     "figures",
@@ -705,163 +706,177 @@ def _ratios(result, window, key, numerator, denominator):
                      for t in trials])
 
 
-def claims(result):
-    """The appendix-B claims (Table B.1, §B.1.1–§B.1.3 statements).
+def _suffix(method):
+    return "" if method == "BLMF" else f"_{method.lower()}"
 
-    Parameters
-    ----------
-    result : dict
-        :func:`run` output.
 
-    Returns
-    -------
-    list of Claim
-    """
-    cfg = result["cfg"]
-    spread = result["spread"]
-    n_tab = cfg.table_trials
-    out = []
-    crit = CRITERIA[PRIMARY]
-    tab = result["table_b1"]
-    for window in cfg.windows:
-        for j, method in enumerate(METHODS):
-            suffix = "" if method == "BLMF" else f"_{method.lower()}"
-            st = spread[window][method]
-            conv = st[f"conv_{PRIMARY}"]
-            others = ", ".join(
-                f"{c} {result['table_b1_spread']['convergence'][c][window][method]:.1f}"
-                for c in CRITERIA if c != PRIMARY)
-            censored = st[f"conv_{PRIMARY}_censored"]["mean"]
-            out.append(make_claim(
-                f"appB.convergence_L{window}{suffix}", "Table B.1",
-                THESIS_TABLE_B1["convergence"][window][j], conv["mean"], "iterations",
-                _table_tolerance(conv, 0.5, n_tab),
-                f"{method}, L = {window}: iterations after the jump at k = 100 until θ̂2 "
-                f"{crit} (primary criterion), mean over {conv['n']} trials (SD "
-                f"{conv['sd']:.3g}; the thesis-protocol 5-trial mean is "
-                f"{tab['convergence'][PRIMARY][window][method]:.1f}; "
-                f"{100 * censored:.0f} % of trials never converge, counted as 502). "
-                f"Other criteria ({conv['n']}-trial means): {others}. Tolerance: 2σ of "
-                "the difference between our mean and the thesis's 5-trial mean, "
-                "2·SD·√(1/5 + 1/n), plus 0.5 (integer print)."))
-    for window in cfg.windows:
-        for j, method in enumerate(METHODS):
-            suffix = "" if method == "BLMF" else f"_{method.lower()}"
-            st = spread[window][method]
-            std = st["std"]
-            lam = window / (window + 1.0)
-            theory = cfg.noise_std / cfg.input_std * math.sqrt((1 - lam) / (1 + lam))
-            out.append(make_claim(
-                f"appB.std_L{window}{suffix}", "Table B.1",
-                THESIS_TABLE_B1["std"][window][j], std["mean"], "",
-                _table_tolerance(std, 0.0005, n_tab),
-                f"{method}, L = {window}: sample SD of θ̂2 − θ2 over k = "
-                f"{cfg.std_window[0]}…{cfg.std_window[1]} (a window common to all "
-                "methods), mean over the "
-                f"{std['n']} of {cfg.spread_trials} trials converged (primary criterion) "
-                f"by k = {cfg.std_window[0]} (SD {std['sd']:.3g}; 5-trial "
-                f"{tab['std'][window][method]:.3f}). Other windows: k = "
-                f"{cfg.late_std_window[0]}…{cfg.late_std_window[1]} "
-                f"{st['std_late']['mean']:.3f}; from the primary convergence to k = 600 "
-                f"{st['std_from_convergence']['mean']:.3f} (this one includes the "
-                "residual creep inside the band). Steady state (one stationary "
-                "record with the K2 parameters, no transient): "
-                f"{result['steady_state_std'][window][method]:.4f}; large-memory EWRLS "
-                f"theory σ_n/σ_u·√((1 − λ)/(1 + λ)) = {theory:.4f} at λ = {lam:.4f}. "
-                "The SD over a 201-sample window of an estimate with memory ~L is "
-                "biased low (roughly by √(1 − (2L + 1)/201)). Tolerance: "
-                "2·SD·√(1/5 + 1/n) plus 0.0005 (3-decimal print)."))
+def _convergence(window, j, method):
+    def measure(result):
+        cfg = result["cfg"]
+        st = result["spread"][window][method]
+        conv = st[f"conv_{PRIMARY}"]
+        tab = result["table_b1"]
+        others = ", ".join(
+            f"{c} {result['table_b1_spread']['convergence'][c][window][method]:.1f}"
+            for c in CRITERIA if c != PRIMARY)
+        censored = st[f"conv_{PRIMARY}_censored"]["mean"]
+        crit = CRITERIA[PRIMARY]
+        return Measured(
+            conv["mean"],
+            f"{method}, L = {window}: iterations after the jump at k = 100 until θ̂2 "
+            f"{crit} (primary criterion), mean over {conv['n']} trials (SD "
+            f"{conv['sd']:.3g}; the thesis-protocol 5-trial mean is "
+            f"{tab['convergence'][PRIMARY][window][method]:.1f}; "
+            f"{100 * censored:.0f} % of trials never converge, counted as 502). "
+            f"Other criteria ({conv['n']}-trial means): {others}. Tolerance: 2σ of "
+            "the difference between our mean and the thesis's 5-trial mean, "
+            "2·SD·√(1/5 + 1/n), plus 0.5 (integer print).",
+            thesis=THESIS_TABLE_B1["convergence"][window][j],
+            tolerance=_table_tolerance(conv, 0.5, cfg.table_trials))
+    return measure
+
+
+def _std(window, j, method):
+    def measure(result):
+        cfg = result["cfg"]
+        st = result["spread"][window][method]
+        std = st["std"]
+        tab = result["table_b1"]
+        lam = window / (window + 1.0)
+        theory = cfg.noise_std / cfg.input_std * math.sqrt((1 - lam) / (1 + lam))
+        return Measured(
+            std["mean"],
+            f"{method}, L = {window}: sample SD of θ̂2 − θ2 over k = "
+            f"{cfg.std_window[0]}…{cfg.std_window[1]} (a window common to all "
+            "methods), mean over the "
+            f"{std['n']} of {cfg.spread_trials} trials converged (primary criterion) "
+            f"by k = {cfg.std_window[0]} (SD {std['sd']:.3g}; 5-trial "
+            f"{tab['std'][window][method]:.3f}). Other windows: k = "
+            f"{cfg.late_std_window[0]}…{cfg.late_std_window[1]} "
+            f"{st['std_late']['mean']:.3f}; from the primary convergence to k = 600 "
+            f"{st['std_from_convergence']['mean']:.3f} (this one includes the "
+            "residual creep inside the band). Steady state (one stationary "
+            "record with the K2 parameters, no transient): "
+            f"{result['steady_state_std'][window][method]:.4f}; large-memory EWRLS "
+            f"theory σ_n/σ_u·√((1 − λ)/(1 + λ)) = {theory:.4f} at λ = {lam:.4f}. "
+            "The SD over a 201-sample window of an estimate with memory ~L is "
+            "biased low (roughly by √(1 − (2L + 1)/201)). Tolerance: "
+            "2·SD·√(1/5 + 1/n) plus 0.0005 (3-decimal print).",
+            thesis=THESIS_TABLE_B1["std"][window][j],
+            tolerance=_table_tolerance(std, 0.0005, cfg.table_trials))
+    return measure
+
+
+def _convergence_grows_with_l(result):
+    cfg, spread = result["cfg"], result["spread"]
     conv = {m: [spread[w][m][f"conv_{PRIMARY}"]["mean"] for w in cfg.windows]
             for m in METHODS}
     grows = sum(all(b > a for a, b in itertools.pairwise(v)) for v in conv.values())
-    out.append(make_claim(
-        "appB.convergence_grows_with_L", "§B.1.3 item 1, Table B.1", 3, grows,
-        "methods", 0,
+    return Measured(
+        grows,
         "Methods whose mean primary convergence iterations increase with L over "
         f"L = {list(cfg.windows)}: " + "; ".join(
             f"{m} " + " → ".join(f"{x:.0f}" for x in v) for m, v in conv.items())
         + f" ({spread[cfg.windows[0]]['BLMF'][f'conv_{PRIMARY}']['n']}-trial means). "
         "The thesis: 'short window lengths result in higher convergence rates for all "
-        "block-wise methods', and its Table B.1 grows with L for all three."))
+        "block-wise methods', and its Table B.1 grows with L for all three.")
+
+
+def _ewrls_least_noise(result):
+    cfg, spread = result["cfg"], result["spread"]
     stds = {w: {m: spread[w][m]["std"]["mean"] for m in METHODS} for w in cfg.windows}
     least = sum(min(d, key=d.get) == "EWRLS" for d in stds.values())
-    out.append(make_claim(
-        "appB.ewrls_least_noise", "§B.1.3 item 2, Table B.1", len(cfg.windows), least,
-        "window lengths", 0,
+    return Measured(
+        least,
         "Window lengths at which EWRLS has the smallest mean θ2-error SD (window "
         f"k = {cfg.std_window[0]}…{cfg.std_window[1]}): " + "; ".join(
             f"L = {w}: " + ", ".join(f"{m} {x:.3f}" for m, x in d.items())
             for w, d in stds.items())
-        + ". The thesis: 'EWRLS has the minimum sensitivity to noise'."))
-    lam10 = make_estimator("EWRLS", 10, cfg.ewrls_covariance).forgetting_factor
-    out.append(make_claim(
-        "appB.ewrls_forgetting_L10", "§B.1.2", 0.9091, lam10, "", 5e-5,
+        + ". The thesis: 'EWRLS has the minimum sensitivity to noise'.",
+        thesis=len(cfg.windows))
+
+
+def _ewrls_forgetting_l10(result):
+    return Measured(
+        make_estimator("EWRLS", 10, result["cfg"].ewrls_covariance).forgetting_factor,
         "λ_f of the EWRLS built for L = 10 by λ_f/(1 − λ_f) = L, i.e. L/(L + 1); "
         "tolerance half the 4th printed decimal. (§B.1.3 instead says the equivalent "
-        "window is 1/(1 − λ_f) = L + 1: the two readings differ by one sample.)"))
-    l10 = cfg.windows[0]
-    n_sp = cfg.spread_trials
-    cond = result["conditioning"]
-    trials = result["per_trial"][:n_sp]
-    for method, thesis in (("BLMF", 10), ("BLMS", 50)):
+        "window is 1/(1 − λ_f) = L + 1: the two readings differ by one sample.)")
+
+
+def _theta1_start(method, thesis):
+    def measure(result):
+        cfg = result["cfg"]
+        l10 = cfg.windows[0]
+        trials = result["per_trial"][:cfg.spread_trials]
         v = [t[l10][method]["stay_start_theta1"] for t in trials]
-        first = spread[l10][method]["rise_start_theta1"]
+        first = result["spread"][l10][method]["rise_start_theta1"]
         med, tol, note = _single_run(v, thesis, 0.5)
-        out.append(make_claim(
-            f"appB.theta1_start_{method.lower()}", "§B.1.1, fig. B.1", thesis, med,
-            "iterations", tol,
+        return Measured(
+            med,
             f"{method}, L = {l10}: samples from k = 0 (θ̂ = 0) until θ̂1 stays within "
             "[1.8, 2.2] (10 % of θ1 = 2) up to k = 99 — the text: 'θ1 converges to 1.8 "
             "in about 10 time steps using BLMF, whereas with BLMS … about 50'. " + note
             + " First reaching 1.8 is no measure here: the first step fits the single "
             "sample in the window exactly and often overshoots (median "
-            f"{first['median']:.1f}, mean {first['mean']:.1f})."))
-    for i, thesis, text in ((1, 1.0, "'almost equal'"), (2, 8.0, "'8 to 18 times'"),
-                            (3, 8.0, "'8 to 18 times'")):
+            f"{first['median']:.1f}, mean {first['mean']:.1f}).",
+            tolerance=tol)
+    return measure
+
+
+def _rise_ratio(i, text, tail):
+    def measure(result):
+        spread = result["spread"]
+        l10 = result["cfg"].windows[0]
         q = _ratios(result, l10, f"rise_theta{i}", "BLMS", "BLMF")
         f = spread[l10]["BLMF"][f"rise_theta{i}"]["mean"]
         s = spread[l10]["BLMS"][f"rise_theta{i}"]["mean"]
         med = float(np.median(q))
         p5, p95 = np.percentile(q, [5, 95])
-        detail = (f"BLMS/BLMF rise time (first reaching 90 % of the final value after "
-                  f"the jump at k = 100), L = {l10}, per-run ratio: median {med:.3g}, "
-                  f"5–95 % {p5:.3g}–{p95:.3g}, {100 * np.mean(q >= 8):.0f} % of runs ≥ 8; "
-                  f"mean rise times BLMF {f:.1f}, BLMS {s:.1f} (ratio of means "
-                  f"{s / f:.3g}). Thesis: {text}.")
-        if i == 1:
-            out.append(make_claim(
-                "appB.rise_ratio_theta1", "§B.1.1, fig. B.1", thesis, med, "", 0.5,
-                detail + " Tolerance 0.5: 'almost equal' read as within ±50 %, the "
-                "thesis contrasting it with 8–18× for θ2, θ3."))
-        else:
-            out.append(make_claim(
-                f"appB.rise_ratio_theta{i}", "§B.1.1, fig. B.1", thesis, med, "", 0.0,
-                detail + " Relation: the median run's ratio is at least the lower end "
-                "of the printed range.", relation="ge"))
-    for event, thesis in (("jump", 25.0), ("return", 17.0)):
+        return Measured(
+            med,
+            f"BLMS/BLMF rise time (first reaching 90 % of the final value after "
+            f"the jump at k = 100), L = {l10}, per-run ratio: median {med:.3g}, "
+            f"5–95 % {p5:.3g}–{p95:.3g}, {100 * np.mean(q >= 8):.0f} % of runs ≥ 8; "
+            f"mean rise times BLMF {f:.1f}, BLMS {s:.1f} (ratio of means "
+            f"{s / f:.3g}). Thesis: {text}." + tail)
+    return measure
+
+
+def _gain_ratio(event, thesis):
+    def measure(result):
+        cfg = result["cfg"]
+        l10 = cfg.windows[0]
         q = _ratios(result, l10, f"gain_peak_{event}", "BLMF", "BLMS")
         med, tol, note = _single_run(q, thesis, 0.5)
         by_l = ", ".join(
             f"L = {w}: {np.median(_ratios(result, w, f'gain_peak_{event}', 'BLMF', 'BLMS')):.3g}"
             for w in cfg.windows)
         k0 = change_events(cfg)[event]
-        out.append(make_claim(
-            f"appB.gain_ratio_at_{event}", "§B.1.1, fig. B.3", thesis, med, "", tol,
+        return Measured(
+            med,
             f"Ratio of the peak correcting gains λ_g, BLMF over BLMS, over the "
             f"{cfg.response_window} samples from k = {k0} ('at the beginning of the "
             "parameter change' / 'at the end of the change period'), L = "
             f"{l10}. " + note + f" Median ratio by window length: {by_l} (the ratio "
             "grows with L: the quartic cost weights the new large errors, the "
-            "quadratic one dilutes them in the window)."))
-    for method, thesis in (("BLMF", 50), ("BLMS", 200)):
-        suffix = "" if method == "BLMF" else "_blms"
+            "quadratic one dilutes them in the window).",
+            tolerance=tol)
+    return measure
+
+
+def _error_below_one(method, thesis):
+    def measure(result):
+        cfg, spread = result["cfg"], result["spread"]
+        l10 = cfg.windows[0]
+        cond = result["conditioning"]
+        trials = result["per_trial"][:cfg.spread_trials]
         v = [t[l10][method]["error_below_jump"] for t in trials]
         med, tol, note = _single_run(v, thesis, 0.5)
         ret = spread[l10][method]["error_below_return"]
         cens = spread[l10][method]["error_below_jump_censored"]["mean"]
-        out.append(make_claim(
-            f"appB.error_below_one{suffix}", "§B.1.1, fig. B.2", thesis, med,
-            "iterations", tol,
+        return Measured(
+            med,
             f"{method}, L = {l10}: samples after the jump at k = 100 until the a-priori "
             f"error |e_k| first stays below {cfg.error_threshold:g} for "
             f"{cfg.error_run} consecutive samples ({100 * cens:.0f} % of runs never do "
@@ -871,7 +886,13 @@ def claims(result):
             f"(≈ {cond['K1']['condition']:.0f} on K1; y_(k−1) has second moment ≈ "
             f"{cond['K2']['second_moments'][3]:.0f} against ≲ 3 for 1, u, u²) and its "
             "weakest direction is mostly θ1, along which one steepest-descent step "
-            "per sample creeps (figs. B.1, B.5, B.6)."))
+            "per sample creeps (figs. B.1, B.5, B.6).",
+            tolerance=tol)
+    return measure
+
+
+def _blmf_fastest_initial(result):
+    cfg, spread = result["cfg"], result["spread"]
     resp = {}
     for w in cfg.windows:
         resp[w] = {m: np.mean([spread[w][m][f"response_{e}"]["mean"]
@@ -897,13 +918,13 @@ def claims(result):
             f"L={w} " + "/".join(f"{spread[w][m][f'response_{e}']['mean']:.2f}"
                                  for m in METHODS) for w in cfg.windows)
         for e in change_events(cfg))
-    out.append(make_claim(
-        "appB.blmf_fastest_initial", "§B.1.2, fig. B.4; §B.1.3, figs. B.5–B.6", 1.0,
-        max(ratio.values()), "", 0.0,
+    return Measured(
+        max(ratio.values()),
         "Initial-response statistic: mean over the first "
         f"{cfg.response_window} samples after each change (k = 0, 100, 601) of "
         "‖θ̂_k − θ_k‖/‖Δθ‖ (the fraction of the change not yet tracked), averaged "
-        f"over the three changes and {n_sp} trials: {detail}. Value: the largest over "
+        f"over the three changes and {cfg.spread_trials} trials: {detail}. Value: the "
+        "largest over "
         "L of BLMF over the better of BLMS and EWRLS (the thesis: BLMF 'shows faster "
         "initial convergence rate in all cases'); ratios " + ", ".join(
             f"L = {w}: {x:.3f}" for w, x in ratio.items())
@@ -913,19 +934,114 @@ def claims(result):
         + ". 'Less fluctuations at k = 0 and k = 100' (fig. B.4): mean peak of the "
         f"same normalised error over the {cfg.response_window} samples (BLMF/BLMS/"
         f"EWRLS) — {peaks}. Tolerance 0: the verdict is the sign of our "
-        "Monte-Carlo mean difference.", relation="lt"))
+        "Monte-Carlo mean difference.")
+
+
+def _blmf_beats_blms_at_jumps(result):
+    cfg, spread = result["cfg"], result["spread"]
     jump_ratio = {w: np.mean([spread[w]["BLMF"][f"response_{e}"]["mean"]
                               / spread[w]["BLMS"][f"response_{e}"]["mean"]
                               for e in ("jump", "return")]) for w in cfg.windows}
-    out.append(make_claim(
-        "appB.blmf_beats_blms_at_jumps", "§B.1.1, fig. B.1", 1.0,
-        max(jump_ratio.values()), "", 0.0,
+    return Measured(
+        max(jump_ratio.values()),
         "BLMF over BLMS initial-response statistic (as appB.blmf_fastest_initial) at "
         "the two abrupt changes k = 100 and 601, mean of the two ratios, largest over "
         "L: " + ", ".join(f"L = {w}: {x:.3f}" for w, x in jump_ratio.items())
         + ". The thesis: BLMF 'shows superior performance compared to BLMS … when an "
-        "abrupt change occurs'.", relation="lt"))
-    return out
+        "abrupt change occurs'.")
+
+
+_ALMOST_EQUAL = (" Tolerance 0.5: 'almost equal' read as within ±50 %, the thesis "
+                 "contrasting it with 8–18× for θ2, θ3.")
+_AT_LEAST = (" Relation: the median run's ratio is at least the lower end of the "
+             "printed range.")
+
+
+def claim_table(windows):
+    """The appendix-B claims, one :class:`~teleop_drake.claim_table.ClaimSpec` each.
+
+    Parameters
+    ----------
+    windows : sequence of int
+        Window lengths ``L`` of Table B.1 (one convergence and one STD row
+        per ``L`` and method).
+
+    Returns
+    -------
+    tuple of ClaimSpec
+        Thesis or tolerance ``None``: the measure supplies it (Table B.1's
+        entry with its Monte-Carlo tolerance, or a single-run statement's
+        percentile band).
+    """
+    b1, b11 = "Table B.1", "§B.1.1, fig. B.1"
+    return (
+        *(ClaimSpec(f"appB.convergence_L{w}{_suffix(m)}", b1,
+                    thesis=None, unit="iterations", tolerance=None, relation="approx",
+                    measure=_convergence(w, j, m))
+          for w in windows for j, m in enumerate(METHODS)),
+        *(ClaimSpec(f"appB.std_L{w}{_suffix(m)}", b1,
+                    thesis=None, unit="", tolerance=None, relation="approx",
+                    measure=_std(w, j, m))
+          for w in windows for j, m in enumerate(METHODS)),
+        ClaimSpec("appB.convergence_grows_with_L", "§B.1.3 item 1, Table B.1",
+                  thesis=3, unit="methods", tolerance=0, relation="approx",
+                  measure=_convergence_grows_with_l),
+        ClaimSpec("appB.ewrls_least_noise", "§B.1.3 item 2, Table B.1",
+                  thesis=None, unit="window lengths", tolerance=0, relation="approx",
+                  measure=_ewrls_least_noise),
+        ClaimSpec("appB.ewrls_forgetting_L10", "§B.1.2",
+                  thesis=0.9091, unit="", tolerance=5e-5, relation="approx",
+                  measure=_ewrls_forgetting_l10),
+        ClaimSpec("appB.theta1_start_blmf", b11,
+                  thesis=10, unit="iterations", tolerance=None, relation="approx",
+                  measure=_theta1_start("BLMF", 10)),
+        ClaimSpec("appB.theta1_start_blms", b11,
+                  thesis=50, unit="iterations", tolerance=None, relation="approx",
+                  measure=_theta1_start("BLMS", 50)),
+        ClaimSpec("appB.rise_ratio_theta1", b11,
+                  thesis=1.0, unit="", tolerance=0.5, relation="approx",
+                  measure=_rise_ratio(1, "'almost equal'", _ALMOST_EQUAL)),
+        ClaimSpec("appB.rise_ratio_theta2", b11,
+                  thesis=8.0, unit="", tolerance=0.0, relation="ge",
+                  measure=_rise_ratio(2, "'8 to 18 times'", _AT_LEAST)),
+        ClaimSpec("appB.rise_ratio_theta3", b11,
+                  thesis=8.0, unit="", tolerance=0.0, relation="ge",
+                  measure=_rise_ratio(3, "'8 to 18 times'", _AT_LEAST)),
+        ClaimSpec("appB.gain_ratio_at_jump", "§B.1.1, fig. B.3",
+                  thesis=25.0, unit="", tolerance=None, relation="approx",
+                  measure=_gain_ratio("jump", 25.0)),
+        ClaimSpec("appB.gain_ratio_at_return", "§B.1.1, fig. B.3",
+                  thesis=17.0, unit="", tolerance=None, relation="approx",
+                  measure=_gain_ratio("return", 17.0)),
+        ClaimSpec("appB.error_below_one", "§B.1.1, fig. B.2",
+                  thesis=50, unit="iterations", tolerance=None, relation="approx",
+                  measure=_error_below_one("BLMF", 50)),
+        ClaimSpec("appB.error_below_one_blms", "§B.1.1, fig. B.2",
+                  thesis=200, unit="iterations", tolerance=None, relation="approx",
+                  measure=_error_below_one("BLMS", 200)),
+        ClaimSpec("appB.blmf_fastest_initial",
+                  "§B.1.2, fig. B.4; §B.1.3, figs. B.5–B.6",
+                  thesis=1.0, unit="", tolerance=0.0, relation="lt",
+                  measure=_blmf_fastest_initial),
+        ClaimSpec("appB.blmf_beats_blms_at_jumps", b11,
+                  thesis=1.0, unit="", tolerance=0.0, relation="lt",
+                  measure=_blmf_beats_blms_at_jumps),
+    )
+
+
+def claims(result):
+    """The appendix-B claims (Table B.1, §B.1.1–§B.1.3): :func:`claim_table` evaluated.
+
+    Parameters
+    ----------
+    result : dict
+        :func:`run` output.
+
+    Returns
+    -------
+    list of Claim
+    """
+    return evaluate_claims(claim_table(result["cfg"].windows), result)
 
 
 _STYLE = {m: {**series(i), "lw": 1.0} for i, m in enumerate(("BLMF", "BLMS", "EWRLS"))}

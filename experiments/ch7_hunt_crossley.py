@@ -55,12 +55,13 @@ A. Haddadi, PhD thesis, Queen's University, 2011, ch. 7, §7.5–7.6 (Tables
 import math
 import time
 from dataclasses import asdict, replace
+from typing import NamedTuple
 
 import numpy as np
 from teleop_drake.experiments import ch7_contact_data as shared
 
 from teleop_drake import plotting
-from teleop_drake.claims import make_claim
+from teleop_drake.claim_table import ClaimSpec, Measured, evaluate_claims
 from teleop_drake.diagrams.contact_probe import (
     ContactEnvironmentConfig,
     material_params,
@@ -76,6 +77,7 @@ from teleop_drake.reproduce import ExperimentOutput, experiment_main
 from teleop_drake.systems.probe import ProbeTrajectoryParams
 
 __all__ = [
+    "CLAIMS",
     "HC_MATERIALS",
     "HC_SETS",
     "claims",
@@ -638,8 +640,325 @@ def tables(result):
 # --------------------------------------------------------------------------- claims
 
 
+class _ClaimData(NamedTuple):
+    """What the claims read: the run's result, its tables and the thesis tables."""
+
+    result: dict
+    tabs: dict
+    cfg: object
+    th: dict
+
+
+def _hc_tables(d):
+    t = d.tabs["tables_7_6_7_8_7_10"]
+    return t["computed"], t["thesis"]
+
+
+def _single_stage_insensitive(d):
+    hc, hc_th = _hc_tables(d)
+    spread = {m: _spread(hc[m]["single"]) for m in HC_MATERIALS}
+    spread_th = {m: _spread(hc_th[m]["single"]) for m in HC_MATERIALS}
+    final_spread = max(
+        _spread([d.result["hc"][m]["final"][f"single {s}"][i] for s in HC_SETS])
+        for m in HC_MATERIALS
+        for i in range(3)
+    )
+    table_text = "; ".join(
+        f"{m}: single {shared.format_row(hc[m]['single'], 4)}, double "
+        f"{shared.format_row(hc[m]['double'])}, KV {shared.format_row(hc[m]['kv'])}"
+        for m in HC_MATERIALS
+    )
+    return Measured(
+        max(spread.values()),
+        "Largest relative spread (max − min)/mean of the single-stage RMSE% over "
+        "the initial sets I–III, over the three materials (thesis: "
+        + ", ".join(f"{m} {v:.4f}" for m, v in spread_th.items())
+        + "; here "
+        + ", ".join(f"{m} {v:.2e}" for m, v in spread.items())
+        + f"). The final estimates "
+        f"(Kc, Bc, n after {d.cfg.hc_duration:g} s) of the three sets differ by at "
+        f"most {final_spread:.2e} relative. Recomputed tables (%): {table_text}.",
+        thesis=max(spread_th.values()),
+    )
+
+
+def _double_stage_sensitive(d):
+    hc, hc_th = _hc_tables(d)
+    dspread = {m: _spread(hc[m]["double"]) for m in HC_MATERIALS}
+    dspread_th = {m: _spread(hc_th[m]["double"]) for m in HC_MATERIALS}
+    return Measured(
+        min(dspread.values()),
+        "Smallest relative spread (max − min)/mean of the double-stage RMSE% over "
+        "the initial sets, over the materials: 'substantially' sensitive means > "
+        "10 % (the thesis's tables: "
+        + ", ".join(f"{m} {v:.2f}" for m, v in dspread_th.items())
+        + "; here "
+        + ", ".join(f"{m} {v:.2f}" for m, v in dspread.items())
+        + "). Sets "
+        "I and II (Kc0 = 0.1) drive the double stage to a wrong solution with n̂ "
+        "< 0 (final estimates in results), Set III stays near its start.",
+    )
+
+
+def _rmse_single_lt_double(d):
+    hc, hc_th = _hc_tables(d)
+    cells = [(m, j) for m in HC_MATERIALS for j in range(3)]
+    ours = sum(hc[m]["single"][j] < hc[m]["double"][j] for m, j in cells)
+    theirs = sum(hc_th[m]["single"][j] < hc_th[m]["double"][j] for m, j in cells)
+    exceptions = [
+        f"{m} set {HC_SETS[j]} ({hc_th[m]['double'][j]} < {hc_th[m]['single'][j]})"
+        for m, j in cells
+        if not hc_th[m]["single"][j] < hc_th[m]["double"][j]
+    ]
+    return Measured(
+        ours,
+        f"(material, initial set) cells, of {len(cells)}, where the single stage "
+        "predicts the force better (lower RMSE%) than the double stage. The "
+        "thesis's text says it does ('outperforms ... force prediction error'), "
+        f"but its own tables have {theirs} of {len(cells)}: the exception is "
+        + ", ".join(exceptions)
+        + ". Our count is compared with the tables' "
+        f"{theirs} as a lower bound.",
+        thesis=theirs,
+    )
+
+
+def _rmse_hc_lt_kv(d):
+    hc, hc_th = _hc_tables(d)
+    kv_cells = [(m, j) for m in HC_MATERIALS for j in (0, 2)]
+    ours = sum(hc[m]["single"][j] < hc[m]["kv"][j] for m, j in kv_cells)
+    theirs = sum(hc_th[m]["single"][j] < hc_th[m]["kv"][j] for m, j in kv_cells)
+    return Measured(
+        ours,
+        f"(material, set I or III) cells, of {len(kv_cells)}, where the "
+        "single-stage HC model has a lower RMSE% than the KV model identified "
+        "from the same data and initial-set strategy. Sponge: HC "
+        + shared.format_row(hc["sponge"]["single"], 4)
+        + " vs KV "
+        + shared.format_row(hc["sponge"]["kv"], 4)
+        + " %: the smallest margin is expected there, where (7.35) fails and "
+        "biases the HC estimate.",
+        thesis=theirs,
+    )
+
+
+def _single_faster_than_double(d):
+    agree = {m: d.result["hc"][m]["agreement"] for m in HC_MATERIALS}
+    faster = sum(
+        agree[m]["single"]
+        < (math.inf if math.isnan(agree[m]["double"]) else agree[m]["double"])
+        for m in HC_MATERIALS
+    )
+    return Measured(
+        faster,
+        "Materials where the single stage's estimates for all initial sets come "
+        "within 5 % of each other (footnote 4) sooner than the double stage's "
+        "(never = ∞). Footnote-4 times (s after contact): "
+        + "; ".join(
+            f"{m}: single {agree[m]['single']:.3g}, double "
+            f"{agree[m]['double']:.3g}, KV {agree[m]['kv']:.3g}"
+            for m in HC_MATERIALS
+        )
+        + " (nan: not within the run). The thesis also finds the single stage "
+        "faster than KV for the ball ('the convergence time is shorter for the "
+        "single-stage method'); here single < KV in "
+        + str(sum(agree[m]["single"] < agree[m]["kv"] for m in HC_MATERIALS))
+        + " of 3.",
+    )
+
+
+def _single_stage_repeatable(d):
+    rep_spread = 0.0
+    for m in HC_MATERIALS:
+        rows = [d.result["hc"][m]["at"]["single I"]] + [
+            r["at"]["single I"] for r in d.result["repetitions"][m]
+        ]
+        for i in range(3):
+            rep_spread = max(rep_spread, _spread([row[i] for row in rows]))
+    return Measured(
+        rep_spread,
+        "Largest relative spread of the single-stage Set-I estimates (Kc, Bc, n) "
+        f"over {1 + len(d.cfg.repetition_seeds)} noise seeds ('three repetitions of "
+        f"the real-time experiment'), at t = {d.cfg.repetition_duration:g} s, over "
+        "the three materials; the thesis shows agreement (ball, sponge) and "
+        "'differences' for the PVC without a number, so the bound is footnote 4's "
+        "5 %.",
+        thesis=d.cfg.agreement_tolerance,
+    )
+
+
+def _validity_rubber_ball(d):
+    val = d.result["hc"]["rubber_ball"]["validity"]
+    return Measured(
+        val["last_violation_s"],
+        "Time after contact of the last sample violating (7.35), |ẋ| < 0.1 "
+        "K̂c/B̂c with the online estimates (thesis: valid 'after approximately 90 "
+        "ms'); tolerance: a transient under 0.5 s counts as agreeing. Fraction "
+        f"valid: {val['fraction_valid']:.4f}; final 0.1 K̂c/B̂c = "
+        f"{val['final_threshold']:.3f} m/s vs max |ẋ| = "
+        f"{val['max_speed']:.3f} m/s.",
+        thesis=d.th["text"]["validity_ball_s"],
+    )
+
+
+def _validity_sponge(d):
+    sp = d.result["hc"]["sponge"]["validity"]
+    sponge_truth = d.result["hc"]["sponge"]["truth"]
+    sponge_final = d.result["hc"]["sponge"]["final"]["single I"]
+    command = ProbeTrajectoryParams.three_sines()
+    command_speed = float(
+        np.dot(np.abs(command.amplitudes), np.abs(command.frequencies))
+    )
+    return Measured(
+        sp["fraction_valid_after_5s"],
+        f"Fraction of in-contact samples after {d.cfg.sponge_validity_after:g} s of "
+        "contact satisfying (7.35) for the sponge (thesis: violated for the first "
+        "5 s, then met 'with a small margin'). The violation part agrees: "
+        f"{sp['fraction_violated_first_5s']:.3f} of the first 5 s violates it. "
+        f"After that it still fails: 0.1 K̂c/B̂c → {sp['final_threshold']:.4f} m/s "
+        f"(our sponge has Bc = {sponge_truth[1] / sponge_truth[0]:g} Kc, as the "
+        "thesis's 'about 10 times') while the §7.5.5 command reaches "
+        f"{1e3 * command_speed:.1f} mm/s and our probe tracks it (max measured "
+        f"|ẋ| {sp['max_speed']:.3f} m/s). The thesis is itself in tension here: "
+        "its fig. 7.23 shows |ẋ| ≤ 20 mm/s, so its probe did not follow the "
+        "command in the sponge, and with Bc ≈ 10 Kc the threshold 0.1 Kc/Bc ≈ 10 "
+        "mm/s is below that. The bias shows in the estimates (B̂c/Bc = "
+        f"{sponge_final[1] / sponge_truth[1]:.2f}, K̂c/Kc = "
+        f"{sponge_final[0] / sponge_truth[0]:.2f}; velocity noise adds to it) and "
+        "in the small HC-over-KV margin.",
+    )
+
+
+def _validity_pvc(d):
+    pv = d.result["hc"]["pvc"]["validity"]
+    return Measured(
+        pv["fraction_valid_after_0.3s"],
+        "Fraction of in-contact samples after 0.3 s of contact satisfying (7.35) "
+        "for the PVC (thesis: valid after ≈ 300 ms, 'violated for a few samples "
+        f"at t = 8.7 s'): {pv['violations_after_0.3s']} violating samples, the "
+        f"final threshold 0.1 K̂c/B̂c = {pv['final_threshold']:.4f} m/s being just "
+        "above the typical speed (Bc/Kc = 2 in our PVC, marginal as the "
+        "thesis's).",
+    )
+
+
+def _one_sine_slower(d):
+    one, two = d.result["sines"]["one_sine"], d.result["sines"]["two_sines"]
+    t_one, t_two = one["settling"]["single"], two["settling"]["single"]
+    return Measured(
+        t_one / t_two,
+        "Settling time (every single-stage estimate of every initial set within 5 "
+        "% of its run's final value) with one sine over that with two sines, "
+        f"rubber ball: {t_one:.3g} s / {t_two:.3g} s (footnote-4 agreement times "
+        f"{one['agreement']['single']:.3g} / {two['agreement']['single']:.3g} s; "
+        f"KV settling {one['settling']['kv']:.3g} / {two['settling']['kv']:.3g} "
+        "s). The thesis's one-sine run needs ≈ 500 s.",
+    )
+
+
+def _one_sine_convergence_time(d):
+    one, two = d.result["sines"]["one_sine"], d.result["sines"]["two_sines"]
+    return Measured(
+        one["settling"]["single"],
+        "Single-stage settling time with the one-sine command (run of "
+        f"{d.cfg.one_sine_duration:g} s; the time is measured against the run's "
+        "final value, so it is meaningful only well below the run length). The "
+        "thesis: 'the parameters still converge but at a substantially slower "
+        "rate, i.e. after ∼ 500 s'; tolerance ±50 % ('∼'). Here the one-sine data "
+        "identify all three parameters within seconds: with φ = [1, ẋ, ln x], one "
+        "sinusoid already excites three independent regressors (a constant, ẋ ∝ "
+        "cos ωt and ln x ≈ ln x0 + (a/x0) sin ωt + harmonics), so the rule of "
+        "thumb 'two sines for three parameters' does not apply to this "
+        "regression; the one-sine estimate of Bc is lower "
+        f"({one['final']['single I'][1]:.0f} vs {two['final']['single I'][1]:.0f} "
+        "N·s/m^(n+1) with two sines; truth 1000) because the encoder-noise "
+        "velocity weighs more at the lower speed (errors-in-variables "
+        "attenuation).",
+        thesis=d.th["text"]["one_sine_convergence_s"],
+    )
+
+
+def _sprls_tracks_inclusion(d):
+    pal = d.result["palpation"]
+    return Measured(
+        pal["tracked"],
+        f"Palpation zones after the first switch (of {pal['n_zones']} full 5 s "
+        f"zones) in which the SP single stage (β = {d.cfg.palpation_beta:g}, γ = "
+        f"{d.cfg.palpation_gamma:g}, λ reset to 0.99) predicts within RMSE% ≤ "
+        f"{d.cfg.tracking_level:g} % over the zone's last {d.cfg.tracking_window:g} s "
+        "while plain EWRLS does not (RMSE% per zone, EWRLS/SP: "
+        + ", ".join(f"{z['EWRLS']:.3g}/{z['SP']:.3g}" for z in pal["zones"])
+        + " %). The thesis: "
+        "EWRLS ≈ 0.5 N after the first switch, SP ≈ 0.05 N (on ≈ 1–4 N here).",
+        thesis=pal["n_zones"],
+    )
+
+
+def _kv_negative_force(d):
+    neg = d.result["negative_force"]
+    return Measured(
+        neg["min_kv_force"],
+        "Smallest force predicted by the identified KV model (K = "
+        f"{neg['kv'][0]:.0f} N/m, B = {neg['kv'][1]:.2f} N·s/m) on the measured "
+        "(x, ẋ) with x > 0, second half of a rubber-ball run that reaches the "
+        f"surface at up to {neg['max_speed']:.2f} m/s "
+        f"({100 * neg['fraction_kv_negative']:.2f} % of those samples negative): "
+        "the KV model pulls during the rebound. The HC model identified from the "
+        f"same data never does (min {neg['min_hc_force']:.3f} N).",
+    )
+
+
+# thesis None: the measure supplies it (from the printed tables or text, or the config)
+CLAIMS = (
+    ClaimSpec(
+        "ch7.single_stage_insensitive_to_initial_values",
+        "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
+        thesis=None, unit="", tolerance=0.0, relation="le",
+        measure=_single_stage_insensitive),
+    ClaimSpec("ch7.double_stage_sensitive", "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
+              thesis=0.1, unit="", tolerance=0.0, relation="gt",
+              measure=_double_stage_sensitive),
+    ClaimSpec("ch7.rmse_single_lt_double", "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
+              thesis=None, unit="cells", tolerance=0, relation="ge",
+              measure=_rmse_single_lt_double),
+    ClaimSpec("ch7.rmse_hc_lt_kv", "Tables 7.6, 7.8, 7.10; §7.7",
+              thesis=None, unit="cells", tolerance=0, relation="approx",
+              measure=_rmse_hc_lt_kv),
+    ClaimSpec(
+        "ch7.single_stage_converges_faster_than_double",
+        "§7.6.1–7.6.3, footnote 4",
+        thesis=3, unit="materials", tolerance=0, relation="approx",
+        measure=_single_faster_than_double),
+    ClaimSpec("ch7.single_stage_repeatable", "figs. 7.16, 7.22, 7.25",
+              thesis=None, unit="", tolerance=0.0, relation="lt",
+              measure=_single_stage_repeatable),
+    ClaimSpec("ch7.validity_rubber_ball", "§7.6.1, fig. 7.17, eq. (7.35)",
+              thesis=None, unit="s", tolerance=0.41, relation="le",
+              measure=_validity_rubber_ball),
+    ClaimSpec("ch7.validity_sponge_after_5s", "§7.6.2, fig. 7.23, eq. (7.35)",
+              thesis=1.0, unit="", tolerance=0.01, relation="approx",
+              measure=_validity_sponge),
+    ClaimSpec("ch7.validity_pvc", "§7.6.3, fig. 7.26, eq. (7.35)",
+              thesis=0.99, unit="", tolerance=0.0, relation="ge",
+              measure=_validity_pvc),
+    ClaimSpec("ch7.one_sine_converges_slower", "§7.6.4, figs. 7.28–7.29",
+              thesis=1.0, unit="", tolerance=0.0, relation="gt",
+              measure=_one_sine_slower),
+    ClaimSpec("ch7.one_sine_convergence_time", "§7.6.4, fig. 7.28",
+              thesis=None, unit="s", tolerance=250.0, relation="approx",
+              measure=_one_sine_convergence_time),
+    ClaimSpec("ch7.sprls_tracks_inclusion", "§7.6.5, fig. 7.30",
+              thesis=None, unit="zones", tolerance=0, relation="approx",
+              measure=_sprls_tracks_inclusion),
+    ClaimSpec("ch7.kv_negative_force", "§7.6.1, fig. 7.21",
+              thesis=0.0, unit="N", tolerance=0.0, relation="lt",
+              measure=_kv_negative_force),
+)
+"""The §7.5–7.6 claims, one :class:`~teleop_drake.claim_table.ClaimSpec` each."""
+
+
 def claims(result, tabs=None):
-    """The §7.5–7.6 claims (values from ``result``; thesis values from the tables).
+    """The §7.5–7.6 claims: :data:`CLAIMS` evaluated on ``result``.
 
     Parameters
     ----------
@@ -653,317 +972,8 @@ def claims(result, tabs=None):
     list of Claim
     """
     tabs = tables(result) if tabs is None else tabs
-    cfg = result["cfg"]
-    th = shared.THESIS_TABLES
-    out = []
-
-    hc, hc_th = (
-        tabs["tables_7_6_7_8_7_10"]["computed"],
-        tabs["tables_7_6_7_8_7_10"]["thesis"],
-    )
-    spread = {m: _spread(hc[m]["single"]) for m in HC_MATERIALS}
-    spread_th = {m: _spread(hc_th[m]["single"]) for m in HC_MATERIALS}
-    final_spread = max(
-        _spread([result["hc"][m]["final"][f"single {s}"][i] for s in HC_SETS])
-        for m in HC_MATERIALS
-        for i in range(3)
-    )
-    table_text = "; ".join(
-        f"{m}: single {shared.format_row(hc[m]['single'], 4)}, double "
-        f"{shared.format_row(hc[m]['double'])}, KV {shared.format_row(hc[m]['kv'])}"
-        for m in HC_MATERIALS
-    )
-    out.append(
-        make_claim(
-            "ch7.single_stage_insensitive_to_initial_values",
-            "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
-            max(spread_th.values()),
-            max(spread.values()),
-            "",
-            0.0,
-            "Largest relative spread (max − min)/mean of the single-stage RMSE% over "
-            "the initial sets I–III, over the three materials (thesis: "
-            + ", ".join(f"{m} {v:.4f}" for m, v in spread_th.items())
-            + "; here "
-            + ", ".join(f"{m} {v:.2e}" for m, v in spread.items())
-            + f"). The final estimates "
-            f"(Kc, Bc, n after {cfg.hc_duration:g} s) of the three sets differ by at "
-            f"most {final_spread:.2e} relative. Recomputed tables (%): {table_text}.",
-            relation="le",
-        )
-    )
-    dspread = {m: _spread(hc[m]["double"]) for m in HC_MATERIALS}
-    dspread_th = {m: _spread(hc_th[m]["double"]) for m in HC_MATERIALS}
-    out.append(
-        make_claim(
-            "ch7.double_stage_sensitive",
-            "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
-            0.1,
-            min(dspread.values()),
-            "",
-            0.0,
-            "Smallest relative spread (max − min)/mean of the double-stage RMSE% over "
-            "the initial sets, over the materials: 'substantially' sensitive means > "
-            "10 % (the thesis's tables: "
-            + ", ".join(f"{m} {v:.2f}" for m, v in dspread_th.items())
-            + "; here "
-            + ", ".join(f"{m} {v:.2f}" for m, v in dspread.items())
-            + "). Sets "
-            "I and II (Kc0 = 0.1) drive the double stage to a wrong solution with n̂ "
-            "< 0 (final estimates in results), Set III stays near its start.",
-            relation="gt",
-        )
-    )
-    cells = [(m, j) for m in HC_MATERIALS for j in range(3)]
-    ours = sum(hc[m]["single"][j] < hc[m]["double"][j] for m, j in cells)
-    theirs = sum(hc_th[m]["single"][j] < hc_th[m]["double"][j] for m, j in cells)
-    exceptions = [
-        f"{m} set {HC_SETS[j]} ({hc_th[m]['double'][j]} < {hc_th[m]['single'][j]})"
-        for m, j in cells
-        if not hc_th[m]["single"][j] < hc_th[m]["double"][j]
-    ]
-    out.append(
-        make_claim(
-            "ch7.rmse_single_lt_double",
-            "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
-            theirs,
-            ours,
-            "cells",
-            0,
-            f"(material, initial set) cells, of {len(cells)}, where the single stage "
-            "predicts the force better (lower RMSE%) than the double stage. The "
-            "thesis's text says it does ('outperforms ... force prediction error'), "
-            f"but its own tables have {theirs} of {len(cells)}: the exception is "
-            + ", ".join(exceptions)
-            + ". Our count is compared with the tables' "
-            f"{theirs} as a lower bound.",
-            relation="ge",
-        )
-    )
-    kv_cells = [(m, j) for m in HC_MATERIALS for j in (0, 2)]
-    ours = sum(hc[m]["single"][j] < hc[m]["kv"][j] for m, j in kv_cells)
-    theirs = sum(hc_th[m]["single"][j] < hc_th[m]["kv"][j] for m, j in kv_cells)
-    out.append(
-        make_claim(
-            "ch7.rmse_hc_lt_kv",
-            "Tables 7.6, 7.8, 7.10; §7.7",
-            theirs,
-            ours,
-            "cells",
-            0,
-            f"(material, set I or III) cells, of {len(kv_cells)}, where the "
-            "single-stage HC model has a lower RMSE% than the KV model identified "
-            "from the same data and initial-set strategy. Sponge: HC "
-            + shared.format_row(hc["sponge"]["single"], 4)
-            + " vs KV "
-            + shared.format_row(hc["sponge"]["kv"], 4)
-            + " %: the smallest margin is expected there, where (7.35) fails and "
-            "biases the HC estimate.",
-        )
-    )
-    agree = {m: result["hc"][m]["agreement"] for m in HC_MATERIALS}
-    faster = sum(
-        agree[m]["single"]
-        < (math.inf if math.isnan(agree[m]["double"]) else agree[m]["double"])
-        for m in HC_MATERIALS
-    )
-    out.append(
-        make_claim(
-            "ch7.single_stage_converges_faster_than_double",
-            "§7.6.1–7.6.3, footnote 4",
-            3,
-            faster,
-            "materials",
-            0,
-            "Materials where the single stage's estimates for all initial sets come "
-            "within 5 % of each other (footnote 4) sooner than the double stage's "
-            "(never = ∞). Footnote-4 times (s after contact): "
-            + "; ".join(
-                f"{m}: single {agree[m]['single']:.3g}, double "
-                f"{agree[m]['double']:.3g}, KV {agree[m]['kv']:.3g}"
-                for m in HC_MATERIALS
-            )
-            + " (nan: not within the run). The thesis also finds the single stage "
-            "faster than KV for the ball ('the convergence time is shorter for the "
-            "single-stage method'); here single < KV in "
-            + str(sum(agree[m]["single"] < agree[m]["kv"] for m in HC_MATERIALS))
-            + " of 3.",
-        )
-    )
-    rep_spread = 0.0
-    for m in HC_MATERIALS:
-        rows = [result["hc"][m]["at"]["single I"]] + [
-            r["at"]["single I"] for r in result["repetitions"][m]
-        ]
-        for i in range(3):
-            rep_spread = max(rep_spread, _spread([row[i] for row in rows]))
-    out.append(
-        make_claim(
-            "ch7.single_stage_repeatable",
-            "figs. 7.16, 7.22, 7.25",
-            cfg.agreement_tolerance,
-            rep_spread,
-            "",
-            0.0,
-            "Largest relative spread of the single-stage Set-I estimates (Kc, Bc, n) "
-            f"over {1 + len(cfg.repetition_seeds)} noise seeds ('three repetitions of "
-            f"the real-time experiment'), at t = {cfg.repetition_duration:g} s, over "
-            "the three materials; the thesis shows agreement (ball, sponge) and "
-            "'differences' for the PVC without a number, so the bound is footnote 4's "
-            "5 %.",
-            relation="lt",
-        )
-    )
-    val = {m: result["hc"][m]["validity"] for m in HC_MATERIALS}
-    out.append(
-        make_claim(
-            "ch7.validity_rubber_ball",
-            "§7.6.1, fig. 7.17, eq. (7.35)",
-            th["text"]["validity_ball_s"],
-            val["rubber_ball"]["last_violation_s"],
-            "s",
-            0.41,
-            "Time after contact of the last sample violating (7.35), |ẋ| < 0.1 "
-            "K̂c/B̂c with the online estimates (thesis: valid 'after approximately 90 "
-            "ms'); tolerance: a transient under 0.5 s counts as agreeing. Fraction "
-            f"valid: {val['rubber_ball']['fraction_valid']:.4f}; final 0.1 K̂c/B̂c = "
-            f"{val['rubber_ball']['final_threshold']:.3f} m/s vs max |ẋ| = "
-            f"{val['rubber_ball']['max_speed']:.3f} m/s.",
-            relation="le",
-        )
-    )
-    sp = val["sponge"]
-    sponge_truth = result["hc"]["sponge"]["truth"]
-    sponge_final = result["hc"]["sponge"]["final"]["single I"]
-    command = ProbeTrajectoryParams.three_sines()
-    command_speed = float(
-        np.dot(np.abs(command.amplitudes), np.abs(command.frequencies))
-    )
-    out.append(
-        make_claim(
-            "ch7.validity_sponge_after_5s",
-            "§7.6.2, fig. 7.23, eq. (7.35)",
-            1.0,
-            sp["fraction_valid_after_5s"],
-            "",
-            0.01,
-            f"Fraction of in-contact samples after {cfg.sponge_validity_after:g} s of "
-            "contact satisfying (7.35) for the sponge (thesis: violated for the first "
-            "5 s, then met 'with a small margin'). The violation part agrees: "
-            f"{sp['fraction_violated_first_5s']:.3f} of the first 5 s violates it. "
-            f"After that it still fails: 0.1 K̂c/B̂c → {sp['final_threshold']:.4f} m/s "
-            f"(our sponge has Bc = {sponge_truth[1] / sponge_truth[0]:g} Kc, as the "
-            "thesis's 'about 10 times') while the §7.5.5 command reaches "
-            f"{1e3 * command_speed:.1f} mm/s and our probe tracks it (max measured "
-            f"|ẋ| {sp['max_speed']:.3f} m/s). The thesis is itself in tension here: "
-            "its fig. 7.23 shows |ẋ| ≤ 20 mm/s, so its probe did not follow the "
-            "command in the sponge, and with Bc ≈ 10 Kc the threshold 0.1 Kc/Bc ≈ 10 "
-            "mm/s is below that. The bias shows in the estimates (B̂c/Bc = "
-            f"{sponge_final[1] / sponge_truth[1]:.2f}, K̂c/Kc = "
-            f"{sponge_final[0] / sponge_truth[0]:.2f}; velocity noise adds to it) and "
-            "in the small HC-over-KV margin.",
-        )
-    )
-    pv = val["pvc"]
-    out.append(
-        make_claim(
-            "ch7.validity_pvc",
-            "§7.6.3, fig. 7.26, eq. (7.35)",
-            0.99,
-            pv["fraction_valid_after_0.3s"],
-            "",
-            0.0,
-            "Fraction of in-contact samples after 0.3 s of contact satisfying (7.35) "
-            "for the PVC (thesis: valid after ≈ 300 ms, 'violated for a few samples "
-            f"at t = 8.7 s'): {pv['violations_after_0.3s']} violating samples, the "
-            f"final threshold 0.1 K̂c/B̂c = {pv['final_threshold']:.4f} m/s being just "
-            "above the typical speed (Bc/Kc = 2 in our PVC, marginal as the "
-            "thesis's).",
-            relation="ge",
-        )
-    )
-    one, two = result["sines"]["one_sine"], result["sines"]["two_sines"]
-    t_one, t_two = one["settling"]["single"], two["settling"]["single"]
-    out.append(
-        make_claim(
-            "ch7.one_sine_converges_slower",
-            "§7.6.4, figs. 7.28–7.29",
-            1.0,
-            t_one / t_two,
-            "",
-            0.0,
-            "Settling time (every single-stage estimate of every initial set within 5 "
-            "% of its run's final value) with one sine over that with two sines, "
-            f"rubber ball: {t_one:.3g} s / {t_two:.3g} s (footnote-4 agreement times "
-            f"{one['agreement']['single']:.3g} / {two['agreement']['single']:.3g} s; "
-            f"KV settling {one['settling']['kv']:.3g} / {two['settling']['kv']:.3g} "
-            "s). The thesis's one-sine run needs ≈ 500 s.",
-            relation="gt",
-        )
-    )
-    out.append(
-        make_claim(
-            "ch7.one_sine_convergence_time",
-            "§7.6.4, fig. 7.28",
-            th["text"]["one_sine_convergence_s"],
-            t_one,
-            "s",
-            250.0,
-            "Single-stage settling time with the one-sine command (run of "
-            f"{cfg.one_sine_duration:g} s; the time is measured against the run's "
-            "final value, so it is meaningful only well below the run length). The "
-            "thesis: 'the parameters still converge but at a substantially slower "
-            "rate, i.e. after ∼ 500 s'; tolerance ±50 % ('∼'). Here the one-sine data "
-            "identify all three parameters within seconds: with φ = [1, ẋ, ln x], one "
-            "sinusoid already excites three independent regressors (a constant, ẋ ∝ "
-            "cos ωt and ln x ≈ ln x0 + (a/x0) sin ωt + harmonics), so the rule of "
-            "thumb 'two sines for three parameters' does not apply to this "
-            "regression; the one-sine estimate of Bc is lower "
-            f"({one['final']['single I'][1]:.0f} vs {two['final']['single I'][1]:.0f} "
-            "N·s/m^(n+1) with two sines; truth 1000) because the encoder-noise "
-            "velocity weighs more at the lower speed (errors-in-variables "
-            "attenuation).",
-        )
-    )
-    pal = result["palpation"]
-    out.append(
-        make_claim(
-            "ch7.sprls_tracks_inclusion",
-            "§7.6.5, fig. 7.30",
-            pal["n_zones"],
-            pal["tracked"],
-            "zones",
-            0,
-            f"Palpation zones after the first switch (of {pal['n_zones']} full 5 s "
-            f"zones) in which the SP single stage (β = {cfg.palpation_beta:g}, γ = "
-            f"{cfg.palpation_gamma:g}, λ reset to 0.99) predicts within RMSE% ≤ "
-            f"{cfg.tracking_level:g} % over the zone's last {cfg.tracking_window:g} s "
-            "while plain EWRLS does not (RMSE% per zone, EWRLS/SP: "
-            + ", ".join(f"{z['EWRLS']:.3g}/{z['SP']:.3g}" for z in pal["zones"])
-            + " %). The thesis: "
-            "EWRLS ≈ 0.5 N after the first switch, SP ≈ 0.05 N (on ≈ 1–4 N here).",
-        )
-    )
-    neg = result["negative_force"]
-    out.append(
-        make_claim(
-            "ch7.kv_negative_force",
-            "§7.6.1, fig. 7.21",
-            0.0,
-            neg["min_kv_force"],
-            "N",
-            0.0,
-            "Smallest force predicted by the identified KV model (K = "
-            f"{neg['kv'][0]:.0f} N/m, B = {neg['kv'][1]:.2f} N·s/m) on the measured "
-            "(x, ẋ) with x > 0, second half of a rubber-ball run that reaches the "
-            f"surface at up to {neg['max_speed']:.2f} m/s "
-            f"({100 * neg['fraction_kv_negative']:.2f} % of those samples negative): "
-            "the KV model pulls during the rebound. The HC model identified from the "
-            f"same data never does (min {neg['min_hc_force']:.3f} N).",
-            relation="lt",
-        )
-    )
-    return out
+    data = _ClaimData(result, tabs, result["cfg"], shared.THESIS_TABLES)
+    return evaluate_claims(CLAIMS, data)
 
 
 # --------------------------------------------------------------------------- figures

@@ -59,12 +59,13 @@ A. Haddadi, PhD thesis, Queen's University, 2011, ch. 7, §7.4 (Tables
 import math
 import time
 from dataclasses import asdict, replace
+from typing import NamedTuple
 
 import numpy as np
 from teleop_drake.experiments import ch7_contact_data as shared
 
 from teleop_drake import plotting
-from teleop_drake.claims import make_claim
+from teleop_drake.claim_table import ClaimSpec, Measured, evaluate_claims
 from teleop_drake.diagrams.contact_probe import ContactEnvironmentConfig
 from teleop_drake.estimation.contact import filtered_difference, rmse_percent
 from teleop_drake.estimation.contact_config import (
@@ -85,6 +86,7 @@ from teleop_drake.systems.probe import (
 )
 
 __all__ = [
+    "CLAIMS",
     "KV_ENVIRONMENTS",
     "KV_METHODS",
     "claims",
@@ -221,10 +223,11 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
     dict
         ``rmse`` and ``rmse_excluding_onset`` (label → %), ``convergence``
         (label → s, NaN if never), ``std_theta1`` (label → N/m, Table 7.3's
-        definition, :func:`~teleop_drake.estimation.metrics.std_after_rise`), ``steady_std_theta1`` (label →
-        N/m, about a fitted line over the last ``kv_steady_window`` s of
-        steady contact: the noise alone), ``final`` (label → [K, B] at the end
-        of the longest episode's steady part), ``episode`` (onset and end times, s),
+        definition, :func:`~teleop_drake.estimation.metrics.std_after_rise`),
+        ``steady_std_theta1`` (label → N/m, about a fitted line over the last
+        ``kv_steady_window`` s of steady contact: the noise alone), ``final``
+        (label → [K, B] at the end of the longest episode's steady part),
+        ``episode`` (onset and end times, s),
         ``n_episodes``, ``sensitivity`` (``p0`` → EWRLS/SPRLS convergence, seed
         0 only) and ``trace`` (if kept).
     """
@@ -569,8 +572,204 @@ def _blocks_win(values):
     return max(values["BLS"], values["BLMF"]) < min(values["SPRLS"], values["EWRLS"])
 
 
+class _ClaimData(NamedTuple):
+    """What the claims read: the run's result, its tables and the thesis tables."""
+
+    result: dict
+    tabs: dict
+    cfg: object
+    th: dict
+
+
+def _col(table, j):
+    return {m: table[m][j] for m in KV_METHODS}
+
+
+def _block_methods_converge_fastest(d):
+    med = _kv_convergence_summary(d.result, "median")
+    mean = _kv_convergence_summary(d.result, "mean")
+    envs = KV_ENVIRONMENTS
+    wins = sum(_blocks_win(med[e]) for e in envs)
+    wins_mean = sum(_blocks_win(mean[e]) for e in envs)
+    detail = "; ".join(
+        f"{e}: " + ", ".join(f"{m} {med[e][m]:.2f}" for m in KV_METHODS) for e in envs
+    )
+    return Measured(
+        wins,
+        "Environments (soft, bubble wrap, hard foam) in which both BLS and BLMF "
+        "converge faster than both SPRLS and EWRLS. Convergence time: from the "
+        "onset of the longest contact episode until K̂ first comes within 10 % of "
+        f"the true stiffness; median over {len(d.result['kv']['soft'])} noise seeds "
+        f"(the thesis shows single trials) — {detail} s. With the mean instead the "
+        f"count is {wins_mean} (BLMF has slow outlier trials: per-seed values in "
+        "results). The thesis: BLS and BLMF 'less than 300 ms', SPRLS 'over 0.5 "
+        "sec', EWRLS slowest (§7.7). EWRLS/SPRLS P0 = "
+        f"{d.cfg.kv_initial_covariance:g} I (not given by the thesis): with P0 = 1e6 "
+        "I, EWRLS from zero is as fast as BLS (kv_covariance_sensitivity).",
+    )
+
+
+def _block_methods_lowest_rmse(d):
+    t71, t71_th = d.tabs["table_7_1"]["computed"], d.th["table_7_1"]["rows"]
+    ours = sum(_blocks_win(_col(t71, j)) for j in range(3))
+    theirs = sum(_blocks_win(_col(t71_th, j)) for j in range(3))
+    return Measured(
+        ours,
+        "Columns of Table 7.1 (RMSE%, W = 300, mean of the seeds, from the start "
+        "of the identification) in which both BLS and BLMF predict better than "
+        "both SPRLS and EWRLS. Recomputed rows — "
+        + "; ".join(f"{m}: {shared.format_row(t71[m])}" for m in KV_METHODS)
+        + " (soft, TVI, medium; "
+        "thesis: "
+        + "; ".join(f"{m}: {shared.format_row(t71_th[m])}" for m in KV_METHODS)
+        + "). BLS alone is lowest in "
+        + str(
+            sum(
+                t71["BLS"][j] == min(t71[m][j] for m in KV_METHODS)
+                for j in range(3)
+            )
+        )
+        + " of 3. BLMF's error is dominated by its onset transient (steepest "
+        "descent from zero along a gradient dominated by the velocity regressor); "
+        "excluding the first 0.2 s of each contact: "
+        + shared.format_row(
+            d.tabs["table_7_1"]["computed_excluding_first_0.2s"]["BLMF"]
+        )
+        + " %.",
+        thesis=theirs,
+    )
+
+
+def _ewrls_rmse_below_sprls_soft(d):
+    t71, t71_th = d.tabs["table_7_1"]["computed"], d.th["table_7_1"]["rows"]
+    soft_cols = (0, 1)
+    ours = sum(t71["EWRLS"][j] < t71["SPRLS"][j] for j in soft_cols)
+    theirs = sum(t71_th["EWRLS"][j] < t71_th["SPRLS"][j] for j in soft_cols)
+    return Measured(
+        ours,
+        "Soft contacts (soft, bubble wrap) in which EWRLS has a lower RMSE% than "
+        "SPRLS although it converges more slowly ('One reason for this "
+        "discrepancy is that the RMSE% is also affected by identified damping'). "
+        f"EWRLS {shared.format_row(t71['EWRLS'][:2])} vs SPRLS "
+        f"{shared.format_row(t71['SPRLS'][:2])} "
+        "%. Both depend on the unstated P0 (kv_covariance_sensitivity).",
+        thesis=theirs,
+    )
+
+
+def _window_directions(t):
+    return [
+        t["BLS"][0] > t["BLS"][1],
+        t["BLMF"][0] > t["BLMF"][1],
+        t["EWRLS"][0] < t["EWRLS"][1],
+    ]
+
+
+def _window_rmse_directions(d):
+    t72, t72_th = d.tabs["table_7_2"]["computed"], d.th["table_7_2"]["rows"]
+    lag = math.degrees(math.pi * 10.0 * d.cfg.time_step * d.cfg.kv_decimation)  # ωT/2
+    return Measured(
+        sum(_window_directions(t72)),
+        "How many of Table 7.2's three directions hold: RMSE% higher at W = 50 "
+        "than at W = 300 for BLS and for BLMF, and lower for EWRLS at λ = 0.98 "
+        "than at λ = 0.9967. Recomputed (soft, W=50/W=300): BLS "
+        f"{shared.format_row(t72['BLS'], 4)}, BLMF "
+        f"{shared.format_row(t72['BLMF'], 4)}, EWRLS "
+        f"{shared.format_row(t72['EWRLS'], 4)} % "
+        f"(directions {_window_directions(t72)}). "
+        "The block methods' RMSE% is dominated by the model error of the 100 Hz "
+        f"backward-difference velocity (a {lag:.0f}° lag at 10 Hz) and by onset "
+        "transients, not by estimator noise, so the window barely changes it.",
+        thesis=sum(_window_directions(t72_th)),
+    )
+
+
+def _small_window_noisier(d):
+    t73, t73_th = d.tabs["table_7_3"]["computed"], d.th["table_7_3"]["rows"]
+    steady = d.tabs["table_7_3"]["computed_steady"]
+    return Measured(
+        sum(steady[m][0] > steady[m][1] for m in steady),
+        "Methods (BLS, BLMF, EWRLS) whose stiffness estimate is noisier with the "
+        "short window (W = 50, λ = 0.98) than with W = 300 (λ = 0.9967), soft "
+        "contact. The noise is measured as the STD of K̂ about a fitted line "
+        "(EWRLS with λ = 0.9967 still creeps towards its final value) over the "
+        f"last {d.cfg.kv_steady_window:g} s of steady contact (W=50/W=300: "
+        + "; ".join(f"{m} {shared.format_row(steady[m])}" for m in steady)
+        + " N/m). With Table 7.3's "
+        "definition (STD from the first entry into ±10 % of the final value) the "
+        "STD also holds the convergence tail, which dominates in this low-noise "
+        "simulation: "
+        + "; ".join(f"{m} {shared.format_row(t73[m])}" for m in t73)
+        + " N/m (thesis "
+        + "; ".join(f"{m} {shared.format_row(t73_th[m])}" for m in t73_th)
+        + ").",
+        thesis=sum(t73_th[m][0] > t73_th[m][1] for m in t73_th),
+    )
+
+
+def _blmf_less_noisy_than_bls(d):
+    t73, t73_th = d.tabs["table_7_3"]["computed"], d.th["table_7_3"]["rows"]
+    steady = d.tabs["table_7_3"]["computed_steady"]
+    return Measured(
+        steady["BLMF"][0] / steady["BLS"][0],
+        "STD of K̂ with BLMF over that with BLS at W = 50 (steady soft contact; "
+        f"thesis {t73_th['BLMF'][0]}/{t73_th['BLS'][0]} = "
+        f"{t73_th['BLMF'][0] / t73_th['BLS'][0]:.3f}: 'BLMF is slightly more "
+        "robust to noise than BLS for smaller window size'). With Table 7.3's "
+        f"definition: {t73['BLMF'][0] / t73['BLS'][0]:.3f}.",
+    )
+
+
+def _costliest(t):
+    return sum(t["BLMF"][j] > max(t["BLS"][j], t["EWRLS"][j]) for j in range(2))
+
+
+def _blmf_highest_cost(d):
+    t74, t74_th = d.tabs["table_7_4"]["computed"], d.th["table_7_4"]["rows"]
+    return Measured(
+        _costliest(t74),
+        "Window sizes (W = 10, 300) at which one BLMF iteration costs more than "
+        "one BLS and one EWRLS iteration. Measured here (ms, Python, this "
+        "machine): "
+        + "; ".join(f"{m} {shared.format_row(t74[m])}" for m in t74)
+        + " (thesis, MATLAB: "
+        + "; ".join(f"{m} {shared.format_row(t74_th[m])}" for m in t74_th)
+        + "). The library's BLMF "
+        "window sums are O(W) but vectorised, and its BLS is incremental (O(1)), "
+        "so neither grows like the thesis's (BLMF ×12 from W = 10 to 300).",
+        thesis=_costliest(t74_th),
+    )
+
+
+# thesis None: the measure supplies it (from the printed tables or text, or the config)
+CLAIMS = (
+    ClaimSpec("ch7.block_methods_converge_fastest", "§7.4.5, figs. 7.3, 7.7, 7.9; §7.7",
+              thesis=3, unit="environments", tolerance=0, relation="approx",
+              measure=_block_methods_converge_fastest),
+    ClaimSpec("ch7.block_methods_lowest_rmse", "Table 7.1, §7.4.5",
+              thesis=None, unit="environments", tolerance=0, relation="approx",
+              measure=_block_methods_lowest_rmse),
+    ClaimSpec("ch7.ewrls_rmse_below_sprls_soft", "§7.4.5, Table 7.1",
+              thesis=None, unit="environments", tolerance=0, relation="approx",
+              measure=_ewrls_rmse_below_sprls_soft),
+    ClaimSpec("ch7.window_rmse_directions", "Table 7.2, §7.4.6",
+              thesis=None, unit="directions", tolerance=0, relation="approx",
+              measure=_window_rmse_directions),
+    ClaimSpec("ch7.small_window_noisier", "Table 7.3, §7.4.6",
+              thesis=None, unit="methods", tolerance=0, relation="approx",
+              measure=_small_window_noisier),
+    ClaimSpec("ch7.blmf_less_noisy_than_bls_small_window", "Table 7.3, §7.4.6",
+              thesis=1.0, unit="", tolerance=0.0, relation="lt",
+              measure=_blmf_less_noisy_than_bls),
+    ClaimSpec("ch7.blmf_highest_cost", "Table 7.4, §7.4.6",
+              thesis=None, unit="window sizes", tolerance=0, relation="approx",
+              measure=_blmf_highest_cost),
+)
+"""The §7.4 claims, one :class:`~teleop_drake.claim_table.ClaimSpec` each."""
+
+
 def claims(result, tabs=None):
-    """The §7.4 claims (values from ``result``; thesis values from the tables).
+    """The §7.4 claims: :data:`CLAIMS` evaluated on ``result``.
 
     Parameters
     ----------
@@ -584,194 +783,8 @@ def claims(result, tabs=None):
     list of Claim
     """
     tabs = tables(result) if tabs is None else tabs
-    cfg = result["cfg"]
-    th = shared.THESIS_TABLES
-    out = []
-    envs = KV_ENVIRONMENTS
-
-    med = _kv_convergence_summary(result, "median")
-    mean = _kv_convergence_summary(result, "mean")
-    wins = sum(_blocks_win(med[e]) for e in envs)
-    wins_mean = sum(_blocks_win(mean[e]) for e in envs)
-    detail = "; ".join(
-        f"{e}: " + ", ".join(f"{m} {med[e][m]:.2f}" for m in KV_METHODS) for e in envs
-    )
-    out.append(
-        make_claim(
-            "ch7.block_methods_converge_fastest",
-            "§7.4.5, figs. 7.3, 7.7, 7.9; §7.7",
-            3,
-            wins,
-            "environments",
-            0,
-            "Environments (soft, bubble wrap, hard foam) in which both BLS and BLMF "
-            "converge faster than both SPRLS and EWRLS. Convergence time: from the "
-            "onset of the longest contact episode until K̂ first comes within 10 % of "
-            f"the true stiffness; median over {len(result['kv']['soft'])} noise seeds "
-            f"(the thesis shows single trials) — {detail} s. With the mean instead the "
-            f"count is {wins_mean} (BLMF has slow outlier trials: per-seed values in "
-            "results). The thesis: BLS and BLMF 'less than 300 ms', SPRLS 'over 0.5 "
-            "sec', EWRLS slowest (§7.7). EWRLS/SPRLS P0 = "
-            f"{cfg.kv_initial_covariance:g} I (not given by the thesis): with P0 = 1e6 "
-            "I, EWRLS from zero is as fast as BLS (kv_covariance_sensitivity).",
-        )
-    )
-    t71 = tabs["table_7_1"]["computed"]
-    t71_th = th["table_7_1"]["rows"]
-
-    def col(table, j):
-        return {m: table[m][j] for m in KV_METHODS}
-
-    ours = sum(_blocks_win(col(t71, j)) for j in range(3))
-    theirs = sum(_blocks_win(col(t71_th, j)) for j in range(3))
-    out.append(
-        make_claim(
-            "ch7.block_methods_lowest_rmse",
-            "Table 7.1, §7.4.5",
-            theirs,
-            ours,
-            "environments",
-            0,
-            "Columns of Table 7.1 (RMSE%, W = 300, mean of the seeds, from the start "
-            "of the identification) in which both BLS and BLMF predict better than "
-            "both SPRLS and EWRLS. Recomputed rows — "
-            + "; ".join(f"{m}: {shared.format_row(t71[m])}" for m in KV_METHODS)
-            + " (soft, TVI, medium; "
-            "thesis: "
-            + "; ".join(f"{m}: {shared.format_row(t71_th[m])}" for m in KV_METHODS)
-            + "). BLS alone is lowest in "
-            + str(
-                sum(
-                    t71["BLS"][j] == min(t71[m][j] for m in KV_METHODS)
-                    for j in range(3)
-                )
-            )
-            + " of 3. BLMF's error is dominated by its onset transient (steepest "
-            "descent from zero along a gradient dominated by the velocity regressor); "
-            "excluding the first 0.2 s of each contact: "
-            + shared.format_row(
-                tabs["table_7_1"]["computed_excluding_first_0.2s"]["BLMF"]
-            )
-            + " %.",
-        )
-    )
-    soft_cols = (0, 1)
-    ours = sum(t71["EWRLS"][j] < t71["SPRLS"][j] for j in soft_cols)
-    theirs = sum(t71_th["EWRLS"][j] < t71_th["SPRLS"][j] for j in soft_cols)
-    out.append(
-        make_claim(
-            "ch7.ewrls_rmse_below_sprls_soft",
-            "§7.4.5, Table 7.1",
-            theirs,
-            ours,
-            "environments",
-            0,
-            "Soft contacts (soft, bubble wrap) in which EWRLS has a lower RMSE% than "
-            "SPRLS although it converges more slowly ('One reason for this "
-            "discrepancy is that the RMSE% is also affected by identified damping'). "
-            f"EWRLS {shared.format_row(t71['EWRLS'][:2])} vs SPRLS "
-            f"{shared.format_row(t71['SPRLS'][:2])} "
-            "%. Both depend on the unstated P0 (kv_covariance_sensitivity).",
-        )
-    )
-    t72, t72_th = tabs["table_7_2"]["computed"], th["table_7_2"]["rows"]
-
-    def directions(t):
-        return [
-            t["BLS"][0] > t["BLS"][1],
-            t["BLMF"][0] > t["BLMF"][1],
-            t["EWRLS"][0] < t["EWRLS"][1],
-        ]
-
-    lag = math.degrees(math.pi * 10.0 * cfg.time_step * cfg.kv_decimation)  # ωT/2
-    out.append(
-        make_claim(
-            "ch7.window_rmse_directions",
-            "Table 7.2, §7.4.6",
-            sum(directions(t72_th)),
-            sum(directions(t72)),
-            "directions",
-            0,
-            "How many of Table 7.2's three directions hold: RMSE% higher at W = 50 "
-            "than at W = 300 for BLS and for BLMF, and lower for EWRLS at λ = 0.98 "
-            "than at λ = 0.9967. Recomputed (soft, W=50/W=300): BLS "
-            f"{shared.format_row(t72['BLS'], 4)}, BLMF "
-            f"{shared.format_row(t72['BLMF'], 4)}, EWRLS "
-            f"{shared.format_row(t72['EWRLS'], 4)} % (directions {directions(t72)}). "
-            "The block methods' RMSE% is dominated by the model error of the 100 Hz "
-            f"backward-difference velocity (a {lag:.0f}° lag at 10 Hz) and by onset "
-            "transients, not by estimator noise, so the window barely changes it.",
-        )
-    )
-    t73, t73_th = tabs["table_7_3"]["computed"], th["table_7_3"]["rows"]
-    steady = tabs["table_7_3"]["computed_steady"]
-    noisier = sum(steady[m][0] > steady[m][1] for m in steady)
-    out.append(
-        make_claim(
-            "ch7.small_window_noisier",
-            "Table 7.3, §7.4.6",
-            sum(t73_th[m][0] > t73_th[m][1] for m in t73_th),
-            noisier,
-            "methods",
-            0,
-            "Methods (BLS, BLMF, EWRLS) whose stiffness estimate is noisier with the "
-            "short window (W = 50, λ = 0.98) than with W = 300 (λ = 0.9967), soft "
-            "contact. The noise is measured as the STD of K̂ about a fitted line "
-            "(EWRLS with λ = 0.9967 still creeps towards its final value) over the "
-            f"last {cfg.kv_steady_window:g} s of steady contact (W=50/W=300: "
-            + "; ".join(f"{m} {shared.format_row(steady[m])}" for m in steady)
-            + " N/m). With Table 7.3's "
-            "definition (STD from the first entry into ±10 % of the final value) the "
-            "STD also holds the convergence tail, which dominates in this low-noise "
-            "simulation: "
-            + "; ".join(f"{m} {shared.format_row(t73[m])}" for m in t73)
-            + " N/m (thesis "
-            + "; ".join(f"{m} {shared.format_row(t73_th[m])}" for m in t73_th)
-            + ").",
-        )
-    )
-    ratio = steady["BLMF"][0] / steady["BLS"][0]
-    out.append(
-        make_claim(
-            "ch7.blmf_less_noisy_than_bls_small_window",
-            "Table 7.3, §7.4.6",
-            1.0,
-            ratio,
-            "",
-            0.0,
-            "STD of K̂ with BLMF over that with BLS at W = 50 (steady soft contact; "
-            f"thesis {t73_th['BLMF'][0]}/{t73_th['BLS'][0]} = "
-            f"{t73_th['BLMF'][0] / t73_th['BLS'][0]:.3f}: 'BLMF is slightly more "
-            "robust to noise than BLS for smaller window size'). With Table 7.3's "
-            f"definition: {t73['BLMF'][0] / t73['BLS'][0]:.3f}.",
-            relation="lt",
-        )
-    )
-    t74, t74_th = tabs["table_7_4"]["computed"], th["table_7_4"]["rows"]
-
-    def costliest(t):
-        return sum(t["BLMF"][j] > max(t["BLS"][j], t["EWRLS"][j]) for j in range(2))
-
-    out.append(
-        make_claim(
-            "ch7.blmf_highest_cost",
-            "Table 7.4, §7.4.6",
-            costliest(t74_th),
-            costliest(t74),
-            "window sizes",
-            0,
-            "Window sizes (W = 10, 300) at which one BLMF iteration costs more than "
-            "one BLS and one EWRLS iteration. Measured here (ms, Python, this "
-            "machine): "
-            + "; ".join(f"{m} {shared.format_row(t74[m])}" for m in t74)
-            + " (thesis, MATLAB: "
-            + "; ".join(f"{m} {shared.format_row(t74_th[m])}" for m in t74_th)
-            + "). The library's BLMF "
-            "window sums are O(W) but vectorised, and its BLS is incremental (O(1)), "
-            "so neither grows like the thesis's (BLMF ×12 from W = 10 to 300).",
-        )
-    )
-    return out
+    data = _ClaimData(result, tabs, result["cfg"], shared.THESIS_TABLES)
+    return evaluate_claims(CLAIMS, data)
 
 
 # --------------------------------------------------------------------------- figures

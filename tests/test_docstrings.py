@@ -62,6 +62,7 @@ MODULES = [
     "teleop_drake.estimation.contact_config",
     "teleop_drake.estimation.metrics",
     "teleop_drake.twoport.region",
+    "teleop_drake.claim_table",
     "teleop_drake.systems.passivity",
     "teleop_drake.diagrams.passivity",
     "teleop_drake.twoport.observer",

@@ -24,9 +24,9 @@ quantised sensors and online estimators in the loop::
 * **Controller.** A discrete PID
   (:func:`~teleop_drake.systems.probe.pid_state_space`) at ``T`` (1 kHz) on
   the measured position whose output is a state: the force computed from
-  the samples at ``t_k`` is held over ``[t_k, t_{k+1})``. That is the exact sampled-data wiring (an
-  ideal ZOH with no extra delay; the controller samples its own inputs, so
-  no separate sampler).
+  the samples at ``t_k`` is held over ``[t_k, t_{k+1})``. That is the
+  exact sampled-data wiring (an ideal ZOH with no extra delay; the
+  controller samples its own inputs, so no separate sampler).
 * **Sensors.** :class:`~teleop_drake.systems.sensors.NoisyQuantizingSampler`
   in feedthrough form: every discrete consumer at ``t_k`` reads
   ``Q(u(t_k) + w_k)``.
@@ -339,7 +339,8 @@ class ContactProbeHandles:
     probe : LinearSystem
         State and output ``[x (m), v (m/s)]``; input ``[u, f_env]`` (N).
     controller : LinearSystem
-        The PID (:func:`~teleop_drake.systems.probe.pid_state_space`); output ``u`` (N), held.
+        The PID (:func:`~teleop_drake.systems.probe.pid_state_space`); output
+        ``u`` (N), held.
     reference : ProbeReference
         ``x_d(t)``.
     environment : LeafSystem
@@ -653,7 +654,9 @@ def MakeContactProbeDiagram(config):
 
 @dataclass
 class OnlineEstimateTrace(ContactEstimateRun):
-    """One in-loop estimator's record on the samples (a :class:`~teleop_drake.estimation.contact.ContactEstimateRun`).
+    """One in-loop estimator's record on the samples.
+
+    A :class:`~teleop_drake.estimation.contact.ContactEstimateRun`.
 
     Attributes
     ----------

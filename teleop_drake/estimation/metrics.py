@@ -236,7 +236,7 @@ def convergence_iterations(estimate, truth, start, end, criterion, old_value):
 
 
 def first_run_below(values, threshold, run_length):
-    """Samples until ``|values|`` first stays below ``threshold`` for ``run_length`` samples.
+    """Samples until ``|values|`` first stays below ``threshold`` for a run of samples.
 
     Parameters
     ----------

@@ -19,7 +19,12 @@ Plain numpy (no pydrake).
 
 import numpy as np
 
-__all__ = ["origin_disk_radius", "refine_grid_minimum", "region_grid", "stability_region"]
+__all__ = [
+    "origin_disk_radius",
+    "refine_grid_minimum",
+    "region_grid",
+    "stability_region",
+]
 
 
 def origin_disk_radius(circle):
@@ -44,7 +49,7 @@ def origin_disk_radius(circle):
 
 
 def region_grid(omega_min, omega_max, delay, points_per_period):
-    """Frequencies for the stability region of a delayed network: log-spaced to 1/Td, then linear.
+    """Frequencies for a delayed network's stability region: log to 1/Td, then linear.
 
     The circles vary on the scale of the period π/Td of e^{-2jωTd} at high
     frequency; ``points_per_period`` sets the linear step.
@@ -98,7 +103,8 @@ def refine_grid_minimum(f, x, values, iterations=40):
         minimum, and where it is.
     """
     k = int(np.argmin(values))
-    cand = np.flatnonzero((values[1:-1] <= values[:-2]) & (values[1:-1] <= values[2:])) + 1
+    inner = values[1:-1]
+    cand = np.flatnonzero((inner <= values[:-2]) & (inner <= values[2:])) + 1
     lo, hi = x[cand - 1], x[cand + 1]
     ratio = (np.sqrt(5) - 1) / 2
     x1, x2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
@@ -162,8 +168,9 @@ def stability_region(circle, distance, n_theta, points):
         c0 = np.abs(c) ** 2 - r * r
         disc = p * p - c0
         root = np.sqrt(np.maximum(disc, 0.0))
-        exit_inside = p + root                       # De < 0, origin inside: leave the disk
-        enter_outside = np.where((disc > 0) & (p > 0), p - root, np.inf)  # De > 0: enter it
+        exit_inside = p + root  # De < 0, origin inside: leave the disk
+        # De > 0: enter it
+        enter_outside = np.where((disc > 0) & (p > 0), p - root, np.inf)
         first = np.where(sg < 0, exit_inside, enter_outside)
         first = np.where(sg * c0 > 0, first, 0.0)   # origin unstable at this ω
         k = np.argmin(first, axis=0)

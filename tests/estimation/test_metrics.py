@@ -41,7 +41,8 @@ def test_convergence_criteria_boundaries():
              for c in metrics.CONVERGENCE_CRITERIA}
     assert iters == {"stay10": 32.0, "stay5": 102.0, "first10": 11.0, "rise90": 11.0}
     est[600] = 0.0  # outside at the segment end: never converged
-    assert math.isnan(metrics.convergence_iterations(est, 10.0, 100, 600, "stay10", 2.0))
+    never = metrics.convergence_iterations(est, 10.0, 100, 600, "stay10", 2.0)
+    assert math.isnan(never)
     assert metrics.first_run_below([2, 0.5, 0.5, 3, 0.1, 0.2, 0.3], 1.0, 3) == 5.0
 
 
