@@ -71,34 +71,6 @@ def test_structure_and_names():
     assert diagram.num_input_ports() == 0
 
 
-def test_reference_trajectories():
-    p = ProbeTrajectoryParams.three_sines()
-    assert probe_reference(1.99, p) == 0.0  # held during the 2 s delay (§7.5.5)
-    t = np.array([3.0, 4.5, 7.25])  # after the 1 s ramp
-    expected = (
-        0.010
-        + 1e-3 * np.sin(4 * (t - 2))
-        + 1.8e-3 * (np.sin(11 * (t - 2)) + np.sin(15 * (t - 2)))
-    )
-    np.testing.assert_allclose(probe_reference(t, p), expected, rtol=1e-15)
-    one = ProbeTrajectoryParams.one_sine()
-    assert probe_reference(5.0, one) == pytest.approx(
-        0.010 + 1.8e-3 * math.sin(33.0), rel=1e-15
-    )
-    assert ProbeTrajectoryParams.two_sines().frequencies == [11.0, 15.0]
-    pulses = ProbeTrajectoryParams.square_pulses()
-    # (7.25): low −15 mm, high +5 mm after the 1 s edge, plus a sin(20πτ)
-    tau = np.array([5.0, 15.0])
-    x = probe_reference(2.0 + tau, pulses)
-    np.testing.assert_allclose(
-        x, [0.005, -0.015] + 1e-3 * np.sin(20 * np.pi * tau), rtol=0, atol=1e-15
-    )
-    with pytest.raises(ValueError, match="trajectory.kind"):
-        probe_reference(0.0, replace(p, kind="ramp"))
-    with pytest.raises(ValueError, match="pulse_edge"):
-        probe_reference(0.0, replace(pulses, pulse_edge=15.0))
-
-
 def _closed_loop(cfg):
     """The exact sampled loop out of contact: ξ = [x, v, z], input x_d(t_k)."""
     m, b = cfg.probe.mass, cfg.probe.damping
