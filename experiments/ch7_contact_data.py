@@ -44,6 +44,7 @@ import multiprocessing
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -57,7 +58,9 @@ from teleop_drake.systems.sensors import SensorParams
 
 __all__ = [
     "THESIS_TABLES",
+    "TRUTH_STYLE",
     "Ch7Config",
+    "ClaimData",
     "axis_limits",
     "figure_writer",
     "format_row",
@@ -476,6 +479,31 @@ def format_row(row, digits=3):
         The values, comma-separated.
     """
     return ", ".join("—" if v is None else f"{v:.{digits}g}" for v in row)
+
+
+TRUTH_STYLE = {"color": "0.6", "linestyle": "-", "lw": 2.2, "zorder": 1}
+"""Line style of the simulated material's true parameters (wide grey, behind)."""
+
+
+class ClaimData(NamedTuple):
+    """What the §7.4 and §7.5–7.6 claim measures read.
+
+    Attributes
+    ----------
+    result : dict
+        The experiment's ``run`` output.
+    tabs : dict
+        Its recomputed tables.
+    cfg : Ch7Config
+        The settings.
+    th : dict
+        :data:`THESIS_TABLES`.
+    """
+
+    result: dict
+    tabs: dict
+    cfg: object
+    th: dict
 
 
 def figure_writer(out_dir):

@@ -55,7 +55,6 @@ A. Haddadi, PhD thesis, Queen's University, 2011, ch. 7, §7.5–7.6 (Tables
 import math
 import time
 from dataclasses import asdict, replace
-from typing import NamedTuple
 
 import numpy as np
 from teleop_drake.experiments import ch7_contact_data as shared
@@ -640,15 +639,6 @@ def tables(result):
 # --------------------------------------------------------------------------- claims
 
 
-class _ClaimData(NamedTuple):
-    """What the claims read: the run's result, its tables and the thesis tables."""
-
-    result: dict
-    tabs: dict
-    cfg: object
-    th: dict
-
-
 def _hc_tables(d):
     t = d.tabs["tables_7_6_7_8_7_10"]
     return t["computed"], t["thesis"]
@@ -972,14 +962,13 @@ def claims(result, tabs=None):
     list of Claim
     """
     tabs = tables(result) if tabs is None else tabs
-    data = _ClaimData(result, tabs, result["cfg"], shared.THESIS_TABLES)
+    data = shared.ClaimData(result, tabs, result["cfg"], shared.THESIS_TABLES)
     return evaluate_claims(CLAIMS, data)
 
 
 # --------------------------------------------------------------------------- figures
 
 _SET_INDEX = {"I": 0, "II": 1, "III": 2}
-_TRUTH = {"color": "0.6", "linestyle": "-", "lw": 2.2, "zorder": 1}  # wide grey: the truth
 _TITLES = {
     "rubber_ball": "rubber ball",
     "sponge": "sponge",
@@ -1013,7 +1002,7 @@ def _material_figures(result, writer):
                     **plotting.series(k),
                 )
         for i in range(3):
-            axs[i].axhline(truth[i], label="simulated material", **_TRUTH)
+            axs[i].axhline(truth[i], label="simulated material", **shared.TRUTH_STYLE)
             axs[i].set_title(names[i])
             axs[i].set_xlabel(plotting.axis_label("time", "s"))
             axs[i].set_ylim(
@@ -1107,7 +1096,7 @@ def _material_figures(result, writer):
                 )
                 if method != "kv":
                     axs[row, i].axhline(
-                        truth[i], label="simulated material", **_TRUTH
+                        truth[i], label="simulated material", **shared.TRUTH_STYLE
                     )
             if method == "kv":
                 axs[row, 2].axis("off")
@@ -1184,7 +1173,7 @@ def _other_figures(result, writer):
     truth = result["sines"]["two_sines"]["truth"]
     for i, title in enumerate(("Kc", "Bc", "n")):
         axs[0, i].set_title(f"HC single stage (set I): {title}")
-        axs[0, i].axhline(truth[i], label="simulated material", **_TRUTH)
+        axs[0, i].axhline(truth[i], label="simulated material", **shared.TRUTH_STYLE)
         axs[0, i].set_ylim(
             *shared.axis_limits(
                 np.concatenate(
@@ -1230,7 +1219,7 @@ def _other_figures(result, writer):
             axs[row, i].set_ylim(*shared.axis_limits(p[:, i]))
             for mat in result["palpation"]["materials"]:
                 axs[row, i].axhline(
-                    mat[("stiffness", "damping", "exponent")[i]], **_TRUTH
+                    mat[("stiffness", "damping", "exponent")[i]], **shared.TRUTH_STYLE
                 )
         axs[row, 3].plot(pal["t"], pal["error"][key], lw=0.4, **plotting.series(0))
         axs[row, 3].set_ylim(-2, 2)

@@ -59,7 +59,6 @@ A. Haddadi, PhD thesis, Queen's University, 2011, ch. 7, §7.4 (Tables
 import math
 import time
 from dataclasses import asdict, replace
-from typing import NamedTuple
 
 import numpy as np
 from teleop_drake.experiments import ch7_contact_data as shared
@@ -572,15 +571,6 @@ def _blocks_win(values):
     return max(values["BLS"], values["BLMF"]) < min(values["SPRLS"], values["EWRLS"])
 
 
-class _ClaimData(NamedTuple):
-    """What the claims read: the run's result, its tables and the thesis tables."""
-
-    result: dict
-    tabs: dict
-    cfg: object
-    th: dict
-
-
 def _col(table, j):
     return {m: table[m][j] for m in KV_METHODS}
 
@@ -783,7 +773,7 @@ def claims(result, tabs=None):
     list of Claim
     """
     tabs = tables(result) if tabs is None else tabs
-    data = _ClaimData(result, tabs, result["cfg"], shared.THESIS_TABLES)
+    data = shared.ClaimData(result, tabs, result["cfg"], shared.THESIS_TABLES)
     return evaluate_claims(CLAIMS, data)
 
 
@@ -795,7 +785,6 @@ _TITLES = {
     "soft_tvi": "soft contact, time-varying (bubble wrap)",
     "medium": "medium contact (hard foam)",
 }
-_TRUTH = {"color": "0.6", "linestyle": "-", "lw": 2.2, "zorder": 1}  # wide grey: the truth
 
 
 def _style(label, windows=False):
@@ -837,7 +826,9 @@ def _kv_estimates_axes(ax_k, ax_e, trace, labels, zoom, ax_b=None, windows=False
         ax_e.plot(t, trace["error"][label][zoom], lw=0.7, **style)
         if ax_b is not None:
             ax_b.plot(t, p[:, 1], lw=0.9, label=label, **style)
-    ax_k.plot(t, trace["true_K"][zoom], label="simulated material", **_TRUTH)
+    ax_k.plot(
+        t, trace["true_K"][zoom], label="simulated material", **shared.TRUTH_STYLE
+    )
     k_ref = float(np.max(trace["true_K"][zoom]))
     ax_k.set_ylim(-0.2 * k_ref, 1.8 * k_ref)
     ax_e.set_ylim(-0.8 * float(np.max(trace["F"])), 0.8 * float(np.max(trace["F"])))
@@ -884,7 +875,7 @@ def figures(result, out_dir):
             for m in KV_METHODS:
                 ax.plot(trace["t"][full], trace["params"][m][full, 0], lw=0.8,
                         **_style(m))
-            ax.plot(trace["t"][full], trace["true_K"][full], **_TRUTH)
+            ax.plot(trace["t"][full], trace["true_K"][full], **shared.TRUTH_STYLE)
             ax.set_ylabel(plotting.axis_label("K̂, whole contact", "N/m"))
             ax.set_xlabel(plotting.axis_label("time", "s"))
             ax.set_ylim(0, 1.5 * trace["true_K"][full].max())
@@ -898,7 +889,9 @@ def figures(result, out_dir):
                 axs[0, 1], axs[1, 1], trace, KV_METHODS, zoom, axs[2, 1]
             )
             axs[2, 1].axhline(
-                result["kv"][env][0]["true_damping"], label="simulated material", **_TRUTH
+                result["kv"][env][0]["true_damping"],
+                label="simulated material",
+                **shared.TRUTH_STYLE,
             )
             bottom = "damping (bottom right)"
         plotting.legend_outside(fig, where="below", ncols=6)
