@@ -293,6 +293,9 @@ MY_MODULES = [
     "teleop_drake.systems.sensors",
     "teleop_drake.systems.varying_environments",
     "teleop_drake.diagrams.contact_probe",
+    "teleop_drake.systems.probe",
+    "teleop_drake.estimation.contact_config",
+    "teleop_drake.estimation.metrics",
 ]
 
 
