@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .network import TwoPort, _check_omega
+from .network import TwoPort, check_omega
 
 __all__ = [
     "BLOCKS",
@@ -281,7 +281,7 @@ def four_channel_network(omega, arch, wave_impedance=1.0):
     -------
     TwoPort
     """
-    w = _check_omega(omega)
+    w = check_omega(omega)
     if not isinstance(arch, FourChannel):
         raise TypeError(f"arch must be a FourChannel; got {type(arch).__name__}")
     td = float(arch.delay)

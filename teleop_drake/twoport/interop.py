@@ -15,7 +15,7 @@ depend on them (``pip install teleop-drake[interop]``).
 
 import numpy as np
 
-from .network import TwoPort, _check_wave_impedance
+from .network import TwoPort, check_wave_impedance
 
 __all__ = [
     "from_frd",
@@ -122,7 +122,7 @@ def from_network(network):
     z0 = np.asarray(network.z0)
     if np.any(z0.imag != 0) or np.ptp(z0.real) > 1e-12 * np.max(np.abs(z0.real)):
         raise ValueError("network.z0 must be one real reference impedance (the wave impedance b)")
-    b = _check_wave_impedance(float(z0.real.flat[0]))
+    b = check_wave_impedance(float(z0.real.flat[0]))
     return TwoPort.from_scattering(2 * np.pi * np.asarray(network.f, float), network.s, b)
 
 

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .network import TwoPort, _check_wave_impedance
+from .network import TwoPort, check_wave_impedance
 
 __all__ = ["load_measured", "write_measured_csv"]
 
@@ -81,7 +81,7 @@ def load_measured(path):
     if parameter not in _PARAMETERS:
         raise ValueError(f"{path}: parameter must be one of {_PARAMETERS}; got {meta['parameter']!r}")
     try:
-        b = _check_wave_impedance(float(meta["wave_impedance"]))
+        b = check_wave_impedance(float(meta["wave_impedance"]))
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
     number, header = body[0]

@@ -32,7 +32,8 @@ __all__ = [
 _FLIP = np.diag([1.0, -1.0])
 
 
-def _check_wave_impedance(wave_impedance):
+def check_wave_impedance(wave_impedance):
+    """Validate the wave impedance ``b``: a finite float > 0 (N·s/m), else ValueError."""
     b = float(wave_impedance)
     if not np.isfinite(b) or b <= 0.0:
         raise ValueError(
@@ -59,7 +60,8 @@ def _check_matrix(name, m, n_freq=None):
     return m
 
 
-def _check_omega(omega):
+def check_omega(omega):
+    """Validate a frequency grid: non-empty 1-D, finite, > 0 rad/s; returns a float array."""
     w = np.atleast_1d(np.asarray(omega, dtype=float))
     if w.ndim != 1 or w.size == 0:
         raise ValueError(f"omega must be a non-empty 1-D array (rad/s); got shape {np.shape(omega)}")
@@ -73,6 +75,12 @@ def _check_omega(omega):
             f"got {float(w[bad][0])!r} at index {int(np.flatnonzero(bad)[0])}"
         )
     return w
+
+
+def check_two_port(tp):
+    """Raise TypeError unless ``tp`` is a :class:`TwoPort`."""
+    if not isinstance(tp, TwoPort):
+        raise TypeError(f"expected a TwoPort, got {type(tp).__name__}")
 
 
 def check_operator_damping(damping):
@@ -119,7 +127,7 @@ def hybrid_to_scattering(h, wave_impedance=1.0):
         ``S = diag(1, -1)(Hn - I)(Hn + I)^-1`` with ``Hn`` the hybrid matrix
         normalised by ``b`` (thesis §3.7.1, after Anderson & Spong).
     """
-    b = _check_wave_impedance(wave_impedance)
+    b = check_wave_impedance(wave_impedance)
     n = _normaliser(b)
     hn = n @ np.asarray(h, dtype=complex) @ n
     eye = np.eye(2)
@@ -141,7 +149,7 @@ def scattering_to_hybrid(s, wave_impedance=1.0):
     With ``F = diag(1, -1)``, ``F S = (Hn - I)(Hn + I)^-1`` gives
     ``Hn = (I - F S)^-1 (I + F S)``; undone by the ``b`` normalisation.
     """
-    b = _check_wave_impedance(wave_impedance)
+    b = check_wave_impedance(wave_impedance)
     fs = _FLIP @ np.asarray(s, dtype=complex)
     eye = np.eye(2)
     # Hn = (I - FS)^-1 (I + FS) = (I + FS)(I - FS)^-1 (the two factors commute).
@@ -209,9 +217,9 @@ class TwoPort:
     """
 
     def __init__(self, omega, h, wave_impedance=1.0):
-        self.omega = _check_omega(omega)
+        self.omega = check_omega(omega)
         self.h = _check_matrix("h", h, self.omega.size)
-        self.wave_impedance = _check_wave_impedance(wave_impedance)
+        self.wave_impedance = check_wave_impedance(wave_impedance)
         self._s = None
 
     @classmethod
@@ -222,14 +230,14 @@ class TwoPort:
     @classmethod
     def from_scattering(cls, omega, s, wave_impedance=1.0):
         """Network from its scattering matrix at wave impedance ``b`` (N·s/m)."""
-        w = _check_omega(omega)
+        w = check_omega(omega)
         s = _check_matrix("s", s, w.size)
         return cls(w, scattering_to_hybrid(s, wave_impedance), wave_impedance)
 
     @classmethod
     def from_impedance(cls, omega, z, wave_impedance=1.0):
         """Network from its impedance matrix ``z`` of shape ``(n_freq, 2, 2)``."""
-        w = _check_omega(omega)
+        w = check_omega(omega)
         z = _check_matrix("z", z, w.size)
         return cls(w, impedance_to_hybrid(z), wave_impedance)
 

@@ -78,9 +78,9 @@ import numbers
 
 import numpy as np
 
-from .bias import ImpedanceBox, _Circles, _region_gamma
+from ._circles import Circles, circle_coefficients, region_gamma, s_parts
+from .bias import ImpedanceBox
 from .network import TwoPort, check_operator_damping
-from .stability import _circle_coefficients, _s_parts
 
 __all__ = [
     "BiasMarginEvaluator",
@@ -207,7 +207,7 @@ class BiasMarginEvaluator:
         self._omega = first.omega.copy()
         self._b = first.wave_impedance
         ce, de, k12 = (np.stack(v, axis=1) for v in zip(
-            *(_circle_coefficients(tp, "environment")[:3] for tp in nets)))
+            *(circle_coefficients(tp, "environment")[:3] for tp in nets)))
         bad = np.argwhere(de == 0)
         if bad.size:
             f, g = bad[0]
@@ -215,13 +215,13 @@ class BiasMarginEvaluator:
                              f"line): network {g} at ω = {self._omega[f]:g} rad/s")
         slope_c, slope_d = [], []
         for tp in nets:
-            s11, _, _, s22, delta = _s_parts(tp.s)
+            s11, _, _, s22, delta = s_parts(tp.s)
             slope_c.append((s22 - delta) * (1 - np.conj(s11)))
             slope_d.append(np.abs(s22 - delta) ** 2)
         self._ce, self._de, self._k12 = ce, de, k12
         self._slope_c = np.stack(slope_c, axis=1)
         self._slope_d = np.stack(slope_d, axis=1)
-        self._released = _Circles(np.conj(ce) / de, k12 / np.abs(de), de)
+        self._released = Circles(np.conj(ce) / de, k12 / np.abs(de), de)
         self._last_circles = None   # (P, circles) of the last P > 0 asked for
 
     @classmethod
@@ -289,7 +289,7 @@ class BiasMarginEvaluator:
             raise ValueError(
                 f"γe is undefined where Dhe = 0 (the OA-ES circle is a line): "
                 f"gain index {g} at ω = {self._omega[f]:g} rad/s")
-        self._last_circles = (key, _Circles(np.conj(c) / d, self._k12 / np.abs(d), d))
+        self._last_circles = (key, Circles(np.conj(c) / d, self._k12 / np.abs(d), d))
         return self._last_circles[1]
 
     def gamma(self, box, operator_damping=0.0):
@@ -316,7 +316,7 @@ class BiasMarginEvaluator:
         circ = self._circles(operator_damping)
         b = self._b
         r_lo, r_hi, x_lo, x_hi = box.rectangle(self._omega)
-        return _region_gamma(circ, r_lo / b, r_hi / b, (x_lo / b)[:, np.newaxis],
+        return region_gamma(circ, r_lo / b, r_hi / b, (x_lo / b)[:, np.newaxis],
                              (x_hi / b)[:, np.newaxis])
 
     def margin(self, box, operator_damping=0.0):

@@ -8,7 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .network import TwoPort, check_operator_damping
+from ._circles import circle_coefficients, s_parts
+from .bias import ImpedanceBox, region_robust_stability_parameter
+from .network import check_operator_damping, check_two_port
 
 __all__ = [
     "AbsoluteStability",
@@ -24,11 +26,6 @@ __all__ = [
 ]
 
 _SIDES = ("environment", "operator")
-
-
-def _check_tp(tp):
-    if not isinstance(tp, TwoPort):
-        raise TypeError(f"expected a TwoPort, got {type(tp).__name__}")
 
 
 def _check_side(side):
@@ -65,7 +62,7 @@ def llewellyn_eta(tp):
     ndarray, shape (n_freq,)
         Absolute stability needs ``η ≥ 1`` (and ``z11``, ``z22`` positive real).
     """
-    _check_tp(tp)
+    check_two_port(tp)
     h = tp.h
     p = h[:, 0, 1] * h[:, 1, 0]
     mag = np.abs(p)
@@ -133,7 +130,7 @@ def absolutely_stable(tp, rtol=1e-12):
     -------
     AbsoluteStability
     """
-    _check_tp(tp)
+    check_two_port(tp)
     rtol = float(rtol)
     if not np.isfinite(rtol) or rtol < 0:
         raise ValueError(f"rtol must be finite and ≥ 0; got {rtol!r}")
@@ -166,25 +163,6 @@ def _check_no_nan(name, values):
             "must be finite complex numbers in N·s/m or inf (an open circuit)")
 
 
-def _s_parts(s):
-    s11, s12, s21, s22 = s[:, 0, 0], s[:, 0, 1], s[:, 1, 0], s[:, 1, 1]
-    return s11, s12, s21, s22, s11 * s22 - s12 * s21
-
-
-def _circle_coefficients(tp, side):
-    """``(C, D, |S12 S21|, 1 - |S_ii|^2)`` of eqs. (3.5)–(3.7) for one side."""
-    s11, s12, s21, s22, delta = _s_parts(tp.s)
-    if side == "environment":
-        c = s22 - delta * np.conj(s11)
-        d = np.abs(s22) ** 2 - np.abs(delta) ** 2
-        k = 1 - np.abs(s11) ** 2
-    else:
-        c = s11 - delta * np.conj(s22)
-        d = np.abs(s11) ** 2 - np.abs(delta) ** 2
-        k = 1 - np.abs(s22) ** 2
-    return c, d, np.abs(s12 * s21), k
-
-
 @dataclass(frozen=True)
 class StabilityCircle:
     """Stability circle per frequency, eqs. (3.3)–(3.7).
@@ -215,7 +193,7 @@ def _operator_affected_coefficients(tp, operator_damping):
     p = check_operator_damping(operator_damping) / tp.wave_impedance
     if p.ndim:
         p = p[:, np.newaxis]
-    s11, s12, s21, s22, delta = _s_parts(tp.s)
+    s11, s12, s21, s22, delta = s_parts(tp.s)
     che = s22 * (1 + p) - delta * np.conj(s11) * (1 - p) - p * (delta + np.conj(s11) * s22)
     dhe = np.abs(s22) ** 2 * (1 + p) - np.abs(delta) ** 2 * (1 - p) - 2 * p * (delta * np.conj(s22)).real
     minus_g = (1 - np.abs(s11) ** 2) + p * np.abs(1 - s11) ** 2
@@ -224,14 +202,14 @@ def _operator_affected_coefficients(tp, operator_damping):
 
 
 def _coefficients(tp, side, operator_damping):
-    _check_tp(tp)
+    check_two_port(tp)
     _check_side(side)
     p = check_operator_damping(operator_damping)
     if side == "environment":
         return _operator_affected_coefficients(tp, p)
     if np.any(p != 0):
         raise ValueError("operator_damping applies to side='environment' only")
-    return _circle_coefficients(tp, side)
+    return circle_coefficients(tp, side)
 
 
 def stability_circle(tp, side="environment", operator_damping=0.0):
@@ -314,7 +292,7 @@ def absolute_stability_damping(tp):
         ``max(P_min(ω), 0)``; the network is absolutely stable for every
         ``P ≥ max_ω`` of it (on the grid of ``tp``).
     """
-    _check_tp(tp)
+    check_two_port(tp)
     h = tp.h
     p = h[:, 0, 1] * h[:, 1, 0]
     mag = np.abs(p)
@@ -339,9 +317,9 @@ def input_reflection(tp, gamma_e):
     gamma_e : array_like of complex, shape (n_freq, ...) or scalar
         Frequency first; trailing axes (e.g. many environments) broadcast.
     """
-    _check_tp(tp)
+    check_two_port(tp)
     g = _frequency_first(gamma_e, tp, "gamma_e")
-    s11, s12, s21, s22, _ = (_expand(x, g) for x in _s_parts(tp.s))
+    s11, s12, s21, s22, _ = (_expand(x, g) for x in s_parts(tp.s))
     return s11 + s12 * s21 * g / (1 - s22 * g)
 
 
@@ -356,7 +334,7 @@ def input_impedance(tp, z_e):
     z_e : array_like of complex, shape (n_freq, ...) or scalar
         Environment impedance in N·s/m, frequency first.
     """
-    _check_tp(tp)
+    check_two_port(tp)
     z = _frequency_first(z_e, tp, "z_e")
     _check_no_nan("z_e", z)
     h = tp.h
@@ -392,14 +370,12 @@ def robust_stability_parameter(tp, z_e):
     -------
     ndarray, the shape of ``z_e`` (point form) or ``(n_freq,)`` (region form).
     """
-    from .bias import ImpedanceBox, region_robust_stability_parameter
-
     if isinstance(z_e, ImpedanceBox):
         return region_robust_stability_parameter(tp, z_e)
-    _check_tp(tp)
+    check_two_port(tp)
     z = _frequency_first(z_e, tp, "z_e")
     _check_no_nan("z_e", z)
-    c, d, _, k = _circle_coefficients(tp, "environment")
+    c, d, _, k = circle_coefficients(tp, "environment")
     if np.any(d == 0):
         raise ValueError("γe is undefined where De = 0 (the stability circle is a line)")
     # With Γe = (Ze - b)/(Ze + b) and Ze = x + jy, eq. (3.15) times |Ze + b|² is

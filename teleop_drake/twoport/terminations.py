@@ -5,7 +5,7 @@ Eq. (2.12): ``Γ = (Z - b) / (Z + b)`` with wave impedance ``b > 0`` (N·s/m).
 
 import numpy as np
 
-from .network import _check_omega, _check_wave_impedance
+from .network import check_omega, check_wave_impedance
 
 __all__ = ["impedance_from_reflection", "mass_damper_spring", "reflection"]
 
@@ -24,7 +24,7 @@ def reflection(z, wave_impedance=1.0):
     -------
     ndarray of complex, the shape of ``z``.
     """
-    b = _check_wave_impedance(wave_impedance)
+    b = check_wave_impedance(wave_impedance)
     z = np.asarray(z, dtype=complex)
     finite = np.isfinite(z)
     if finite.all():
@@ -47,7 +47,7 @@ def impedance_from_reflection(gamma, wave_impedance=1.0):
     wave_impedance : float
         ``b > 0`` in N·s/m.
     """
-    b = _check_wave_impedance(wave_impedance)
+    b = check_wave_impedance(wave_impedance)
     g = np.asarray(gamma, dtype=complex)
     out = np.full(g.shape, np.inf, dtype=complex)
     ok = g != 1
@@ -74,7 +74,7 @@ def mass_damper_spring(omega, mass=0.0, damping=0.0, stiffness=0.0):
     ndarray of complex, shape ``(n_freq,) + broadcast(mass, damping, stiffness).shape``
         Frequency first, so it feeds :func:`robust_stability_parameter` directly.
     """
-    w = _check_omega(omega)
+    w = check_omega(omega)
     m, bd, k = np.broadcast_arrays(
         np.asarray(mass, float), np.asarray(damping, float), np.asarray(stiffness, float)
     )

@@ -2,14 +2,15 @@
 
 import numpy as np
 
-from .stability import _check_tp, input_impedance
+from .network import check_two_port
+from .stability import input_impedance
 
 __all__ = ["transparency_ratio", "z_width", "zin_max", "zin_min"]
 
 
 def zin_min(tp):
     """Free-motion transmitted impedance ``Zin|Ze=0 = h11``, eq. (2.20). Shape (n_freq,)."""
-    _check_tp(tp)
+    check_two_port(tp)
     return tp.h[:, 0, 0].copy()
 
 
@@ -18,7 +19,7 @@ def zin_max(tp):
 
     ``inf`` where ``h22 = 0`` (e.g. the transparency-optimised law).
     """
-    _check_tp(tp)
+    check_two_port(tp)
     return input_impedance(tp, np.full(tp.n_freq, np.inf))
 
 
@@ -27,7 +28,7 @@ def z_width(tp):
 
     ``inf`` where ``h22 = 0``.
     """
-    _check_tp(tp)
+    check_two_port(tp)
     h = tp.h
     h22 = h[:, 1, 1]
     with np.errstate(divide="ignore", invalid="ignore"):

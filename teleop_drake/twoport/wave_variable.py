@@ -35,7 +35,7 @@ as binding tighter than ``+`` contradicts (5.29).
 
 import numpy as np
 
-from .network import TwoPort, _check_omega, _check_wave_impedance
+from .network import TwoPort, check_omega, check_wave_impedance
 
 __all__ = [
     "delay_robust_input_impedance",
@@ -102,7 +102,7 @@ def performance_delay_factor(omega, delay):
     round-trip delay ``e^{-2sTd} ≈ (1 - sTd)/(1 + sTd)`` turns it into
     ``sTd`` exactly, eq. (5.21).
     """
-    w = _check_omega(omega)
+    w = check_omega(omega)
     td = _check_delay(delay)
     return 1j * np.tan(w * td)
 
@@ -133,7 +133,7 @@ def delay_robust_input_impedance(omega, z_e, delay, wave_impedance=1.0):
     Eq. (5.17), ``Γin = Γe e^{-2sTd}``, mapped through ``Γ = (Z - b)/(Z + b)``
     (2.12); it does not depend on the controller or the manipulators.
     """
-    b = _check_wave_impedance(wave_impedance)
+    b = check_wave_impedance(wave_impedance)
     lam = performance_delay_factor(omega, delay)
     z = _frequency_first(z_e, lam.size, "z_e")
     lam = _expand(lam, z)
@@ -147,7 +147,7 @@ def delay_robust_input_impedance(omega, z_e, delay, wave_impedance=1.0):
 
 def _benchmark_blocks(omega, master_mass, master_damping, slave_mass, slave_damping,
                       coordinating_damping, coordinating_stiffness, alpha, delay):
-    w = _check_omega(omega)
+    w = check_omega(omega)
     mm = _check_real("master_mass", master_mass, nonnegative=True)
     bm = _check_real("master_damping", master_damping)
     ms = _check_real("slave_mass", slave_mass, nonnegative=True)
@@ -211,7 +211,7 @@ def wave_variable_input_impedance(omega, z_e, *, master_mass, master_damping, sl
     ``e^{-2sTd} (Z1 - b)/(Z1 + b)`` at the master. For ``α ≠ -1``,
     ``Zin,min`` (``Ze = 0``) and ``Zin,max`` (``Ze = ∞``) do not depend on α.
     """
-    b = _check_wave_impedance(wave_impedance)
+    b = check_wave_impedance(wave_impedance)
     w, zmaster, zslave, coordinating, a, e = _benchmark_blocks(
         omega, master_mass, master_damping, slave_mass, slave_damping,
         coordinating_damping, coordinating_stiffness, alpha, delay)
@@ -263,7 +263,7 @@ def wave_variable_network(omega, *, master_mass, master_damping, slave_mass, sla
     TwoPort
         ``input_impedance(tp, Ze)`` equals :func:`wave_variable_input_impedance`.
     """
-    b = _check_wave_impedance(wave_impedance)
+    b = check_wave_impedance(wave_impedance)
     w, zmaster, zslave, coordinating, a, e = _benchmark_blocks(
         omega, master_mass, master_damping, slave_mass, slave_damping,
         coordinating_damping, coordinating_stiffness, alpha, delay)

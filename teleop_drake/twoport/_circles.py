@@ -1,0 +1,143 @@
+"""Stability-circle geometry shared by the absolute-stability and BIAS tools (private).
+
+The coefficients of the environment/operator stability circles
+(eqs. (3.5)–(3.7)) and the region form of γe (§3.6) over the Γ-image of an
+impedance box, vectorised over frequencies and candidate gains. Used by
+:mod:`~teleop_drake.twoport.stability`, :mod:`~teleop_drake.twoport.bias`
+and :mod:`~teleop_drake.twoport.observer`.
+"""
+
+import numpy as np
+
+
+def s_parts(s):
+    """``(S11, S12, S21, S22, Δ = S11 S22 - S12 S21)`` of ``s``, shape (n_freq, 2, 2)."""
+    s11, s12, s21, s22 = s[:, 0, 0], s[:, 0, 1], s[:, 1, 0], s[:, 1, 1]
+    return s11, s12, s21, s22, s11 * s22 - s12 * s21
+
+
+def circle_coefficients(tp, side):
+    """``(C, D, |S12 S21|, 1 - |S_ii|^2)`` of eqs. (3.5)–(3.7) for one side."""
+    s11, s12, s21, s22, delta = s_parts(tp.s)
+    if side == "environment":
+        c = s22 - delta * np.conj(s11)
+        d = np.abs(s22) ** 2 - np.abs(delta) ** 2
+        k = 1 - np.abs(s11) ** 2
+    else:
+        c = s11 - delta * np.conj(s22)
+        d = np.abs(s11) ** 2 - np.abs(delta) ** 2
+        k = 1 - np.abs(s22) ** 2
+    return c, d, np.abs(s12 * s21), k
+
+
+class Circles:
+    """Stability circles of every (frequency, gain), shape ``(n_freq, n_gain)``.
+
+    ``cr, ci`` are the centre's parts, ``rad2`` the squared radius, ``sign``
+    is ``sign(D)`` (``+1``: stable region outside the circle), ``zr, zi``
+    the normalised impedance ``(1 + c)/(1 - c)`` of the centre (NaN where not
+    finite), for the test "centre inside the box".
+    """
+
+    def __init__(self, centre, radius, d):
+        self.cr, self.ci = centre.real, centre.imag
+        self.rad2 = radius**2
+        self.sign = np.where(d > 0, 1.0, -1.0)
+        self.signed_ci = self.sign * self.ci
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = (1 + centre) / (1 - centre)
+        finite = np.isfinite(z)
+        self.zr = np.where(finite, z.real, np.nan)
+        self.zi = np.where(finite, z.imag, np.nan)
+
+
+def _corner(r, x):
+    """Γ of the normalised corner ``r + jx`` (1 if a coordinate is infinite)."""
+    finite = np.isfinite(r) & np.isfinite(x)
+    z = np.where(finite, r, 0.0) + 1j * np.where(finite, x, 0.0)
+    return np.where(finite, (z - 1) / (z + 1), 1.0 + 0j)
+
+
+def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
+    """Region γe (§3.6) of the Γ-image of a normalised rectangle, per (ω, gain).
+
+    ``r_lo ≤ r_hi`` are scalars (``r_lo`` finite), ``x_lo ≤ x_hi`` arrays of
+    shape ``(n_freq, 1)``. With ``σ = sign(D)``, §3.6's
+    ``min|Γ - c|² - r²`` (``D > 0``) and ``r² - max|Γ - c|²`` (``D < 0``) are
+    both ``min_Γ σ|Γ - c|² - σ r²`` over the region, so one running minimum
+    over candidate points serves both; a candidate that is merely *in* the
+    region never undercuts the extreme, so only the extreme must be among
+    them. As in
+    :func:`~teleop_drake.twoport.bias.region_robust_stability_parameter`,
+    the candidates are the corners (Γ = 1, the closure point ``Ze = ∞``, for
+    an infinite corner), the centre if it lies in the box (``D > 0``), and on
+    each boundary arc the circle point in the direction ``e = σ(c - o)/|c - o|``
+    from the arc's centre ``o`` (the nearest point for ``σ = 1``, the farthest
+    for ``σ = -1``), if it lies on the arc. The arcs are fixed per frequency
+    while the centres vary along the gain axis:
+
+    * constant resistance ``r`` (eq. (3.13)): ``o = r/(r+1)``, ``ρ = 1/(r+1)``;
+      the point has reactance ``(r+1) Im e / (1 - Re e)``;
+    * constant reactance ``x ≠ 0`` (eq. (3.14)): ``o = 1 + j/x``,
+      ``ρ = 1/|x|``; the point has resistance
+      ``-1 - |x| Re e / (1 + sign(x) Im e)``; ``x = 0`` is the real-axis
+      segment ``[Γ(r_lo), Γ(r_hi)]``, whose nearest point is a clip.
+
+    The range tests are written without division, with the denominators in
+    the forms free of cancellation.
+    """
+    cr, ci, sign = circ.cr, circ.ci, circ.sign
+    best = np.full(cr.shape, np.inf)   # min over candidates of σ|Γ - c|²
+
+    def offer(d2, ok=True):
+        np.minimum(best, sign * d2, out=best, where=ok)
+
+    for r in (r_lo, r_hi):
+        for x in (x_lo, x_hi):
+            g = _corner(r, x)
+            offer((cr - g.real) ** 2 + (ci - g.imag) ** 2)
+
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ui = circ.signed_ci
+        for r in sorted({r_lo, r_hi}):
+            if not np.isfinite(r):
+                continue
+            o, rho, a = r / (r + 1), 1 / (r + 1), r + 1
+            ur = sign * (cr - o)
+            mag = np.hypot(ur, ui)
+            # t = |u|(1 - Re e) = mag - ur; (mag - ur)(mag + ur) = ui²
+            t = np.where(ur > 0, ui**2 / (mag + ur), mag - ur)
+            aui = a * ui
+            ok = (t > 0) & (x_lo * t <= aui) & (aui <= x_hi * t)
+            offer((mag - sign * rho) ** 2, ok)
+
+        for x in (x_lo, x_hi):
+            arc = np.isfinite(x) & (x != 0)
+            if np.any(arc):
+                xs = np.where(arc, x, 1.0)
+                ax, rho = np.abs(xs), 1 / np.abs(xs)
+                ur0, ui0 = cr - 1, ci - 1 / xs
+                mag = np.hypot(ur0, ui0)
+                ur = sign * ur0
+                sui = np.sign(xs) * sign * ui0
+                # q = |u|(1 + sign(x) Im e); (mag + sui)(mag - sui) = ur²
+                q = np.where(sui >= 0, mag + sui, ur**2 / (mag - sui))
+                axur = ax * ur
+                ok = arc & (q > 0) & ((r_lo + 1) * q + axur <= 0) & (
+                    (r_hi + 1) * q + axur >= 0)
+                # nearest: |u| - ρ = (|u|² - ρ²)/(|u| + ρ), with
+                # |u|² - ρ² = |c - 1|² - 2 Im c / x (no cancellation for large ρ)
+                power = ur0**2 + ci**2 - 2 * ci / xs
+                d = np.where(sign > 0, power / (mag + rho), mag + rho)
+                offer(d**2, ok)
+            zero = x == 0
+            if np.any(zero):
+                g_lo = (r_lo - 1) / (r_lo + 1)
+                g_hi = 1.0 if not np.isfinite(r_hi) else (r_hi - 1) / (r_hi + 1)
+                offer((cr - np.clip(cr, g_lo, g_hi)) ** 2 + ci**2, zero)
+
+    inside = (
+        (circ.zr >= r_lo) & (circ.zr <= r_hi) & (circ.zi >= x_lo) & (circ.zi <= x_hi)
+    )
+    offer(0.0, inside)
+    return best - sign * circ.rad2
