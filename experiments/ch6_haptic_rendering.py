@@ -19,6 +19,7 @@ import numpy as np
 
 from teleop_drake.claims import make_claim
 from teleop_drake.haptics import bounds as hb
+from teleop_drake.diagrams.haptic_stability import simulated_critical_device_damping
 from teleop_drake.haptics import critical as hc
 from teleop_drake.montecarlo import read_records, run_monte_carlo
 from teleop_drake.plotting import (
@@ -29,7 +30,7 @@ from teleop_drake.plotting import (
     subplots,
 )
 from teleop_drake.reproduce import ExperimentOutput, FigureWriter, experiment_main
-from teleop_drake.systems.manipulators import OperatorParams
+from teleop_drake.manipulator_models import OperatorParams
 
 _BD, _TU = "backward_difference", "tustin"
 
@@ -210,8 +211,8 @@ def run_time_domain(cfg, out_dir, quick=False, progress=print):
     progress("critical damping by Drake simulation (position/BD, velocity/Tustin)")
     for m in cfg.device_masses:
         for sampling, method in (("position", _BD), ("velocity", _TU)):
-            r["released_sim"][(m, sampling, method)] = hc.critical_device_damping(
-                m, K, B, T, sampling, method, solver="simulation")
+            r["released_sim"][(m, sampling, method)] = simulated_critical_device_damping(
+                m, K, B, T, sampling, method)
     bound = K * T / 2 + B
     approx = hb.worst_case_device_damping(K, B, T, "position", _BD, "approximate").value
     b_mid = 0.5 * (approx + bound)

@@ -161,7 +161,7 @@ from teleop_drake.systems.passivity import (
     TwoPortPassivityControllerParams,
 )
 from teleop_drake.systems.ports import ConnectState
-from teleop_drake.systems.sampling import MakeVirtualWall, check_virtual_wall
+from teleop_drake.systems.sampling import MakeVirtualWall
 from teleop_drake.validation import check_real
 
 __all__ = [

@@ -1,26 +1,19 @@
-"""Critical device damping of a sampled virtual wall, two independent ways (thesis §6.3).
+"""Critical device damping of a sampled virtual wall, from the exact discretisation (§6.3).
 
 The loop of figs. 6.1 and 6.4 has a continuous device ``m s + b`` with a
 grasping hand ``Zh`` (``None``: released, ``Zh = 0``), a ZOH, and a virtual
 wall ``H(z)`` sampling position or velocity
-(:mod:`teleop_drake.systems.sampling`). The *critical device damping* is the
-smallest ``b ≥ 0`` that makes this loop asymptotically stable. It is computed
-in two ways that share only the problem statement:
-
-* ``solver="eigenvalue"``: the spectral radius of the exact ZOH-discretised
-  closed loop (:func:`closed_loop_spectral_radius`). The plant, held at the
-  force ``F_k``, gives ``s_{k+1} = Φ s_k + Γ F_k`` with
-  ``[Φ Γ; 0 1] = exp([A B; 0 0] T)`` (the force is constant over the period).
-  The wall gives ``w_{k+1} = a w_k + b_w y_k`` and ``F_k = c w_k + d y_k``, with
-  ``y_k = C_y s_k``. The augmented matrix is::
+(:mod:`teleop_drake.haptics.wall`). The *critical device damping* is the
+smallest ``b ≥ 0`` that makes this loop asymptotically stable. Here it is the
+spectral radius of the exact ZOH-discretised closed loop
+(:func:`closed_loop_spectral_radius`, :mod:`teleop_drake.haptics.loop`)::
 
       [s; w]_{k+1} = [[Φ + Γ d C_y, Γ c], [b_w C_y, a]] [s; w]_k
 
-* ``solver="simulation"``: Drake runs of
-  :func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticRenderingDiagram`,
-  with the continuous device integrated by fixed-step RK5. The verdict for
-  one ``b`` comes from the growth or decay of the loop energy
-  (:func:`simulation_verdict`).
+Plain numpy. The Drake verdict on the same loop (the energy of a simulation
+of :func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticRenderingDiagram`)
+is :func:`~teleop_drake.diagrams.haptic_stability.simulated_critical_device_damping`,
+which runs this module's scan (:func:`critical_damping_scan`) on it.
 
 Structural unit-circle eigenvalues
 ----------------------------------
@@ -125,45 +118,32 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import expm, svd
 from scipy.optimize import brentq, minimize
 
-from teleop_drake.diagrams.haptic_rendering import (
-    HapticRenderingConfig,
-    MakeHapticRenderingDiagram,
-    device_state_space,
-    haptic_energy,
-    make_haptic_simulator,
+from teleop_drake.haptics.device import device_state_space
+from teleop_drake.haptics.loop import (
+    check_sampled_loop,
+    loop_increment,
+    radius_minus_one,
 )
-from teleop_drake.systems.manipulators import OperatorParams
-from teleop_drake.systems.sampling import VirtualWallParams, wall_difference_equation
-from teleop_drake.twoport.fourchannel import TransferFunction
+from teleop_drake.manipulator_models import OperatorParams
 from teleop_drake.validation import check_real
 
 __all__ = [
     "STABILITY_MARGIN",
     "CriticalDamping",
-    "SimulationSettings",
-    "SimulationVerdict",
     "StabilityIntervalWarning",
     "closed_loop_eigenvalues",
     "closed_loop_spectral_radius",
+    "critical_damping_scan",
     "critical_device_damping",
     "damping_scale",
     "released_position_bd_threshold",
     "released_velocity_threshold",
-    "simulation_verdict",
     "worst_passive_operator",
 ]
 
 STABILITY_MARGIN = 1e-12   # stable ⇔ ρ < 1 − STABILITY_MARGIN (module docstring)
-# Energy factor that ends a simulation verdict early. Amplitudes change by 1e12,
-# which no transient of a stable loop reaches. With a generic initial state,
-# every mode holds far more than 1e-24 of E₀. The factor also stays above the
-# rounding floor of the velocity-sampled energy, whose springs cancel at an
-# equilibrium: about 1e-30 E₀.
-_EXIT = 1e24
-_SOLVERS = ("eigenvalue", "simulation")
 
 
 class StabilityIntervalWarning(RuntimeWarning):
@@ -172,75 +152,11 @@ class StabilityIntervalWarning(RuntimeWarning):
 
 
 
-def _check_problem(device_mass, stiffness, damping, period, sampling, method, operator):
-    m = check_real("device_mass", device_mass, low=0.0, strict=True, unit="kg")
-    wall = VirtualWallParams(stiffness, damping, period, sampling, method)
-    wall_difference_equation(wall)   # validates K, B, T, sampling, method
-    if operator is not None and not isinstance(operator, (OperatorParams, TransferFunction)):
-        raise TypeError("operator must be None, OperatorParams or a TransferFunction impedance; "
-                        f"got {type(operator).__name__}")
-    return m, wall
-
-
-def _plant(b, m, operator):
-    """``(A, B, C, has_spring)`` of device + hand; numpy twin of ``device_state_space``."""
-    if operator is None or (isinstance(operator, OperatorParams) and not operator.holding):
-        return (np.array([[0.0, 1.0], [0.0, -b / m]]), np.array([[0.0], [1.0 / m]]),
-                np.eye(2), False)
-    if isinstance(operator, OperatorParams):
-        mh, bh, kh = (check_real(f"operator.{n}", getattr(operator, n), low=0.0)
-                      for n in ("mass", "damping", "stiffness"))
-        M = m + mh
-        return (np.array([[0.0, 1.0], [-kh / M, -(b + bh) / M]]), np.array([[0.0], [1.0 / M]]),
-                np.eye(2), kh > 0)
-    model = device_state_space(m, b, operator)
-    return model.A, model.B, model.C, model.has_spring
-
-
-def _loop_increment(b, m, wall, operator):
-    """``M − I`` of the deflated closed loop (module docstring), computed without cancellation.
-
-    ``exp([[A, I], [0, 0]] T) = [[Φ, Ψ], [0, I]]`` with ``Ψ = ∫₀ᵀ e^{As} ds``
-    gives ``Φ − I = A Ψ`` and ``Γ = Ψ B`` to full relative precision. The
-    eigenvalues ``μ`` of ``M − I`` then give ``|1 + μ| − 1`` accurately, even
-    for modes near ``z = 1`` (slow devices: ``ρ − 1 ~ 10⁻⁸``).
-    """
-    A, Bf, C, spring = _plant(b, m, operator)
-    n = A.shape[0]
-    aug = np.zeros((2 * n, 2 * n))
-    aug[:n, :n], aug[:n, n:] = A, np.eye(n)
-    Psi = expm(aug * wall.period)[:n, n:]
-    dPhi, Gam = A @ Psi, Psi @ Bf
-    a, bw, c, d = wall_difference_equation(wall)
-    Cy = C[0:1] if wall.sampling == "position" else C[1:2]
-    if c == 0.0:
-        D = dPhi + d * Gam @ Cy
-    else:
-        D = np.block([[dPhi + d * Gam @ Cy, c * Gam], [bw * Cy, np.array([[a - 1.0]])]])
-    K = float(wall.stiffness)
-    if wall.sampling == "velocity":
-        n_drift = int(not spring or K > 0)
-    else:
-        n_drift = int(K == 0 and not spring)
-    if n_drift:
-        _, sv, vt = svd(D)
-        if sv[-1] > 1e-9 * (1.0 + np.linalg.norm(D)):
-            raise RuntimeError(f"expected an eigenvalue at z = 1 (drift mode); smallest "
-                               f"singular value of M − I is {sv[-1]:.3g}")
-        Q = vt[:-n_drift].T       # orthonormal complement of the drift eigenvector
-        D = Q.T @ D @ Q
-    return D
-
-
 def _increments(b, device_mass, stiffness, damping, period, sampling, method, operator):
-    m, wall = _check_problem(device_mass, stiffness, damping, period, sampling, method, operator)
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, sampling, method,
+                                 operator)
     b = check_real("b", b, low=0.0, unit="N·s/m")
-    return np.linalg.eigvals(_loop_increment(b, m, wall, operator))
-
-
-def _radius_minus_one(mu):
-    """``max |1 + μ| − 1`` without cancellation."""
-    return float(np.max((2 * mu.real + np.abs(mu) ** 2) / (np.abs(1 + mu) + 1)))
+    return np.linalg.eigvals(loop_increment(b, m, wall, operator))
 
 
 def closed_loop_eigenvalues(b, device_mass, stiffness, damping, period, sampling, method,
@@ -291,7 +207,7 @@ def closed_loop_spectral_radius(b, device_mass, stiffness, damping, period, samp
         ``ρ < 1``.
     """
     mu = _increments(b, device_mass, stiffness, damping, period, sampling, method, operator)
-    return 1.0 + _radius_minus_one(mu)
+    return 1.0 + radius_minus_one(mu)
 
 
 def damping_scale(stiffness, damping, period, device_mass):
@@ -309,227 +225,6 @@ def damping_scale(stiffness, damping, period, device_mass):
     """
     s = float(stiffness) * float(period) / 2.0 + abs(float(damping))
     return s if s > 0 else 1e-3 * float(device_mass) / float(period)
-
-
-@dataclass
-class SimulationSettings:
-    """How :func:`simulation_verdict` runs and judges a Drake simulation.
-
-    Attributes
-    ----------
-    device_model : str
-        ``"continuous"``: RK5 with fixed step ``T/substeps``. ``"discrete"``:
-        Drake's ``DiscreteTimeApproximation``.
-    substeps : int or None
-        Fixed RK5 steps per period (≥ 1). ``None`` picks
-        ``n = ⌈λ T / 0.05⌉``, with ``λ`` the largest ``|eigenvalue|`` of the
-        device + hand. RK5's relative truncation error per step,
-        ``(λ h)⁶ / 720``, is then below 2e-11. The stiff virtual spring is in
-        the discrete wall and does not count.
-    cycles : float
-        Energy oscillations per window (≥ 2) in the initial window length;
-        see :func:`simulation_verdict`.
-    min_window, max_window : int
-        Bounds on the window length ``L`` (samples).
-    max_samples : int
-        Horizon limit (samples).
-    agreement : float
-        Consecutive growth-rate estimates that agree to this relative
-        tolerance end the run.
-    resolution : float
-        Absolute agreement floor, relative to the damping scale ``s`` of
-        :func:`damping_scale`. Estimates that agree to
-        ``resolution · s · T/(2M)`` per sample also end the run. That is the
-        growth rate a change of ``resolution · s`` in ``b`` makes (a damper on
-        the moving mass ``M``). It is also the resolution of the simulation
-        solver's ``b*``.
-    initial_state : tuple of float
-        Device ``(x_0 (m), v_0 (m/s))``.
-    wall_state_offset : float
-        Offset of the wall state from its consistent value (m). Together
-        with ``initial_state`` this makes the initial state generic, so that
-        every mode is excited. A mode can be nearly cancelled by a sampling
-        zero, like the position-Tustin pole near ``z = −1``. The consistent
-        initialisation barely excites such a mode, and a decaying transient
-        would then hide it.
-    """
-
-    device_model: str = "continuous"
-    substeps: object = None
-    cycles: float = 10.0
-    min_window: int = 32
-    max_window: int = 8192
-    max_samples: int = 60000
-    agreement: float = 0.05
-    resolution: float = 1e-5
-    initial_state: tuple = (1.0e-3, 0.0137)
-    wall_state_offset: float = 0.37e-3
-
-
-@dataclass
-class SimulationVerdict:
-    """The outcome of one :func:`simulation_verdict` run.
-
-    Attributes
-    ----------
-    stable : bool
-    growth_rate : float
-        Estimated ``ln ρ`` per sample: the growth exponent of the
-        Hann-averaged energy divided by ``2L``. ``±inf`` for the early exits.
-    samples : int
-        Samples simulated.
-    window : int
-        Final window length ``L`` (samples).
-    reason : str
-        ``"converged"``: two consecutive estimates agree. ``"diverged"`` or
-        ``"decayed"``: the energy left ``[1e-24, 1e24] × E₀``. ``"horizon"``:
-        ``max_samples`` was reached and the last estimate is used.
-    elapsed : float
-        Wall-clock seconds, including building the diagram.
-    """
-
-    stable: bool
-    growth_rate: float
-    samples: int
-    window: int
-    reason: str
-    elapsed: float
-
-
-def _hann(n):
-    return np.sin(np.pi * (np.arange(n) + 0.5) / n) ** 2
-
-
-def simulation_verdict(b, device_mass, stiffness, damping, period, sampling, method,
-                       operator=None, settings=None):
-    """Judge stability at ``b`` from the energy of a Drake simulation.
-
-    Parameters
-    ----------
-    b, device_mass, stiffness, damping, period, sampling, method
-        As in :func:`closed_loop_eigenvalues`.
-    operator : OperatorParams, TransferFunction or None
-        The grasping hand. The energy of a transfer-function hand counts its
-        mass and static stiffness, not its internal states. Those states
-        still act through ``v`` and the springs, which the energy observes.
-    settings : SimulationSettings or None
-        ``None``: defaults.
-
-    Returns
-    -------
-    SimulationVerdict
-
-    Notes
-    -----
-    The run simulates
-    :func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticRenderingDiagram`
-    from a generic initial state, and records the loop energy ``E_k``
-    (:func:`~teleop_drake.diagrams.haptic_rendering.haptic_energy`) at every
-    sample. This is the physical energy of the device, the hand and the
-    virtual springs, measured relative to the equilibrium family when velocity
-    is sampled. Cut into windows of ``L`` samples, each window ``j`` gives a
-    Hann-weighted mean ``Ē_j``, and ``g_j = ln(Ē_j / Ē_{j−1}) / (2L)``; window 0
-    is transient and never used. The run stops when ``g_j`` and ``g_{j−1}``
-    agree (``settings.agreement``, ``settings.resolution``), and the verdict
-    is ``stable ⇔ g < 0``. If six windows pass without agreement, ``L`` is
-    doubled, re-using the samples already simulated.
-
-    Why the horizon is long enough. Once the faster modes have decayed, the
-    energy of the dominant pair ``ρ e^{±jθ}`` is
-    ``E_k = ρ^{2k} (α + β cos(2kθ + φ))`` with ``|β| ≤ α``. Equal Hann weights
-    in every window give ``Ē_j / Ē_{j−1} = ρ^{2L} (1 + ε_j)``. The growth
-    factor cancels exactly, and ``|ε_j| ≤ 2 |W(f)| ≈ 2/(π f (f² − 1))``, the
-    Hann window's leakage at ``f = L·φ/(2π)`` energy oscillations per window,
-    where ``φ = min(2θ mod 2π, 2π − 2θ mod 2π)``. For ``f = 10`` that is 6e-4,
-    so ``ln ρ`` per sample is off by at most ``3e-4/L``.
-
-    The first window is tied to the loop's slowest oscillation, the device on
-    the virtual and hand springs at ``ω₀ = √((K + kh)/M)``:
-    ``L = cycles · π/(ω₀ T)``. When the critical mode sits near the Nyquist
-    frequency (``θ ≈ π``), the energy beats slowly and ``f`` is smaller than
-    planned. The biases of consecutive windows then differ, the estimates
-    disagree, and ``L`` doubles until they agree. Transients of the other
-    modes bias ``g_j`` by a term that decays geometrically with ``j``; the
-    same agreement test bounds it by about the difference of consecutive
-    estimates.
-
-    The critical mode's ``ln ρ`` changes with ``b`` at about ``T/(2M)`` per
-    N·s/m. The agreement floor ``resolution · s · T/(2M)`` is therefore a
-    resolution of ``resolution · s`` in ``b*`` (``s`` =
-    :func:`damping_scale`). With the defaults that is 1e-5 of
-    ``KT/2 + |B|``.
-    """
-    settings = settings or SimulationSettings()
-    m, wall = _check_problem(device_mass, stiffness, damping, period, sampling, method, operator)
-    b = check_real("b", b, low=0.0, unit="N·s/m")
-    if float(settings.cycles) < 2 or int(settings.max_samples) < 4 * int(settings.min_window):
-        raise ValueError("settings need cycles ≥ 2 and max_samples ≥ 4 min_window")
-    start = time.perf_counter()
-    cfg = HapticRenderingConfig(
-        device_mass=m, device_damping=b, stiffness=wall.stiffness, damping=wall.damping,
-        period=wall.period, sampling=sampling, method=method, operator=operator,
-        initial_state=list(settings.initial_state), device_model=settings.device_model,
-        wall_state_offset=settings.wall_state_offset)
-    diagram, handles = MakeHapticRenderingDiagram(cfg)
-    T = float(wall.period)
-    substeps = settings.substeps
-    if substeps is None:
-        lam = float(np.max(np.abs(np.linalg.eigvals(handles.model.A))))
-        substeps = max(1, math.ceil(lam * T / 0.05))
-    sim = make_haptic_simulator(diagram, handles, substeps=substeps)
-    ctx = sim.get_mutable_context()
-    M, kh = handles.model.moving_mass, handles.model.static_stiffness
-    w0 = math.sqrt((float(wall.stiffness) + kh) / M)
-    max_window = int(settings.max_window)
-    L = max_window if w0 == 0 else math.ceil(settings.cycles * math.pi / (w0 * T))
-    L = int(min(max(L, settings.min_window), max_window))
-    floor = float(settings.resolution) * damping_scale(wall.stiffness, wall.damping, T, m) \
-        * T / (2 * M)
-    lag = handles.force_lag
-    energy = np.zeros(0)
-    max_samples = int(settings.max_samples)
-
-    def extend(n_target):
-        """Simulate to sample ``n_target``; return an early-exit reason or None."""
-        nonlocal energy
-        while energy.size < n_target:
-            n = min(n_target, energy.size + max(L, 256))
-            sim.AdvanceTo(n * T)
-            states = handles.device_log.FindLog(ctx).data()
-            forces = handles.force_log.FindLog(ctx).data()[0]
-            k = slice(energy.size, n)
-            e = haptic_energy(cfg, states[0, k], states[1, k], forces[k.start + lag:n + lag])
-            energy = np.concatenate([energy, e])
-            if not np.all(np.isfinite(e)) or np.max(e) > _EXIT * energy[0]:
-                return "diverged"
-            if np.max(e) < energy[0] / _EXIT:
-                return "decayed"
-        return None
-
-    reason, g, stalled = "horizon", float("nan"), 0
-    with np.errstate(all="ignore"):
-        exit_reason = extend(4 * L)
-        while exit_reason is None:
-            n_w = energy.size // L
-            weights = _hann(L)
-            means = energy[:n_w * L].reshape(n_w, L) @ weights / weights.sum()
-            rates = np.diff(np.log(means[1:])) / (2 * L)
-            g = float(rates[-1])
-            if abs(rates[-1] - rates[-2]) <= max(settings.agreement * abs(g), floor):
-                reason = "converged"
-                break
-            stalled += 1
-            if stalled >= 3 and 2 * L <= max_window:
-                L, stalled = 2 * L, 0
-                exit_reason = extend(max(4 * L, energy.size))
-                continue
-            if energy.size + L > max_samples:
-                break
-            exit_reason = extend(energy.size + L)
-        if exit_reason is not None:
-            reason, g = exit_reason, (math.inf if exit_reason == "diverged" else -math.inf)
-    return SimulationVerdict(bool(g < 0), float(g), int(energy.size), L, reason,
-                             time.perf_counter() - start)
 
 
 @dataclass
@@ -594,117 +289,58 @@ def _runs(grid, stable):
     return runs
 
 
-def critical_device_damping(device_mass, stiffness, damping, period, sampling, method,
-                            operator=None, *, solver="eigenvalue", rtol=None, b_max=None,
-                            check_interval=None, settings=None, full_output=False):
-    """Smallest device damping ``b ≥ 0`` for which the loop is asymptotically stable.
+def critical_damping_scan(rate, grid, *, solver, resolution, rtol, check_interval, b_max,
+                          margin=0.0, verdicts=None, start=None):
+    """Smallest ``b`` with ``rate(b) < 0``: the scan and root search of :func:`critical_device_damping`.
 
     Parameters
     ----------
-    device_mass : float
-        ``m`` (kg, > 0).
-    stiffness, damping : float
-        Virtual ``K`` (N/m, ≥ 0) and ``B`` (N·s/m).
-    period : float
-        ``T`` (s, > 0).
-    sampling : {"position", "velocity"}
-    method : {"backward_difference", "tustin"}
-        The wall's discretisation. The name follows the issue; the
-        algorithm is chosen by ``solver``.
-    operator : OperatorParams, TransferFunction or None
-        ``None``: released device (``Zh = 0``). ``TransferFunction``: a passive
-        ``Zh(s)``.
-    solver : {"eigenvalue", "simulation"}
-        Spectral radius of the exact discretisation, or the Drake energy
-        verdict (module docstring).
-    rtol : float or None
-        Relative tolerance on ``b*``. Defaults: 1e-10 (eigenvalue), 1e-4
-        (simulation).
-    b_max : float or None
-        Top of the scan (N·s/m). Default ``10⁴ ×`` :func:`damping_scale`.
-    check_interval : bool or None
-        Keep scanning above ``b*`` to test that the stable set is an
-        interval. Default: ``True`` for the eigenvalue solver, ``False`` for
-        the simulation solver (one run per grid point).
-    settings : SimulationSettings or None
-        Simulation solver options.
-    full_output : bool
-        Return a :class:`CriticalDamping` instead of the float.
+    rate : callable ``float -> float``
+        Negative ⇔ stable at device damping ``b`` (N·s/m), continuous in ``b``
+        across the stability boundary (``±inf`` allowed for early-exit
+        verdicts). The eigenvalue solver passes ``ρ(b) − 1 + margin``; the
+        Drake verdict
+        (:func:`~teleop_drake.diagrams.haptic_stability.simulated_critical_device_damping`)
+        the measured energy growth rate.
+    grid : ndarray, shape (n,)
+        Increasing scan points (N·s/m); those above ``b_max`` are dropped.
+    solver : str
+        Recorded in the result.
+    resolution : float
+        ``b*`` at or below it is reported as 0 (N·s/m).
+    rtol : float
+        Relative tolerance of the root search.
+    check_interval : bool
+        Evaluate the rest of the grid to test that the stable set is an interval.
+    b_max : float
+        Top of the scan (N·s/m).
+    margin : float
+        ``rate``'s offset from the boundary itself: if the bracket's unstable
+        end has ``rate ≥ margin``, the root of ``rate − margin`` is refined.
+    verdicts : list or None
+        Stored in the result (the caller's record of its evaluations).
+    start : float or None
+        ``time.perf_counter()`` at the start of the caller's computation.
 
     Returns
     -------
-    float or CriticalDamping
-        ``b*`` (N·s/m). It is 0 if ``b = 0`` is stable, or if the boundary lies
-        within the solver's resolution of 0 (see
-        :attr:`CriticalDamping.resolution`: loops marginal at ``b = 0`` and
-        stable for every ``b > 0``). It is ``inf`` if nothing up to ``b_max``
-        is stable.
-
-    Notes
-    -----
-    Stability need not be monotone in ``b``. The scan therefore goes upward
-    from ``b = 0``, over ``b = s·2^{j/8}`` (eigenvalue) or ``s·2^j``
-    (simulation), with ``s`` = :func:`damping_scale` and ``b`` from
-    ``10⁻⁶ s`` (eigenvalue) or ``2⁻¹⁰ s`` (simulation) up to ``b_max``. The
-    first stable grid point brackets ``b*`` with the previous one. Brent's
-    method (bisection safeguarded by secant steps) then refines the root of
-    a continuous function that changes sign at the stability boundary:
-    ``ρ(b) − 1`` for the eigenvalue solver (the verdicts of the scan use
-    the margin), and the measured energy growth rate for the simulation
-    solver. Early-exit verdicts (``±inf`` rates) are bisected until both
-    ends are finite. If stable grid points
-    above ``b*`` are followed by unstable ones, the stable set is not an
-    interval and a :class:`StabilityIntervalWarning` is issued.
+    CriticalDamping
     """
-    start = time.perf_counter()
-    m, wall = _check_problem(device_mass, stiffness, damping, period, sampling, method, operator)
-    if solver not in _SOLVERS:
-        raise ValueError(f"solver must be one of {_SOLVERS}; got {solver!r}")
-    scale = damping_scale(wall.stiffness, wall.damping, wall.period, m)
-    b_max = 1e4 * scale if b_max is None else check_real("b_max", b_max, low=0.0, strict=True,
-                                                    unit="N·s/m")
-    eig = solver == "eigenvalue"
-    rtol = (1e-10 if eig else 1e-4) if rtol is None else check_real("rtol", rtol, low=0.0,
-                                                               strict=True)
-    check_interval = eig if check_interval is None else bool(check_interval)
-    verdicts = []
-
-    if eig:
-        def f(b):
-            mu = _increments(b, m, wall.stiffness, wall.damping, wall.period, sampling, method,
-                             operator)
-            return _radius_minus_one(mu) + STABILITY_MARGIN
-        grid = scale * 2.0 ** (np.arange(-160, 1000) / 8.0)
-    else:
-        def f(b):
-            v = simulation_verdict(b, m, wall.stiffness, wall.damping, wall.period, sampling,
-                                   method, operator, settings)
-            verdicts.append((b, v))
-            return v.growth_rate
-        grid = scale * 2.0 ** np.arange(-10, 200, dtype=float)
+    start = time.perf_counter() if start is None else start
+    verdicts = [] if verdicts is None else verdicts
     grid = grid[grid <= b_max * (1 + 1e-12)]
     evaluations = 0
 
     def value(b):
         nonlocal evaluations
         evaluations += 1
-        return f(b)
-
-    if eig:
-        moving = m + (float(operator.mass) if isinstance(operator, OperatorParams)
-                      and operator.holding else 0.0)
-        if isinstance(operator, TransferFunction):
-            moving = device_state_space(m, 0.0, operator).moving_mass
-        resolution = 10 * STABILITY_MARGIN * 2 * moving / float(wall.period)
-    else:
-        resolution = float((settings or SimulationSettings()).resolution) * scale
+        return rate(b)
 
     def result(b_star, bracket, runs, interval):
         if 0 < b_star <= resolution:
             b_star = 0.0
-        out = CriticalDamping(b_star, solver, resolution, bracket, runs, interval, evaluations,
-                              verdicts, time.perf_counter() - start)
-        return out if full_output else b_star
+        return CriticalDamping(b_star, solver, resolution, bracket, runs, interval, evaluations,
+                               verdicts, time.perf_counter() - start)
 
     at_zero = value(0.0)
     if at_zero < 0:
@@ -735,10 +371,10 @@ def critical_device_damping(device_mass, stiffness, damping, period, sampling, m
                 break
     if hi - lo > rtol * hi:
         target = value
-        if eig and fa >= STABILITY_MARGIN:
+        if margin and fa >= margin:
             # the boundary itself, ρ = 1 (the margin only guards the verdicts)
             def target(b):
-                return value(b) - STABILITY_MARGIN
+                return value(b) - margin
         b_star = brentq(target, lo, hi, xtol=1e-300, rtol=max(rtol, 4 * np.finfo(float).eps),
                         maxiter=200)
     else:
@@ -753,8 +389,83 @@ def critical_device_damping(device_mass, stiffness, damping, period, sampling, m
             warnings.warn(
                 f"the stabilising set of b is not an interval on [0, {b_max:.4g}] N·s/m: "
                 f"stable grid runs {[(round(a, 6), round(c, 6)) for a, c in runs]}",
-                StabilityIntervalWarning, stacklevel=2)
+                StabilityIntervalWarning, stacklevel=3)
     return result(float(b_star), (float(lo), float(hi)), runs, interval)
+
+
+def critical_device_damping(device_mass, stiffness, damping, period, sampling, method,
+                            operator=None, *, rtol=1e-10, b_max=None, check_interval=True,
+                            full_output=False):
+    """Smallest device damping ``b ≥ 0`` for which the exact sampled loop is asymptotically stable.
+
+    Parameters
+    ----------
+    device_mass : float
+        ``m`` (kg, > 0).
+    stiffness, damping : float
+        Virtual ``K`` (N/m, ≥ 0) and ``B`` (N·s/m).
+    period : float
+        ``T`` (s, > 0).
+    sampling : {"position", "velocity"}
+    method : {"backward_difference", "tustin"}
+        The wall's discretisation.
+    operator : OperatorParams, TransferFunction or None
+        ``None``: released device (``Zh = 0``). ``TransferFunction``: a passive
+        ``Zh(s)``.
+    rtol : float
+        Relative tolerance on ``b*``.
+    b_max : float or None
+        Top of the scan (N·s/m). Default ``10⁴ ×`` :func:`damping_scale`.
+    check_interval : bool
+        Keep scanning above ``b*`` to test that the stable set is an
+        interval.
+    full_output : bool
+        Return a :class:`CriticalDamping` instead of the float.
+
+    Returns
+    -------
+    float or CriticalDamping
+        ``b*`` (N·s/m). It is 0 if ``b = 0`` is stable, or if the boundary lies
+        within the resolution of 0 (see :attr:`CriticalDamping.resolution`:
+        loops marginal at ``b = 0`` and stable for every ``b > 0``). It is
+        ``inf`` if nothing up to ``b_max`` is stable.
+
+    Notes
+    -----
+    The verdict is the spectral radius of the exact ZOH discretisation
+    (:func:`closed_loop_spectral_radius`); the Drake simulation verdict on the
+    same loop is
+    :func:`~teleop_drake.diagrams.haptic_stability.simulated_critical_device_damping`.
+    Stability need not be monotone in ``b``. The scan
+    (:func:`critical_damping_scan`) therefore goes upward from ``b = 0``, over
+    ``b = s·2^{j/8}``, with ``s`` = :func:`damping_scale` and ``b`` from
+    ``10⁻⁶ s`` up to ``b_max``. The first stable grid point brackets ``b*``
+    with the previous one. Brent's method (bisection safeguarded by secant
+    steps) then refines the root of ``ρ(b) − 1``, a continuous function that
+    changes sign at the stability boundary (the verdicts of the scan use
+    the margin). If stable grid points above ``b*`` are followed by
+    unstable ones, the stable set is not an interval and a
+    :class:`StabilityIntervalWarning` is issued.
+    """
+    start = time.perf_counter()
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, sampling, method,
+                                 operator)
+    scale = damping_scale(wall.stiffness, wall.damping, wall.period, m)
+    b_max = 1e4 * scale if b_max is None else check_real("b_max", b_max, low=0.0, strict=True,
+                                                    unit="N·s/m")
+    rtol = check_real("rtol", rtol, low=0.0, strict=True)
+
+    def rate(b):
+        mu = _increments(b, m, wall.stiffness, wall.damping, wall.period, sampling, method,
+                         operator)
+        return radius_minus_one(mu) + STABILITY_MARGIN
+
+    moving = device_state_space(m, 0.0, operator).moving_mass
+    out = critical_damping_scan(
+        rate, scale * 2.0 ** (np.arange(-160, 1000) / 8.0), solver="eigenvalue",
+        resolution=10 * STABILITY_MARGIN * 2 * moving / float(wall.period), rtol=rtol,
+        check_interval=bool(check_interval), b_max=b_max, margin=STABILITY_MARGIN, start=start)
+    return out if full_output else out.damping
 
 
 def released_position_bd_threshold(device_mass, stiffness, damping, period):
@@ -777,7 +488,7 @@ def released_position_bd_threshold(device_mass, stiffness, damping, period):
         boundary ``a₃² − a₀² = a₃ a₁ − a₀ a₂``, a complex pair is on the unit
         circle. Returns 0 if ``b → 0⁺`` is already stable.
     """
-    m, wall = _check_problem(device_mass, stiffness, damping, period, "position",
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, "position",
                              "backward_difference", None)
     K, B, T = float(wall.stiffness), float(wall.damping), float(wall.period)
 
@@ -831,7 +542,7 @@ def released_velocity_threshold(device_mass, stiffness, damping, period, method)
         else 0 (N·s/m). A result of 0 means ``b → 0⁺`` is stable. The loop is
         marginal at ``b = 0`` itself when ``B = 0``.
     """
-    m, wall = _check_problem(device_mass, stiffness, damping, period, "velocity", method, None)
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, "velocity", method, None)
     K, B, T = float(wall.stiffness), float(wall.damping), float(wall.period)
     if B < 0:
         raise ValueError(f"damping must be ≥ 0 for the closed form; got {B!r}")
@@ -895,7 +606,7 @@ def worst_passive_operator(b, device_mass, stiffness, damping, period, sampling,
     A radius above 1 proves that the bound tested is not robust; a radius
     below 1 is evidence, not proof, that it is.
     """
-    m, wall = _check_problem(device_mass, stiffness, damping, period, sampling, method, None)
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, sampling, method, None)
     b = check_real("b", b, low=0.0, unit="N·s/m")
     mh_max = check_real("max_hand_mass", max_hand_mass, low=1e-4, strict=True, unit="kg")
     bh_min = check_real("min_hand_damping", min_hand_damping, low=0.0, strict=True, unit="N·s/m")

@@ -39,7 +39,6 @@ from scipy.signal import cont2discrete
 from teleop_drake.diagrams.haptic_rendering import (
     HapticRenderingConfig,
     MakeHapticRenderingDiagram,
-    device_state_space,
     haptic_energy,
     simulate_haptic,
 )
@@ -49,14 +48,15 @@ from teleop_drake.systems.manipulators import (
     ManipulatorParams,
     OperatorParams,
 )
-from teleop_drake.systems.sampling import (
-    MakeVirtualWall,
+from teleop_drake.haptics.device import device_state_space
+from teleop_drake.haptics.wall import (
     VirtualWallParams,
     check_virtual_wall,
     virtual_wall_response,
     wall_difference_equation,
     wall_initial_state,
 )
+from teleop_drake.systems.sampling import MakeVirtualWall
 from teleop_drake.twoport.fourchannel import TransferFunction
 
 CASES = list(itertools.product(("position", "velocity"), ("backward_difference", "tustin")))

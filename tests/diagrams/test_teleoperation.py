@@ -14,7 +14,7 @@ from teleop_drake.diagrams.teleoperation import (
 )
 from teleop_drake.systems.communication import delay_samples
 from teleop_drake.systems.controllers import controller_state_space
-from teleop_drake.systems.manipulators import OperatorParams, _master_coefficients
+from teleop_drake.manipulator_models import OperatorParams, master_coefficients
 from teleop_drake.twoport import four_channel_network
 
 
@@ -62,7 +62,7 @@ def test_linearised_diagram_matches_hybrid_matrix(arch):
 def exact_recursion(cfg, h, K, B, slave0, duration):
     """The sampled-data loop built from scipy's exact ZOH discretisation."""
     T, N = cfg.time_step, h.delay_steps
-    Am, Bm, row = _master_coefficients(cfg.master, cfg.operator)
+    Am, Bm, row = master_coefficients(cfg.master, cfg.operator)
     Adm, Bdm, *_ = cont2discrete((Am, Bm, np.eye(2), np.zeros((2, 4))), T, "zoh")
     ms, bs = cfg.slave.mass, cfg.slave.damping
     As = np.array([[0, 1], [-K / ms, -(bs + B) / ms]])

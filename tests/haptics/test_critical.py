@@ -15,18 +15,21 @@ import pytest
 from scipy.optimize import brentq
 
 from teleop_drake.haptics import critical
-from teleop_drake.haptics.critical import (
+from teleop_drake.diagrams.haptic_stability import (
     SimulationSettings,
+    simulated_critical_device_damping,
+    simulation_verdict,
+)
+from teleop_drake.haptics.critical import (
     StabilityIntervalWarning,
     closed_loop_eigenvalues,
     closed_loop_spectral_radius,
     critical_device_damping,
     released_position_bd_threshold,
     released_velocity_threshold,
-    simulation_verdict,
     worst_passive_operator,
 )
-from teleop_drake.systems.manipulators import OperatorParams
+from teleop_drake.manipulator_models import OperatorParams
 from teleop_drake.twoport.fourchannel import TransferFunction
 
 BD, TU = "backward_difference", "tustin"
@@ -65,7 +68,7 @@ def test_eigenvalue_and_simulation_solvers_agree(case):
     of 10 or more.
     """
     eig = critical_device_damping(*case, full_output=True)
-    sim = critical_device_damping(*case, solver="simulation", full_output=True)
+    sim = simulated_critical_device_damping(*case, full_output=True)
     assert 0 < eig.damping < math.inf and eig.interval
     rel = abs(sim.damping - eig.damping) / eig.damping
     assert rel <= 1e-3, f"eigenvalue b* = {eig.damping:.7g}, simulation b* = {sim.damping:.7g}"
@@ -191,7 +194,7 @@ def test_hand_with_internal_dynamics_agrees():
     maxwell = TransferFunction([0.1, 0.0]) + TransferFunction([500.0 * 2.0], [2.0, 500.0])
     case = (0.1, 1e4, 2.0, 1e-3, "position", BD, maxwell)
     eig = critical_device_damping(*case)
-    sim = critical_device_damping(*case, solver="simulation")
+    sim = simulated_critical_device_damping(*case)
     assert eig == pytest.approx(1.93858445, rel=1e-7)     # below the released 3.07
     assert sim == pytest.approx(eig, rel=1e-3)             # measured 2.4e-5
 
@@ -248,8 +251,8 @@ def test_stable_at_zero_and_timing_fields():
 
 def test_validation():
     good = (1.0, 1e4, 20.0, 1e-3, "position", BD)
-    with pytest.raises(ValueError, match="solver"):
-        critical_device_damping(*good, solver="nyquist")
+    with pytest.raises(ValueError, match="rtol"):
+        critical_device_damping(*good, rtol=0.0)
     with pytest.raises(ValueError, match="b must"):
         closed_loop_spectral_radius(-1.0, *good)
     with pytest.raises(ValueError, match="device_mass"):
@@ -295,7 +298,7 @@ def test_solvers_agree_on_a_sweep(device_model):
         eig = critical_device_damping(*case)
         if eig == math.inf:
             continue
-        sim = critical_device_damping(*case, solver="simulation", settings=settings)
+        sim = simulated_critical_device_damping(*case, settings=settings)
         scale = critical.damping_scale(K, B, T, m)
         if eig <= 1e-3 * scale:
             assert sim <= 1e-3 * scale, (case, eig, sim)
