@@ -6,7 +6,7 @@ What is measured
   25 × 25-node (625 nodes, 1152 CST triangles) block, bottom edge fixed;
   the project brief's budget is 0.5 s.
 * **Controllability study**: the default
-  :func:`~teleop_drake.controllability.needle_controllability_study`
+  :func:`~teleop_drake.controllability.needle_study.needle_controllability_study`
   (nominal point, 18 deviations, 4 path samples); budget 10 s.
 * **Online estimator in Drake**: one 1 kHz tick of
   :class:`~teleop_drake.systems.estimators.OnlineEstimator` with the §7.6
@@ -65,7 +65,7 @@ def fem_assembly(repeats):
 
 
 def controllability_study(repeats):
-    from teleop_drake.controllability import needle_controllability_study
+    from teleop_drake.controllability.needle_study import needle_controllability_study
 
     return best_of(repeats, needle_controllability_study)
 

@@ -18,9 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from teleop_drake.claims import make_claim
-from teleop_drake.haptics import bounds as hb
 from teleop_drake.diagrams.haptic_stability import simulated_critical_device_damping
+from teleop_drake.haptics import bounds as hb
 from teleop_drake.haptics import critical as hc
+from teleop_drake.haptics import printed_forms as pf
+from teleop_drake.manipulator_models import OperatorParams
 from teleop_drake.montecarlo import read_records, run_monte_carlo
 from teleop_drake.plotting import (
     axis_label,
@@ -30,7 +32,6 @@ from teleop_drake.plotting import (
     subplots,
 )
 from teleop_drake.reproduce import ExperimentOutput, FigureWriter, experiment_main
-from teleop_drake.manipulator_models import OperatorParams
 
 _BD, _TU = "backward_difference", "tustin"
 
@@ -121,9 +122,9 @@ def run_analysis(cfg, quick=False):
                     K, B, T, sampling, method, model)
     n = 48 if quick else 128
     omega_t = np.pi * np.arange(1, n + 1) / n
-    surfaces = {f: hb.figure_surfaces(f, omega_t=omega_t, swept_values=np.linspace(
-        *hb.FIGURES[f].swept_range, 11 if quick else 26)) for f in hb.FIGURES}
-    return {"worst": worst, "checks": hb.closed_form_checks(), "surfaces": surfaces}
+    surfaces = {f: pf.figure_surfaces(f, omega_t=omega_t, swept_values=np.linspace(
+        *pf.FIGURES[f].swept_range, 11 if quick else 26)) for f in pf.FIGURES}
+    return {"worst": worst, "checks": pf.closed_form_checks(), "surfaces": surfaces}
 
 
 def _released(td, sampling, method, cfg):

@@ -526,7 +526,7 @@ def controllability_results(cfg, writer):
     tolerance), physically scaled, balanced, orthogonal staircase, PBH — and
     the nonlinear CNL (8.23) plus the order-3 accessibility distribution
     ``[g, ad_f g, ad_f² g, ad_f³ g]`` (see
-    :func:`teleop_drake.controllability.needle_controllability_study`).
+    :func:`teleop_drake.controllability.needle_study.needle_controllability_study`).
 
     Parameters
     ----------
@@ -543,7 +543,7 @@ def controllability_results(cfg, writer):
         "results": dict}``.
     """
 
-    from teleop_drake.controllability import needle_controllability_study
+    from teleop_drake.controllability.needle_study import needle_controllability_study
 
     study = needle_controllability_study(cfg.controllability_needle)
     table = study.table()

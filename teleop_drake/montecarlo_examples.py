@@ -11,10 +11,12 @@ and a zero-order hold applies ``F_k`` over ``[kT, (k+1)T)``. Each sample draws
 ``B ∈ [−5, 20] N·s/m`` uniformly and gives two verdicts:
 
 * **eigenvalue**: the spectral radius of the exact ZOH-discretised closed loop
-  (:func:`haptic_wall_closed_loop`) is below 1;
-* **simulation**: a Drake diagram (continuous ``LinearSystem`` device, discrete
-  ``LinearSystem`` wall with direct feedthrough, ``ZeroOrderHold``) run for 2 s
-  from ``x = 0, v = 0.1 m/s`` ends with less energy than it started with
+  (:func:`haptic_wall_closed_loop`, the loop of :mod:`teleop_drake.haptics.loop`
+  with the device's discretisation in closed form, vectorised) is below 1;
+* **simulation**: the haptic rendering diagram
+  (:func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticRenderingDiagram`,
+  released device, position-sampled BD wall) run for 2 s from
+  ``x = 0, v = 0.1 m/s`` ends with less energy than it started with
   (:meth:`HapticWallSpec.evaluate`).
 
 Use ``"teleop_drake.montecarlo_examples:HAPTIC_WALL"`` (both verdicts and
@@ -26,9 +28,19 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LinearSystem, LogVectorOutput, ZeroOrderHold
+
+from teleop_drake.diagrams.haptic_rendering import (
+    HapticRenderingConfig,
+    MakeHapticRenderingDiagram,
+    make_haptic_simulator,
+)
+from teleop_drake.haptics.loop import (
+    closed_loop_increment,
+    radius_minus_one,
+    released_zoh_increment,
+    sampled_output,
+)
+from teleop_drake.haptics.wall import wall_coefficients
 
 __all__ = [
     "HAPTIC_WALL",
@@ -41,30 +53,6 @@ __all__ = [
 ]
 
 VERDICTS = ("both", "eigenvalue", "simulation")
-
-
-def _device(mass, damping):
-    a = np.array([[0.0, 1.0], [0.0, -damping / mass]])
-    b = np.array([[0.0], [1.0 / mass]])
-    return a, b
-
-
-def _phi(x):
-    """``φ1(x) = (eˣ − 1)/x`` and ``φ2(x) = (eˣ − 1 − x)/x²``, elementwise, to round-off.
-
-    ``φ2`` by its Taylor series ``Σ xᵏ/(k+2)!`` (k ≤ 17) where ``|x| < 1``:
-    the closed form cancels there (relative error ≈ 2ε/|x|); the series'
-    truncation is below ``1/19! < 1e-17``.
-    """
-    x = np.asarray(x, dtype=float)
-    small = np.abs(x) < 1.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        phi1 = np.where(x == 0.0, 1.0, np.expm1(x) / x)
-        phi2 = (np.expm1(x) - x) / (x * x)
-    series = np.zeros_like(x)
-    for k in range(17, -1, -1):   # Horner: 1/(k+2)! + x (…)
-        series = series * x + 1.0 / math.factorial(k + 2)
-    return phi1, np.where(small, series, phi2)
 
 
 def haptic_wall_closed_loop(mass, damping, stiffness, wall_damping, time_step):
@@ -102,30 +90,27 @@ def haptic_wall_closed_loop(mass, damping, stiffness, wall_damping, time_step):
         A_d = \\begin{bmatrix} 1 & T φ_1 \\\\ 0 & e^{x} \\end{bmatrix}, \\qquad
         B_d = \\frac{1}{m} \\begin{bmatrix} T^2 φ_2 \\\\ T φ_1 \\end{bmatrix}
 
-    (``expm`` of the augmented matrix in closed form; it matches
+    (:func:`~teleop_drake.haptics.loop.released_zoh_increment`: ``expm`` of the
+    augmented matrix in closed form; it matches
     ``scipy.signal.cont2discrete(..., method="zoh")`` to round-off, tested).
-    With ``F_k = −(K + B/T) x_k + (B/T) x_{k−1}``:
+    With ``F_k = −(K + B/T) x_k + (B/T) x_{k−1}`` (the wall state is
+    ``w_k = x_{k−1}``), :func:`~teleop_drake.haptics.loop.closed_loop_increment` gives:
 
     .. math::
 
         A_{cl} = \\begin{bmatrix} A_d - B_d [K + B/T,\\ 0] & B_d B/T \\\\
                  [1,\\ 0] & 0 \\end{bmatrix}.
     """
-    m, b, k, bw, t = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (
-        mass, damping, stiffness, wall_damping, time_step)))
-    x = -b * t / m
-    phi1, phi2 = _phi(x)
-    bd0, bd1 = t * t * phi2 / m, t * phi1 / m
-    gain = k + bw / t
-    a_cl = np.zeros(m.shape + (3, 3))
-    a_cl[..., 0, 0] = 1.0 - bd0 * gain
-    a_cl[..., 0, 1] = t * phi1
-    a_cl[..., 0, 2] = bd0 * bw / t
-    a_cl[..., 1, 0] = -bd1 * gain
-    a_cl[..., 1, 1] = np.exp(x)
-    a_cl[..., 1, 2] = bd1 * bw / t
-    a_cl[..., 2, 0] = 1.0
-    return a_cl
+    phi, gamma = released_zoh_increment(mass, damping, time_step, increment=False)
+    return _loop(phi, gamma, stiffness, wall_damping, time_step, increment=False)
+
+
+def _loop(phi, gamma, stiffness, wall_damping, time_step, *, increment):
+    """``A_cl`` or ``A_cl − I`` (:func:`~teleop_drake.haptics.loop.closed_loop_increment`)."""
+    k, bw, t = (np.asarray(v, dtype=float) for v in (stiffness, wall_damping, time_step))
+    return closed_loop_increment(phi, gamma, sampled_output("position"),
+                                 wall_coefficients(k, bw, t, "position", "backward_difference"),
+                                 increment=increment)
 
 
 def haptic_wall_spectral_radius(mass, damping, stiffness, wall_damping, time_step):
@@ -151,23 +136,25 @@ def haptic_wall_spectral_radius(mass, damping, stiffness, wall_damping, time_ste
         their broadcast shape (``numpy.linalg.eigvals`` over the stack; each
         element equals the scalar call bit for bit).
     """
-    a_cl = haptic_wall_closed_loop(mass, damping, stiffness, wall_damping, time_step)
-    rho = np.max(np.abs(np.linalg.eigvals(a_cl)), axis=-1)
-    return float(rho) if rho.ndim == 0 else rho
+    dphi, gamma = released_zoh_increment(mass, damping, time_step)
+    mu = np.linalg.eigvals(_loop(dphi, gamma, stiffness, wall_damping, time_step,
+                                 increment=True))
+    rho = 1.0 + radius_minus_one(mu)
+    return float(rho) if np.ndim(rho) == 0 else rho
 
 
 def simulate_haptic_wall(mass, damping, stiffness, wall_damping, time_step, duration,
                          initial_velocity):
     """Simulate the device against the sampled wall in Drake.
 
-    The diagram: ``device`` (continuous ``LinearSystem``, output ``[x, v]``)
-    → ``wall`` (discrete ``LinearSystem``, state ``x_{k−1}``, output
-    ``−K x − B (x − x_{k−1}) / T``, direct feedthrough, so the force of tick
-    ``k`` uses ``x_k``) → ``zoh`` (``ZeroOrderHold``) → device force.
-    Fixed-step RK3 with ``h = T`` takes one step per sample; between samples
-    the device (poles 0 and ``−b/m``) sees a held force, so the step is exact
-    to O((b T / m)^4), and unlike an error-controlled step it cannot collapse
-    on a diverging sample.
+    The diagram is
+    :func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticRenderingDiagram`
+    (released device, position-sampled backward-difference wall with a held
+    output, the ZOH), integrated by fixed-step RK5 with ``h = T``
+    (:func:`~teleop_drake.diagrams.haptic_rendering.make_haptic_simulator`):
+    between samples the device (poles 0 and ``−b/m``) sees a held force, so
+    the step is exact to O((b T / m)^6), and unlike an error-controlled step
+    it cannot collapse on a diverging sample.
 
     Parameters
     ----------
@@ -193,29 +180,16 @@ def simulate_haptic_wall(mass, damping, stiffness, wall_damping, time_step, dura
     state : ndarray, shape (2, n)
         ``[x (m), v (m/s)]`` at ``t``.
     """
-    builder = DiagramBuilder()
-    a, b = _device(mass, damping)
-    device = builder.AddNamedSystem(
-        "device", LinearSystem(a, b, np.eye(2), np.zeros((2, 1))))
-    wall = builder.AddNamedSystem("wall", LinearSystem(
-        A=[[0.0]], B=[[1.0, 0.0]], C=[[wall_damping / time_step]],
-        D=[[-(stiffness + wall_damping / time_step), 0.0]], time_period=time_step))
-    zoh = builder.AddNamedSystem("zoh", ZeroOrderHold(time_step, 1))
-    builder.Connect(device.get_output_port(), wall.get_input_port())
-    builder.Connect(wall.get_output_port(), zoh.get_input_port())
-    builder.Connect(zoh.get_output_port(), device.get_input_port())
-    logger = LogVectorOutput(device.get_output_port(), builder, publish_period=time_step)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3",
-                                         max_step_size=time_step, use_error_control=False),
-                         simulator)
-    context = simulator.get_mutable_context()
-    device.GetMyMutableContextFromRoot(context).SetContinuousState([0.0, initial_velocity])
-    simulator.Initialize()
+    config = HapticRenderingConfig(
+        device_mass=mass, device_damping=damping, stiffness=stiffness, damping=wall_damping,
+        period=time_step, sampling="position", method="backward_difference", operator=None,
+        initial_state=[0.0, initial_velocity], device_model="continuous",
+        wall_state_offset=time_step * initial_velocity)   # x_{-1} = x_0 - T v_0 + T v_0 = 0
+    diagram, handles = MakeHapticRenderingDiagram(config)
+    simulator = make_haptic_simulator(diagram, handles)
     with np.errstate(all="ignore"):
         simulator.AdvanceTo(duration)
-    log = logger.FindLog(simulator.get_context())
+    log = handles.device_log.FindLog(simulator.get_context())
     return log.sample_times().copy(), log.data().copy()
 
 

@@ -22,11 +22,7 @@ from pydrake.systems.primitives import (
 )
 
 from teleop_drake.controllability import (
-    ControlAffineModel,
-    MakeNeedleSpringTissueDiagram,
-    NeedleOperatingPoint,
     VectorField,
-    accessibility_fields,
     accessibility_report,
     balance_pair,
     controllable_subspace_dimension,
@@ -35,14 +31,24 @@ from teleop_drake.controllability import (
     kalman_matrix,
     lie_bracket,
     linear_controllability_report,
-    needle_characteristic_scales,
-    needle_controllability_study,
     pbh_test,
     rank_report,
-    rigid_needle_symbolic_controllability,
     scale_pair,
-    symbolic_lie_bracket,
+)
+from teleop_drake.controllability.control_affine import (
+    ControlAffineModel,
+    accessibility_fields,
     thesis_cnl_fields,
+)
+from teleop_drake.controllability.needle_study import (
+    MakeNeedleSpringTissueDiagram,
+    NeedleOperatingPoint,
+    needle_characteristic_scales,
+    needle_controllability_study,
+)
+from teleop_drake.controllability.symbolic import (
+    rigid_needle_symbolic_controllability,
+    symbolic_lie_bracket,
 )
 from teleop_drake.systems.needle import NeedleParams, needle_node_positions
 

@@ -142,6 +142,7 @@ from teleop_drake.diagrams.teleoperation import (
     four_channel_architecture,
     intent_trajectory,
 )
+from teleop_drake.haptics.wall import check_virtual_wall
 from teleop_drake.systems.communication import AddDelayLine, delay_samples
 from teleop_drake.systems.controllers import MakeFourChannelController
 from teleop_drake.systems.manipulators import (

@@ -1,47 +1,32 @@
-"""Haptic simulation systems: sampled virtual walls and their stability bounds (thesis ch. 6).
+"""Haptic rendering: sampled virtual walls and their stability (thesis ch. 6). Plain numpy.
 
-:mod:`teleop_drake.haptics.bounds` (plain numpy, imported here) gives the
-minimum device damping for robust stability against every passive operator.
-It covers the eight cases of ch. 6: position or velocity sampling, BD or
-Tustin wall, and the accurate (aliasing) or approximate (1/T) sampler model.
-:mod:`teleop_drake.haptics.critical` (imports pydrake; import it explicitly)
-gives the critical damping of the exact sampled loop, by eigenvalues or by
-Drake simulation, and the worst passive hand near a given damping.
+* :mod:`~teleop_drake.haptics.wall`: the virtual wall ``H(z)`` and its
+  difference equations (position/velocity sampling, BD/Tustin);
+* :mod:`~teleop_drake.haptics.device`: the device plus grasping hand as the
+  wall sees it;
+* :mod:`~teleop_drake.haptics.loop`: the exact ZOH-discretised closed loop;
+* :mod:`~teleop_drake.haptics.critical`: the critical device damping of that
+  loop (eigenvalues), the released-device thresholds and the worst passive
+  hand;
+* :mod:`~teleop_drake.haptics.bounds`: the minimum device damping for robust
+  stability against every passive operator (the general condition of
+  (6.4), (6.9), (6.13), (6.19) and its supremum);
+* :mod:`~teleop_drake.haptics.printed_forms`: the closed forms as printed in
+  §6.3 (``eq_6_5`` … ``eq_6_22``), their checks and the figure tables (import
+  the module).
+
+The Drake side is :mod:`teleop_drake.diagrams.haptic_rendering` (the loop as
+a diagram) and :mod:`teleop_drake.diagrams.haptic_stability` (its simulation
+verdict).
 """
 
 from .bounds import (
-    FIGURES,
     METHODS,
     MODELS,
-    PRINTED_FORMS,
     SAMPLINGS,
-    THESIS_CHECK_PARAMETERS,
-    ClosedFormCheck,
-    FigureSpec,
-    FigureSurfaces,
-    PrintedForm,
     WorstCaseDamping,
     aliasing_sum,
-    closed_form_checks,
     digital_integrator,
-    eq_6_4,
-    eq_6_5,
-    eq_6_6,
-    eq_6_7,
-    eq_6_9,
-    eq_6_10,
-    eq_6_10_corrected,
-    eq_6_12,
-    eq_6_12_corrected,
-    eq_6_13,
-    eq_6_15,
-    eq_6_17,
-    eq_6_17_corrected,
-    eq_6_19,
-    eq_6_20,
-    eq_6_22,
-    eq_6_22_corrected,
-    figure_surfaces,
     general_condition,
     minimum_device_damping,
     rotation_scaling_factor,
@@ -50,45 +35,44 @@ from .bounds import (
     virtual_wall_transfer_function,
     worst_case_device_damping,
 )
+from .critical import (
+    CriticalDamping,
+    StabilityIntervalWarning,
+    closed_loop_eigenvalues,
+    closed_loop_spectral_radius,
+    critical_device_damping,
+    released_position_bd_threshold,
+    released_velocity_threshold,
+    worst_passive_operator,
+)
+from .device import DeviceModel, device_state_space
+from .wall import VirtualWallParams, virtual_wall_response, wall_difference_equation
 
 __all__ = [
-    "FIGURES",
     "METHODS",
     "MODELS",
-    "PRINTED_FORMS",
     "SAMPLINGS",
-    "THESIS_CHECK_PARAMETERS",
-    "ClosedFormCheck",
-    "FigureSpec",
-    "FigureSurfaces",
-    "PrintedForm",
+    "CriticalDamping",
+    "DeviceModel",
+    "StabilityIntervalWarning",
+    "VirtualWallParams",
     "WorstCaseDamping",
     "aliasing_sum",
-    "closed_form_checks",
+    "closed_loop_eigenvalues",
+    "closed_loop_spectral_radius",
+    "critical_device_damping",
+    "device_state_space",
     "digital_integrator",
-    "eq_6_4",
-    "eq_6_5",
-    "eq_6_6",
-    "eq_6_7",
-    "eq_6_9",
-    "eq_6_10",
-    "eq_6_10_corrected",
-    "eq_6_12",
-    "eq_6_12_corrected",
-    "eq_6_13",
-    "eq_6_15",
-    "eq_6_17",
-    "eq_6_17_corrected",
-    "eq_6_19",
-    "eq_6_20",
-    "eq_6_22",
-    "eq_6_22_corrected",
-    "figure_surfaces",
     "general_condition",
     "minimum_device_damping",
+    "released_position_bd_threshold",
+    "released_velocity_threshold",
     "rotation_scaling_factor",
     "small_gain_satisfied",
     "virtual_wall_frequency_response",
+    "virtual_wall_response",
     "virtual_wall_transfer_function",
+    "wall_difference_equation",
     "worst_case_device_damping",
+    "worst_passive_operator",
 ]

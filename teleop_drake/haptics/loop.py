@@ -128,7 +128,7 @@ def _phi(x):
     return phi1, np.where(small, series, phi2)
 
 
-def released_zoh_increment(mass, damping, period):
+def released_zoh_increment(mass, damping, period, *, increment=True):
     """:func:`zoh_increment` of the released device ``1/(m s² + b s)``, in closed form.
 
     Parameters
@@ -136,11 +136,14 @@ def released_zoh_increment(mass, damping, period):
     mass, damping, period : float or array_like
         ``m`` (kg, > 0), ``b`` (N·s/m), ``T`` (s, > 0); they broadcast to a
         batch shape ``(...)``.
+    increment : bool
+        ``True``: ``Φ − I``; ``False``: ``Φ`` itself, each entry to full
+        relative precision (``e^x`` is not recovered from ``1 + (e^x − 1)``).
 
     Returns
     -------
     (ndarray, ndarray)
-        ``Φ − I``, shape ``(..., 2, 2)``, and ``Γ``, shape ``(..., 2, 1)``,
+        ``Φ − I`` (or ``Φ``), shape ``(..., 2, 2)``, and ``Γ``, shape ``(..., 2, 1)``,
         for the state ``[x (m), v (m/s)]``. With ``x = −bT/m``,
         ``φ1 = (eˣ − 1)/x`` and ``φ2 = (eˣ − 1 − x)/x²``:
         ``Φ − I = [[0, T φ1], [0, x φ1]]`` and ``Γ = [T² φ2, T φ1]ᵀ / m``
@@ -151,7 +154,9 @@ def released_zoh_increment(mass, damping, period):
     phi1, phi2 = _phi(x)
     dphi = np.zeros(m.shape + (2, 2))
     dphi[..., 0, 1] = t * phi1
-    dphi[..., 1, 1] = np.expm1(x)
+    dphi[..., 1, 1] = np.expm1(x) if increment else np.exp(x)
+    if not increment:
+        dphi[..., 0, 0] = 1.0
     gamma = np.zeros(m.shape + (2, 1))
     gamma[..., 0, 0] = t * t * phi2 / m
     gamma[..., 1, 0] = t * phi1 / m
@@ -159,17 +164,18 @@ def released_zoh_increment(mass, damping, period):
 
 
 def sampled_output(sampling):
-    """``C_y``, shape (1, 2): the row of ``[x, v]`` the wall samples."""
+    """``C_y``, shape (1, 2): the row of ``[x, v]`` the wall samples (``sampling`` is
+    ``"position"`` or ``"velocity"``)."""
     return np.array([[1.0, 0.0]]) if sampling == "position" else np.array([[0.0, 1.0]])
 
 
-def closed_loop_increment(dphi, gamma, c_y, coefficients):
+def closed_loop_increment(dphi, gamma, c_y, coefficients, *, increment=True):
     """``M − I`` of the sampled loop (module docstring), over a batch.
 
     Parameters
     ----------
     dphi : ndarray, shape (..., n, n)
-        ``Φ − I``.
+        ``Φ − I`` (``Φ`` if not ``increment``).
     gamma : ndarray, shape (..., n, 1)
         ``Γ`` (per N).
     c_y : ndarray, shape (1, n) or (..., 1, n)
@@ -178,12 +184,14 @@ def closed_loop_increment(dphi, gamma, c_y, coefficients):
         The wall's difference equation
         (:func:`~teleop_drake.haptics.wall.wall_coefficients`), floats or
         arrays of the batch shape ``(...)``.
+    increment : bool
+        ``False``: ``dphi`` is ``Φ`` and the result is ``M`` itself.
 
     Returns
     -------
     ndarray, shape (..., n + 1, n + 1)
         ``[[Φ − I + Γ d C_y, Γ c], [b_w C_y, a − 1]]`` for the state
-        ``[s; w]``.
+        ``[s; w]`` (``M`` if not ``increment``).
     """
     a, bw, c, d = (np.asarray(v, dtype=float)[..., np.newaxis, np.newaxis]
                    for v in coefficients)
@@ -193,7 +201,7 @@ def closed_loop_increment(dphi, gamma, c_y, coefficients):
     out[..., :n, :n] = dphi + d * gamma @ c_y
     out[..., :n, n:] = c * gamma
     out[..., n:, :n] = bw * c_y
-    out[..., n:, n:] = a - 1.0
+    out[..., n:, n:] = a - 1.0 if increment else a
     return out
 
 

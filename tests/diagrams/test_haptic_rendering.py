@@ -43,11 +43,6 @@ from teleop_drake.diagrams.haptic_rendering import (
     simulate_haptic,
 )
 from teleop_drake.diagrams.simulation import SimulationHandles, simulate
-from teleop_drake.systems.manipulators import (
-    MakeMasterPlant,
-    ManipulatorParams,
-    OperatorParams,
-)
 from teleop_drake.haptics.device import device_state_space
 from teleop_drake.haptics.wall import (
     VirtualWallParams,
@@ -55,6 +50,11 @@ from teleop_drake.haptics.wall import (
     virtual_wall_response,
     wall_difference_equation,
     wall_initial_state,
+)
+from teleop_drake.systems.manipulators import (
+    MakeMasterPlant,
+    ManipulatorParams,
+    OperatorParams,
 )
 from teleop_drake.systems.sampling import MakeVirtualWall
 from teleop_drake.twoport.fourchannel import TransferFunction
@@ -338,3 +338,36 @@ wall_state_offset: 0.0
     assert cfg.initial_state == [0.0, 0.05]
     assert simulate_haptic(*MakeHapticRenderingDiagram(cfg), 0.05).status == "completed"
     assert yaml_load_typed(schema=HapticRenderingConfig, data="operator: null").operator is None
+
+
+@pytest.mark.parametrize("hand", [None, HAND], ids=["released", "held"])
+@pytest.mark.parametrize("sampling, method", CASES)
+def test_samples_equal_the_numpy_loop(sampling, method, hand):
+    """The diagram (time-domain realisation) against the library's exact loop ``M``.
+
+    ``M = I + closed_loop_increment(...)`` of :mod:`teleop_drake.haptics.loop`
+    propagates ``[x, v, w]`` from the diagram's own initial state; RK5 at
+    ``h = T/4`` and 1e-12 of each signal's peak as in the module docstring.
+    """
+    from teleop_drake.haptics.loop import (
+        closed_loop_increment,
+        sampled_output,
+        zoh_increment,
+    )
+
+    cfg = HapticRenderingConfig(sampling=sampling, method=method, operator=hand,
+                                initial_state=[1e-3, 0.1], wall_state_offset=2e-4)
+    diagram, h = MakeHapticRenderingDiagram(cfg)
+    r = simulate_haptic(diagram, h, 1.0, substeps=4)
+    wall = cfg.wall()
+    dphi, gamma = zoh_increment(h.model.A, h.model.B, cfg.period)
+    M = np.eye(3) + closed_loop_increment(dphi, gamma, sampled_output(sampling),
+                                          wall_difference_equation(wall))
+    z = np.r_[cfg.initial_state, wall_initial_state(wall, *cfg.initial_state) + 2e-4]
+    states = np.empty((r.t.size, 3))
+    for k in range(r.t.size):
+        states[k] = z
+        z = M @ z
+    for name, sim, ref in (("x", r.position, states[:, 0]), ("v", r.velocity, states[:, 1])):
+        err = np.max(np.abs(sim - ref)) / np.max(np.abs(ref))
+        assert err <= 1e-12, f"{name}: relative error {err:.2e}"

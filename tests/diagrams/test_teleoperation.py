@@ -12,9 +12,9 @@ from teleop_drake.diagrams.teleoperation import (
     MakeTeleoperationDiagram,
     TeleoperationConfig,
 )
+from teleop_drake.manipulator_models import OperatorParams, master_coefficients
 from teleop_drake.systems.communication import delay_samples
 from teleop_drake.systems.controllers import controller_state_space
-from teleop_drake.manipulator_models import OperatorParams, master_coefficients
 from teleop_drake.twoport import four_channel_network
 
 

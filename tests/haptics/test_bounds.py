@@ -15,21 +15,11 @@ import numpy as np
 import pytest
 
 from teleop_drake.haptics import (
-    FIGURES,
     METHODS,
     MODELS,
-    PRINTED_FORMS,
     SAMPLINGS,
-    THESIS_CHECK_PARAMETERS,
     aliasing_sum,
-    closed_form_checks,
     digital_integrator,
-    eq_6_4,
-    eq_6_6,
-    eq_6_9,
-    eq_6_13,
-    eq_6_19,
-    figure_surfaces,
     minimum_device_damping,
     rotation_scaling_factor,
     small_gain_satisfied,
@@ -38,6 +28,16 @@ from teleop_drake.haptics import (
     worst_case_device_damping,
 )
 from teleop_drake.haptics import bounds as hb
+from teleop_drake.haptics import printed_forms as pf
+from teleop_drake.haptics.bounds import eq_6_4, eq_6_9, eq_6_13, eq_6_19
+from teleop_drake.haptics.printed_forms import (
+    FIGURES,
+    PRINTED_FORMS,
+    THESIS_CHECK_PARAMETERS,
+    closed_form_checks,
+    eq_6_6,
+    figure_surfaces,
+)
 
 T = 0.005  # s, sampling period of figs. 6.2–6.6
 CASES = [(s, m, mo) for s in SAMPLINGS for m in METHODS for mo in MODELS]
@@ -568,10 +568,10 @@ def test_other_validation_errors():
 # -------------------------------------------------------------- house keeping
 def test_public_names_documented():
     # Same rule as tests/test_docstrings.py, for the haptics modules.
-    for mod in (hb, sys.modules["teleop_drake.haptics"]):
+    for mod in (hb, pf, sys.modules["teleop_drake.haptics"]):
         assert mod.__doc__
-    for name in hb.__all__:
-        obj = getattr(hb, name)
+    for mod, name in [(m, n) for m in (hb, pf) for n in m.__all__]:
+        obj = getattr(mod, name)
         doc = inspect.getdoc(obj)
         assert doc and len(doc) > 20, name
         if inspect.isfunction(obj):

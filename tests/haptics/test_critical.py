@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from teleop_drake.haptics import critical
 from teleop_drake.diagrams.haptic_stability import (
     SimulationSettings,
     simulated_critical_device_damping,
     simulation_verdict,
 )
+from teleop_drake.haptics import critical
 from teleop_drake.haptics.critical import (
     StabilityIntervalWarning,
     closed_loop_eigenvalues,
