@@ -1,7 +1,14 @@
 """Frequency-domain two-port library: networks, absolute stability, BIAS (thesis ch. 2–5).
 
 Plain numpy (no pydrake import); every array is frequency first, matrices
-have shape ``(n_freq, 2, 2)``.
+have shape ``(n_freq, 2, 2)``. Modules: ``network`` (the ``TwoPort`` and its
+representations), ``terminations``, ``fourchannel`` (controllers and their
+networks), ``wave_variable``, ``stability`` (Llewellyn, stability circles,
+γe), ``bias`` (impedance boxes and BIAS searches), ``observer`` (margins over
+a gain family), ``transparency``, ``closed_loop`` (roots and critical delays),
+``interop`` and ``measured`` (data exchange), ``plotting`` (matplotlib; import
+it explicitly). The circle geometry shared by ``stability``, ``bias`` and
+``observer`` is private (``_circles``).
 """
 
 from .bias import (
@@ -57,6 +64,7 @@ from .observer import (
     box_from_estimate,
     box_from_hunt_crossley,
     kv_from_hunt_crossley,
+    sampled_network_delay,
 )
 from .stability import (
     AbsoluteStability,
@@ -72,6 +80,12 @@ from .stability import (
 )
 from .terminations import impedance_from_reflection, mass_damper_spring, reflection
 from .transparency import transparency_ratio, z_width, zin_max, zin_min
+from .wave_variable import (
+    delay_robust_input_impedance,
+    performance_delay_factor,
+    wave_variable_input_impedance,
+    wave_variable_network,
+)
 
 __all__ = [
     "AbsoluteStability",
@@ -93,6 +107,7 @@ __all__ = [
     "characteristic_quasi_polynomial",
     "closed_loop_roots",
     "critical_delay",
+    "delay_robust_input_impedance",
     "delay_robust_toc",
     "delay_robust_toc_nonideal",
     "dominant_mode",
@@ -116,12 +131,14 @@ __all__ = [
     "max_stabilizing_stiffness",
     "min_bias_damping",
     "natural_wave_impedance",
+    "performance_delay_factor",
     "position_position",
     "reactance_circle",
     "read_touchstone",
     "reflection",
     "region_robust_stability_parameter",
     "robust_stability_parameter",
+    "sampled_network_delay",
     "scattering_to_hybrid",
     "stability_circle",
     "stability_mu",
@@ -129,6 +146,8 @@ __all__ = [
     "to_network",
     "transparency_optimized",
     "transparency_ratio",
+    "wave_variable_input_impedance",
+    "wave_variable_network",
     "write_measured_csv",
     "write_touchstone",
     "z_width",
