@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from teleop_drake.claims import make_claim
-from teleop_drake.diagrams.haptic_stability import simulated_critical_device_damping
+from teleop_drake.haptic_stability import simulated_critical_device_damping
 from teleop_drake.haptics import bounds as hb
 from teleop_drake.haptics import critical as hc
 from teleop_drake.haptics import printed_forms as pf

@@ -41,7 +41,6 @@ from teleop_drake.controllability.control_affine import (
     thesis_cnl_fields,
 )
 from teleop_drake.controllability.needle_study import (
-    MakeNeedleSpringTissueDiagram,
     NeedleOperatingPoint,
     needle_characteristic_scales,
     needle_controllability_study,
@@ -50,6 +49,7 @@ from teleop_drake.controllability.symbolic import (
     rigid_needle_symbolic_controllability,
     symbolic_lie_bracket,
 )
+from teleop_drake.diagrams.needle_spring_tissue import MakeNeedleSpringTissueDiagram
 from teleop_drake.systems.needle import NeedleParams, needle_node_positions
 
 EPS = np.finfo(float).eps

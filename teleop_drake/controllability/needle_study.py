@@ -44,7 +44,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
     FirstOrderTaylorApproximation,
     IsControllable,
@@ -69,10 +68,9 @@ from teleop_drake.controllability.symbolic import (
     RigidNeedleSymbolicResult,
     rigid_needle_symbolic_controllability,
 )
+from teleop_drake.diagrams.needle_spring_tissue import MakeNeedleSpringTissueDiagram
 from teleop_drake.systems.needle import (
-    AddNeedlePlant,
     NeedleParams,
-    NodeSpringTissue,
     needle_coordinate_names,
     needle_node_positions,
 )
@@ -80,7 +78,6 @@ from teleop_drake.systems.needle import (
 __all__ = [
     "DEFAULT_DEVIATIONS",
     "CharacteristicScales",
-    "MakeNeedleSpringTissueDiagram",
     "NeedleControllabilityPoint",
     "NeedleControllabilityStudy",
     "NeedleOperatingPoint",
@@ -238,47 +235,6 @@ class NeedleOperatingPoint:
     def input(self):
         """``[F_in, τ_in]`` (N, N·m)."""
         return np.array([self.insertion_force, self.insertion_torque])
-
-
-def MakeNeedleSpringTissueDiagram(params, tissue_stiffness, anchors, nodes):
-    """Needle plant with :class:`NodeSpringTissue` feedback, for analysis.
-
-    Parameters
-    ----------
-    params : NeedleParams
-        Needle parameters.
-    tissue_stiffness : float or tuple of float
-        ``k`` (N/m) both along and perpendicular to the needle, or
-        ``(k_along, k_perpendicular)``.
-    anchors : array_like, shape (n_links, 2)
-        Tissue insertion points (m) of the nodes.
-    nodes : sequence of int
-        0-based nodes inside the tissue.
-
-    Returns
-    -------
-    diagram : pydrake.systems.framework.Diagram
-        Input ``actuation`` (``[F_in, τ_in]``), output ``state``; the
-        continuous state is the plant's ``[q, v]``.
-    plant : pydrake.multibody.plant.MultibodyPlant
-        The needle plant inside it.
-    """
-    k_along, k_perp = np.broadcast_to(np.asarray(tissue_stiffness, dtype=float), (2,))
-    builder = DiagramBuilder()
-    plant, _ = AddNeedlePlant(builder, params)
-    tissue = builder.AddNamedSystem(
-        "tissue", NodeSpringTissue(params, anchors, k_along, k_perp, nodes)
-    )
-    builder.Connect(plant.get_state_output_port(), tissue.get_state_input_port())
-    builder.Connect(
-        tissue.get_generalized_force_output_port(),
-        plant.get_applied_generalized_force_input_port(),
-    )
-    builder.ExportInput(plant.get_actuation_input_port(), "actuation")
-    builder.ExportOutput(plant.get_state_output_port(), "state")
-    diagram = builder.Build()
-    diagram.set_name("needle_spring_tissue")
-    return diagram, plant
 
 
 @dataclass

@@ -16,7 +16,7 @@
   the module).
 
 The Drake side is :mod:`teleop_drake.diagrams.haptic_rendering` (the loop as
-a diagram) and :mod:`teleop_drake.diagrams.haptic_stability` (its simulation
+a diagram) and :mod:`teleop_drake.haptic_stability` (its simulation
 verdict).
 """
 

@@ -12,7 +12,7 @@ spectral radius of the exact ZOH-discretised closed loop
 
 Plain numpy. The Drake verdict on the same loop (the energy of a simulation
 of :func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticRenderingDiagram`)
-is :func:`~teleop_drake.diagrams.haptic_stability.simulated_critical_device_damping`,
+is :func:`~teleop_drake.haptic_stability.simulated_critical_device_damping`,
 which runs this module's scan (:func:`critical_damping_scan`) on it.
 
 Structural unit-circle eigenvalues
@@ -300,7 +300,7 @@ def critical_damping_scan(rate, grid, *, solver, resolution, rtol, check_interva
         across the stability boundary (``±inf`` allowed for early-exit
         verdicts). The eigenvalue solver passes ``ρ(b) − 1 + margin``; the
         Drake verdict
-        (:func:`~teleop_drake.diagrams.haptic_stability.simulated_critical_device_damping`)
+        (:func:`~teleop_drake.haptic_stability.simulated_critical_device_damping`)
         the measured energy growth rate.
     grid : ndarray, shape (n,)
         Increasing scan points (N·s/m); those above ``b_max`` are dropped.
@@ -435,7 +435,7 @@ def critical_device_damping(device_mass, stiffness, damping, period, sampling, m
     The verdict is the spectral radius of the exact ZOH discretisation
     (:func:`closed_loop_spectral_radius`); the Drake simulation verdict on the
     same loop is
-    :func:`~teleop_drake.diagrams.haptic_stability.simulated_critical_device_damping`.
+    :func:`~teleop_drake.haptic_stability.simulated_critical_device_damping`.
     Stability need not be monotone in ``b``. The scan
     (:func:`critical_damping_scan`) therefore goes upward from ``b = 0``, over
     ``b = s·2^{j/8}``, with ``s`` = :func:`damping_scale` and ``b`` from

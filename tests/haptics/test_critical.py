@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from teleop_drake.diagrams.haptic_stability import (
+from teleop_drake.haptic_stability import (
     SimulationSettings,
     simulated_critical_device_damping,
     simulation_verdict,
