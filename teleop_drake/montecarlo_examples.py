@@ -150,10 +150,10 @@ def simulate_haptic_wall(mass, damping, stiffness, wall_damping, time_step, dura
     The diagram is
     :func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticRenderingDiagram`
     (released device, position-sampled backward-difference wall with a held
-    output, the ZOH), integrated by fixed-step RK5 with ``h = T``
+    output, the ZOH), integrated by fixed-step RK3 with ``h = T``
     (:func:`~teleop_drake.diagrams.haptic_rendering.make_haptic_simulator`):
     between samples the device (poles 0 and ``−b/m``) sees a held force, so
-    the step is exact to O((b T / m)^6), and unlike an error-controlled step
+    the step is exact to O((b T / m)^4), and unlike an error-controlled step
     it cannot collapse on a diverging sample.
 
     Parameters
@@ -186,7 +186,7 @@ def simulate_haptic_wall(mass, damping, stiffness, wall_damping, time_step, dura
         initial_state=[0.0, initial_velocity], device_model="continuous",
         wall_state_offset=time_step * initial_velocity)   # x_{-1} = x_0 - T v_0 + T v_0 = 0
     diagram, handles = MakeHapticRenderingDiagram(config)
-    simulator = make_haptic_simulator(diagram, handles)
+    simulator = make_haptic_simulator(diagram, handles, integration_scheme="runge_kutta3")
     with np.errstate(all="ignore"):
         simulator.AdvanceTo(duration)
     log = handles.device_log.FindLog(simulator.get_context())
