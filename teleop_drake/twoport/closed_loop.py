@@ -48,7 +48,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import cont2discrete, tf2ss
 
-from .fourchannel import FourChannel, TransferFunction, _tf
+from .fourchannel import FourChannel, TransferFunction, as_transfer_function
 
 __all__ = [
     "ClosedLoopRoots",
@@ -73,10 +73,10 @@ def _position_form(tf):
 def _blocks(arch, operator, environment):
     if not isinstance(arch, FourChannel):
         raise TypeError(f"architecture must be a FourChannel; got {type(arch).__name__}")
-    blocks = {k: _tf(k, getattr(arch, k)) for k in (
+    blocks = {k: as_transfer_function(k, getattr(arch, k)) for k in (
         "zm", "zs", "cm", "cs", "c1", "c2", "c3", "c4", "c5", "c6")}
-    blocks["zh"] = _tf("operator", operator)
-    blocks["ze"] = _tf("environment", environment)
+    blocks["zh"] = as_transfer_function("operator", operator)
+    blocks["ze"] = as_transfer_function("environment", environment)
     for k in _VELOCITY_CHANNELS + ("zm", "zs", "zh", "ze"):
         blocks[k] = _position_form(blocks[k])
     return blocks
@@ -495,9 +495,9 @@ def _lifted_map(arch, operator, environment, sample_period, discretisation):
     ``w = [xm, vm, xs, vs, master controller state, um, slave controller state, us]``;
     ``d = [xh, Fh, xe, Fe]`` as sampled at ``t_k`` (before the update).
     """
-    mh, bh, kh = _termination("operator", _tf("operator", operator))
-    me, be, ke = _termination("environment", _tf("environment", environment))
-    (mm, bm), (ms, bs) = (_termination(k, _tf(k, getattr(arch, k)))[:2] for k in ("zm", "zs"))
+    mh, bh, kh = _termination("operator", as_transfer_function("operator", operator))
+    me, be, ke = _termination("environment", as_transfer_function("environment", environment))
+    (mm, bm), (ms, bs) = (_termination(k, as_transfer_function(k, getattr(arch, k)))[:2] for k in ("zm", "zs"))
     T = sample_period
     # Continuous plant: side i with M a = u - (b + bt) v - kt x.
     ac, bc = np.zeros((4, 4)), np.zeros((4, 2))

@@ -187,7 +187,11 @@ class TransferFunction:
         return f"TransferFunction(num={self.num.tolist()}, den={self.den.tolist()})"
 
 
-def _tf(name, value):
+def as_transfer_function(name, value):
+    """``value`` as a :class:`TransferFunction` (a finite number is a constant).
+
+    Raises TypeError naming ``name`` for anything else.
+    """
     if isinstance(value, TransferFunction):
         return value
     if isinstance(value, numbers.Real) and np.isfinite(value):
@@ -253,7 +257,7 @@ class FourChannel:
     def __post_init__(self):
         # numbers are static gains: store every block as a TransferFunction
         for key in BLOCKS:
-            object.__setattr__(self, key, _tf(key, getattr(self, key)))
+            object.__setattr__(self, key, as_transfer_function(key, getattr(self, key)))
 
     def __eq__(self, other):
         if not isinstance(other, FourChannel):
@@ -290,7 +294,7 @@ def four_channel_network(omega, arch, wave_impedance=1.0):
     s = 1j * w
     blocks = {}
     for key in BLOCKS:
-        blocks[key] = _tf(key, getattr(arch, key))(s)
+        blocks[key] = as_transfer_function(key, getattr(arch, key))(s)
     zcm = blocks["zm"] + blocks["cm"]
     zcs = blocks["zs"] + blocks["cs"]
     c1, c2, c3, c4 = blocks["c1"], blocks["c2"], blocks["c3"], blocks["c4"]
@@ -332,8 +336,8 @@ def transparency_optimized(zm, zs, cm, cs, *, acceleration=True, c5=0.0, c6=0.0,
     -------
     FourChannel
     """
-    zm, zs, cm, cs = (_tf(n, v) for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs)))
-    c5, c6 = _tf("c5", c5), _tf("c6", c6)
+    zm, zs, cm, cs = (as_transfer_function(n, v) for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs)))
+    c5, c6 = as_transfer_function("c5", c5), as_transfer_function("c6", c6)
     c1 = zs + cs if acceleration else cs
     c4 = -(zm + cm) if acceleration else -cm
     return FourChannel(
@@ -369,7 +373,7 @@ def delay_robust_toc(zm, zs, cm, cs, *, delay=0.0):
     ``C6 = Zcm - 1``; gives ``Γin = Γe e^{-2 s Td}`` (eq. (5.17)). Parameters
     ``zm, zs, cm, cs, delay`` as in :func:`transparency_optimized`.
     """
-    zm, zs, cm, cs = (_tf(n, v) for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs)))
+    zm, zs, cm, cs = (as_transfer_function(n, v) for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs)))
     zcm, zcs = zm + cm, zs + cs
     return FourChannel(
         zm, zs, cm, cs, c1=zcs, c2=zcm, c3=zcs, c4=-zcm, c5=zcs - 1, c6=zcm - 1,
@@ -383,7 +387,7 @@ def delay_robust_toc_nonideal(zm, zs, cm, cs, *, delay=0.0):
     ``C1 = C3 = C51 = Cs``, ``C2 = -C4 = C61 = Cm``. Parameters
     ``zm, zs, cm, cs, delay`` as in :func:`transparency_optimized`.
     """
-    zm, zs, cm, cs = (_tf(n, v) for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs)))
+    zm, zs, cm, cs = (as_transfer_function(n, v) for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs)))
     return FourChannel(
         zm, zs, cm, cs, c1=cs, c2=cm, c3=cs, c4=-cm, c5=cs - 1, c6=cm - 1,
         delay=delay, name="delay-robust TOC (non-ideal, (5.23))",
