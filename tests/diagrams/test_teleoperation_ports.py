@@ -22,12 +22,12 @@ from teleop_drake.diagrams.teleoperation import (
     TeleoperationConfig,
     four_channel_architecture,
 )
-from teleop_drake.systems.controllers import controller_state_space
-from teleop_drake.systems.manipulators import (
+from teleop_drake.manipulator_models import (
     ManipulatorParams,
     OperatorParams,
-    _master_coefficients,
+    master_coefficients,
 )
+from teleop_drake.systems.controllers import controller_state_space
 from teleop_drake.systems.ports import unnamed_ports
 from teleop_drake.twoport import four_channel_network
 from teleop_drake.twoport import fourchannel as fc
@@ -262,7 +262,7 @@ def _sampled_spectral_radius(cfg):
     recursion of ``test_teleoperation.exact_recursion``).
     """
     arch, T = four_channel_architecture(cfg), cfg.time_step
-    Am, Bm, row = _master_coefficients(cfg.master, cfg.operator)
+    Am, Bm, row = master_coefficients(cfg.master, cfg.operator)
     Adm, Bdm, *_ = cont2discrete((Am, Bm, np.eye(2), np.zeros((2, 4))), T, "zoh")
     ms, bs = cfg.slave.mass, cfg.slave.damping
     Ads, Bds, *_ = cont2discrete((np.array([[0, 1], [0, -bs / ms]]), np.array([[0], [1 / ms]]),
