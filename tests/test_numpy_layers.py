@@ -1,15 +1,13 @@
 """The numpy analysis layers import without pydrake (issue 15: Drake may import numpy, never the reverse).
 
-Each package is imported in a fresh interpreter whose ``sys.meta_path`` starts
-with a finder that raises on ``pydrake`` and every ``pydrake.*``, so an
-import of Drake anywhere below it fails the test with the importing module
+The packages are imported in a fresh interpreter whose ``sys.meta_path``
+starts with a finder that raises on ``pydrake`` and every ``pydrake.*``, so an
+import of Drake anywhere below them fails the test with the importing module
 named in the traceback.
 """
 
 import subprocess
 import sys
-
-import pytest
 
 NUMPY_MODULES = [
     "teleop_drake.twoport",
@@ -29,7 +27,7 @@ NUMPY_MODULES = [
 ]
 
 BLOCKER = """
-import importlib, sys
+import importlib, sys, traceback
 
 class NoDrake:
     def find_spec(self, name, path=None, target=None):
@@ -38,9 +36,15 @@ class NoDrake:
         return None
 
 sys.meta_path.insert(0, NoDrake())
+failed = []
 for name in sys.argv[1:]:
-    importlib.import_module(name)
+    try:
+        importlib.import_module(name)
+    except ImportError:
+        failed.append(name)
+        traceback.print_exc()
 assert not any(m == "pydrake" or m.startswith("pydrake.") for m in sys.modules)
+sys.exit(f"need pydrake: {failed}" if failed else 0)
 """
 
 
@@ -51,8 +55,8 @@ def test_blocker_rejects_pydrake():
     assert run.returncode != 0 and "pydrake is blocked" in run.stderr
 
 
-@pytest.mark.parametrize("module", NUMPY_MODULES)
-def test_numpy_module_imports_without_pydrake(module):
-    run = subprocess.run([sys.executable, "-c", BLOCKER, module],
-                         capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, f"{module} needs pydrake:\n{run.stderr[-2000:]}"
+def test_numpy_modules_import_without_pydrake():
+    """One fresh interpreter imports every numpy module; each failure is named."""
+    run = subprocess.run([sys.executable, "-c", BLOCKER, *NUMPY_MODULES],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
