@@ -57,6 +57,7 @@ from teleop_drake.diagrams.simulation import Record, Signal, simulate
 from teleop_drake.systems.needle import MakeNeedlePlant, NeedleParams, refine_needle
 from teleop_drake.systems.needle_tissue import (
     SUMMARY_FIELDS,
+    AddNeedleTissueForce,
     InteractionParams,
     NeedlePoseSensor,
     NeedleTissueInteraction,
@@ -72,6 +73,7 @@ from teleop_drake.tissue import (
 from teleop_drake.validation import check_real
 
 __all__ = [
+    "FORCE_MODELS",
     "HUB_INERTIA",
     "INSERTION_LINKS",
     "MakeNeedleInsertionDiagram",
@@ -84,6 +86,9 @@ __all__ = [
 ]
 
 _SIDES = ("left", "right", "top", "bottom")
+
+FORCE_MODELS = ("affine", "full")
+"""Values of :attr:`NeedleInsertionConfig.force_model`."""
 
 INSERTION_LINKS = 15
 """Links of :func:`insertion_needle`: 10 mm links put three pseudo joints
@@ -180,6 +185,14 @@ class NeedleInsertionConfig:
     snapshot_period : float
         Period (s), > 0, of the tissue-displacement log (``n_dofs`` numbers
         per sample).
+    force_model : str
+        How the plant receives the tissue's generalized force:
+        ``"affine"`` (default) through
+        :func:`~teleop_drake.systems.needle_tissue.AddNeedleTissueForce`, the
+        interaction's affine model about the last event evaluated in C++;
+        ``"full"`` from its ``generalized_force`` output, the full Python
+        evaluation at every derivative evaluation (the reference, several
+        times slower).
     meshcat : bool
         Draw the needle and the cut path in Meshcat (off by default; never
         in tests).
@@ -192,6 +205,7 @@ class NeedleInsertionConfig:
     initial_insertion: float = 0.0  # m
     log_period: float = 1e-3  # s
     snapshot_period: float = 0.05  # s
+    force_model: str = "affine"  # "affine" | "full"
     meshcat: bool = False
 
 
@@ -385,6 +399,8 @@ def _check_config(cfg):
     check_real("initial_insertion", cfg.initial_insertion, unit="m")
     check_real("log_period", cfg.log_period, low=0.0, strict=True, unit="s")
     check_real("snapshot_period", cfg.snapshot_period, low=0.0, strict=True, unit="s")
+    if cfg.force_model not in FORCE_MODELS:
+        raise ValueError(f"force_model must be one of {FORCE_MODELS}; got {cfg.force_model!r}")
 
 
 def MakeNeedleInsertionDiagram(config):
@@ -415,8 +431,12 @@ def MakeNeedleInsertionDiagram(config):
     sensor = b.AddNamedSystem("pose_sensor", NeedlePoseSensor(needle))
     state = plant.get_state_output_port()
     b.Connect(state, interaction.get_needle_state_input_port())
-    b.Connect(interaction.get_generalized_force_output_port(),
-              plant.get_applied_generalized_force_input_port())
+    if config.force_model == "affine":
+        AddNeedleTissueForce(b, interaction, state,
+                             plant.get_applied_generalized_force_input_port())
+    else:
+        b.Connect(interaction.get_generalized_force_output_port(),
+                  plant.get_applied_generalized_force_input_port())
     b.Connect(state, controller.get_needle_state_input_port())
     b.Connect(controller.get_actuation_output_port(), plant.get_actuation_input_port())
     b.Connect(state, sensor.get_needle_state_input_port())

@@ -93,6 +93,7 @@ __all__ = [
     "STEEL_YOUNGS_MODULUS",
     "AddNeedlePlant",
     "MakeNeedlePlant",
+    "NeedleKinematics",
     "NeedleParams",
     "NeedlePlantHandles",
     "NodeSpringTissue",
@@ -102,6 +103,7 @@ __all__ = [
     "link_directions",
     "needle_base_position",
     "needle_coordinate_names",
+    "needle_kinematics",
     "needle_node_positions",
     "node_jacobians",
     "refine_needle",
@@ -603,14 +605,157 @@ def needle_coordinate_names(params):
     return base + tuple(f"gamma{k + 1}" for k in range(n_pseudo))
 
 
-def _split(params, q):
-    q = np.asarray(q)
-    names = needle_coordinate_names(params)
-    if q.shape != (len(names),):
-        raise ValueError(f"q must have shape ({len(names)},), got {q.shape}")
-    i_alpha, i_theta = (0, 1) if params.base_order == "PR" else (1, 0)
-    gammas = q[2:]
-    return q[i_alpha], q[i_theta], gammas, (i_alpha, i_theta)
+class NeedleKinematics:
+    """Planar kinematics of the needle: the one implementation of the closed forms.
+
+    Every function of this module and the tissue interaction
+    (:mod:`teleop_drake.systems.needle_tissue`) evaluate the needle through
+    this class. It is vectorised over the links (a handful of numpy
+    operations whatever ``n_links``) and accepts ``float`` arrays and
+    object arrays of ``AutoDiffXd`` alike (the dtype of ``q`` is kept).
+
+    With ``φ_k = θ + γ_1 + … + γ_{k−1}``, ``d(φ) = (sin φ, −cos φ)``,
+    ``n(φ) = (cos φ, sin φ)`` and ``S_k = L Σ_{j≤k} n(φ_j)`` (``S_0 = 0``),
+    node ``k`` is at ``p_k = b + L Σ_{j≤k} d(φ_j)`` and its Jacobian column
+    of angle ``a`` (``θ`` for ``a = 0``, ``γ_a`` otherwise) is ``S_k − S_a``
+    for ``a < k`` and 0 otherwise; the column of ``α`` is ``(0, −1)``
+    (``"PR"``) or ``d(θ)`` (``"RP"``, whose ``θ`` column adds ``α n(θ)``).
+
+    Parameters
+    ----------
+    params : NeedleParams
+        Needle parameters; validated here.
+
+    Attributes
+    ----------
+    n : int
+        Number of links.
+    L : float
+        Link length (m).
+    nq : int
+        Number of generalized positions.
+    i_alpha, i_theta : int
+        Indices of ``α`` and ``θ`` in ``q`` (plant order).
+    """
+
+    def __init__(self, params):
+        _validate(params)
+        self.params = params
+        self.n = int(params.n_links)
+        self.L = float(params.link_length)
+        self.nq = len(needle_coordinate_names(params))
+        self.i_alpha, self.i_theta = (0, 1) if params.base_order == "PR" else (1, 0)
+        self._pr = params.base_order == "PR"
+        self._rigid = self.nq == 2
+        n = self.n
+        # angle a (0: θ, m ≥ 1: γ_m) and its column of q
+        self._angle_cols = np.array([self.i_theta] + list(range(2, self.nq)), dtype=np.intp)
+        n_angles = self._angle_cols.size
+        k, a = np.meshgrid(np.arange(n + 1), np.arange(n_angles), indexing="ij")
+        self._below = (a < k).astype(float)                  # (n + 1, n_angles)
+
+    def _q(self, q):
+        q = np.asarray(q)
+        if q.shape != (self.nq,):
+            raise ValueError(f"q must have shape ({self.nq},), got {q.shape}")
+        return q if q.dtype == object else q.astype(float, copy=False)
+
+    def angles(self, q):
+        """Absolute link angles ``φ_k`` (rad), shape ``(n,)``."""
+        q = self._q(q)
+        phis = np.full(self.n, q[self.i_theta], dtype=q.dtype)
+        if not self._rigid:
+            phis[1:] += np.cumsum(q[2:])
+        return phis
+
+    def frames(self, q):
+        """``(points, frames, S)`` at ``q``.
+
+        ``points`` (n + 1, 2): base, node 1, …, tip (m); ``frames`` (n, 4):
+        ``[d, n]`` of each link; ``S`` (n + 1, 2): ``L Σ_{j≤k} n(φ_j)``.
+        One cumulative sum gives the node positions and ``S``.
+        """
+        q = self._q(q)
+        n, L = self.n, self.L
+        alpha, theta = q[self.i_alpha], q[self.i_theta]
+        phis = self.angles(q)
+        s, c = np.sin(phis), np.cos(phis)
+        frames = np.empty((n, 4), dtype=q.dtype)
+        frames[:, 0] = s
+        frames[:, 1] = -c
+        frames[:, 2] = c
+        frames[:, 3] = s
+        sums = np.empty((n + 1, 4), dtype=q.dtype)
+        sums[0] = 0.0
+        sums[1:] = L * np.cumsum(frames, axis=0)
+        if self._pr:
+            base = np.array([0.0 * alpha if q.dtype == object else 0.0, -alpha])
+        else:
+            base = np.array([alpha * np.sin(theta), -alpha * np.cos(theta)])
+        points = base + sums[:, :2]
+        return points, frames, sums[:, 2:]
+
+    def tip_and_base(self, q):
+        """``(tip, tip direction, base)`` (m, unit vector, m), no Jacobians."""
+        points, frames, _ = self.frames(q)
+        return points[-1], frames[-1, :2], points[0]
+
+    def jacobians(self, q, points=None, S=None):
+        """``∂p_k/∂q`` of the base and every node, shape ``(n + 1, 2, nq)``.
+
+        ``points`` and ``S`` of :meth:`frames` at the same ``q`` may be
+        passed to save recomputing them.
+        """
+        q = self._q(q)
+        if S is None:
+            points, _, S = self.frames(q)
+        n, nq = self.n, self.nq
+        na = self._angle_cols.size
+        J = np.zeros((n + 1, 2, nq), dtype=q.dtype)
+        # angle columns: S_k − S_a below the diagonal
+        J[:, :, self._angle_cols] = ((S[:, :, None] - S[:na].T[None, :, :])
+                                     * self._below[:, None, :])
+        ia, it = self.i_alpha, self.i_theta
+        if self._pr:
+            J[:, 1, ia] = -1.0
+        else:
+            alpha, theta = q[ia], q[it]
+            s0, c0 = np.sin(theta), np.cos(theta)
+            J[:, 0, ia] = s0
+            J[:, 1, ia] = -c0
+            J[:, 0, it] += alpha * c0
+            J[:, 1, it] += alpha * s0
+        return J
+
+
+def needle_kinematics(params, q):
+    """Base and node positions, link frames and Jacobians of the needle.
+
+    :class:`NeedleKinematics` in one call, with the needle base as an extra
+    "node 0".
+
+    Parameters
+    ----------
+    params : NeedleParams
+        Needle parameters.
+    q : array_like, shape (nq,)
+        Generalized positions in the plant's order.
+
+    Returns
+    -------
+    points : ndarray, shape (n_links + 1, 2)
+        World positions (m) of the base ``p_0`` and the nodes ``p_1 … p_n``
+        (``p_n`` is the tip).
+    directions : ndarray, shape (n_links, 2)
+        ``d(φ_k)`` of each link.
+    normals : ndarray, shape (n_links, 2)
+        ``n(φ_k)`` of each link.
+    jacobians : ndarray, shape (n_links + 1, 2, nq)
+        ``∂p_k/∂q`` for the base and every node (``v = q̇``).
+    """
+    kin = NeedleKinematics(params)
+    points, frames, S = kin.frames(q)
+    return points, frames[:, :2], frames[:, 2:], kin.jacobians(q, points, S)
 
 
 def link_angles(params, q):
@@ -629,11 +774,7 @@ def link_angles(params, q):
     numpy.ndarray, shape (n_links,)
         Angles from world ``−y``, counter-clockwise about ``+z``.
     """
-    _, theta, gammas, _ = _split(params, q)
-    phi = [theta]
-    for k in range(int(params.n_links) - 1):
-        phi.append(phi[-1] if params.rigid else phi[-1] + gammas[k])
-    return np.array(phi)
+    return NeedleKinematics(params).angles(q)
 
 
 def link_directions(params, q):
@@ -655,9 +796,8 @@ def link_directions(params, q):
         ``n(φ_k) = (cos φ_k, sin φ_k) = ∂d/∂φ``: ``d`` turned by +90° about
         ``z``.
     """
-    phi = link_angles(params, q)
-    s, c = np.sin(phi), np.cos(phi)
-    return np.stack([s, -c], axis=1), np.stack([c, s], axis=1)
+    frames = NeedleKinematics(params).frames(q)[1]
+    return frames[:, :2], frames[:, 2:]
 
 
 def needle_base_position(params, q):
@@ -675,10 +815,7 @@ def needle_base_position(params, q):
     numpy.ndarray, shape (2,)
         ``(0, −α)`` for ``"PR"``; ``α d(θ)`` for ``"RP"`` (pivot at origin).
     """
-    alpha, theta, _, _ = _split(params, q)
-    if params.base_order == "PR":
-        return np.array([0.0 * alpha, -alpha])
-    return np.array([alpha * np.sin(theta), -alpha * np.cos(theta)])
+    return NeedleKinematics(params).frames(q)[0][0]
 
 
 def needle_node_positions(params, q):
@@ -697,9 +834,7 @@ def needle_node_positions(params, q):
         ``p_k = b + L Σ_{j≤k} d(φ_j)``; row ``n − 1`` is the tip. Equal to
         ``plant.CalcPointsPositions(node_frames[k], 0, world)[:2]``.
     """
-    directions, _ = link_directions(params, q)
-    base = needle_base_position(params, q)
-    return base[np.newaxis, :] + params.link_length * np.cumsum(directions, axis=0)
+    return NeedleKinematics(params).frames(q)[0][1:]
 
 
 def tip_pose(params, q):
@@ -718,8 +853,9 @@ def tip_pose(params, q):
         ``(x (m), y (m), heading (rad))``; the heading is ``φ_n``, the
         angle of the last link from world ``−y``, counter-clockwise.
     """
-    p = needle_node_positions(params, q)[-1]
-    return np.array([p[0], p[1], link_angles(params, q)[-1]])
+    kin = NeedleKinematics(params)
+    p = kin.frames(q)[0][-1]
+    return np.array([p[0], p[1], kin.angles(q)[-1]])
 
 
 def node_jacobians(params, q):
@@ -741,25 +877,7 @@ def node_jacobians(params, q):
         (``"PR"``) or ``d(θ)`` (``"RP"``); ``∂/∂θ = L Σ_{j≤k} n(φ_j)``
         (``+ α n(θ)`` for ``"RP"``); ``∂/∂γ_m = L Σ_{m<j≤k} n(φ_j)``.
     """
-    alpha, theta, _, (i_alpha, i_theta) = _split(params, q)
-    q = np.asarray(q)
-    n = int(params.n_links)
-    nq = q.shape[0]
-    _, normals = link_directions(params, q)
-    L = params.link_length
-    zero = 0.0 * theta
-    jac = np.full((n, 2, nq), zero, dtype=q.dtype if q.dtype == object else float)
-    for k in range(n):
-        if params.base_order == "PR":
-            jac[k, :, i_alpha] = (zero, zero - 1.0)
-            jac[k, :, i_theta] = L * normals[: k + 1].sum(axis=0)
-        else:
-            jac[k, :, i_alpha] = (np.sin(theta), -np.cos(theta))
-            jac[k, :, i_theta] = alpha * normals[0] + L * normals[: k + 1].sum(axis=0)
-        if not params.rigid:
-            for m in range(1, k + 1):
-                jac[k, :, 1 + m] = L * normals[m : k + 1].sum(axis=0)
-    return jac
+    return NeedleKinematics(params).jacobians(q)[1:]
 
 
 # ----------------------------------------------------------------------------

@@ -5,9 +5,9 @@ The tissue side of the RP2R needle of :mod:`teleop_drake.systems.needle`
 (§8.6.1):
 
 * **bevel-tip forces** ``P`` (along the shaft) and ``Q`` (across it),
-  eqs. (8.17)–(8.18), :func:`bevel_tip_forces`;
+  eqs. (8.17)–(8.18), :func:`~teleop_drake.systems.needle_forces.bevel_tip_forces`;
 * **shaft friction** ``F_f = (C_n + b_n α̇) d``, eq. (8.15),
-  :func:`shaft_friction_force`;
+  :func:`~teleop_drake.systems.needle_forces.shaft_friction_force`;
 * **FE tissue forces** ``F_w`` at the working nodes, eqs. (8.5)/(8.16),
   computed by :class:`NeedleTissueInteraction` from a
   :class:`~teleop_drake.tissue.fem.TissueModel`.
@@ -96,41 +96,62 @@ state; no flag is latched.
 
 Coupling modes
 --------------
-* ``"static"`` — the tissue is in equilibrium at every instant, eq. (8.5)
-  with ``F_nw = 0``: with the constraint rows ``T`` (unit vectors on the
-  working nodes) and the compliance ``G = K⁻¹`` of the cut-path DOFs, the
-  working forces are ``λ = (T G Tᵀ)⁻¹ c(q)`` — for Cartesian rows exactly
-  the condensed stiffness ``K_w1 − K_w2 K_nw2⁻¹ K_nw1`` of (8.5). No tissue
-  state; ``(T G Tᵀ)⁻¹`` changes only at events and is a Drake cache entry
-  of the discrete state.
-* ``"dynamic"`` — eq. (8.16) with the lumped ``M`` and ``C = c M`` of
-  §8.6.2: the free DOFs ``[u, v]`` are continuous states of this system
-  (``scipy.sparse`` products); the constrained components are prescribed by
-  the needle, the others obey ``M ü + C u̇ + K u = 0``. The working forces
-  are ``T (K u + C u̇)``; the inertia of the working nodes themselves
-  (``M_w1 ü_w``) is left out, because it needs the needle's acceleration (an
-  algebraic loop through the plant). The events re-initialise the state of
-  the components they free.
+Both modes share one form. Over an event period ``h`` (``update_period``)
+the forces on the tissue along the constraint rows ``T`` (unit vectors on
+the working nodes' DOFs) are
 
-Which is used when (measured, ``benchmarks/bench_needle_rtf.py``, 525-node
-block, 4 s bevel insertion, 19 cuts, RK3 at accuracy 1e-3): the static
-coupling runs at 1.8× real time (about 1500 steps/s, set by the accuracy;
-the interaction's Python evaluation is ~60 % of the time); the dynamic
-coupling is exact to the integrator's tolerance but its 2016 tissue states
-ring at up to ``ω_max ≈ 5400 rad/s``: 0.27× real time. The alternative of
-stepping the non-working nodes with the prefactored
-:class:`~teleop_drake.tissue.dynamics.ImplicitTissueStepper` at 1 ms costs
-~1/20 of the continuous tissue at accuracy 1e-4 but is 1.2 % off in the
-working force on a stick-node ramp (0.2 % for the continuous one; Newmark
-cannot resolve ``ω h ≈ 5``), lags the coupling by one sample and needs
-Cartesian working DOFs (the channel constraints here are along frozen,
-tilted normals), so it is not used.
+.. math::
+
+    λ = (T G_h Tᵀ)⁻¹ \\bigl(c(q) − T\\,u_b\\bigr),
+    \\qquad G_h = E^T A_h^{-1} E,
+
+with ``c(q)`` the prescribed components, ``E`` the cut-path columns of the
+free DOFs, ``A_h`` a constant sparse matrix factored once and ``u_b`` the
+displacement the tissue would reach with no constraint force:
+
+* ``"static"`` — eq. (8.5) with ``F_nw = 0``: ``A_h = K`` and ``u_b = 0``,
+  so ``G_h = K⁻¹`` restricted to the path and, for Cartesian rows,
+  ``(T G_h Tᵀ)⁻¹`` is the condensed stiffness ``K_w1 − K_w2 K_nw2⁻¹ K_nw1``.
+  No tissue state.
+* ``"dynamic"`` — eq. (8.16) with the lumped ``M`` and ``C = c M`` of
+  §8.6.2, integrated implicitly by Newmark's average-acceleration rule
+  (``β = 1/4``, ``γ = 1/2``; unconditionally stable, so the stiff tissue,
+  ``ω_max h`` of several units, costs one sparse solve per period). The
+  displacement at the end of the step solves
+  ``A_h u_{k+1} = b_k + E Tᵀ λ`` with
+  ``A_h = K + M/(β h²) + γ C/(β h)`` and
+  ``b_k = M ũ/(β h²) + C (γ ũ/(β h) − ṽ)`` from the Newmark predictors
+  ``ũ = u_k + h v_k + (½ − β) h² a_k``, ``ṽ = v_k + (1 − γ) h a_k``; so
+  ``u_b = A_h⁻¹ b_k``. The working rows keep their own inertia and damping
+  (the ``M_w1 ü_w`` and ``C_w1 u̇_w`` of (8.16)). The discrete tissue state
+  ``[u, v, a]`` (free DOFs) is completed at each event with the needle
+  configuration at that instant: ``u_{k+1} = u_b + A_h⁻¹ E Tᵀ λ``.
+
+The needle feels ``λ(q(t))`` *during* the period, with ``q(t)`` its current
+configuration, i.e. the constraint force of the step that would end now;
+at the event the step ends with exactly that force. The coupling is
+implicit in the tissue and instantaneous in the needle: no sample of delay.
+
+Between events, the needle's generalized force is the affine model
+``τ(q, v) ≈ τ_k + A_k (q − q_k) + B_k (v − v_k)`` about the state at the
+last event, with ``A_k = −G_qᵀ S G_q`` the tissue stiffness seen through
+the constraint Jacobian ``G_q = ∂c/∂q`` and ``B_k`` the viscous slope of
+the friction (8.15). It is exact at every event (``τ_k`` is the full
+evaluation) and leaves out, within a period, the change of the Jacobians,
+of the tip forces' direction and of the friction's direction: terms of the
+size of the configuration change over one period times the forces. The
+model's coefficients are this system's discrete state (``force_matrix``
+and ``force_offset`` outputs), and the product runs in Drake's C++
+(:func:`AddNeedleTissueForce`), so the integrator's derivative evaluations
+call no Python. The full evaluation at any state is the
+``generalized_force`` output.
 
 The friction (8.15) acts along each link inside the tissue, in proportion
 to the length of that link beyond the entry channel, at the link's distal
 node (a force along a rigid link's axis gives the same generalized force
 wherever it acts on the axis). Karnopp's stick band ``|α̇| < v_s`` is
-replaced by a linear ramp (see :func:`shaft_friction_force`).
+replaced by a linear ramp (see
+:func:`~teleop_drake.systems.needle_forces.shaft_friction_force`).
 
 Deviations from the text, and why
 ---------------------------------
@@ -158,24 +179,39 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import (
-    BasicVector,
-    EventStatus,
-    LeafSystem,
-    ValueProducer,
-)
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.primitives import LinearTransformDensity
 
-from teleop_drake.systems.needle import NeedleParams, needle_coordinate_names
-from teleop_drake.systems.needle import _validate as _validate_needle
+from teleop_drake.systems.needle import NeedleKinematics, NeedleParams, needle_kinematics
+from teleop_drake.systems.needle_control import (
+    NeedlePoseSensor,
+    TipTargetingController,
+    TipTargetingParams,
+)
+from teleop_drake.systems.needle_forces import (
+    TIP_KINDS,
+    BevelTipParams,
+    ShaftFrictionParams,
+    bevel_tip_forces,
+    karnopp_friction,
+    point_generalized_force,
+    shaft_friction_force,
+    tip_forces,
+)
 from teleop_drake.validation import check_real
 
 __all__ = [
     "COUPLING_MODES",
+    "NEWMARK_BETA",
+    "NEWMARK_GAMMA",
     "NODE_STATUS",
     "SUMMARY_FIELDS",
     "TIP_KINDS",
+    "AddNeedleTissueForce",
     "BevelTipParams",
     "InteractionParams",
     "NeedlePoseSensor",
@@ -190,11 +226,14 @@ __all__ = [
     "tip_forces",
 ]
 
-TIP_KINDS = ("bevel", "symmetric")
-"""Tip geometries of :class:`BevelTipParams`."""
-
 COUPLING_MODES = ("static", "dynamic")
 """Tissue coupling modes of :class:`InteractionParams`."""
+
+NEWMARK_BETA = 0.25
+"""Newmark ``β`` of the dynamic coupling (average acceleration)."""
+
+NEWMARK_GAMMA = 0.5
+"""Newmark ``γ`` of the dynamic coupling (no numerical damping)."""
 
 NODE_STATUS = {"intact": 0, "stick": 1, "cut": 2, "released": 3}
 """Codes of the per-node status in the discrete state."""
@@ -212,202 +251,9 @@ SUMMARY_FIELDS = (
 """Entries of the ``interaction`` output port, in order (see the class docstring)."""
 
 _INTACT, _STICK, _CUT, _RELEASED = 0, 1, 2, 3
-# Discrete state layout: [front, stick_node, then per path node
-# status, a_x, a_y, d_x, d_y, s, e] (see NeedleTissueInteraction).
-_HEADER = 2
+# Per cut-path node in the ``nodes`` discrete group, after the stick index:
+# status, a_x, a_y, d_x, d_y, s, e (see NeedleTissueInteraction).
 _PER_NODE = 7
-
-
-# ---------------------------------------------------------------------------
-# Force laws
-# ---------------------------------------------------------------------------
-
-
-def bevel_tip_forces(KT, a, b, bevel_angle, beta):
-    """Asymmetric bevel-tip forces ``P`` (along the shaft) and ``Q`` (across it).
-
-    Eqs. (8.17)–(8.18), the macroscopic model of Misra et al. (thesis ref.
-    [116]): triangular loads on the bevel edge ``b`` and on the edge ``a``,
-
-    .. math::
-
-        P = \\frac{K_T b^2}{2} \\sin λ \\,
-            \\frac{\\tan λ - \\tan β}{1 + \\tan λ \\tan β}
-          = \\frac{K_T b^2}{2} \\sin λ \\tan(λ - β),
-
-        Q = \\frac{K_T b^2}{2} \\cos λ \\tan(λ - β)
-            - \\frac{K_T a^2}{2} \\tan β .
-
-    The first terms are the components, along and across the shaft, of the
-    load on the bevel face (whose normal is tilted by ``λ`` from the shaft's
-    normal); the second term of ``Q`` is the opposing load on edge ``a``.
-    ``K_T`` (N/m²) times an area (m²) is a force (N). The printed fractions
-    are read as ``(K_T b²/2) · sin λ`` (not ``K_T b² / (2 sin λ)``): the same
-    layout as the edge-a term ``(K_T a²/2) tan β``, and the only reading in
-    which ``P`` and ``Q``'s first term are the two components of one face
-    load (``P/Q_face = tan λ``).
-
-    Parameters
-    ----------
-    KT : float
-        Tissue/needle constant ``K_T`` (N/m²), finite and ≥ 0. The thesis
-        quotes ~4e3 to ~13e3 N/m² for gels (§8.6.3).
-    a : float
-        Length of the tip edge ``a`` (m), finite and ≥ 0 (Fig. 8.6).
-    b : float
-        Length of the bevel edge ``b`` (m), finite and ≥ 0 (Fig. 8.6).
-    bevel_angle : float
-        Bevel angle ``λ`` (rad), in the open interval (0, π/2).
-    beta : float
-        Angle ``β`` (rad) set by the acting point of the driving force, in
-        ``[0, λ]`` (the thesis quotes ``β/λ`` ≈ 0.03–0.3). ``β > λ`` would
-        make ``P < 0``, a tip pulled into the tissue, and is rejected.
-
-    Returns
-    -------
-    P : float
-        Axial tip force (N), ≥ 0; it resists insertion.
-    Q : float
-        Lateral tip force (N); positive pushes the tip towards the bevel's
-        sharp point (see the module conventions for the side).
-
-    Raises
-    ------
-    ValueError
-        A parameter outside its range (the message names it).
-    """
-    KT = check_real("KT", KT, low=0.0, unit="N/m²")
-    a = check_real("a", a, low=0.0, unit="m")
-    b = check_real("b", b, low=0.0, unit="m")
-    lam = check_real("bevel_angle", bevel_angle, unit="rad")
-    if not 0.0 < lam < 0.5 * math.pi:
-        raise ValueError(f"bevel_angle must lie in (0, π/2) rad; got {bevel_angle!r}")
-    beta = check_real("beta", beta, low=0.0, unit="rad")
-    if beta > lam:
-        raise ValueError(
-            f"beta must lie in [0, bevel_angle] = [0, {lam!r}] rad; got {beta!r}")
-    face = 0.5 * KT * b * b * math.tan(lam - beta)
-    P = face * math.sin(lam)
-    Q = face * math.cos(lam) - 0.5 * KT * a * a * math.tan(beta)
-    return P, Q
-
-
-def shaft_friction_force(insertion_speed, contact_length, static_coefficient,
-                         viscous_coefficient, stick_velocity):
-    """Shaft friction magnitude along the needle, eq. (8.15) with a smoothed stick band.
-
-    .. math::
-
-        F_f = \\bigl(C_n\\,\\mathrm{sat}(α̇ / v_s) + b_n α̇\\bigr)\\, d,
-        \\qquad \\mathrm{sat}(x) = \\max(-1, \\min(1, x)).
-
-    For insertion faster than ``v_s`` this is exactly (8.15),
-    ``F_f = (C_n + b_n α̇) d``. For withdrawal faster than ``v_s`` it is its
-    mirror image, ``−(C_n + b_n |α̇|) d`` (friction opposes the motion; the
-    thesis states (8.15) for insertion only). Inside Karnopp's stick band
-    ``|α̇| < v_s`` the Coulomb part ramps linearly through zero instead of
-    holding the needle exactly: the law stays continuous (Lipschitz, with
-    slope ``(C_n/v_s + b_n) d``), so an error-controlled integrator needs no
-    event at ``α̇ = 0``. The price is a slow creep under a force below
-    ``C_n d``.
-
-    Parameters
-    ----------
-    insertion_speed : float
-        ``α̇`` (m/s), positive into the tissue.
-    contact_length : float
-        ``d`` (m), ≥ 0: length of needle inside the tissue.
-    static_coefficient : float
-        ``C_n`` (N/m), ≥ 0: Coulomb friction per unit contact length.
-    viscous_coefficient : float
-        ``b_n`` (N·s/m²), ≥ 0: viscous friction per unit length and speed.
-    stick_velocity : float
-        ``v_s`` (m/s), ≥ 0: half-width of the stick band; 0 gives the
-        discontinuous ``C_n sign(α̇)`` (with ``F_f(0) = 0``).
-
-    Returns
-    -------
-    float
-        ``F_f`` (N): positive resists insertion (acts along ``−d`` of each
-        link inside the tissue).
-    """
-    v = check_real("insertion_speed", insertion_speed, unit="m/s")
-    d = check_real("contact_length", contact_length, low=0.0, unit="m")
-    cn = check_real("static_coefficient", static_coefficient, low=0.0, unit="N/m")
-    bn = check_real("viscous_coefficient", viscous_coefficient, low=0.0, unit="N·s/m²")
-    vs = check_real("stick_velocity", stick_velocity, low=0.0, unit="m/s")
-    return _friction(v, d, cn, bn, vs)
-
-
-def _friction(v, d, cn, bn, vs):
-    if vs > 0.0:
-        sat = min(1.0, max(-1.0, v / vs))
-    else:
-        sat = float(np.sign(v))
-    return (cn * sat + bn * v) * d
-
-
-@dataclass
-class BevelTipParams:
-    """Needle tip geometry and its tissue constant (thesis §8.6.3, Fig. 8.6).
-
-    The thesis gives ``K_T`` ≈ 4–13 kN/m² and ``β/λ`` ≈ 0.03–0.3 (from
-    [116]) and no needle dimensions. The defaults are mid-range values for
-    the 0.9 mm wire of :class:`~teleop_drake.systems.needle.NeedleParams`
-    with a 30° bevel: face length ``b = D / sin λ = 1.8 mm``.
-
-    Attributes
-    ----------
-    kind : str
-        ``"bevel"`` (eqs. (8.17)–(8.18)) or ``"symmetric"`` (same ``P``,
-        ``Q = 0``).
-    tip_stiffness : float
-        ``K_T`` (N/m²), ≥ 0.
-    edge_a : float
-        Edge ``a`` (m), ≥ 0.
-    edge_b : float
-        Bevel edge ``b`` (m), ≥ 0.
-    bevel_angle : float
-        ``λ`` (rad), in (0, π/2).
-    acting_angle : float
-        ``β`` (rad), in [0, λ].
-    side : int
-        ``+1``: the lateral force acts along the tip's left normal ``+n``
-        (towards world ``+x`` at ``θ = 0``); ``−1``: along ``−n``.
-    """
-
-    kind: str = "bevel"  # "bevel" | "symmetric"
-    tip_stiffness: float = 8.0e3  # N/m², §8.6.3: ~4e3–13e3
-    edge_a: float = 0.5e-3  # m
-    edge_b: float = 1.8e-3  # m, 0.9 mm / sin 30°
-    bevel_angle: float = math.pi / 6  # rad (30°)
-    acting_angle: float = 0.1 * math.pi / 6  # rad, β/λ = 0.1 (§8.6.3: 0.03–0.3)
-    side: int = 1  # +1: Q along +n (world +x at θ = 0), −1: along −n
-
-
-@dataclass
-class ShaftFrictionParams:
-    """Parameters of the shaft friction (8.15) (thesis §8.6.1).
-
-    The thesis prints no values ("realistic system parameters [73]"). The
-    defaults give 0.08 N of Coulomb friction at 40 mm depth and a viscous
-    part of 0.008 N at 10 mm/s: the total insertion force must stay well
-    below the ~0.1–0.3 N at which the thesis's flexible needle
-    (``kb = 5e-3 N·m/rad`` on 50 mm links) buckles outside the tissue.
-
-    Attributes
-    ----------
-    static_coefficient : float
-        ``C_n`` (N/m), ≥ 0.
-    viscous_coefficient : float
-        ``b_n`` (N·s/m²), ≥ 0.
-    stick_velocity : float
-        ``v_s`` (m/s), > 0: half-width of the smoothed Karnopp stick band.
-    """
-
-    static_coefficient: float = 2.0  # N/m
-    viscous_coefficient: float = 20.0  # N·s/m²
-    stick_velocity: float = 1e-3  # m/s
 
 
 @dataclass
@@ -428,10 +274,11 @@ class InteractionParams:
     coupling : str
         ``"static"`` or ``"dynamic"`` (module docstring).
     update_period : float
-        Period (s), > 0, of the engage/cut/release event. A cut is detected
-        at most one period late, overshooting ``F_cut`` by at most about
-        ``k_tip · α̇ · update_period`` (2e-3 N for ``k_tip = 200 N/m``,
-        10 mm/s, 1 ms).
+        Period ``h`` (s), > 0, of the engage/cut/release event, of the
+        needle force model and, for ``"dynamic"``, the Newmark step of the
+        tissue. A cut is detected at most one period late, overshooting
+        ``F_cut`` by at most about ``k_tip · α̇ · update_period`` (2e-3 N for
+        ``k_tip = 200 N/m``, 10 mm/s, 1 ms).
     """
 
     tip: BevelTipParams = field(default_factory=BevelTipParams)
@@ -441,239 +288,29 @@ class InteractionParams:
     update_period: float = 1e-3  # s
 
 
-def tip_forces(tip):
-    """``(P, Q)`` of a tip: (8.17)–(8.18) for a bevel, ``(P, 0)`` for a symmetric tip.
-
-    Parameters
-    ----------
-    tip : BevelTipParams
-        Tip geometry; validated here.
-
-    Returns
-    -------
-    P : float
-        Axial force (N), ≥ 0, resisting insertion.
-    Q : float
-        Lateral force (N) along ``side · n_tip`` (0 for a symmetric tip).
-    """
-    if tip.kind not in TIP_KINDS:
-        raise ValueError(f"tip.kind must be one of {TIP_KINDS}; got {tip.kind!r}")
-    if tip.side not in (1, -1):
-        raise ValueError(f"tip.side must be +1 or -1; got {tip.side!r}")
-    P, Q = bevel_tip_forces(tip.tip_stiffness, tip.edge_a, tip.edge_b, tip.bevel_angle,
-                            tip.acting_angle)
-    return P, (Q if tip.kind == "bevel" else 0.0)
-
-
-# ---------------------------------------------------------------------------
-# Planar kinematics (float, vectorised)
-# ---------------------------------------------------------------------------
-
-
-@dataclass
-class _Kinematics:
-    points: np.ndarray      # (n + 1, 2): base, node 1, …, tip
-    directions: np.ndarray  # (n, 2)
-    normals: np.ndarray     # (n, 2)
-    jacobians: np.ndarray   # (n + 1, 2, nq): base, node 1, …, tip
-
-
-class _KinematicsModel:
-    """Fast float kinematics of the needle (the closed forms of ``needle.py``).
-
-    Vectorised over the links (a handful of numpy operations whatever the
-    number of links); this runs in every derivative evaluation. With
-    ``S_k = L Σ_{j≤k} n(φ_j)`` (``S_0 = 0``), node ``k``'s Jacobian column of
-    angle ``a`` (``θ`` for ``a = 0``, ``γ_a`` otherwise) is ``S_k − S_a`` for
-    ``a < k`` and 0 otherwise.
-    """
-
-    def __init__(self, params):
-        _validate_needle(params)
-        self.params = params
-        self.n = int(params.n_links)
-        self.L = float(params.link_length)
-        self.nq = len(needle_coordinate_names(params))
-        self.i_alpha, self.i_theta = (0, 1) if params.base_order == "PR" else (1, 0)
-        self.pr = params.base_order == "PR"
-        self.rigid = self.nq == 2
-        n = self.n
-        # angle a (0: θ, m ≥ 1: γ_m) and its column
-        self._angle_cols = np.array([self.i_theta] + list(range(2, self.nq)), dtype=np.intp)
-        n_angles = self._angle_cols.size
-        k, a = np.meshgrid(np.arange(n + 1), np.arange(n_angles), indexing="ij")
-        self._below = (a < k).astype(float)                  # (n + 1, n_angles)
-        self._pick = np.arange(n_angles)
-
-    def _frames(self, q):
-        """``(θ, α, points, frames, S)``: ``frames[:, :2]`` the link
-        directions, ``frames[:, 2:]`` the normals; one cumulative sum gives
-        the node positions and ``S``."""
-        n, L = self.n, self.L
-        q = np.asarray(q, dtype=float)
-        alpha, theta = float(q[self.i_alpha]), float(q[self.i_theta])
-        phis = np.full(n, theta)
-        if not self.rigid:
-            phis[1:] += np.cumsum(q[2:])
-        s, c = np.sin(phis), np.cos(phis)
-        frames = np.empty((n, 4))
-        frames[:, 0] = s
-        frames[:, 1] = -c
-        frames[:, 2] = c
-        frames[:, 3] = s
-        sums = np.empty((n + 1, 4))
-        sums[0] = 0.0
-        sums[1:] = L * np.cumsum(frames, axis=0)
-        if self.pr:
-            base = np.array([0.0, -alpha])
-        else:
-            base = np.array([alpha * math.sin(theta), -alpha * math.cos(theta)])
-        points = base + sums[:, :2]
-        return theta, alpha, points, frames, sums[:, 2:]
-
-    def tip_and_base(self, q):
-        """``(tip, tip direction, base)`` (m, unit vector, m) without the Jacobians."""
-        _, _, points, frames, _ = self._frames(q)
-        return points[-1], frames[-1, :2], points[0]
-
-    def __call__(self, q):
-        n, nq = self.n, self.nq
-        theta, alpha, points, frames, S = self._frames(q)
-        na = self._pick.size
-        J = np.zeros((n + 1, 2, nq))
-        # angle columns: S_k − S_a below the diagonal
-        J[:, :, self._angle_cols] = (S[:, :, None] - S[:na].T[None, :, :]) * self._below[:, None, :]
-        ia, it = self.i_alpha, self.i_theta
-        if self.pr:
-            J[:, 1, ia] = -1.0
-        else:
-            s0, c0 = math.sin(theta), math.cos(theta)
-            J[:, 0, ia] = s0
-            J[:, 1, ia] = -c0
-            J[:, 0, it] += alpha * c0
-            J[:, 1, it] += alpha * s0
-        return _Kinematics(points, frames[:, :2], frames[:, 2:], J)
-
-
-def needle_kinematics(params, q):
-    """Base and node positions, link frames and Jacobians of the needle (float).
-
-    The same closed forms as :func:`~teleop_drake.systems.needle.needle_node_positions`
-    and :func:`~teleop_drake.systems.needle.node_jacobians`, vectorised for
-    the interaction's inner loop, with the needle base as an extra "node 0".
-
-    Parameters
-    ----------
-    params : NeedleParams
-        Needle parameters.
-    q : array_like, shape (nq,)
-        Generalized positions in the plant's order.
-
-    Returns
-    -------
-    points : ndarray, shape (n_links + 1, 2)
-        World positions (m) of the base ``p_0`` and the nodes ``p_1 … p_n``
-        (``p_n`` is the tip).
-    directions : ndarray, shape (n_links, 2)
-        ``d(φ_k)`` of each link.
-    normals : ndarray, shape (n_links, 2)
-        ``n(φ_k)`` of each link.
-    jacobians : ndarray, shape (n_links + 1, 2, nq)
-        ``∂p_k/∂q`` for the base and every node (``v = q̇``).
-    """
-    k = _KinematicsModel(params)(q)
-    return k.points, k.directions, k.normals, k.jacobians
-
-
-def point_generalized_force(params, q, link, distance, force):
-    """Generalized force ``τ = J_pᵀ F`` of a world force on a point of a link.
-
-    The point is on link ``link`` (0-based) at ``distance`` from its
-    proximal end along its axis, ``p = p_{k−1} + distance · d_k``; its
-    Jacobian is ``J_p = (1 − distance/L) J_{k−1} + (distance/L) J_k`` (exact:
-    the link is rigid). This is the mapping the interaction uses for every
-    tissue force; it equals Drake's result for the same force applied as an
-    ``ExternallyAppliedSpatialForce`` at ``p_BoBq_B = [0, −distance, 0]`` of
-    ``link_bodies[link]``.
-
-    Parameters
-    ----------
-    params : NeedleParams
-        Needle parameters.
-    q : array_like, shape (nq,)
-        Generalized positions in the plant's order.
-    link : int
-        Link index, ``0 … n_links − 1``.
-    distance : float
-        Distance (m) from the link's proximal end (any real: the axis line).
-    force : array_like, shape (2,)
-        World force (N) in the ``x``–``y`` plane.
-
-    Returns
-    -------
-    ndarray, shape (nq,)
-        ``τ`` (N for ``α``, N·m for the angles).
-    """
-    model = _KinematicsModel(params)
-    link = int(link)
-    if not 0 <= link < model.n:
-        raise ValueError(f"link must be in [0, {model.n - 1}]; got {link}")
-    ell = check_real("distance", distance, unit="m")
-    F = np.asarray(force, dtype=float)
-    if F.shape != (2,) or not np.all(np.isfinite(F)):
-        raise ValueError(f"force must be two finite numbers (N); got {force!r}")
-    kin = model(q)
-    r = ell / model.L
-    J = (1.0 - r) * kin.jacobians[link] + r * kin.jacobians[link + 1]
-    return J.T @ F
-
-
-# ---------------------------------------------------------------------------
-# The interaction system
-# ---------------------------------------------------------------------------
-
-
 class _Evaluation:
-    """Everything the ports, the derivatives and the events need at one context."""
+    """Everything the ports and the event need at one state."""
 
-    __slots__ = (
-        "accel",
-        "depth",
-        "f_path",
-        "heading",
-        "lam",
-        "sigma",
-        "structure",
-        "summary",
-        "tau",
-        "tip",
-        "tip_jacobian",
-        "u_free",
-        "v_free",
-    )
+    __slots__ = ("depth", "f_path", "force_gradient", "heading", "lam", "sigma",
+                 "stiffness", "structure", "summary", "tau", "tau_rest", "tip",
+                 "tip_jacobian", "u_b", "c", "Gq")
 
-    def __init__(self, tau, summary, structure, lam, sigma, tip, heading, u_free, v_free,
-                 accel, f_path, depth, tip_jacobian):
-        self.tau = tau                  # (nq,) generalized force on the plant
-        self.summary = summary          # (len(SUMMARY_FIELDS),)
-        self.structure = structure      # the cached structure of the discrete state
-        self.lam = lam                  # (m,) force on the tissue along each row (N)
-        self.sigma = sigma              # (m_c,) arc length of each cut node's crossing (m)
-        self.tip = tip                  # (2,) tip position
-        self.heading = heading          # (2,) d_tip
-        self.u_free = u_free            # dynamic: effective free displacements u_e
-        self.v_free = v_free            # dynamic: effective free velocities v_e
-        self.accel = accel              # dynamic: free accelerations (constrained comps 0)
-        self.f_path = f_path            # static: nodal forces on the tissue at path DOFs
-        self.depth = depth              # tip depth (m) beyond the entry node, along the path
-        self.tip_jacobian = tip_jacobian  # (2, nq) ∂p_tip/∂q
+    def __init__(self, **values):
+        for name, value in values.items():
+            setattr(self, name, value)
+    # tau (nq,) generalized force on the plant; tau_rest (nq,) its tip and
+    # friction part; c (m,) prescribed components and Gq (m, nq) = ∂c/∂q;
+    # lam (m,) force on the tissue along each row (N); f_path (2 N_p,) the
+    # same at the path DOFs; u_b (n_free,) or None: the unconstrained step
+    # (dynamic); sigma (m_c,) arc length of each cut node's crossing (m);
+    # tip, heading (2,); tip_jacobian (2, nq); depth (m) beyond the entry
+    # node; force_gradient (nq,) ∂τ/∂α̇ of the friction; summary.
 
 
 @dataclass
 class _CutStructure:
-    """What the discrete state fixes between events (a Drake cache entry on it)."""
+    """What the ``nodes`` discrete group fixes between events (a Drake cache entry)."""
 
-    front: float              # deepest tip depth reached (m)
     stick: int                # stick node (path index), −1 if none
     n_stick: int              # 2 constraint rows if a node sticks to the tip, else 0
     stick_offset: object      # (2,) a_j − X_j of the stick node, or None
@@ -687,8 +324,17 @@ class _CutStructure:
     n_cut: int                # nodes cut so far (cut or released)
     rng: np.ndarray           # arange(m_c)
     T: np.ndarray             # (m, 2 N_p) constraint rows on the path DOFs
-    idx: object = None        # dynamic: (m, 2) positions of the rows' node in u_free
-    S: object = None          # static: (T G Tᵀ)⁻¹ (m, m)
+    S: object = None          # (T G_h Tᵀ)⁻¹ (m, m), None without rows
+
+
+@dataclass
+class _Step:
+    """The dynamic tissue's Newmark predictors from the state at the last event."""
+
+    u_pred: np.ndarray        # (n_free,) ũ (m)
+    v_pred: np.ndarray        # (n_free,) ṽ (m/s)
+    u_b: np.ndarray           # (n_free,) A_h⁻¹ b_k (m)
+    u_b_path: np.ndarray      # (2 N_p,) u_b at the path DOFs (m)
 
 
 def _check_params(params):
@@ -713,20 +359,25 @@ class NeedleTissueInteraction(LeafSystem):
 
     The model is described in the module docstring: bevel-tip forces
     (8.17)–(8.18), shaft friction (8.15), and the FE tissue (8.5) (static
-    coupling) or (8.16) (dynamic coupling), with the cut-path nodes visited
-    in order by a periodic event.
+    coupling) or (8.16) (dynamic coupling, Newmark), with the cut-path
+    nodes visited in order by one periodic event.
 
     Ports
     -----
     * input ``needle_state`` (2 nq): the plant state ``[q, v]`` (plant order,
       :func:`~teleop_drake.systems.needle.needle_coordinate_names`).
-    * output ``generalized_force`` (nq): ``τ = Σ J_iᵀ F_i`` of every tissue
-      force on the needle (N on ``α``, N·m on the angles); connect it to
-      ``plant.get_applied_generalized_force_input_port()``. Direct
-      feedthrough from ``needle_state`` (the forces depend on ``q`` and
-      ``v``); the plant has none from that input, so there is no loop.
+    * output ``force_matrix`` (nq · 2 nq) and ``force_offset`` (nq): the
+      affine force model ``τ = force_offset + F [q; v]`` about the last event
+      (module docstring), ``F`` flattened column-major; both are discrete
+      state (no feedthrough). :func:`AddNeedleTissueForce` turns them into
+      the plant's generalized force.
+    * output ``generalized_force`` (nq): the full evaluation of
+      ``τ = Σ J_iᵀ F_i`` of every tissue force on the needle at the current
+      state (N on ``α``, N·m on the angles); direct feedthrough from
+      ``needle_state``. Equal to the affine model at every event.
     * output ``tissue_displacement`` (n_dofs): nodal displacements ``u`` (m)
-      of the whole mesh, order ``[u_x0, u_y0, u_x1, …]`` (0 at fixed DOFs).
+      of the whole mesh, order ``[u_x0, u_y0, u_x1, …]`` (0 at fixed DOFs);
+      for the dynamic coupling, those of the step that would end now.
     * output ``interaction`` (8): :data:`SUMMARY_FIELDS` —
       ``insertion_resistance`` (N, ``−τ_α``: the tissue's total force against
       the insertion joint, positive resisting), ``friction_force`` (N, ``F_f``
@@ -735,16 +386,19 @@ class NeedleTissueInteraction(LeafSystem):
       along ``+n_tip``), ``contact_length`` ``d`` (m), ``cut_count``,
       ``stick_node`` (cut-path index, −1 if none), ``bevel_embedded_length``
       ``ℓ`` (m, the length of the bevel face loaded by tissue, Notes).
-    * output ``cut_state`` (2 + 7 N_p): the discrete state,
-      ``[front, stick_node]`` (``front``: the deepest tip depth reached, m)
-      then per cut-path node
+    * output ``cut_state`` (2 + 7 N_p): ``[front, stick_node]``
+      (``front``: the deepest tip depth reached, m) then per cut-path node
       ``[status, a_x, a_y, d_x, d_y, s, e]`` (:data:`NODE_STATUS`; the stick
       offset ``a`` (m); the channel axis ``d`` and station ``s`` (m) and the
       lateral offset ``e`` (m) of a cut node).
 
-    State: the discrete ``cut_state`` (updated every ``update_period`` s at
-    offset 0), plus, for ``coupling="dynamic"``, the continuous
-    ``[u, v]`` of the free tissue DOFs (``2 n_free``, m and m/s).
+    State (all discrete, updated every ``update_period`` s at offset 0):
+    ``front`` (1), ``nodes`` (1 + 7 N_p: the stick node and the per-node
+    block of ``cut_state``), ``force_matrix``, ``force_offset`` and, for
+    ``coupling="dynamic"``, the tissue ``[u, v, a]`` at the last event
+    (``3 n_free``, m, m/s, m/s²; initially at rest, undeformed). Before the
+    first event (``t = 0``, which the Simulator runs before it integrates)
+    the force model is zero.
 
     Parameters
     ----------
@@ -778,22 +432,14 @@ class NeedleTissueInteraction(LeafSystem):
     front (withdrawing the wedge by ``δ`` relaxes the face's lateral
     compression by ``δ tan λ``, all of its ``b sin λ`` after ``b cos λ``);
     it is zero outside the tissue. ``P`` acts only while a node sticks to
-    the tip (§8.6.2).
+    the tip (§8.6.2). ``ℓ`` is the same with ``s_f`` replaced by
+    ``max(s_f, s)``, the front the next event stores.
 
-    Static coupling: with ``G = K⁻¹`` restricted to the cut-path DOFs (from
-    one sparse LU of ``K`` over the free DOFs) and the constraint rows ``T``
-    (one unit vector per constrained component), the forces on the tissue
-    are ``λ = (T G Tᵀ)⁻¹ c(q)`` with ``c`` the prescribed displacement
-    components. For Cartesian rows ``(T G Tᵀ)⁻¹`` is the condensed stiffness
-    ``K_w1 − K_w2 K_nw2⁻¹ K_nw1`` of (8.5), because
-    ``(K⁻¹)_ww = (K_w1 − K_w2 K_nw2⁻¹ K_nw1)⁻¹``.
-
-    Dynamic coupling: ``u̇ = v_e``, ``v̇ = Π M⁻¹(−K u_e − C v_e)`` with
-    ``u_e``, ``v_e`` the state with its constrained components replaced by
-    ``c(q)``, ``ċ = ∂c/∂q · v`` and ``Π`` the projection that zeroes the
-    constrained components; ``λ = T (K u_e + C v_e)``. Mind the stiffness:
-    the largest tissue frequency limits an explicit integrator's step
-    (``TissueModel.stable_time_step``).
+    ``G_h`` comes from one sparse LU of ``A_h`` over the free DOFs; for
+    Cartesian rows and ``A_h = K``, ``(T G_h Tᵀ)⁻¹`` is the condensed
+    stiffness ``K_w1 − K_w2 K_nw2⁻¹ K_nw1`` of (8.5), because
+    ``(K⁻¹)_ww = (K_w1 − K_w2 K_nw2⁻¹ K_nw1)⁻¹``. Both Newmark schemes' fixed
+    point for a needle at rest is that static condensation.
 
     The system is ``float`` only (no ``AutoDiffXd``): ``Linearize`` of the
     whole insertion diagram is not available; the controllability analysis
@@ -807,9 +453,9 @@ class NeedleTissueInteraction(LeafSystem):
         self._P, self._Q, self._cn, self._bn, self._vs, self._fcut, period = _check_params(
             params)
         self._side = float(params.tip.side)
-        self._kin = _KinematicsModel(needle)
+        self._kin = NeedleKinematics(needle)
         self._link_starts = np.arange(self._kin.n) * self._kin.L  # m, σ of each link's start
-        self._needle, self._tissue, self._params = needle, tissue, params
+        self._params = params
         nq = self._kin.nq
         self._nq = nq
         mesh = tissue.mesh
@@ -832,68 +478,93 @@ class NeedleTissueInteraction(LeafSystem):
         self._n_dofs = tissue.n_dofs
         free = tissue.free_dofs
         self._free = free
+        self._nf = free.size
         self._dynamic = params.coupling == "dynamic"
-        K_ff = tissue.K[free][:, free].tocsc()
         pos = np.full(tissue.n_dofs, -1, dtype=np.intp)
         pos[free] = np.arange(free.size)
         self._path_free = pos[path_dofs].reshape(-1, 2)   # (N_p, 2) positions in free vector
+        A_h = tissue.K[free][:, free].tocsc()
         if self._dynamic:
-            self._K_ff = K_ff.tocsr()
-            self._M_ff = tissue.M[free].copy()
-            self._C_ff = tissue.C[free].copy()
-            if np.any(self._M_ff <= 0.0):
+            M_ff, C_ff = tissue.M[free].copy(), tissue.C[free].copy()
+            if np.any(M_ff <= 0.0):
                 raise ValueError("tissue: dynamic coupling needs a positive lumped mass at "
                                  "every free DOF")
+            h, beta, gamma = period, NEWMARK_BETA, NEWMARK_GAMMA
+            self._h = h
+            self._M_over = M_ff / (beta * h * h)          # M / (β h²)
+            self._C_ff = C_ff
+            self._C_over = C_ff * (gamma / (beta * h))   # γ C / (β h)
+            A_h = (A_h + sp.diags(self._M_over + self._C_over)).tocsc()
+        lu = spla.splu(A_h)
+        # compliance columns of the path DOFs: u_free = H_f f_path
+        E = np.zeros((free.size, path_dofs.size))
+        E[self._path_free.ravel(), np.arange(path_dofs.size)] = 1.0
+        H_f = lu.solve(E)
+        self._H_free = H_f                                # (n_free, 2 N_p)
+        G = H_f[self._path_free.ravel()]
+        self._G = 0.5 * (G + G.T)                         # (2N_p, 2N_p) compliance
+        if self._dynamic:
+            self._lu = lu
         else:
-            # compliance columns of the path DOFs: u_free = H_f f_path
-            E = np.zeros((free.size, path_dofs.size))
-            E[self._path_free.ravel(), np.arange(path_dofs.size)] = 1.0
-            H_f = spla.splu(K_ff).solve(E)
             self._H = np.zeros((tissue.n_dofs, path_dofs.size))
             self._H[free] = H_f
-            G = H_f[self._path_free.ravel()]
-            self._G = 0.5 * (G + G.T)                     # (2N_p, 2N_p) compliance
 
+        # angle columns of q and, for a pair of them, the later joint (the
+        # geometric stiffness of a point force, _geometric_stiffness)
+        self._angle_cols = np.array([self._kin.i_theta] + list(range(2, nq)), dtype=np.intp)
+        na = self._angle_cols.size
+        self._later_joint = np.maximum.outer(np.arange(na), np.arange(na))
+        # (n, na): 1 where angle a turns link i (a ≤ i; θ turns every link)
+        self._link_angles = (np.arange(na)[None, :] <= np.arange(self._kin.n)[:, None]
+                             ).astype(float)
         self._empty = np.zeros(0)
         self._zero_path = np.zeros(2 * self._np)
-        self._nf = free.size
         self._sideQ = self._side * self._Q
-        if self._dynamic:
-            self._neg_inv_M = -1.0 / self._M_ff
         # the entry node and the path axis measure the tip depth; the bevel
         # face spans ``b cos λ`` along the shaft behind the tip
         self._entry = self._X[0].copy()
         axis = self._X[-1] - self._X[0] if self._np > 1 else np.array([0.0, -1.0])
         self._axis = axis / np.linalg.norm(axis)
         self._face_length = float(params.tip.edge_b * math.cos(params.tip.bevel_angle))
-        n_state = _HEADER + _PER_NODE * self._np
-        initial = np.zeros(n_state)
-        initial[1] = -1.0
-        self._state_index = self.DeclareDiscreteState(BasicVector(initial))
+
+        nodes0 = np.zeros(1 + _PER_NODE * self._np)
+        nodes0[0] = -1.0
+        self._front_index = self.DeclareDiscreteState(1)
+        self._nodes_index = self.DeclareDiscreteState(BasicVector(nodes0))
+        self._matrix_index = self.DeclareDiscreteState(nq * 2 * nq)
+        self._offset_index = self.DeclareDiscreteState(nq)
         self._state_input = self.DeclareVectorInputPort("needle_state", 2 * nq)
         if self._dynamic:
-            self.DeclareContinuousState(2 * free.size)
-            self.DeclarePeriodicUnrestrictedUpdateEvent(
-                period_sec=period, offset_sec=0.0, update=self._UnrestrictedUpdate)
-            state_tickets = {self.xd_ticket(), self.xc_ticket()}
-        else:
-            self.DeclarePeriodicDiscreteUpdateEvent(
-                period_sec=period, offset_sec=0.0, update=self.Update)
-            state_tickets = {self.xd_ticket()}
+            self._tissue_index = self.DeclareDiscreteState(3 * free.size)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=period, offset_sec=0.0, update=self.Update)
+        ticket = self.discrete_state_ticket
         self._structure_cache = self.DeclareCacheEntry(
-            description="cut structure of the discrete state",
+            description="cut structure of the nodes state",
             value_producer=ValueProducer(
                 allocate=lambda: AbstractValue.Make(object()),
                 calc=lambda context, value: value.set_value(self._structure(
-                    context.get_discrete_state(self._state_index).get_value()))),
-            prerequisites_of_calc={self.xd_ticket()})
+                    context.get_discrete_state(self._nodes_index).get_value()))),
+            prerequisites_of_calc={ticket(self._nodes_index)})
+        eval_deps = {self.input_port_ticket(self._state_input.get_index()),
+                     ticket(self._front_index), ticket(self._nodes_index)}
+        if self._dynamic:
+            self._step_cache = self.DeclareCacheEntry(
+                description="Newmark predictors of the tissue state",
+                value_producer=ValueProducer(
+                    allocate=lambda: AbstractValue.Make(object()),
+                    calc=lambda context, value: value.set_value(self._predict(
+                        context.get_discrete_state(self._tissue_index).get_value()))),
+                prerequisites_of_calc={ticket(self._tissue_index)})
+            eval_deps.add(ticket(self._tissue_index))
         self._cache = self.DeclareCacheEntry(
             description="needle-tissue evaluation",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(object()),
                                          calc=self._CalcEvaluation),
-            prerequisites_of_calc={self.input_port_ticket(self._state_input.get_index())}
-            | state_tickets)
+            prerequisites_of_calc=eval_deps)
         deps = {self._cache.ticket()}
+        self._matrix_output = self.DeclareStateOutputPort("force_matrix", self._matrix_index)
+        self._offset_output = self.DeclareStateOutputPort("force_offset", self._offset_index)
         self._force_output = self.DeclareVectorOutputPort(
             "generalized_force", nq, self.CalcGeneralizedForce, prerequisites_of_calc=deps)
         self._displacement_output = self.DeclareVectorOutputPort(
@@ -902,15 +573,25 @@ class NeedleTissueInteraction(LeafSystem):
         self._summary_output = self.DeclareVectorOutputPort(
             "interaction", len(SUMMARY_FIELDS), self.CalcInteraction,
             prerequisites_of_calc=deps)
-        self._cut_state_output = self.DeclareStateOutputPort("cut_state", self._state_index)
+        self._cut_state_output = self.DeclareVectorOutputPort(
+            "cut_state", 2 + _PER_NODE * self._np, self.CalcCutState,
+            prerequisites_of_calc={ticket(self._front_index), ticket(self._nodes_index)})
 
     # ---- accessors ------------------------------------------------------
     def get_needle_state_input_port(self):
         """Return the ``needle_state`` input port."""
         return self._state_input
 
+    def get_force_matrix_output_port(self):
+        """Return the ``force_matrix`` output port (``F`` of the affine model, column-major)."""
+        return self._matrix_output
+
+    def get_force_offset_output_port(self):
+        """Return the ``force_offset`` output port (``τ_0`` of the affine model)."""
+        return self._offset_output
+
     def get_generalized_force_output_port(self):
-        """Return the ``generalized_force`` output port."""
+        """Return the ``generalized_force`` output port (the full evaluation)."""
         return self._force_output
 
     def get_tissue_displacement_output_port(self):
@@ -922,7 +603,7 @@ class NeedleTissueInteraction(LeafSystem):
         return self._summary_output
 
     def get_cut_state_output_port(self):
-        """Return the ``cut_state`` output port (the discrete state)."""
+        """Return the ``cut_state`` output port ``[front, stick_node, per node …]``."""
         return self._cut_state_output
 
     @property
@@ -941,24 +622,73 @@ class NeedleTissueInteraction(LeafSystem):
         return self._P, self._Q
 
     def free_dofs(self):
-        """Free tissue DOFs, the order of the dynamic continuous state (a copy)."""
+        """Free tissue DOFs, the order of the dynamic tissue state (a copy)."""
         return self._free.copy()
+
+    def set_cut_state(self, context, cut_state):
+        """Set the ``front`` and ``nodes`` state of ``context`` from a ``cut_state`` vector.
+
+        Parameters
+        ----------
+        context : Context
+            This system's context.
+        cut_state : array_like, shape (2 + 7 N_p,)
+            The layout of the ``cut_state`` output.
+        """
+        x = np.asarray(cut_state, dtype=float)
+        if x.shape != (2 + _PER_NODE * self._np,):
+            raise ValueError(f"cut_state must have shape ({2 + _PER_NODE * self._np},); "
+                             f"got {x.shape}")
+        context.SetDiscreteState(self._front_index, x[:1])
+        context.SetDiscreteState(self._nodes_index, x[1:])
+
+    def set_tissue_state(self, context, displacement, velocity, acceleration):
+        """Set the dynamic tissue state ``[u, v, a]`` (free DOFs) of ``context``.
+
+        Parameters
+        ----------
+        context : Context
+            This system's context (``coupling="dynamic"``).
+        displacement, velocity, acceleration : array_like, shape (n_free,)
+            ``u`` (m), ``v`` (m/s), ``a`` (m/s²) in the order of :meth:`free_dofs`.
+        """
+        if not self._dynamic:
+            raise ValueError("set_tissue_state needs coupling='dynamic'")
+        x = np.concatenate([np.asarray(a, dtype=float).ravel()
+                            for a in (displacement, velocity, acceleration)])
+        if x.shape != (3 * self._nf,):
+            raise ValueError(f"displacement, velocity, acceleration must each have shape "
+                             f"({self._nf},)")
+        context.SetDiscreteState(self._tissue_index, x)
+
+    def tissue_state(self, values):
+        """``(u, v, a)`` (free DOFs) of a context's or an update's discrete values."""
+        x = values.get_vector(self._tissue_index).CopyToVector()
+        nf = self._nf
+        return x[:nf], x[nf:2 * nf], x[2 * nf:]
 
     # ---- the evaluation -------------------------------------------------
     def _CalcEvaluation(self, context, value):
         x = self._state_input.Eval(context)
-        xd = context.get_discrete_state(self._state_index).get_value()
-        xc = context.get_continuous_state_vector().CopyToVector() if self._dynamic else None
-        value.set_value(self._evaluate(x, xd, xc, self._structure_cache.Eval(context)))
+        front = context.get_discrete_state(self._front_index).get_value()[0]
+        step = self._step_cache.Eval(context) if self._dynamic else None
+        value.set_value(self._evaluate(x, front, self._structure_cache.Eval(context), step))
 
-    def _evaluation(self, context):
-        return self._cache.Eval(context)
+    def _predict(self, tissue_state):
+        """The :class:`_Step` of a dynamic tissue state ``[u, v, a]`` (module docstring)."""
+        nf, h = self._nf, self._h
+        u, v, a = tissue_state[:nf], tissue_state[nf:2 * nf], tissue_state[2 * nf:]
+        u_pred = u + h * v + ((0.5 - NEWMARK_BETA) * h * h) * a
+        v_pred = v + ((1.0 - NEWMARK_GAMMA) * h) * a
+        b = self._M_over * u_pred + self._C_over * u_pred - self._C_ff * v_pred
+        u_b = self._lu.solve(b)
+        return _Step(u_pred, v_pred, u_b, u_b[self._path_free.ravel()])
 
-    def _structure(self, xd):
-        """The :class:`_CutStructure` of the discrete state ``xd``."""
-        nodes = xd[_HEADER:].reshape(self._np, _PER_NODE)
+    def _structure(self, nodes_state):
+        """The :class:`_CutStructure` of the ``nodes`` state."""
+        nodes = nodes_state[1:].reshape(self._np, _PER_NODE)
         status = nodes[:, 0]
-        stick = round(xd[1])
+        stick = round(nodes_state[0])
         cut = np.flatnonzero(status == _CUT)
         dc = nodes[cut, 3:5].copy()
         nc = np.column_stack([-dc[:, 1], dc[:, 0]])
@@ -971,16 +701,14 @@ class NeedleTissueInteraction(LeafSystem):
             k = rows_node[r_]
             T[r_, 2 * k:2 * k + 2] = rows_dir[r_]
         st = _CutStructure(
-            front=float(xd[0]), stick=stick, n_stick=n_stick,
+            stick=stick, n_stick=n_stick,
             stick_offset=(nodes[stick, 1:3] - self._X[stick]) if stick >= 0 else None,
             cut=cut, dc=dc, nc=nc, s=nodes[cut, 5].copy(),
             lat0=nodes[cut, 6] - np.sum(nc * self._X[cut], axis=1),
             rows_node=rows_node, rows_dir=rows_dir,
             n_cut=int(np.sum((status == _CUT) | (status == _RELEASED))),
             rng=np.arange(cut.size), T=T)
-        if self._dynamic:
-            st.idx = self._path_free[rows_node]            # (m, 2)
-        elif m:
+        if m:
             A = T @ self._G @ T.T
             S = np.linalg.inv(0.5 * (A + A.T))
             st.S = 0.5 * (S + S.T)
@@ -1005,14 +733,13 @@ class NeedleTissueInteraction(LeafSystem):
         face = self._face_length
         return min(face, max(0.0, min(depth, face - (front - depth))))
 
-    def _evaluate(self, x, xd, xc, st=None):
+    def _evaluate(self, x, front, st, step=None):
         nq, n, L = self._nq, self._kin.n, self._kin.L
         q, v = x[:nq], x[nq:]
-        if st is None:
-            st = self._structure(xd)
-        kin = self._kin(q)
-        pts, dirs, jac = kin.points, kin.directions, kin.jacobians
-        tip, d_tip, n_tip = pts[-1], dirs[-1], kin.normals[-1]
+        pts, frames, S_sum = self._kin.frames(q)
+        jac = self._kin.jacobians(q, pts, S_sum)
+        dirs = frames[:, :2]
+        tip, d_tip, n_tip = pts[-1], dirs[-1], frames[-1, 2:]
         J_tip = jac[-1]
         n_stick, cut = st.n_stick, st.cut
         rows_dir = st.rows_dir
@@ -1039,48 +766,26 @@ class NeedleTissueInteraction(LeafSystem):
             c[n_stick:] = (nc * pts[link]).sum(axis=1) + ell * nd + st.lat0
         else:
             sigma = self._empty
-        if self._dynamic:
-            nf = self._nf
-            u, vv = xc[:nf].copy(), xc[nf:].copy()
-            idx = st.idx                                     # (m, 2) free positions
-            if m:
-                cdot = Gq @ v
-                # the stick node's two Cartesian rows fix both components;
-                # every shaft row is on its own node: u += t (c − t·u)
-                if n_stick:
-                    u[idx[0]] = c[:2]
-                    vv[idx[0]] = cdot[:2]
-                if cut.size:
-                    ic, tc = idx[n_stick:], rows_dir[n_stick:]
-                    U, V = u[ic], vv[ic]
-                    u[ic] = U + tc * (c[n_stick:] - (tc * U).sum(axis=1))[:, None]
-                    vv[ic] = V + tc * (cdot[n_stick:] - (tc * V).sum(axis=1))[:, None]
-            f_int = self._K_ff @ u + self._C_ff * vv
-            acc = f_int * self._neg_inv_M
-            if m:
-                lam = (rows_dir * f_int[idx]).sum(axis=1)
-                if n_stick:
-                    acc[idx[0]] = 0.0
-                if cut.size:
-                    A = acc[ic]
-                    acc[ic] = A - tc * (tc * A).sum(axis=1)[:, None]
+        if m:
+            if step is None:
+                lam = st.S @ c
             else:
-                lam = self._empty
-            f_path = None
+                ub = step.u_b_path.reshape(-1, 2)[st.rows_node]
+                lam = st.S @ (c - (rows_dir * ub).sum(axis=1))
+            f_path = lam @ st.T
+            tau_fe = -(lam @ Gq)
         else:
-            u = vv = acc = None
-            lam = st.S @ c if m else self._empty
-            f_path = lam @ st.T if m else self._zero_path
-        tau = -(lam @ Gq) if m else np.zeros(nq)
+            lam, f_path, tau_fe = self._empty, self._zero_path, np.zeros(nq)
+        tau = np.zeros(nq)
 
         # tip: FE reaction (stick rows, e_x and e_y) + bevel forces
         fx = fy = 0.0
         if n_stick:
             fx, fy = -lam[0], -lam[1]
         depth = float(self._axis @ (tip - self._entry))
-        embedded = self.embedded_length(depth, st.front)
+        embedded = self.embedded_length(depth, max(front, depth))
         if embedded > 0.0:
-            share = (embedded / self._face_length) ** 2
+            share = face_share = (embedded / self._face_length) ** 2
             bx, by = share * self._sideQ * n_tip[0], share * self._sideQ * n_tip[1]
             if n_stick:
                 bx -= share * self._P * d_tip[0]
@@ -1091,71 +796,134 @@ class NeedleTissueInteraction(LeafSystem):
 
         # friction (8.15) along the links beyond the entry channel
         friction = contact = 0.0
+        ia = self._kin.i_alpha
+        gradient = np.zeros(nq)
         if cut.size:
             entry = sigma.min()
-            per_length = _friction(float(v[self._kin.i_alpha]), 1.0, self._cn, self._bn,
-                                   self._vs)
+            speed = float(v[ia])
+            per_length = karnopp_friction(speed, 1.0, self._cn, self._bn, self._vs)
             lo = self._link_starts
             share = np.minimum(L, np.maximum(0.0, lo + L - np.maximum(entry, lo)))
             contact = sum(share.tolist())
-            ff = per_length * share                            # (n,) N, along −d_i
             friction = per_length * contact
-            tau -= (ff[:, None] * dirs).ravel() @ jac[1:].reshape(2 * n, nq)
-        ia = self._kin.i_alpha
+            g = (share[:, None] * dirs).ravel() @ jac[1:].reshape(2 * n, nq)
+            tau -= per_length * g
+            slope = self._bn + (self._cn / self._vs if abs(speed) < self._vs else 0.0)
+            gradient = -slope * g
+        tau_rest = tau
+        tau = tau_rest + tau_fe
+        # the force model's stiffness (module docstring): the tissue seen
+        # through G_q, the geometric stiffness of every point force and the
+        # turning of the tip forces with the tip heading
+        stiffness = -(Gq.T @ st.S @ Gq) if m else np.zeros((nq, nq))
+        points, forces, links = [], [], []
+        if n_stick:
+            points.append(tip[None, :])
+            forces.append(-lam[None, :2])
+            links.append([n - 1])
+        if cut.size:
+            points.append(pts[link] + ell[:, None] * d_link)
+            forces.append(-lam[n_stick:, None] * w)
+            links.append(link)
+        if embedded > 0.0:
+            points.append(tip[None, :])
+            forces.append(np.array([[bx, by]]))
+            links.append([n - 1])
+            turn = -face_share * (self._sideQ * d_tip + (self._P * n_tip if n_stick else 0.0))
+            stiffness[:, self._angle_cols] += (J_tip.T @ turn)[:, None]
+            if embedded < self._face_length:
+                # the face load grows with the depth, ∂ℓ/∂s = 1 inside the clip
+                unit = self._sideQ * n_tip - (self._P * d_tip if n_stick else 0.0)
+                slope = 2.0 * embedded / self._face_length ** 2
+                stiffness += np.outer(J_tip.T @ unit, slope * (self._axis @ J_tip))
+        if cut.size:
+            points.append(pts[1:])
+            forces.append(-(per_length * share)[:, None] * dirs)
+            links.append(np.arange(n))
+            turn = -(per_length * share)[:, None] * frames[:, 2:]           # ∂F_i/∂φ_i
+            per_link = np.einsum("ikq,ik->iq", jac[1:], turn)              # (n, nq)
+            # φ_i depends on the angles a ≤ i with unit slope
+            stiffness[:, self._angle_cols] += per_link.T @ self._link_angles
+            # the contact length grows as the entry crossing σ_r* moves up
+            # the needle: ∂σ/∂q = −d_c·J_c/(d_c·d_l) of the top shaft row
+            r = int(np.argmin(sigma))
+            i = min(n - 1, int(entry // L))
+            h_i = jac[i + 1].T @ dirs[i]
+            dsigma = -(dc[r] @ Jc[r]) / dd[r]
+            stiffness += per_length * np.outer(h_i, dsigma)
+        if points:
+            stiffness += self._geometric_stiffness(
+                pts, np.vstack(points), np.vstack(forces), np.concatenate(links))
         summary = np.array([-tau[ia], friction, -(fx * d_tip[0] + fy * d_tip[1]),
                             fx * n_tip[0] + fy * n_tip[1], contact, st.n_cut,
                             st.stick, embedded])
-        return _Evaluation(tau, summary, st, lam, sigma, tip, d_tip, u, vv, acc, f_path,
-                           depth, J_tip)
+        return _Evaluation(tau=tau, tau_rest=tau_rest, c=c, Gq=Gq, summary=summary,
+                           structure=st, lam=lam, sigma=sigma, tip=tip, heading=d_tip,
+                           f_path=f_path, u_b=None if step is None else step.u_b,
+                           depth=depth, tip_jacobian=J_tip, force_gradient=gradient,
+                           stiffness=stiffness)
+
+    def _geometric_stiffness(self, pts, points, forces, links):
+        """``∂(J_pᵀ F)/∂q`` at fixed world forces ``F`` on material points.
+
+        For a point on link ``l``, ``∂²p/∂q_a∂q_b = −(p − p_{max(a, b)})`` for
+        the angles ``a, b ≤ l`` (rotations about nested joints at the base
+        ``p_0`` and the nodes ``p_m``), 0 otherwise and for ``α`` (``"PR"``).
+        """
+        nq, n = self._nq, self._kin.n
+        fp = (forces * points).sum(axis=1)                   # (r,)
+        fj = forces @ pts[:n].T                               # (r, n): F·p_j at joint j
+        below = np.arange(n)[None, :] <= np.asarray(links)[:, None]
+        e = ((fp[:, None] - fj) * below).sum(axis=0)          # (n,)
+        K = np.zeros((nq, nq))
+        K[np.ix_(self._angle_cols, self._angle_cols)] = -e[self._later_joint]
+        return K
 
     # ---- outputs --------------------------------------------------------
     def CalcGeneralizedForce(self, context, output):
-        """Output ``τ`` (nq): the tissue's generalized force on the plant."""
-        output.SetFromVector(self._evaluation(context).tau)
+        """Output ``τ`` (nq): the tissue's generalized force on the plant (full evaluation)."""
+        output.SetFromVector(self._cache.Eval(context).tau)
 
     def CalcInteraction(self, context, output):
         """Output the :data:`SUMMARY_FIELDS` vector."""
-        output.SetFromVector(self._evaluation(context).summary)
+        output.SetFromVector(self._cache.Eval(context).summary)
+
+    def CalcCutState(self, context, output):
+        """Output ``[front, stick_node, per node …]``."""
+        output.SetFromVector(np.concatenate([
+            context.get_discrete_state(self._front_index).get_value(),
+            context.get_discrete_state(self._nodes_index).get_value()]))
+
+    def _free_displacement(self, ev):
+        """Free-DOF displacements (m) at ``ev``: ``u_b + H f_path`` (``u_b = 0`` static)."""
+        u = self._H_free @ ev.f_path
+        return u if ev.u_b is None else ev.u_b + u
 
     def CalcTissueDisplacement(self, context, output):
         """Output the nodal displacements ``u`` (m) of the whole mesh."""
-        ev = self._evaluation(context)
-        u = np.zeros(self._n_dofs)
+        ev = self._cache.Eval(context)
         if self._dynamic:
-            u[self._free] = ev.u_free
+            u = np.zeros(self._n_dofs)
+            u[self._free] = self._free_displacement(ev)
         else:
             u = self._H @ ev.f_path
         output.SetFromVector(u)
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        """Dynamic coupling: ``[u̇, v̇] = [v_e, Π M⁻¹(−K u_e − C v_e)]`` (class notes)."""
-        if not self._dynamic:
-            return
-        ev = self._evaluation(context)
-        derivatives.get_mutable_vector().SetFromVector(np.concatenate([ev.v_free, ev.accel]))
+    # ---- the event ------------------------------------------------------
+    def _advance_cut_state(self, x, front, nodes_state, ev, position, step):
+        """The engage/cut/release logic of the module docstring.
 
-    # ---- events ---------------------------------------------------------
-    def _node_position(self, k, ev, xc):
-        """Current position (m) of cut-path node ``k``."""
-        if self._dynamic:
-            return self._X[k] + xc[self._path_free[k]]
-        return self._X[k] + self._H[self._path_dofs[2 * k:2 * k + 2]] @ ev.f_path
-
-    def _advance_cut_state(self, x, xd, xc, ev=None):
-        """The engage/cut/release logic of the module docstring; returns the new state.
-
-        ``ev`` is the evaluation at ``(x, xd, xc)`` if already known (the cache).
+        Returns ``(front, nodes_state, ev)`` with ``ev`` the evaluation at the
+        new state (``step`` the dynamic predictors it uses). ``position(ev, k)``
+        gives the current position (m) of cut-path node ``k``.
         """
-        xd = xd.copy()
-        nodes = xd[_HEADER:].reshape(self._np, _PER_NODE)   # a view
-        if ev is None:
-            ev = self._evaluate(x, xd, xc)
-        xd[0] = max(xd[0], ev.depth)                        # the cut front
-        for i in range(2 * self._np + 2):
-            if i or ev is None:
-                ev = self._evaluate(x, xd, xc)
+        xd = nodes_state.copy()
+        nodes = xd[1:].reshape(self._np, _PER_NODE)        # a view
+        front = max(front, ev.depth)                        # the cut front
+        fresh = step is None                                # ev uses this step already
+        for _ in range(2 * self._np + 2):
             changed = False
-            stick = round(xd[1])
+            stick = round(xd[0])
             d_tip = ev.heading
             n_tip = np.array([-d_tip[1], d_tip[0]])
             # release shaft nodes whose station is ahead of a withdrawn tip
@@ -1172,306 +940,101 @@ class NeedleTissueInteraction(LeafSystem):
                     # the retracting tip pulls on the uncut node: it lets go
                     # (and is not re-engaged in the same event)
                     nodes[stick, 0] = _INTACT
-                    xd[1] = -1.0
-                    return xd
+                    xd[0] = -1.0
+                    return front, xd, self._evaluate(x, front, self._structure(xd), step)
                 if force @ d_tip >= self._fcut:
                     a = nodes[stick, 1:3].copy()
                     nodes[stick, 0] = _CUT
                     nodes[stick, 3:5] = d_tip
                     nodes[stick, 5] = d_tip @ (ev.tip + a)
                     nodes[stick, 6] = n_tip @ a
-                    xd[1] = -1.0
+                    xd[0] = -1.0
                     changed = True
             else:
                 intact = np.flatnonzero(nodes[:, 0] == _INTACT)
                 if intact.size:
                     k = intact[0]
-                    pos = self._node_position(k, ev, xc)
+                    pos = position(ev, k)
                     if d_tip @ (pos - ev.tip) <= 0.0:
                         nodes[k, 0] = _STICK
                         nodes[k, 1:3] = pos - ev.tip
-                        xd[1] = float(k)
+                        xd[0] = float(k)
                         changed = True
             if not changed:
-                return xd
-        return xd
+                break
+            ev = self._evaluate(x, front, self._structure(xd), step)
+            fresh = True
+        if not fresh:
+            ev = self._evaluate(x, front, ev.structure, step)
+        return front, xd, ev
 
     def Update(self, context, discrete_state):
-        """Static coupling: the periodic engage/cut/release event."""
+        """The periodic event: tissue step (dynamic), engage/cut/release, force model."""
         x = self._state_input.Eval(context)
-        xd = context.get_discrete_state(self._state_index).get_value()
-        discrete_state.get_mutable_vector(self._state_index).SetFromVector(
-            self._advance_cut_state(x, xd, None, self._evaluation(context)))
+        front = context.get_discrete_state(self._front_index).get_value()[0]
+        nodes_state = context.get_discrete_state(self._nodes_index).get_value()
+        ev = self._cache.Eval(context)
+        if self._dynamic:
+            # complete the Newmark step with the configuration at this instant
+            old = self._step_cache.Eval(context)
+            u = self._free_displacement(ev)
+            a = (u - old.u_pred) * (1.0 / (NEWMARK_BETA * self._h * self._h))
+            v = old.v_pred + (NEWMARK_GAMMA * self._h) * a
+            tissue = np.concatenate([u, v, a])
+            discrete_state.get_mutable_vector(self._tissue_index).SetFromVector(tissue)
+            path_u = u[self._path_free]                      # (N_p, 2), the tissue now
+            step = self._predict(tissue)
 
-    def _UnrestrictedUpdate(self, context, state):
-        """Dynamic coupling: the event, re-initialising the freed tissue components."""
-        x = self._state_input.Eval(context)
-        xd = context.get_discrete_state(self._state_index).get_value()
-        ev = self._evaluation(context)
-        xc = np.concatenate([ev.u_free, ev.v_free])
-        state.get_mutable_discrete_state().get_mutable_vector(self._state_index).SetFromVector(
-            self._advance_cut_state(x, xd, xc, ev))
-        state.get_mutable_continuous_state().SetFromVector(xc)
-        return EventStatus.Succeeded()
-
-
-# ---------------------------------------------------------------------------
-# Pose sensor and tip-targeting controller
-# ---------------------------------------------------------------------------
-
-
-class NeedlePoseSensor(LeafSystem):
-    """Planar poses of the needle tip and base from the plant state.
-
-    Ports
-    -----
-    * input ``needle_state`` (2 nq): ``[q, v]`` in the plant's order.
-    * output ``tip_pose`` (3): ``[x (m), y (m), heading φ_n (rad)]``, as
-      :func:`~teleop_drake.systems.needle.tip_pose`.
-    * output ``base_pose`` (3): ``[x (m), y (m), θ (rad)]`` of the needle
-      base (proximal end of link 1) and the base rotation.
-
-    Both outputs have direct feedthrough from the input (pure kinematics).
-
-    Parameters
-    ----------
-    needle : NeedleParams
-        Needle parameters.
-    """
-
-    def __init__(self, needle):
-        super().__init__()
-        self._kin = _KinematicsModel(needle)
-        nq = self._kin.nq
-        self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
-        tickets = {self.input_port_ticket(self._input.get_index())}
-        self._tip = self.DeclareVectorOutputPort("tip_pose", 3, self.CalcTipPose,
-                                                 prerequisites_of_calc=tickets)
-        self._base = self.DeclareVectorOutputPort("base_pose", 3, self.CalcBasePose,
-                                                  prerequisites_of_calc=tickets)
-
-    def get_needle_state_input_port(self):
-        """Return the ``needle_state`` input port."""
-        return self._input
-
-    def get_tip_pose_output_port(self):
-        """Return the ``tip_pose`` output port."""
-        return self._tip
-
-    def get_base_pose_output_port(self):
-        """Return the ``base_pose`` output port."""
-        return self._base
-
-    def CalcTipPose(self, context, output):
-        """Output ``[x, y, φ_n]`` of the tip."""
-        tip, d, _ = self._kin.tip_and_base(self._input.Eval(context)[:self._kin.nq])
-        output.SetFromVector([tip[0], tip[1], math.atan2(d[0], -d[1])])
-
-    def CalcBasePose(self, context, output):
-        """Output ``[x, y, θ]`` of the base."""
-        q = self._input.Eval(context)[:self._kin.nq]
-        base = self._kin.tip_and_base(q)[2]
-        output.SetFromVector([base[0], base[1], q[self._kin.i_theta]])
-
-
-@dataclass
-class TipTargetingParams:
-    """Gains of :class:`TipTargetingController` (SI units).
-
-    The defaults hold the 0.2 kg carriage of
-    :class:`~teleop_drake.systems.needle.NeedleParams` on a 10 mm/s ramp
-    (``ω ≈ 100 rad/s``, ``ζ ≈ 1``). The base-angle PD is sampled, so its
-    gains are bounded by the *lightest* inertia it can excite: above the
-    pseudo-joint frequencies the base rotates link 1 alone,
-    ``I_1 = m L² = 6.25e-7 kg·m²``, and a held velocity feedback on an
-    inertia is stable only for ``b_θ T / I_1 < 2``, i.e.
-    ``b_θ < 1.25e-3 N·m·s/rad`` at 1 kHz (``b_θ = 3e-3`` diverges on the
-    first tissue contact; the default is 2e-4), and ``k_θ = 0.05 N·m/rad``
-    keeps ``ω T = √(k_θ/I_1) T ≈ 0.28``. The base is still ten times stiffer
-    than one pseudo joint (``k_b = 5e-3``).
-
-    Attributes
-    ----------
-    period : float
-        Controller period ``T`` (s), > 0 (1 kHz).
-    insertion_speed : float
-        Commanded insertion speed ``v_ref`` (m/s), ≥ 0.
-    insertion_depth : float
-        Stroke (m), ≥ 0: the reference ramp stops at ``α_0 + insertion_depth``.
-    withdrawal_depth : float
-        Retraction (m), ≥ 0, after the stroke: the reference then ramps back
-        at ``insertion_speed`` to ``α_0 + insertion_depth − withdrawal_depth``
-        and stops (default 0: no withdrawal).
-    position_gain : float
-        ``k_α`` (N/m), ≥ 0, on the ramp error ``α_ref − α``.
-    velocity_gain : float
-        ``b_α`` (N·s/m), ≥ 0, on the speed error ``v_ref − α̇``.
-    max_force : float
-        ``|F_in|`` limit (N), > 0.
-    angle_gain : float
-        ``k_θ`` (N·m/rad), ≥ 0, of the base-angle PD.
-    angle_damping : float
-        ``b_θ`` (N·m·s/rad), ≥ 0.
-    steering_gain : float
-        ``k_ψ`` (rad/rad), finite, either sign: base-angle reference per
-        radian of tip heading error towards the target, added to the aim
-        (class docstring; default 0: aim only).
-    max_steering_angle : float
-        ``|θ_ref|`` limit (rad), ≥ 0.
-    target : list of float
-        Target ``[x, y]`` (m) in the world frame.
-    """
-
-    period: float = 1e-3  # s
-    insertion_speed: float = 0.01  # m/s
-    insertion_depth: float = 0.05  # m
-    withdrawal_depth: float = 0.0  # m, pulled back after the stroke
-    position_gain: float = 2000.0  # N/m
-    velocity_gain: float = 40.0  # N·s/m
-    max_force: float = 2.0  # N
-    angle_gain: float = 0.05  # N·m/rad
-    angle_damping: float = 2e-4  # N·m·s/rad
-    steering_gain: float = 0.0  # rad/rad
-    max_steering_angle: float = 0.1  # rad
-    target: list[float] = field(default_factory=lambda: [0.0, -0.21])  # m
-
-
-def _check_controller(p):
-    period = check_real("period", p.period, low=0.0, strict=True, unit="s")
-    out = {"period": period}
-    for name, unit in (("insertion_speed", "m/s"), ("insertion_depth", "m"),
-                       ("withdrawal_depth", "m"),
-                       ("position_gain", "N/m"), ("velocity_gain", "N·s/m"),
-                       ("angle_gain", "N·m/rad"), ("angle_damping", "N·m·s/rad"),
-                       ("max_steering_angle", "rad")):
-        out[name] = check_real(name, getattr(p, name), low=0.0, unit=unit)
-    out["steering_gain"] = check_real("steering_gain", p.steering_gain, unit="rad/rad")
-    out["max_force"] = check_real("max_force", p.max_force, low=0.0, strict=True, unit="N")
-    target = np.asarray(p.target, dtype=float)
-    if target.shape != (2,) or not np.all(np.isfinite(target)):
-        raise ValueError(f"target must be two finite numbers [x, y] (m); got {p.target!r}")
-    out["target"] = target
-    return out
-
-
-class TipTargetingController(LeafSystem):
-    """Sampled insertion-speed and base-rotation PD steering the tip towards a target.
-
-    A discrete system with period ``T``: at ``t_k = k T`` it samples the
-    needle state and sets the actuation held over ``[t_k, t_{k+1})`` (a
-    sampler and zero-order hold in one block; the output is the state):
-
-    .. math::
-
-        α_{ref} &= α_0 + \\min(v_{ref} t_k,\\ D)
-                   - \\mathrm{clip}(v_{ref} t_k - D,\\ 0,\\ W), \\qquad
-        v_k = \\pm v_{ref}\\ \\text{while a ramp runs, else } 0,
-
-        F_{in,k} &= \\mathrm{clip}\\bigl(k_α (α_{ref} − α_k) + b_α (v_k − α̇_k),
-                    \\ ±F_{max}\\bigr),
-
-        θ_{ref,k} &= \\mathrm{clip}\\bigl(ψ_{aim} + k_ψ\\, e_ψ,\\ ±θ_{max}\\bigr),
-
-        ψ_{aim} &= \\mathrm{atan2}(Δx_b, −Δy_b), \\quad
-        e_ψ = \\mathrm{wrap}\\bigl(\\mathrm{atan2}(Δx, −Δy) − φ_{n,k}\\bigr),
-
-        τ_{in,k} &= k_θ (θ_{ref,k} − θ_k) − b_θ θ̇_k,
-
-    with ``D`` and ``W`` the insertion and withdrawal depths, ``Δ_b`` and
-    ``Δ`` the target minus the base and minus the tip, and
-    ``φ_n`` the tip heading (angles from −y, counter-clockwise). ``ψ_aim``
-    points the straight needle's axis at the target (the steering proper);
-    ``k_ψ e_ψ`` adds optional feedback of the tip heading error. Mind its
-    sign: once the needle is in the tissue it pivots about the entry point,
-    so turning the base clockwise turns the embedded tip counter-clockwise —
-    a positive ``k_ψ`` then *increases* the error, and strong feedback bends
-    the needle into an S through centimetres of (linear!) tissue. Tip
-    feedback stops (``e_ψ = 0``) once the tip is level with or below the
-    target. A target on the insertion line (the default) gives
-    ``θ_ref = 0``: the base is held straight.
-
-    Ports
-    -----
-    * input ``needle_state`` (2 nq): the plant state ``[q, v]``.
-    * output ``actuation`` (2): ``[F_in (N), τ_in (N·m)]`` held since the last
-      tick (the discrete state; 0 before the tick at ``t = 0``, which the
-      Simulator runs first, so ``u(0) = u_0``).
-
-    Parameters
-    ----------
-    needle : NeedleParams
-        Needle parameters (kinematics).
-    params : TipTargetingParams
-        Gains, ramp and target.
-    initial_insertion : float
-        ``α_0`` (m), the insertion coordinate at ``t = 0``.
-    """
-
-    def __init__(self, needle, params, initial_insertion=0.0):
-        super().__init__()
-        self._p = _check_controller(params)
-        self._alpha0 = check_real("initial_insertion", initial_insertion, unit="m")
-        self._kin = _KinematicsModel(needle)
-        nq = self._kin.nq
-        self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
-        self._u = self.DeclareDiscreteState(2)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._p["period"], offset_sec=0.0, update=self.Update)
-        self._output = self.DeclareStateOutputPort("actuation", self._u)
-
-    def get_needle_state_input_port(self):
-        """Return the ``needle_state`` input port."""
-        return self._input
-
-    def get_actuation_output_port(self):
-        """Return the ``actuation`` output port ``[F_in, τ_in]``."""
-        return self._output
-
-    def command(self, t, x):
-        """The command ``[F_in, τ_in]`` for a sample ``x = [q, v]`` at time ``t``.
-
-        Parameters
-        ----------
-        t : float
-            Sample time ``t_k`` (s).
-        x : array_like, shape (2 nq,)
-            Plant state ``[q, v]``.
-
-        Returns
-        -------
-        ndarray, shape (2,)
-            ``[F_in (N), τ_in (N·m)]`` (class equations).
-        """
-        p, kin = self._p, self._kin
-        x = np.asarray(x, dtype=float)
-        q, v = x[:kin.nq], x[kin.nq:]
-        ramp = p["insertion_speed"] * t
-        depth, back = p["insertion_depth"], p["withdrawal_depth"]
-        if ramp < depth:
-            alpha_ref, v_ref = self._alpha0 + ramp, p["insertion_speed"]
-        elif ramp - depth < back:
-            alpha_ref, v_ref = self._alpha0 + 2.0 * depth - ramp, -p["insertion_speed"]
+            def position(_, k):
+                return self._X[k] + path_u[k]
         else:
-            alpha_ref, v_ref = self._alpha0 + depth - back, 0.0
-        f_in = p["position_gain"] * (alpha_ref - q[kin.i_alpha]) + p["velocity_gain"] * (
-            v_ref - v[kin.i_alpha])
-        f_in = min(p["max_force"], max(-p["max_force"], f_in))
-        k = kin(q)
-        aim = p["target"] - k.points[0]
-        theta_ref = math.atan2(aim[0], -aim[1]) if -aim[1] > 0.0 else 0.0
-        if p["steering_gain"] != 0.0:
-            delta = p["target"] - k.points[-1]
-            if -delta[1] > 0.0:
-                d = k.directions[-1]
-                err = math.atan2(delta[0], -delta[1]) - math.atan2(d[0], -d[1])
-                err = (err + math.pi) % (2.0 * math.pi) - math.pi
-                theta_ref += p["steering_gain"] * err
-        lim = p["max_steering_angle"]
-        theta_ref = min(lim, max(-lim, theta_ref))
-        tau = p["angle_gain"] * (theta_ref - q[kin.i_theta]) - p["angle_damping"] * v[kin.i_theta]
-        return np.array([f_in, tau])
+            step = None
 
-    def Update(self, context, discrete_state):
-        """The tick at ``t_k``: sample, compute :meth:`command`, hold."""
-        discrete_state.get_mutable_vector(self._u).SetFromVector(
-            self.command(context.get_time(), self._input.Eval(context)))
+            def position(e, k):
+                return self._X[k] + self._H[self._path_dofs[2 * k:2 * k + 2]] @ e.f_path
+        front, nodes_state, ev = self._advance_cut_state(x, front, nodes_state, ev,
+                                                         position, step)
+        discrete_state.get_mutable_vector(self._front_index).SetFromVector([front])
+        discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(nodes_state)
+        # the affine force model about (q_k, v_k)
+        nq = self._nq
+        F = np.zeros((nq, 2 * nq))
+        F[:, :nq] = ev.stiffness
+        F[:, nq + self._kin.i_alpha] = ev.force_gradient
+        discrete_state.get_mutable_vector(self._matrix_index).SetFromVector(F.ravel(order="F"))
+        discrete_state.get_mutable_vector(self._offset_index).SetFromVector(ev.tau - F @ x)
+
+
+def AddNeedleTissueForce(builder, interaction, needle_state, generalized_force_input):
+    """Add the C++ product ``τ = τ_0 + F [q; v]`` of the interaction's force model.
+
+    A ``LinearTransformDensity`` (``w_out = A w_in + b``, with ``A`` and ``b``
+    from input ports; its density output is unused) evaluates the affine
+    model of :class:`NeedleTissueInteraction` at every derivative
+    evaluation without calling Python (module docstring).
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+        Receives the system (named ``"tissue_force"``).
+    interaction : NeedleTissueInteraction
+        Already added to ``builder``; its ``force_matrix`` and
+        ``force_offset`` outputs are connected.
+    needle_state : OutputPort
+        The plant state ``[q, v]`` (also the interaction's input).
+    generalized_force_input : InputPort
+        Where ``τ`` goes (the plant's applied generalized force input).
+
+    Returns
+    -------
+    LinearTransformDensity
+        The added system.
+    """
+    nq = interaction.get_force_offset_output_port().size()
+    force = builder.AddNamedSystem("tissue_force", LinearTransformDensity(
+        RandomDistribution.kGaussian, 2 * nq, nq))
+    builder.Connect(needle_state, force.get_input_port_w_in())
+    builder.Connect(interaction.get_force_matrix_output_port(), force.get_input_port_A())
+    builder.Connect(interaction.get_force_offset_output_port(), force.get_input_port_b())
+    builder.Connect(force.get_output_port_w_out(), generalized_force_input)
+    return force

@@ -224,13 +224,19 @@ def _interaction(tissue, coupling="static", kind="symmetric", needle=None):
     return NeedleTissueInteraction(needle, model, path, params)
 
 
-def _context(system, q, v, xd, xc=None):
+def _context(system, q, v, xd, tissue_state=None):
     ctx = system.CreateDefaultContext()
     system.get_needle_state_input_port().FixValue(ctx, np.concatenate([q, v]))
-    ctx.SetDiscreteState(xd)
-    if xc is not None:
-        ctx.SetContinuousState(xc)
+    system.set_cut_state(ctx, xd)
+    if tissue_state is not None:
+        system.set_tissue_state(ctx, *tissue_state)
     return ctx
+
+
+def _cut_state(values):
+    """The ``cut_state`` layout of an update's discrete values (groups front, nodes)."""
+    return np.concatenate([values.get_vector(0).CopyToVector(),
+                           values.get_vector(1).CopyToVector()])
 
 
 def _straight_case(tissue):
@@ -309,23 +315,25 @@ def test_static_coupling_rotated_channel(tissue):
 
 
 def test_dynamic_coupling_has_the_static_equilibrium(tissue):
+    """A tissue at rest in the static solution is a fixed point of the Newmark step."""
     model, _ = tissue
     q, xd, wd, uw = _straight_case(tissue)
     static = _interaction(tissue)
     dyn = _interaction(tissue, coupling="dynamic")
     u_static = model.condensed_displacements(wd, uw)
     free = dyn.free_dofs()
-    xc = np.concatenate([u_static[free], np.zeros(free.size)])
-    ctx_d = _context(dyn, q, np.zeros(4), xd, xc)
+    zero = np.zeros(free.size)
+    ctx_d = _context(dyn, q, np.zeros(4), xd, (u_static[free], zero, zero))
     ctx_s = _context(static, q, np.zeros(4), xd)
-    deriv = dyn.EvalTimeDerivatives(ctx_d).CopyToVector()
-    scale = np.abs(model.K @ u_static).max() / model.M[free].min()   # accelerations' scale
-    np.testing.assert_allclose(deriv[:free.size], 0.0, atol=1e-15)
-    np.testing.assert_allclose(deriv[free.size:], 0.0, atol=1e-9 * scale)
     for port in ("generalized_force", "interaction", "tissue_displacement"):
         a = dyn.GetOutputPort(port).Eval(ctx_d)
         b = static.GetOutputPort(port).Eval(ctx_s)
+        # two factorizations of well-conditioned SPD systems: round-off of the solves
         np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-8 * max(np.abs(b).max(), 1e-30))
+    u, v, acc = dyn.tissue_state(dyn.EvalUniquePeriodicDiscreteUpdate(ctx_d))
+    np.testing.assert_allclose(u, u_static[free], atol=1e-8 * np.abs(u_static).max())
+    scale = np.abs(model.K @ u_static).max() / model.M[free].min()   # accelerations' scale
+    np.testing.assert_allclose(acc, 0.0, atol=1e-8 * scale)
 
 
 def test_engage_then_cut_events(tissue):
@@ -338,12 +346,12 @@ def test_engage_then_cut_events(tissue):
     q = np.array([alpha, 0.0, 0.0, 0.0])
     xd = _state(path.size)
     ctx = _context(sys_, q, np.zeros(4), xd)
-    new = sys_.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+    new = _cut_state(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
     assert new[1] == 0 and new[2] == NODE_STATUS["stick"]
     assert new[0] == pytest.approx(1e-4, abs=EXACT), "the front is the tip depth"
     np.testing.assert_allclose(new[3:5], X0 - np.array([0.0, -0.15 - alpha]), atol=EXACT)
     # push the engaged node down until its force exceeds F_cut: it is cut
-    ctx.SetDiscreteState(new)
+    sys_.set_cut_state(ctx, new)
     k_yy = model.condensed_stiffness(model.mesh.dofs(path[0]))[1, 1]
     depth = 1.2 * sys_._fcut / k_yy
     q_push = q.copy()
@@ -351,7 +359,7 @@ def test_engage_then_cut_events(tissue):
     sys_.get_needle_state_input_port().FixValue(ctx, np.concatenate([q_push, np.zeros(4)]))
     summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx)))
     assert summary["tip_axial_force"] > sys_._fcut
-    cut = sys_.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+    cut = _cut_state(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
     node0 = cut[2:9]
     assert cut[0] == pytest.approx(1e-4 + depth, abs=EXACT), "the front follows the tip"
     assert node0[0] == NODE_STATUS["cut"]
@@ -374,12 +382,12 @@ def test_node_cut_at_the_tip_stays_cut(tissue):
     tip = needle_kinematics(needle, q)[0][-1]
     xd = _state(path.size, cut=(2,), stations=[-tip[1]], lateral=[0.0], front=0.01)
     ctx = _context(sys_, q, np.zeros(2), xd)
-    new = sys_.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+    new = _cut_state(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
     assert new[2 + 7 * 2] == NODE_STATUS["cut"]
     # station 1 µm deeper than the (withdrawn) tip: released
     xd = _state(path.size, cut=(2,), stations=[-tip[1] + 1e-6], lateral=[0.0], front=0.01)
     ctx = _context(sys_, q, np.zeros(2), xd)
-    new = sys_.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+    new = _cut_state(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
     assert new[2 + 7 * 2] == NODE_STATUS["released"]
 
 
@@ -389,7 +397,7 @@ def test_retracting_tip_lets_go_of_its_stick_node(tissue):
     q, xd, _, _ = _straight_case(tissue)
     for speed, status in ((0.0, "stick"), (-0.01, "intact")):
         ctx = _context(sys_, q, np.array([speed, 0.0, 0.0, 0.0]), xd)
-        new = sys_.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
+        new = _cut_state(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
         assert new[2 + 7 * 2] == NODE_STATUS[status], (speed, new[:2])
         assert new[1] == (2.0 if status == "stick" else -1.0)
 
@@ -445,7 +453,8 @@ def test_ports_are_named(tissue):
     assert [sys_.get_input_port(i).get_name() for i in range(sys_.num_input_ports())] == [
         "needle_state"]
     names = [sys_.get_output_port(i).get_name() for i in range(sys_.num_output_ports())]
-    assert names == ["generalized_force", "tissue_displacement", "interaction", "cut_state"]
+    assert names == ["force_matrix", "force_offset", "generalized_force",
+                     "tissue_displacement", "interaction", "cut_state"]
     assert not sys_.HasDirectFeedthrough(0, sys_.get_cut_state_output_port().get_index())
     sensor = NeedlePoseSensor(NeedleParams())
     assert [sensor.get_output_port(i).get_name() for i in range(2)] == ["tip_pose",
@@ -496,46 +505,75 @@ def test_controller_one_step():
         TipTargetingController(needle, TipTargetingParams(target=[0.0]))
 
 
-def test_dynamic_derivatives_match_the_constrained_equations(tissue, rng):
-    """[u̇, v̇] = [v_e, Π M⁻¹(−K u_e − C v_e)], forces T (K u_e + C v_e), at a random state."""
+
+
+def test_dynamic_step_solves_the_constrained_newmark_equations(tissue, rng):
+    """One event from a random tissue state against a dense KKT solve of (8.16) + Newmark."""
+    from teleop_drake.systems.needle_tissue import NEWMARK_BETA, NEWMARK_GAMMA
+
     model, path = tissue
     q, xd, _, _ = _straight_case(tissue)
     v = np.array([0.01, 0.02, -0.1, 0.05])
     dyn = _interaction(tissue, coupling="dynamic")
     free = dyn.free_dofs()
     nf = free.size
-    xc = np.concatenate([1e-4 * rng.normal(size=nf), 1e-3 * rng.normal(size=nf)])
-    ctx = _context(dyn, q, v, xd, xc)
-    deriv = dyn.EvalTimeDerivatives(ctx).CopyToVector()
-    # independent: dense projector onto the unconstrained components
+    state = (1e-4 * rng.normal(size=nf), 1e-3 * rng.normal(size=nf), rng.normal(size=nf))
+    ctx = _context(dyn, q, v, xd, state)
+    u1, v1, a1 = dyn.tissue_state(dyn.EvalUniquePeriodicDiscreteUpdate(ctx))
+    # independent: the constraint rows and values at q, then the dense KKT system
     pos = {d: i for i, d in enumerate(free)}
-    needle = NeedleParams()
-    pts, _, _, jac = needle_kinematics(needle, q)
+    pts, _, _, _ = needle_kinematics(NeedleParams(), q)
     X = model.mesh.nodes[path]
-    rows, values, rates = [], [], []
+    rows, values = [], []
     for axis in range(2):                       # stick node 2: tip + a − X
         e = np.zeros(nf)
         e[pos[2 * path[2] + axis]] = 1.0
         a = xd[2 + 7 * 2 + 1: 2 + 7 * 2 + 3]
         rows.append(e)
         values.append((pts[-1] + a - X[2])[axis])
-        rates.append((jac[-1] @ v)[axis])
     for k in (0, 1):                            # channel x = 0, lateral e_k along +x
         e = np.zeros(nf)
         e[pos[2 * path[k]]] = 1.0
-        ell = X[k, 1] - pts[2, 1]               # crossing on link 3, from its proximal end
-        J = jac[2] + (-ell / 0.05) * (jac[3] - jac[2])
         rows.append(e)
         values.append(pts[2, 0] + xd[2 + 7 * k + 6])
-        rates.append((J @ v)[0])
     T = np.array(rows)
-    P = np.eye(nf) - T.T @ T
-    u_e = P @ xc[:nf] + T.T @ np.array(values)
-    v_e = P @ xc[nf:] + T.T @ np.array(rates)
+    h, beta, gamma = 1e-3, NEWMARK_BETA, NEWMARK_GAMMA
+    u0, v0, a0 = state
+    u_p = u0 + h * v0 + (0.5 - beta) * h * h * a0
+    v_p = v0 + (1 - gamma) * h * a0
+    M, C = np.diag(model.M[free]), np.diag(model.C[free])
     K = model.K[free][:, free].toarray()
-    f = K @ u_e + model.C[free] * v_e
-    acc = P @ (-f / model.M[free])
-    np.testing.assert_allclose(deriv[:nf], v_e, rtol=1e-12, atol=1e-15)
-    np.testing.assert_allclose(deriv[nf:], acc, rtol=1e-9, atol=1e-9 * np.abs(acc).max())
-    u_out = dyn.get_tissue_displacement_output_port().Eval(ctx)[free]
-    np.testing.assert_allclose(u_out, u_e, rtol=1e-12, atol=1e-18)
+    # M a1 + C v1 + K u1 = Tᵀ λ with a1 = (u1 − ũ)/(β h²), v1 = ṽ + γ h a1; T u1 = c
+    A = M / (beta * h * h) + C * gamma / (beta * h) + K
+    rhs = M @ u_p / (beta * h * h) + C @ (gamma / (beta * h) * u_p - v_p)
+    m = T.shape[0]
+    sol = sla.solve(np.block([[A, -T.T], [T, np.zeros((m, m))]]),
+                    np.concatenate([rhs, values]))
+    # dense vs sparse LU of the same SPD system: round-off (amplified by 1/(β h²) in a)
+    np.testing.assert_allclose(u1, sol[:nf], rtol=1e-9, atol=1e-9 * np.abs(sol[:nf]).max())
+    a_ref = (sol[:nf] - u_p) / (beta * h * h)
+    np.testing.assert_allclose(a1, a_ref, rtol=1e-6, atol=1e-6 * np.abs(a_ref).max())
+    v_ref = v_p + gamma * h * a_ref
+    np.testing.assert_allclose(v1, v_ref, rtol=1e-6, atol=1e-6 * np.abs(v_ref).max())
+
+
+def test_force_model_is_exact_at_the_event_and_first_order_nearby(tissue, rng):
+    """``force_offset + force_matrix [q; v]`` against the full evaluation (module docstring)."""
+    sys_ = _interaction(tissue, kind="bevel")
+    q, xd, _, _ = _straight_case(tissue)
+    v = np.array([0.01, 0.0, 0.0, 0.0])
+    x = np.concatenate([q, v])
+    ctx = _context(sys_, q, v, xd)
+    values = sys_.EvalUniquePeriodicDiscreteUpdate(ctx)
+    F = values.get_vector(2).CopyToVector().reshape(4, 8, order="F")
+    b = values.get_vector(3).CopyToVector()
+    sys_.set_cut_state(ctx, _cut_state(values))
+    tau = sys_.get_generalized_force_output_port().Eval(ctx)
+    # exact at the event: round-off of τ − F x + F x
+    np.testing.assert_allclose(b + F @ x, tau, rtol=0, atol=1e-12 * np.abs(F @ x).max())
+    for _ in range(3):
+        dx = np.concatenate([1e-7 * rng.normal(size=4), 1e-4 * rng.normal(size=4)])
+        sys_.get_needle_state_input_port().FixValue(ctx, x + dx)
+        moved = sys_.get_generalized_force_output_port().Eval(ctx)
+        # second order in dx: the model's error is well below the change it predicts
+        assert np.abs(b + F @ (x + dx) - moved).max() < 0.05 * np.abs(moved - tau).max()
