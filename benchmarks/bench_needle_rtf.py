@@ -20,32 +20,34 @@ rate the simulation runs at when it has a core to itself.
 
 Cost split
 ----------
-* **Instrumented**: the interaction system's evaluation (kinematics, FE
-  coupling, tip and friction forces: the cache entry every port and the
-  derivatives read) and its engage/cut events are timed inside the run
+* **Instrumented**: the interaction system's full evaluation (kinematics, FE
+  coupling, tip and friction forces, the force model's stiffness: the cache
+  entry its ports and its event read) is timed inside the run
   (``perf_counter`` around the calls); the rest — the C++ plant, the
-  integrator, the controller, sensor and loggers — is "plant + framework".
-* **Baseline in the same process**: the same diagram with the tissue
-  replaced by a zero generalized force (the plant, controller, sensor and
-  loggers only: the needle moving in air). The ratio column is
-  RTF / RTF of that baseline.
+  integrator, the C++ force model, the controller, sensor and loggers — is
+  "plant + framework".
+* **Baselines in the same process**: (a) the same diagram with the tissue
+  replaced by a zero generalized force (the needle moving in air, the
+  ``ratio`` column: RTF / RTF of that loop); (b) the same insertion with
+  ``force_model="full"``, the interaction evaluated in Python at every
+  derivative evaluation (the previous design, the ``speed-up`` column). The
+  ``full`` run is also the accuracy reference of the force model: the final
+  lateral tip deflection (the quantity of ``ch8.bevel_deflects``) of both.
 
 Accuracy
 --------
-The static run is repeated at accuracy 1e-4 and 1e-5: the final lateral tip
-deflection, the quantity of ``ch8.bevel_deflects``, changes by a few 1e-4
-relative, so 1e-3 is enough (the steps are accuracy-limited, ∝ accuracy^(−1/3)).
+The static run is repeated at accuracy 1e-4 and 1e-5 (full mode only): the
+final lateral tip deflection changes by a few 1e-4 relative, so 1e-3 is
+enough (the steps are accuracy-limited, ∝ accuracy^(−1/3)).
 
 Coupling modes
 --------------
-``static`` (eq. (8.5), the default) and ``dynamic`` (eq. (8.16), 2016
-continuous tissue states). For the dynamic tissue the benchmark also times
-the alternative the issue names, the prefactored
-:class:`~teleop_drake.tissue.dynamics.ImplicitTissueStepper` run as a
-discrete system at 1 ms: the tissue alone, driven by a prescribed motion of
-its stick node (a 1 mm ramp at 10 mm/s, then held), against the continuous
-formulation integrated by Drake's RK3 at accuracy 1e-6 (the reference: RK3
-at 1e-9). It reports each one's cost and its working-force error.
+``static`` (eq. (8.5), the default) and ``dynamic`` (eq. (8.16), Newmark at
+the 1 ms event rate). The dynamic tissue alone is also driven by a prescribed,
+smooth motion of its stick node (a 1 mm cosine ramp over 0.1 s, then held)
+and its working force compared with a converged reference: the same Newmark
+equations stepped by :class:`~teleop_drake.tissue.dynamics.ImplicitTissueStepper`
+at 10 µs (``(ω_max h)² ≈ 3e-3``), with the working node's inertia.
 
 Run: ``python benchmarks/bench_needle_rtf.py [--duration 4 --repeats 3] [--quick]``.
 """
@@ -56,6 +58,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse
+import math
 import time
 
 import numpy as np
@@ -78,7 +81,6 @@ from teleop_drake.diagrams.needle_insertion import (
 )
 from teleop_drake.systems.needle import MakeNeedlePlant
 from teleop_drake.systems.needle_tissue import (
-    NODE_STATUS,
     InteractionParams,
     NeedlePoseSensor,
     NeedleTissueInteraction,
@@ -86,7 +88,7 @@ from teleop_drake.systems.needle_tissue import (
 )
 from teleop_drake.tissue import ImplicitTissueStepper
 
-TARGET_RTF = 1.0  # the issue's aim (× real time, one core)
+TARGETS = {"static": 3.0, "dynamic": 1.0}  # the issue's aims (CPU RTF, one core)
 
 
 class _Timer:
@@ -110,11 +112,12 @@ class _Timer:
         setattr(obj, name, timed)
 
 
-def insertion_config(coupling, nx, ny):
+def insertion_config(coupling, nx, ny, force_model="affine"):
     """The benchmark insertion: flexible bevel needle, 525-node block, tip 1 mm above."""
     return NeedleInsertionConfig(
         tissue=TissueBlockConfig(nx=nx, ny=ny),
-        interaction=InteractionParams(coupling=coupling), initial_insertion=0.004)
+        interaction=InteractionParams(coupling=coupling), initial_insertion=0.004,
+        force_model=force_model)
 
 
 def timed_insertion(cfg, duration, accuracy):
@@ -164,77 +167,83 @@ def plant_only(cfg, duration, accuracy):
 # --------------------------------------------------------------------------
 
 
-class _PrescribedNeedle(LeafSystem):
-    """A straight needle whose tip follows a ramp ``α(t)``: output ``[q, v]``."""
+RAMP_TIME = 0.1  # s, the cosine ramp of the prescribed stick node
+STROKE = 1e-3  # m
 
-    def __init__(self, alpha0, speed, stroke):
+
+class _PrescribedNeedle(LeafSystem):
+    """A straight needle whose tip follows a smooth ramp ``α(t)``: output ``[q, v]``."""
+
+    def __init__(self, alpha0):
         super().__init__()
-        self._a0, self._v, self._stroke = alpha0, speed, stroke
+        self._a0 = alpha0
         self.DeclareVectorOutputPort("needle_state", 8, self._calc,
                                      prerequisites_of_calc={self.time_ticket()})
 
-    def alpha(self, t):
-        return self._a0 + min(self._v * t, self._stroke)
+    @staticmethod
+    def motion(t):
+        """``(α − α_0, α̇, α̈)`` of the cosine ramp at ``t``."""
+        if t >= RAMP_TIME:
+            return STROKE, 0.0, 0.0
+        w = math.pi / RAMP_TIME
+        return (0.5 * STROKE * (1.0 - math.cos(w * t)), 0.5 * STROKE * w * math.sin(w * t),
+                0.5 * STROKE * w * w * math.cos(w * t))
 
     def _calc(self, context, output):
-        t = context.get_time()
-        v = self._v if self._v * t < self._stroke else 0.0
-        output.SetFromVector([self.alpha(t), 0, 0, 0, v, 0, 0, 0])
+        d, v, _ = self.motion(context.get_time())
+        output.SetFromVector([self._a0 + d, 0, 0, 0, v, 0, 0, 0])
 
 
-def tissue_only(nx, ny, duration, accuracy):
-    """Continuous dynamic tissue driven by a stick-node ramp: forces and wall time."""
+def tissue_only(nx, ny, duration):
+    """The dynamic interaction (Newmark, 1 ms) driven by the stick-node ramp: force, CPU s."""
+    from teleop_drake.systems.needle import NeedleParams
+
     cfg = TissueBlockConfig(nx=nx, ny=ny)
     model, path = make_insertion_tissue(cfg)
     X0 = model.mesh.nodes[path[0]]
     alpha0 = -X0[1] - 0.15                         # tip on the surface node
-    params = InteractionParams(coupling="dynamic", update_period=10.0)  # no events
+    params = InteractionParams(coupling="dynamic", cutting_force=1e3)   # never cut
     b = DiagramBuilder()
-    needle = b.AddNamedSystem("needle", _PrescribedNeedle(alpha0, 0.01, 1e-3))
-    from teleop_drake.systems.needle import NeedleParams
-
+    needle = b.AddNamedSystem("needle", _PrescribedNeedle(alpha0))
     inter = b.AddNamedSystem("interaction", NeedleTissueInteraction(
         NeedleParams(), model, path, params))
     b.Connect(needle.get_output_port(), inter.get_needle_state_input_port())
     log = LogVectorOutput(inter.get_interaction_output_port(), b, publish_period=1e-3)
     diagram = b.Build()
     sim = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", accuracy=accuracy,
-                                         max_step_size=1e-3, use_error_control=True), sim)
     ctx = sim.get_mutable_context()
-    xd = inter.GetMyContextFromRoot(ctx).get_discrete_state_vector().CopyToVector()
-    xd[1] = 0.0                                    # node 0 in stick, no offset
-    xd[2] = NODE_STATUS["stick"]
-    inter.GetMyMutableContextFromRoot(ctx).SetDiscreteState(xd)
+    cut = inter.get_cut_state_output_port().Eval(inter.GetMyContextFromRoot(ctx))
+    cut[1] = 0.0                                   # node 0 in stick, no offset
+    cut[2] = 1.0
+    inter.set_cut_state(inter.GetMyMutableContextFromRoot(ctx), cut)
     sim.Initialize()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     sim.AdvanceTo(duration)
-    wall = time.perf_counter() - t0
+    cpu = time.process_time() - t0
     data = log.FindLog(sim.get_context()).data()
-    # tip axial force = F_w · d (+ P); report the FE part: subtract P
+    # tip axial force = F_w · d + P (ℓ / b cos λ)²; report the FE part
     P = inter.tip_force_magnitudes[0]
-    return data[2] - P, wall, sim.get_integrator().get_num_steps_taken(), model, path, needle
+    tip = params.tip
+    share = (data[7] / (tip.edge_b * math.cos(tip.bevel_angle))) ** 2
+    return data[2] - P * share, cpu, model, path
 
 
-def stepper_only(model, path, needle, duration, time_step):
-    """The same drive through ImplicitTissueStepper (Newmark) at ``time_step``."""
+def stepper_reference(model, path, duration, time_step):
+    """The same drive through ImplicitTissueStepper (Newmark) at ``time_step``, every 1 ms."""
     wd = model.mesh.dofs(path[0])
     stepper = ImplicitTissueStepper(model, wd, time_step, "newmark")
     n = round(duration / time_step)
-    X0 = model.mesh.nodes[path[0]]
+    stride = round(1e-3 / time_step)
     state = stepper.initial_state()
-    forces = np.empty(n + 1)
-    forces[0] = 0.0
-    t0 = time.perf_counter()
+    forces = [0.0]
     for k in range(1, n + 1):
-        alpha = needle.alpha(k * time_step)
-        tip = np.array([0.0, -0.15 - alpha])
-        uw = tip - X0
+        d = _PrescribedNeedle.motion(k * time_step)[0]
+        uw = np.array([0.0, -d])                   # the node moves with the tip, −y
         state = stepper.advance(state, uw)
-        t = k * time_step
-        vw = np.array([0.0, -0.01 if 0.01 * t < 1e-3 else 0.0])
-        forces[k] = -stepper.working_forces(state, uw, vw)[1]   # F_w · d, d = −e_y
-    return forces, time.perf_counter() - t0
+        if k % stride == 0:
+            f = stepper.working_forces(state, uw)   # rows without inertia or damping
+            forces.append(-f[1])                   # F_w · d, d = −e_y
+    return np.array(forces)
 
 
 def main(argv=None):
@@ -256,38 +265,42 @@ def main(argv=None):
     rows = {}
     for coupling in ("static", "dynamic"):
         dur = D if coupling == "static" else min(D, 0.5 if args.quick else 1.5)
-        cfg = insertion_config(coupling, args.nx, args.ny)
-        best = None
-        for _ in range(args.repeats if coupling == "static" else 1):
-            run, tissue_s, calls = timed_insertion(cfg, dur, args.accuracy)
-            if best is None or run.wall_time < best[0].wall_time:
-                best = (run, tissue_s, calls)
+        runs = {}
+        for model in ("affine", "full"):
+            cfg = insertion_config(coupling, args.nx, args.ny, model)
+            best = None
+            for _ in range(args.repeats if model == "affine" else 1):
+                run, tissue_s, calls = timed_insertion(cfg, dur, args.accuracy)
+                if best is None or run.cpu_time < best[0].cpu_time:
+                    best = (run, tissue_s, calls)
+            runs[model] = best
         base = min(plant_only(cfg, dur, args.accuracy)[0] for _ in range(args.repeats))
-        rows[coupling] = (dur, *best, base)
+        rows[coupling] = (dur, runs, base)
 
     print(f"needle insertion, flexible RP2R needle, bevel tip, {nodes}-node tissue "
           f"({2 * nodes} DOFs), 10 mm/s, 1 kHz PD, RK3 accuracy {args.accuracy:g}; "
           "one BLAS thread")
-    print(f"  {'coupling':8s} {'sim (s)':>7s} {'wall (s)':>8s} {'RTF':>6s} {'CPU RTF':>7s} "
-          f"{'tissue %':>8s} {'µs/eval':>8s} {'steps':>7s} {'cuts':>5s} {'ratio':>7s} "
-          f"{'status':>10s}")
-    for coupling, (dur, run, tissue_s, calls, base) in rows.items():
-        rtf = dur / run.wall_time
-        base_rtf = dur / base
-        print(f"  {coupling:8s} {dur:7.2f} {run.wall_time:8.3f} {rtf:6.2f} "
-              f"{dur / run.cpu_time:7.2f} "
-              f"{100 * tissue_s / run.wall_time:7.1f}% {1e6 * tissue_s / max(calls, 1):8.1f} "
-              f"{run.steps:7d} {len(run.cut_sequence):5d} {rtf / base_rtf:6.3f}x "
-              f"{run.status:>10s}")
-    for coupling, (dur, run, tissue_s, calls, base) in rows.items():
-        print(f"  baseline for {coupling}: the loop without tissue, RTF {dur / base:.1f} "
-              f"({base:.3f} s); plant + framework in the full run: "
-              f"{run.wall_time - tissue_s:.3f} s")
-    static_rtf = rows["static"][0] / rows["static"][1].wall_time
-    cpu_rtf = rows["static"][0] / rows["static"][1].cpu_time
-    verdict = "met" if static_rtf >= TARGET_RTF else "NOT met"
-    print(f"  target ≥ {TARGET_RTF:g}x real time ({nodes} nodes, static coupling): {verdict} "
-          f"(wall RTF {static_rtf:.2f}, CPU RTF {cpu_rtf:.2f})")
+    print(f"  {'coupling':8s} {'force':6s} {'sim (s)':>7s} {'wall (s)':>8s} {'CPU RTF':>7s} "
+          f"{'tissue %':>8s} {'µs/eval':>8s} {'evals':>6s} {'steps':>6s} {'cuts':>4s} "
+          f"{'ratio':>6s} {'x_tip (µm)':>11s}")
+    for coupling, (dur, runs, base) in rows.items():
+        for model, (run, tissue_s, calls) in runs.items():
+            print(f"  {coupling:8s} {model:6s} {dur:7.2f} {run.wall_time:8.3f} "
+                  f"{dur / run.cpu_time:7.2f} {100 * tissue_s / run.wall_time:7.1f}% "
+                  f"{1e6 * tissue_s / max(calls, 1):8.1f} {calls:6d} {run.steps:6d} "
+                  f"{len(run.cut_sequence):4d} {(dur / run.wall_time) / (dur / base):5.3f}x "
+                  f"{run.tip[0, -1] * 1e6:11.4f}")
+    for coupling, (dur, runs, base) in rows.items():
+        affine, full = runs["affine"][0], runs["full"][0]
+        rtf = dur / affine.cpu_time
+        dx = abs(affine.tip[0, -1] / full.tip[0, -1] - 1.0)
+        verdict = "met" if rtf >= TARGETS[coupling] else "NOT met"
+        print(f"  {coupling}: target CPU RTF ≥ {TARGETS[coupling]:g} ({nodes} nodes): "
+              f"{verdict} (CPU RTF {rtf:.2f}; full-evaluation baseline "
+              f"{dur / full.cpu_time:.2f}, speed-up {full.cpu_time / affine.cpu_time:.1f}x; "
+              f"loop without tissue {dur / base:.1f} wall RTF); final lateral tip "
+              f"deflection affine vs full: {dx:.1e} relative, same "
+              f"{'cuts' if affine.cut_sequence == full.cut_sequence else 'NUMBER of cuts'}")
 
     # is the accuracy enough? the static run's result against tighter ones
     if not args.quick:
@@ -295,36 +308,26 @@ def main(argv=None):
         print(f"static coupling, accuracy sweep ({D:g} s): final lateral tip deflection")
         sweep = {}
         for acc in (1e-3, 1e-4, 1e-5):
-            r = simulate_insertion(cfg, D, accuracy=acc)
-            sweep[acc] = r
+            sweep[acc] = simulate_insertion(cfg, D, accuracy=acc)
         ref_x = sweep[1e-5].tip[0, -1]
         for acc, r in sweep.items():
             print(f"  accuracy {acc:g}: x_tip = {r.tip[0, -1] * 1e6:.4f} µm (relative to 1e-5: "
                   f"{abs(r.tip[0, -1] / ref_x - 1):.1e}), {r.steps} steps, "
                   f"{len(r.cut_sequence)} cuts, CPU RTF {D / r.cpu_time:.2f}")
 
-    # dynamic tissue: continuous integration versus the implicit stepper
+    # dynamic tissue alone: Newmark at the 1 ms event rate versus a converged reference
     dur = 0.2
-    ref, wall_ref, steps_ref, model, path, needle = tissue_only(args.nx, args.ny, dur, 1e-9)
-    cont, wall_c, steps_c, *_ = tissue_only(args.nx, args.ny, dur, 1e-6)
-    cont4, wall_4, steps_4, *_ = tissue_only(args.nx, args.ny, dur, 1e-4)
-    print(f"dynamic tissue alone ({nodes} nodes): stick-node ramp 1 mm at 10 mm/s, "
-          f"{dur:g} s; ω_max = {model.max_frequency():.0f} rad/s; "
-          f"force scale {np.abs(ref).max():.3g} N")
-    print(f"  {'integration':36s} {'wall (s)':>8s} {'steps':>7s} {'max |ΔF_w| (N)':>15s}")
-    print(f"  {'continuous, Drake RK3 acc 1e-9 (ref)':36s} {wall_ref:8.3f} {steps_ref:7d} "
-          f"{'—':>15s}")
-    print(f"  {'continuous, Drake RK3 acc 1e-6':36s} {wall_c:8.3f} {steps_c:7d} "
-          f"{np.abs(cont - ref).max():15.3e}")
-    print(f"  {'continuous, Drake RK3 acc 1e-4':36s} {wall_4:8.3f} {steps_4:7d} "
-          f"{np.abs(cont4 - ref).max():15.3e}")
-    for h in (1e-3, 2.5e-4):
-        f, wall = stepper_only(model, path, needle, dur, h)
-        stride = round(1e-3 / h)
-        err = np.abs(f[::stride][:ref.size] - ref[:f[::stride].size]).max()
-        print(f"  {f'ImplicitTissueStepper newmark h = {h:g} s':36s} {wall:8.3f} "
-              f"{f.size - 1:7d} {err:15.3e}")
-    if any(r[1].status != "completed" for r in rows.values()):
+    force, cpu, model, path = tissue_only(args.nx, args.ny, dur)
+    ref = stepper_reference(model, path, dur, 1e-5)
+    n = min(ref.size, force.size)
+    err = np.abs(force[:n] - ref[:n]).max()
+    print(f"dynamic tissue alone ({nodes} nodes): stick node on a {STROKE * 1e3:g} mm cosine "
+          f"ramp over {RAMP_TIME:g} s, {dur:g} s; ω_max = {model.max_frequency():.0f} rad/s, "
+          f"ω_max h = {model.max_frequency() * 1e-3:.1f} at h = 1 ms")
+    print(f"  interaction, Newmark h = 1 ms: CPU {cpu:.3f} s (CPU RTF {dur / cpu:.1f}); "
+          f"max |ΔF_w| against Newmark h = 10 µs: {err:.3e} N of {np.abs(ref).max():.3g} N "
+          f"({err / np.abs(ref).max():.1e} relative)")
+    if any(r[0].status != "completed" for _, runs, _ in rows.values() for r in runs.values()):
         raise SystemExit("an insertion did not complete")
 
 

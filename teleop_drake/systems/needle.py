@@ -73,7 +73,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.math import RigidTransform
+from pydrake.geometry import Box, Cylinder
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
@@ -91,6 +92,7 @@ __all__ = [
     "NEEDLE_GAUGES",
     "STEEL_DENSITY",
     "STEEL_YOUNGS_MODULUS",
+    "VISUAL_RADIUS",
     "AddNeedlePlant",
     "MakeNeedlePlant",
     "NeedleKinematics",
@@ -253,7 +255,7 @@ def _point_mass_body_inertia(mass, inertia, p_BoBcm):
     )
 
 
-def MakeNeedlePlant(params, *, builder=None, time_step=0.0):
+def MakeNeedlePlant(params, *, builder=None, time_step=0.0, scene_graph=None):
     """Build and finalize the RP2R robot–needle ``MultibodyPlant`` (Fig. 8.4(a)).
 
     Parameters
@@ -268,6 +270,13 @@ def MakeNeedlePlant(params, *, builder=None, time_step=0.0):
     time_step : float
         Plant time step (s), ≥ 0. ``0.0`` (default) is a continuous plant,
         which ``Linearize`` and the controllability tools need.
+    scene_graph : pydrake.geometry.SceneGraph, optional
+        If given (it must be in ``builder``), the plant registers as its
+        geometry source with visual geometry only: a cylinder of
+        :data:`VISUAL_RADIUS` along each link and a box for the carriage,
+        and the plant's pose and query ports are connected, as
+        ``AddMultibodyPlantSceneGraph`` does, so a ``MeshcatVisualizer``
+        on ``scene_graph`` draws the needle.
 
     Returns
     -------
@@ -290,14 +299,43 @@ def MakeNeedlePlant(params, *, builder=None, time_step=0.0):
     _validate(params)
     if not np.isfinite(time_step) or time_step < 0.0:
         raise ValueError(f"time_step must be finite and >= 0, got {time_step}")
+    if scene_graph is not None and builder is None:
+        raise ValueError("scene_graph needs the builder that holds it")
     plant = MultibodyPlant(time_step=time_step)
     plant.set_name("needle_plant")
     if builder is not None:
         builder.AddSystem(plant)
+    if scene_graph is not None:
+        plant.RegisterAsSourceForSceneGraph(scene_graph)
     handles = _populate(plant, params)
+    if scene_graph is not None:
+        _register_visuals(plant, handles, params)
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
     plant.Finalize()
+    if scene_graph is not None:
+        builder.Connect(plant.get_geometry_pose_output_port(),
+                        scene_graph.get_source_pose_port(plant.get_source_id()))
+        builder.Connect(scene_graph.get_query_output_port(),
+                        plant.get_geometry_query_input_port())
     return plant, handles
+
+
+VISUAL_RADIUS = 0.45e-3
+"""Radius (m) of the needle's visual cylinders (a 0.9 mm wire; drawing only)."""
+
+
+def _register_visuals(plant, handles, params):
+    """Visual geometry of :func:`MakeNeedlePlant` (no collision geometry)."""
+    L = float(params.link_length)
+    # a Cylinder lies along its z axis: turn it onto the link's −y axis
+    along = RigidTransform(RotationMatrix.MakeXRotation(0.5 * np.pi), [0.0, -0.5 * L, 0.0])
+    steel = np.array([0.6, 0.6, 0.65, 1.0])
+    for k, body in enumerate(handles.link_bodies):
+        plant.RegisterVisualGeometry(body, along, Cylinder(VISUAL_RADIUS, L),
+                                     f"link{k + 1}_visual", steel)
+    plant.RegisterVisualGeometry(handles.carriage_body, RigidTransform([0.0, 0.01, 0.0]),
+                                 Box(0.02, 0.02, 0.02), "carriage_visual",
+                                 np.array([0.3, 0.3, 0.35, 1.0]))
 
 
 def AddNeedlePlant(builder, params, *, time_step=0.0):
@@ -700,15 +738,15 @@ class NeedleKinematics:
         points, frames, _ = self.frames(q)
         return points[-1], frames[-1, :2], points[0]
 
-    def jacobians(self, q, points=None, S=None):
+    def jacobians(self, q, S=None):
         """``∂p_k/∂q`` of the base and every node, shape ``(n + 1, 2, nq)``.
 
-        ``points`` and ``S`` of :meth:`frames` at the same ``q`` may be
-        passed to save recomputing them.
+        ``S`` of :meth:`frames` at the same ``q`` may be passed to save
+        recomputing it.
         """
         q = self._q(q)
         if S is None:
-            points, _, S = self.frames(q)
+            S = self.frames(q)[2]
         n, nq = self.n, self.nq
         na = self._angle_cols.size
         J = np.zeros((n + 1, 2, nq), dtype=q.dtype)
@@ -755,7 +793,7 @@ def needle_kinematics(params, q):
     """
     kin = NeedleKinematics(params)
     points, frames, S = kin.frames(q)
-    return points, frames[:, :2], frames[:, 2:], kin.jacobians(q, points, S)
+    return points, frames[:, :2], frames[:, 2:], kin.jacobians(q, S)
 
 
 def link_angles(params, q):

@@ -184,9 +184,18 @@ import scipy.sparse.linalg as spla
 from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
-from pydrake.systems.primitives import LinearTransformDensity
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Integrator,
+    LinearTransformDensity,
+    Multiplexer,
+)
 
-from teleop_drake.systems.needle import NeedleKinematics, NeedleParams, needle_kinematics
+from teleop_drake.systems.needle import (
+    NeedleKinematics,
+    NeedleParams,
+    needle_kinematics,
+)
 from teleop_drake.systems.needle_control import (
     NeedlePoseSensor,
     TipTargetingController,
@@ -291,9 +300,27 @@ class InteractionParams:
 class _Evaluation:
     """Everything the ports and the event need at one state."""
 
-    __slots__ = ("depth", "f_path", "force_gradient", "heading", "lam", "sigma",
-                 "stiffness", "structure", "summary", "tau", "tau_rest", "tip",
-                 "tip_jacobian", "u_b", "c", "Gq")
+    __slots__ = (
+        "Gq",
+        "anchor",
+        "anchor_rate",
+        "f_tissue",
+        "c",
+        "depth",
+        "f_path",
+        "force_gradient",
+        "heading",
+        "lam",
+        "sigma",
+        "stiffness",
+        "structure",
+        "summary",
+        "tau",
+        "tau_rest",
+        "tip",
+        "tip_jacobian",
+        "u_b",
+    )
 
     def __init__(self, **values):
         for name, value in values.items():
@@ -324,7 +351,12 @@ class _CutStructure:
     n_cut: int                # nodes cut so far (cut or released)
     rng: np.ndarray           # arange(m_c)
     T: np.ndarray             # (m, 2 N_p) constraint rows on the path DOFs
-    S: object = None          # (T G_h Tᵀ)⁻¹ (m, m), None without rows
+    A: object = None          # T G_h' Tᵀ (m, m), None without rows
+    S: object = None          # its inverse (m, m)
+    X: object = None          # dynamic: T G_h Tᵀ with the rows' inertia (m, m)
+    Y: object = None          # dynamic: (D⁻¹ − X)⁻¹ (m, m)
+    d_row: object = None      # dynamic: M/(β h²) + γ C/(β h) of each row's DOF
+    c_row: object = None      # dynamic: C of each row's DOF
 
 
 @dataclass
@@ -334,7 +366,19 @@ class _Step:
     u_pred: np.ndarray        # (n_free,) ũ (m)
     v_pred: np.ndarray        # (n_free,) ṽ (m/s)
     u_b: np.ndarray           # (n_free,) A_h⁻¹ b_k (m)
-    u_b_path: np.ndarray      # (2 N_p,) u_b at the path DOFs (m)
+    u_b_path: np.ndarray      # (N_p, 2) u_b at the path DOFs (m)
+    u_pred_path: np.ndarray   # (N_p, 2) ũ at the path DOFs (m)
+    v_pred_path: np.ndarray   # (N_p, 2) ṽ at the path DOFs (m/s)
+
+
+@dataclass
+class _Coupling:
+    """How the dynamic rows' anchor enters an evaluation (module docstring)."""
+
+    step: _Step               # the step's predictors
+    s: float                  # (t − t_k) / h, the fraction of the step
+    anchor: object            # (m,) r_k, the rows' anchor at the step's start, or None
+    lam0: object              # (m,) the force carried into a step that starts now, or None
 
 
 def _check_params(params):
@@ -531,11 +575,15 @@ class NeedleTissueInteraction(LeafSystem):
         nodes0[0] = -1.0
         self._front_index = self.DeclareDiscreteState(1)
         self._nodes_index = self.DeclareDiscreteState(BasicVector(nodes0))
-        self._matrix_index = self.DeclareDiscreteState(nq * 2 * nq)
+        # the force model's input: [q, v] (static) or [q, v, t] (dynamic)
+        self._model_inputs = 2 * nq + (1 if self._dynamic else 0)
+        self._matrix_index = self.DeclareDiscreteState(nq * self._model_inputs)
         self._offset_index = self.DeclareDiscreteState(nq)
         self._state_input = self.DeclareVectorInputPort("needle_state", 2 * nq)
         if self._dynamic:
             self._tissue_index = self.DeclareDiscreteState(3 * free.size)
+            # [t_k, r_k (one per constraint row, at most 2 + N_p)]: the step's start
+            self._start_index = self.DeclareDiscreteState(3 + self._np)
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=period, offset_sec=0.0, update=self.Update)
         ticket = self.discrete_state_ticket
@@ -556,7 +604,8 @@ class NeedleTissueInteraction(LeafSystem):
                     calc=lambda context, value: value.set_value(self._predict(
                         context.get_discrete_state(self._tissue_index).get_value()))),
                 prerequisites_of_calc={ticket(self._tissue_index)})
-            eval_deps.add(ticket(self._tissue_index))
+            eval_deps |= {ticket(self._tissue_index), ticket(self._start_index),
+                          self.time_ticket()}
         self._cache = self.DeclareCacheEntry(
             description="needle-tissue evaluation",
             value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(object()),
@@ -671,8 +720,14 @@ class NeedleTissueInteraction(LeafSystem):
     def _CalcEvaluation(self, context, value):
         x = self._state_input.Eval(context)
         front = context.get_discrete_state(self._front_index).get_value()[0]
-        step = self._step_cache.Eval(context) if self._dynamic else None
-        value.set_value(self._evaluate(x, front, self._structure_cache.Eval(context), step))
+        st = self._structure_cache.Eval(context)
+        coupling = None
+        if self._dynamic:
+            start = context.get_discrete_state(self._start_index).get_value()
+            s = (context.get_time() - start[0]) / self._h
+            coupling = _Coupling(self._step_cache.Eval(context), s,
+                                 start[1:1 + st.rows_node.size], None)
+        value.set_value(self._evaluate(x, front, st, coupling))
 
     def _predict(self, tissue_state):
         """The :class:`_Step` of a dynamic tissue state ``[u, v, a]`` (module docstring)."""
@@ -682,7 +737,8 @@ class NeedleTissueInteraction(LeafSystem):
         v_pred = v + ((1.0 - NEWMARK_GAMMA) * h) * a
         b = self._M_over * u_pred + self._C_over * u_pred - self._C_ff * v_pred
         u_b = self._lu.solve(b)
-        return _Step(u_pred, v_pred, u_b, u_b[self._path_free.ravel()])
+        pf = self._path_free
+        return _Step(u_pred, v_pred, u_b, u_b[pf], u_pred[pf], v_pred[pf])
 
     def _structure(self, nodes_state):
         """The :class:`_CutStructure` of the ``nodes`` state."""
@@ -710,7 +766,20 @@ class NeedleTissueInteraction(LeafSystem):
             rng=np.arange(cut.size), T=T)
         if m:
             A = T @ self._G @ T.T
-            S = np.linalg.inv(0.5 * (A + A.T))
+            st.A = 0.5 * (A + A.T)
+            if self._dynamic:
+                # the rows carry no inertia or damping of their own: remove
+                # d_r = (M/(β h²) + γ C/(β h)) along each row from A_h
+                # (Woodbury: G' = G + G Tᵀ Y T G, Y = (D⁻¹ − T G Tᵀ)⁻¹)
+                dof = self._path_free[rows_node, 0]
+                st.d_row = self._M_over[dof] + self._C_over[dof]
+                st.c_row = self._C_ff[dof]
+                st.X = st.A
+                Y = np.linalg.inv(np.diag(1.0 / st.d_row) - st.X)
+                st.Y = 0.5 * (Y + Y.T)
+                A = st.X + st.X @ st.Y @ st.X
+                st.A = 0.5 * (A + A.T)
+            S = np.linalg.inv(st.A)
             st.S = 0.5 * (S + S.T)
         return st
 
@@ -733,11 +802,11 @@ class NeedleTissueInteraction(LeafSystem):
         face = self._face_length
         return min(face, max(0.0, min(depth, face - (front - depth))))
 
-    def _evaluate(self, x, front, st, step=None):
+    def _evaluate(self, x, front, st, coupling=None):
         nq, n, L = self._nq, self._kin.n, self._kin.L
         q, v = x[:nq], x[nq:]
         pts, frames, S_sum = self._kin.frames(q)
-        jac = self._kin.jacobians(q, pts, S_sum)
+        jac = self._kin.jacobians(q, S_sum)
         dirs = frames[:, :2]
         tip, d_tip, n_tip = pts[-1], dirs[-1], frames[-1, 2:]
         J_tip = jac[-1]
@@ -766,12 +835,30 @@ class NeedleTissueInteraction(LeafSystem):
             c[n_stick:] = (nc * pts[link]).sum(axis=1) + ell * nd + st.lat0
         else:
             sigma = self._empty
+        anchor = rate = None
+        f_tissue = self._zero_path
         if m:
-            if step is None:
+            if coupling is None:
                 lam = st.S @ c
             else:
-                ub = step.u_b_path.reshape(-1, 2)[st.rows_node]
-                lam = st.S @ (c - (rows_dir * ub).sum(axis=1))
+                # the unconstrained step with the rows' inertia removed,
+                # u_b' = u_b + H Tᵀ w_b, and its rows T u_b' = T u_b + X w_b
+                step, rn = coupling.step, st.rows_node
+                ub = (rows_dir * step.u_b_path[rn]).sum(axis=1)
+                z = (st.d_row * (rows_dir * step.u_pred_path[rn]).sum(axis=1)
+                     - st.c_row * (rows_dir * step.v_pred_path[rn]).sum(axis=1))
+                wb = st.Y @ ub - z - st.Y @ (st.X @ z)
+                ub_rows = ub + st.X @ wb
+                # the row anchor r(t) runs from r_k to T u_b' over the step
+                if coupling.lam0 is not None:           # the step starts here
+                    lam = coupling.lam0
+                    anchor = c - st.A @ lam
+                else:
+                    anchor = coupling.anchor
+                    lam = st.S @ (c - ((1.0 - coupling.s) * anchor + coupling.s * ub_rows))
+                rate = (ub_rows - anchor) * (1.0 / self._h)
+                # the tissue's displacement u_b + H f_tissue (f_tissue: path DOFs)
+                f_tissue = (wb + lam + st.Y @ (st.X @ lam)) @ st.T
             f_path = lam @ st.T
             tau_fe = -(lam @ Gq)
         else:
@@ -846,11 +933,13 @@ class NeedleTissueInteraction(LeafSystem):
             stiffness[:, self._angle_cols] += per_link.T @ self._link_angles
             # the contact length grows as the entry crossing σ_r* moves up
             # the needle: ∂σ/∂q = −d_c·J_c/(d_c·d_l) of the top shaft row
-            r = int(np.argmin(sigma))
-            i = min(n - 1, int(entry // L))
-            h_i = jac[i + 1].T @ dirs[i]
-            dsigma = -(dc[r] @ Jc[r]) / dd[r]
-            stiffness += per_length * np.outer(h_i, dsigma)
+            # (only while the entry lies on the needle, where ∂share/∂σ = −1)
+            if 0.0 <= entry < n * L:
+                r = int(np.argmin(sigma))
+                i = int(entry // L)
+                h_i = jac[i + 1].T @ dirs[i]
+                dsigma = -(dc[r] @ Jc[r]) / dd[r]
+                stiffness += per_length * np.outer(h_i, dsigma)
         if points:
             stiffness += self._geometric_stiffness(
                 pts, np.vstack(points), np.vstack(forces), np.concatenate(links))
@@ -859,7 +948,8 @@ class NeedleTissueInteraction(LeafSystem):
                             st.stick, embedded])
         return _Evaluation(tau=tau, tau_rest=tau_rest, c=c, Gq=Gq, summary=summary,
                            structure=st, lam=lam, sigma=sigma, tip=tip, heading=d_tip,
-                           f_path=f_path, u_b=None if step is None else step.u_b,
+                           f_path=f_path, u_b=None if coupling is None else coupling.step.u_b,
+                           anchor=anchor, anchor_rate=rate, f_tissue=f_tissue,
                            depth=depth, tip_jacobian=J_tip, force_gradient=gradient,
                            stiffness=stiffness)
 
@@ -896,8 +986,9 @@ class NeedleTissueInteraction(LeafSystem):
 
     def _free_displacement(self, ev):
         """Free-DOF displacements (m) at ``ev``: ``u_b + H f_path`` (``u_b = 0`` static)."""
-        u = self._H_free @ ev.f_path
-        return u if ev.u_b is None else ev.u_b + u
+        if ev.u_b is None:
+            return self._H_free @ ev.f_path
+        return ev.u_b + self._H_free @ ev.f_tissue
 
     def CalcTissueDisplacement(self, context, output):
         """Output the nodal displacements ``u`` (m) of the whole mesh."""
@@ -910,17 +1001,18 @@ class NeedleTissueInteraction(LeafSystem):
         output.SetFromVector(u)
 
     # ---- the event ------------------------------------------------------
-    def _advance_cut_state(self, x, front, nodes_state, ev, position, step):
+    def _advance_cut_state(self, x, front, nodes_state, ev, position, evaluate, final):
         """The engage/cut/release logic of the module docstring.
 
         Returns ``(front, nodes_state, ev)`` with ``ev`` the evaluation at the
-        new state (``step`` the dynamic predictors it uses). ``position(ev, k)``
-        gives the current position (m) of cut-path node ``k``.
+        new state, ``evaluate(front, structure)``; ``final`` tells whether the
+        given ``ev`` already is that evaluation when nothing changes.
+        ``position(ev, k)`` gives the current position (m) of cut-path node ``k``.
         """
         xd = nodes_state.copy()
         nodes = xd[1:].reshape(self._np, _PER_NODE)        # a view
         front = max(front, ev.depth)                        # the cut front
-        fresh = step is None                                # ev uses this step already
+        fresh = final
         for _ in range(2 * self._np + 2):
             changed = False
             stick = round(xd[0])
@@ -941,7 +1033,7 @@ class NeedleTissueInteraction(LeafSystem):
                     # (and is not re-engaged in the same event)
                     nodes[stick, 0] = _INTACT
                     xd[0] = -1.0
-                    return front, xd, self._evaluate(x, front, self._structure(xd), step)
+                    return front, xd, evaluate(front, self._structure(xd))
                 if force @ d_tip >= self._fcut:
                     a = nodes[stick, 1:3].copy()
                     nodes[stick, 0] = _CUT
@@ -962,15 +1054,16 @@ class NeedleTissueInteraction(LeafSystem):
                         changed = True
             if not changed:
                 break
-            ev = self._evaluate(x, front, self._structure(xd), step)
+            ev = evaluate(front, self._structure(xd))
             fresh = True
         if not fresh:
-            ev = self._evaluate(x, front, ev.structure, step)
+            ev = evaluate(front, ev.structure)
         return front, xd, ev
 
     def Update(self, context, discrete_state):
         """The periodic event: tissue step (dynamic), engage/cut/release, force model."""
         x = self._state_input.Eval(context)
+        t = context.get_time()
         front = context.get_discrete_state(self._front_index).get_value()[0]
         nodes_state = context.get_discrete_state(self._nodes_index).get_value()
         ev = self._cache.Eval(context)
@@ -984,39 +1077,58 @@ class NeedleTissueInteraction(LeafSystem):
             discrete_state.get_mutable_vector(self._tissue_index).SetFromVector(tissue)
             path_u = u[self._path_free]                      # (N_p, 2), the tissue now
             step = self._predict(tissue)
+            forces = ev.f_path.reshape(-1, 2)                # carried into the next step
 
             def position(_, k):
                 return self._X[k] + path_u[k]
-        else:
-            step = None
 
+            def evaluate(front_, st):
+                lam0 = (st.rows_dir * forces[st.rows_node]).sum(axis=1)
+                return self._evaluate(x, front_, st, _Coupling(step, 0.0, None, lam0))
+        else:
             def position(e, k):
                 return self._X[k] + self._H[self._path_dofs[2 * k:2 * k + 2]] @ e.f_path
-        front, nodes_state, ev = self._advance_cut_state(x, front, nodes_state, ev,
-                                                         position, step)
+
+            def evaluate(front_, st):
+                return self._evaluate(x, front_, st)
+        front, nodes_state, ev = self._advance_cut_state(
+            x, front, nodes_state, ev, position, evaluate, final=not self._dynamic)
         discrete_state.get_mutable_vector(self._front_index).SetFromVector([front])
         discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(nodes_state)
-        # the affine force model about (q_k, v_k)
+        # the affine force model about (q_k, v_k[, t_k])
         nq = self._nq
-        F = np.zeros((nq, 2 * nq))
+        F = np.zeros((nq, self._model_inputs))
         F[:, :nq] = ev.stiffness
         F[:, nq + self._kin.i_alpha] = ev.force_gradient
+        w = x
+        if self._dynamic:
+            start = np.zeros(3 + self._np)
+            start[0] = t
+            if ev.anchor is not None:
+                start[1:1 + ev.anchor.size] = ev.anchor
+                F[:, -1] = ev.Gq.T @ (ev.structure.S @ ev.anchor_rate)
+            discrete_state.get_mutable_vector(self._start_index).SetFromVector(start)
+            w = np.append(x, t)
         discrete_state.get_mutable_vector(self._matrix_index).SetFromVector(F.ravel(order="F"))
-        discrete_state.get_mutable_vector(self._offset_index).SetFromVector(ev.tau - F @ x)
+        discrete_state.get_mutable_vector(self._offset_index).SetFromVector(ev.tau - F @ w)
 
 
 def AddNeedleTissueForce(builder, interaction, needle_state, generalized_force_input):
-    """Add the C++ product ``τ = τ_0 + F [q; v]`` of the interaction's force model.
+    """Add the C++ product ``τ = τ_0 + F w`` of the interaction's force model.
 
     A ``LinearTransformDensity`` (``w_out = A w_in + b``, with ``A`` and ``b``
     from input ports; its density output is unused) evaluates the affine
     model of :class:`NeedleTissueInteraction` at every derivative
-    evaluation without calling Python (module docstring).
+    evaluation without calling Python (module docstring). Its input ``w`` is
+    the plant state ``[q, v]``; for the dynamic coupling also the time
+    ``t``, from a clock (an ``Integrator`` of a constant 1, so simulations
+    start at ``t = 0``).
 
     Parameters
     ----------
     builder : DiagramBuilder
-        Receives the system (named ``"tissue_force"``).
+        Receives the systems (named ``"tissue_force"`` and, dynamic,
+        ``"clock"``, ``"clock_rate"``, ``"force_model_input"``).
     interaction : NeedleTissueInteraction
         Already added to ``builder``; its ``force_matrix`` and
         ``force_offset`` outputs are connected.
@@ -1028,12 +1140,22 @@ def AddNeedleTissueForce(builder, interaction, needle_state, generalized_force_i
     Returns
     -------
     LinearTransformDensity
-        The added system.
+        The added product.
     """
     nq = interaction.get_force_offset_output_port().size()
+    n_in = interaction.get_force_matrix_output_port().size() // nq
     force = builder.AddNamedSystem("tissue_force", LinearTransformDensity(
-        RandomDistribution.kGaussian, 2 * nq, nq))
-    builder.Connect(needle_state, force.get_input_port_w_in())
+        RandomDistribution.kGaussian, n_in, nq))
+    if n_in == 2 * nq:
+        builder.Connect(needle_state, force.get_input_port_w_in())
+    else:
+        rate = builder.AddNamedSystem("clock_rate", ConstantVectorSource([1.0]))
+        clock = builder.AddNamedSystem("clock", Integrator(1))
+        mux = builder.AddNamedSystem("force_model_input", Multiplexer([2 * nq, 1]))
+        builder.Connect(rate.get_output_port(), clock.get_input_port())
+        builder.Connect(needle_state, mux.get_input_port(0))
+        builder.Connect(clock.get_output_port(), mux.get_input_port(1))
+        builder.Connect(mux.get_output_port(), force.get_input_port_w_in())
     builder.Connect(interaction.get_force_matrix_output_port(), force.get_input_port_A())
     builder.Connect(interaction.get_force_offset_output_port(), force.get_input_port_b())
     builder.Connect(force.get_output_port_w_out(), generalized_force_input)

@@ -324,13 +324,14 @@ def test_dynamic_coupling_has_the_static_equilibrium(tissue):
     free = dyn.free_dofs()
     zero = np.zeros(free.size)
     ctx_d = _context(dyn, q, np.zeros(4), xd, (u_static[free], zero, zero))
+    ctx_d.SetTime(1e-3)                        # the end of the step from t_k = 0
     ctx_s = _context(static, q, np.zeros(4), xd)
     for port in ("generalized_force", "interaction", "tissue_displacement"):
         a = dyn.GetOutputPort(port).Eval(ctx_d)
         b = static.GetOutputPort(port).Eval(ctx_s)
         # two factorizations of well-conditioned SPD systems: round-off of the solves
         np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-8 * max(np.abs(b).max(), 1e-30))
-    u, v, acc = dyn.tissue_state(dyn.EvalUniquePeriodicDiscreteUpdate(ctx_d))
+    u, _, acc = dyn.tissue_state(dyn.EvalUniquePeriodicDiscreteUpdate(ctx_d))
     np.testing.assert_allclose(u, u_static[free], atol=1e-8 * np.abs(u_static).max())
     scale = np.abs(model.K @ u_static).max() / model.M[free].min()   # accelerations' scale
     np.testing.assert_allclose(acc, 0.0, atol=1e-8 * scale)
@@ -519,6 +520,7 @@ def test_dynamic_step_solves_the_constrained_newmark_equations(tissue, rng):
     nf = free.size
     state = (1e-4 * rng.normal(size=nf), 1e-3 * rng.normal(size=nf), rng.normal(size=nf))
     ctx = _context(dyn, q, v, xd, state)
+    ctx.SetTime(1e-3)                          # the end of the step from t_k = 0
     u1, v1, a1 = dyn.tissue_state(dyn.EvalUniquePeriodicDiscreteUpdate(ctx))
     # independent: the constraint rows and values at q, then the dense KKT system
     pos = {d: i for i, d in enumerate(free)}
@@ -543,7 +545,11 @@ def test_dynamic_step_solves_the_constrained_newmark_equations(tissue, rng):
     v_p = v0 + (1 - gamma) * h * a0
     M, C = np.diag(model.M[free]), np.diag(model.C[free])
     K = model.K[free][:, free].toarray()
-    # M a1 + C v1 + K u1 = Tᵀ λ with a1 = (u1 − ũ)/(β h²), v1 = ṽ + γ h a1; T u1 = c
+    # M a1 + C v1 + K u1 = Tᵀ λ with a1 = (u1 − ũ)/(β h²), v1 = ṽ + γ h a1; T u1 = c;
+    # the constrained components carry no inertia or damping (their rows of M, C
+    # removed: the rows here are single DOFs)
+    R = np.diag(T.sum(axis=0))                  # 1 on the constrained DOFs
+    M, C = M - R @ M, C - R @ C
     A = M / (beta * h * h) + C * gamma / (beta * h) + K
     rhs = M @ u_p / (beta * h * h) + C @ (gamma / (beta * h) * u_p - v_p)
     m = T.shape[0]
