@@ -10,6 +10,9 @@
 * ``teleop-drake analyze SCENARIO --out DIR``: its frequency-domain view
 * ``teleop-drake live SCENARIO [--duration S] [--port N]``: run it in real time in a
   Meshcat scene with sliders (:mod:`teleop_drake.diagrams.live`)
+* ``teleop-drake needle [--coupling static|dynamic] [--duration S] [--meshcat [--port N]
+  [--realtime-rate R]]``: the ch. 8 bevel-tip insertion into the 525-node block
+  (:mod:`teleop_drake.diagrams.needle_insertion`), printed, or watched in Meshcat
 
 ``SCENARIO`` is a YAML file or the name of a shipped scenario (``--list``).
 A bad scenario exits with status 2 and a message naming the offending key.
@@ -65,6 +68,7 @@ def main(argv=None):
     _add_montecarlo_parser(sub)
     _add_scenario_parsers(sub)
     _add_live_parser(sub)
+    _add_needle_parser(sub)
     args = parser.parse_args(argv)
     if args.command == "graph":
         return _graph(parser, args)
@@ -76,6 +80,8 @@ def main(argv=None):
         return _analyze(args)
     if args.command == "live":
         return _live(args)
+    if args.command == "needle":
+        return _needle(parser, args)
 
     from teleop_drake.reproduce import run_experiments
 
@@ -266,6 +272,73 @@ def _live(args):
     except KeyboardInterrupt:
         log("stopped")
     return 0
+
+
+def _add_needle_parser(sub):
+    text = ("run the ch. 8 needle insertion (flexible bevel-tip needle, 10 mm/s, FE tissue "
+            "block); print its summary, or watch it in Meshcat with --meshcat")
+    p = sub.add_parser("needle", help=text, description=text)
+    p.add_argument("--coupling", choices=("static", "dynamic"), default="static",
+                   help="tissue coupling: static eq. (8.5) or dynamic eq. (8.16) (default static)")
+    p.add_argument("--duration", type=float, default=4.0, metavar="S",
+                   help="simulated time in s (default 4: 39 mm deep)")
+    p.add_argument("--nx", type=int, default=21, metavar="N", help="mesh columns, odd (21)")
+    p.add_argument("--ny", type=int, default=25, metavar="N", help="mesh rows (25)")
+    p.add_argument("--meshcat", action="store_true",
+                   help="draw the needle and the deformed tissue in Meshcat (prints the URL)")
+    p.add_argument("--port", type=int, metavar="N",
+                   help="Meshcat's port (default: the first free one from 7000)")
+    p.add_argument("--realtime-rate", type=float, default=1.0, metavar="R",
+                   help="with --meshcat: target real-time rate, 0 as fast as possible (1)")
+
+
+def _needle(parser, args):
+    from teleop_drake.diagrams.needle_insertion import (
+        NeedleInsertionConfig,
+        TissueBlockConfig,
+        insertion_needle,
+        simulate_insertion,
+        watch_insertion,
+    )
+    from teleop_drake.systems.needle_tissue import InteractionParams
+
+    def fail(message):
+        print(f"teleop-drake needle: error: {message}", file=sys.stderr)
+        return 2
+
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        return fail(f"--duration must be finite and > 0 s; got {args.duration!r}")
+    if args.port is not None and not 1 <= args.port <= 65535:
+        return fail(f"--port must be in [1, 65535]; got {args.port!r}")
+    if not (math.isfinite(args.realtime_rate) and args.realtime_rate >= 0):
+        return fail(f"--realtime-rate must be finite and >= 0; got {args.realtime_rate!r}")
+    cfg = NeedleInsertionConfig(
+        needle=insertion_needle(), tissue=TissueBlockConfig(nx=args.nx, ny=args.ny),
+        interaction=InteractionParams(coupling=args.coupling), initial_insertion=0.004)
+    try:
+        if args.meshcat:
+            from pydrake.geometry import Meshcat, MeshcatParams
+
+            meshcat = Meshcat(MeshcatParams(port=args.port) if args.port else MeshcatParams())
+            print(f"Meshcat: {meshcat.web_url()}", flush=True)
+            _, handles, sim = watch_insertion(cfg, args.duration, meshcat=meshcat,
+                                              realtime_rate=args.realtime_rate)
+            tip = handles.tip_log.FindLog(sim.get_context()).data()[:, -1]
+            print(f"t = {sim.get_context().get_time():.3f} s: tip at ({tip[0] * 1e3:.4f}, "
+                  f"{tip[1] * 1e3:.3f}) mm, heading {tip[2] * 1e3:.3f} mrad")
+            return 0
+        run = simulate_insertion(cfg, args.duration)
+    except ValueError as err:
+        return fail(err)
+    except KeyboardInterrupt:
+        print("stopped")
+        return 130
+    tip = run.tip[:, -1]
+    print(f"{run.status} after {args.duration:g} s ({args.coupling} coupling, "
+          f"{args.nx * args.ny} nodes): tip at ({tip[0] * 1e3:.4f}, {tip[1] * 1e3:.3f}) mm, "
+          f"heading {tip[2] * 1e3:.3f} mrad, {len(run.cut_sequence)} nodes cut; "
+          f"{run.steps} steps, CPU real-time factor {args.duration / run.cpu_time:.2f}")
+    return 0 if run.status == "completed" else 1
 
 
 def _scenario_error(message):

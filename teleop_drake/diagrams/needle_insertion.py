@@ -20,12 +20,18 @@ simulation loop of thesis Fig. 8.5 (§8.6.2)::
   on a rectangular block (:class:`TissueBlockConfig`), cut path along the
   insertion line ``x = 0`` (the needle base line at ``θ = 0``), top first;
   fixed sides clamped.
-* ``controller``: :class:`~teleop_drake.systems.needle_tissue.TipTargetingController`,
+* ``controller``: :class:`~teleop_drake.systems.needle_control.TipTargetingController`,
   a discrete PD at ``T`` whose state is the held command (a sampler and ZOH
   in one block; a separate hold would add a sample of delay, because a
   discrete update at ``t_k`` reads its inputs from before every update at
   ``t_k``).
-* ``pose_sensor``: :class:`~teleop_drake.systems.needle_tissue.NeedlePoseSensor`.
+* ``pose_sensor``: :class:`~teleop_drake.systems.needle_control.NeedlePoseSensor`.
+* ``tissue_force`` (and, for the dynamic coupling, its ``clock``):
+  :func:`~teleop_drake.systems.needle_tissue.AddNeedleTissueForce`, the
+  interaction's affine force model about the last event, evaluated in C++ at
+  every derivative evaluation (``force_model="affine"``, default); with
+  ``force_model="full"`` the interaction's ``generalized_force`` output
+  feeds the plant instead.
 
 Exported outputs: ``needle_state``, ``tip_pose`` ``[x, y, φ_n]``,
 ``base_pose`` ``[x, y, θ]``, ``tissue_displacement`` (``n_dofs``, m),
@@ -50,7 +56,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from teleop_drake.diagrams.simulation import Record, Signal, simulate
@@ -76,6 +82,7 @@ __all__ = [
     "FORCE_MODELS",
     "HUB_INERTIA",
     "INSERTION_LINKS",
+    "MESHCAT_PERIOD",
     "MakeNeedleInsertionDiagram",
     "NeedleInsertionConfig",
     "NeedleInsertionHandles",
@@ -83,9 +90,13 @@ __all__ = [
     "insertion_needle",
     "make_insertion_tissue",
     "simulate_insertion",
+    "watch_insertion",
 ]
 
 _SIDES = ("left", "right", "top", "bottom")
+
+MESHCAT_PERIOD = 1.0 / 30.0
+"""Publish period (s) of the Meshcat drawing (30 frames per simulated second)."""
 
 FORCE_MODELS = ("affine", "full")
 """Values of :attr:`NeedleInsertionConfig.force_model`."""
@@ -194,8 +205,8 @@ class NeedleInsertionConfig:
         evaluation at every derivative evaluation (the reference, several
         times slower).
     meshcat : bool
-        Draw the needle and the cut path in Meshcat (off by default; never
-        in tests).
+        Draw the needle (plant visual geometry, ``MeshcatVisualizer``) and
+        the deformed tissue with its cut path in Meshcat (off by default).
     """
 
     needle: NeedleParams = field(default_factory=NeedleParams)
@@ -364,35 +375,6 @@ def make_insertion_tissue(tissue):
     return model, path
 
 
-class _MeshcatDrawer(LeafSystem):
-    """Publish-only: the needle polyline and the cut path in Meshcat (side effect only)."""
-
-    def __init__(self, meshcat, needle, tissue, path, period):
-        super().__init__()
-        from teleop_drake.systems.needle import needle_coordinate_names
-        from teleop_drake.systems.needle_tissue import needle_kinematics
-
-        self._meshcat, self._needle, self._tissue, self._path = meshcat, needle, tissue, path
-        self._kinematics = needle_kinematics
-        nq = len(needle_coordinate_names(needle))
-        self._x = self.DeclareVectorInputPort("needle_state", 2 * nq)
-        self._u = self.DeclareVectorInputPort("tissue_displacement", tissue.n_dofs)
-        self.DeclarePeriodicPublishEvent(period, 0.0, self._draw)
-
-    def _draw(self, context):
-        x = self._x.Eval(context)
-        pts = self._kinematics(self._needle, x[:x.size // 2])[0]
-        xyz = np.vstack([pts.T, np.zeros(pts.shape[0])])
-        self._meshcat.SetLine("needle", xyz, 3.0)
-        u = self._u.Eval(context).reshape(-1, 2)
-        nodes = self._tissue.mesh.nodes + u
-        tri = self._tissue.mesh.triangles
-        seg = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
-        start = np.vstack([nodes[seg[:, 0]].T, np.zeros(seg.shape[0])])
-        end = np.vstack([nodes[seg[:, 1]].T, np.zeros(seg.shape[0])])
-        self._meshcat.SetLineSegments("tissue", start, end, 1.0)
-
-
 def _check_config(cfg):
     if not isinstance(cfg, NeedleInsertionConfig):
         raise TypeError(f"config must be NeedleInsertionConfig; got {type(cfg).__name__}")
@@ -403,7 +385,7 @@ def _check_config(cfg):
         raise ValueError(f"force_model must be one of {FORCE_MODELS}; got {cfg.force_model!r}")
 
 
-def MakeNeedleInsertionDiagram(config):
+def MakeNeedleInsertionDiagram(config, *, meshcat=None):
     """Build the needle insertion loop of ``config`` (module docstring, thesis Fig. 8.5).
 
     Parameters
@@ -411,6 +393,11 @@ def MakeNeedleInsertionDiagram(config):
     config : NeedleInsertionConfig
         Needle, tissue, interaction and controller; validated here
         (``ValueError`` naming the field).
+    meshcat : pydrake.geometry.Meshcat, optional
+        Where ``config.meshcat`` draws (default: a new ``StartMeshcat()``):
+        the plant's visual geometry through a ``SceneGraph`` and
+        ``MeshcatVisualizer`` (prefix ``visualizer``), the tissue through
+        :class:`~teleop_drake.systems.needle_meshcat.TissueMeshcatDrawer`.
 
     Returns
     -------
@@ -422,7 +409,12 @@ def MakeNeedleInsertionDiagram(config):
     needle = config.needle
     model, path = make_insertion_tissue(config.tissue)
     b = DiagramBuilder()
-    plant, ph = MakeNeedlePlant(needle, builder=b)
+    scene_graph = None
+    if config.meshcat:
+        from pydrake.geometry import SceneGraph
+
+        scene_graph = b.AddNamedSystem("scene_graph", SceneGraph())
+    plant, ph = MakeNeedlePlant(needle, builder=b, scene_graph=scene_graph)
     interaction = b.AddNamedSystem(
         "interaction", NeedleTissueInteraction(needle, model, path, config.interaction))
     controller = b.AddNamedSystem(
@@ -462,15 +454,19 @@ def MakeNeedleInsertionDiagram(config):
     logs["displacement_log"] = LogVectorOutput(
         exported["tissue_displacement"], b, publish_period=config.snapshot_period)
     logs["displacement_log"].set_name("displacement_log")
-    meshcat = None
     if config.meshcat:
-        from pydrake.geometry import StartMeshcat
+        from pydrake.geometry import MeshcatVisualizer, StartMeshcat
 
-        meshcat = StartMeshcat()
-        drawer = b.AddNamedSystem("meshcat_drawer", _MeshcatDrawer(
-            meshcat, needle, model, path, 1.0 / 30.0))
-        b.Connect(state, drawer.GetInputPort("needle_state"))
-        b.Connect(exported["tissue_displacement"], drawer.GetInputPort("tissue_displacement"))
+        from teleop_drake.systems.needle_meshcat import TissueMeshcatDrawer
+
+        meshcat = meshcat if meshcat is not None else StartMeshcat()
+        MeshcatVisualizer.AddToBuilder(b, scene_graph, meshcat)
+        drawer = b.AddNamedSystem("tissue_drawer", TissueMeshcatDrawer(
+            meshcat, model, path, MESHCAT_PERIOD))
+        b.Connect(exported["tissue_displacement"], drawer.get_tissue_displacement_input_port())
+        b.Connect(exported["cut_state"], drawer.get_cut_state_input_port())
+    else:
+        meshcat = None
     diagram = b.Build()
     tip = config.interaction.tip.kind
     diagram.set_name(f"needle insertion ({'rigid' if needle.rigid else 'flexible'} needle, "
@@ -531,3 +527,49 @@ def simulate_insertion(config, duration, *, accuracy=1e-3, integration_scheme="r
     return simulate(diagram, handles, duration, integration_scheme=integration_scheme,
                     accuracy=accuracy, divergence_limit=divergence_limit,
                     check_every=check_every, min_step_size=min_step_size)
+
+
+def watch_insertion(config, duration, *, meshcat=None, realtime_rate=1.0, accuracy=1e-3):
+    """Run an insertion in Meshcat at ``realtime_rate`` (the ``teleop-drake needle`` command).
+
+    Parameters
+    ----------
+    config : NeedleInsertionConfig
+        The insertion; drawn in Meshcat whatever ``config.meshcat`` says.
+    duration : float
+        Simulated time (s), > 0.
+    meshcat : pydrake.geometry.Meshcat, optional
+        Where to draw (default: a new ``StartMeshcat()``).
+    realtime_rate : float
+        ``Simulator.set_target_realtime_rate`` (≥ 0; 1 is real time, 0 as
+        fast as possible).
+    accuracy : float
+        Error-control accuracy of the RK3 integrator (as :func:`simulate_insertion`).
+
+    Returns
+    -------
+    (Diagram, NeedleInsertionHandles, Simulator)
+        The diagram, its handles (``handles.meshcat``) and the simulator at
+        ``duration``; ``handles.record(simulator.get_context(), duration)``
+        gives the logs.
+    """
+    from dataclasses import replace
+
+    from pydrake.systems.analysis import (
+        ApplySimulatorConfig,
+        Simulator,
+        SimulatorConfig,
+    )
+
+    duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
+    rate = check_real("realtime_rate", realtime_rate, low=0.0, unit="1")
+    diagram, handles = MakeNeedleInsertionDiagram(replace(config, meshcat=True),
+                                                  meshcat=meshcat)
+    sim = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(
+        integration_scheme="runge_kutta3", accuracy=accuracy,
+        max_step_size=handles.time_step, use_error_control=True,
+        target_realtime_rate=rate), sim)
+    sim.Initialize()
+    sim.AdvanceTo(duration)
+    return diagram, handles, sim

@@ -98,7 +98,7 @@ Coupling modes
 --------------
 Both modes share one form. Over an event period ``h`` (``update_period``)
 the forces on the tissue along the constraint rows ``T`` (unit vectors on
-the working nodes' DOFs) are
+the working nodes' DOFs) are, with ``S = (T G_h Tᵀ)⁻¹``,
 
 .. math::
 
@@ -116,21 +116,29 @@ displacement the tissue would reach with no constraint force:
 * ``"dynamic"`` — eq. (8.16) with the lumped ``M`` and ``C = c M`` of
   §8.6.2, integrated implicitly by Newmark's average-acceleration rule
   (``β = 1/4``, ``γ = 1/2``; unconditionally stable, so the stiff tissue,
-  ``ω_max h`` of several units, costs one sparse solve per period). The
-  displacement at the end of the step solves
-  ``A_h u_{k+1} = b_k + E Tᵀ λ`` with
-  ``A_h = K + M/(β h²) + γ C/(β h)`` and
-  ``b_k = M ũ/(β h²) + C (γ ũ/(β h) − ṽ)`` from the Newmark predictors
-  ``ũ = u_k + h v_k + (½ − β) h² a_k``, ``ṽ = v_k + (1 − γ) h a_k``; so
-  ``u_b = A_h⁻¹ b_k``. The working rows keep their own inertia and damping
-  (the ``M_w1 ü_w`` and ``C_w1 u̇_w`` of (8.16)). The discrete tissue state
-  ``[u, v, a]`` (free DOFs) is completed at each event with the needle
-  configuration at that instant: ``u_{k+1} = u_b + A_h⁻¹ E Tᵀ λ``.
+  ``ω_max h`` of several units, costs one sparse solve per period), the
+  same scheme as :class:`~teleop_drake.tissue.dynamics.ImplicitTissueStepper`.
+  The displacement at the end of the step solves
+  ``A' u_{k+1} = b' + E Tᵀ λ`` with ``A_h = K + M/(β h²) + γ C/(β h)``
+  (factored once) and ``b = M ũ/(β h²) + C (γ ũ/(β h) − ṽ)`` from the
+  Newmark predictors ``ũ = u_k + h v_k + (½ − β) h² a_k``,
+  ``ṽ = v_k + (1 − γ) h a_k``; the primes remove the inertia and damping
+  of the constrained components themselves (the ``M_w1 ü_w`` and
+  ``C_w1 u̇_w`` of (8.16), which would need the needle's acceleration and,
+  carried as an implicit spring ``M/(β h²)``, make the needle–tissue
+  coupling unstable for node masses comparable to the links'), by a
+  Woodbury update of the rows: ``G_h' = G_h + G_h Tᵀ Y T G_h`` with
+  ``Y = (D⁻¹ − T G_h Tᵀ)⁻¹`` and ``D`` the removed diagonal. So
+  ``u_b = A'⁻¹ b'``. The discrete tissue state ``[u, v, a]`` (free DOFs)
+  is completed at each event with the needle configuration at that
+  instant, ``u_{k+1} = u_b + A'⁻¹ E Tᵀ λ``.
 
-The needle feels ``λ(q(t))`` *during* the period, with ``q(t)`` its current
-configuration, i.e. the constraint force of the step that would end now;
-at the event the step ends with exactly that force. The coupling is
-implicit in the tissue and instantaneous in the needle: no sample of delay.
+During a period the needle feels ``λ = S (c(q(t)) − r(t))``, with the row
+anchor ``r(t)`` running linearly from ``r_k`` (the value that continues the
+force at the start of the step, ``λ(t_k) = λ_k``) to ``T u_b`` (at the end
+of the step: exactly the Newmark step's constraint force for the
+configuration reached). The force is continuous, implicit in the tissue
+and instantaneous in the needle: no sample of delay.
 
 Between events, the needle's generalized force is the affine model
 ``τ(q, v) ≈ τ_k + A_k (q − q_k) + B_k (v − v_k)`` about the state at the
@@ -304,10 +312,10 @@ class _Evaluation:
         "Gq",
         "anchor",
         "anchor_rate",
-        "f_tissue",
         "c",
         "depth",
         "f_path",
+        "f_tissue",
         "force_gradient",
         "heading",
         "lam",

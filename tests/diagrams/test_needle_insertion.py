@@ -210,3 +210,32 @@ def test_config_from_yaml():
     _, h = MakeNeedleInsertionDiagram(cfg)
     assert h.tissue.mesh.n_nodes == 143 and h.interaction.coupling == "dynamic"
     assert h.plant.num_positions() == 2
+
+
+def test_meshcat_scene_holds_the_needle_and_the_tissue():
+    """Headless Meshcat (a local server, no browser): the scene paths exist after a run."""
+    from pydrake.geometry import Meshcat
+
+    from teleop_drake.diagrams.needle_insertion import watch_insertion
+    from teleop_drake.systems.needle_meshcat import TISSUE_PATHS
+
+    meshcat = Meshcat()
+    cfg = config("bevel", coupling="dynamic")
+    _, handles, sim = watch_insertion(cfg, 0.12, meshcat=meshcat, realtime_rate=0.0)
+    assert handles.meshcat is meshcat
+    assert sim.get_context().get_time() == pytest.approx(0.12)
+    links = [f"/drake/visualizer/rp2r_needle/link{k + 1}" for k in range(cfg.needle.n_links)]
+    for path in links + ["/drake/visualizer/rp2r_needle/carriage"]:
+        assert meshcat.HasPath(path), path
+    for path in TISSUE_PATHS:
+        assert meshcat.HasPath(f"/drake/{path}"), path
+
+
+def test_needle_command_prints_a_summary(capsys):
+    from teleop_drake.cli import main
+
+    assert main(["needle", "--duration", "0.05", "--nx", "9", "--ny", "11"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("completed after 0.05 s (static coupling, 99 nodes)")
+    assert main(["needle", "--duration", "-1"]) == 2
+    assert "--duration must be finite and > 0 s" in capsys.readouterr().err
