@@ -16,7 +16,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from teleop_drake.systems.needle import NeedleKinematics
 from teleop_drake.validation import check_real
@@ -52,7 +53,13 @@ class NeedlePoseSensor(LeafSystem):
         self._kin = NeedleKinematics(needle)
         nq = self._kin.nq
         self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
-        tickets = {self.input_port_ticket(self._input.get_index())}
+        # both poses from one kinematics evaluation per input value
+        self._poses = self.DeclareCacheEntry(
+            description="tip and base poses",
+            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(object()),
+                                         calc=self._CalcPoses),
+            prerequisites_of_calc={self.input_port_ticket(self._input.get_index())})
+        tickets = {self._poses.ticket()}
         self._tip = self.DeclareVectorOutputPort("tip_pose", 3, self.CalcTipPose,
                                                  prerequisites_of_calc=tickets)
         self._base = self.DeclareVectorOutputPort("base_pose", 3, self.CalcBasePose,
@@ -70,16 +77,19 @@ class NeedlePoseSensor(LeafSystem):
         """Return the ``base_pose`` output port."""
         return self._base
 
+    def _CalcPoses(self, context, value):
+        q = self._input.Eval(context)[:self._kin.nq]
+        tip, d, base = self._kin.tip_and_base(q)
+        value.set_value((np.array([tip[0], tip[1], math.atan2(d[0], -d[1])]),
+                         np.array([base[0], base[1], q[self._kin.i_theta]])))
+
     def CalcTipPose(self, context, output):
         """Output ``[x, y, φ_n]`` of the tip."""
-        tip, d, _ = self._kin.tip_and_base(self._input.Eval(context)[:self._kin.nq])
-        output.SetFromVector([tip[0], tip[1], math.atan2(d[0], -d[1])])
+        output.SetFromVector(self._poses.Eval(context)[0])
 
     def CalcBasePose(self, context, output):
         """Output ``[x, y, θ]`` of the base."""
-        q = self._input.Eval(context)[:self._kin.nq]
-        base = self._kin.tip_and_base(q)[2]
-        output.SetFromVector([base[0], base[1], q[self._kin.i_theta]])
+        output.SetFromVector(self._poses.Eval(context)[1])
 
 
 @dataclass

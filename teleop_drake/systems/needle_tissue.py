@@ -587,6 +587,12 @@ class NeedleTissueInteraction(LeafSystem):
         self._model_inputs = 2 * nq + (1 if self._dynamic else 0)
         self._matrix_index = self.DeclareDiscreteState(nq * self._model_inputs)
         self._offset_index = self.DeclareDiscreteState(nq)
+        # the rows' m × m matrices (A, S; dynamic also X, Y), m ≤ 2 + N_p,
+        # computed when the nodes change (_row_matrices)
+        self._m_max = 2 + self._np
+        self._n_row_matrices = 4 if self._dynamic else 2
+        self._rows_index = self.DeclareDiscreteState(
+            self._n_row_matrices * self._m_max * self._m_max)
         self._state_input = self.DeclareVectorInputPort("needle_state", 2 * nq)
         if self._dynamic:
             self._tissue_index = self.DeclareDiscreteState(3 * free.size)
@@ -600,8 +606,9 @@ class NeedleTissueInteraction(LeafSystem):
             value_producer=ValueProducer(
                 allocate=lambda: AbstractValue.Make(object()),
                 calc=lambda context, value: value.set_value(self._structure(
-                    context.get_discrete_state(self._nodes_index).get_value()))),
-            prerequisites_of_calc={ticket(self._nodes_index)})
+                    context.get_discrete_state(self._nodes_index).get_value(),
+                    context.get_discrete_state(self._rows_index).get_value()))),
+            prerequisites_of_calc={ticket(self._nodes_index), ticket(self._rows_index)})
         eval_deps = {self.input_port_ticket(self._state_input.get_index()),
                      ticket(self._front_index), ticket(self._nodes_index)}
         if self._dynamic:
@@ -698,6 +705,7 @@ class NeedleTissueInteraction(LeafSystem):
                              f"got {x.shape}")
         context.SetDiscreteState(self._front_index, x[:1])
         context.SetDiscreteState(self._nodes_index, x[1:])
+        context.SetDiscreteState(self._rows_index, self._row_matrices(self._structure(x[1:])))
 
     def set_tissue_state(self, context, displacement, velocity, acceleration):
         """Set the dynamic tissue state ``[u, v, a]`` (free DOFs) of ``context``.
@@ -748,8 +756,12 @@ class NeedleTissueInteraction(LeafSystem):
         pf = self._path_free
         return _Step(u_pred, v_pred, u_b, u_b[pf], u_pred[pf], v_pred[pf])
 
-    def _structure(self, nodes_state):
-        """The :class:`_CutStructure` of the ``nodes`` state."""
+    def _structure(self, nodes_state, stored=None):
+        """The :class:`_CutStructure` of the ``nodes`` state.
+
+        ``stored``: the ``rows`` discrete state holding its matrices
+        (:meth:`_row_matrices`); computed here if ``None``.
+        """
         nodes = nodes_state[1:].reshape(self._np, _PER_NODE)
         status = nodes[:, 0]
         stick = round(nodes_state[0])
@@ -761,9 +773,7 @@ class NeedleTissueInteraction(LeafSystem):
         rows_dir = np.vstack([np.eye(2)[:n_stick], nc]) if rows_node.size else np.zeros((0, 2))
         m = rows_node.size
         T = np.zeros((m, 2 * self._np))
-        for r_ in range(m):
-            k = rows_node[r_]
-            T[r_, 2 * k:2 * k + 2] = rows_dir[r_]
+        T[np.arange(m)[:, None], 2 * rows_node[:, None] + np.arange(2)] = rows_dir
         st = _CutStructure(
             stick=stick, n_stick=n_stick,
             stick_offset=(nodes[stick, 1:3] - self._X[stick]) if stick >= 0 else None,
@@ -772,16 +782,22 @@ class NeedleTissueInteraction(LeafSystem):
             rows_node=rows_node, rows_dir=rows_dir,
             n_cut=int(np.sum((status == _CUT) | (status == _RELEASED))),
             rng=np.arange(cut.size), T=T)
-        if m:
+        if self._dynamic and m:
+            dof = self._path_free[rows_node, 0]
+            st.d_row = self._M_over[dof] + self._C_over[dof]
+            st.c_row = self._C_ff[dof]
+        if m and stored is not None:
+            blocks = stored.reshape(self._n_row_matrices, self._m_max, self._m_max)[:, :m, :m]
+            st.A, st.S = blocks[0], blocks[1]
+            if self._dynamic:
+                st.X, st.Y = blocks[2], blocks[3]
+        elif m:
             A = T @ self._G @ T.T
             st.A = 0.5 * (A + A.T)
             if self._dynamic:
                 # the rows carry no inertia or damping of their own: remove
                 # d_r = (M/(β h²) + γ C/(β h)) along each row from A_h
                 # (Woodbury: G' = G + G Tᵀ Y T G, Y = (D⁻¹ − T G Tᵀ)⁻¹)
-                dof = self._path_free[rows_node, 0]
-                st.d_row = self._M_over[dof] + self._C_over[dof]
-                st.c_row = self._C_ff[dof]
                 st.X = st.A
                 Y = np.linalg.inv(np.diag(1.0 / st.d_row) - st.X)
                 st.Y = 0.5 * (Y + Y.T)
@@ -790,6 +806,16 @@ class NeedleTissueInteraction(LeafSystem):
             S = np.linalg.inv(st.A)
             st.S = 0.5 * (S + S.T)
         return st
+
+    def _row_matrices(self, st):
+        """The ``rows`` discrete state of a structure: ``A, S[, X, Y]`` padded to ``m_max``."""
+        out = np.zeros((self._n_row_matrices, self._m_max, self._m_max))
+        m = st.rows_node.size
+        if m:
+            mats = (st.A, st.S, st.X, st.Y) if self._dynamic else (st.A, st.S)
+            for i, M in enumerate(mats):
+                out[i, :m, :m] = M
+        return out.ravel()
 
     def embedded_length(self, depth, front):
         """Length (m) of the bevel face pressing on tissue, along the shaft.
@@ -1073,7 +1099,7 @@ class NeedleTissueInteraction(LeafSystem):
         x = self._state_input.Eval(context)
         t = context.get_time()
         front = context.get_discrete_state(self._front_index).get_value()[0]
-        nodes_state = context.get_discrete_state(self._nodes_index).get_value()
+        nodes_state = old_nodes = context.get_discrete_state(self._nodes_index).get_value()
         ev = self._cache.Eval(context)
         if self._dynamic:
             # complete the Newmark step with the configuration at this instant
@@ -1102,7 +1128,10 @@ class NeedleTissueInteraction(LeafSystem):
         front, nodes_state, ev = self._advance_cut_state(
             x, front, nodes_state, ev, position, evaluate, final=not self._dynamic)
         discrete_state.get_mutable_vector(self._front_index).SetFromVector([front])
-        discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(nodes_state)
+        if not np.array_equal(nodes_state, old_nodes):
+            discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(nodes_state)
+            discrete_state.get_mutable_vector(self._rows_index).SetFromVector(
+                self._row_matrices(ev.structure))
         # the affine force model about (q_k, v_k[, t_k])
         nq = self._nq
         F = np.zeros((nq, self._model_inputs))
