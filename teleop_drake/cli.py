@@ -298,8 +298,8 @@ def _needle(parser, args):
         TissueBlockConfig,
         insertion_needle,
         simulate_insertion,
-        watch_insertion,
     )
+    from teleop_drake.needle_live import watch_insertion
     from teleop_drake.systems.needle_tissue import InteractionParams
 
     def fail(message):

@@ -216,7 +216,7 @@ def test_meshcat_scene_holds_the_needle_and_the_tissue():
     """Headless Meshcat (a local server, no browser): the scene paths exist after a run."""
     from pydrake.geometry import Meshcat
 
-    from teleop_drake.diagrams.needle_insertion import watch_insertion
+    from teleop_drake.needle_live import watch_insertion
     from teleop_drake.systems.needle_meshcat import TISSUE_PATHS
 
     meshcat = Meshcat()
