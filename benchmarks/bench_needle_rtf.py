@@ -28,9 +28,10 @@ Cost split
   "plant + framework".
 * **Baselines in the same process**: (a) the same diagram with the tissue
   replaced by a zero generalized force (the needle moving in air, the
-  ``ratio`` column: RTF / RTF of that loop); (b) the same insertion with
+  ``ratio`` column: CPU RTF / CPU RTF of that loop); (b) the same insertion with
   ``force_model="full"``, the interaction evaluated in Python at every
-  derivative evaluation (the previous design, the ``speed-up`` column). The
+  derivative evaluation (the previous design; the verdict line gives the
+  speed-up). The
   ``full`` run is also the accuracy reference of the force model: the final
   lateral tip deflection (the quantity of ``ch8.bevel_deflects``) of both.
 
@@ -135,7 +136,7 @@ def timed_insertion(cfg, duration, accuracy):
 
 
 def plant_only(cfg, duration, accuracy):
-    """Wall time (s) of the same loop without tissue (zero generalized force)."""
+    """CPU time (s) and steps of the same loop without tissue (zero generalized force)."""
     needle = cfg.needle
     b = DiagramBuilder()
     plant, _ = MakeNeedlePlant(needle, builder=b)
@@ -157,9 +158,9 @@ def plant_only(cfg, duration, accuracy):
                                          max_step_size=cfg.controller.period,
                                          use_error_control=True), sim)
     sim.Initialize()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     sim.AdvanceTo(duration)
-    return time.perf_counter() - t0, sim.get_integrator().get_num_steps_taken()
+    return time.process_time() - t0, sim.get_integrator().get_num_steps_taken()
 
 
 # --------------------------------------------------------------------------
@@ -288,7 +289,7 @@ def main(argv=None):
             print(f"  {coupling:8s} {model:6s} {dur:7.2f} {run.wall_time:8.3f} "
                   f"{dur / run.cpu_time:7.2f} {100 * tissue_s / run.wall_time:7.1f}% "
                   f"{1e6 * tissue_s / max(calls, 1):8.1f} {calls:6d} {run.steps:6d} "
-                  f"{len(run.cut_sequence):4d} {(dur / run.wall_time) / (dur / base):5.3f}x "
+                  f"{len(run.cut_sequence):4d} {base / run.cpu_time:5.3f}x "
                   f"{run.tip[0, -1] * 1e6:11.4f}")
     for coupling, (dur, runs, base) in rows.items():
         affine, full = runs["affine"][0], runs["full"][0]
@@ -298,7 +299,7 @@ def main(argv=None):
         print(f"  {coupling}: target CPU RTF ≥ {TARGETS[coupling]:g} ({nodes} nodes): "
               f"{verdict} (CPU RTF {rtf:.2f}; full-evaluation baseline "
               f"{dur / full.cpu_time:.2f}, speed-up {full.cpu_time / affine.cpu_time:.1f}x; "
-              f"loop without tissue {dur / base:.1f} wall RTF); final lateral tip "
+              f"loop without tissue {dur / base:.1f}); final lateral tip "
               f"deflection affine vs full: {dx:.1e} relative, same "
               f"{'cuts' if affine.cut_sequence == full.cut_sequence else 'NUMBER of cuts'}")
 
