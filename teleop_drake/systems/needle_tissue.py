@@ -446,9 +446,12 @@ class NeedleTissueInteraction(LeafSystem):
 
     State (all discrete, updated every ``update_period`` s at offset 0):
     ``front`` (1), ``nodes`` (1 + 7 N_p: the stick node and the per-node
-    block of ``cut_state``), ``force_matrix``, ``force_offset`` and, for
-    ``coupling="dynamic"``, the tissue ``[u, v, a]`` at the last event
-    (``3 n_free``, m, m/s, m/s²; initially at rest, undeformed). Before the
+    block of ``cut_state``), ``force_matrix``, ``force_offset``, ``rows``
+    (the constraint rows' ``m × m`` matrices, recomputed when the nodes
+    change) and, for ``coupling="dynamic"``, the tissue ``[u, v, a]`` at the
+    last event with the unconstrained step ``u_b`` from it (``4 n_free``: m,
+    m/s, m/s², m; initially at rest, undeformed) and the step's start
+    ``[t_k, r_k]`` (``3 + N_p``). Before the
     first event (``t = 0``, which the Simulator runs before it integrates)
     the force model is zero.
 
@@ -595,7 +598,8 @@ class NeedleTissueInteraction(LeafSystem):
             self._n_row_matrices * self._m_max * self._m_max)
         self._state_input = self.DeclareVectorInputPort("needle_state", 2 * nq)
         if self._dynamic:
-            self._tissue_index = self.DeclareDiscreteState(3 * free.size)
+            # [u, v, a] at the last event and u_b of the step from it
+            self._tissue_index = self.DeclareDiscreteState(4 * free.size)
             # [t_k, r_k (one per constraint row, at most 2 + N_p)]: the step's start
             self._start_index = self.DeclareDiscreteState(3 + self._np)
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -617,7 +621,8 @@ class NeedleTissueInteraction(LeafSystem):
                 value_producer=ValueProducer(
                     allocate=lambda: AbstractValue.Make(object()),
                     calc=lambda context, value: value.set_value(self._predict(
-                        context.get_discrete_state(self._tissue_index).get_value()))),
+                        context.get_discrete_state(self._tissue_index).get_value(),
+                        solve=False))),
                 prerequisites_of_calc={ticket(self._tissue_index)})
             eval_deps |= {ticket(self._tissue_index), ticket(self._start_index),
                           self.time_ticket()}
@@ -724,13 +729,13 @@ class NeedleTissueInteraction(LeafSystem):
         if x.shape != (3 * self._nf,):
             raise ValueError(f"displacement, velocity, acceleration must each have shape "
                              f"({self._nf},)")
-        context.SetDiscreteState(self._tissue_index, x)
+        context.SetDiscreteState(self._tissue_index, np.concatenate([x, self._predict(x).u_b]))
 
     def tissue_state(self, values):
         """``(u, v, a)`` (free DOFs) of a context's or an update's discrete values."""
         x = values.get_vector(self._tissue_index).CopyToVector()
         nf = self._nf
-        return x[:nf], x[nf:2 * nf], x[2 * nf:]
+        return x[:nf], x[nf:2 * nf], x[2 * nf:3 * nf]
 
     # ---- the evaluation -------------------------------------------------
     def _CalcEvaluation(self, context, value):
@@ -745,14 +750,21 @@ class NeedleTissueInteraction(LeafSystem):
                                  start[1:1 + st.rows_node.size], None)
         value.set_value(self._evaluate(x, front, st, coupling))
 
-    def _predict(self, tissue_state):
-        """The :class:`_Step` of a dynamic tissue state ``[u, v, a]`` (module docstring)."""
+    def _predict(self, tissue_state, solve=True):
+        """The :class:`_Step` of a dynamic tissue state ``[u, v, a(, u_b)]`` (module docstring).
+
+        ``solve=False`` reads ``u_b`` from the state (stored by the event)
+        instead of solving ``A_h u_b = b``.
+        """
         nf, h = self._nf, self._h
-        u, v, a = tissue_state[:nf], tissue_state[nf:2 * nf], tissue_state[2 * nf:]
+        u, v, a = tissue_state[:nf], tissue_state[nf:2 * nf], tissue_state[2 * nf:3 * nf]
         u_pred = u + h * v + ((0.5 - NEWMARK_BETA) * h * h) * a
         v_pred = v + ((1.0 - NEWMARK_GAMMA) * h) * a
-        b = self._M_over * u_pred + self._C_over * u_pred - self._C_ff * v_pred
-        u_b = self._lu.solve(b)
+        if solve:
+            b = self._M_over * u_pred + self._C_over * u_pred - self._C_ff * v_pred
+            u_b = self._lu.solve(b)
+        else:
+            u_b = tissue_state[3 * nf:]
         pf = self._path_free
         return _Step(u_pred, v_pred, u_b, u_b[pf], u_pred[pf], v_pred[pf])
 
@@ -1108,9 +1120,10 @@ class NeedleTissueInteraction(LeafSystem):
             a = (u - old.u_pred) * (1.0 / (NEWMARK_BETA * self._h * self._h))
             v = old.v_pred + (NEWMARK_GAMMA * self._h) * a
             tissue = np.concatenate([u, v, a])
-            discrete_state.get_mutable_vector(self._tissue_index).SetFromVector(tissue)
             path_u = u[self._path_free]                      # (N_p, 2), the tissue now
             step = self._predict(tissue)
+            discrete_state.get_mutable_vector(self._tissue_index).SetFromVector(
+                np.concatenate([tissue, step.u_b]))
             forces = ev.f_path.reshape(-1, 2)                # carried into the next step
 
             def position(_, k):
