@@ -42,57 +42,11 @@ down, ``n`` at ``φ = 0`` is world ``+x``.
 
 The stick–slip cut model
 ------------------------
-The cut-path nodes (``nodes_along_line``, top first) are visited in order.
-Each is, in turn, *intact* → *stick* (attached to the tip) → *cut* (on the
-shaft), and possibly *released* (the tip was withdrawn past it). The state
-changes only in a periodic discrete event every ``update_period`` (never
-inside a derivative evaluation), so the forces are smooth between events
-and error-controlled integration is not disturbed:
-
-1. *Engage.* With no node at the tip, the next intact node ``j`` engages as
-   soon as the tip has reached it along the tip heading,
-   ``d_tip·(x_j − p_tip) ≤ 0`` with ``x_j = X_j + u_j`` its current
-   position. From then on node ``j`` moves rigidly with the tip,
-   ``x_j = p_tip + a_j``, with the offset ``a_j`` frozen at engagement (so
-   neither the tissue nor the needle jumps).
-2. *Stick.* Both displacement components of node ``j`` are working DOFs.
-   The tip feels the FE reaction ``−F_{w,j}`` of the dragged tissue ahead of
-   it (§8.5.1: "for the needle tip both ``F_Nix`` and ``F_Niy`` are
-   applied") plus the bevel forces ``P`` and ``Q`` (§8.6.3), scaled by the
-   embedded share of the bevel face (below).
-3. *Slip (cut).* When the tip pushes the node harder than the cutting
-   threshold along its heading, ``F_{w,j}·d_tip ≥ F_cut``, node ``j`` is cut:
-   it is released from the tip and becomes a shaft node, and ``P`` is set to
-   zero until the next node engages (§8.6.2: "in slip the bevel-tip forces
-   along the needle link at the tip are set to zero"; ``Q`` stays while
-   the face is embedded).
-4. *Shaft nodes.* A cut node ``k`` lies in a channel whose axis ``d_k`` is
-   the tip heading at the cut and whose axial station is
-   ``s_k = d_k·x_k``. It is constrained across the channel only:
-   ``n_k·x_k = n_k·c_k(q) + e_k``, with ``c_k(q)`` the point where the
-   needle centre line crosses the station (``d_k·c_k = s_k``) and ``e_k``
-   the lateral offset at the cut. Along the channel the node is free (a
-   non-working DOF): the needle slides through it, and the axial FE force
-   is replaced by friction (§8.5.1, §8.6.1). By virtual work, the reaction
-   on the needle is normal to the link it touches, applied at the crossing
-   point (exactly at the contact, where the thesis lumps it at "the first
-   joint above"). The constraint is invariant under the needle sliding
-   along its own axis, so a straight needle slides freely.
-5. *Release.* A shaft node whose station lies ahead of a withdrawn tip is
-   released (free tissue; it is never re-engaged). A stick node that the
-   retracting tip pulls on (``F_{w,j}·d_tip < 0`` while the tip moves back
-   along ``d_tip``) lets go and is intact again.
-
-Lateral "plastic" behaviour follows from the frozen offsets: a tip that
-meets node ``j`` off the mesh line keeps that offset instead of pulling the
-node onto itself, so the cut path is the path the tip took, and a bevel
-tip's deflection accumulates node after node.
-
-The bevel face load follows the embedding: ``P`` and ``Q`` build over the
-first ``b cos λ`` of depth, fall to zero within ``b cos λ`` of retraction,
-and vanish outside the tissue (:class:`NeedleTissueInteraction` notes).
-The cut front, the deepest tip depth reached, is part of the discrete
-state; no flag is latched.
+The cut-path nodes are visited in order, each *intact* → *stick* (attached
+to the tip) → *cut* (on the shaft), and possibly *released*, by a periodic
+event (:mod:`teleop_drake.systems.needle_cut_state` describes the rules);
+the forces are smooth between events. The bevel face load follows the
+embedding (:class:`NeedleTissueInteraction` notes).
 
 Coupling modes
 --------------
@@ -209,6 +163,12 @@ from teleop_drake.systems.needle_control import (
     TipTargetingController,
     TipTargetingParams,
 )
+from teleop_drake.systems.needle_cut_state import (
+    NODE_STATUS,
+    PER_NODE,
+    advance_cut_state,
+    cut_structure,
+)
 from teleop_drake.systems.needle_forces import (
     TIP_KINDS,
     BevelTipParams,
@@ -252,9 +212,6 @@ NEWMARK_BETA = 0.25
 NEWMARK_GAMMA = 0.5
 """Newmark ``γ`` of the dynamic coupling (no numerical damping)."""
 
-NODE_STATUS = {"intact": 0, "stick": 1, "cut": 2, "released": 3}
-"""Codes of the per-node status in the discrete state."""
-
 SUMMARY_FIELDS = (
     "insertion_resistance",
     "friction_force",
@@ -266,12 +223,6 @@ SUMMARY_FIELDS = (
     "bevel_embedded_length",
 )
 """Entries of the ``interaction`` output port, in order (see the class docstring)."""
-
-_INTACT, _STICK, _CUT, _RELEASED = 0, 1, 2, 3
-# Per cut-path node in the ``nodes`` discrete group, after the stick index:
-# status, a_x, a_y, d_x, d_y, s, e (see NeedleTissueInteraction).
-_PER_NODE = 7
-
 
 @dataclass
 class InteractionParams:
@@ -340,31 +291,6 @@ class _Evaluation:
     # (dynamic); sigma (m_c,) arc length of each cut node's crossing (m);
     # tip, heading (2,); tip_jacobian (2, nq); depth (m) beyond the entry
     # node; force_gradient (nq,) ∂τ/∂α̇ of the friction; summary.
-
-
-@dataclass
-class _CutStructure:
-    """What the ``nodes`` discrete group fixes between events (a Drake cache entry)."""
-
-    stick: int                # stick node (path index), −1 if none
-    n_stick: int              # 2 constraint rows if a node sticks to the tip, else 0
-    stick_offset: object      # (2,) a_j − X_j of the stick node, or None
-    cut: np.ndarray           # (m_c,) path indices of the cut (shaft) nodes
-    dc: np.ndarray            # (m_c, 2) channel axes
-    nc: np.ndarray            # (m_c, 2) channel normals
-    s: np.ndarray             # (m_c,) channel stations (m)
-    lat0: np.ndarray          # (m_c,) lateral offsets minus n·X (m)
-    rows_node: np.ndarray     # (m,) path node of each constraint row
-    rows_dir: np.ndarray      # (m, 2) direction of each constraint row
-    n_cut: int                # nodes cut so far (cut or released)
-    rng: np.ndarray           # arange(m_c)
-    T: np.ndarray             # (m, 2 N_p) constraint rows on the path DOFs
-    A: object = None          # T G_h' Tᵀ (m, m), None without rows
-    S: object = None          # its inverse (m, m)
-    X: object = None          # dynamic: T G_h Tᵀ with the rows' inertia (m, m)
-    Y: object = None          # dynamic: (D⁻¹ − X)⁻¹ (m, m)
-    d_row: object = None      # dynamic: M/(β h²) + γ C/(β h) of each row's DOF
-    c_row: object = None      # dynamic: C of each row's DOF
 
 
 @dataclass
@@ -582,7 +508,7 @@ class NeedleTissueInteraction(LeafSystem):
         self._axis = axis / np.linalg.norm(axis)
         self._face_length = float(params.tip.edge_b * math.cos(params.tip.bevel_angle))
 
-        nodes0 = np.zeros(1 + _PER_NODE * self._np)
+        nodes0 = np.zeros(1 + PER_NODE * self._np)
         nodes0[0] = -1.0
         self._front_index = self.DeclareDiscreteState(1)
         self._nodes_index = self.DeclareDiscreteState(BasicVector(nodes0))
@@ -643,7 +569,7 @@ class NeedleTissueInteraction(LeafSystem):
             "interaction", len(SUMMARY_FIELDS), self.CalcInteraction,
             prerequisites_of_calc=deps)
         self._cut_state_output = self.DeclareVectorOutputPort(
-            "cut_state", 2 + _PER_NODE * self._np, self.CalcCutState,
+            "cut_state", 2 + PER_NODE * self._np, self.CalcCutState,
             prerequisites_of_calc={ticket(self._front_index), ticket(self._nodes_index)})
 
     # ---- accessors ------------------------------------------------------
@@ -705,8 +631,8 @@ class NeedleTissueInteraction(LeafSystem):
             The layout of the ``cut_state`` output.
         """
         x = np.asarray(cut_state, dtype=float)
-        if x.shape != (2 + _PER_NODE * self._np,):
-            raise ValueError(f"cut_state must have shape ({2 + _PER_NODE * self._np},); "
+        if x.shape != (2 + PER_NODE * self._np,):
+            raise ValueError(f"cut_state must have shape ({2 + PER_NODE * self._np},); "
                              f"got {x.shape}")
         context.SetDiscreteState(self._front_index, x[:1])
         context.SetDiscreteState(self._nodes_index, x[1:])
@@ -769,31 +695,13 @@ class NeedleTissueInteraction(LeafSystem):
         return _Step(u_pred, v_pred, u_b, u_b[pf], u_pred[pf], v_pred[pf])
 
     def _structure(self, nodes_state, stored=None):
-        """The :class:`_CutStructure` of the ``nodes`` state.
+        """The :class:`CutStructure` of the ``nodes`` state.
 
         ``stored``: the ``rows`` discrete state holding its matrices
         (:meth:`_row_matrices`); computed here if ``None``.
         """
-        nodes = nodes_state[1:].reshape(self._np, _PER_NODE)
-        status = nodes[:, 0]
-        stick = round(nodes_state[0])
-        cut = np.flatnonzero(status == _CUT)
-        dc = nodes[cut, 3:5].copy()
-        nc = np.column_stack([-dc[:, 1], dc[:, 0]])
-        rows_node = np.concatenate([[stick, stick] if stick >= 0 else [], cut]).astype(np.intp)
-        n_stick = 2 if stick >= 0 else 0
-        rows_dir = np.vstack([np.eye(2)[:n_stick], nc]) if rows_node.size else np.zeros((0, 2))
-        m = rows_node.size
-        T = np.zeros((m, 2 * self._np))
-        T[np.arange(m)[:, None], 2 * rows_node[:, None] + np.arange(2)] = rows_dir
-        st = _CutStructure(
-            stick=stick, n_stick=n_stick,
-            stick_offset=(nodes[stick, 1:3] - self._X[stick]) if stick >= 0 else None,
-            cut=cut, dc=dc, nc=nc, s=nodes[cut, 5].copy(),
-            lat0=nodes[cut, 6] - np.sum(nc * self._X[cut], axis=1),
-            rows_node=rows_node, rows_dir=rows_dir,
-            n_cut=int(np.sum((status == _CUT) | (status == _RELEASED))),
-            rng=np.arange(cut.size), T=T)
+        st = cut_structure(nodes_state, self._X)
+        rows_node, m = st.rows_node, st.rows_node.size
         if self._dynamic and m:
             dof = self._path_free[rows_node, 0]
             st.d_row = self._M_over[dof] + self._C_over[dof]
@@ -804,7 +712,7 @@ class NeedleTissueInteraction(LeafSystem):
             if self._dynamic:
                 st.X, st.Y = blocks[2], blocks[3]
         elif m:
-            A = T @ self._G @ T.T
+            A = st.T @ self._G @ st.T.T
             st.A = 0.5 * (A + A.T)
             if self._dynamic:
                 # the rows carry no inertia or damping of their own: remove
@@ -1047,65 +955,6 @@ class NeedleTissueInteraction(LeafSystem):
         output.SetFromVector(u)
 
     # ---- the event ------------------------------------------------------
-    def _advance_cut_state(self, x, front, nodes_state, ev, position, evaluate, final):
-        """The engage/cut/release logic of the module docstring.
-
-        Returns ``(front, nodes_state, ev)`` with ``ev`` the evaluation at the
-        new state, ``evaluate(front, structure)``; ``final`` tells whether the
-        given ``ev`` already is that evaluation when nothing changes.
-        ``position(ev, k)`` gives the current position (m) of cut-path node ``k``.
-        """
-        xd = nodes_state.copy()
-        nodes = xd[1:].reshape(self._np, _PER_NODE)        # a view
-        front = max(front, ev.depth)                        # the cut front
-        fresh = final
-        for _ in range(2 * self._np + 2):
-            changed = False
-            stick = round(xd[0])
-            d_tip = ev.heading
-            n_tip = np.array([-d_tip[1], d_tip[0]])
-            # release shaft nodes whose station is ahead of a withdrawn tip
-            cut = ev.structure.cut
-            # (a node cut at the tip has σ = n L to round-off: margin 1e-12 m)
-            beyond = cut[ev.sigma > self._kin.n * self._kin.L + 1e-12]
-            if beyond.size:
-                nodes[beyond, 0] = _RELEASED
-                changed = True
-            if stick >= 0:
-                force = ev.lam[:2]                  # stick rows: e_x, e_y (on the tissue)
-                tip_speed = d_tip @ (ev.tip_jacobian @ x[self._nq:])
-                if force @ d_tip < 0.0 and tip_speed < 0.0:
-                    # the retracting tip pulls on the uncut node: it lets go
-                    # (and is not re-engaged in the same event)
-                    nodes[stick, 0] = _INTACT
-                    xd[0] = -1.0
-                    return front, xd, evaluate(front, self._structure(xd))
-                if force @ d_tip >= self._fcut:
-                    a = nodes[stick, 1:3].copy()
-                    nodes[stick, 0] = _CUT
-                    nodes[stick, 3:5] = d_tip
-                    nodes[stick, 5] = d_tip @ (ev.tip + a)
-                    nodes[stick, 6] = n_tip @ a
-                    xd[0] = -1.0
-                    changed = True
-            else:
-                intact = np.flatnonzero(nodes[:, 0] == _INTACT)
-                if intact.size:
-                    k = intact[0]
-                    pos = position(ev, k)
-                    if d_tip @ (pos - ev.tip) <= 0.0:
-                        nodes[k, 0] = _STICK
-                        nodes[k, 1:3] = pos - ev.tip
-                        xd[0] = float(k)
-                        changed = True
-            if not changed:
-                break
-            ev = evaluate(front, self._structure(xd))
-            fresh = True
-        if not fresh:
-            ev = evaluate(front, ev.structure)
-        return front, xd, ev
-
     def Update(self, context, discrete_state):
         """The periodic event: tissue step (dynamic), engage/cut/release, force model."""
         x = self._state_input.Eval(context)
@@ -1138,8 +987,12 @@ class NeedleTissueInteraction(LeafSystem):
 
             def evaluate(front_, st):
                 return self._evaluate(x, front_, st)
-        front, nodes_state, ev = self._advance_cut_state(
-            x, front, nodes_state, ev, position, evaluate, final=not self._dynamic)
+        front, nodes_state, ev = advance_cut_state(
+            x[self._nq:], front, nodes_state, ev, position,
+            lambda front_, xd: evaluate(
+                front_, ev.structure if xd is None else self._structure(xd)),
+            final=not self._dynamic, cutting_force=self._fcut,
+            needle_length=self._kin.n * self._kin.L)
         discrete_state.get_mutable_vector(self._front_index).SetFromVector([front])
         if not np.array_equal(nodes_state, old_nodes):
             discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(nodes_state)
