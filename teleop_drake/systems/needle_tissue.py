@@ -141,8 +141,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from pydrake.common import RandomDistribution
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
@@ -179,6 +177,12 @@ from teleop_drake.systems.needle_forces import (
     shaft_friction_force,
     tip_forces,
 )
+from teleop_drake.tissue.path_coupling import (
+    NEWMARK_BETA,
+    NEWMARK_GAMMA,
+    NewmarkStep,
+    PathCoupling,
+)
 from teleop_drake.validation import check_real
 
 __all__ = [
@@ -205,12 +209,6 @@ __all__ = [
 
 COUPLING_MODES = ("static", "dynamic")
 """Tissue coupling modes of :class:`InteractionParams`."""
-
-NEWMARK_BETA = 0.25
-"""Newmark ``β`` of the dynamic coupling (average acceleration)."""
-
-NEWMARK_GAMMA = 0.5
-"""Newmark ``γ`` of the dynamic coupling (no numerical damping)."""
 
 SUMMARY_FIELDS = (
     "insertion_resistance",
@@ -294,22 +292,10 @@ class _Evaluation:
 
 
 @dataclass
-class _Step:
-    """The dynamic tissue's Newmark predictors from the state at the last event."""
-
-    u_pred: np.ndarray        # (n_free,) ũ (m)
-    v_pred: np.ndarray        # (n_free,) ṽ (m/s)
-    u_b: np.ndarray           # (n_free,) A_h⁻¹ b_k (m)
-    u_b_path: np.ndarray      # (N_p, 2) u_b at the path DOFs (m)
-    u_pred_path: np.ndarray   # (N_p, 2) ũ at the path DOFs (m)
-    v_pred_path: np.ndarray   # (N_p, 2) ṽ at the path DOFs (m/s)
-
-
-@dataclass
 class _Coupling:
     """How the dynamic rows' anchor enters an evaluation (module docstring)."""
 
-    step: _Step               # the step's predictors
+    step: NewmarkStep         # the step's predictors
     s: float                  # (t − t_k) / h, the fraction of the step
     anchor: object            # (m,) r_k, the rows' anchor at the step's start, or None
     lam0: object              # (m,) the force carried into a step that starts now, or None
@@ -439,56 +425,17 @@ class NeedleTissueInteraction(LeafSystem):
         self._params = params
         nq = self._kin.nq
         self._nq = nq
-        mesh = tissue.mesh
-        path = np.asarray(path_nodes)
-        if path.ndim != 1 or path.size < 1 or not np.issubdtype(path.dtype, np.integer):
-            raise ValueError(f"path_nodes must be a non-empty 1-D array of node indices; "
-                             f"got {path_nodes!r}")
-        if path.min() < 0 or path.max() >= mesh.n_nodes or np.unique(path).size != path.size:
-            raise ValueError(f"path_nodes must be distinct node indices in [0, "
-                             f"{mesh.n_nodes - 1}]; got {path_nodes!r}")
-        path_dofs = mesh.dofs(path)
-        fixed = np.intersect1d(path_dofs, tissue.fixed_dofs)
-        if fixed.size:
-            raise ValueError(f"path_nodes must be free nodes; node {int(fixed[0]) // 2} is "
-                             "fixed (drop the supported end of the line)")
-        self._path = path.astype(np.intp)
-        self._np = path.size
-        self._X = mesh.nodes[self._path].copy()           # (N_p, 2) reference positions
-        self._path_dofs = path_dofs
-        self._n_dofs = tissue.n_dofs
-        free = tissue.free_dofs
-        self._free = free
-        self._nf = free.size
         self._dynamic = params.coupling == "dynamic"
-        pos = np.full(tissue.n_dofs, -1, dtype=np.intp)
-        pos[free] = np.arange(free.size)
-        self._path_free = pos[path_dofs].reshape(-1, 2)   # (N_p, 2) positions in free vector
-        A_h = tissue.K[free][:, free].tocsc()
-        if self._dynamic:
-            M_ff, C_ff = tissue.M[free].copy(), tissue.C[free].copy()
-            if np.any(M_ff <= 0.0):
-                raise ValueError("tissue: dynamic coupling needs a positive lumped mass at "
-                                 "every free DOF")
-            h, beta, gamma = period, NEWMARK_BETA, NEWMARK_GAMMA
-            self._h = h
-            self._M_over = M_ff / (beta * h * h)          # M / (β h²)
-            self._C_ff = C_ff
-            self._C_over = C_ff * (gamma / (beta * h))   # γ C / (β h)
-            A_h = (A_h + sp.diags(self._M_over + self._C_over)).tocsc()
-        lu = spla.splu(A_h)
-        # compliance columns of the path DOFs: u_free = H_f f_path
-        E = np.zeros((free.size, path_dofs.size))
-        E[self._path_free.ravel(), np.arange(path_dofs.size)] = 1.0
-        H_f = lu.solve(E)
-        self._H_free = H_f                                # (n_free, 2 N_p)
-        G = H_f[self._path_free.ravel()]
-        self._G = 0.5 * (G + G.T)                         # (2N_p, 2N_p) compliance
-        if self._dynamic:
-            self._lu = lu
-        else:
-            self._H = np.zeros((tissue.n_dofs, path_dofs.size))
-            self._H[free] = H_f
+        fe = PathCoupling(tissue, path_nodes, period if self._dynamic else None)
+        self._fe = fe
+        self._path = np.asarray(path_nodes).astype(np.intp)
+        self._np = self._path.size
+        self._X = tissue.mesh.nodes[self._path].copy()    # (N_p, 2) reference positions
+        self._path_dofs = fe.path_dofs
+        self._n_dofs = tissue.n_dofs
+        self._free = fe.free
+        self._nf = fe.n_free
+        self._path_free = fe.path_free                    # (N_p, 2) positions in free vector
 
         # angle columns of q and, for a pair of them, the later joint (the
         # geometric stiffness of a point force, _geometric_stiffness)
@@ -525,7 +472,7 @@ class NeedleTissueInteraction(LeafSystem):
         self._state_input = self.DeclareVectorInputPort("needle_state", 2 * nq)
         if self._dynamic:
             # [u, v, a] at the last event and u_b of the step from it
-            self._tissue_index = self.DeclareDiscreteState(4 * free.size)
+            self._tissue_index = self.DeclareDiscreteState(4 * self._nf)
             # [t_k, r_k (one per constraint row, at most 2 + N_p)]: the step's start
             self._start_index = self.DeclareDiscreteState(3 + self._np)
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -546,7 +493,7 @@ class NeedleTissueInteraction(LeafSystem):
                 description="Newmark predictors of the tissue state",
                 value_producer=ValueProducer(
                     allocate=lambda: AbstractValue.Make(object()),
-                    calc=lambda context, value: value.set_value(self._predict(
+                    calc=lambda context, value: value.set_value(self._fe.predict(
                         context.get_discrete_state(self._tissue_index).get_value(),
                         solve=False))),
                 prerequisites_of_calc={ticket(self._tissue_index)})
@@ -655,7 +602,7 @@ class NeedleTissueInteraction(LeafSystem):
         if x.shape != (3 * self._nf,):
             raise ValueError(f"displacement, velocity, acceleration must each have shape "
                              f"({self._nf},)")
-        context.SetDiscreteState(self._tissue_index, np.concatenate([x, self._predict(x).u_b]))
+        context.SetDiscreteState(self._tissue_index, np.concatenate([x, self._fe.predict(x).u_b]))
 
     def tissue_state(self, values):
         """``(u, v, a)`` (free DOFs) of a context's or an update's discrete values."""
@@ -671,28 +618,10 @@ class NeedleTissueInteraction(LeafSystem):
         coupling = None
         if self._dynamic:
             start = context.get_discrete_state(self._start_index).get_value()
-            s = (context.get_time() - start[0]) / self._h
+            s = (context.get_time() - start[0]) / self._fe.h
             coupling = _Coupling(self._step_cache.Eval(context), s,
                                  start[1:1 + st.rows_node.size], None)
         value.set_value(self._evaluate(x, front, st, coupling))
-
-    def _predict(self, tissue_state, solve=True):
-        """The :class:`_Step` of a dynamic tissue state ``[u, v, a(, u_b)]`` (module docstring).
-
-        ``solve=False`` reads ``u_b`` from the state (stored by the event)
-        instead of solving ``A_h u_b = b``.
-        """
-        nf, h = self._nf, self._h
-        u, v, a = tissue_state[:nf], tissue_state[nf:2 * nf], tissue_state[2 * nf:3 * nf]
-        u_pred = u + h * v + ((0.5 - NEWMARK_BETA) * h * h) * a
-        v_pred = v + ((1.0 - NEWMARK_GAMMA) * h) * a
-        if solve:
-            b = self._M_over * u_pred + self._C_over * u_pred - self._C_ff * v_pred
-            u_b = self._lu.solve(b)
-        else:
-            u_b = tissue_state[3 * nf:]
-        pf = self._path_free
-        return _Step(u_pred, v_pred, u_b, u_b[pf], u_pred[pf], v_pred[pf])
 
     def _structure(self, nodes_state, stored=None):
         """The :class:`CutStructure` of the ``nodes`` state.
@@ -701,30 +630,18 @@ class NeedleTissueInteraction(LeafSystem):
         (:meth:`_row_matrices`); computed here if ``None``.
         """
         st = cut_structure(nodes_state, self._X)
-        rows_node, m = st.rows_node, st.rows_node.size
-        if self._dynamic and m:
-            dof = self._path_free[rows_node, 0]
-            st.d_row = self._M_over[dof] + self._C_over[dof]
-            st.c_row = self._C_ff[dof]
-        if m and stored is not None:
-            blocks = stored.reshape(self._n_row_matrices, self._m_max, self._m_max)[:, :m, :m]
-            st.A, st.S = blocks[0], blocks[1]
-            if self._dynamic:
-                st.X, st.Y = blocks[2], blocks[3]
-        elif m:
-            A = st.T @ self._G @ st.T.T
-            st.A = 0.5 * (A + A.T)
-            if self._dynamic:
-                # the rows carry no inertia or damping of their own: remove
-                # d_r = (M/(β h²) + γ C/(β h)) along each row from A_h
-                # (Woodbury: G' = G + G Tᵀ Y T G, Y = (D⁻¹ − T G Tᵀ)⁻¹)
-                st.X = st.A
-                Y = np.linalg.inv(np.diag(1.0 / st.d_row) - st.X)
-                st.Y = 0.5 * (Y + Y.T)
-                A = st.X + st.X @ st.Y @ st.X
-                st.A = 0.5 * (A + A.T)
-            S = np.linalg.inv(st.A)
-            st.S = 0.5 * (S + S.T)
+        m = st.rows_node.size
+        if not m:
+            return st
+        if stored is None:
+            st.A, st.S, st.X, st.Y, st.d_row, st.c_row = self._fe.row_matrices(
+                st.rows_node, st.T)
+            return st
+        blocks = stored.reshape(self._n_row_matrices, self._m_max, self._m_max)[:, :m, :m]
+        st.A, st.S = blocks[0], blocks[1]
+        if self._dynamic:
+            st.X, st.Y = blocks[2], blocks[3]
+            st.d_row, st.c_row = self._fe.row_damping(st.rows_node)
         return st
 
     def _row_matrices(self, st):
@@ -797,12 +714,8 @@ class NeedleTissueInteraction(LeafSystem):
             else:
                 # the unconstrained step with the rows' inertia removed,
                 # u_b' = u_b + H Tᵀ w_b, and its rows T u_b' = T u_b + X w_b
-                step, rn = coupling.step, st.rows_node
-                ub = (rows_dir * step.u_b_path[rn]).sum(axis=1)
-                z = (st.d_row * (rows_dir * step.u_pred_path[rn]).sum(axis=1)
-                     - st.c_row * (rows_dir * step.v_pred_path[rn]).sum(axis=1))
-                wb = st.Y @ ub - z - st.Y @ (st.X @ z)
-                ub_rows = ub + st.X @ wb
+                ub_rows, wb = PathCoupling.unconstrained_rows(
+                    coupling.step, st.rows_node, rows_dir, st.d_row, st.c_row, st.X, st.Y)
                 # the row anchor r(t) runs from r_k to T u_b' over the step
                 if coupling.lam0 is not None:           # the step starts here
                     lam = coupling.lam0
@@ -810,7 +723,7 @@ class NeedleTissueInteraction(LeafSystem):
                 else:
                     anchor = coupling.anchor
                     lam = st.S @ (c - ((1.0 - coupling.s) * anchor + coupling.s * ub_rows))
-                rate = (ub_rows - anchor) * (1.0 / self._h)
+                rate = (ub_rows - anchor) * (1.0 / self._fe.h)
                 # the tissue's displacement u_b + H f_tissue (f_tissue: path DOFs)
                 f_tissue = (wb + lam + st.Y @ (st.X @ lam)) @ st.T
             f_path = lam @ st.T
@@ -941,8 +854,8 @@ class NeedleTissueInteraction(LeafSystem):
     def _free_displacement(self, ev):
         """Free-DOF displacements (m) at ``ev``: ``u_b + H f_path`` (``u_b = 0`` static)."""
         if ev.u_b is None:
-            return self._H_free @ ev.f_path
-        return ev.u_b + self._H_free @ ev.f_tissue
+            return self._fe.H_free @ ev.f_path
+        return ev.u_b + self._fe.H_free @ ev.f_tissue
 
     def CalcTissueDisplacement(self, context, output):
         """Output the nodal displacements ``u`` (m) of the whole mesh."""
@@ -951,7 +864,7 @@ class NeedleTissueInteraction(LeafSystem):
             u = np.zeros(self._n_dofs)
             u[self._free] = self._free_displacement(ev)
         else:
-            u = self._H @ ev.f_path
+            u = self._fe.H @ ev.f_path
         output.SetFromVector(u)
 
     # ---- the event ------------------------------------------------------
@@ -966,11 +879,10 @@ class NeedleTissueInteraction(LeafSystem):
             # complete the Newmark step with the configuration at this instant
             old = self._step_cache.Eval(context)
             u = self._free_displacement(ev)
-            a = (u - old.u_pred) * (1.0 / (NEWMARK_BETA * self._h * self._h))
-            v = old.v_pred + (NEWMARK_GAMMA * self._h) * a
+            a, v = self._fe.complete(old, u)
             tissue = np.concatenate([u, v, a])
             path_u = u[self._path_free]                      # (N_p, 2), the tissue now
-            step = self._predict(tissue)
+            step = self._fe.predict(tissue)
             discrete_state.get_mutable_vector(self._tissue_index).SetFromVector(
                 np.concatenate([tissue, step.u_b]))
             forces = ev.f_path.reshape(-1, 2)                # carried into the next step
@@ -983,7 +895,7 @@ class NeedleTissueInteraction(LeafSystem):
                 return self._evaluate(x, front_, st, _Coupling(step, 0.0, None, lam0))
         else:
             def position(e, k):
-                return self._X[k] + self._H[self._path_dofs[2 * k:2 * k + 2]] @ e.f_path
+                return self._X[k] + self._fe.H[self._path_dofs[2 * k:2 * k + 2]] @ e.f_path
 
             def evaluate(front_, st):
                 return self._evaluate(x, front_, st)
