@@ -37,9 +37,9 @@ Cost split
 
 Accuracy
 --------
-The static run is repeated at accuracy 1e-4 and 1e-5 (full mode only): the
-final lateral tip deflection changes by a few 1e-4 relative, so 1e-3 is
-enough (the steps are accuracy-limited, ∝ accuracy^(−1/3)).
+Without ``--quick`` the static run is repeated at accuracy 1e-4 and 1e-5:
+the change of the final lateral tip deflection is the integrator's error at
+1e-3, to set beside the force model's (affine against full evaluation).
 
 Coupling modes
 --------------

@@ -494,11 +494,9 @@ def simulate_insertion(config, duration, *, accuracy=1e-3, integration_scheme="r
         Simulated time (s), > 0.
     accuracy : float
         Error-control accuracy of the integrator (> 0); the maximum step is
-        the controller period. Measured on the 525-node bevel insertion
-        (4 s, 19 cuts): the final lateral tip deflection at 1e-3 agrees with
-        1e-5 to 4e-4 relative (1e-4: 2e-4) with 6172 steps instead of 11180
-        (1e-4) or 21363 (1e-5) — the steps are accuracy-limited, RK3's
-        ``accuracy^(−1/3)``.
+        the controller period. The steps are accuracy-limited (RK3's
+        ``accuracy^(−1/3)``); ``benchmarks/bench_needle_rtf.py`` prints the
+        final tip deflection at 1e-3, 1e-4 and 1e-5.
     integration_scheme : str
         Drake integrator (default RK3, module docstring).
     divergence_limit : float
