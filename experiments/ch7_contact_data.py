@@ -38,9 +38,7 @@ References
 A. Haddadi, PhD thesis, Queen's University, 2011, ch. 7 (pp. 146–195).
 """
 
-import concurrent.futures as cf
 import math
-import multiprocessing
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -52,6 +50,7 @@ from teleop_drake.diagrams.contact_probe import (
     ProbeControllerParams,
     simulate_contact,
 )
+from teleop_drake.montecarlo_pool import parallel_map, pool_workers
 from teleop_drake.reproduce import FigureWriter
 from teleop_drake.systems.sensors import SensorParams
 
@@ -248,7 +247,8 @@ class Ch7Config:
     in_loop_duration : float
         Length of the in-loop demonstration run (s).
     workers : int
-        Worker processes (1: in-process).
+        Worker processes when not run by a ``reproduce --jobs`` pool
+        (1: in-process).
     plot_stride : int
         Decimation of the 1 kHz traces kept for the figures.
     sponge_validity_after : float
@@ -402,16 +402,21 @@ def _call(task):
 
 
 def run_data_sets(tasks, workers, progress=print):
-    """Run independent data-set tasks in order, on forked worker processes.
+    """Run independent data-set tasks in order, in parallel processes.
+
+    The tasks go through :func:`teleop_drake.montecarlo_pool.parallel_map`:
+    to the pool of ``teleop-drake reproduce --jobs N`` when this runs in one
+    of its workers, else to ``workers`` forked processes.
 
     Parameters
     ----------
     tasks : list of (tuple, callable, tuple, dict)
         ``(key, function, args, kwargs)``; ``key`` is a tuple of str and int
-        naming the data set, e.g. ``("kv", "soft", 0)``. Put the longest
-        tasks first, so that the workers finish together.
+        naming the data set, e.g. ``("kv", "soft", 0)``; ``function`` is a
+        module-level function. Put the longest tasks first, so that the
+        workers finish together.
     workers : int
-        Worker processes (1: in-process).
+        Worker processes outside a pool (1: in-process).
     progress : callable
         Receives progress lines.
 
@@ -422,14 +427,10 @@ def run_data_sets(tasks, workers, progress=print):
     task_seconds : dict
         ``"/".join(key) →`` wall time (s) of the task in its worker.
     """
-    progress(f"{len(tasks)} simulated data sets on {workers} worker(s)")
+    n = pool_workers() or workers
+    progress(f"{len(tasks)} simulated data sets on {n} worker(s)")
     calls = [(function, args, kwargs) for _, function, args, kwargs in tasks]
-    if workers <= 1:
-        outputs = [_call(c) for c in calls]
-    else:
-        context = multiprocessing.get_context("fork")
-        with cf.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            outputs = list(pool.map(_call, calls))
+    outputs = parallel_map(_call, calls, workers=max(1, workers))
     values, task_seconds = {}, {}
     for (key, *_), (value, seconds) in zip(tasks, outputs):
         values[key] = value

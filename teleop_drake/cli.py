@@ -1,6 +1,6 @@
 """Command line.
 
-* ``teleop-drake reproduce [--only NAME ...] [--out DIR] [--quick]``
+* ``teleop-drake reproduce [--only NAME ...] [--out DIR] [--quick] [--jobs N]``
 * ``teleop-drake graph NAME --out FILE [--max-depth N]`` (``.dot``, ``.svg``, ``.png``)
 * ``teleop-drake montecarlo SPEC --samples N --seed S --workers W --out FILE [--resume]``
   (see :mod:`teleop_drake.montecarlo`; ``SPEC`` modules are imported from the current
@@ -56,6 +56,10 @@ def main(argv=None):
     rep.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
     rep.add_argument("--quick", action="store_true",
                      help="coarser grids for a fast check (same claims, looser numerics)")
+    rep.add_argument("--jobs", type=int, default=None, metavar="N",
+                     help="processes running the experiments and their independent trials "
+                          "(default: all usable CPUs; 1 runs everything in this process; "
+                          "the claims do not depend on N)")
     graph = sub.add_parser("graph", help="write a registered diagram's graph (.dot/.svg/.png)")
     graph.add_argument("name", help="diagram name (see `teleop-drake graph --list`)", nargs="?")
     graph.add_argument("--out", metavar="FILE", help="output file (.dot, .svg or .png)")
@@ -77,12 +81,23 @@ def main(argv=None):
     if args.command == "live":
         return _live(args)
 
+    if args.jobs is not None and args.jobs < 1:
+        parser.error(f"--jobs must be an integer >= 1; got {args.jobs}")
+    # One BLAS thread per process, whatever N (the parallelism is the processes,
+    # and the same BLAS partitioning for every N keeps the claims identical).
+    # This works only before numpy is first imported; set the variables to override.
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    from teleop_drake.montecarlo_pool import usable_cpus
     from teleop_drake.reproduce import run_experiments
+
+    jobs = usable_cpus() if args.jobs is None else args.jobs
 
     names = args.only or list(registry)
     try:
         _, failures = run_experiments(
-            registry, names, args.out, quick=args.quick, log=lambda m: print(m, flush=True)
+            registry, names, args.out, quick=args.quick, log=lambda m: print(m, flush=True),
+            jobs=jobs,
         )
     except (ValueError, OSError) as exc:
         parser.error(str(exc))

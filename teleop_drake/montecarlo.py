@@ -135,6 +135,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from teleop_drake import __version__
+from teleop_drake.montecarlo_pool import usable_cpus
 from teleop_drake.montecarlo_seeds import generator_states, sample_seeds
 from teleop_drake.montecarlo_workers import (
     _SEP,
@@ -467,7 +468,7 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
         if scheduler is not None:
             raise ValueError("timeout needs local workers: Dask cannot stop a running task")
     if scheduler is None:
-        workers = _default_workers() if workers is None else workers
+        workers = usable_cpus() if workers is None else workers
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ValueError(f"workers must be an integer ≥ 1; got {workers!r}")
     if resume and overwrite:
@@ -603,13 +604,6 @@ def _non_negative_int(name, value):
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
         raise ValueError(f"{name} must be an integer ≥ 0; got {value!r}")
     return int(value)
-
-
-def _default_workers():
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
 
 
 def _draws(master_seed, start, stop):

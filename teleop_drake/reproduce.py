@@ -457,42 +457,86 @@ def _save(ledger, registry, out_dir, claims=None):
     write_report(out_dir, ledger)
 
 
-def _run_one(name, module_name, ledger, registry, out_dir, *, quick, log, prefix):
-    """Run one experiment into ``ledger`` (saved before and after); return its claims or None."""
-    exp_dir = out_dir / name
+def _execute(task):
+    """Run one experiment; a picklable outcome (runs in a pool worker or in this process).
+
+    ``task`` is ``(name, module_name, exp_dir, quick, prefix, log)``. Returns
+    ``(out, seconds, cpu_seconds, error, trace)``: ``out`` is the
+    :class:`ExperimentOutput` (None if the experiment raised; then ``error``
+    and ``trace`` say why).
+    """
+    name, module_name, exp_dir, quick, prefix, log = task
     exp_dir.mkdir(parents=True, exist_ok=True)
-    rec = ExperimentRecord("running", _now(), quick=quick, package_version=__version__)
-    ledger.experiments[name] = rec
-    _save(ledger, registry, out_dir)
     log(f"{prefix}: start{' (quick)' if quick else ''}")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         module = importlib.import_module(module_name)
-        out = module.reproduce(exp_dir, quick=quick,
-                               progress=lambda msg, p=prefix: log(f"{p}: {msg}"))
-        _check_claims(name, out.claims, ledger)
+        out = module.reproduce(exp_dir, quick=quick, progress=_Prefixed(log, prefix))
         results = {"experiment": name, "quick": quick, "seconds": time.perf_counter() - t0,
                    "claims": [asdict(c) for c in out.claims], **out.results}
         write_text_atomic(exp_dir / "results.json",
                           json.dumps(to_jsonable(results), indent=2, ensure_ascii=False) + "\n")
+        out.results = {}   # written; not sent back
     except Exception as exc:  # noqa: BLE001 -- a failed experiment is reported, the others run
-        rec.status, rec.traceback = "failed", traceback.format_exc()
-        rec.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        rec.finished, rec.seconds = _now(), time.perf_counter() - t0
-        log(f"{prefix}: FAILED\n{rec.traceback}")
+        return (None, time.perf_counter() - t0, time.process_time() - c0,
+                f"{type(exc).__name__}: {exc}".splitlines()[0], traceback.format_exc())
+    return out, time.perf_counter() - t0, time.process_time() - c0, "", ""
+
+
+@dataclass
+class _Prefixed:
+    """``log`` with a prefix (picklable, for the pool's workers)."""
+
+    log: object
+    prefix: str
+
+    def __call__(self, msg):
+        self.log(f"{self.prefix}: {msg}")
+
+
+def _start_record(name, ledger, registry, out_dir, quick):
+    ledger.experiments[name] = ExperimentRecord("running", _now(), quick=quick,
+                                                package_version=__version__)
+    _save(ledger, registry, out_dir)
+
+
+def _finish_record(name, outcome, ledger, registry, out_dir, *, log, prefix):
+    """Record an experiment's outcome in ``ledger`` and save; return its claims or None."""
+    out, seconds, cpu, error, trace = outcome
+    rec = ledger.experiments[name]
+    if out is not None:
+        try:
+            _check_claims(name, out.claims, ledger)
+        except (TypeError, ValueError) as exc:
+            out, error, trace = None, f"{type(exc).__name__}: {exc}".splitlines()[0], \
+                traceback.format_exc()
+    rec.finished, rec.seconds = _now(), seconds
+    if out is None:
+        rec.status, rec.error, rec.traceback = "failed", error, trace
+        log(f"{prefix}: FAILED\n{trace}")
         _save(ledger, registry, out_dir)
         return None
-    rec.status, rec.finished, rec.seconds = "ok", _now(), time.perf_counter() - t0
+    rec.status = "ok"
     rec.claim_ids = [c.id for c in out.claims]
     rec.figures = [{"path": _relative(p, out_dir), "caption": str(c)} for p, c in out.figures]
     _save(ledger, registry, out_dir, {**{c.id: c for c in ledger.claims},
                                       **{c.id: c for c in out.claims}})
     summary = ", ".join(f"{c.id.split('.', 1)[-1]}={c.status}" for c in out.claims)
-    log(f"{prefix}: done in {rec.seconds:.1f} s; {len(out.figures)} figures; {summary}")
+    log(f"{prefix}: done in {seconds:.1f} s ({cpu:.1f} s CPU in its process); "
+        f"{len(out.figures)} figures; {summary}")
     return out.claims
 
 
-def run_experiments(registry, names, out_dir, *, quick=False, log=print):
+def _longest_first(names, ledger):
+    """``names`` by the run time their earlier ledger records give, longest first
+    (unrecorded ones first, in the given order), so that the workers finish together."""
+    def seconds(name):
+        rec = ledger.experiments.get(name)
+        return rec.seconds if rec is not None and math.isfinite(rec.seconds) else math.inf
+    return sorted(names, key=lambda n: -seconds(n))
+
+
+def run_experiments(registry, names, out_dir, *, quick=False, log=print, jobs=1):
     """Run experiments and merge their claims into the ledger ``out_dir/claims.json``.
 
     Each experiment writes into ``out_dir/NAME/`` (figures, ``results.json``).
@@ -517,6 +561,13 @@ def run_experiments(registry, names, out_dir, *, quick=False, log=print):
         Use the experiments' coarse grids.
     log : callable
         Receives progress lines.
+    jobs : int
+        Processes, >= 1. With 1 the experiments run here, one after the
+        other; with more, on one :class:`~teleop_drake.montecarlo_pool.TaskPool`
+        of ``jobs`` forked workers: the experiments (longest first, by their
+        earlier records in the ledger) and the independent trials inside them
+        (:func:`~teleop_drake.montecarlo_pool.parallel_map`). The claims do
+        not depend on ``jobs``.
 
     Returns
     -------
@@ -526,8 +577,9 @@ def run_experiments(registry, names, out_dir, *, quick=False, log=print):
     Raises
     ------
     ValueError
-        If a name is not registered, or ``out_dir/claims.json`` exists but is
-        not a ledger of this format (checked before anything runs).
+        If a name is not registered, ``jobs`` is not an integer >= 1, or
+        ``out_dir/claims.json`` exists but is not a ledger of this format
+        (checked before anything runs).
     BlockingIOError
         If another ``run_experiments`` is writing into ``out_dir``.
     KeyboardInterrupt
@@ -538,21 +590,27 @@ def run_experiments(registry, names, out_dir, *, quick=False, log=print):
     unknown = [n for n in names if n not in registry]
     if unknown:
         raise ValueError(f"unknown experiment(s) {unknown}; registered: {sorted(registry)}")
+    if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
+        raise ValueError(f"jobs must be an integer >= 1; got {jobs!r}")
     out_dir.mkdir(parents=True, exist_ok=True)
     with exclusive_lock(out_dir / ".reproduce.lock", f"output folder {out_dir}"):
         ledger = read_ledger(out_dir / "claims.json") or Ledger(list(registry), {})
         ledger.registered = list(registry)
         ledger.run = {"started": _now(), "finished": "", "state": "running",
                       "requested": names, "quick": quick, "package_version": __version__}
-        claims, failures = [], []
+        prefixes = {n: f"[{i}/{len(names)}] {n}" for i, n in enumerate(names, 1)}
+        outs = {}
         try:
-            for i, name in enumerate(names, 1):
-                out = _run_one(name, registry[name], ledger, registry, out_dir, quick=quick,
-                               log=log, prefix=f"[{i}/{len(names)}] {name}")
-                if out is None:
-                    failures.append(name)
-                else:
-                    claims.extend(out)
+            if jobs == 1:
+                for name in names:
+                    _start_record(name, ledger, registry, out_dir, quick)
+                    outcome = _execute((name, registry[name], out_dir / name, quick,
+                                        prefixes[name], log))
+                    outs[name] = _finish_record(name, outcome, ledger, registry, out_dir,
+                                                log=log, prefix=prefixes[name])
+            else:
+                _run_pooled(_longest_first(names, ledger), registry, ledger, out_dir, outs,
+                            quick=quick, log=log, jobs=jobs, prefixes=prefixes)
         except KeyboardInterrupt:
             for rec in ledger.experiments.values():
                 if rec.status == "running":
@@ -564,4 +622,25 @@ def run_experiments(registry, names, out_dir, *, quick=False, log=print):
         ledger.run.update(state="finished", finished=_now())
         _save(ledger, registry, out_dir)
     log(f"wrote {out_dir / 'claims.json'}, {out_dir / 'report.md'} and {out_dir / 'report.html'}")
-    return claims, failures
+    claims = [c for n in names if outs[n] is not None for c in outs[n]]
+    return claims, [n for n in names if outs[n] is None]
+
+
+def _run_pooled(order, registry, ledger, out_dir, outs, *, quick, log, jobs, prefixes):
+    """Run the experiments ``order`` on one pool of ``jobs`` workers into ``outs``."""
+    from .montecarlo_pool import TaskPool, pool_log
+
+    for name in order:   # the workers fork with the experiments (and pydrake) imported
+        importlib.import_module(registry[name])
+    tasks = [(n, registry[n], out_dir / n, quick, prefixes[n], pool_log) for n in order]
+
+    def started(k):
+        _start_record(order[k], ledger, registry, out_dir, quick)
+
+    def finished(k, outcome):
+        name = order[k]
+        outs[name] = _finish_record(name, outcome, ledger, registry, out_dir, log=log,
+                                    prefix=prefixes[name])
+
+    with TaskPool(jobs, log=log) as pool:
+        pool.map(_execute, tasks, on_start=started, on_done=finished)
