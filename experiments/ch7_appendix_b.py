@@ -73,6 +73,7 @@ import numpy as np
 
 from teleop_drake.claims import make_claim
 from teleop_drake.estimation import BLMF, BLMS, EWRLS
+from teleop_drake.montecarlo_pool import parallel_map
 from teleop_drake.plotting import legend_outside, series, subplots
 from teleop_drake.reproduce import ExperimentOutput, FigureWriter, experiment_main
 
@@ -696,8 +697,24 @@ def steady_state_std(cfg, n_samples, discard=1000):
     return out
 
 
+def _run_trial(job):
+    """Trial ``i`` of :func:`run` (one task of the run's process pool).
+
+    ``job`` is ``(i, seed, cfg)``; returns ``(stats, max |y_k|, figure data)``,
+    the figure data ``(tracks, trial)`` for trial 0 only (None otherwise).
+    """
+    i, seed, cfg = job
+    trial = generate_trial(seed, cfg)
+    stats, tracks = evaluate_trial(trial, cfg, covariances=cfg.covariance_sweep)
+    return stats, float(np.max(np.abs(trial.y))), (tracks, trial) if i == 0 else None
+
+
 def run(cfg, quick=False, progress=print):
     """Simulate every trial and evaluate every method, window and criterion.
+
+    The trials are independent: they run through
+    :func:`teleop_drake.montecarlo_pool.parallel_map` (on the pool of
+    ``teleop-drake reproduce --jobs N``, in this process otherwise).
 
     Parameters
     ----------
@@ -724,16 +741,12 @@ def run(cfg, quick=False, progress=print):
     if quick:
         cfg = replace(cfg, table_trials=2, spread_trials=3, covariance_sweep=(1e0, 1e6))
     n = max(cfg.table_trials, cfg.spread_trials)
-    per_trial, max_abs_y, tracks, trial0 = [], [], None, None
-    for i, seed in enumerate(trial_seeds(cfg.master_seed, n)):
-        if i % 10 == 0:
-            progress(f"trials {i + 1}–{min(i + 10, n)} of {n}")
-        trial = generate_trial(seed, cfg)
-        stats, tr = evaluate_trial(trial, cfg, covariances=cfg.covariance_sweep)
-        per_trial.append(stats)
-        max_abs_y.append(float(np.max(np.abs(trial.y))))
-        if i == 0:
-            tracks, trial0 = tr, trial
+    progress(f"{n} trials")
+    outs = parallel_map(_run_trial, [(i, seed, cfg) for i, seed in
+                                     enumerate(trial_seeds(cfg.master_seed, n))])
+    per_trial = [stats for stats, _, _ in outs]
+    max_abs_y = [peak for _, peak, _ in outs]
+    tracks, trial0 = outs[0][2]
     progress("steady-state STD (stationary K2 record)")
     steady = steady_state_std(cfg, 3000 if quick else 20000)
     table = aggregate(per_trial[:cfg.table_trials])

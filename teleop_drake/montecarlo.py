@@ -135,7 +135,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from teleop_drake import __version__
-from teleop_drake.montecarlo_pool import usable_cpus
+from teleop_drake.montecarlo_pool import pool_workers, usable_cpus
 from teleop_drake.montecarlo_seeds import generator_states, sample_seeds
 from teleop_drake.montecarlo_workers import (
     _SEP,
@@ -145,6 +145,7 @@ from teleop_drake.montecarlo_workers import (
     _mp_context,
     _run_dask,
     _run_in_process,
+    _run_on_task_pool,
     _sigint_blocked,
     _WorkerPool,
 )
@@ -406,7 +407,11 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
         Worker processes (≥ 1); ``None`` uses every CPU this process may run
         on. ``1`` without ``timeout`` evaluates in this process, without a
         pool (for debugging: breakpoints work, a crash ends the run). Ignored
-        with ``scheduler``.
+        with ``scheduler``. Called in a task of a
+        :class:`~teleop_drake.montecarlo_pool.TaskPool` (``teleop-drake
+        reproduce --jobs N``), ``workers > 1`` without ``timeout`` evaluates
+        on that pool's workers instead of starting a pool of its own (no
+        crash isolation there: a crash fails the run).
     resume : bool
         Continue an existing ``out``: check its header, keep its samples
         (failures included), drop a truncated last line, append the rest. A
@@ -503,6 +508,8 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
                     _run_dask(spec, source, writer, scheduler)
                 elif workers == 1 and timeout is None:
                     _run_in_process(spec, source, writer, guard)
+                elif timeout is None and pool_workers():
+                    _run_on_task_pool(spec, source, writer, pool_workers())
                 else:
                     _WorkerPool(spec, workers, _mp_context(start_method), timeout).run(
                         source, writer)

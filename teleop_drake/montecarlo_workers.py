@@ -2,7 +2,8 @@
 
 In this process (:func:`_run_in_process`), in local worker processes fed batch by
 batch (:class:`_WorkerPool`: SIGINT ignored, death with the parent, per-sample
-timeouts, crash isolation), or on a Dask cluster (:func:`_run_dask`). Every
+timeouts, crash isolation), on the run-wide pool this process is a worker of
+(:func:`_run_on_task_pool`), or on a Dask cluster (:func:`_run_dask`). Every
 outcome is the JSON tail of a record (``"result":{...}`` or ``"error":{...}``)
 with the seconds spent in ``evaluate``; the module docstring of
 :mod:`teleop_drake.montecarlo` gives the file format and the guarantees.
@@ -190,6 +191,30 @@ def _run_in_process(spec, source, writer, guard):
         writer.commit(force=False)
         if outcomes:
             size = _batch_size(len(outcomes), sum(o[2] for o in outcomes), source.remaining)
+
+
+def _evaluate_chunk(task):
+    """The outcomes of ``(spec, params_jsons)``: one task of :func:`_run_on_task_pool`."""
+    spec, params_jsons = task
+    if len(params_jsons) > 1 and callable(getattr(spec, "evaluate_batch", None)):
+        return _evaluate_batch(spec, params_jsons)
+    return [_evaluate(spec, p) for p in params_jsons]
+
+
+def _run_on_task_pool(spec, source, writer, n_workers):
+    """Evaluate every job of ``source`` on the :class:`~teleop_drake.montecarlo_pool.TaskPool`
+    this process is a worker of, in ``4 n_workers`` chunks (no crash isolation or
+    timeouts there: a worker that dies fails the run)."""
+    from teleop_drake.montecarlo_pool import parallel_map
+
+    jobs = source.take(source.remaining)
+    size = max(1, -(-len(jobs) // (4 * n_workers)))
+    chunks = [jobs[i:i + size] for i in range(0, len(jobs), size)]
+    for chunk, outcomes in zip(chunks, parallel_map(
+            _evaluate_chunk, [(spec, [job[2] for job in chunk]) for chunk in chunks])):
+        for job, outcome in zip(chunk, outcomes):
+            writer.add(job, *outcome)
+    writer.commit()
 
 
 _PR_SET_PDEATHSIG = 1   # <linux/prctl.h>
