@@ -35,8 +35,8 @@ from teleop_drake.montecarlo_workers import (
     _sigint_blocked,
 )
 
-__all__ = ["TaskPool", "WorkerCrash", "parallel_map", "pool_log", "pool_workers",
-           "usable_cpus"]
+__all__ = ["TaskPool", "WorkerCrash", "finish_background", "parallel_map", "pool_log",
+           "pool_workers", "run_in_background", "usable_cpus"]
 
 _PICKLE = pickle.HIGHEST_PROTOCOL
 _CLIENT = None   # in a worker process of a TaskPool: its _Client
@@ -83,6 +83,7 @@ class _Client:
         self.conn, self.slot, self.n_workers = conn, slot, n_workers
         self.counter = itertools.count()
         self.results = {}   # task id -> pickled outcome, for tasks this worker submitted
+        self.background = []   # ids of run_in_background tasks not yet finished
 
     def run(self, tid, payload):
         self.conn.send(("done", tid, _run_payload(payload)))
@@ -96,10 +97,15 @@ class _Client:
             self.results[body[0]] = body[1]
         return kind
 
-    def map(self, function, items):
+    def submit(self, function, items):
+        """Queue ``function(item)`` for each item on the pool; return their task ids."""
         ids = [(self.slot, os.getpid(), next(self.counter)) for _ in items]
         self.conn.send(("submit", [(tid, pickle.dumps((function, item), _PICKLE))
                                    for tid, item in zip(ids, items)]))
+        return ids
+
+    def collect(self, ids):
+        """The pickled outcomes of tasks ``ids``, running queued tasks while they are out."""
         wanting = False
         while any(tid not in self.results for tid in ids):
             if not wanting:   # run queued nested tasks (ours or others') while we wait
@@ -322,6 +328,31 @@ def pool_workers():
     return 0 if _CLIENT is None else _CLIENT.n_workers
 
 
+def run_in_background(function, item):
+    """Queue ``function(item)`` on the pool and return at once (True), in a pool task.
+
+    Outside a pool, returns False and runs nothing: the caller runs it itself.
+    :func:`finish_background` waits for the queued calls (the task that
+    queued them should call it before it returns).
+    """
+    if _CLIENT is None:
+        return False
+    _CLIENT.background += _CLIENT.submit(function, [item])
+    return True
+
+
+def finish_background(raise_errors=True):
+    """Wait for this process's :func:`run_in_background` calls (running queued tasks
+    meanwhile); raise the first exception one of them raised (if ``raise_errors``)."""
+    if _CLIENT is None or not _CLIENT.background:
+        return
+    ids, _CLIENT.background = _CLIENT.background, []
+    blobs = _CLIENT.collect(ids)
+    if raise_errors:
+        for blob in blobs:
+            _unpack(blob)
+
+
 def pool_log(text):
     """Send a progress line to the pool's ``log`` (printed here outside a pool)."""
     if _CLIENT is None:
@@ -358,7 +389,7 @@ def parallel_map(function, items, *, workers=1):
         raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
     items = list(items)
     if _CLIENT is not None:
-        return [_unpack(b) for b in _CLIENT.map(function, items)]
+        return [_unpack(b) for b in _CLIENT.collect(_CLIENT.submit(function, items))]
     if workers == 1 or len(items) <= 1:
         return [function(item) for item in items]
     with TaskPool(min(workers, len(items))) as pool:

@@ -14,6 +14,7 @@ import html
 import importlib
 import json
 import math
+import pickle
 import re
 import time
 import traceback
@@ -26,6 +27,7 @@ import numpy as np
 from . import __version__
 from .atomic_io import exclusive_lock, write_text_atomic
 from .claims import STATUSES, Claim, ExperimentRecord, Ledger, read_ledger, write_ledger
+from .montecarlo_pool import finish_background, pool_workers, run_in_background
 
 __all__ = ["ExperimentOutput", "FigureWriter", "experiment_main", "run_experiments", "to_jsonable",
            "write_report"]
@@ -113,17 +115,48 @@ class FigureWriter:
         if not caption or not caption.strip():
             raise ValueError(f"caption of {name!r} must be a non-empty string")
         paths = self.paths(name)
-        # No timestamps in the files, so reruns write identical vector copies.
-        metadata = {"png": {"Software": None}, "pdf": {"CreationDate": None, "Producer": None},
-                    "svg": {"Date": None, "Creator": None}}
+        job = (fig, paths, self.formats, self.dpi)
         try:
-            for path, ext in zip(paths, self.formats):
-                fig.savefig(path, dpi=self.dpi, bbox_inches="tight",
-                            metadata=metadata.get(ext))
+            # In a worker of `reproduce --jobs N` the files are rendered by the pool,
+            # beside the experiment's own work, with the rcParams in force now.
+            import matplotlib
+
+            queued = run_in_background(_render_pickled, (
+                pickle.dumps(fig, pickle.HIGHEST_PROTOCOL), paths, self.formats, self.dpi,
+                dict(matplotlib.rcParams))) if pool_workers() > 1 else False
+        except (pickle.PicklingError, TypeError, AttributeError):  # an unpicklable artist
+            queued = False
+        try:
+            if not queued:
+                _render(*job)
         finally:
             plt.close(fig)
         self.figures.append((paths[0], caption))
         return paths[0]
+
+
+def _render(fig, paths, formats, dpi):
+    """Write ``fig`` to ``paths`` (one per format), with no timestamps in the files, so that
+    reruns write identical vector copies."""
+    metadata = {"png": {"Software": None}, "pdf": {"CreationDate": None, "Producer": None},
+                "svg": {"Date": None, "Creator": None}}
+    for path, ext in zip(paths, formats):
+        fig.savefig(path, dpi=dpi, bbox_inches="tight", metadata=metadata.get(ext))
+
+
+def _render_pickled(job):
+    """:func:`_render` of a pickled figure under the rcParams it was saved with (a pool task)."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    data, paths, formats, dpi, rc = job
+    matplotlib.use("Agg")
+    with matplotlib.rc_context(rc):
+        fig = pickle.loads(data)
+        try:
+            _render(fig, paths, formats, dpi)
+        finally:
+            plt.close(fig)
 
 
 def experiment_main(reproduce, description, default_out, argv=None):
@@ -472,12 +505,14 @@ def _execute(task):
     try:
         module = importlib.import_module(module_name)
         out = module.reproduce(exp_dir, quick=quick, progress=_Prefixed(log, prefix))
+        finish_background()   # the figures the pool renders
         results = {"experiment": name, "quick": quick, "seconds": time.perf_counter() - t0,
                    "claims": [asdict(c) for c in out.claims], **out.results}
         write_text_atomic(exp_dir / "results.json",
                           json.dumps(to_jsonable(results), indent=2, ensure_ascii=False) + "\n")
         out.results = {}   # written; not sent back
     except Exception as exc:  # noqa: BLE001 -- a failed experiment is reported, the others run
+        finish_background(raise_errors=False)
         return (None, time.perf_counter() - t0, time.process_time() - c0,
                 f"{type(exc).__name__}: {exc}".splitlines()[0], traceback.format_exc())
     return out, time.perf_counter() - t0, time.process_time() - c0, "", ""
