@@ -11,9 +11,9 @@ import types
 from dataclasses import replace
 
 import pytest
-
 from teleop_drake.experiments import REGISTRY
 from teleop_drake.experiments import ch7_appendix_b as appb
+
 from teleop_drake.reproduce import ExperimentOutput, run_experiments
 
 # Claims whose value is a wall-clock measurement (Table 7.4's cost per iteration:
