@@ -19,7 +19,11 @@ targets in brackets):
 * **two workers** [≥ 1.8× one]: the Drake simulation verdict (2 s at 1 kHz
   per sample) with ``workers=2`` (forked pool) against ``workers=1``
   (in-process), alternated ``--repeats`` times, best of each; both files must
-  be byte-identical.
+  be byte-identical. The same for the run-wide pool of ``teleop-drake
+  reproduce --jobs`` (:func:`teleop_drake.montecarlo_pool.parallel_map` of
+  the same evaluations nested in one top-level task of a two-worker
+  :class:`~teleop_drake.montecarlo_pool.TaskPool`, against the calls in this
+  process).
 
 On a shared 2-vCPU VM the two-worker ratio moves with other load; the load
 average is printed with the results. Run:
@@ -46,6 +50,7 @@ from teleop_drake.montecarlo_examples import (
     HAPTIC_WALL_EIGENVALUE,
     HAPTIC_WALL_SIMULATION,
 )
+from teleop_drake.montecarlo_pool import TaskPool, parallel_map
 
 
 @dataclass
@@ -80,6 +85,16 @@ def best_of(repeats, func, clock=time.perf_counter):
         func()
         best = min(best, clock() - t0)
     return best
+
+
+def simulate(params):
+    """One Drake simulation verdict (a task of the run-wide pool)."""
+    return HAPTIC_WALL_SIMULATION.evaluate(params)
+
+
+def nested(params_list):
+    """A top-level task that maps its samples over the pool, as an experiment's trials do."""
+    return parallel_map(simulate, params_list)
 
 
 def verdict(ok):
@@ -157,6 +172,26 @@ def main(argv=None):
         ratio = rate[2] / rate[1]
         print(f"  ratio 2 / 1 workers: {ratio:.2f}x ({verdict(ratio >= 1.8)} the 1.8x target); "
               "files identical")
+
+        # --- the same evaluations on the run-wide task pool (reproduce --jobs 2)
+        sims = params[:args.samples]
+        best_pool = {1: np.inf, 2: np.inf}
+        values = {}
+        with TaskPool(2) as pool:
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                values[1] = [simulate(p) for p in sims]
+                best_pool[1] = min(best_pool[1], time.perf_counter() - t0)
+                t0 = time.perf_counter()
+                [values[2]] = pool.map(nested, [sims])
+                best_pool[2] = min(best_pool[2], time.perf_counter() - t0)
+        assert values[1] == values[2], "the pool returned other values"
+        pool_ratio = best_pool[1] / best_pool[2]
+        print(f"\ntask pool (reproduce --jobs), {len(sims)} simulations nested in one task, "
+              f"best of {args.repeats}:")
+        print(f"  in this process {len(sims) / best_pool[1]:6.1f} samples/s; 2 workers "
+              f"{len(sims) / best_pool[2]:6.1f} samples/s: {pool_ratio:.2f}x "
+              f"({verdict(pool_ratio >= 1.8)} the 1.8x target); values identical")
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 
