@@ -10,6 +10,7 @@ as ``report.md`` and a self-contained ``report.html``.
 """
 
 import base64
+import contextlib
 import html
 import importlib
 import json
@@ -53,6 +54,19 @@ class ExperimentOutput:
     results: dict = field(default_factory=dict)
 
 
+_FORMATS = ("png", "pdf")   # FigureWriter's default formats (PNG only in quick runs)
+
+
+@contextlib.contextmanager
+def _default_formats(formats):
+    global _FORMATS
+    previous, _FORMATS = _FORMATS, tuple(formats)
+    try:
+        yield
+    finally:
+        _FORMATS = previous
+
+
 class FigureWriter:
     """Saves matplotlib figures in the house style, as PNG and PDF, and collects captions.
 
@@ -66,9 +80,12 @@ class FigureWriter:
         The experiment's folder (created if missing).
     dpi : int, optional
         Resolution of the PNGs (default :data:`teleop_drake.plotting.PNG_DPI`).
-    formats : sequence of str
+    formats : sequence of str or None
         File formats written for each figure, the raster first; the vector
         copies (PDF by default; ``"svg"`` also works) sit next to the PNG.
+        ``None``: PNG and PDF, but PNG only in an experiment that
+        :func:`run_experiments` runs on the quick grids (a fast check: the
+        vector copies cost about as much as the PNGs).
 
     Attributes
     ----------
@@ -76,10 +93,10 @@ class FigureWriter:
         ``(png_path, caption)`` per saved figure, in order.
     """
 
-    def __init__(self, out_dir, dpi=None, formats=("png", "pdf")):
+    def __init__(self, out_dir, dpi=None, formats=None):
         from . import plotting
 
-        formats = tuple(formats)
+        formats = tuple(_FORMATS if formats is None else formats)
         if not formats or formats[0] != "png" or len(set(formats)) != len(formats):
             raise ValueError(f"formats must start with 'png' and not repeat; got {formats!r}")
         self.out_dir = Path(out_dir)
@@ -504,7 +521,8 @@ def _execute(task):
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         module = importlib.import_module(module_name)
-        out = module.reproduce(exp_dir, quick=quick, progress=_Prefixed(log, prefix))
+        with _default_formats(("png",) if quick else ("png", "pdf")):
+            out = module.reproduce(exp_dir, quick=quick, progress=_Prefixed(log, prefix))
         finish_background()   # the figures the pool renders
         results = {"experiment": name, "quick": quick, "seconds": time.perf_counter() - t0,
                    "claims": [asdict(c) for c in out.claims], **out.results}
@@ -593,7 +611,8 @@ def run_experiments(registry, names, out_dir, *, quick=False, log=print, jobs=1)
         Output folder (``out_dir/NAME/`` per experiment, ``claims.json``,
         ``report.md``, ``report.html``).
     quick : bool
-        Use the experiments' coarse grids.
+        Use the experiments' coarse grids, and write their figures as PNG
+        only (:class:`FigureWriter`).
     log : callable
         Receives progress lines.
     jobs : int

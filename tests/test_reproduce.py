@@ -248,3 +248,34 @@ def test_claims_are_placed_by_the_figures_they_cite(source, expected):
     assert _figure_numbers("ch7/figB_03_correcting_gain.png") == {("B", 3)}
     assert _figure_numbers("ch7/figB_table1_spread.png") == set()
     assert _figure_numbers("ch5/ch5_diagram.svg") == set()
+
+
+def _plotting_experiment():
+    def reproduce(out_dir, *, quick, progress):
+        import matplotlib.pyplot as plt
+
+        from teleop_drake.reproduce import FigureWriter
+
+        writer = FigureWriter(out_dir)
+        fig, ax = plt.subplots()
+        ax.plot([0, 1], [0, 1])
+        writer.save(fig, "fig1_01_line.png", "A line.")
+        return ExperimentOutput(figures=writer.figures)
+
+    module = types.ModuleType("fake_experiment_plotting")
+    module.reproduce = reproduce
+    return module
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_quick_runs_write_png_only_full_runs_png_and_pdf(tmp_path, monkeypatch, jobs):
+    module = _plotting_experiment()
+    monkeypatch.setitem(__import__("sys").modules, module.__name__, module)
+    reg = {"p": module.__name__}
+    for quick in (True, False):
+        out = tmp_path / f"quick{quick}"
+        run_experiments(reg, ["p"], out, quick=quick, log=quiet, jobs=jobs)
+        written = sorted(f.name for f in (out / "p").glob("fig*"))
+        assert written == (["fig1_01_line.png"] if quick
+                           else ["fig1_01_line.pdf", "fig1_01_line.png"])
+        assert (out / "p" / "fig1_01_line.png").stat().st_size > 1000
