@@ -28,6 +28,7 @@ import matplotlib
 matplotlib.use("Agg")
 
 from teleop_drake.experiments import REGISTRY
+
 from teleop_drake.reproduce import run_experiments
 
 
