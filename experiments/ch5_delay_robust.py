@@ -43,6 +43,7 @@ from teleop_drake.diagrams.teleoperation import (
     MakeTeleoperationDiagram,
     TeleoperationConfig,
 )
+from teleop_drake.montecarlo_pool import parallel_map
 from teleop_drake.plotting import (
     axis_label,
     format_range,
@@ -124,38 +125,47 @@ def config(scenario, controller, delay, cfg):
                                environment=env)
 
 
+def _simulate_run(job):
+    """One run of :func:`run`: ``job = (scenario, controller, Td, cfg, duration)`` → metrics."""
+    scenario, controller, td, cfg, duration = job
+    diagram, handles = MakeTeleoperationDiagram(config(scenario, controller, td, cfg),
+                                                duration=duration)
+    res = simulate(diagram, handles, duration, divergence_limit=cfg.divergence_limit)
+    xm, vm, fh = res.master
+    xs = res.slave[0]
+    fe = -res.environment_force
+    out = {"status": res.status, "message": res.message, "t_end": float(res.t[-1]),
+           "fh_peak": float(np.max(np.abs(fh))), "fh_rms": float(np.sqrt(np.mean(fh**2)))}
+    if res.status == "completed":
+        if scenario == "free":
+            out["rmse"] = rmse_percent(xm, xs)
+            w0 = 2 * np.pi * cfg.free_intent.frequency
+            out["impedance"] = apparent_impedance(res.t, vm, fh, w0)
+            out["impedance_model"] = complex(zin_min(four_channel_network(
+                [w0], handles.architecture))[0]) if handles.architecture else None
+        else:
+            c = fe > cfg.contact_threshold
+            out["rmse"] = rmse_percent(fe[c], fh[c]) if c.any() else float("nan")
+            out["fe_peak"] = float(fe.max())
+    stride = max(1, res.t.size // 2000)
+    out["trace"] = {"t": res.t[::stride], "xm": xm[::stride], "xs": xs[::stride],
+                    "fh": fh[::stride], "fe": fe[::stride]}
+    return out
+
+
 def run(cfg, quick=False, progress=print):
-    """Simulate every scenario × controller × delay; returns per-run metrics and traces."""
+    """Simulate every scenario × controller × delay; returns per-run metrics and traces.
+
+    The runs are independent: they go through
+    :func:`teleop_drake.montecarlo_pool.parallel_map` (the pool of ``reproduce --jobs``).
+    """
     duration = cfg.quick_duration if quick else cfg.duration
-    runs = {}
-    for scenario in ("free", "contact"):
-        for controller in CONTROLLERS:
-            for td in cfg.delays:
-                progress(f"{scenario}, {controller}, Td = {td:g} s")
-                diagram, handles = MakeTeleoperationDiagram(config(scenario, controller, td, cfg),
-                                                            duration=duration)
-                res = simulate(diagram, handles, duration, divergence_limit=cfg.divergence_limit)
-                xm, vm, fh = res.master
-                xs = res.slave[0]
-                fe = -res.environment_force
-                out = {"status": res.status, "message": res.message, "t_end": float(res.t[-1]),
-                       "fh_peak": float(np.max(np.abs(fh))), "fh_rms": float(np.sqrt(np.mean(fh**2)))}
-                if res.status == "completed":
-                    if scenario == "free":
-                        out["rmse"] = rmse_percent(xm, xs)
-                        w0 = 2 * np.pi * cfg.free_intent.frequency
-                        out["impedance"] = apparent_impedance(res.t, vm, fh, w0)
-                        out["impedance_model"] = complex(zin_min(four_channel_network(
-                            [w0], handles.architecture))[0]) if handles.architecture else None
-                    else:
-                        c = fe > cfg.contact_threshold
-                        out["rmse"] = rmse_percent(fe[c], fh[c]) if c.any() else float("nan")
-                        out["fe_peak"] = float(fe.max())
-                stride = max(1, res.t.size // 2000)
-                out["trace"] = {"t": res.t[::stride], "xm": xm[::stride], "xs": xs[::stride],
-                                "fh": fh[::stride], "fe": fe[::stride]}
-                runs[(scenario, controller, td)] = out
-    return {"duration": duration, "delays": list(cfg.delays), "runs": runs}
+    keys = [(scenario, controller, td) for scenario in ("free", "contact")
+            for controller in CONTROLLERS for td in cfg.delays]
+    progress(f"{len(keys)} runs: free/contact × {', '.join(CONTROLLERS)} × Td = "
+             f"{', '.join(f'{td:g}' for td in cfg.delays)} s")
+    outs = parallel_map(_simulate_run, [(*key, cfg, duration) for key in keys])
+    return {"duration": duration, "delays": list(cfg.delays), "runs": dict(zip(keys, outs))}
 
 
 def growth_cases(cfg, quick=False):
@@ -185,22 +195,26 @@ def _operator_impedance(op):
     return TransferFunction([op.mass, op.damping, op.stiffness], [1.0, 0.0])
 
 
+def _growth_case(case):
+    """One case of :func:`run_growth`."""
+    label, tcfg, ze, (duration, start, step, order) = case
+    diagram, handles = MakeTeleoperationDiagram(tcfg, duration=duration)
+    res = simulate(diagram, handles, duration, initial_state={"master": [1e-3, 0.0]},
+                   divergence_limit=1e6)
+    keep = np.flatnonzero(res.t >= start)[::round(step / tcfg.time_step)]
+    fit = dominant_mode(res.t[keep], np.vstack([res.master[0], res.slave[0]])[:, keep],
+                        order=order)
+    pred = closed_loop_roots(handles.architecture, _operator_impedance(tcfg.operator), ze,
+                             tcfg.delay, sample_period=tcfg.time_step)
+    return {"case": label, "status": res.status, "predicted": pred.rightmost,
+            "simulated": fit, "unstable": pred.unstable}
+
+
 def run_growth(cases, progress=print):
-    """Predicted sampled-data root vs the dominant mode fitted to the Drake run, per case."""
-    out = []
-    for label, tcfg, ze, (duration, start, step, order) in cases:
-        progress(f"closed-loop roots: {label}")
-        diagram, handles = MakeTeleoperationDiagram(tcfg, duration=duration)
-        res = simulate(diagram, handles, duration, initial_state={"master": [1e-3, 0.0]},
-                       divergence_limit=1e6)
-        keep = np.flatnonzero(res.t >= start)[::round(step / tcfg.time_step)]
-        fit = dominant_mode(res.t[keep], np.vstack([res.master[0], res.slave[0]])[:, keep],
-                            order=order)
-        pred = closed_loop_roots(handles.architecture, _operator_impedance(tcfg.operator), ze,
-                                 tcfg.delay, sample_period=tcfg.time_step)
-        out.append({"case": label, "status": res.status, "predicted": pred.rightmost,
-                    "simulated": fit, "unstable": pred.unstable})
-    return out
+    """Predicted sampled-data root vs the dominant mode fitted to the Drake run, per case
+    (the cases through :func:`~teleop_drake.montecarlo_pool.parallel_map`)."""
+    progress("closed-loop roots: " + "; ".join(case[0] for case in cases))
+    return parallel_map(_growth_case, cases)
 
 
 def continuous_roots_523(cfg_t=None):
