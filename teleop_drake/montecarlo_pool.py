@@ -26,7 +26,9 @@ import itertools
 import multiprocessing.connection
 import os
 import pickle
+import queue
 import signal
+import threading
 import traceback
 
 from teleop_drake.montecarlo_workers import (
@@ -139,6 +141,15 @@ def _worker_main(conn, slot, n_workers, parent_pid):
         _CLIENT.run(*body)
 
 
+def _send_all(conn, outbox):
+    """Send the messages of ``outbox`` on ``conn`` until ``None`` (a pool's sender thread)."""
+    while (message := outbox.get()) is not None:
+        try:
+            conn.send(message)
+        except OSError:   # the worker died: the parent sees it on the sentinel
+            pass
+
+
 class TaskPool:
     """Forked worker processes running top-level tasks and the tasks nested in them.
 
@@ -177,9 +188,19 @@ class TaskPool:
         with _sigint_blocked():   # until the worker has set SIGINT to be ignored
             process.start()
         child_conn.close()
-        self._workers[slot] = (process, parent_conn)
+        # Messages to a worker go through a sender thread: a worker may be blocked
+        # sending a large message (a result, a figure) to us, and we must go on
+        # reading it while our own large message to it waits in the pipe.
+        outbox = queue.SimpleQueue()
+        sender = threading.Thread(target=_send_all, args=(parent_conn, outbox), daemon=True,
+                                  name=f"taskpool-sender-{slot}")
+        sender.start()
+        self._workers[slot] = (process, parent_conn, outbox, sender)
         self._running[slot] = set()
         self._wanting.pop(slot, None)
+
+    def _send(self, slot, message):
+        self._workers[slot][2].put(message)
 
     def __enter__(self):
         return self
@@ -189,16 +210,15 @@ class TaskPool:
 
     def close(self, kill=False):
         """Stop the workers (``kill``: at once, abandoning running tasks)."""
-        for process, conn in self._workers:
+        for process, _, outbox, _ in self._workers:
             if not kill:
-                try:
-                    conn.send(("stop",))
-                except OSError:
-                    pass
+                outbox.put(("stop",))
             elif process.is_alive():
                 process.kill()
-        for process, conn in self._workers:
+        for process, conn, outbox, sender in self._workers:
             process.join()
+            outbox.put(None)
+            sender.join()
             conn.close()
         self._workers = []
 
@@ -255,7 +275,7 @@ class TaskPool:
             tid, payload = queue.popleft()
             del self._wanting[slot]
             self._running[slot].add(tid)
-            self._workers[slot][1].send(("run", tid, payload))
+            self._send(slot, ("run", tid, payload))
             given.append(tid)
         return given
 
@@ -264,16 +284,13 @@ class TaskPool:
         origin = self._origin.pop(tid)
         if origin is None:
             return [(tid, blob)]
-        try:
-            self._workers[origin][1].send(("result", tid, blob))
-        except OSError:   # the submitter died meanwhile: its own task has failed
-            pass
+        self._send(origin, ("result", tid, blob))   # lost if the submitter died meanwhile
         return []
 
     def _receive(self):
         """Wait for messages from the workers; return the outcomes owed to the caller."""
-        conns = {conn: slot for slot, (_, conn) in enumerate(self._workers)}
-        sentinels = {p.sentinel: slot for slot, (p, _) in enumerate(self._workers)}
+        conns = {w[1]: slot for slot, w in enumerate(self._workers)}
+        sentinels = {w[0].sentinel: slot for slot, w in enumerate(self._workers)}
         ready = multiprocessing.connection.wait([*conns, *sentinels])
         mine, dead = [], set()
         for obj in ready:
@@ -288,8 +305,11 @@ class TaskPool:
                 dead.add(slot)
         for slot in dead:
             lost = self._running[slot]
-            self._workers[slot][0].join()
-            self._workers[slot][1].close()
+            process, conn, outbox, sender = self._workers[slot]
+            process.join()
+            outbox.put(None)
+            sender.join()
+            conn.close()
             self._start(slot)
             for tid in lost:
                 mine += self._route(tid, _crash_blob(tid))
@@ -307,7 +327,7 @@ class TaskPool:
             self._wanting[slot] = body[0]
         elif kind == "unwant":
             self._wanting.pop(slot, None)
-            self._workers[slot][1].send(("ack",))
+            self._send(slot, ("ack",))
         elif kind == "done":
             tid, blob = body
             self._running[slot].discard(tid)

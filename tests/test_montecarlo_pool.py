@@ -124,3 +124,21 @@ def test_monte_carlo_in_a_pool_task_uses_that_pool(tmp_path, monkeypatch):
     with TaskPool(2) as pool:
         [pooled] = pool.map(_monte_carlo_file, [(tmp_path / "pooled.jsonl", 2)])
     assert pooled == alone
+
+
+def _echo(data):
+    return data + b"!"
+
+
+def _big_nested(n):
+    """Large items and large values both ways at once, as figures and traces are."""
+    blobs = parallel_map(_echo, [bytes([k]) * (2 << 20) for k in range(n)])
+    return [len(b) for b in blobs]
+
+
+def test_large_messages_both_ways_do_not_deadlock():
+    """Before: the parent blocked sending a large message to a worker that was itself
+    blocked sending a large one to the parent (both pipe buffers full)."""
+    with TaskPool(2) as pool:
+        values = pool.map(_big_nested, [6, 6, 6])
+    assert values == [[(2 << 20) + 1] * 6] * 3
