@@ -177,10 +177,12 @@ class TaskPool:
         self._wanting = {}     # slot -> whether it takes top-level tasks
         self._counter = itertools.count()
         self._workers = [None] * workers
-        for slot in range(workers):
-            self._start(slot)
+        for slot in range(workers):   # fork them all before any sender thread runs
+            self._start(slot, start_sender=False)
+        for worker in self._workers:
+            worker[3].start()
 
-    def _start(self, slot):
+    def _start(self, slot, start_sender=True):
         parent_conn, child_conn = self._context.Pipe(duplex=True)
         process = self._context.Process(
             target=_worker_main, name=f"taskpool-worker-{slot}", daemon=True,
@@ -194,10 +196,11 @@ class TaskPool:
         outbox = queue.SimpleQueue()
         sender = threading.Thread(target=_send_all, args=(parent_conn, outbox), daemon=True,
                                   name=f"taskpool-sender-{slot}")
-        sender.start()
         self._workers[slot] = (process, parent_conn, outbox, sender)
         self._running[slot] = set()
         self._wanting.pop(slot, None)
+        if start_sender:
+            sender.start()
 
     def _send(self, slot, message):
         self._workers[slot][2].put(message)
