@@ -135,6 +135,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from teleop_drake import __version__
+from teleop_drake.montecarlo_pool import pool_workers, usable_cpus
 from teleop_drake.montecarlo_seeds import generator_states, sample_seeds
 from teleop_drake.montecarlo_workers import (
     _SEP,
@@ -144,6 +145,7 @@ from teleop_drake.montecarlo_workers import (
     _mp_context,
     _run_dask,
     _run_in_process,
+    _run_on_task_pool,
     _sigint_blocked,
     _WorkerPool,
 )
@@ -405,7 +407,11 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
         Worker processes (≥ 1); ``None`` uses every CPU this process may run
         on. ``1`` without ``timeout`` evaluates in this process, without a
         pool (for debugging: breakpoints work, a crash ends the run). Ignored
-        with ``scheduler``.
+        with ``scheduler``. Called in a task of a
+        :class:`~teleop_drake.montecarlo_pool.TaskPool` (``teleop-drake
+        reproduce --jobs N``), ``workers > 1`` without ``timeout`` evaluates
+        on that pool's workers instead of starting a pool of its own (no
+        crash isolation there: a crash fails the run).
     resume : bool
         Continue an existing ``out``: check its header, keep its samples
         (failures included), drop a truncated last line, append the rest. A
@@ -467,7 +473,7 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
         if scheduler is not None:
             raise ValueError("timeout needs local workers: Dask cannot stop a running task")
     if scheduler is None:
-        workers = _default_workers() if workers is None else workers
+        workers = usable_cpus() if workers is None else workers
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ValueError(f"workers must be an integer ≥ 1; got {workers!r}")
     if resume and overwrite:
@@ -502,6 +508,8 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
                     _run_dask(spec, source, writer, scheduler)
                 elif workers == 1 and timeout is None:
                     _run_in_process(spec, source, writer, guard)
+                elif timeout is None and pool_workers():
+                    _run_on_task_pool(spec, source, writer, pool_workers())
                 else:
                     _WorkerPool(spec, workers, _mp_context(start_method), timeout).run(
                         source, writer)
@@ -603,13 +611,6 @@ def _non_negative_int(name, value):
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
         raise ValueError(f"{name} must be an integer ≥ 0; got {value!r}")
     return int(value)
-
-
-def _default_workers():
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        return os.cpu_count() or 1
 
 
 def _draws(master_seed, start, stop):
