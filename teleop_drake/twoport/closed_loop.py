@@ -173,7 +173,10 @@ class _QuasiPolynomial:
             return np.polyval(self.a, s) + np.polyval(self.b, s) * np.exp(-self.tau * s)
 
     def newton_step(self, s, m=0):
-        """Newton step for ``f(s) / s^m`` (``m`` roots at 0 divided out): ``-f / (f' - m f / s)``."""
+        """Newton step for ``f(s) / s^m``: ``-f / (f' - m f / s)``.
+
+        The ``m`` roots at 0 are divided out.
+        """
         with np.errstate(all="ignore"):
             e = np.exp(-self.tau * s)
             f = np.polyval(self.a, s) + np.polyval(self.b, s) * e
@@ -192,7 +195,10 @@ class _QuasiPolynomial:
         return _QuasiPolynomial(sh(self.a), sh(self.b) * math.exp(-self.tau * sigma), self.tau)
 
     def radius(self):
-        """``R`` with ``|b(s)| ≤ q |a(s)|`` for ``|s| ≥ R`` (``q < 1``): no root beyond, no winding."""
+        """``R`` with ``|b(s)| ≤ q |a(s)|`` for ``|s| ≥ R`` (``q < 1``).
+
+        No root lies beyond ``R``, so no winding is counted there.
+        """
         q = 0.5 if not self.neutral else 0.5 * (1 + self.neutral_ratio)
         ra = np.abs(np.roots(self.a)) if self.a.size > 1 else np.zeros(1)
         rho = float(np.max(ra, initial=0.0))
@@ -550,7 +556,7 @@ _CHUNK = 2048   # frequencies per batched determinant/solve
 
 
 class _SampledCharacteristic:
-    """``g(z) = det(z I - P - z^{-N} E) / (z - 1)^k``, ``E = Q M``, as a function of ``s = ln z / T``.
+    """``g(z) = det(z I - P - z^{-N} E) / (z - 1)^k``, ``E = Q M``, of ``s = ln z / T``.
 
     The ``k`` integrator modes at ``z = 1`` (``zero_roots``) are divided out.
     """
@@ -580,16 +586,17 @@ class _SampledCharacteristic:
             try:
                 tr = np.trace(np.linalg.solve(tm, dt), axis1=-2, axis2=-1)
             except np.linalg.LinAlgError:   # a seed exactly on a root: solve one by one
-                tr = np.array([np.trace(np.linalg.lstsq(a, d, rcond=None)[0]) for a, d in zip(tm, dt)])
+                tr = np.array([np.trace(np.linalg.lstsq(a, d, rcond=None)[0]) for a, d in zip(tm, dt, strict=True)])
             out[ok] = -1.0 / ((tr - self.k / (z - 1)) * z * self.T)
         return out
 
     def count_outside(self, rho):
-        """Zeros with ``|z| > ρ`` (``ρ < 1``): ``n - k - winding`` on ``|z| = ρ`` (upper half doubled).
+        """Zeros with ``|z| > ρ`` (``ρ < 1``): ``n - k - winding`` on ``|z| = ρ``.
 
-        The half circle is refined until the phase, and its rate
-        ``d arg g / dθ = Re(z g'/g)`` times the step, change by less than π/4
-        per step (no aliased turns near a root).
+        The winding is that of the upper half circle, doubled. The half circle
+        is refined until the phase, and its rate ``d arg g / dθ = Re(z g'/g)``
+        times the step, change by less than π/4 per step (no aliased turns
+        near a root).
         """
         theta = np.linspace(0.0, np.pi, 4 * (self.n + 4 * self.N) + 1)
         for _ in range(40):

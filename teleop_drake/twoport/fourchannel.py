@@ -167,7 +167,10 @@ class TransferFunction:
         return np.roots(self.num) if np.any(self.num) else np.zeros(0, complex)
 
     def to_control(self):
-        """The same rational function as a python-control ``TransferFunction`` (extra ``interop``)."""
+        """The same rational function as a python-control ``TransferFunction``.
+
+        Needs the ``interop`` extra.
+        """
         import control
 
         return control.tf(self.num, self.den)

@@ -138,7 +138,7 @@ def write_measured_csv(tp, path, parameter="h", provenance=""):
     lines = [f"# parameter: {parameter}", f"# wave_impedance: {tp.wave_impedance!r}",
              f"# provenance: {provenance}", "omega," + ",".join(_ENTRIES)]
     flat = m.reshape(-1, 4)
-    for w, row in zip(tp.omega, flat):
+    for w, row in zip(tp.omega, flat, strict=True):
         parts = [repr(float(w))]
         for v in row:
             parts += [repr(float(v.real)), repr(float(v.imag))]

@@ -173,7 +173,10 @@ def hybrid_to_impedance(h):
 
 
 def impedance_to_hybrid(z):
-    """Hybrid matrix from the impedance matrix ``z`` (shape (n_freq, 2, 2)); raises where ``Z22 = 0``."""
+    """Hybrid matrix from the impedance matrix ``z`` (shape (n_freq, 2, 2)).
+
+    Raises where ``Z22 = 0``.
+    """
     z = np.asarray(z, dtype=complex)
     z22 = z[..., 1, 1]
     if np.any(z22 == 0):
@@ -268,20 +271,29 @@ class TwoPort:
         return TwoPort(self.omega, hp, self.wave_impedance)
 
     def to_network(self, name=None):
-        """scikit-rf ``Network`` (S at ``z0 = b``, Hz); see :func:`~teleop_drake.twoport.interop.to_network`."""
+        """scikit-rf ``Network`` (S at ``z0 = b``, Hz).
+
+        See :func:`~teleop_drake.twoport.interop.to_network`.
+        """
         from .interop import to_network
 
         return to_network(self, name)
 
     @classmethod
     def from_network(cls, network):
-        """From a 2-port scikit-rf ``Network``; see :func:`~teleop_drake.twoport.interop.from_network`."""
+        """From a 2-port scikit-rf ``Network``.
+
+        See :func:`~teleop_drake.twoport.interop.from_network`.
+        """
         from .interop import from_network
 
         return from_network(network)
 
     def to_frd(self):
-        """python-control ``FrequencyResponseData`` of ``h``; see :func:`~teleop_drake.twoport.interop.to_frd`."""
+        """python-control ``FrequencyResponseData`` of ``h``.
+
+        See :func:`~teleop_drake.twoport.interop.to_frd`.
+        """
         from .interop import to_frd
 
         return to_frd(self)

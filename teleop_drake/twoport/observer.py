@@ -207,7 +207,7 @@ class BiasMarginEvaluator:
         self._omega = first.omega.copy()
         self._b = first.wave_impedance
         ce, de, k12 = (np.stack(v, axis=1) for v in zip(
-            *(_circle_coefficients(tp, "environment")[:3] for tp in nets)))
+            *(_circle_coefficients(tp, "environment")[:3] for tp in nets), strict=True))
         bad = np.argwhere(de == 0)
         if bad.size:
             f, g = bad[0]
@@ -481,7 +481,7 @@ def box_from_hunt_crossley(stiffness, damping, exponent, penetration, velocity,
     if delta <= 0:
         return ImpedanceBox(mass=mass)
     (kc_lo, kc_hi), (bc_lo, bc_hi), (n_lo, n_hi) = (
-        (max(c - h, 0.0), max(c + h, 0.0)) for c, h in zip((kc, bc, n), half))
+        (max(c - h, 0.0), max(c + h, 0.0)) for c, h in zip((kc, bc, n), half, strict=True))
     h_lo = kc_lo + min(bc_lo * v, bc_hi * v)
     h_hi = kc_hi + max(bc_lo * v, bc_hi * v)
     ends = [n_lo, n_hi]

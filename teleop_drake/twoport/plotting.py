@@ -324,7 +324,7 @@ def plot_stability_tunnel(ax3d, tp, every=1, routes=(), n_theta=90,
     omega, centre, radius = _finite_circles(tp, every, "environment", operator_damping)
     theta = np.linspace(0.0, 2 * np.pi, n_theta)
     circles = []
-    for w, c, r in zip(omega, centre, radius):
+    for w, c, r in zip(omega, centre, radius, strict=True):
         pts = _circle(c, r, theta)
         circles.append(ax3d.plot(pts.real, pts.imag, np.full(n_theta, w),
                                  color=COLORS[0], linestyle="-", alpha=0.45,

@@ -1,4 +1,4 @@
-"""Delay in the wave domain: λD, the delay-robust TOC's Zin, and the Anderson–Spong benchmark (ch. 5).
+"""Delay in the wave domain (ch. 5): λD, delay-robust TOC Zin, Anderson–Spong benchmark.
 
 Closed forms of thesis §5.5–§5.6:
 
