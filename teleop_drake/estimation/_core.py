@@ -237,7 +237,7 @@ class LinearEstimator:
             raise ValueError("Phi and Y must be finite (no NaN or inf)")
         Theta = np.empty(Phi.shape)
         E = np.empty(Y.shape)
-        for k, (phi, y) in enumerate(zip(Phi, Y.tolist())):
+        for k, (phi, y) in enumerate(zip(Phi, Y.tolist(), strict=True)):
             self._update(phi, y)
             Theta[k] = self._theta
             E[k] = self._last_error
@@ -383,7 +383,7 @@ class GramWindow(SlidingWindow):
         z.append(y)
         gram, budget, w = self.gram, self._budget, self.length
         spent = False
-        for i, (row, zi, oi) in enumerate(zip(gram, z, out)):
+        for i, (row, zi, oi) in enumerate(zip(gram, z, out, strict=True)):
             budget[i] += row[i] + zi * zi  # the largest operand of this update
             for j in range(i, len(z)):
                 row[j] = gram[j][i] = row[j] + zi * z[j] - oi * out[j]

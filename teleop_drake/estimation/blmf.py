@@ -113,7 +113,7 @@ def cubic_real_root(A, B, C, D):
     that starts from the coefficients. :func:`blmf_gain` therefore refines
     the root from the data.
     """
-    a, b, c, d = (check_scalar(n, v) for n, v in zip("ABCD", (A, B, C, D)))
+    a, b, c, d = (check_scalar(n, v) for n, v in zip("ABCD", (A, B, C, D), strict=True))
     if a == 0.0:
         raise ValueError("A must be non-zero (the polynomial must be a cubic)")
     if a < 0.0:
@@ -271,8 +271,8 @@ class BLMF(SteepestDescentEstimator):
     Each step is O(L m): the errors, their cubes, the gradient (7.10) and
     the four sums of (7.12) over the window (a contiguous view of a doubled
     ring buffer), once more for the data refinement of :func:`blmf_gain`
-    (twice or three times more near a triple root). No update is made (and :attr:`last_gain` is 0) if
-    ``g = 0`` (all errors zero) or ``A = Σ a_j⁴`` vanishes or a sum
+    (twice or three times more near a triple root). No update is made (and
+    :attr:`last_gain` is 0) if ``g = 0`` (all errors zero) or ``A = Σ a_j⁴`` vanishes or a sum
     overflows; in exact arithmetic ``g ≠ 0`` implies ``A > 0``, since
     ``Σ a_j e_j³ = ‖g‖``. As for BLMS, the thesis's ``θ_{k+1}`` is row ``k``
     of :meth:`run`.

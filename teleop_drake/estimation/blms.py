@@ -71,5 +71,5 @@ class BLMS(SteepestDescentEstimator):
             self._last_gain = 0.0
             return
         step = gg / curvature
-        self._theta = np.array([t - step * gi for t, gi in zip(theta, g)])
+        self._theta = np.array([t - step * gi for t, gi in zip(theta, g, strict=True)])
         self._last_gain = math.sqrt(gg) * step  # eq. (7.8): ‖g‖³ / gᵀSg

@@ -60,9 +60,9 @@ class BLS(WindowedEstimator):
     *Implementation and drift.* For ``m = 2`` the 2 × 2 system is solved in
     closed form (``rcond(C) = (1 − |ρ|)/(1 + |ρ|)``, ``ρ = S₀₁/√(S₀₀S₁₁)``);
     otherwise by ``numpy.linalg.eigh`` of ``C``, which gives ``rcond(C)`` and
-    the solution at once (the closed form takes ≈ 1 µs, ``eigh`` ≈ 6 µs). The Gram matrix is re-accumulated from the buffer
-    when its drift budget is spent (see
-    :class:`~teleop_drake.estimation._core.GramWindow`): stationary data
+    the solution at once (the closed form takes ≈ 1 µs, ``eigh`` ≈ 6 µs). The
+    Gram matrix is re-accumulated from the buffer when its drift budget is spent
+    (see :class:`~teleop_drake.estimation._core.GramWindow`): stationary data
     every ≈ ``W`` samples, at once after the data magnitude collapses.
     Measured by ``benchmarks/bench_estimators.py`` (KV data, ``W = 300``):
     the largest deviation of an entry of the maintained ``[Φ F]ᵀ[Φ F]`` from

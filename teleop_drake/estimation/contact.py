@@ -227,8 +227,9 @@ class ContactEstimator:
        with the parameters ``p_{k−1}`` entering the step;
     3. if ``x_k > min_penetration`` and ``F_k > force_threshold``: the
        model's update (``in_contact = True``) and its validity flag (never
-       True unless every parameter is finite); otherwise ``in_contact = valid = False`` and, with ``"reset"``, the
-       reset (once per loss of contact).
+       True unless every parameter is finite); otherwise
+       ``in_contact = valid = False`` and, with ``"reset"``, the reset (once
+       per loss of contact).
     """
 
     param_names = ()
@@ -422,7 +423,7 @@ class ContactEstimator:
             the estimator is unchanged when it raises.
         """
         arrays = []
-        for name, a in zip(("X", "V", "F"), (X, V, F)):
+        for name, a in zip(("X", "V", "F"), (X, V, F), strict=True):
             try:
                 a = np.asarray(a, dtype=float)
             except (TypeError, ValueError):

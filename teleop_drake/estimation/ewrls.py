@@ -216,8 +216,8 @@ class EWRLS(LinearEstimator):
             \\Big(\\prod_{i=j+1}^N \\lambda_i\\Big) \\varphi_j y_j\\Big],
 
     so with ``λ_f = 1`` it is batch least squares with the prior
-    ``(θ̂_0, P_0)`` (while the covariance bound is inactive). The covariance update (7.21) is evaluated as
-    ``(P − (Pφ)(Pφ)ᵀ / (λ + φᵀPφ)) / λ``, which equals
+    ``(θ̂_0, P_0)`` (while the covariance bound is inactive). The covariance
+    update (7.21) is evaluated as ``(P − (Pφ)(Pφ)ᵀ / (λ + φᵀPφ)) / λ``, which equals
     ``(P − L φᵀ P) / λ`` for symmetric ``P`` and keeps ``P`` exactly
     symmetric in floating point.
 

@@ -125,7 +125,7 @@ def _check_signal(name, x):
 def _grasp_runs(holding):
     """``(start, stop)`` index pairs of the maximal runs of ``holding``."""
     edges = np.diff(np.concatenate(([0], holding.astype(np.int8), [0])))
-    return zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1))
+    return zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True)
 
 
 def min_operator_damping(
