@@ -37,16 +37,21 @@ Walls: ``H_BD = K + B(1 − z⁻¹)/T``, ``H_Tustin = K + (2B/T)(1 − z⁻¹)/(
 
 ## The eight cases (``c = KT/2 − B``, ``sinc x = sin x / x``)
 
-| case | b(θ) from the general condition | sup over θ ∈ (0, π] | printed | verdict |
-|---|---|---|---|---|
-| pos, BD, acc | ``KT/2 − B cos θ`` | ``KT/2 + B`` at ω = π/T | (6.5), (6.6) | right |
-| pos, Tustin, acc | ``KT/2 − B`` | ``KT/2 − B``, every ω | (6.7) | right |
-| pos, BD, approx | ``sinc²(θ/2) (KT/2 − B cos θ)`` | numeric; often interior | (6.10) | **wrong** |
-| pos, Tustin, approx | ``sinc²(θ/2) (KT/2 − B)`` | ``c`` as ω→0 if c > 0, else ``4c/π²`` at π/T | (6.12) | **wrong** |
-| vel, BD, acc | ``−B cos²(θ/2)`` | ``0`` at ω = π/T | (6.15) | right |
-| vel, Tustin, acc | ``cos²(θ/2) (KT/2 − B)`` | ``c`` as ω→0 if c > 0, else 0 at π/T | (6.17) | **wrong** |
-| vel, BD, approx | ``−B sin θ / θ`` | ``0`` at ω = π/T | (6.20) | right |
-| vel, Tustin, approx | ``(sin θ/θ) (KT/2 − B)`` | ``c`` as ω→0 if c > 0, else 0 at π/T | (6.22) | **wrong** |
+Each case: ``b(θ)`` from the general condition; its sup over θ ∈ (0, π]; the
+printed equation; the verdict.
+
+* pos, BD, acc: ``KT/2 − B cos θ``; ``KT/2 + B`` at ω = π/T; (6.5), (6.6); right.
+* pos, Tustin, acc: ``KT/2 − B``; ``KT/2 − B``, every ω; (6.7); right.
+* pos, BD, approx: ``sinc²(θ/2) (KT/2 − B cos θ)``; numeric, often interior;
+  (6.10); **wrong**.
+* pos, Tustin, approx: ``sinc²(θ/2) (KT/2 − B)``; ``c`` as ω→0 if c > 0, else
+  ``4c/π²`` at π/T; (6.12); **wrong**.
+* vel, BD, acc: ``−B cos²(θ/2)``; ``0`` at ω = π/T; (6.15); right.
+* vel, Tustin, acc: ``cos²(θ/2) (KT/2 − B)``; ``c`` as ω→0 if c > 0, else 0 at
+  π/T; (6.17); **wrong**.
+* vel, BD, approx: ``−B sin θ / θ``; ``0`` at ω = π/T; (6.20); right.
+* vel, Tustin, approx: ``(sin θ/θ) (KT/2 − B)``; ``c`` as ω→0 if c > 0, else 0
+  at π/T; (6.22); **wrong**.
 
 The four wrong forms print the frequency factor on ``KT/2`` alone,
 ``F(θ) KT/2 − B g(θ)``, where the derivation gives ``F(θ) (KT/2 − B g(θ))``.
@@ -1527,7 +1532,7 @@ def figure_surfaces(figure, omega_t=None, swept_values=None):
             ks = np.broadcast_to(k, (1, sv.size))[0]
             bs = np.broadcast_to(b, (1, sv.size))[0]
             sup = np.array([worst_case_device_damping(ki, bi, t, spec.sampling, method, model).value
-                            for ki, bi in zip(ks, bs)])
+                            for ki, bi in zip(ks, bs, strict=True)])
             curves[label] = np.broadcast_to(sup, shape).copy()
             printed[label] = np.broadcast_to(eq_6_6(wc, k, b, t), shape).copy()
             continue

@@ -111,7 +111,8 @@ admittance as the disk ``R₁`` scaled by
 the disk, so the region is the Minkowski sum of the disk scaled by the
 individual terms. For position sampling the terms ``1/(ω + n ω_s)²`` share
 one sign, and that sum is the scaled disk. For velocity sampling the signs
-alternate, the region is larger, and (6.13) is not sufficient. Lightly damped passive hands resonating above the Nyquist frequency
+alternate, the region is larger, and (6.13) is not sufficient. Lightly damped
+passive hands resonating above the Nyquist frequency
 (:func:`worst_passive_operator`) destabilise velocity-sampled BD walls at
 damping values that (6.15) declares safe. One example is ``b = 2 N·s/m``
 for ``m = 1 kg``, ``K = 10⁴ N/m``, ``B = 20 N·s/m``, ``T = 1 ms``
@@ -582,7 +583,7 @@ class CriticalDamping:
 def _runs(grid, stable):
     """Maximal runs of stable grid points as ``(first, last)`` grid values."""
     runs, start, last = [], None, None
-    for g, s in zip(grid, stable):
+    for g, s in zip(grid, stable, strict=True):
         if s:
             start = g if start is None else start
             last = g
@@ -800,7 +801,7 @@ def released_position_bd_threshold(device_mass, stiffness, damping, period):
     grid = scale * 2.0 ** (np.arange(-160, 200) / 8.0)
     if stable(grid[0]):
         return 0.0
-    for lo, hi in itertools.pairwise(grid):
+    for lo, hi in itertools.pairwise(grid):  # noqa: B007 (lo is used after the loop)
         if stable(hi):
             break
     else:
@@ -923,7 +924,7 @@ def worst_passive_operator(b, device_mass, stiffness, damping, period, sampling,
     starts += list(rng.uniform(lo, hi, size=(n_random, 3)))
     best_op, best = None, closed_loop_spectral_radius(b, *args, None)
     for x0 in starts:
-        r = minimize(lambda p: -radius(p), x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
+        r = minimize(lambda p: -radius(p), x0, method="Nelder-Mead", bounds=list(zip(lo, hi, strict=True)),
                      options={"maxiter": maxiter, "xatol": 1e-4, "fatol": 1e-12})
         if -r.fun > best:
             best = float(-r.fun)
