@@ -15,7 +15,8 @@
   force–position (:class:`ScheduledForcePositionParams`) laws.
 * :class:`OnlineEstimator` — any ch. 7 contact estimator as a periodic
   update, :class:`EstimateUncertainty` — the standard deviations of its
-  Kelvin–Voigt estimate for the stability observer; :class:`NoisyQuantizingSampler` — seeded noisy quantised sensors;
+  Kelvin–Voigt estimate for the stability observer;
+  :class:`NoisyQuantizingSampler` — seeded noisy quantised sensors;
   :class:`SwitchingContactEnvironment`, :class:`DeflatingKelvinVoigtEnvironment`
   — time-varying contact materials (§7.6.5, §7.4.5).
 * :class:`PassivityObserver`, :class:`PassivityController`,

@@ -227,7 +227,7 @@ def _continuous_channels(arch, side, name):
     b = DiagramBuilder()
     total = b.AddNamedSystem("sum", Adder(len(CONTROLLER_INPUTS), 1))
     zero = (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1)))
-    for k, (port, blk) in enumerate(zip(CONTROLLER_INPUTS, _channel_blocks(arch, side))):
+    for k, (port, blk) in enumerate(zip(CONTROLLER_INPUTS, _channel_blocks(arch, side), strict=True)):
         channel = b.AddNamedSystem(port, LinearSystem(*(zero if blk is None else blk)))
         b.ExportInput(channel.get_input_port(), port)
         b.Connect(channel.get_output_port(), total.get_input_port(k))

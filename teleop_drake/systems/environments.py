@@ -295,7 +295,7 @@ class _ContactMixin:
         values = context.get_numeric_parameter(0).CopyToVector()
         names = [f.name for f in fields(self._params_type)]
         return self._params_type(
-            **{name: _to_float(val) for name, val in zip(names, values)}
+            **{name: _to_float(val) for name, val in zip(names, values, strict=True)}
         )
 
     def _declare(self, T, params, no_pulling, calc):

@@ -127,8 +127,8 @@ sees ``F2(n)`` over ``[t_n, t_{n+1})``: the ZOH with no extra delay and no
 direct feedthrough — or, with ``held_output=False``, a feedthrough output
 that computes ``F2(n)`` from the inputs at ``t_n`` with the update's
 arithmetic (for a discrete device that samples the force itself: behind a
-held output it would read the previous sample). The blocks are ``float`` only: the PC's switching has
-no useful linearisation.
+held output it would read the previous sample). The blocks are ``float`` only:
+the PC's switching has no useful linearisation.
 
 References
 ----------
@@ -905,7 +905,7 @@ def _sequences(names, arrays, position, accounting):
             raise ValueError(f"position must have shape {shape}; got {position.shape}")
     else:
         position = np.zeros(shape)
-    for name, a in zip((*names, "position"), (*arrays, position)):
+    for name, a in zip((*names, "position"), (*arrays, position), strict=True):
         if not np.all(np.isfinite(a)):
             raise ValueError(f"{name} must be finite")
     return arrays, position
@@ -924,7 +924,7 @@ def _run_one_port(T, causality, accounting, damping, limit, force, velocity, pos
         energy, coefficient, modified = _one_port_step(
             T, damping, limit, settled, signal, output)
         position_prev = position[k]
-        for a, value in zip(out, (energy, coefficient, modified, settled)):
+        for a, value in zip(out, (energy, coefficient, modified, settled), strict=True):
             a[k] = value
     return PassivityRun(*out)
 
@@ -1016,7 +1016,7 @@ def run_two_port_passivity_controller(
             T, damping, limit, settled[0], settled[1], remote[k], velocity[k],
             force[k])
         flows, position_prev = (e_in, e_out), position[k]
-        for a, value in zip(out, (e_in, e_out, w, c, modified)):
+        for a, value in zip(out, (e_in, e_out, w, c, modified), strict=True):
             a[k] = value
     return TwoPortPassivityRun(*out)
 

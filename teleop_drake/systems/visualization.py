@@ -215,7 +215,7 @@ class TeleoperationMeshcatVisualizer(LeafSystem):
         for panel, rows, full in (("position", (1, 2), p.position_range),
                                   ("force", (3, 4), p.force_range)):
             z0 = _PANELS[panel] + _PANEL_HEIGHT / 2
-            for side, row in zip(("master", "slave"), rows):
+            for side, row in zip(("master", "slave"), rows, strict=True):
                 z = z0 + np.clip(data[:, row] / full, -1, 1) * _PANEL_HEIGHT / 2
                 m.SetLine(f"/teleop/traces/{panel}/{side}",
                           np.vstack([x, np.zeros_like(x), z]), 2.0, _COLOURS[side])
