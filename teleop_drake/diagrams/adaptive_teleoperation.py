@@ -10,8 +10,8 @@ position–position law
 (:class:`~teleop_drake.systems.stability_observer.ScheduledPositionPositionParams`,
 the default) or the force-feedback gain ``Kf`` of the §3.7.2
 force–position law
-(:class:`~teleop_drake.systems.stability_observer.ScheduledForcePositionParams`). Every block is an existing
-one (:mod:`teleop_drake.systems.stability_observer`,
+(:class:`~teleop_drake.systems.stability_observer.ScheduledForcePositionParams`).
+Every block is an existing one (:mod:`teleop_drake.systems.stability_observer`,
 :mod:`teleop_drake.systems.estimators`,
 :mod:`teleop_drake.systems.varying_environments`,
 :mod:`teleop_drake.systems.manipulators`,
@@ -376,7 +376,9 @@ class AdaptiveTeleoperationConfig:
 
 @dataclass
 class AdaptiveTeleoperationHandles(TeleoperatorRecord):
-    """Named parts of an adaptive teleoperation diagram (the handles protocol of :mod:`~teleop_drake.diagrams.simulation`).
+    """Named parts of an adaptive teleoperation diagram.
+
+    They follow the handles protocol of :mod:`~teleop_drake.diagrams.simulation`.
 
     Attributes
     ----------
@@ -452,7 +454,9 @@ class AdaptiveTeleoperationHandles(TeleoperatorRecord):
     config: object
 
     def record(self, root_context, end_time):
-        """The logs in ``root_context`` realigned to the ticks ``k = 0 … n−1`` (``n = ⌊end_time / T⌋``).
+        """The logs in ``root_context`` realigned to the ticks ``k = 0 … n−1``.
+
+        Here ``n = ⌊end_time / T⌋``.
 
         The held outputs are shifted by one sample (a periodic log at ``t_k``
         shows a held output's value from the previous tick). Signals (at

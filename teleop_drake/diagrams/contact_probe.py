@@ -995,7 +995,9 @@ class ContactProbeHandles:
         return np.array([ctx.get_continuous_state_vector().GetAtIndex(0)])
 
     def record(self, root_context, end_time):
-        """The logs in ``root_context`` on the samples ``t_k = k T`` up to ``end_time`` (or the stop).
+        """The logs in ``root_context`` on the samples ``t_k = k T`` up to ``end_time``.
+
+        The samples end earlier if the run stopped.
 
         Signals: ``reference`` ``x_d(t_k)`` (m), ``penetration`` ``x(t_k)``
         (m) and ``velocity`` ``v(t_k)`` (m/s) of the probe,
@@ -1308,11 +1310,11 @@ def simulate_contact(
     Returns
     -------
     SimulationResult
-        :meth:`ContactProbeHandles.record`'s signals, up to the last logged sample if the run diverged: ``status =
-        "unstable"`` when ``|x|`` passed ``divergence_limit`` at a check, or
-        when a block refused a non-finite signal between checks (the probe
-        state then being non-finite or beyond the limit; any other error is
-        raised).
+        :meth:`ContactProbeHandles.record`'s signals, up to the last logged
+        sample if the run diverged: ``status = "unstable"`` when ``|x|`` passed
+        ``divergence_limit`` at a check, or when a block refused a non-finite
+        signal between checks (the probe state then being non-finite or beyond
+        the limit; any other error is raised).
     """
     cfg = replace(
         config,

@@ -1,4 +1,6 @@
-"""Haptic rendering diagram: device (+ grasping hand) ← ZOH ← virtual wall H(z) ← sampler (thesis §6.3).
+"""Haptic rendering diagram (thesis §6.3).
+
+Device (+ grasping hand) ← ZOH ← virtual wall H(z) ← sampler.
 
 ``MakeHapticRenderingDiagram(config) -> (diagram, handles)`` builds the
 sampled-data loop of fig. 6.1 (position sampled) or fig. 6.4 (velocity
@@ -324,12 +326,17 @@ class HapticRenderingHandles:
     monitored_signals = (("position", 0),)
 
     def monitored_positions(self, root_context):
-        """The device position ``x`` (m; ``nan`` if any state is not finite) in the run's ``root_context``."""
+        """The device position ``x`` (m) in the run's ``root_context``.
+
+        ``nan`` if any state is not finite.
+        """
         x = _device_state(self, root_context)
         return np.array([self.model.C[0] @ x if np.all(np.isfinite(x)) else math.nan])
 
     def record(self, root_context, end_time):
-        """The logs in ``root_context`` at samples ``k = 0 … N−1``, ``N = ⌊end_time / T⌋`` (fewer if stopped).
+        """The logs in ``root_context`` at samples ``k = 0 … N−1``.
+
+        Here ``N = ⌊end_time / T⌋``; fewer samples if the run stopped.
 
         Signals ``position`` ``x_k`` (m), ``velocity`` ``v_k`` (m/s) at
         ``t_k``, ``force`` ``F_k`` (N), the wall force held over

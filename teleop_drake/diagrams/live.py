@@ -274,7 +274,7 @@ def AddLiveSliders(meshcat, cfg, options=None):
             slider(key, 0.0, high, high / 1000, value)
     if _tunable_gains(cfg):
         for prefix, gains in (("cm", cfg.cm_gains), ("cs", cfg.cs_gains)):
-            for key, value in zip((f"{prefix}_kd", f"{prefix}_kp"), gains):
+            for key, value in zip((f"{prefix}_kd", f"{prefix}_kp"), gains, strict=True):
                 step = value / 100 if value > 0 else 0.01
                 slider(key, step, r * max(value, step), step, value)
     return added
@@ -412,7 +412,9 @@ class MarginCache:
 
 
 def stability_margin(cfg, slave_state, cache):
-    """BIAS margin (§3.6) of ``cfg``'s controller, delay and environment; NaN for the wave benchmark.
+    """BIAS margin (§3.6) of ``cfg``'s controller, delay and environment.
+
+    NaN for the wave benchmark.
 
     The environment box is the wall's own ``K``, ``B`` (Kelvin–Voigt or
     linear), the Hunt–Crossley law (7.26) linearised at the slave's

@@ -38,9 +38,9 @@ Exported outputs: ``needle_state``, ``tip_pose`` ``[x, y, φ_n]``,
 (``status = "unstable"``), not an exception.
 
 Integration: error-controlled RK3 at accuracy 1e-3 (fixed-step RK3 at 1 ms
-diverges with a dynamic tissue or with 10 mm links, implicit integrators are slow with Python systems;
-radau3 and implicit Euler took 2.7–4.4× the derivative evaluations of RK3 on
-this diagram). The periodic events (controller, cut logic) cut the steps, so
+diverges with a dynamic tissue or with 10 mm links, implicit integrators are slow
+with Python systems; radau3 and implicit Euler took 2.7–4.4× the derivative
+evaluations of RK3 on this diagram). The periodic events (controller, cut logic) cut the steps, so
 no step crosses a tick. The generic registry drivers run it with fixed-step
 RK3 at ``h = T`` instead, which the static coupling of the small default
 mesh tolerates for the first millimetres.
@@ -252,7 +252,10 @@ class NeedleInsertionHandles:
     monitored_signals = (("q", 0),)
 
     def monitored_positions(self, root_context):
-        """The plant positions (m, rad); ``nan`` if any continuous state is not finite in the run's ``root_context``."""
+        """The plant positions (m, rad) in the run's ``root_context``.
+
+        ``nan`` if any continuous state is not finite.
+        """
         if not np.all(np.isfinite(root_context.get_continuous_state_vector().CopyToVector())):
             return np.array([math.nan])
         plant_ctx = self.plant.GetMyContextFromRoot(root_context)

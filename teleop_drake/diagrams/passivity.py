@@ -283,12 +283,17 @@ class HapticPassivityHandles:
                 else ctx.get_continuous_state_vector()).CopyToVector()
 
     def monitored_positions(self, root_context):
-        """The device position ``x`` (m; ``nan`` if any state is not finite) in the run's ``root_context``."""
+        """The device position ``x`` (m) in the run's ``root_context``.
+
+        ``nan`` if any state is not finite.
+        """
         state = self._state(root_context)
         return np.array([state[0] if np.all(np.isfinite(state)) else math.nan])
 
     def record(self, root_context, end_time):
-        """Ticks ``k = 0 … n−1`` realigned from the logs in ``root_context`` (``n = ⌊end_time / T⌋``).
+        """Ticks ``k = 0 … n−1`` realigned from the logs in ``root_context``.
+
+        Here ``n = ⌊end_time / T⌋``.
 
         Signals (at ``t_k = k T``): ``position`` ``x_k`` (m), ``velocity``
         ``v_k`` (m/s), ``wall_force`` ``F1(k)`` (N, computed from the samples of
@@ -514,7 +519,9 @@ class TeleoperationPassivityConfig:
 
 @dataclass
 class TeleoperationPassivityHandles(TeleoperatorRecord):
-    """Named parts of a teleoperation passivity diagram (the handles protocol of :mod:`~teleop_drake.diagrams.simulation`).
+    """Named parts of a teleoperation passivity diagram.
+
+    They follow the handles protocol of :mod:`~teleop_drake.diagrams.simulation`.
 
     Attributes
     ----------
@@ -558,7 +565,9 @@ class TeleoperationPassivityHandles(TeleoperatorRecord):
     config: TeleoperationPassivityConfig
 
     def record(self, root_context, end_time):
-        """Ticks ``k = 0 … n−1`` realigned from the logs in ``root_context`` (``n = ⌊end_time / T⌋``).
+        """Ticks ``k = 0 … n−1`` realigned from the logs in ``root_context``.
+
+        Here ``n = ⌊end_time / T⌋``.
 
         Signals (at ``t_k = k T``): ``master`` ``[x, v, Fh]``, ``slave``
         ``[x, v]``, ``environment_force`` ``f_env``; ``controller_forces``

@@ -103,7 +103,10 @@ class Signal:
 
     @classmethod
     def of(cls, values, units, components=()):
-        """A signal from ``values``, ``units`` (one str for every row) and ``components`` (row names)."""
+        """A signal from ``values``, ``units`` and ``components``.
+
+        ``units`` is one str for every row; ``components`` names the rows.
+        """
         values = np.asarray(values)
         rows = 1 if values.ndim < 2 else values.shape[0]
         units = (units,) * rows if isinstance(units, str) else tuple(units)
@@ -113,7 +116,7 @@ class Signal:
         """The components as ``[(label, unit, values (n,))]``."""
         v = np.atleast_2d(self.values)
         names = self.components or ("",) * v.shape[0]
-        return [(name, unit, row) for name, unit, row in zip(names, self.units, v)]
+        return [(name, unit, row) for name, unit, row in zip(names, self.units, v, strict=True)]
 
 
 @dataclass
@@ -167,7 +170,10 @@ class TeleoperatorRecord:
                          .GetAtIndex(0) for p in (self.master, self.slave)])
 
     def record(self, root_context, end_time):
-        """Signals ``master``, ``slave``, ``environment_force``, ``commands`` as logged in ``root_context`` (all samples: ``end_time`` unused)."""
+        """Signals ``master``, ``slave``, ``environment_force``, ``commands``.
+
+        As logged in ``root_context``, all samples (``end_time`` is unused).
+        """
         logs = [lg.FindLog(root_context) for lg in (
             self.master_log, self.slave_log, self.environment_log, self.command_log)]
         return Record(logs[0].sample_times().copy(), {
@@ -228,7 +234,7 @@ def DivergenceMonitor_(T):
         def Check(self, context):
             """The periodic check (class docstring)."""
             limit = context.get_numeric_parameter(self._limit).GetAtIndex(0)
-            for port, row in zip(self._inputs, self._rows):
+            for port, row in zip(self._inputs, self._rows, strict=True):
                 x = port.Eval(context)[row]
                 if not math.isfinite(x) or abs(x) > limit:
                     return EventStatus.ReachedTermination(self, "diverged")
@@ -238,7 +244,10 @@ def DivergenceMonitor_(T):
 
 
 DivergenceMonitor = DivergenceMonitor_[None]
-"""The ``float`` :class:`DivergenceMonitor_` (its docstring): ``DivergenceMonitor(sizes, rows, period)``."""
+"""The ``float`` :class:`DivergenceMonitor_` (see its docstring).
+
+``DivergenceMonitor(sizes, rows, period)``.
+"""
 
 
 def AddDivergenceMonitor(builder, states, period):
@@ -333,7 +342,7 @@ class SimulationResult:
             w = csv.writer(f)
             w.writerow([f"# status: {self.status}; {self.verdict or self.message}"])
             w.writerow([h for h, _ in cols])
-            w.writerows(zip(*(np.broadcast_to(v, self.time.shape).tolist() for _, v in cols)))
+            w.writerows(zip(*(np.broadcast_to(v, self.time.shape).tolist() for _, v in cols), strict=True))
         return path
 
     def plot(self, signals=None, fig=None):
@@ -358,7 +367,7 @@ class SimulationResult:
             raise ValueError(f"signals must be names of {sorted(self.signals)}; got {names!r}")
         fig = fig or plt.figure(figsize=(7.0, 1.9 * len(names) + 0.6))
         axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
-        for ax, name in zip(axes, names):
+        for ax, name in zip(axes, names, strict=True):
             rows = self.signals[name].rows()
             for comp, unit, row in rows:
                 ax.plot(self.time, np.broadcast_to(row, self.time.shape),

@@ -244,7 +244,9 @@ class TeleoperationConfig:
 
 @dataclass
 class TeleoperationHandles(TeleoperatorRecord):
-    """Named parts of a teleoperation diagram (the :mod:`~teleop_drake.diagrams.simulation` handles protocol).
+    """Named parts of a teleoperation diagram.
+
+    They follow the :mod:`~teleop_drake.diagrams.simulation` handles protocol.
 
     Attributes
     ----------
@@ -470,7 +472,8 @@ def MakeOperatorSources(intent, external_force, with_intent=True):
     -------
     Diagram
         Outputs ``intent`` ``[x_ref (m), v_ref (m/s)]`` (with ``with_intent``),
-        then ``external_force`` (N): the master's inputs of the same names (:func:`~teleop_drake.systems.manipulators.MakeMasterManipulator`).
+        then ``external_force`` (N): the master's inputs of the same names
+        (:func:`~teleop_drake.systems.manipulators.MakeMasterManipulator`).
     """
     b = DiagramBuilder()
     if with_intent:
@@ -650,7 +653,7 @@ def AddTeleoperatorLoggers(builder, measurements, environment_force, commands, t
     logs = [LogVectorOutput(p, builder, publish_period=time_step) for p in (
         measurements.master_measurement.get_output_port(),
         measurements.slave.get_output_port(), environment_force, commands)]
-    for lg, name in zip(logs, ("master_log", "slave_log", "environment_log", "command_log")):
+    for lg, name in zip(logs, ("master_log", "slave_log", "environment_log", "command_log"), strict=True):
         lg.set_name(name)
     return logs
 
