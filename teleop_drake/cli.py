@@ -256,7 +256,10 @@ def _live(args):
         return _scenario_error(f"--duration must be finite and > 0 s; got {args.duration!r}")
     if args.port is not None and not 1 <= args.port <= 65535:
         return _scenario_error(f"--port must be in [1, 65535]; got {args.port!r}")
-    log = lambda m: print(m, flush=True)
+
+    def log(m):
+        print(m, flush=True)
+
     try:
         meshcat = Meshcat(MeshcatParams(port=args.port) if args.port else MeshcatParams())
         run_live(cfg, meshcat=meshcat, duration=args.duration,

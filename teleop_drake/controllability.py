@@ -1303,11 +1303,11 @@ def rigid_needle_symbolic_controllability():
     tissue, and ``det Ψ = a² b² > 0`` for every finite ``m > 0``.
     """
     x = [Variable(f"x{k + 1}") for k in range(4)]
-    m, L, I, Bf = (Variable(s) for s in ("m", "L", "I", "Bf"))
+    m, L, inertia, Bf = (Variable(s) for s in ("m", "L", "I", "Bf"))
     a, b, c = (Variable(s) for s in ("a", "b", "c"))
     definitions = {
         "a": 1 / (3 * m),
-        "b": 1 / (14 * m * L**2 + 3 * I),
+        "b": 1 / (14 * m * L**2 + 3 * inertia),
         "c": Bf / (3 * m),
     }
     fnx = [uninterpreted_function(f"FN{i}x", [x[0], x[1]]) for i in (1, 2, 3)]
@@ -1353,7 +1353,7 @@ def rigid_needle_symbolic_controllability():
     )
     return RigidNeedleSymbolicResult(
         state=x,
-        parameters={"m": m, "L": L, "I": I, "Bf": Bf, "a": a, "b": b, "c": c},
+        parameters={"m": m, "L": L, "I": inertia, "Bf": Bf, "a": a, "b": b, "c": c},
         definitions=definitions,
         drift=f,
         input_fields=np.column_stack([g1, g2]),

@@ -626,7 +626,7 @@ def _draws(master_seed, start, stop):
         return
     seeds = sample_seeds(master_seed, start, stop).tolist()
     shared = np.random.Generator(np.random.PCG64())
-    for index, seed, state in zip(range(start, stop), seeds, generator_states(seeds)):
+    for index, seed, state in zip(range(start, stop), seeds, generator_states(seeds), strict=True):
         if state is None:   # a seed below 2**32 (one in 4e9): seed it the slow way
             yield index, seed, np.random.default_rng(seed)
         else:
@@ -676,7 +676,7 @@ def _prepare_resume(out, tpath, header, spec, n_samples):
     if len(records) > n_samples:
         raise ValueError(f"{out} already holds {len(records)} samples, more than "
                          f"the {n_samples} asked for")
-    for (i, expected, rng), rec in zip(_draws(header["seed"], 0, len(records)), records):
+    for (i, expected, rng), rec in zip(_draws(header["seed"], 0, len(records)), records, strict=True):
         if not isinstance(rec, dict) or rec.get("index") != i:
             raise ValueError(f"{out}: line {i + 2} is not the record of sample {i}")
         if rec.get("seed") != expected:
@@ -798,14 +798,14 @@ class _Sink:
 
     def write(self, timings, records):
         """Append one batch: the timings made durable first, then the records."""
-        for fd, data in zip(self.fds, (timings, records)):
+        for fd, data in zip(self.fds, (timings, records), strict=True):
             _write_all(fd, data)
             os.fsync(fd)
         if self.staged:
             self._publish()
 
     def _publish(self):
-        for path, target in zip(self.paths, self.targets):
+        for path, target in zip(self.paths, self.targets, strict=True):
             os.replace(path, target)
         _fsync_dir(self.targets[1].parent)
         self.staged = False

@@ -294,7 +294,7 @@ class HapticWallSpec:
         ranges = (self.mass_range, self.device_damping_range, self.wall_stiffness_range,
                   self.wall_damping_range)
         names = ("mass", "device_damping", "wall_stiffness", "wall_damping")
-        return {n: float(rng.uniform(lo, hi)) for n, (lo, hi) in zip(names, ranges)}
+        return {n: float(rng.uniform(lo, hi)) for n, (lo, hi) in zip(names, ranges, strict=True)}
 
     def evaluate(self, params):
         """Stability verdicts of one sample (:meth:`evaluate_batch` of one).
@@ -336,10 +336,10 @@ class HapticWallSpec:
             columns = [np.array([p[name] for p in params_list], dtype=float) for name in
                        ("mass", "device_damping", "wall_stiffness", "wall_damping")]
             rho = haptic_wall_spectral_radius(*columns, self.time_step)
-            for result, r in zip(results, rho.tolist()):
+            for result, r in zip(results, rho.tolist(), strict=True):
                 result.update(spectral_radius=r, stable_eigenvalue=r < 1.0)
         if self.verdict in ("both", "simulation"):
-            for result, p in zip(results, params_list):
+            for result, p in zip(results, params_list, strict=True):
                 result.update(self._simulation_verdict(p))
         if self.verdict == "both":
             for result in results:

@@ -128,7 +128,7 @@ def generator_states(seeds):
                         (seeds >> np.uint64(32)).astype(np.uint32)], axis=1)
     words = _generate_uint64(_pools(entropy), 4).tolist()
     states = []
-    for seed, (s0, s1, i0, i1) in zip(seeds.tolist(), words):
+    for seed, (s0, s1, i0, i1) in zip(seeds.tolist(), words, strict=True):
         if seed < 2**32:
             states.append(None)
             continue

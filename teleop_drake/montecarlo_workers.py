@@ -185,7 +185,7 @@ def _run_in_process(spec, source, writer, guard):
                     guard.check()   # an interrupted sample is not recorded
                     outcomes.append(outcome)
         finally:
-            for job, outcome in zip(jobs, outcomes):
+            for job, outcome in zip(jobs, outcomes, strict=False):  # fewer if interrupted
                 writer.add(job, *outcome)
         writer.commit(force=False)
         if outcomes:
@@ -333,7 +333,7 @@ class _WorkerPool:
                         raise KeyboardInterrupt
                     else:
                         outcomes = message[1]
-                        for job, outcome in zip(worker.jobs, outcomes):
+                        for job, outcome in zip(worker.jobs, outcomes, strict=True):
                             writer.add(job, *outcome)
                         worker.jobs = None
                         size = _batch_size(len(outcomes), sum(o[2] for o in outcomes),

@@ -275,7 +275,7 @@ def legend_outside(target, handles=None, labels=None, where="right", ncols=1, **
         if isinstance(target, Figure):
             seen = {}
             for ax in target.axes:
-                for h, lab in zip(*ax.get_legend_handles_labels()):
+                for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
                     seen.setdefault(lab, h)
             handles, labels = list(seen.values()), list(seen)
         else:

@@ -117,7 +117,7 @@ class FigureWriter:
         metadata = {"png": {"Software": None}, "pdf": {"CreationDate": None, "Producer": None},
                     "svg": {"Date": None, "Creator": None}}
         try:
-            for path, ext in zip(paths, self.formats):
+            for path, ext in zip(paths, self.formats, strict=True):
                 fig.savefig(path, dpi=self.dpi, bbox_inches="tight",
                             metadata=metadata.get(ext))
         finally:
@@ -268,7 +268,7 @@ def _report_blocks(ledger):
     rows, totals, seconds = [], [0] * len(STATUSES), 0.0
     for name, rec in ledger.experiments.items():
         counts = _status_counts(owned[name])
-        totals = [a + b for a, b in zip(totals, counts)]
+        totals = [a + b for a, b in zip(totals, counts, strict=True)]
         seconds += rec.seconds if math.isfinite(rec.seconds) else 0.0
         label = rec.status + (", stale" if name in stale else "")
         rows.append([f"[`{name}`](#experiment-{name})", f"**{label}**" if label != "ok" else label,

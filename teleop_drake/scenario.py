@@ -76,7 +76,10 @@ __all__ = [
 
 
 class ScenarioError(ValueError):
-    """A scenario file that cannot be read as a ``TeleoperationConfig`` (the message names the key)."""
+    """A scenario file that cannot be read as a ``TeleoperationConfig``.
+
+    The message names the key.
+    """
 
 
 def shipped_scenarios():
