@@ -1000,7 +1000,10 @@ def _symlog_ticks(ax, linthresh, per_side=3):
 
 
 def figures(r, out_dir):
-    """Every case's figures (:func:`case_figures`), file names prefixed ``beyond_fp_`` / ``beyond_pp_``."""
+    """Every case's figures (:func:`case_figures`).
+
+    The file names are prefixed ``beyond_fp_`` / ``beyond_pp_``.
+    """
     writer = FigureWriter(Path(out_dir))
     for name, prefix in (("force_position", "beyond_fp_"), ("position_position", "beyond_pp_")):
         case_figures(r["cases"][name], writer, prefix)
@@ -1093,7 +1096,7 @@ def case_figures(r, writer, prefix):
              f"{prefix}positions.png")):
         fig, axs = plotting.subplots(len(names), 1, columns=2, height=1.3 * len(names) + 0.5,
                                      sharex=True)
-        for ax, n in zip(axs, names):
+        for ax, n in zip(axs, names, strict=True):
             tr = runs[n]["trace"]
             ax.plot(tr["t"], scale * tr[key[0]], lw=0.7, label=label[0], **plotting.series(0))
             ax.plot(tr["t"], scale * tr[key[1]], lw=0.7, label=label[1], **plotting.series(1))
@@ -1129,7 +1132,7 @@ def case_figures(r, writer, prefix):
 
     tcur = r["transparency_curves"]
     fig, axs = plotting.subplots(1, 2, columns=2, aspect=0.4, sharey=True)
-    for ax, label in zip(axs, ("soft", "hard")):
+    for ax, label in zip(axs, ("soft", "hard"), strict=True):
         for i, (k, db) in enumerate(tcur[label].items()):
             # (b) and (c) can coincide (adaptive final gain = conservative gain): (b)
             # carries hollow markers so it stays visible under (c)

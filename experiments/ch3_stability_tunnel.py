@@ -231,19 +231,21 @@ def claims(r, quick=False):
     band = w >= 1.0
     out.append(make_claim(
         "ch3.fp_gamma_positive", "§3.7.2, fig. 3.14", 0.0, float(g[band].min()), "", 0.0,
-        f"min γe for Ze = 10 + 0.7/s on 1–1000 rad/s (fig. 3.14's linear axis; 0.37–0.38 "
-        f"as plotted). γe stays > 0 down to 0.01 rad/s (min {r['fp_gamma_single_log_min']:.2e}: "
-        "γe → 0+ as ω → 0 because Γe → 1 on the unit circle). Cs = 1300 + 250/s "
-        "(printed '250s'); the sign of γe is the same for either reading.",
+        "min γe for Ze = 10 + 0.7/s on 1–1000 rad/s (fig. 3.14's linear axis; "
+        "0.37–0.38 as plotted). γe stays > 0 down to 0.01 rad/s (min "
+        f"{r['fp_gamma_single_log_min']:.2e}: γe → 0+ as ω → 0 because Γe → 1 "
+        "on the unit circle). Cs = 1300 + 250/s (printed '250s'); the sign of "
+        "γe is the same for either reading.",
         relation="gt"))
     k = r["fp_max_stiffness"]
     out.append(make_claim(
         "ch3.fp_max_stiffness", "§3.7.2, fig. 3.15", 264.0, k, "N/m", 1.0,
-        f"Box 0 ≤ Be ≤ 10, 0 ≤ Ke ≤ K is BIAS on 0–1000 rad/s up to K = {k:.3f} N/m "
-        "(region γe, bisection to 1e-10, refined grid at the tangency). Tolerance 1 N/m: the "
-        "thesis prints an integer bound ('0 < Ke < 264'). Other readings: Cs = 1300 + "
-        f"25000/s (§3.7.1's Cs) gives {r['fp_max_stiffness_cs_25000']:.2f} N/m; Cs = 1300 + 250 s "
-        f"(literal) gives {r['fp_max_stiffness_cs_derivative']} N/m. Cm's stiffness term "
+        f"Box 0 ≤ Be ≤ 10, 0 ≤ Ke ≤ K is BIAS on 0–1000 rad/s up to K = {k:.3f} "
+        "N/m (region γe, bisection to 1e-10, refined grid at the tangency). "
+        "Tolerance 1 N/m: the thesis prints an integer bound ('0 < Ke < 264'). "
+        "Other readings: Cs = 1300 + 25000/s (§3.7.1's Cs) gives "
+        f"{r['fp_max_stiffness_cs_25000']:.2f} N/m; Cs = 1300 + 250 s (literal) "
+        f"gives {r['fp_max_stiffness_cs_derivative']} N/m. Cm's stiffness term "
         "does not enter (only Re Cm = 0.1 does), so '6s' vs 6/s is immaterial.",
         correction="§3.7.2 prints Cs = 1300 + 250s; read as 1300 + 250/s (a PD position "
                    "controller, like every Cm/Cs in the thesis)."))

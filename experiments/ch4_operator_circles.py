@@ -302,38 +302,44 @@ def claims(r):
         "printed 4th decimal."))
     out.append(make_claim(
         "ch4.noacc_potentially_unstable_all_P", "§4.5.1, fig. 4.4", 1.0, r["noacc_mu_sup"], "", 0.0,
-        f"sup over P ∈ {{0}} ∪ [1e-3, 1e6] ∪ {{P0}} of min_ω μe(P) (OA form): "
-        f"{r['noacc_mu_sup']:.10f} (at P = {r['noacc_mu_sup_p']:.3g}) < 1. Exact argument: "
-        "every OA-ES circle passes through Γe = 1 with its centre off the real axis, crossing the "
-        f"unit circle there at {r['noacc_crossing_angle_deg']:.2f}°, so part of the passive disk "
-        "next to Γe = 1 is unstable for every finite P; Llewellyn agrees (h22 = 0 exactly, "
-        f"max|h22| = {r['noacc_h22_max']:.0e}, so η_P = η ≤ {r['noacc_eta_max']:.6f} for all P).",
+        "sup over P ∈ {0} ∪ [1e-3, 1e6] ∪ {P0} of min_ω μe(P) (OA form): "
+        f"{r['noacc_mu_sup']:.10f} (at P = {r['noacc_mu_sup_p']:.3g}) < 1. "
+        "Exact argument: every OA-ES circle passes through Γe = 1 with its "
+        "centre off the real axis, crossing the unit circle there at "
+        f"{r['noacc_crossing_angle_deg']:.2f}°, so part of the passive disk "
+        "next to Γe = 1 is unstable for every finite P; Llewellyn agrees (h22 = "
+        f"0 exactly, max|h22| = {r['noacc_h22_max']:.0e}, so η_P = η ≤ "
+        f"{r['noacc_eta_max']:.6f} for all P).",
         relation="lt"))
     out.append(make_claim(
         "ch4.pp_P_at_kc1", "§4.6, fig. 4.5(a)", 0.1, r["pp_1300_P_kc1"], "N·s/m", 0.05,
-        f"max_ω P_min for Kc = 1 with Cs = 1300 + 25000/s: {r['pp_1300_P_kc1']:.6f} (ω → 0 closed "
-        f"form (bm ks - bs km)²/(4 bs km ks) = {r['pp_1300_P_kc1_dc']:.6f}). Tolerance 0.05: the "
-        f"thesis prints one significant digit. With §4.6's printed Cs = 300 + 25000/s it is "
+        "max_ω P_min for Kc = 1 with Cs = 1300 + 25000/s: "
+        f"{r['pp_1300_P_kc1']:.6f} (ω → 0 closed form (bm ks - bs km)²/(4 bs km "
+        f"ks) = {r['pp_1300_P_kc1_dc']:.6f}). Tolerance 0.05: the thesis prints "
+        "one significant digit. With §4.6's printed Cs = 300 + 25000/s it is "
         f"{r['pp_300_P_kc1']:.3f}, which contradicts 'P = 0.1'.",
         correction="§4.6 prints Cs = 300 + 25,000/s; the §4.5.1 value 1300 + 25000/s is used, "
                    "the only reading consistent with P = 0.1 at Kc = 1 and with fig. 4.6's scale."))
     out.append(make_claim(
         "ch4.pp_P_at_kc_max", "§4.6, fig. 4.5(b), fig. 4.6", 267.5, r["pp_1300_P_kc_max"],
         "N·s/m", 0.5,
-        f"max_ω P_min for Kc = 25000/630 (Cs = 1300 + 25000/s): {r['pp_1300_P_kc_max']:.4f} "
-        f"(closed form {r['pp_1300_P_kc_max_dc']:.4f}; binding as ω → 0, independent of the "
-        "masses). The thesis gives 267 (fig. 4.5) and 268 (§4.6): tolerance covers that range. "
-        f"The exact value is 10.7 % lower; with 268 N·s/m the largest stabilising gain is "
-        f"Kc = {r['pp_kc_at_p268']:.2f}. The Cs = 300 reading gives {r['pp_300_P_kc_max']:.3f}."))
+        "max_ω P_min for Kc = 25000/630 (Cs = 1300 + 25000/s): "
+        f"{r['pp_1300_P_kc_max']:.4f} (closed form "
+        f"{r['pp_1300_P_kc_max_dc']:.4f}; binding as ω → 0, independent of the "
+        "masses). The thesis gives 267 (fig. 4.5) and 268 (§4.6): tolerance "
+        "covers that range. The exact value is 10.7 % lower; with 268 N·s/m the "
+        f"largest stabilising gain is Kc = {r['pp_kc_at_p268']:.2f}. The Cs = "
+        f"300 reading gives {r['pp_300_P_kc_max']:.3f}."))
     out.append(make_claim(
         "ch4.pp_transparency_db", "eq. (4.16), fig. 4.7", -73.7, r["pp_transparency_db_kc1"], "dB",
         0.05,
-        f"20 log10|Zin/Ze| of (4.16) at ω = 1e-3 rad/s, Kc = 1, Ze = 0 (free motion): "
-        f"{r['pp_transparency_db_kc1']:.2f} dB. At low frequency (4.16) tends to km/(ks + ke) for "
-        f"Ze = Be + ke/s (any Be, Me), i.e. {r['pp_transparency_db_dc']:.2f} dB for ke ≪ ks; "
-        f"−73.7 dB would need ke ≈ {r['pp_stiffness_for_73p7db']:.3g} N/m. The exact Zin/Ze of "
-        "the P–P network equals (4.16) only as ω → 0 (fig. 4.7 shows both). Tolerance: half a "
-        "unit of the printed decimal."))
+        "20 log10|Zin/Ze| of (4.16) at ω = 1e-3 rad/s, Kc = 1, Ze = 0 (free "
+        f"motion): {r['pp_transparency_db_kc1']:.2f} dB. At low frequency "
+        "(4.16) tends to km/(ks + ke) for Ze = Be + ke/s (any Be, Me), i.e. "
+        f"{r['pp_transparency_db_dc']:.2f} dB for ke ≪ ks; −73.7 dB would need "
+        f"ke ≈ {r['pp_stiffness_for_73p7db']:.3g} N/m. The exact Zin/Ze of the "
+        "P–P network equals (4.16) only as ω → 0 (fig. 4.7 shows both). "
+        "Tolerance: half a unit of the printed decimal."))
     return out
 
 
@@ -353,7 +359,7 @@ def figures(r, out_dir):
     omega_label = axis_label("ω", "rad/s")
 
     def circles(ax, centres, radii, labels, styles):
-        for cc, rr, lab, style in zip(centres, radii, labels, styles):
+        for cc, rr, lab, style in zip(centres, radii, labels, styles, strict=True):
             if np.isfinite(rr):
                 ax.plot(cc.real + rr * np.cos(theta), cc.imag + rr * np.sin(theta),
                         label=lab, **style)
@@ -364,7 +370,7 @@ def figures(r, out_dir):
     # Eleven P values: a dark-to-light family, solid below P = 1, dashed above.
     shades = plt.cm.viridis(np.linspace(0.0, 0.85, d["P"].size))
     circles(ax, d["centre"], d["radius"], [f"P = {p:g} N·s/m" for p in d["P"]],
-            [{"color": c, "ls": "-" if p < 1 else "--"} for c, p in zip(shades, d["P"])])
+            [{"color": c, "ls": "-" if p < 1 else "--"} for c, p in zip(shades, d["P"], strict=True)])
     ax.set_xlim(-4, 4); ax.set_ylim(-4, 4)
     legend_outside(ax, where="right")
     w43 = format_number(r["omega"][-1])
@@ -422,7 +428,7 @@ def figures(r, out_dir):
     d = r["fig47"]
     for ax, key, title in ((axs[0], "printed_db", "(a) eq. (4.16) as printed, Ze = 0"),
                            (axs[1], "exact_db", "(b) exact Zin/Ze, Ze = 1000/s")):
-        for i, (kc, y) in enumerate(zip(d["kc"], d[key])):
+        for i, (kc, y) in enumerate(zip(d["kc"], d[key], strict=True)):
             ax.semilogx(r["omega"], y, label=f"Kc = {kc:.4g}", **series(i))
         ax.set_title(title); ax.set_xlabel(omega_label); ax.grid(True)
     axs[0].set_ylabel(axis_label("|Zin/Ze|", "dB"))

@@ -552,32 +552,37 @@ def claims(r):
     td0 = min(delays)
     out = [make_claim(
         "ch5.gamma_rotation", "eq. (5.17), fig. 5.1", 0.0, r["rotation_err"], "", 1e-10,
-        f"max |Γin - Γe e^{{-2jωTd}}| with Γin from the delay-robust TOC network (5.9)+(5.14) "
-        f"(input_reflection on S), Γe uniform in the unit disk, log-uniform ω in "
-        f"[{cfg['omega_min']:g}, {cfg['omega_max']:g}] rad/s, Td ∈ {list(delays)} s. Round-off: "
-        f"H has the denominator Zcm Zcs (1 + e^{{-2jωTd}}), and the error times "
-        f"|1 + e^{{-2jωTd}}| is ≤ {r['rotation_err_scaled']:.1e} (≈ {r['rotation_err_scaled'] / EPS:.0f} "
-        f"eps); min |1 + e^{{-2jωTd}}| on the sample is {r['min_den']:.1e}, so 1e-10 bounds "
-        "the round-off with margin.")]
+        "max |Γin - Γe e^{-2jωTd}| with Γin from the delay-robust TOC network "
+        "(5.9)+(5.14) (input_reflection on S), Γe uniform in the unit disk, "
+        f"log-uniform ω in [{cfg['omega_min']:g}, {cfg['omega_max']:g}] rad/s, "
+        f"Td ∈ {list(delays)} s. Round-off: H has the denominator Zcm Zcs (1 + "
+        "e^{-2jωTd}), and the error times |1 + e^{-2jωTd}| is ≤ "
+        f"{r['rotation_err_scaled']:.1e} (≈ "
+        f"{r['rotation_err_scaled'] / EPS:.0f} eps); min |1 + e^{{-2jωTd}}| on "
+        f"the sample is {r['min_den']:.1e}, so 1e-10 bounds the round-off with "
+        "margin.")]
     w_rot, td_rot = r["rotation_angle_at"]
     out.append(make_claim(
         "ch5.rotation_angle", "fig. 5.1, §5.5", 2 * np.pi * td_rot * w_rot, r["rotation_angle"],
         "rad", 1e-12,
-        f"Clockwise rotation -arg(Γin/Γe) of the delay-robust TOC network at ω = {w_rot:g} rad/s, "
-        f"Td = {td_rot:g} s: {r['rotation_angle']:.12f} rad = 2ωTd, as (5.17) Γin = Γe e^{{-2sTd}} "
-        "requires. Tolerance 1e-12: round-off.",
+        "Clockwise rotation -arg(Γin/Γe) of the delay-robust TOC network at ω = "
+        f"{w_rot:g} rad/s, Td = {td_rot:g} s: {r['rotation_angle']:.12f} rad = "
+        "2ωTd, as (5.17) Γin = Γe e^{-2sTd} requires. Tolerance 1e-12: "
+        "round-off.",
         correction="fig. 5.1 and §5.5 give the angle as Φ = 2πTd (caption) and Φ = 2πTdω "
                    "(text); the thesis's own (5.17) gives Φ = 2ωTd.",
         corrected_value=2 * w_rot * td_rot))
     out.append(make_claim(
         "ch5.zin_formula", "eqs. (5.18)–(5.20)", 0.0, r["zin_err"], "", 1e-9,
-        f"max relative deviation of the network's Zin (2.16) from (5.19), Zin = (Ze + λD)/(Ze λD + 1), "
-        f"λD = (1 - e^{{-2jωTd}})/(1 + e^{{-2jωTd}}) = j tan(ωTd), for random passive Ze (the "
-        f"images of the Γe above) on the same frequencies; error × |1 + e^{{-2jωTd}}| ≤ "
-        f"{r['zin_err_scaled']:.1e}. On the fig. 5.2 grid Zin,min = λD, Zin,max = 1/λD and "
-        f"Z-width = 1/λD - λD hold to {r['closed_form_err']:.1e} relative, times "
-        "min|1 ± e^{-2jωTd}| (round-off near the poles and zeros of λD). Tolerance 1e-9: "
-        "round-off as for ch5.gamma_rotation, plus cancellation in 1 + λD Ze."))
+        "max relative deviation of the network's Zin (2.16) from (5.19), Zin = "
+        "(Ze + λD)/(Ze λD + 1), λD = (1 - e^{-2jωTd})/(1 + e^{-2jωTd}) = j "
+        "tan(ωTd), for random passive Ze (the images of the Γe above) on the "
+        "same frequencies; error × |1 + e^{-2jωTd}| ≤ "
+        f"{r['zin_err_scaled']:.1e}. On the fig. 5.2 grid Zin,min = λD, Zin,max "
+        f"= 1/λD and Z-width = 1/λD - λD hold to {r['closed_form_err']:.1e} "
+        "relative, times min|1 ± e^{-2jωTd}| (round-off near the poles and "
+        "zeros of λD). Tolerance 1e-9: round-off as for ch5.gamma_rotation, "
+        "plus cancellation in 1 + λD Ze."))
     out.append(make_claim(
         "ch5.pade_perceived_mass", "eqs. (5.21)–(5.22), §5.5", 0.1, r["perceived_mass"], "kg", 1e-6,
         f"Im(Zin,min)/ω of the network at ω = {cfg['omega_min']:g} rad/s, Td = 0.1 s: "
@@ -587,16 +592,19 @@ def claims(r):
         "(thesis: 1/Td = 10 N/m)."))
     out.append(make_claim(
         "ch5.pade_validity", "eq. (5.21), §5.5, §5.7.2", 1.0, r["pade_limit_10pct"], "rad", 0.0,
-        f"Largest ωTd up to which λD ≈ jωTd (5.21) is within 10 % of λD = j tan(ωTd), i.e. "
-        f"1 - x/tan x ≤ 0.1: {r['pade_limit_10pct']:.3f} rad (20 %: {r['pade_limit_20pct']:.3f} rad). "
-        "'Valid for Tdω ≤ 1 rad' is read as that 10 % (our threshold; the thesis gives none). "
-        f"At ωTd = 1 the error is {r['pade_error_at_1']:.3f} (tan 1 = {r['pade_ratio_at_1']:.4f}: "
-        "λD is 56 % above the approximation). λD = tanh(sTd) exactly; the first-order Padé of "
-        "the round-trip delay, e^{-2sTd} ≈ (1 - sTd)/(1 + sTd), gives λD = sTd exactly, while "
-        "the thesis's Padé of e^{-sTd}, squared, gives sTd/(1 + (sTd)²/4) "
-        f"({r['pade_squared_error_at_1']:.3f} error at ωTd = 1). The ≤ 1 rad rule fits the Padé "
-        f"of e^{{-sTd}} itself (phase error {r['pade_phase_error_single_at_1']:.3f} rad at 1 rad), "
-        "not (5.21); §5.7.2's 'holds for Td ≤ 0.3 s' at ω ≈ π (ωTd ≤ 0.94) inherits it.",
+        "Largest ωTd up to which λD ≈ jωTd (5.21) is within 10 % of λD = j "
+        f"tan(ωTd), i.e. 1 - x/tan x ≤ 0.1: {r['pade_limit_10pct']:.3f} rad (20 "
+        f"%: {r['pade_limit_20pct']:.3f} rad). 'Valid for Tdω ≤ 1 rad' is read "
+        "as that 10 % (our threshold; the thesis gives none). At ωTd = 1 the "
+        f"error is {r['pade_error_at_1']:.3f} (tan 1 = "
+        f"{r['pade_ratio_at_1']:.4f}: λD is 56 % above the approximation). λD = "
+        "tanh(sTd) exactly; the first-order Padé of the round-trip delay, "
+        "e^{-2sTd} ≈ (1 - sTd)/(1 + sTd), gives λD = sTd exactly, while the "
+        "thesis's Padé of e^{-sTd}, squared, gives sTd/(1 + (sTd)²/4) "
+        f"({r['pade_squared_error_at_1']:.3f} error at ωTd = 1). The ≤ 1 rad "
+        "rule fits the Padé of e^{-sTd} itself (phase error "
+        f"{r['pade_phase_error_single_at_1']:.3f} rad at 1 rad), not (5.21); "
+        "§5.7.2's 'holds for Td ≤ 0.3 s' at ω ≈ π (ωTd ≤ 0.94) inherits it.",
         relation="ge"))
     ratios = ", ".join(f"{v:.3f} at Td = {k:g} s" for k, v in r["nonideal_other_ratios"].items())
     masses = ", ".join(f"{r['nonideal_mass'][td]:.5f} (closed form {r['nonideal_mass_closed'][td]:.5f})"
@@ -604,43 +612,52 @@ def claims(r):
     out.append(make_claim(
         "ch5.nonideal_free_motion_small_delay", "§5.5.1, figs. 5.2–5.3",
         float(cfg["visible_ratio"]), r["nonideal_small_delay_ratio"], "", 0.0,
-        f"|Zin,min| of (5.23) over that of (5.9)+(5.14) at ω = {cfg['omega_min']:g} rad/s, "
-        f"Td = {td0:g} s: {r['nonideal_small_delay_ratio']:.3f} — removing the derivatives adds a "
-        f"free-motion mass bm/(2km) + bs/(2ks) = {nonideal_free_motion_mass_from(cfg, 0.0):.5f} kg "
-        f"(ω → 0 masses {masses} kg for Td = {list(delays)} s), which dominates Td = {td0:g} s; "
-        f"the ratio is {ratios}. Threshold: a factor {cfg['visible_ratio']:g}, the smallest "
-        f"difference visible on the 8-decade axes of figs. 5.2–5.3. It is visible over "
-        f"{100 * r['nonideal_small_delay_visible_fraction']:.0f} % of the band at Td = {td0:g} s.",
+        "|Zin,min| of (5.23) over that of (5.9)+(5.14) at ω = "
+        f"{cfg['omega_min']:g} rad/s, Td = {td0:g} s: "
+        f"{r['nonideal_small_delay_ratio']:.3f} — removing the derivatives adds "
+        "a free-motion mass bm/(2km) + bs/(2ks) = "
+        f"{nonideal_free_motion_mass_from(cfg, 0.0):.5f} kg (ω → 0 masses "
+        f"{masses} kg for Td = {list(delays)} s), which dominates Td = {td0:g} "
+        f"s; the ratio is {ratios}. Threshold: a factor "
+        f"{cfg['visible_ratio']:g}, the smallest difference visible on the "
+        "8-decade axes of figs. 5.2–5.3. It is visible over "
+        f"{100 * r['nonideal_small_delay_visible_fraction']:.0f} % of the band "
+        f"at Td = {td0:g} s.",
         relation="gt"))
     out.append(make_claim(
         "ch5.nonideal_unaffected_band", "§5.5.1, figs. 5.2–5.3", float(cfg["omega_max"]),
         r["nonideal_agreement_limit"], "rad/s", 0.0,
-        "Highest ω up to which the removal of the derivatives 'only affects the transmitted "
-        f"impedance in free motion for small delays': Z-width for all Td and Zin,min for "
-        f"Td > {td0:g} s of (5.23) within a factor {cfg['visible_ratio']:g} of (5.9)+(5.14). "
-        f"The thesis states it over the plotted band (to {cfg['omega_max']:g} rad/s); it holds "
-        f"up to {r['nonideal_agreement_limit']:.3g} rad/s and on "
-        f"{100 * r['nonideal_agreement_fraction']:.0f} % of the log band. Above ~10 rad/s the "
-        f"non-ideal Zin,min tends to a mass Mm/kd,m (Im Zin,min/ω = {r['nonideal_high_mass']:.4f} kg "
-        f"at {cfg['omega_max']:g} rad/s, Td = {td0:g} s; no tan(ωTd) nulls) and the Z-widths "
-        f"differ by up to {r['nonideal_high_zwidth_ratio']:.0f}×.", relation="ge"))
+        "Highest ω up to which the removal of the derivatives 'only affects the "
+        "transmitted impedance in free motion for small delays': Z-width for "
+        f"all Td and Zin,min for Td > {td0:g} s of (5.23) within a factor "
+        f"{cfg['visible_ratio']:g} of (5.9)+(5.14). The thesis states it over "
+        f"the plotted band (to {cfg['omega_max']:g} rad/s); it holds up to "
+        f"{r['nonideal_agreement_limit']:.3g} rad/s and on "
+        f"{100 * r['nonideal_agreement_fraction']:.0f} % of the log band. Above "
+        "~10 rad/s the non-ideal Zin,min tends to a mass Mm/kd,m (Im Zin,min/ω "
+        f"= {r['nonideal_high_mass']:.4f} kg at {cfg['omega_max']:g} rad/s, Td "
+        f"= {td0:g} s; no tan(ωTd) nulls) and the Z-widths differ by up to "
+        f"{r['nonideal_high_zwidth_ratio']:.0f}×.", relation="ge"))
     conv = ", ".join(f"{v:.7f} (ω ≤ {k:g})" for k, v in r["region_convergence"].items())
     ext = r["region_extent"]
     out.append(make_claim(
         "ch5.nonideal_region_inside_unit_disk", "§5.5.1, fig. 5.4", 1.0, r["region_radius"], "", 0.0,
-        f"Radius of the largest origin-centred disk inside the environment stability region of "
-        f"(5.23) at Td = {cfg['region_delay']:g} s, circles for {cfg['region_omega_min']:g} ≤ ω ≤ "
-        f"{cfg['region_omega_max']:g} rad/s ({r['region_n_freq']} frequencies, refined at "
-        f"ω = {r['region_radius_omega']:.2f} rad/s): {r['region_radius']:.5f} < 1, the region "
-        f"is smaller than the unit disk as stated. Convergence in ω: {conv} — the infimum is "
-        f"approached as ω → ∞. The region (star-shaped about the origin) spans Re Γe ∈ "
-        f"[{ext['re'][0]:.3f}, {ext['re'][1]:.3f}], Im Γe ∈ [{ext['im'][0]:.3f}, "
-        f"{ext['im'][1]:.3f}] (fig. 5.4's axes are ±0.5), farthest point {r['region_ray_max']:.3f}, "
-        f"{100 * r['region_area_fraction']:.1f} % of the unit disk's area; the grid and ray "
-        f"constructions disagree at {r['region_star_mismatch']} points away from the boundary. "
-        "The ideal law (5.14) has the unit disk itself (ce = 0, re = 1). Free motion "
-        "(Γe = -1) lies outside the region: the non-ideal Zin,min is active somewhere on the "
-        "band for every delay (min Re Zin,min: "
+        "Radius of the largest origin-centred disk inside the environment "
+        f"stability region of (5.23) at Td = {cfg['region_delay']:g} s, circles "
+        f"for {cfg['region_omega_min']:g} ≤ ω ≤ {cfg['region_omega_max']:g} "
+        f"rad/s ({r['region_n_freq']} frequencies, refined at ω = "
+        f"{r['region_radius_omega']:.2f} rad/s): {r['region_radius']:.5f} < 1, "
+        "the region is smaller than the unit disk as stated. Convergence in ω: "
+        f"{conv} — the infimum is approached as ω → ∞. The region (star-shaped "
+        f"about the origin) spans Re Γe ∈ [{ext['re'][0]:.3f}, "
+        f"{ext['re'][1]:.3f}], Im Γe ∈ [{ext['im'][0]:.3f}, {ext['im'][1]:.3f}] "
+        f"(fig. 5.4's axes are ±0.5), farthest point {r['region_ray_max']:.3f}, "
+        f"{100 * r['region_area_fraction']:.1f} % of the unit disk's area; the "
+        f"grid and ray constructions disagree at {r['region_star_mismatch']} "
+        "points away from the boundary. The ideal law (5.14) has the unit disk "
+        "itself (ce = 0, re = 1). Free motion (Γe = -1) lies outside the "
+        "region: the non-ideal Zin,min is active somewhere on the band for "
+        "every delay (min Re Zin,min: "
         + ", ".join(f"{v:.3g} N·s/m at Td = {k:g} s" for k, v in r["nonideal_min_re_zin_min"].items())
         + "), so stability in free motion is not guaranteed for every passive operator.",
         relation="lt"))
@@ -652,17 +669,19 @@ def claims(r):
         "Tolerance 1e-12: a 5×5 solve per frequency, well conditioned on this band."))
     out.append(make_claim(
         "ch5.benchmark_zin_formula", "eqs. (5.26)–(5.28)", 0.0, r["benchmark_zin_err"], "", 1e-11,
-        "max relative deviation of Zin from the 5×5 port-equation solve from (5.27) with "
-        "Z1 = (Ms s + Bs2 + (1 + α)Ze) || (Bs1 + Ks/s), random passive Ze plus Ze = 0, ∞, "
-        f"Td ∈ {[0.0] + list(delays)} s. (5.27) follows from (5.26) once the coordinating force "
-        "is read as Fs = (Bs1 + Ks/s)(Vsd - Ve); the printed (Vh - Vsd) would use the "
-        "undelayed master velocity at the slave. The printed (5.28) needs brackets: with "
-        "|| binding tighter than +, Zin,max at Td = 0 would be Mm s + Bm + Ms s + Bs2 + Bs1 + "
-        f"Ks/s, up to {r['benchmark_literal_max_ratio']:.1f}× the (5.29) value. α (us = Fs - αFe - "
-        "Bs2 Ve) has no value in §5.6; α = 0 is used. Zin,min and Zin,max (figs. 5.5) do not "
-        f"depend on α ≠ -1 (α = 0.5 changes the network's Zin,min and Z-width by "
-        f"{r['benchmark_alpha_effect']:.0e} relative). "
-        "Tolerance 1e-11: round-off of the solve and of the closed form near its poles.",
+        "max relative deviation of Zin from the 5×5 port-equation solve from "
+        "(5.27) with Z1 = (Ms s + Bs2 + (1 + α)Ze) || (Bs1 + Ks/s), random "
+        f"passive Ze plus Ze = 0, ∞, Td ∈ {[0.0] + list(delays)} s. (5.27) "
+        "follows from (5.26) once the coordinating force is read as Fs = (Bs1 + "
+        "Ks/s)(Vsd - Ve); the printed (Vh - Vsd) would use the undelayed master "
+        "velocity at the slave. The printed (5.28) needs brackets: with || "
+        "binding tighter than +, Zin,max at Td = 0 would be Mm s + Bm + Ms s + "
+        f"Bs2 + Bs1 + Ks/s, up to {r['benchmark_literal_max_ratio']:.1f}× the "
+        "(5.29) value. α (us = Fs - αFe - Bs2 Ve) has no value in §5.6; α = 0 "
+        "is used. Zin,min and Zin,max (figs. 5.5) do not depend on α ≠ -1 (α = "
+        "0.5 changes the network's Zin,min and Z-width by "
+        f"{r['benchmark_alpha_effect']:.0e} relative). Tolerance 1e-11: "
+        "round-off of the solve and of the closed form near its poles.",
         correction="Fs = Ks/s (Vh - Vsd) + Bs1 (Vh - Vsd) read as (Bs1 + Ks/s)(Vsd - Ve), "
                    "and (5.28) grouped as (Ms s + Bs2 + Ze(1 + α)) || (Bs1 + Ks/s), the "
                    "grouping (5.29) implies."))
@@ -680,13 +699,15 @@ def claims(r):
     bz = ", ".join(f"{v:.4f}" for v in r["benchmark_low_zin_min"].values())
     out.append(make_claim(
         "ch5.proposed_lower_zinmin", "§5.6, figs. 5.3 vs 5.5", 1.0, zmin_low, "", 0.0,
-        f"Largest ratio over Td ∈ {list(delays)} s of |Zin,min| of the proposed (non-ideal, "
-        f"(5.23)) to the benchmark at ω = {cfg['omega_min']:g} rad/s: {zmin_low:.4f} < 1. At low "
-        f"frequency the proposed law gives a mass ≈ Td + 0.0113 kg, the benchmark a damper "
-        f"Bm + Bs2 = {cfg['wv_master_damping'] + cfg['wv_slave_damping']:.2f} N·s/m "
-        f"(computed Re Zin,min: {bz}). Fraction of the log band where the proposed Zin,min is "
-        f"lower: {frac} — 'especially for lower frequencies' holds; the exceptions are the "
-        "first resonance peaks of the proposed law near ωTd ≈ π/2 + kπ (1.3–17 rad/s).",
+        f"Largest ratio over Td ∈ {list(delays)} s of |Zin,min| of the proposed "
+        f"(non-ideal, (5.23)) to the benchmark at ω = {cfg['omega_min']:g} "
+        f"rad/s: {zmin_low:.4f} < 1. At low frequency the proposed law gives a "
+        "mass ≈ Td + 0.0113 kg, the benchmark a damper Bm + Bs2 = "
+        f"{cfg['wv_master_damping'] + cfg['wv_slave_damping']:.2f} N·s/m "
+        f"(computed Re Zin,min: {bz}). Fraction of the log band where the "
+        f"proposed Zin,min is lower: {frac} — 'especially for lower "
+        "frequencies' holds; the exceptions are the first resonance peaks of "
+        "the proposed law near ωTd ≈ π/2 + kπ (1.3–17 rad/s).",
         relation="lt"))
     zw_low = min(v["z_width_ratio_low"] for v in cmp.values())
     frac = ", ".join(f"{100 * v['z_width_higher_fraction']:.0f} % (Td = {k:g})" for k, v in cmp.items())
@@ -694,10 +715,11 @@ def claims(r):
                    for td in delays)
     out.append(make_claim(
         "ch5.proposed_higher_zwidth", "§5.6, figs. 5.3 vs 5.5", 1.0, zw_low, "", 0.0,
-        f"Smallest ratio over Td of |Z-width| of the proposed (non-ideal) law to the benchmark "
-        f"at ω = {cfg['omega_min']:g} rad/s: {zw_low:.4f} > 1. Both are springs there: 1/Td for "
-        f"the proposed law, 1/(Td + 1/Ks) for the benchmark (computed {ks} N/m, closed form in "
-        f"brackets), so the margin shrinks to 1/(Ks Td) = 3 % at Td = 1 s. Fraction of the band "
+        "Smallest ratio over Td of |Z-width| of the proposed (non-ideal) law to "
+        f"the benchmark at ω = {cfg['omega_min']:g} rad/s: {zw_low:.4f} > 1. "
+        "Both are springs there: 1/Td for the proposed law, 1/(Td + 1/Ks) for "
+        f"the benchmark (computed {ks} N/m, closed form in brackets), so the "
+        "margin shrinks to 1/(Ks Td) = 3 % at Td = 1 s. Fraction of the band "
         f"where the proposed Z-width is higher: {frac}.", relation="gt"))
     return out
 
@@ -763,7 +785,7 @@ def figures(r, out_dir):
     rad = r["region_radius"]
     circ = r["region_circles"]
     binding = r["region_binding"]
-    for ax, lim in zip(axs, (1.05, 0.5)):
+    for ax, lim in zip(axs, (1.05, 0.5), strict=True):
         tpl.smith_chart(ax, resistances=(0,), reactances=())
         for k in binding[:: max(1, binding.size // 40)]:
             c, rr = circ["centre"][k], circ["radius"][k]
@@ -780,10 +802,11 @@ def figures(r, out_dir):
     axs[0].set_title("(a) Γe plane with the unit passivity circle")
     axs[1].set_title("(b) zoom to fig. 5.4's axes (±0.5)")
     save(fig, "fig5_04_nonideal_region.png",
-         f"Fig. 5.4: environment stability region of the non-ideal controller (5.23) at Td = "
-         f"{r['config']['region_delay']:g} s, the intersection over ω ≤ "
-         f"{r['config']['region_omega_max']:g} rad/s; grey: {len(binding[:: max(1, binding.size // 40)])} "
-         f"of the {binding.size} circles that bind it.")
+         "Fig. 5.4: environment stability region of the non-ideal controller (5.23) "
+         f"at Td = {r['config']['region_delay']:g} s, the intersection over ω ≤ "
+         f"{r['config']['region_omega_max']:g} rad/s; grey: "
+         f"{len(binding[:: max(1, binding.size // 40)])} of the {binding.size} "
+         "circles that bind it.")
 
     perf("fig5_05_wave_variable_performance.png", "benchmark",
          "Fig. 5.5: Zin,min and Z-width of the Anderson–Spong wave-variable controller "

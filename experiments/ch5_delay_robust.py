@@ -234,12 +234,14 @@ def root_claims(growth, roots, critical):
     out.append(make_claim(
         "ch5.critical_delay_523", "beyond the thesis (issue 13), eqs. (5.23)–(5.25)", 0.08,
         critical.delay, "s", 0.005,
-        "Smallest one-way delay with a closed-loop root on jω, (5.23) with the operator "
-        "0.5 s + 5 + 200/s, free motion, ideal derivatives (continuous, exact delay); issue 13 "
-        f"states ≈ 0.08 s (tolerance: its last digit). Crossing at ω = {critical.frequency:.4f} "
-        f"rad/s. Rightmost roots: Td = 0.1 s: {r1.real:+.4f} ± {r1.imag:.4f}j "
-        f"({roots[0.1].unstable} unstable; issue: +0.28 ± 11.2j); Td = 1 s: {r10.real:+.4f} ± "
-        f"{r10.imag:.4f}j ({roots[1.0].unstable} unstable; issue: +0.09 ± 7.6j)."))
+        "Smallest one-way delay with a closed-loop root on jω, (5.23) with the "
+        "operator 0.5 s + 5 + 200/s, free motion, ideal derivatives "
+        "(continuous, exact delay); issue 13 states ≈ 0.08 s (tolerance: its "
+        f"last digit). Crossing at ω = {critical.frequency:.4f} rad/s. "
+        f"Rightmost roots: Td = 0.1 s: {r1.real:+.4f} ± {r1.imag:.4f}j "
+        f"({roots[0.1].unstable} unstable; issue: +0.28 ± 11.2j); Td = 1 s: "
+        f"{r10.real:+.4f} ± {r10.imag:.4f}j ({roots[1.0].unstable} unstable; "
+        "issue: +0.09 ± 7.6j)."))
     return out
 
 
@@ -268,9 +270,10 @@ def claims(r):
     n, rows = _count_lower(r, "contact", small)
     out.append(make_claim(
         "ch5.contact_rmse_proposed_lt_benchmark", "§5.7.2, table 5.2, figs. 5.9–5.10", len(small), n,
-        "", 0, f"Delays (of {small}) at which the proposed controller's force RMSE% in contact "
-        f"(|Fh − Fe| relative to Fe, samples with Fe > 0.05 N) is below the benchmark's: {rows}. "
-        "Thesis (hardware): 22.12 vs 50.46 % (1 ms), 31.02 vs 48.47 % (0.1 s)."))
+        "", 0, f"Delays (of {small}) at which the proposed controller's force RMSE% in "
+               "contact (|Fh − Fe| relative to Fe, samples with Fe > 0.05 N) is below "
+               f"the benchmark's: {rows}. Thesis (hardware): 22.12 vs 50.46 % (1 ms), "
+               "31.02 vs 48.47 % (0.1 s)."))
     at5 = [r["runs"][(s, c, 5.0)] for s in ("free", "contact") for c in CONTROLLERS]
     stable = sum(x["status"] == "completed" for x in at5)
     out.append(make_claim(
@@ -290,10 +293,10 @@ def claims(r):
     out.append(make_claim(
         "ch5.free_motion_force_grows_with_delay", "§5.7.2, eq. (5.22), fig. 5.7", thesis_ratio, grows,
         "", thesis_ratio / 2,
-        "Tolerance: a factor 2 around the thesis's 2/0.06 (hardware vs a linear model; the thesis "
-        "itself attributes the excess force to nonlinearities). "
-        f"Peak operator force at Td = {max(ok):g} s over Td = {min(ok):g} s (stable runs only), "
-        "proposed controller, free motion: "
+        "Tolerance: a factor 2 around the thesis's 2/0.06 (hardware vs a linear "
+        "model; the thesis itself attributes the excess force to "
+        f"nonlinearities). Peak operator force at Td = {max(ok):g} s over Td = "
+        f"{min(ok):g} s (stable runs only), proposed controller, free motion: "
         + ", ".join(f"Td = {td:g}: {prop[td]['fh_peak']:.3f} N" for td in ok)
         + " (thesis: 0.06 → 2 N for 0.001 → 5 s). Apparent mass Im(F/V)/ω at 0.5 Hz, simulated "
         f"vs the filtered two-port's Zin,min: {masses}; (5.22) predicts ≈ Td + 0.0113 kg only "

@@ -147,42 +147,47 @@ def analysis_claims(r, td, cfg):
     out.append(make_claim(
         "ch6.position_bd_bound", "eqs. (6.4)–(6.6)", K * T / 2 + B, pb.value, "N·s/m",
         1e-9 * (K * T / 2 + B),
-        f"sup over ω ∈ (0, π/T] of the general condition (6.4) with the BD wall, K = {K:g} N/m, "
-        f"B = {B:g} N·s/m, T = {T:g} s ({pb.location}, ω = {pb.omega:.4g} rad/s); thesis value is "
-        "(6.6) KT/2 + B evaluated at these parameters. Tolerance: round-off (1e-9 relative). "
-        f"(6.5) follows from (6.4): max relative deviation {checks['6.5'].max_relative_deviation:.1e}. "
-        "The exact loop agrees: see ch6.released_device_critical_b, ch6.bound_sufficient_monte_carlo."))
+        "sup over ω ∈ (0, π/T] of the general condition (6.4) with the BD wall, "
+        f"K = {K:g} N/m, B = {B:g} N·s/m, T = {T:g} s ({pb.location}, ω = "
+        f"{pb.omega:.4g} rad/s); thesis value is (6.6) KT/2 + B evaluated at "
+        "these parameters. Tolerance: round-off (1e-9 relative). (6.5) follows "
+        "from (6.4): max relative deviation "
+        f"{checks['6.5'].max_relative_deviation:.1e}. The exact loop agrees: "
+        "see ch6.released_device_critical_b, ch6.bound_sufficient_monte_carlo."))
     pt = w[("position", _TU, "accurate")]
     crit, text = _released(td, "position", _TU, cfg)
     out.append(make_claim(
         "ch6.position_tustin_bound", "eq. (6.7)", K * T / 2 - B, crit, "N·s/m",
         1e-6 * (K * T / 2 + B),
-        f"Critical b of the exact loop, released device, position-sampled Tustin wall: {text} "
-        "(inf: no b makes the loop asymptotically stable — the Tustin derivative "
-        "(2/T)(1 − z⁻¹)/(1 + z⁻¹) has a pole at z = −1, the Nyquist frequency, which the closed "
-        f"loop keeps on the unit circle). The analytic sup of (6.4) is {pt.value:.6g} = KT/2 − B "
+        "Critical b of the exact loop, released device, position-sampled Tustin "
+        f"wall: {text} (inf: no b makes the loop asymptotically stable — the "
+        "Tustin derivative (2/T)(1 − z⁻¹)/(1 + z⁻¹) has a pole at z = −1, the "
+        "Nyquist frequency, which the closed loop keeps on the unit circle). "
+        f"The analytic sup of (6.4) is {pt.value:.6g} = KT/2 − B "
         f"({pt.location}), so (6.7) follows from (6.4) (deviation "
-        f"{checks['6.7'].max_relative_deviation:.1e}); the small-gain condition cannot see a "
-        "marginal pole of H(z)."))
+        f"{checks['6.7'].max_relative_deviation:.1e}); the small-gain condition "
+        "cannot see a marginal pole of H(z)."))
     vb = w[("velocity", _BD, "accurate")]
     crit, text = _released(td, "velocity", _BD, cfg)
     out.append(make_claim(
         "ch6.velocity_bd_always_stable", "eqs. (6.13)–(6.15)", 0.0, crit, "N·s/m", 1e-9,
-        f"Critical b of the exact loop, released device, velocity-sampled BD wall "
-        f"Hv = KT/(1 − z⁻¹) + B: {text}. The frequency-domain sup of (6.13) is {vb.value:.3g} "
-        f"({vb.location}, b(ω) = −B cos²(ωT/2)), as (6.15) says, but the exact loop needs b > 0 "
-        "for a light device: (6.13) rests on app. C's convexity step, which fails for velocity "
-        "sampling because the alias-sum terms 1/(ω + nωs) change sign.", relation="le"))
+        "Critical b of the exact loop, released device, velocity-sampled BD "
+        f"wall Hv = KT/(1 − z⁻¹) + B: {text}. The frequency-domain sup of "
+        f"(6.13) is {vb.value:.3g} ({vb.location}, b(ω) = −B cos²(ωT/2)), as "
+        "(6.15) says, but the exact loop needs b > 0 for a light device: (6.13) "
+        "rests on app. C's convexity step, which fails for velocity sampling "
+        "because the alias-sum terms 1/(ω + nωs) change sign.", relation="le"))
     vt = w[("velocity", _TU, "accurate")]
     c17 = checks["6.17"]
     crit, text = _released(td, "velocity", _TU, cfg)
     out.append(make_claim(
         "ch6.velocity_tustin_bound", "eqs. (6.16)–(6.17)", K * T / 2 - B, crit, "N·s/m",
         1e-6 * (K * T / 2 + B),
-        f"Critical b of the exact loop, released device, velocity-sampled Tustin wall: {text}; "
-        f"the sup of (6.13) is {vt.value:.6g} ({vt.location}): KT/2 − B. The printed "
-        f"frequency-dependent (6.17) does not follow (max deviation {c17.max_deviation:.3g} N·s/m "
-        f"at ωT = {c17.at_omega_t:.3g}): {c17.correction}. Tolerance 1e-6 relative: the "
+        "Critical b of the exact loop, released device, velocity-sampled Tustin "
+        f"wall: {text}; the sup of (6.13) is {vt.value:.6g} ({vt.location}): "
+        "KT/2 − B. The printed frequency-dependent (6.17) does not follow (max "
+        f"deviation {c17.max_deviation:.3g} N·s/m at ωT = "
+        f"{c17.at_omega_t:.3g}): {c17.correction}. Tolerance 1e-6 relative: the "
         "eigenvalue bisection's precision.",
         correction="(6.17) as printed puts cos²(ωT/2) on KT/2 only; the bound uses the derived "
                    "cos²(ωT/2)(KT/2 − B)."))
@@ -263,28 +268,33 @@ def time_domain_claims(r, cfg):
         "Largest critical device damping of the released device (Zh = 0), position/BD, over "
         f"m ∈ {list(cfg.device_masses)} kg: " + ", ".join(
             f"m = {m:g}: {rel[(m, 'position', _BD)]:.4f}" for m in cfg.device_masses)
-        + f" N·s/m (eigenvalues of the exact ZOH loop); the Drake-simulation bisection agrees to "
-        f"{agree:.1e} relative on the simulated cases. Colgate's bound KT/2 + B must be ≥ it "
-        "(it covers every passive operator, the released device included).", relation="le"))
+        + " N·s/m (eigenvalues of the exact ZOH loop); the Drake-simulation "
+          f"bisection agrees to {agree:.1e} relative on the simulated cases. "
+          "Colgate's bound KT/2 + B must be ≥ it (it covers every passive "
+          "operator, the released device included).", relation="le"))
     out.append(make_claim(
         "ch6.approximate_model_unreliable", "§6.3.2–§6.3.3, eq. (6.10)", 1.0, r["worst_rho"], "", 0.0,
-        f"At b = {r['b_mid']:.3f} N·s/m the approximate (1/T) condition holds (its bound is "
-        f"{r['approx_bound']:.3f}) but the exact loop with the passive hand {r['worst_op']} has "
-        f"spectral radius {r['worst_rho']:.4f} > 1: the approximate model admits unstable designs.",
+        f"At b = {r['b_mid']:.3f} N·s/m the approximate (1/T) condition holds "
+        f"(its bound is {r['approx_bound']:.3f}) but the exact loop with the "
+        f"passive hand {r['worst_op']} has spectral radius {r['worst_rho']:.4f} "
+        "> 1: the approximate model admits unstable designs.",
         relation="gt"))
     mc = r["mc"]
     out.append(make_claim(
         "ch6.bound_sufficient_monte_carlo", "eq. (6.6)", 0, mc["unstable"], "samples", 0,
-        f"Unstable samples among {mc['n']} random passive hands (log-uniform mh ∈ [1e-3, 2] kg, "
-        f"bh ∈ [1e-3, 50] N·s/m, kh ∈ [1, 1e6] N/m) at b = {cfg.bound_margin:g} × (KT/2 + B), "
-        f"m = {cfg.device_masses[0]:g} kg, position/BD; largest spectral radius {mc['max_rho']:.6f} "
-        f"(file {mc['file']}, seed {cfg.monte_carlo_seed}, 2 worker processes)."))
+        f"Unstable samples among {mc['n']} random passive hands (log-uniform mh "
+        "∈ [1e-3, 2] kg, bh ∈ [1e-3, 50] N·s/m, kh ∈ [1, 1e6] N/m) at b = "
+        f"{cfg.bound_margin:g} × (KT/2 + B), m = {cfg.device_masses[0]:g} kg, "
+        f"position/BD; largest spectral radius {mc['max_rho']:.6f} (file "
+        f"{mc['file']}, seed {cfg.monte_carlo_seed}, 2 worker processes)."))
     out.append(make_claim(
         "ch6.bound_tightness", "eq. (6.6)", 1.0, r["worst_op_critical"] / r["bound"], "", 0.05,
-        f"Critical b with the worst hand found at b = {r['b_mid']:.3f} ({r['worst_op']}), over the "
-        f"bound KT/2 + B = {r['bound']:g}: the bound is tight if this is ≈ 1 (tolerance 5 %). Worst "
-        f"radius found at 0.99 × bound: {r['rho_below']:.5f} (a local, seeded search; a value < 1 "
-        "is evidence, not proof, that the bound is slightly conservative there)."))
+        f"Critical b with the worst hand found at b = {r['b_mid']:.3f} "
+        f"({r['worst_op']}), over the bound KT/2 + B = {r['bound']:g}: the "
+        "bound is tight if this is ≈ 1 (tolerance 5 %). Worst radius found at "
+        f"0.99 × bound: {r['rho_below']:.5f} (a local, seeded search; a value < "
+        "1 is evidence, not proof, that the bound is slightly conservative "
+        "there)."))
     rel_pairs = [(m, meth) for m in cfg.device_masses for meth in (_BD, _TU)]
     wins = sum(rel[(m, "velocity", meth)] <= rel[(m, "position", meth)] for m, meth in rel_pairs)
     wins += sum(vel <= pos for _, pos, vel in r["pairs"])
@@ -294,13 +304,15 @@ def time_domain_claims(r, cfg):
     bd_pairs = [(p, v) for meth, p, v in r["pairs"] if meth == _BD]
     out.append(make_claim(
         "ch6.velocity_less_conservative", "§6.4, §6.5", 1.0, wins / total, "", 0.0,
-        f"Fraction of cases where velocity sampling needs no more device damping than position "
-        f"sampling (same wall method): released device — {detail} (N·s/m; inf: no b stabilises, "
-        f"the Tustin position wall has a pole at z = −1); {len(r['pairs'])} random passive hands — "
-        f"velocity ≤ position in {sum(v <= p for _, p, v in r['pairs'])} (BD: "
-        f"{sum(v <= p for p, v in bd_pairs)} of {len(bd_pairs)}). The thesis's frequency-domain "
-        "argument for velocity sampling rests on app. C's convexity step, which fails when the "
-        "alias-sum terms change sign (see teleop_drake.haptics.bounds).", relation="ge"))
+        "Fraction of cases where velocity sampling needs no more device damping "
+        f"than position sampling (same wall method): released device — {detail} "
+        "(N·s/m; inf: no b stabilises, the Tustin position wall has a pole at z "
+        f"= −1); {len(r['pairs'])} random passive hands — velocity ≤ position "
+        f"in {sum(v <= p for _, p, v in r['pairs'])} (BD: "
+        f"{sum(v <= p for p, v in bd_pairs)} of {len(bd_pairs)}). The thesis's "
+        "frequency-domain argument for velocity sampling rests on app. C's "
+        "convexity step, which fails when the alias-sum terms change sign (see "
+        "teleop_drake.haptics.bounds).", relation="ge"))
     return out
 
 
@@ -339,9 +351,9 @@ def analysis_figures(r, writer, device_mass=0.1, n_curves=4):
         for col, s in enumerate(surfaces):
             equations = s.spec.caption.split(": ")[-1].split(", ")
             exact_row = [model for _, _, model in s.spec.curves].index("accurate")
-            for row, (label, method, model) in enumerate(s.spec.curves):
+            for row, (label, method, _model) in enumerate(s.spec.curves):
                 ax = axs[row, col]
-                for shade, j in zip(shades, picks):
+                for shade, j in zip(shades, picks, strict=True):
                     ax.plot(s.omega_t, s.curves[label][:, j], color=shade, ls="-")
                     ax.plot(s.omega_t, s.printed[label][:, j], color=shade, ls=":", lw=1.4)
                     if row != exact_row or j == picks[0]:
@@ -363,7 +375,7 @@ def analysis_figures(r, writer, device_mass=0.1, n_curves=4):
             axs[-1, col].set_xlabel(axis_label("ωT", "rad"))
         swatches = [Line2D([], [], color=shade, ls="-",
                            label=f"{sym} = {format_number(s0.swept_values[j])} {unit}")
-                    for shade, j in zip(shades, picks)]
+                    for shade, j in zip(shades, picks, strict=True)]
         kinds = [Line2D([], [], color="0.3", ls="-", label="general condition"),
                  Line2D([], [], color="0.3", ls=":", lw=1.4, label="printed form"),
                  Line2D([], [], color="0.3", ls="--", lw=0.8,

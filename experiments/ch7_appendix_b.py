@@ -1061,7 +1061,7 @@ def figures(result, writer):
                 f"Fig. B.2: absolute a-priori prediction error |y_k − φ_kᵀθ̂_(k−1)|, BLMS "
                 f"and BLMF, L = {l10}; right: zoomed, dotted line |e| = 1 ({seed_text}).")
     fig, axs = subplots(2, 1, columns=1, aspect=0.9, sharex=True)
-    for ax, m in zip(axs, ("BLMS", "BLMF")):
+    for ax, m in zip(axs, ("BLMS", "BLMF"), strict=True):
         ax.plot(k, tracks[l10][m].gain, **_STYLE[m])
         ax.set_ylabel(f"λ_g ({m})")
         ax.grid(True)
@@ -1099,7 +1099,7 @@ def figures(result, writer):
                 "the start and θ̂2 after the jump at k = 100, for each c "
                 f"({seed_text}).")
     fig, axs = subplots(1, len(cfg.windows), aspect=0.4, squeeze=False)
-    for ax, window in zip(axs[0], cfg.windows):
+    for ax, window in zip(axs[0], cfg.windows, strict=True):
         data = [result["spread"][window][m][f"conv_{PRIMARY}"]["values"] for m in METHODS]
         ax.boxplot(data)
         ax.set_xticks(range(1, len(METHODS) + 1), METHODS)

@@ -431,7 +431,7 @@ def run_data_sets(tasks, workers, progress=print):
         with cf.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
             outputs = list(pool.map(_call, calls))
     values, task_seconds = {}, {}
-    for (key, *_), (value, seconds) in zip(tasks, outputs):
+    for (key, *_), (value, seconds) in zip(tasks, outputs, strict=True):
         values[key] = value
         task_seconds["/".join(str(k) for k in key)] = seconds
     return values, task_seconds

@@ -1050,7 +1050,9 @@ def _material_figures(result, writer):
         runs = [("seed 0", trace)] + [
             (f"seed {s}", r["trace"])
             for s, r in zip(
-                result["cfg"].repetition_seeds, result["repetitions"][material]
+                result["cfg"].repetition_seeds,
+                result["repetitions"][material],
+                strict=True,
             )
         ]
         for k, (label, tr) in enumerate(runs):

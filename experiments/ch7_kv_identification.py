@@ -145,7 +145,7 @@ def contact_episodes(in_contact):
     """
     c = np.asarray(in_contact, dtype=int)
     edges = np.flatnonzero(np.diff(np.r_[0, c, 0]))
-    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)]
 
 
 def convergence_time(estimate, reference, period, band):
@@ -886,6 +886,7 @@ def _signals_axes(axs, trace):
         (1e3 * trace["true_x"], trace["v"], trace["F"]),
         ("penetration", "velocity", "force"),
         ("mm", "m/s", "N"),
+        strict=True,
     ):
         ax.plot(t, y, "k", lw=0.6)
         ax.set_ylabel(plotting.axis_label(quantity, unit))

@@ -553,13 +553,14 @@ def controllability_results(cfg, writer):
     claims = [make_claim(
         "ch8.rigid_controllable", "§8.5.2, eqs. (8.11)–(8.13)", 4.0, float(rs.rank), "",
         0.0,
-        f"Rank of Ψ = [g1, g2, [f, g1], [f, g2]] of (8.6)–(8.9), computed symbolically with "
-        f"unknown tissue forces FNi(α, θ): det Ψ = {rs.determinant_physical} ≠ 0 for every "
-        f"state, so rank 4 everywhere (matches (8.13) up to the sign of the brackets: the "
-        f"printed (8.12) drops the minus sign of its own definition [f, g] = ∂g/∂X f − ∂f/∂X g; "
-        f"rank unaffected). The rigid MultibodyPlant with the same tissue springs at the "
-        f"nominal point: rank {study.rigid_numeric.raw.rank}, scaled cond "
-        f"{study.rigid_numeric.scaled.condition_number:.3g}.")]
+        "Rank of Ψ = [g1, g2, [f, g1], [f, g2]] of (8.6)–(8.9), computed "
+        "symbolically with unknown tissue forces FNi(α, θ): det Ψ = "
+        f"{rs.determinant_physical} ≠ 0 for every state, so rank 4 everywhere "
+        "(matches (8.13) up to the sign of the brackets: the printed (8.12) "
+        "drops the minus sign of its own definition [f, g] = ∂g/∂X f − ∂f/∂X g; "
+        "rank unaffected). The rigid MultibodyPlant with the same tissue "
+        f"springs at the nominal point: rank {study.rigid_numeric.raw.rank}, "
+        f"scaled cond {study.rigid_numeric.scaled.condition_number:.3g}.")]
     matlab = [row["matlab_rank"] for row in linear]
     scaled = [row["scaled_rank"] for row in linear]
     balanced = [row["balanced_rank"] for row in linear]
@@ -567,17 +568,19 @@ def controllability_results(cfg, writer):
     raw_cond = [row["raw_cond"] for row in linear]
     claims.append(make_claim(
         "ch8.flexible_linear_rank", "§8.7.2, eq. (8.27)", 8.0, float(min(scaled)), "", 0.0,
-        f"Rank of the linearised Kalman matrix (8.27) over {len(linear)} points (nominal "
-        f"§8.7.2 point and one-at-a-time deviations). The thesis's symptom reproduces on the raw "
-        f"SI pair: MATLAB-tolerance rank {min(matlab)}–{max(matlab)}, cond "
-        f"{min(raw_cond):.2g}–{max(raw_cond):.2g}, Drake IsControllable False. It is a scaling "
-        f"artefact, not structure: with lengths in link lengths, time in √(m/k), forces in kL "
-        f"the rank is {min(scaled)}–{max(scaled)} (the value here is the minimum), balanced "
-        f"{min(balanced)}–{max(balanced)}, the orthogonal staircase finds 8 even on the raw "
-        f"pair, and the PBH test's smallest relative σ_min([A − λI, B]) is "
-        f"{min(pbh):.2g}–{max(pbh):.2g} (≈ 1e10 machine epsilons; weakest at the three "
-        f"node–tissue modes near √(k/m)). Verdict: the linearised flexible needle is "
-        f"controllable at every point.", relation="lt"))
+        f"Rank of the linearised Kalman matrix (8.27) over {len(linear)} points "
+        "(nominal §8.7.2 point and one-at-a-time deviations). The thesis's "
+        "symptom reproduces on the raw SI pair: MATLAB-tolerance rank "
+        f"{min(matlab)}–{max(matlab)}, cond "
+        f"{min(raw_cond):.2g}–{max(raw_cond):.2g}, Drake IsControllable False. "
+        "It is a scaling artefact, not structure: with lengths in link lengths, "
+        f"time in √(m/k), forces in kL the rank is {min(scaled)}–{max(scaled)} "
+        "(the value here is the minimum), balanced "
+        f"{min(balanced)}–{max(balanced)}, the orthogonal staircase finds 8 "
+        "even on the raw pair, and the PBH test's smallest relative σ_min([A − "
+        f"λI, B]) is {min(pbh):.2g}–{max(pbh):.2g} (≈ 1e10 machine epsilons; "
+        "weakest at the three node–tissue modes near √(k/m)). Verdict: the "
+        "linearised flexible needle is controllable at every point.", relation="lt"))
     cnl = [row["cnl_certified_rank"] for row in table]
     acc = [row["accessibility_certified_rank"] for row in table]
     claims.append(make_claim(
@@ -594,13 +597,15 @@ def controllability_results(cfg, writer):
     claims.append(make_claim(
         "ch8.controllability_condition_number", "§8.7.2", 1e16,
         float(nominal["raw_cond"]), "", 0.0,
-        f"Condition number (2-norm) of the raw SI Kalman matrix at the nominal point; the thesis "
-        f"reports 1e13–1e16 in MATLAB. Ours is {nominal['raw_cond']:.2g} (range "
-        f"{min(raw_cond):.2g}–{max(raw_cond):.2g} over the points): the raw number measures "
-        f"the units (0.25 g links make input columns ~1e6× the position rows and A^k grows "
-        f"like (6e3 rad/s)^k), not controllability — scaled {nominal['scaled_cond']:.2g}, "
-        f"balanced {nominal['balanced_cond']:.2g}. The thesis's needle parameters [73] are "
-        f"not given, so its exact magnitude cannot be reproduced.", relation="le",
+        "Condition number (2-norm) of the raw SI Kalman matrix at the nominal "
+        "point; the thesis reports 1e13–1e16 in MATLAB. Ours is "
+        f"{nominal['raw_cond']:.2g} (range "
+        f"{min(raw_cond):.2g}–{max(raw_cond):.2g} over the points): the raw "
+        "number measures the units (0.25 g links make input columns ~1e6× the "
+        "position rows and A^k grows like (6e3 rad/s)^k), not controllability — "
+        f"scaled {nominal['scaled_cond']:.2g}, balanced "
+        f"{nominal['balanced_cond']:.2g}. The thesis's needle parameters [73] "
+        "are not given, so its exact magnitude cannot be reproduced.", relation="le",
         ))
     # Figures: singular values of the nominal Kalman matrix, ranks per point.
     p0 = study.points[0].linear
@@ -794,7 +799,7 @@ def steering_figures(r, writer):
                                              ("stiffness", "tissue stiffness factor (E, K_T)"))):
             pts = sorted((v, k) for kind, v, k in rows if kind == key)
             if pts:
-                axs[1].plot(*zip(*pts), marker="o", label=ax_label, **plotting.series(i + 1))
+                axs[1].plot(*zip(*pts, strict=True), marker="o", label=ax_label, **plotting.series(i + 1))
         axs[1].set_xlabel("λ (deg) / stiffness factor")
         axs[1].set_ylabel(plotting.axis_label("fitted curvature κ inside", "1/m"))
         axs[1].grid(True)
@@ -885,7 +890,7 @@ def mesh_check(r):
     names = ("flexible_bevel", "study_base")
     cs = [r["configs"][n] for n in names]
     return {"nodes": [c.tissue.nx * c.tissue.ny for c in cs],
-            "curvature": [steering(r[n], c)["fit"].curvature for n, c in zip(names, cs)]}
+            "curvature": [steering(r[n], c)["fit"].curvature for n, c in zip(names, cs, strict=True)]}
 
 
 def _results(r):
