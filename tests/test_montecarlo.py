@@ -717,7 +717,7 @@ def test_vectorised_seeds_and_generators_are_numpys(master):
 
     seeds = sample_seeds(master, 3, 403).tolist()
     assert seeds == [sample_seed(master, i) for i in range(3, 403)]
-    for seed, state in zip(seeds, generator_states(seeds)):
+    for seed, state in zip(seeds, generator_states(seeds), strict=True):
         assert state == np.random.PCG64(seed).state
     # A seed below 2**32 has one entropy word: left to numpy (None).
     assert generator_states([2**32 - 1, 2**32]) == [None, np.random.PCG64(2**32).state]

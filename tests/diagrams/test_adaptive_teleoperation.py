@@ -175,12 +175,12 @@ def test_closed_loop_gain_follows_the_schedule(closed_loop):
     np.testing.assert_array_equal(gains, core.run(sch.initial_gain, read))
     # the rule of the issue: never a rise while M(g_{j−1}) (margins read at j) < τ
     previous = np.concatenate([[sch.initial_gain], gains[:-1]])
-    below = np.array([core.margin_at(g, m) < sch.threshold for g, m in zip(previous, read)])
+    below = np.array([core.margin_at(g, m) < sch.threshold for g, m in zip(previous, read, strict=True)])
     assert below.any(), "the hard inclusion must drive the margin below the threshold"
     assert np.all(gains[below] <= previous[below])
     # the scheduler's current_margin is M(g_j) with the margins it read
     np.testing.assert_array_equal(
-        res.current_margin, [core.margin_at(g, m) for g, m in zip(gains, read)])
+        res.current_margin, [core.margin_at(g, m) for g, m in zip(gains, read, strict=True)])
 
 
 def test_closed_loop_reacts_to_the_hard_inclusion(closed_loop):

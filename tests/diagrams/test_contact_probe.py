@@ -153,7 +153,7 @@ def test_tracks_the_reference_out_of_contact_exactly():
     # after the ramp): |e| ≤ Σ a_i |S(e^{jω_i T})|, S the loop's sensitivity.
     z = np.exp(1j * np.array([4.0, 11.0, 15.0]) * T)
     bound = 0.0
-    for zi, a in zip(z, [1e-3, 1.8e-3, 1.8e-3]):
+    for zi, a in zip(z, [1e-3, 1.8e-3, 1.8e-3], strict=True):
         h = np.linalg.solve(zi * np.eye(6) - M, N)[0, 0]  # x/x_d
         bound += a * abs(1 - h)
     late = run.t > 2.7

@@ -108,7 +108,10 @@ def test_held_wall_one_step(sampling, method):
 
 
 def test_initial_state_is_consistent():
-    """The wall's first estimate equals the device's true value (docstring of wall_initial_state)."""
+    """The wall's first estimate equals the device's true value.
+
+    As the docstring of wall_initial_state states.
+    """
     x0, v0, T = 2e-3, 0.1, 1e-3
     bd = VirtualWallParams(1e4, 20.0, T, "position", "backward_difference")
     assert (x0 - wall_initial_state(bd, x0, v0)) / T == pytest.approx(v0, rel=1e-12)
@@ -141,7 +144,10 @@ def test_force_is_held_from_the_current_sample():
 
 
 def reference(cfg, n):
-    """Exact ZOH recursion from scipy, with the walls written as in the thesis (module docstring)."""
+    """Exact ZOH recursion from scipy, with the walls written as in the thesis.
+
+    The walls are those of the module docstring.
+    """
     m, b = cfg.device_mass, cfg.device_damping
     op = cfg.operator
     mh, bh, kh = (op.mass, op.damping, op.stiffness) if op is not None else (0.0, 0.0, 0.0)

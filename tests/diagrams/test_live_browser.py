@@ -1,9 +1,10 @@
 """The live view in a real browser: headless Chromium (Playwright) on `teleop-drake live`.
 
 The live view runs in a child process (the CLI's ``main``, as a user starts
-it, in a fork of the test process); the browser loads its Meshcat URL, checks that the scene holds the named
-objects, drags two sliders with the mouse and reads, from the process's
-status lines, the values the simulation read back from its Context.
+it, in a fork of the test process); the browser loads its Meshcat URL, checks
+that the scene holds the named objects, drags two sliders with the mouse and
+reads, from the process's status lines, the values the simulation read back
+from its Context.
 Skipped where Chromium or Playwright is missing (``.ci/run`` installs both).
 """
 

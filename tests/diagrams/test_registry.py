@@ -46,7 +46,7 @@ def test_one_run_path_one_result_type_deterministic(name):
         assert len(sig.units) == values.shape[0], sig_name
         assert np.all(np.isfinite(values)), sig_name
         np.testing.assert_array_equal(sig.values, b.signals[sig_name].values)
-    for sig_name, row in handles.monitored_signals:
+    for sig_name, _row in handles.monitored_signals:
         assert sig_name in a.signals
 
 

@@ -83,7 +83,10 @@ def test_limit_nan_state_is_unstable_not_completed():
 
 
 def test_slowly_growing_oscillation_is_not_completed_without_comment():
-    """Td = 0.1 s free motion (bench_teleop_rtf: ≈ 0.2 Hz, doubling every ≈ 2 s) stays < 1 m for 8 s."""
+    """Td = 0.1 s free motion stays < 1 m for 8 s.
+
+    bench_teleop_rtf: ≈ 0.2 Hz, doubling every ≈ 2 s.
+    """
     cfg = TeleoperationConfig(delay=0.1)
     r = simulate(*MakeTeleoperationDiagram(cfg, duration=8.0), 8.0)
     assert r.status == "completed"

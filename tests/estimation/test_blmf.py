@@ -35,9 +35,9 @@ def exact_coefficients(a, e):
     fe = [Fraction(x) for x in np.asarray(e).tolist()]
     return (
         sum(x**4 for x in fa),
-        -3 * sum(x**3 * y for x, y in zip(fa, fe)),
-        3 * sum(x**2 * y**2 for x, y in zip(fa, fe)),
-        -sum(x * y**3 for x, y in zip(fa, fe)),
+        -3 * sum(x**3 * y for x, y in zip(fa, fe, strict=True)),
+        3 * sum(x**2 * y**2 for x, y in zip(fa, fe, strict=True)),
+        -sum(x * y**3 for x, y in zip(fa, fe, strict=True)),
     )
 
 

@@ -71,7 +71,7 @@ def test_generate_trial_draws_inputs_then_noise():
 def test_trial_seeds_are_prefix_stable():
     a = appb.trial_seeds(7, 3)
     b = appb.trial_seeds(7, 5)
-    for sa, sb in zip(a, b):
+    for sa, sb in zip(a, b, strict=False):  # a is a prefix of b
         assert np.array_equal(sa.generate_state(4), sb.generate_state(4))
 
 

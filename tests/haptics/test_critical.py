@@ -1,4 +1,6 @@
-"""Critical device damping of the sampled virtual wall: eigenvalues vs Drake, closed forms, worst hands.
+"""Critical device damping of the sampled virtual wall.
+
+Eigenvalues vs Drake, closed forms, worst hands.
 
 References: thesis §6.3 (figs. 6.1 and 6.4; (6.5)–(6.7), (6.14)–(6.17)). The
 released-device thresholds are derived in

@@ -217,9 +217,11 @@ def test_schedule_is_deterministic_per_seed():
         draw_delay_schedule(no_jitter, 500, seed=3).lost, a.lost
     )
     # And the simulated outputs follow.
-    run = lambda seed: _run_counter_through(
-        lambda bld: AddJitteryDelayLine(bld, params, 1, 100, seed, "net"), 100
-    )
+    def run(seed):
+        return _run_counter_through(
+            lambda bld: AddJitteryDelayLine(bld, params, 1, 100, seed, "net"), 100
+        )
+
     np.testing.assert_array_equal(run(3), run(3))
     assert not np.array_equal(run(3), run(4))
 

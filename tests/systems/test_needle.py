@@ -167,7 +167,7 @@ def test_rigid_mass_matrix_against_8_3_and_8_4():
     params = NeedleParams(rigid=True)
     plant, _ = MakeNeedlePlant(params)
     context = plant.CreateDefaultContext()
-    m, L, I, mc = (
+    m, L, link_inertia, mc = (
         params.link_mass,
         params.link_length,
         params.link_inertia,
@@ -177,7 +177,7 @@ def test_rigid_mass_matrix_against_8_3_and_8_4():
         plant.SetPositions(context, [alpha, theta])
         M = plant.CalcMassMatrix(context)
         np.testing.assert_allclose(M[0, 0], 3 * m + mc, rtol=1e-14)
-        np.testing.assert_allclose(M[1, 1], 14 * m * L**2 + 3 * I, rtol=1e-14)
+        np.testing.assert_allclose(M[1, 1], 14 * m * L**2 + 3 * link_inertia, rtol=1e-14)
         np.testing.assert_allclose(
             M[0, 1], -6 * m * L * np.sin(theta), rtol=1e-12, atol=1e-20
         )
@@ -189,8 +189,8 @@ def test_rigid_mass_matrix_against_8_3_and_8_4():
     for theta, alpha in [(0.0, 0.0), (np.pi / 4, 0.02)]:
         plant.SetPositions(context, [theta, alpha])
         M = plant.CalcMassMatrix(context)
-        inertia = sum(m * (alpha + i * L) ** 2 for i in (1, 2, 3)) + 3 * I
-        inertia += mc * alpha**2 + box_izz + I  # carriage, then pivot arm
+        inertia = sum(m * (alpha + i * L) ** 2 for i in (1, 2, 3)) + 3 * link_inertia
+        inertia += mc * alpha**2 + box_izz + link_inertia  # carriage, then pivot arm
         np.testing.assert_allclose(M[1, 1], 3 * m + mc, rtol=1e-14)
         np.testing.assert_allclose(M[0, 0], inertia, rtol=1e-12)
         assert abs(M[0, 1]) < 1e-18
@@ -198,10 +198,10 @@ def test_rigid_mass_matrix_against_8_3_and_8_4():
 
 def _thesis_kinetic_energy(params, alpha_dot, theta_dot):
     """Eq. (8.2) for n links, plus the carriage translating with α̇."""
-    m, L, I = params.link_mass, params.link_length, params.link_inertia
+    m, L, link_inertia = params.link_mass, params.link_length, params.link_inertia
     n = params.n_links
     links = sum(m * (alpha_dot**2 + (i * L * theta_dot) ** 2) for i in range(1, n + 1))
-    return 0.5 * links + 0.5 * n * I * theta_dot**2
+    return 0.5 * links + 0.5 * n * link_inertia * theta_dot**2
 
 
 def test_kinetic_energy_8_2_holds_only_where_documented():

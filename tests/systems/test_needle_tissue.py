@@ -268,7 +268,7 @@ def test_static_coupling_equals_condensed_stiffness(tissue):
     tau = tau + point_generalized_force(needle, q, 2, L, -Fw[2:] - P * np.array([0, -1.0]))
     got = sys_.get_generalized_force_output_port().Eval(ctx)
     np.testing.assert_allclose(got, tau, rtol=STATIC_TOL, atol=STATIC_TOL * np.abs(tau).max())
-    summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx)))
+    summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx), strict=True))
     assert summary["stick_node"] == 2 and summary["cut_count"] == 2
     assert summary["tip_axial_force"] == pytest.approx(-Fw[3] + P, rel=1e-9)   # −F·d, d = −e_y
     assert summary["friction_force"] == 0.0      # v = 0: inside the stick band, at its centre
@@ -349,7 +349,7 @@ def test_engage_then_cut_events(tissue):
     q_push = q.copy()
     q_push[0] = alpha + depth
     sys_.get_needle_state_input_port().FixValue(ctx, np.concatenate([q_push, np.zeros(4)]))
-    summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx)))
+    summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx), strict=True))
     assert summary["tip_axial_force"] > sys_._fcut
     cut = sys_.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
     node0 = cut[2:9]
@@ -412,7 +412,7 @@ def test_bevel_face_load_follows_the_embedding(tissue, depth, front, expected):
     X0 = model.mesh.nodes[path[0]]
     q = np.array([-X0[1] - 0.15 + depth, 0.0, 0.0, 0.0])
     ctx = _context(sys_, q, np.zeros(4), _state(path.size, front=front))
-    summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx)))
+    summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx), strict=True))
     _, Q = sys_.tip_force_magnitudes
     # closed forms on exact inputs: a few ulps of the products
     assert summary["bevel_embedded_length"] == pytest.approx(ell, rel=1e-12, abs=1e-18)

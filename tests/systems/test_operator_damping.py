@@ -224,7 +224,7 @@ def test_one_step_release_debounce_by_hand():
         2.0,  # minimum restarted
     ]
     counts = []
-    for f, v, want in zip(forces, velocities, expected):
+    for f, v, want in zip(forces, velocities, expected, strict=True):
         assert step(system, context, f, v) == want, (f, v)
         counts.append(context.get_discrete_state(2).GetAtIndex(0))
     assert counts == [2, 0, 0, 1, 0, 1, 2, 0, 0], "saturated sub-threshold count"
@@ -294,7 +294,7 @@ def test_matches_plain_function_sample_by_sample(rng, release_sec):
     )
     system = OperatorDampingEstimator(params)
     context = system.CreateDefaultContext()
-    got = np.array([step(system, context, f, v) for f, v in zip(force, velocity)])
+    got = np.array([step(system, context, f, v) for f, v in zip(force, velocity, strict=True)])
     # Ring-buffer sums against cumulative-sum differences: ~n_samples·eps·|C|.
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
 

@@ -246,7 +246,7 @@ def run_controller(system, inputs, gains):
     ctx = system.CreateDefaultContext()
     scheduled = isinstance(system, ScheduledMasterController)
     out = []
-    for u, g in zip(inputs, gains):
+    for u, g in zip(inputs, gains, strict=True):
         if scheduled:
             system.get_gain_input_port().FixValue(ctx, [g])
             system.get_measurements_input_port().FixValue(ctx, u)

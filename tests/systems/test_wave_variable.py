@@ -191,7 +191,10 @@ def _power_form_reference(
     n = master_velocity.size
     f_md, f_s, v_sd, dx = (np.zeros(n) for _ in range(4))
     previous = 0.0
-    past = lambda x, k: x[k - d] if k >= d else 0.0
+
+    def past(x, k):
+        return x[k - d] if k >= d else 0.0
+
     for k in range(n):
         f_md[k] = past(f_s, k) + b * (master_velocity[k] - past(v_sd, k))
         # Unknowns [F_s, V_sd]:

@@ -1,4 +1,4 @@
-"""CST elements, assembly, statics and condensation of the FE tissue (thesis §8.3.1, §8.5.1, §8.6.2).
+"""FE tissue: CST elements, assembly, statics, condensation (§8.3.1, §8.5.1, §8.6.2).
 
 Closed forms are compared at 1e-12 relative (a handful of flops, or a
 linear solve of a well-conditioned small system: cond(K) * eps); condensation
@@ -254,7 +254,7 @@ def test_lumped_mass_and_damping():
     np.testing.assert_allclose(model.M.sum(), 2 * total, rtol=1e-12)
     np.testing.assert_array_equal(model.M[0::2], model.M[1::2])
     expected = np.zeros(mesh.n_nodes)
-    for tri, area in zip(mesh.triangles, mesh.element_areas()):
+    for tri, area in zip(mesh.triangles, mesh.element_areas(), strict=True):
         expected[tri] += mat.density * mat.thickness * area / 3  # Me_ii = rho ve / 3
     np.testing.assert_allclose(model.M[0::2], expected, rtol=1e-13)
     np.testing.assert_array_equal(model.C, mat.damping_coefficient * model.M)

@@ -113,7 +113,10 @@ def test_hybrid_matrix_solves_port_equations(rng):
 
 
 def test_force_position_and_position_position_closed_forms():
-    """FP (§3.7.2): H = [[Zcm, 1], [-Cs/Zcs, 1/Zcs]]; PP: Zcm - Cs Cm/Zcs, Cm/Zcs, -Cs/Zcs, 1/Zcs."""
+    """Closed-form hybrid matrices of FP and PP (§3.7.2).
+
+    FP: H = [[Zcm, 1], [-Cs/Zcs, 1/Zcs]]; PP: Zcm - Cs Cm/Zcs, Cm/Zcs, -Cs/Zcs, 1/Zcs.
+    """
     cm, cs = TransferFunction.pd(0.1, 6.0), TransferFunction.pd(1300.0, 250.0)
     s = 1j * OMEGA
     zcm, zcs, vcm, vcs = (ZM + cm)(s), (ZS + cs)(s), cm(s), cs(s)

@@ -2,10 +2,6 @@
 
 import numpy as np
 import pytest
-
-control = pytest.importorskip("control")
-skrf = pytest.importorskip("skrf")
-
 from twoport_helpers import EPS, conversion_condition
 
 from teleop_drake.twoport import (
@@ -17,6 +13,9 @@ from teleop_drake.twoport import (
     stability_mu,
     transparency_optimized,
 )
+
+control = pytest.importorskip("control")
+skrf = pytest.importorskip("skrf")
 
 T = TransferFunction
 ZM, ZS = T.mass_damper(0.28, 0.27), T.mass_damper(0.29, 0.38)      # (5.24)

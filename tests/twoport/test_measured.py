@@ -97,7 +97,8 @@ def test_frequency_column_in_hz(tmp_path):
     ("omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,nan,0,0,0,1,0\n", r":2: NaN"),
     ("omega,re11,im11,re12,im12,re21,im21,re22,im22\n2,1,0,0,0,0,0,1,0\n1,1,0,0,0,0,0,1,0\n",
      "increasing"),
-    ("# wave_impedance: -1\nomega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1,0\n",
+    ("# wave_impedance: -1\n"
+     "omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1,0\n",
      "wave_impedance"),
     ("# only a comment\n", "no column header"),
 ])
