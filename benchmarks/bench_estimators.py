@@ -101,7 +101,7 @@ def best_per_sample(make, phi, force, repeats, use_step):
             block = slice(start, start + CHUNK)
             t0 = time.process_time()
             if use_step:
-                for row, f in zip(phi[block], force[block]):
+                for row, f in zip(phi[block], force[block], strict=True):
                     est.step(row, f)
             else:
                 est.run(phi[block], force[block])
@@ -126,7 +126,7 @@ class LstsqBLS:
         """Estimates after each sample, shape ``(N, 2)``, as :meth:`BLS.run`."""
         out = np.empty(phi.shape)
         buffer = self._buffer
-        for k, (row, f) in enumerate(zip(phi, force.tolist())):
+        for k, (row, f) in enumerate(zip(phi, force.tolist(), strict=True)):
             buffer.push(row, f)
             if buffer.count >= 2:
                 rows = buffer.rows
@@ -146,7 +146,7 @@ def gram_drift(window_type, phi, force, window, every):
     """Largest entry drift of the maintained Gram matrix, relative to √(M_ii M_jj)."""
     gram_window = window_type(2, window)
     worst = 0.0
-    for k, (row, f) in enumerate(zip(phi, force.tolist())):
+    for k, (row, f) in enumerate(zip(phi, force.tolist(), strict=True)):
         gram_window.push(row, f)
         if k >= window and k % every == 0:
             rows = gram_window.rows

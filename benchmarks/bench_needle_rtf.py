@@ -279,7 +279,7 @@ def main(argv=None):
               f"{100 * tissue_s / run.wall_time:7.1f}% {1e6 * tissue_s / max(calls, 1):8.1f} "
               f"{run.steps:7d} {len(run.cut_sequence):5d} {rtf / base_rtf:6.3f}x "
               f"{run.status:>10s}")
-    for coupling, (dur, run, tissue_s, calls, base) in rows.items():
+    for coupling, (dur, run, tissue_s, _calls, base) in rows.items():
         print(f"  baseline for {coupling}: the loop without tissue, RTF {dur / base:.1f} "
               f"({base:.3f} s); plant + framework in the full run: "
               f"{run.wall_time - tissue_s:.3f} s")

@@ -417,7 +417,7 @@ def MakePythonOnlyDiagram(cfg, duration):
         )
     ]
     for lg, name in zip(
-        logs, ("master_log", "slave_log", "environment_log", "command_log")
+        logs, ("master_log", "slave_log", "environment_log", "command_log"), strict=True
     ):
         lg.set_name(name)
     # the same divergence check as the library diagram (shared instrumentation)
@@ -555,9 +555,9 @@ def MakeFlatDiagram(cfg, duration):
 
 def relative_difference(a, b):
     """``max_i max_t |a_i − b_i| / max_t |b_i|`` over paired signals (inf if lengths differ)."""
-    if any(x.shape != y.shape for x, y in zip(a, b)):
+    if any(x.shape != y.shape for x, y in zip(a, b, strict=True)):
         return np.inf
-    return max(float(np.max(np.abs(x - y)) / np.max(np.abs(y))) for x, y in zip(a, b))
+    return max(float(np.max(np.abs(x - y)) / np.max(np.abs(y))) for x, y in zip(a, b, strict=True))
 
 
 def make_config(stiffness, damping, implementation):
