@@ -435,7 +435,7 @@ def run_data_sets(tasks, workers, progress=print):
     calls = [(function, args, kwargs) for _, function, args, kwargs in tasks]
     outputs = parallel_map(_call, calls, workers=max(1, workers))
     values, task_seconds = {}, {}
-    for (key, *_), (value, seconds) in zip(tasks, outputs):
+    for (key, *_), (value, seconds) in zip(tasks, outputs, strict=True):
         values[key] = value
         task_seconds["/".join(str(k) for k in key)] = seconds
     return values, task_seconds

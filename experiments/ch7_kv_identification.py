@@ -805,6 +805,7 @@ def _signals_axes(axs, trace):
         (1e3 * trace["true_x"], trace["v"], trace["F"]),
         ("penetration", "velocity", "force"),
         ("mm", "m/s", "N"),
+        strict=True,
     ):
         ax.plot(t, y, "k", lw=0.6)
         ax.set_ylabel(plotting.axis_label(quantity, unit))

@@ -318,7 +318,7 @@ def _report_blocks(ledger):
     rows, totals, seconds = [], [0] * len(STATUSES), 0.0
     for name, rec in ledger.experiments.items():
         counts = _status_counts(owned[name])
-        totals = [a + b for a, b in zip(totals, counts)]
+        totals = [a + b for a, b in zip(totals, counts, strict=True)]
         seconds += rec.seconds if math.isfinite(rec.seconds) else 0.0
         label = rec.status + (", stale" if name in stale else "")
         rows.append([f"[`{name}`](#experiment-{name})", f"**{label}**" if label != "ok" else label,
