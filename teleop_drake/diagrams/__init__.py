@@ -3,12 +3,69 @@
 Every diagram runs through the one
 :func:`~teleop_drake.diagrams.simulation.simulate`, which returns one
 :class:`~teleop_drake.diagrams.simulation.SimulationResult`; the handles
-protocol is documented in :mod:`~teleop_drake.diagrams.simulation`.
+protocol is documented in :mod:`~teleop_drake.diagrams.simulation`. The
+names below are re-exported here (imported on first use).
 
+* :mod:`~teleop_drake.diagrams.simulation` — the one run path:
+  :func:`simulate`, :class:`SimulationResult`, :func:`AddDivergenceMonitor`.
+* :mod:`~teleop_drake.diagrams.teleoperation` — the bilateral teleoperator of
+  chs. 2–5: :func:`MakeTeleoperationDiagram`, :class:`TeleoperationConfig`,
+  :class:`IntentParams`, :class:`EnvironmentParams`, :class:`TeleoperationHandles`
+  and the wiring helpers it is built from.
+* :mod:`~teleop_drake.diagrams.haptic_rendering` — the sampled haptic wall of
+  ch. 6: :func:`MakeHapticRenderingDiagram`, :class:`HapticRenderingConfig`,
+  :func:`simulate_haptic`.
 * :mod:`~teleop_drake.diagrams.contact_probe` — the simulated contact-probe
-  experiments of ch. 7 (:func:`~teleop_drake.diagrams.contact_probe.MakeContactProbeDiagram`,
-  :func:`~teleop_drake.diagrams.contact_probe.simulate_contact`).
+  experiments of ch. 7: :func:`MakeContactProbeDiagram`,
+  :class:`ContactProbeConfig`, :func:`simulate_contact`.
 * :mod:`~teleop_drake.diagrams.needle_insertion` — the ch. 8 needle insertion
-  loop of Fig. 8.5 (:func:`~teleop_drake.diagrams.needle_insertion.MakeNeedleInsertionDiagram`,
-  :func:`~teleop_drake.diagrams.needle_insertion.simulate_insertion`).
+  loop of fig. 8.5: :func:`MakeNeedleInsertionDiagram`,
+  :class:`NeedleInsertionConfig`, :func:`simulate_insertion`.
+* :mod:`~teleop_drake.diagrams.adaptive_teleoperation` — online estimate →
+  BIAS margin → gain under delay (§9.2.1):
+  :func:`MakeAdaptiveTeleoperationDiagram`, :class:`AdaptiveTeleoperationConfig`.
+* :mod:`~teleop_drake.diagrams.passivity` — the time-domain passivity
+  benchmark: :func:`MakeHapticPassivityDiagram`,
+  :func:`MakeTeleoperationPassivityDiagram`.
+* :mod:`~teleop_drake.diagrams.live` — a live, tunable Meshcat view of a
+  scenario: :func:`MakeLiveTeleoperationDiagram`, :func:`AddLiveSliders`.
+* :mod:`~teleop_drake.diagrams.registry` — every diagram by name
+  (:data:`DIAGRAMS`, :func:`make_diagram`), for generic tests and
+  ``teleop-drake graph NAME``.
+* :mod:`~teleop_drake.diagrams.graphviz` — :func:`WriteDiagramGraphviz`.
 """
+
+from teleop_drake._exports import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "adaptive_teleoperation": (
+        "AdaptiveTeleoperationConfig", "AdaptiveTeleoperationHandles",
+        "FourChannelBenchmarkParams", "MakeAdaptiveTeleoperationDiagram",
+        "SwitchingEnvironmentParams", "simulate_adaptive_teleoperation"),
+    "contact_probe": (
+        "ContactEnvironmentConfig", "ContactEstimatorConfig", "ContactProbeConfig",
+        "ContactProbeHandles", "MakeContactProbeDiagram", "ProbeControllerParams",
+        "ProbeTrajectoryParams", "simulate_contact"),
+    "graphviz": ("WriteDiagramGraphviz",),
+    "haptic_rendering": (
+        "DeviceModel", "HapticRenderingConfig", "HapticRenderingHandles",
+        "MakeHapticRenderingDiagram", "make_haptic_simulator", "simulate_haptic"),
+    "live": ("AddLiveSliders", "LiveHandles", "LiveOptions", "MakeLiveTeleoperationDiagram"),
+    "needle_insertion": (
+        "MakeNeedleInsertionDiagram", "NeedleInsertionConfig", "NeedleInsertionHandles",
+        "TissueBlockConfig", "simulate_insertion"),
+    "passivity": (
+        "HapticPassivityConfig", "HapticPassivityHandles", "MakeHapticPassivityDiagram",
+        "MakeTeleoperationPassivityDiagram", "TeleoperationPassivityConfig",
+        "TeleoperationPassivityHandles", "simulate_haptic_passivity",
+        "simulate_teleoperation_passivity"),
+    "registry": ("DIAGRAMS", "make_diagram"),
+    "simulation": (
+        "AddDivergenceMonitor", "DivergenceMonitor", "Record", "Signal", "SimulationHandles",
+        "SimulationResult", "TeleoperatorRecord", "simulate"),
+    "teleoperation": (
+        "ARCHITECTURES", "AddLocalMeasurements", "AddTeleoperatorLoggers",
+        "ConnectTeleoperatorCommands", "EnvironmentParams", "IntentParams",
+        "MakeOperatorSources", "MakeTeleoperationDiagram", "TeleoperationConfig",
+        "TeleoperationHandles", "add_environment"),
+})

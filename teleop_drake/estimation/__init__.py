@@ -54,7 +54,7 @@ from .metrics import (
     std_after_rise,
 )
 from .operator_damping import OperatorDampingEstimate, min_operator_damping
-from .sprls import SPRLS, nint
+from .sprls import SPRLS
 
 __all__ = [
     "BLMF",
@@ -81,7 +81,6 @@ __all__ = [
     "first_run_below",
     "log_linearisation_residual",
     "min_operator_damping",
-    "nint",
     "rmse_percent",
     "settling_time",
     "std_after_rise",

@@ -1,111 +1,128 @@
-"""Drake LeafSystems of the time-domain side (thesis Ch. 4–8).
+"""Drake blocks of the time-domain side (thesis ch. 2–9) and their ``Add*``/``Make*`` builders.
 
-* :class:`OperatorDampingEstimator` — minimum available operator damping
-  ``P``, eqs. (4.2)–(4.3), as a periodic discrete update.
-* :func:`MakeNeedlePlant` / :func:`AddNeedlePlant` — the RP2R robot–needle
-  ``MultibodyPlant`` of Fig. 8.4(a), eq. (8.14), with :class:`NeedleParams`,
-  :class:`NeedlePlantHandles` and the :class:`NodeSpringTissue` springs.
-* :class:`NeedleTissueInteraction` — the FE tissue, stick–slip cutting,
-  bevel-tip forces (8.17)–(8.18) and shaft friction (8.15) of §8.6, with
-  :class:`TipTargetingController` and :class:`NeedlePoseSensor`.
-* :class:`StabilityObserver`, :class:`GainScheduler`,
-  :class:`ScheduledMasterController` — the real-time BIAS stability
-  observer and adaptive gain schedule of §9.2.1 (§3.6, §4.6), for the
-  position–position (:class:`ScheduledPositionPositionParams`) and
-  force–position (:class:`ScheduledForcePositionParams`) laws.
-* :class:`OnlineEstimator` — any ch. 7 contact estimator as a periodic
-  update, :class:`EstimateUncertainty` — the standard deviations of its
-  Kelvin–Voigt estimate for the stability observer;
-  :class:`NoisyQuantizingSampler` — seeded noisy quantised sensors;
-  :class:`SwitchingContactEnvironment`, :class:`DeflatingKelvinVoigtEnvironment`
-  — time-varying contact materials (§7.6.5, §7.4.5).
-* :class:`PassivityObserver`, :class:`PassivityController`,
-  :class:`TwoPortPassivityController` — time-domain passivity observers and
-  controllers (Hannaford & Ryu 2002; Ryu, Artigas & Preusche 2010), with
-  their ``Add*`` helpers.
+One module per physical part; every block takes a dataclass of parameters
+with units. The names below are re-exported here (imported on first use).
+
+* :mod:`~teleop_drake.systems.manipulators` — master and slave 1-DOF plants,
+  eqs. (2.3)–(2.4), (5.24): :func:`MakeMasterPlant`, :func:`MakeSlavePlant`,
+  :func:`MakeMasterManipulator`, :func:`MakeSlaveManipulator`,
+  :func:`MakeHandForceSensor`, :class:`ManipulatorParams`, :class:`OperatorParams`.
+* :mod:`~teleop_drake.systems.controllers` — the four-channel controller of
+  fig. 2.3, §5.5.1: :func:`MakeFourChannelController`,
+  :func:`AddFourChannelController`, :class:`TunableFourChannelController`.
+* :mod:`~teleop_drake.systems.environments` — Kelvin–Voigt (7.16) and
+  Hunt–Crossley (7.26) contact: :class:`KelvinVoigtEnvironment`,
+  :class:`HuntCrossleyEnvironment` (and their ``_`` templates),
+  :class:`KelvinVoigtParams`, :class:`HuntCrossleyParams`, the ``C++``
+  symbolic forms :func:`MakeSymbolicKelvinVoigtEnvironment`,
+  :func:`MakeSymbolicHuntCrossleyEnvironment`,
+  :func:`SetSymbolicEnvironmentParameters`.
+* :mod:`~teleop_drake.systems.varying_environments` — time-varying materials
+  (§7.6.5, §7.4.5): :class:`SwitchingContactEnvironment`,
+  :class:`DeflatingKelvinVoigtEnvironment`.
+* :mod:`~teleop_drake.systems.communication` — delay lines between discrete
+  controllers: :func:`AddDelayLine`, :func:`AddMeasurementChannel`,
+  :class:`VariableDelayLine`, :class:`JitteryDelayLine`,
+  :func:`AddJitteryDelayLine`, :class:`JitteryDelayParams`, :class:`DelaySchedule`.
+* :mod:`~teleop_drake.systems.wave_variable` — the wave-variable benchmark,
+  eqs. (5.26)–(5.28): :class:`WaveVariableMaster`, :class:`WaveVariableSlave`,
+  :func:`MakeWaveVariableMasterDiagram`, :func:`MakeWaveVariableSlaveDiagram`,
+  :func:`AddWaveVariableController`, :class:`WaveVariableController`,
+  :class:`WaveVariableParams`.
+* :mod:`~teleop_drake.systems.ports` — the teleoperator port contract and
+  named-port wrappers: :func:`MakeNamedPortDiagram`, :func:`MakeSignalRouter`,
+  :func:`MakeSignalBundle`, :func:`ConnectInputsByName`, :func:`ConnectState`.
+* :mod:`~teleop_drake.systems.sampling` — the sampled virtual wall of §6.3:
+  :func:`MakeVirtualWall` (its parameters and difference equations are the numpy
+  :mod:`teleop_drake.haptics.wall`).
+* :mod:`~teleop_drake.systems.probe` — the ch. 7 contact probe's reference and PID
+  blocks: :class:`ProbeReference`, :class:`ProbeTrajectoryParams`,
+  :class:`ProbeControllerParams`.
+* :mod:`~teleop_drake.systems.sensors` — seeded noisy quantised sensors
+  (§7.4.4): :class:`NoisyQuantizingSampler`, :func:`AddNoisyQuantizingSampler`,
+  :class:`SensorParams`.
+* :mod:`~teleop_drake.systems.operator_damping` — minimum available operator
+  damping, eqs. (4.2)–(4.3): :class:`OperatorDampingEstimator`,
+  :class:`OperatorDampingEstimatorParams`.
+* :mod:`~teleop_drake.systems.estimators` — any ch. 7 contact estimator as a
+  periodic update: :class:`OnlineEstimator`.
+* :mod:`~teleop_drake.systems.estimate_uncertainty` — the standard deviations
+  of a Kelvin–Voigt estimate: :class:`EstimateUncertainty`,
+  :class:`EstimateUncertaintyParams`.
+* :mod:`~teleop_drake.systems.stability_observer` — the BIAS stability
+  observer and gain schedule of §9.2.1 (§3.6, §4.6): :class:`StabilityObserver`,
+  :class:`GainScheduler`, :class:`ScheduledMasterController` and their params.
+* :mod:`~teleop_drake.systems.passivity` — time-domain passivity observers
+  and controllers (Hannaford & Ryu 2002; Ryu, Artigas & Preusche 2010):
+  :class:`PassivityObserver`, :class:`PassivityController`,
+  :class:`TwoPortPassivityController`, their params and ``Add*`` helpers.
+* :mod:`~teleop_drake.systems.needle` — the RP2R robot–needle
+  ``MultibodyPlant`` of fig. 8.4(a), eq. (8.14): :func:`MakeNeedlePlant`,
+  :func:`AddNeedlePlant`, :class:`NeedleParams`, :class:`NeedlePlantHandles`,
+  :class:`NodeSpringTissue`.
+* :mod:`~teleop_drake.systems.needle_tissue` — FE tissue and stick–slip cutting
+  of §8.6: :class:`NeedleTissueInteraction`, :func:`AddNeedleTissueForce`; the
+  bevel-tip forces (8.17)–(8.18) and shaft friction (8.15) in
+  :mod:`~teleop_drake.systems.needle_forces`, the cut rules in
+  :mod:`~teleop_drake.systems.needle_cut_state`, :class:`TipTargetingController`
+  and :class:`NeedlePoseSensor` in :mod:`~teleop_drake.systems.needle_control`,
+  :class:`TissueMeshcatDrawer` in :mod:`~teleop_drake.systems.needle_meshcat`.
+* :mod:`~teleop_drake.systems.visualization` — Meshcat drawing of a
+  teleoperation run: :class:`TeleoperationMeshcatVisualizer`,
+  :class:`MeshcatSceneParams`.
+
+Numpy helpers (force laws, kinematics, difference equations) stay in their
+modules' ``__all__``.
 """
 
-from .estimate_uncertainty import EstimateUncertainty, EstimateUncertaintyParams
-from .estimators import OnlineEstimator
-from .needle import (
-    AddNeedlePlant,
-    MakeNeedlePlant,
-    NeedleParams,
-    NeedlePlantHandles,
-    NodeSpringTissue,
-)
-from .needle_tissue import (
-    BevelTipParams,
-    InteractionParams,
-    NeedlePoseSensor,
-    NeedleTissueInteraction,
-    ShaftFrictionParams,
-    TipTargetingController,
-    TipTargetingParams,
-)
-from .operator_damping import OperatorDampingEstimator, OperatorDampingEstimatorParams
-from .passivity import (
-    AddPassivityController,
-    AddPassivityObserver,
-    AddTwoPortPassivityControl,
-    PassivityController,
-    PassivityControllerParams,
-    PassivityObserver,
-    PassivityObserverParams,
-    TwoPortPassivityController,
-    TwoPortPassivityControllerParams,
-)
-from .sensors import NoisyQuantizingSampler, SensorParams
-from .stability_observer import (
-    GainScheduler,
-    GainSchedulerParams,
-    ScheduledForcePositionParams,
-    ScheduledMasterController,
-    ScheduledPositionPositionParams,
-    StabilityObserver,
-    StabilityObserverParams,
-)
-from .varying_environments import (
-    DeflatingKelvinVoigtEnvironment,
-    SwitchingContactEnvironment,
-)
+from teleop_drake._exports import lazy_exports
 
-__all__ = [
-    "AddNeedlePlant",
-    "AddPassivityController",
-    "AddPassivityObserver",
-    "AddTwoPortPassivityControl",
-    "BevelTipParams",
-    "DeflatingKelvinVoigtEnvironment",
-    "EstimateUncertainty",
-    "EstimateUncertaintyParams",
-    "GainScheduler",
-    "GainSchedulerParams",
-    "InteractionParams",
-    "MakeNeedlePlant",
-    "NeedleParams",
-    "NeedlePlantHandles",
-    "NeedlePoseSensor",
-    "NeedleTissueInteraction",
-    "NodeSpringTissue",
-    "NoisyQuantizingSampler",
-    "OnlineEstimator",
-    "OperatorDampingEstimator",
-    "OperatorDampingEstimatorParams",
-    "PassivityController",
-    "PassivityControllerParams",
-    "PassivityObserver",
-    "PassivityObserverParams",
-    "ScheduledForcePositionParams",
-    "ScheduledMasterController",
-    "ScheduledPositionPositionParams",
-    "SensorParams",
-    "ShaftFrictionParams",
-    "StabilityObserver",
-    "StabilityObserverParams",
-    "SwitchingContactEnvironment",
-    "TipTargetingController",
-    "TipTargetingParams",
-    "TwoPortPassivityController",
-    "TwoPortPassivityControllerParams",
-]
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    "communication": (
+        "AddDelayLine", "AddJitteryDelayLine", "AddMeasurementChannel", "DelaySchedule",
+        "JitteryDelayLine", "JitteryDelayParams", "VariableDelayLine"),
+    "controllers": (
+        "AddFourChannelController", "MakeFourChannelController",
+        "TunableFourChannelController"),
+    "environments": (
+        "HuntCrossleyEnvironment", "HuntCrossleyEnvironment_", "HuntCrossleyParams",
+        "KelvinVoigtEnvironment", "KelvinVoigtEnvironment_", "KelvinVoigtParams",
+        "MakeSymbolicHuntCrossleyEnvironment", "MakeSymbolicKelvinVoigtEnvironment",
+        "SetSymbolicEnvironmentParameters"),
+    "estimate_uncertainty": ("EstimateUncertainty", "EstimateUncertaintyParams"),
+    "estimators": ("OnlineEstimator",),
+    "manipulators": (
+        "MakeHandForceSensor", "MakeMasterManipulator", "MakeMasterPlant",
+        "MakeSlaveManipulator", "MakeSlavePlant", "ManipulatorParams", "OperatorParams"),
+    "needle": (
+        "AddNeedlePlant", "MakeNeedlePlant", "NeedleParams", "NeedlePlantHandles",
+        "NodeSpringTissue", "NodeSpringTissue_"),
+    "needle_control": ("NeedlePoseSensor", "TipTargetingController", "TipTargetingParams"),
+    "needle_forces": ("BevelTipParams", "ShaftFrictionParams"),
+    "needle_meshcat": ("TissueMeshcatDrawer",),
+    "needle_tissue": ("AddNeedleTissueForce", "InteractionParams", "NeedleTissueInteraction"),
+    "operator_damping": ("OperatorDampingEstimator", "OperatorDampingEstimatorParams"),
+    "passivity": (
+        "AddPassivityController", "AddPassivityObserver", "AddTwoPortPassivityControl",
+        "PassivityController", "PassivityControllerParams", "PassivityObserver",
+        "PassivityObserverParams", "TwoPortPassivityControl", "TwoPortPassivityController",
+        "TwoPortPassivityControllerParams"),
+    "ports": (
+        "ConnectInputsByName", "ConnectState", "MakeNamedPortDiagram", "MakeSignalBundle",
+        "MakeSignalRouter"),
+    "probe": ("ProbeControllerParams", "ProbeReference", "ProbeTrajectoryParams"),
+    "sampling": ("MakeVirtualWall",),
+    "sensors": ("AddNoisyQuantizingSampler", "NoisyQuantizingSampler", "SensorParams"),
+    "stability_observer": (
+        "GainScheduler", "GainSchedulerParams", "ScheduledForcePositionParams",
+        "ScheduledMasterController", "ScheduledPositionPositionParams", "StabilityObserver",
+        "StabilityObserverParams"),
+    "varying_environments": (
+        "DeflatingKelvinVoigtEnvironment", "SwitchingContactEnvironment"),
+    "visualization": ("MeshcatSceneParams", "TeleoperationMeshcatVisualizer"),
+    "wave_variable": (
+        "AddWaveVariableController", "MakeWaveVariableMasterDiagram",
+        "MakeWaveVariableSlaveDiagram", "WaveVariableController", "WaveVariableMaster",
+        "WaveVariableMaster_", "WaveVariableParams", "WaveVariableSlave",
+        "WaveVariableSlave_"),
+})

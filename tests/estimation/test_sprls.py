@@ -9,7 +9,8 @@ only difference) and from hand-computed NINT values.
 import numpy as np
 import pytest
 
-from teleop_drake.estimation import EWRLS, SPRLS, ExponentialForgetting, nint
+from teleop_drake.estimation import EWRLS, SPRLS, ExponentialForgetting
+from teleop_drake.estimation.sprls import nint
 
 from .test_linear_estimators import KV_THETA, PERIOD, kv_data
 
