@@ -350,7 +350,7 @@ def _metrics(res, tc, cfg, duration, gains):
         losses = int(np.count_nonzero(contact[:-1] & ~contact[1:] & late[1:]))
         ph = {"start": a, "end": b, "material": j, "complete": bool(complete),
               "rmse_force": f, "rmse_position": p,
-              "oscillation": oscillation_index(t[late], fe[late], tc.intent.frequency),
+              "oscillation": oscillation_index(t[late], fe[late], tc.intent.frequency_hz),
               "contact_losses_late": losses,
               "mean_fh": float(np.mean(fh[sel])) if sel.any() else math.nan,
               "mean_fe": float(np.mean(fe[sel])) if sel.any() else math.nan}
@@ -440,8 +440,8 @@ def material_metrics(res, tc, cfg, duration):
     contact = fe > cfg.contact_threshold
     intent = tc.intent
     settled = intent.dwell * (len(intent.operating_points) - 1) + intent.blend + 0.5
-    omega = 2 * np.pi * intent.frequency
-    period = 1.0 / intent.frequency
+    omega = 2 * np.pi * intent.frequency_hz
+    period = 1.0 / intent.frequency_hz
     sets = tc.environment.parameter_sets
     slack = 50 * T   # the divergence check's granularity (simulate's check_every)
     out = {}
@@ -460,7 +460,7 @@ def material_metrics(res, tc, cfg, duration):
         if windows:
             sel = np.any(windows, axis=0)
             c = sel & contact
-            z = [harmonic_ratio(t[w], fh[w], xm[w], intent.frequency) for w in windows]
+            z = [harmonic_ratio(t[w], fh[w], xm[w], intent.frequency_hz) for w in windows]
             weights = [w.sum() for w in windows]
             zf = complex(np.average(z, weights=weights))
             losses = sum(int(np.count_nonzero(contact[:-1] & ~contact[1:] & w[1:]))
@@ -472,7 +472,7 @@ def material_metrics(res, tc, cfg, duration):
                 static_force_ratio=float(np.mean(fh[sel]) / np.mean(fe[sel])),
                 stiffness_felt=float(zf.real + tc.master.mass * omega**2),
                 damping_felt=float(zf.imag / omega),
-                oscillation=float(max(oscillation_index(t[w], fe[w], intent.frequency)
+                oscillation=float(max(oscillation_index(t[w], fe[w], intent.frequency_hz)
                                       for w in windows)),
                 contact_losses=int(losses))
         else:
@@ -680,7 +680,7 @@ def frequency_transparency(tc, a, runs):
     The PO/PC run is listed at its LTI law (gain (a)): the PC makes it
     time-varying, so the entry only says what the law would transmit.
     """
-    w = np.array([tc.omega_min, 2 * np.pi * tc.intent.frequency])
+    w = np.array([tc.omega_min, 2 * np.pi * tc.intent.frequency_hz])
     out = {}
     sets = tc.environment.parameter_sets
     nets = _benchmark_networks(tc, w)

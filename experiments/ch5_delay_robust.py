@@ -133,7 +133,7 @@ def _simulate_run(job):
     if res.status == "completed":
         if scenario == "free":
             out["rmse"] = rmse_percent(xm, xs, tcfg.time_step, exclude_sec=0.0)
-            w0 = 2 * np.pi * cfg.free_intent.frequency
+            w0 = 2 * np.pi * cfg.free_intent.frequency_hz
             out["impedance"] = apparent_impedance(res.t, vm, fh, w0)
             out["impedance_model"] = complex(zin_min(four_channel_network(
                 [w0], handles.architecture))[0]) if handles.architecture else None

@@ -14,7 +14,7 @@ operator:             # the hand Zh = mh s + bh + kh/s about the intent (eq. (2.
   holding: true
 intent:               # x_ref(t) = A sin(2π f t) about the operating point(s)
   amplitude: 0.025    # m
-  frequency: 0.5      # Hz
+  frequency_hz: 0.5   # Hz
   operating_points: [0.0]
 environment:
   kind: none

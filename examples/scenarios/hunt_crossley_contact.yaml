@@ -7,7 +7,7 @@ architecture: delay_robust_toc_nonideal
 delay: 0.1               # s
 intent:
   amplitude: 0.025       # m
-  frequency: 0.25        # Hz
+  frequency_hz: 0.25     # Hz
 environment:
   kind: hunt_crossley
   stiffness: 1000.0      # Kc (N/m^1.5)

@@ -340,7 +340,7 @@ class AdaptiveTeleoperationConfig:
     slave: ManipulatorParams = field(default_factory=lambda: ManipulatorParams(0.5, 0.0))
     operator: OperatorParams = field(default_factory=OperatorParams)
     intent: IntentParams = field(default_factory=lambda: IntentParams(
-        amplitude=0.002, frequency=1.0, operating_points=[0.0, 0.008], dwell=1.0,
+        amplitude=0.002, frequency_hz=1.0, operating_points=[0.0, 0.008], dwell=1.0,
         blend=0.9))
     law: ScheduledPositionPositionParams = field(default_factory=_default_law)
     gains: list = field(default_factory=_default_gains)

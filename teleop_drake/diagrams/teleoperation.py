@@ -115,8 +115,8 @@ class IntentParams:
     ----------
     amplitude : float
         m (≥ 0).
-    frequency : float
-        Hz (≥ 0).
+    frequency_hz : float
+        Frequency ``f`` of the sinusoid, in Hz as §5.7 states it (≥ 0).
     operating_points : list of float
         Centres visited in turn (m), each for ``dwell`` s; the switch between
         centres is a raised-cosine blend over ``blend`` s.
@@ -127,7 +127,7 @@ class IntentParams:
     """
 
     amplitude: float = 0.025
-    frequency: float = 0.5
+    frequency_hz: float = 0.5
     operating_points: list[float] = field(default_factory=lambda: [0.0])
     dwell: float = 20.0
     blend: float = 2.0
@@ -358,7 +358,7 @@ def intent_trajectory(intent, duration, time_step):
     ``time_step`` with exact derivatives (first-order hold between samples).
     ``intent`` is an :class:`IntentParams`, ``duration`` the length covered (s).
     """
-    for name in ("amplitude", "frequency", "dwell", "blend"):
+    for name in ("amplitude", "frequency_hz", "dwell", "blend"):
         value = getattr(intent, name)
         if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)
                 and value >= 0):
@@ -381,7 +381,7 @@ def intent_trajectory(intent, duration, time_step):
         w = 0.5 - 0.5 * np.cos(np.pi * u)
         centre = np.where(blending, prev + (centre - prev) * w, centre)
         dcentre = np.where(blending, (pts[idx] - prev) * 0.5 * np.pi * np.sin(np.pi * u) / intent.blend, 0.0)
-    om = 2 * np.pi * intent.frequency
+    om = 2 * np.pi * intent.frequency_hz
     x = centre + intent.amplitude * np.sin(om * t)
     v = dcentre + intent.amplitude * om * np.cos(om * t)
     return PiecewisePolynomial.FirstOrderHold(t, np.vstack([x, v]))
