@@ -120,7 +120,7 @@ def main(argv=None):
 
 def _graph(parser, args):
     from teleop_drake.diagrams.graphviz import WriteDiagramGraphviz
-    from teleop_drake.diagrams.registry import DIAGRAMS, make_diagram
+    from teleop_drake.diagrams.registry import DIAGRAMS, MakeRegisteredDiagram
 
     if args.list:
         print("\n".join(sorted(DIAGRAMS)))
@@ -131,7 +131,7 @@ def _graph(parser, args):
         parser.error(f"unknown diagram {args.name!r}; choose from {', '.join(sorted(DIAGRAMS))}")
     if args.max_depth < 0:
         return _fail("graph", f"--max-depth must be an integer >= 0; got {args.max_depth}")
-    diagram, _ = make_diagram(args.name)
+    diagram, _ = MakeRegisteredDiagram(args.name)
     try:
         written = WriteDiagramGraphviz(diagram, args.out, max_depth=args.max_depth)
     except (OSError, ValueError, RuntimeError, subprocess.CalledProcessError) as exc:

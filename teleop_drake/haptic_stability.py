@@ -21,7 +21,7 @@ from teleop_drake.diagrams.haptic_rendering import (
     HapticRenderingConfig,
     MakeHapticRenderingDiagram,
     haptic_energy,
-    make_haptic_simulator,
+    MakeHapticSimulator,
 )
 from teleop_drake.haptics.critical import critical_damping_scan, damping_scale
 from teleop_drake.haptics.loop import check_sampled_loop
@@ -208,7 +208,7 @@ def simulation_verdict(b, device_mass, stiffness, damping, period, sampling, met
     if substeps is None:
         lam = float(np.max(np.abs(np.linalg.eigvals(handles.model.A))))
         substeps = max(1, math.ceil(lam * T / 0.05))
-    sim = make_haptic_simulator(diagram, handles, substeps=substeps)
+    sim = MakeHapticSimulator(diagram, handles, substeps=substeps)
     ctx = sim.get_mutable_context()
     M, kh = handles.model.moving_mass, handles.model.static_stiffness
     w0 = math.sqrt((float(wall.stiffness) + kh) / M)

@@ -32,7 +32,7 @@ import numpy as np
 from teleop_drake.diagrams.haptic_rendering import (
     HapticRenderingConfig,
     MakeHapticRenderingDiagram,
-    make_haptic_simulator,
+    MakeHapticSimulator,
 )
 from teleop_drake.haptics.loop import (
     closed_loop_increment,
@@ -151,7 +151,7 @@ def simulate_haptic_wall(mass, damping, stiffness, wall_damping, time_step, dura
     :func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticRenderingDiagram`
     (released device, position-sampled backward-difference wall with a held
     output, the ZOH), integrated by fixed-step RK3 with ``h = T``
-    (:func:`~teleop_drake.diagrams.haptic_rendering.make_haptic_simulator`):
+    (:func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticSimulator`):
     between samples the device (poles 0 and ``−b/m``) sees a held force, so
     the step is exact to O((b T / m)^4), and unlike an error-controlled step
     it cannot collapse on a diverging sample.
@@ -186,7 +186,7 @@ def simulate_haptic_wall(mass, damping, stiffness, wall_damping, time_step, dura
         initial_state=[0.0, initial_velocity], device_model="continuous",
         wall_state_offset=time_step * initial_velocity)   # x_{-1} = x_0 - T v_0 + T v_0 = 0
     diagram, handles = MakeHapticRenderingDiagram(config)
-    simulator = make_haptic_simulator(diagram, handles, integration_scheme="runge_kutta3")
+    simulator = MakeHapticSimulator(diagram, handles, integration_scheme="runge_kutta3")
     with np.errstate(all="ignore"):
         simulator.AdvanceTo(duration)
     log = handles.device_log.FindLog(simulator.get_context())

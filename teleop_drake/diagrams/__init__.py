@@ -30,7 +30,7 @@ names below are re-exported here (imported on first use).
 * :mod:`~teleop_drake.diagrams.live` — a live, tunable Meshcat view of a
   scenario: :func:`MakeLiveTeleoperationDiagram`, :func:`AddLiveSliders`.
 * :mod:`~teleop_drake.diagrams.registry` — every diagram by name
-  (:data:`DIAGRAMS`, :func:`make_diagram`), for generic tests and
+  (:data:`DIAGRAMS`, :func:`MakeRegisteredDiagram`), for generic tests and
   ``teleop-drake graph NAME``.
 * :mod:`~teleop_drake.diagrams.graphviz` — :func:`WriteDiagramGraphviz`.
 """
@@ -49,7 +49,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "graphviz": ("WriteDiagramGraphviz",),
     "haptic_rendering": (
         "DeviceModel", "HapticRenderingConfig", "HapticRenderingHandles",
-        "MakeHapticRenderingDiagram", "make_haptic_simulator", "simulate_haptic"),
+        "MakeHapticRenderingDiagram", "MakeHapticSimulator", "simulate_haptic"),
     "live": ("AddLiveSliders", "LiveHandles", "LiveOptions", "MakeLiveTeleoperationDiagram"),
     "needle_insertion": (
         "MakeNeedleInsertionDiagram", "NeedleInsertionConfig", "NeedleInsertionHandles",
@@ -59,7 +59,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
         "MakeTeleoperationPassivityDiagram", "TeleoperationPassivityConfig",
         "TeleoperationPassivityHandles", "simulate_haptic_passivity",
         "simulate_teleoperation_passivity"),
-    "registry": ("DIAGRAMS", "make_diagram"),
+    "registry": ("DIAGRAMS", "MakeRegisteredDiagram"),
     "simulation": (
         "AddDivergenceMonitor", "DivergenceMonitor", "Record", "Signal", "SimulationHandles",
         "SimulationResult", "TeleoperatorRecord", "simulate"),
@@ -67,5 +67,5 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
         "ARCHITECTURES", "AddLocalMeasurements", "AddTeleoperatorLoggers",
         "ConnectTeleoperatorCommands", "EnvironmentParams", "IntentParams",
         "MakeOperatorSources", "MakeTeleoperationDiagram", "TeleoperationConfig",
-        "TeleoperationHandles", "add_environment"),
+        "TeleoperationHandles", "AddEnvironment"),
 })

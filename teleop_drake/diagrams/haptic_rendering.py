@@ -72,7 +72,7 @@ __all__ = [
     "HapticRenderingHandles",
     "MakeHapticRenderingDiagram",
     "haptic_energy",
-    "make_haptic_simulator",
+    "MakeHapticSimulator",
     "simulate_haptic",
 ]
 
@@ -338,7 +338,7 @@ def haptic_energy(config, position, velocity, force):
     return energy
 
 
-def make_haptic_simulator(diagram, handles, *, integration_scheme="runge_kutta5", substeps=1):
+def MakeHapticSimulator(diagram, handles, *, integration_scheme="runge_kutta5", substeps=1):
     """A ``Simulator`` with fixed-step integration at ``h = T / substeps``.
 
     Parameters
@@ -385,7 +385,7 @@ def simulate_haptic(diagram, handles, duration, *, integration_scheme="runge_kut
     duration : float
         s (> 0). The run ends at the last sample ``t_N ≤ duration``.
     integration_scheme, substeps
-        See :func:`make_haptic_simulator`.
+        See :func:`MakeHapticSimulator`.
     divergence_limit : float
         ``|x|`` (m) beyond which the run is declared unstable and stopped.
     check_every : int

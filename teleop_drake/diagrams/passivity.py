@@ -138,7 +138,7 @@ from teleop_drake.diagrams.teleoperation import (
     AddTeleoperatorLoggers,
     ConnectTeleoperatorCommands,
     TeleoperationConfig,
-    add_environment,
+    AddEnvironment,
     four_channel_architecture,
     intent_trajectory,
 )
@@ -466,7 +466,7 @@ def simulate_haptic_passivity(diagram, handles, duration, *,
     duration : float
         s (> 0). The run covers ticks ``0 … N−1``, ``N = ⌊duration / T⌋``.
     integration_scheme, substeps
-        As for :func:`~teleop_drake.diagrams.haptic_rendering.make_haptic_simulator`
+        As for :func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticSimulator`
         (fixed-step RK5 at ``h = T / substeps``: exact at the samples to
         round-off, the stiff spring being in the discrete wall).
     divergence_limit : float
@@ -700,7 +700,7 @@ def MakeTeleoperationPassivityDiagram(config, duration=60.0):
     b = DiagramBuilder()
     master = b.AddNamedSystem("master", MakeMasterPlant(cfg.master, cfg.operator))
     slave = b.AddNamedSystem("slave", MakeSlavePlant(cfg.slave))
-    env, initialize = add_environment(b, cfg)
+    env, initialize = AddEnvironment(b, cfg)
     env_out = env.get_output_port()
     ConnectState(b, slave.get_output_port(), env)
 

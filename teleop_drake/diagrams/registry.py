@@ -37,7 +37,7 @@ from teleop_drake.diagrams.teleoperation import (
 from teleop_drake.estimation.contact_config import ContactEstimatorConfig
 from teleop_drake.systems.manipulators import OperatorParams
 
-__all__ = ["DIAGRAMS", "make_diagram"]
+__all__ = ["DIAGRAMS", "MakeRegisteredDiagram"]
 
 
 def _teleop(**kw):
@@ -86,7 +86,7 @@ DIAGRAMS = {
 }
 
 
-def make_diagram(name):
+def MakeRegisteredDiagram(name):
     """Build the registered diagram ``name``; ``ValueError`` lists the names if unknown."""
     if name not in DIAGRAMS:
         raise ValueError(f"unknown diagram {name!r}; registered: {sorted(DIAGRAMS)}")

@@ -89,7 +89,7 @@ __all__ = [
     "TeleoperationConfig",
     "TeleoperationHandles",
     "TeleoperatorMeasurements",
-    "add_environment",
+    "AddEnvironment",
     "four_channel_architecture",
     "intent_trajectory",
 ]
@@ -390,7 +390,7 @@ def intent_trajectory(intent, duration, time_step):
 _STATE_PORTS = [("position", 1), ("velocity", 1)]
 
 
-def add_environment(builder, cfg):
+def AddEnvironment(builder, cfg):
     """Add ``cfg.environment`` to ``builder`` as the system named ``"environment"``.
 
     Parameters
@@ -757,7 +757,7 @@ def MakeTeleoperationDiagram(cfg, duration=60.0, *, master_controller=None,
         op = None
     else:
         if environment is None:
-            env, initialize = add_environment(b, cfg)
+            env, initialize = AddEnvironment(b, cfg)
         else:
             env = _add_user_system(b, environment, "environment")
         slave_motion = {"position": slave.GetOutputPort("position"),

@@ -17,7 +17,7 @@ from teleop_drake.diagrams.contact_probe import (
     material_params,
     simulate_contact,
 )
-from teleop_drake.diagrams.registry import make_diagram
+from teleop_drake.diagrams.registry import MakeRegisteredDiagram
 from teleop_drake.diagrams.simulation import SimulationHandles
 from teleop_drake.estimation.contact import filtered_difference, rmse_percent
 from teleop_drake.estimation.contact_config import (
@@ -356,7 +356,7 @@ estimators:
 
 def test_registry_entries_build():
     for name in ("contact_probe_rubber_ball", "contact_probe_palpation"):
-        _diagram, handles = make_diagram(name)
+        _diagram, handles = MakeRegisteredDiagram(name)
         assert handles.time_step == T and handles.estimators
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from teleop_drake.cli import main
 from teleop_drake.diagrams.graphviz import WriteDiagramGraphviz
-from teleop_drake.diagrams.registry import DIAGRAMS, make_diagram
+from teleop_drake.diagrams.registry import DIAGRAMS, MakeRegisteredDiagram
 from teleop_drake.diagrams.simulation import (
     SimulationHandles,
     SimulationResult,
@@ -19,7 +19,7 @@ RUNNABLE = [n for n in DIAGRAMS if not n.startswith("two_port")]
 
 @pytest.mark.parametrize("name", sorted(DIAGRAMS))
 def test_builds_with_named_systems(name):
-    diagram, handles = make_diagram(name)
+    diagram, handles = MakeRegisteredDiagram(name)
     names = [s.get_name() for s in diagram.GetSystems()]
     assert all(n and not n.startswith("drake/") for n in names), names
     assert len(set(names)) == len(names)
@@ -33,10 +33,10 @@ def test_one_run_path_one_result_type_deterministic(name):
     Same diagram factory, same seeds → bitwise the same numbers (exact
     equality: the run is deterministic, nothing for round-off to flip).
     """
-    diagram, handles = make_diagram(name)
+    diagram, handles = MakeRegisteredDiagram(name)
     assert isinstance(handles, SimulationHandles)
     a = simulate(diagram, handles, 0.3)
-    b = simulate(*make_diagram(name), 0.3)
+    b = simulate(*MakeRegisteredDiagram(name), 0.3)
     assert type(a) is SimulationResult and a.status == "completed", a.message
     assert a.message == "" and a.verdict and a.time.ndim == 1 and a.time[-1] <= 0.3
     assert a.signals and set(a.signals) == set(b.signals)
@@ -52,11 +52,11 @@ def test_one_run_path_one_result_type_deterministic(name):
 
 def test_unknown_name():
     with pytest.raises(ValueError, match="registered"):
-        make_diagram("nope")
+        MakeRegisteredDiagram("nope")
 
 
 def test_dot_export(tmp_path):
-    diagram, _ = make_diagram("teleoperation_free")
+    diagram, _ = MakeRegisteredDiagram("teleoperation_free")
     (p,) = WriteDiagramGraphviz(diagram, tmp_path / "g.dot")
     text = p.read_text()
     assert text.startswith("digraph") and "master_controller" in text

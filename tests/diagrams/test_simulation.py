@@ -13,7 +13,7 @@ from teleop_drake.diagrams.haptic_rendering import (
     HapticRenderingConfig,
     MakeHapticRenderingDiagram,
 )
-from teleop_drake.diagrams.registry import make_diagram
+from teleop_drake.diagrams.registry import MakeRegisteredDiagram
 from teleop_drake.diagrams.simulation import SimulationResult, growth_verdict, simulate
 from teleop_drake.diagrams.teleoperation import (
     MakeTeleoperationDiagram,
@@ -40,7 +40,7 @@ DIAGRAMS = Path(__file__).resolve().parents[2] / "teleop_drake" / "diagrams"
     ({"initial_state": {"nowhere": [0.0, 0.0]}}, "initial_state"),
 ])
 def test_bad_input_is_a_value_error_naming_the_parameter(kw, name):
-    diagram, handles = make_diagram("teleoperation_free")
+    diagram, handles = MakeRegisteredDiagram("teleoperation_free")
     with pytest.raises(ValueError, match=name):
         simulate(diagram, handles, 0.1, **kw)
 
@@ -48,7 +48,7 @@ def test_bad_input_is_a_value_error_naming_the_parameter(kw, name):
 @pytest.mark.parametrize("duration", [0.0, -1.0, math.nan, math.inf])
 def test_bad_duration(duration):
     with pytest.raises(ValueError, match="duration"):
-        simulate(*make_diagram("teleoperation_free"), duration)
+        simulate(*MakeRegisteredDiagram("teleoperation_free"), duration)
 
 
 def unstable_wall():
@@ -112,7 +112,7 @@ def test_growth_verdict_bounded_and_at_rest():
 
 
 def test_csv_and_plot(tmp_path):
-    r = simulate(*make_diagram("teleoperation_contact"), 0.2)
+    r = simulate(*MakeRegisteredDiagram("teleoperation_contact"), 0.2)
     path = r.to_csv(tmp_path / "run.csv")
     with path.open() as f:
         rows = list(csv.reader(f))
@@ -130,7 +130,7 @@ def test_csv_and_plot(tmp_path):
 
 
 def test_result_attributes():
-    r = simulate(*make_diagram("teleoperation_free"), 0.1)
+    r = simulate(*MakeRegisteredDiagram("teleoperation_free"), 0.1)
     assert type(r) is SimulationResult and r.t is r.time and r.slave is r.signals["slave"].values
     with pytest.raises(AttributeError, match="nope"):
         _ = r.nope
