@@ -82,7 +82,7 @@ from teleop_drake.diagrams.needle_insertion import (
 )
 from teleop_drake.systems.needle import MakeNeedlePlant
 from teleop_drake.systems.needle_tissue import (
-    InteractionParams,
+    InteractionConfig,
     NeedlePoseSensor,
     NeedleTissueInteraction,
     TipTargetingController,
@@ -117,7 +117,7 @@ def insertion_config(coupling, nx, ny, force_model="affine"):
     """The benchmark insertion: flexible bevel needle, 525-node block, tip 1 mm above."""
     return NeedleInsertionConfig(
         tissue=TissueBlockConfig(nx=nx, ny=ny),
-        interaction=InteractionParams(coupling=coupling), initial_insertion=0.004,
+        interaction=InteractionConfig(coupling=coupling), initial_insertion=0.004,
         force_model=force_model)
 
 
@@ -197,17 +197,17 @@ class _PrescribedNeedle(LeafSystem):
 
 def tissue_only(nx, ny, duration):
     """The dynamic interaction (Newmark, 1 ms) driven by the stick-node ramp: force, CPU s."""
-    from teleop_drake.systems.needle import NeedleParams
+    from teleop_drake.systems.needle import NeedleConfig
 
     cfg = TissueBlockConfig(nx=nx, ny=ny)
     model, path = make_insertion_tissue(cfg)
     X0 = model.mesh.nodes[path[0]]
     alpha0 = -X0[1] - 0.15                         # tip on the surface node
-    params = InteractionParams(coupling="dynamic", cutting_force=1e3)   # never cut
+    params = InteractionConfig(coupling="dynamic", cutting_force=1e3)   # never cut
     b = DiagramBuilder()
     needle = b.AddNamedSystem("needle", _PrescribedNeedle(alpha0))
     inter = b.AddNamedSystem("interaction", NeedleTissueInteraction(
-        NeedleParams(), model, path, params))
+        NeedleConfig(), model, path, params))
     b.Connect(needle.get_output_port(), inter.get_needle_state_input_port())
     log = LogVectorOutput(inter.get_interaction_output_port(), b, publish_period=1e-3)
     diagram = b.Build()

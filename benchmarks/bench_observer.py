@@ -3,7 +3,7 @@
 What is measured
 ----------------
 The §4.6 position–position family (``Cm = 29.4 √Kc + 630 Kc/s``, filtered as
-the Drake controller realises it, :class:`ScheduledPositionPositionParams`)
+the Drake controller realises it, :class:`ScheduledPositionPositionConfig`)
 on ``--n-gain`` candidate gains ``1 ≤ Kc ≤ 39.68`` and ``--n-freq``
 frequencies on 0.1–1000 rad/s. One observer update turns an environment
 estimate into a Kelvin–Voigt box (``K ± 3σ``, ``B ± 3σ``) and the margin
@@ -38,9 +38,9 @@ import time
 import numpy as np
 
 from teleop_drake.systems.stability_observer import (
-    ScheduledPositionPositionParams,
+    ScheduledPositionPositionConfig,
     StabilityObserver,
-    StabilityObserverParams,
+    StabilityObserverConfig,
 )
 from teleop_drake.twoport import (
     TwoPort,
@@ -103,7 +103,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     updates, repeats = (5, 2) if args.quick else (args.updates, args.repeats)
 
-    law = ScheduledPositionPositionParams()
+    law = ScheduledPositionPositionConfig()
     omega = np.logspace(-1, 3, args.n_freq)
     gains = np.linspace(1.0, 25000 / 630, args.n_gain)
     t0 = time.perf_counter()
@@ -113,7 +113,7 @@ def main(argv=None):
     evaluator = BiasMarginEvaluator(networks, gains)
     t_pre = time.perf_counter() - t0
     stream = estimate_stream(np.random.default_rng(args.seed), updates)
-    observer = StabilityObserver(evaluator, StabilityObserverParams(n_sigma=N_SIGMA))
+    observer = StabilityObserver(evaluator, StabilityObserverConfig(n_sigma=N_SIGMA))
     context = observer.CreateDefaultContext()
 
     print(

@@ -96,8 +96,8 @@ from teleop_drake.diagrams.teleoperation import (
     AddLocalMeasurements,
     AddTeleoperatorLoggers,
     ConnectTeleoperatorCommands,
-    EnvironmentParams,
-    IntentParams,
+    EnvironmentConfig,
+    IntentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
     TeleoperationHandles,
@@ -111,7 +111,7 @@ from teleop_drake.systems.controllers import (
 )
 from teleop_drake.systems.environments import (
     HuntCrossleyEnvironment,
-    HuntCrossleyParams,
+    HuntCrossleyConfig,
     MakeSymbolicHuntCrossleyEnvironment,
     SetSymbolicEnvironmentParameters,
 )
@@ -361,7 +361,7 @@ def MakePythonOnlyDiagram(cfg, duration):
             splant.A(), splant.B(), [("control_force", 1), ("environment_force", 1)]
         ),
     )
-    hc = HuntCrossleyParams(env.stiffness, env.damping, env.exponent, env.wall_position)
+    hc = HuntCrossleyConfig(env.stiffness, env.damping, env.exponent, env.wall_position)
     environment = b.AddNamedSystem(
         "environment", HuntCrossleyEnvironment(hc, no_pulling=env.no_pulling)
     )
@@ -523,7 +523,7 @@ def MakeFlatDiagram(cfg, duration):
     slave = b.AddNamedSystem("slave", MakeSlavePlant(cfg.slave))
     law = b.AddNamedSystem("environment", MakeSymbolicHuntCrossleyEnvironment(
         no_pulling=env.no_pulling))
-    params = HuntCrossleyParams(env.stiffness, env.damping, env.exponent, env.wall_position)
+    params = HuntCrossleyConfig(env.stiffness, env.damping, env.exponent, env.wall_position)
     b.Connect(slave.get_output_port(), law.get_input_port())
     env_out = law.get_output_port()
     meas = AddLocalMeasurements(b, master, slave, env_out, cfg.master, cfg.operator)
@@ -565,7 +565,7 @@ def make_config(stiffness, damping, implementation):
     return TeleoperationConfig(
         architecture="delay_robust_toc_nonideal",
         delay=0.1,
-        environment=EnvironmentParams(
+        environment=EnvironmentConfig(
             kind="hunt_crossley",
             stiffness=stiffness,
             damping=damping,
@@ -573,7 +573,7 @@ def make_config(stiffness, damping, implementation):
             wall_position=0.018,
             implementation=implementation,
         ),
-        intent=IntentParams(0.025, 0.25),
+        intent=IntentConfig(0.025, 0.25),
     )
 
 

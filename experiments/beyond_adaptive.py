@@ -15,7 +15,7 @@ Two laws, one pipeline (:func:`run_case`)
 * **Force–position** (§3.7.2, the case that shows the scheme): the
   scheduled gain is the force-feedback gain ``Kf`` (``C2 = Kf``, ideal
   reflection at ``Kf = 1``), slave PD ``Cs = 40 + 5000/s``, master local
-  damping ``Cm = 20 N·s/m`` (:class:`ScheduledForcePositionParams` with
+  damping ``Cm = 20 N·s/m`` (:class:`ScheduledForcePositionConfig` with
   ``master_kd = 20``; the smallest of 0, 2, 5, 10, 20, 25, 30, 40 N·s/m at
   which the full reflection ``Kf = 1`` is BIAS-safe on the soft box with
   ``P = 5 N·s/m``). Candidates ``Kf ∈ [0.05, 1]``.
@@ -106,7 +106,7 @@ from teleop_drake.diagrams.teleoperation import (
 from teleop_drake.estimation import rmse_percent
 from teleop_drake.reproduce import ExperimentOutput, FigureWriter, experiment_main
 from teleop_drake.systems.stability_observer import (
-    ScheduledForcePositionParams,
+    ScheduledForcePositionConfig,
     StabilityObserver,
 )
 from teleop_drake.twoport import four_channel_network, input_impedance
@@ -125,7 +125,7 @@ BENCHMARKS = ("passivity", "delay_robust_4ch", "wave_variable", "adaptive_50hz")
 
 def _force_position_config():
     return AdaptiveTeleoperationConfig(
-        law=ScheduledForcePositionParams(master_kd=20.0),
+        law=ScheduledForcePositionConfig(master_kd=20.0),
         gains=np.geomspace(0.05, 1.0, 28).tolist(), fixed_gain=1.0)
 
 
@@ -141,7 +141,7 @@ class BeyondConfig:
         (:mod:`teleop_drake.diagrams.adaptive_teleoperation` defaults).
     force_position : AdaptiveTeleoperationConfig
         The force–position case: the same with
-        :class:`~teleop_drake.systems.stability_observer.ScheduledForcePositionParams`
+        :class:`~teleop_drake.systems.stability_observer.ScheduledForcePositionConfig`
         (``master_kd = 20`` N·s/m) and 28 candidates ``Kf`` from 0.05 to 1.
     duration : float
         s: soft 0–7 s, hard 7–12 s, soft 12–17 s.
@@ -200,7 +200,7 @@ def steady_sigma(tc, stiffness, damping):
 
 
 def nominal_box(tc, material):
-    """The observer's box at a converged estimate of ``material`` (KelvinVoigtParams)."""
+    """The observer's box at a converged estimate of ``material`` (KelvinVoigtConfig)."""
     sk, sb = steady_sigma(tc, material.stiffness, material.damping)
     return box_from_estimate(material.stiffness, material.damping, sk, sb,
                              tc.observer.n_sigma)

@@ -38,8 +38,8 @@ from teleop_drake.experiments import ch5_delay_frequency as freq
 from teleop_drake.claims import make_claim
 from teleop_drake.diagrams.simulation import simulate
 from teleop_drake.diagrams.teleoperation import (
-    EnvironmentParams,
-    IntentParams,
+    EnvironmentConfig,
+    IntentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
 )
@@ -76,9 +76,9 @@ class Ch5TimeConfig:
         One-way delays Td (s).
     duration, quick_duration : float
         Simulated time per run (s); the thesis records ≈ 50 s.
-    free_intent, contact_intent : IntentParams
+    free_intent, contact_intent : IntentConfig
         ±25 mm at 0.5 Hz (free motion), 0.25 Hz (contact), §5.7.2.
-    wall : EnvironmentParams
+    wall : EnvironmentConfig
         Rigid wall 18 mm from the start (§5.7.2), see the module docstring.
     contact_threshold : float
         Environment force (N) above which a sample counts as in contact.
@@ -90,9 +90,9 @@ class Ch5TimeConfig:
     delays: list = field(default_factory=lambda: [0.001, 0.1, 1.0, 5.0])
     duration: float = 50.0
     quick_duration: float = 12.0
-    free_intent: IntentParams = field(default_factory=lambda: IntentParams(0.025, 0.5))
-    contact_intent: IntentParams = field(default_factory=lambda: IntentParams(0.025, 0.25))
-    wall: EnvironmentParams = field(default_factory=lambda: EnvironmentParams(
+    free_intent: IntentConfig = field(default_factory=lambda: IntentConfig(0.025, 0.5))
+    contact_intent: IntentConfig = field(default_factory=lambda: IntentConfig(0.025, 0.25))
+    wall: EnvironmentConfig = field(default_factory=lambda: EnvironmentConfig(
         kind="kelvin_voigt", stiffness=1e4, damping=50.0, wall_position=0.018))
     contact_threshold: float = 0.05
     divergence_limit: float = 0.15
@@ -114,7 +114,7 @@ def apparent_impedance(t, v, force, omega, periods=4):
 def config(scenario, controller, delay, cfg):
     """The teleoperation configuration of one run."""
     intent = cfg.free_intent if scenario == "free" else cfg.contact_intent
-    env = EnvironmentParams() if scenario == "free" else cfg.wall
+    env = EnvironmentConfig() if scenario == "free" else cfg.wall
     return TeleoperationConfig(architecture=CONTROLLERS[controller], delay=delay, intent=intent,
                                environment=env)
 
@@ -171,7 +171,7 @@ def growth_cases(cfg, quick=False):
     fit sample step s, predictor order — long enough for the rightmost root
     to dominate the others (σ gaps of ≥ 0.03/s need tens of seconds).
     """
-    wall = EnvironmentParams(kind="linear", stiffness=cfg.wall.stiffness, damping=cfg.wall.damping)
+    wall = EnvironmentConfig(kind="linear", stiffness=cfg.wall.stiffness, damping=cfg.wall.damping)
     wall_z = TransferFunction([cfg.wall.damping, cfg.wall.stiffness], [1.0, 0.0])
     cases = [
         ("(5.23) free, Td = 0.1 s", TeleoperationConfig(delay=0.1, intent=None), 0.0,

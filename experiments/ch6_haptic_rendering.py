@@ -22,7 +22,7 @@ from teleop_drake.haptic_stability import simulated_critical_device_damping
 from teleop_drake.haptics import bounds as hb
 from teleop_drake.haptics import critical as hc
 from teleop_drake.haptics import printed_forms as pf
-from teleop_drake.manipulator_models import OperatorParams
+from teleop_drake.manipulator_models import OperatorConfig
 from teleop_drake.montecarlo import read_records, run_monte_carlo
 from teleop_drake.plotting import (
     axis_label,
@@ -104,7 +104,7 @@ class PassiveOperatorSpec:
 
     def evaluate(self, params):
         """Spectral radius of the exact ZOH closed loop with that hand."""
-        op = OperatorParams(params["mass"], params["damping"], params["stiffness"], True)
+        op = OperatorConfig(params["mass"], params["damping"], params["stiffness"], True)
         rho = hc.closed_loop_spectral_radius(self.b, self.device_mass, self.stiffness,
                                              self.damping, self.period, self.sampling,
                                              self.method, op)
@@ -249,7 +249,7 @@ def run_time_domain(cfg, out_dir, quick=False, progress=print):
     pairs = []
     for _ in range(min(10, cfg.random_hands) if quick else cfg.random_hands):
         p = spec.sample(rng)
-        op = OperatorParams(p["mass"], p["damping"], p["stiffness"], True)
+        op = OperatorConfig(p["mass"], p["damping"], p["stiffness"], True)
         for method in (_BD, _TU):
             pos = hc.critical_device_damping(m0, K, B, T, "position", method, op, check_interval=False)
             vel = hc.critical_device_damping(m0, K, B, T, "velocity", method, op, check_interval=False)

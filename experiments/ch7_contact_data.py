@@ -52,8 +52,8 @@ from teleop_drake.diagrams.contact_probe import (
 )
 from teleop_drake.montecarlo_pool import parallel_map, pool_workers
 from teleop_drake.reproduce import FigureWriter
-from teleop_drake.systems.probe import ProbeControllerParams
-from teleop_drake.systems.sensors import SensorParams
+from teleop_drake.systems.probe import ProbeControllerConfig
+from teleop_drake.systems.sensors import SensorConfig
 
 __all__ = [
     "THESIS_TABLES",
@@ -343,8 +343,8 @@ def quick_config(cfg=None):
 
 def _sensors(cfg):
     return {
-        "position_sensor": SensorParams(cfg.position_noise, cfg.position_resolution),
-        "force_sensor": SensorParams(cfg.force_noise, cfg.force_resolution),
+        "position_sensor": SensorConfig(cfg.position_noise, cfg.position_resolution),
+        "force_sensor": SensorConfig(cfg.force_noise, cfg.force_resolution),
     }
 
 
@@ -359,14 +359,14 @@ def simulate_probe(
         ``time_step``, the sensor noise and resolutions, ``velocity_cutoff``.
     environment : ContactEnvironmentConfig
         The material.
-    trajectory : ProbeTrajectoryParams
+    trajectory : ProbeTrajectoryConfig
         The commanded probe motion.
     duration : float
         Simulated time (s).
     seed : int
         Sensor-noise seed.
-    controller : ProbeControllerParams or None
-        The probe's position controller (default ``ProbeControllerParams()``).
+    controller : ProbeControllerConfig or None
+        The probe's position controller (default ``ProbeControllerConfig()``).
     estimators : sequence of ContactEstimatorConfig
         Estimators run in the loop (default none: every estimator runs offline).
 
@@ -382,7 +382,7 @@ def simulate_probe(
     """
     probe = ContactProbeConfig(
         time_step=cfg.time_step,
-        controller=ProbeControllerParams() if controller is None else controller,
+        controller=ProbeControllerConfig() if controller is None else controller,
         trajectory=trajectory,
         environment=environment,
         velocity_cutoff=cfg.velocity_cutoff,

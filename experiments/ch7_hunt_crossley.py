@@ -73,7 +73,7 @@ from teleop_drake.estimation.contact_config import (
 )
 from teleop_drake.estimation.metrics import agreement_time, settling_time
 from teleop_drake.reproduce import ExperimentOutput, experiment_main
-from teleop_drake.systems.probe import ProbeTrajectoryParams
+from teleop_drake.systems.probe import ProbeTrajectoryConfig
 
 __all__ = [
     "CLAIMS",
@@ -150,9 +150,9 @@ def hc_estimator_specs(cfg, material):
 
 def _hc_trajectory(cfg, kind):
     base = {
-        "three_sines": ProbeTrajectoryParams.three_sines,
-        "two_sines": ProbeTrajectoryParams.two_sines,
-        "one_sine": ProbeTrajectoryParams.one_sine,
+        "three_sines": ProbeTrajectoryConfig.three_sines,
+        "two_sines": ProbeTrajectoryConfig.two_sines,
+        "one_sine": ProbeTrajectoryConfig.one_sine,
     }[kind]()
     return replace(base, start_position=cfg.hc_start_position)
 
@@ -795,7 +795,7 @@ def _validity_sponge(d):
     sp = d.result["hc"]["sponge"]["validity"]
     sponge_truth = d.result["hc"]["sponge"]["truth"]
     sponge_final = d.result["hc"]["sponge"]["final"]["single I"]
-    command = ProbeTrajectoryParams.three_sines()
+    command = ProbeTrajectoryConfig.three_sines()
     command_speed = float(
         np.dot(np.abs(command.amplitudes), np.abs(command.frequencies))
     )

@@ -78,10 +78,10 @@ from teleop_drake.estimation.metrics import (
     std_after_rise,
 )
 from teleop_drake.reproduce import ExperimentOutput, experiment_main
-from teleop_drake.systems.environments import KelvinVoigtParams
+from teleop_drake.systems.environments import KelvinVoigtConfig
 from teleop_drake.systems.probe import (
-    ProbeControllerParams,
-    ProbeTrajectoryParams,
+    ProbeControllerConfig,
+    ProbeTrajectoryConfig,
 )
 
 __all__ = [
@@ -114,25 +114,25 @@ _TABLE_7_2_LABELS = ("BLS W=50", "BLMF W=50", "EWRLS λ=0.98")
 def _kv_environment(name):
     """(environment, controller) of a §7.4 environment (module docstring)."""
     if name == "soft":
-        return ContactEnvironmentConfig(kind="kelvin_voigt"), ProbeControllerParams()
+        return ContactEnvironmentConfig(kind="kelvin_voigt"), ProbeControllerConfig()
     if name == "soft_tvi":
         env = replace(
             ContactEnvironmentConfig.bubble_wrap(),
-            kelvin_voigt=KelvinVoigtParams(
+            kelvin_voigt=KelvinVoigtConfig(
                 stiffness=800.0, damping=10.0, wall_position=0.0
             ),
             final_stiffness=150.0,
             decay_time_constant=5.0,
         )
-        return env, ProbeControllerParams()
+        return env, ProbeControllerConfig()
     if name == "medium":
         env = ContactEnvironmentConfig(
             kind="kelvin_voigt",
-            kelvin_voigt=KelvinVoigtParams(
+            kelvin_voigt=KelvinVoigtConfig(
                 stiffness=1.0e4, damping=20.0, wall_position=0.0
             ),
         )
-        return env, replace(ProbeControllerParams(), integral_gain=0.0)
+        return env, replace(ProbeControllerConfig(), integral_gain=0.0)
     raise ValueError(f"name must be one of {KV_ENVIRONMENTS}; got {name!r}")
 
 
@@ -231,7 +231,7 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
         0 only) and ``trace`` (if kept).
     """
     env, controller = _kv_environment(environment_name)
-    trajectory = ProbeTrajectoryParams.square_pulses()
+    trajectory = ProbeTrajectoryConfig.square_pulses()
     run = shared.simulate_probe(cfg, env, trajectory, cfg.kv_duration, seed, controller)
     d = slice(0, None, cfg.kv_decimation)
     period = cfg.time_step * cfg.kv_decimation

@@ -67,7 +67,7 @@ from teleop_drake.diagrams.needle_insertion import (
 from teleop_drake.reproduce import ExperimentOutput, FigureWriter, experiment_main
 from teleop_drake.systems.needle import (
     NEEDLE_GAUGES,
-    NeedleParams,
+    NeedleConfig,
     flexural_rigidity,
     solid_wire_diameter,
     tube_needle,
@@ -136,7 +136,7 @@ class Ch8Config:
     withdrawal_stroke : float
         Insertion stroke (m) of the withdrawal run, which then pulls the
         needle back by the same stroke plus 2 mm (out of the tissue).
-    controllability_needle : NeedleParams
+    controllability_needle : NeedleConfig
         The needle of the §8.7.2 controllability study: the thesis preset.
     physical_gauge : str or None
         Gauge (:data:`~teleop_drake.systems.needle.NEEDLE_GAUGES`) of an
@@ -166,7 +166,7 @@ class Ch8Config:
     quick_ny: int = 21
     accuracy: float = 1e-3
     withdrawal_stroke: float = 0.009  # m
-    controllability_needle: NeedleParams = field(default_factory=NeedleParams)
+    controllability_needle: NeedleConfig = field(default_factory=NeedleConfig)
     physical_gauge: str | None = None
     study_duration: float = 1.6  # s
     bevel_angles: list[float] = field(
@@ -241,7 +241,7 @@ def study_configs(cfg):
     Returns
     -------
     dict
-        ``"study_base"``, ``"thesis_3_links"`` (``NeedleParams()`` with the
+        ``"study_base"``, ``"thesis_3_links"`` (``NeedleConfig()`` with the
         insertion hub), ``"physical_<gauge>"`` if :attr:`Ch8Config.physical_gauge`
         is set (:func:`~teleop_drake.systems.needle.tube_needle` of the same
         length and links), ``"bevel_<deg>"`` and ``"stiffness_x<f>"`` sweeps
@@ -250,7 +250,7 @@ def study_configs(cfg):
     base = run_config(cfg, "flexible_bevel", quick=True)
     needle, tip = base.needle, base.interaction.tip
     out = {"study_base": base, "thesis_3_links": replace(base, needle=replace(
-        NeedleParams(), hub_inertia=needle.hub_inertia))}
+        NeedleConfig(), hub_inertia=needle.hub_inertia))}
     if cfg.physical_gauge is not None:
         D, d = NEEDLE_GAUGES[cfg.physical_gauge]
         out[f"physical_{cfg.physical_gauge}"] = replace(base, needle=tube_needle(

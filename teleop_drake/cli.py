@@ -318,7 +318,7 @@ def _needle(parser, args):
         simulate_insertion,
     )
     from teleop_drake.needle_live import watch_insertion
-    from teleop_drake.systems.needle_tissue import InteractionParams
+    from teleop_drake.systems.needle_tissue import InteractionConfig
 
     def fail(message):
         print(f"teleop-drake needle: error: {message}", file=sys.stderr)
@@ -332,7 +332,7 @@ def _needle(parser, args):
         return fail(f"--realtime-rate must be finite and >= 0; got {args.realtime_rate!r}")
     cfg = NeedleInsertionConfig(
         needle=insertion_needle(), tissue=TissueBlockConfig(nx=args.nx, ny=args.ny),
-        interaction=InteractionParams(coupling=args.coupling), initial_insertion=0.004)
+        interaction=InteractionConfig(coupling=args.coupling), initial_insertion=0.004)
     try:
         if args.meshcat:
             from pydrake.geometry import Meshcat, MeshcatParams

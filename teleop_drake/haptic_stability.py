@@ -139,7 +139,7 @@ def simulation_verdict(b, device_mass, stiffness, damping, period, sampling, met
     ----------
     b, device_mass, stiffness, damping, period, sampling, method
         As in :func:`~teleop_drake.haptics.critical.closed_loop_eigenvalues`.
-    operator : OperatorParams, TransferFunction or None
+    operator : OperatorConfig, TransferFunction or None
         The grasping hand. The energy of a transfer-function hand counts its
         mass and static stiffness, not its internal states. Those states
         still act through ``v`` and the springs, which the energy observes.

@@ -11,15 +11,15 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = [
-    "ManipulatorParams",
-    "OperatorParams",
+    "ManipulatorConfig",
+    "OperatorConfig",
     "master_coefficients",
     "slave_coefficients",
 ]
 
 
 @dataclass
-class ManipulatorParams:
+class ManipulatorConfig:
     """A 1-DOF mass–damper, ``Z = m s + b``.
 
     Attributes
@@ -35,7 +35,7 @@ class ManipulatorParams:
 
 
 @dataclass
-class OperatorParams:
+class OperatorConfig:
     """The operator's hand, ``Zh = mh s + bh + kh/s`` about an intended position (eq. (2.1)).
 
     The hand force on the handle is
@@ -75,8 +75,8 @@ def master_coefficients(master, operator=None):
 
     Parameters
     ----------
-    master : ManipulatorParams
-    operator : OperatorParams or None
+    master : ManipulatorConfig
+    operator : OperatorConfig or None
         ``None`` or ``holding=False``: the free master, ``Fh = 0``.
 
     Returns
@@ -112,7 +112,7 @@ def slave_coefficients(slave):
 
     Parameters
     ----------
-    slave : ManipulatorParams
+    slave : ManipulatorConfig
 
     Returns
     -------

@@ -50,7 +50,7 @@ from teleop_drake.controllability.symbolic import (
     symbolic_lie_bracket,
 )
 from teleop_drake.diagrams.needle_spring_tissue import MakeNeedleSpringTissueDiagram
-from teleop_drake.systems.needle import NeedleParams, needle_node_positions
+from teleop_drake.systems.needle import NeedleConfig, needle_node_positions
 
 EPS = np.finfo(float).eps
 
@@ -376,7 +376,7 @@ def test_symbolic_lie_bracket_unicycle():
 
 
 def _needle_model(params=None, k=1e4):
-    params = NeedleParams() if params is None else params
+    params = NeedleConfig() if params is None else params
     op = NeedleOperatingPoint()
     x = op.state(params)
     nq = x.size // 2
@@ -414,14 +414,14 @@ def test_needle_model_matches_first_order_taylor_and_8_26_structure():
     np.testing.assert_array_equal(A[:4, :4], np.zeros((4, 4)))
     np.testing.assert_array_equal(A[:4, 4:], np.eye(4))
     np.testing.assert_array_equal(B[:4], np.zeros((4, 2)))
-    scales = needle_characteristic_scales(NeedleParams(), 1e4)
+    scales = needle_characteristic_scales(NeedleConfig(), 1e4)
     assert model.affinity_defect(x, scales.input_scale()) < 1e-13
 
 
 def test_needle_cnl_has_two_identically_zero_columns():
     # [g1, g2] ≡ 0 and [g1, [g1, g2]] ≡ 0 for g_i = (0, M⁻¹ B e_i): (8.23)
     # can never reach rank 8. The zeros are exact (no rounding at all).
-    params = NeedleParams()
+    params = NeedleConfig()
     diagram, context, x = _needle_model(params)
     model = ControlAffineModel(diagram, context, diagram.get_input_port(0))
     scales = needle_characteristic_scales(params, 1e4)
@@ -491,7 +491,7 @@ def test_study_validation():
     with pytest.raises(ValueError, match="unknown operating-point field"):
         needle_controllability_study(deviations=[("beta", 1.0)], path_samples=0)
     with pytest.raises(ValueError, match="flexible"):
-        needle_controllability_study(NeedleParams(rigid=True))
+        needle_controllability_study(NeedleConfig(rigid=True))
 
 
 def test_study_is_deterministic():

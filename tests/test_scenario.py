@@ -11,7 +11,7 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from teleop_drake.cli import main
 from teleop_drake.diagrams.simulation import simulate
 from teleop_drake.diagrams.teleoperation import (
-    EnvironmentParams,
+    EnvironmentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
     four_channel_architecture,
@@ -79,7 +79,7 @@ def test_four_channel_yaml_round_trip_is_equal(arch):
 
 
 def test_yaml_round_trip_gives_the_same_run():
-    cfg = TeleoperationConfig(delay=0.01, environment=EnvironmentParams(
+    cfg = TeleoperationConfig(delay=0.01, environment=EnvironmentConfig(
         kind="kelvin_voigt", stiffness=2000.0, damping=5.0, wall_position=0.018))
     loaded = load_scenario(data=save_scenario(cfg))
     a = simulate(*MakeTeleoperationDiagram(cfg, duration=0.5), 0.5)

@@ -70,7 +70,7 @@ from teleop_drake.controllability.symbolic import (
 )
 from teleop_drake.diagrams.needle_spring_tissue import MakeNeedleSpringTissueDiagram
 from teleop_drake.systems.needle import (
-    NeedleParams,
+    NeedleConfig,
     needle_coordinate_names,
     needle_node_positions,
 )
@@ -127,7 +127,7 @@ class CharacteristicScales:
 
         Parameters
         ----------
-        params : NeedleParams
+        params : NeedleConfig
             For the coordinate order.
 
         Returns
@@ -154,7 +154,7 @@ def needle_characteristic_scales(params, tissue_stiffness):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     tissue_stiffness : float
         Largest node spring (N/m), ≥ 0.
@@ -213,7 +213,7 @@ class NeedleOperatingPoint:
 
         Parameters
         ----------
-        params : NeedleParams
+        params : NeedleConfig
             For the coordinate order and the number of pseudo joints.
 
         Returns
@@ -321,7 +321,7 @@ class NeedleControllabilityStudy:
 
     Attributes
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Nominal needle.
     tissue_stiffness : float
         Nominal ``k`` (N/m).
@@ -340,7 +340,7 @@ class NeedleControllabilityStudy:
         same tissue at the nominal point.
     """
 
-    params: NeedleParams
+    params: NeedleConfig
     tissue_stiffness: float
     scales: CharacteristicScales
     points: list = field(default_factory=list)
@@ -467,8 +467,8 @@ def needle_controllability_study(
 
     Parameters
     ----------
-    params : NeedleParams, optional
-        Nominal needle (flexible). Default ``NeedleParams()``.
+    params : NeedleConfig, optional
+        Nominal needle (flexible). Default ``NeedleConfig()``.
     tissue_stiffness : float
         Node spring ``k`` (N/m) along and perpendicular to the needle
         (§8.7.2: 10 kN/m).
@@ -504,7 +504,7 @@ def needle_controllability_study(
     so the linearization is ``FirstOrderTaylorApproximation`` (the thesis's
     (8.24)–(8.26)); ``A`` depends on the input through ``∂g/∂x u`` (8.25).
     """
-    params = NeedleParams() if params is None else params
+    params = NeedleConfig() if params is None else params
     if params.rigid:
         raise ValueError("params must describe the flexible needle (rigid=False)")
     op = NeedleOperatingPoint() if operating_point is None else operating_point
@@ -524,7 +524,7 @@ def needle_controllability_study(
         if name == "tissue_stiffness":
             cases.append((label, op, params, value))
         elif name == "bending_stiffness":
-            changed = NeedleParams(**{**params.__dict__, "bending_stiffness": value})
+            changed = NeedleConfig(**{**params.__dict__, "bending_stiffness": value})
             cases.append((label, op, changed, tissue_stiffness))
         else:
             cases.append((label, _apply(op, name, value), params, tissue_stiffness))
@@ -565,7 +565,7 @@ def needle_controllability_study(
         )
         study.path.append(result)
     study.rigid_symbolic = rigid_needle_symbolic_controllability()
-    rigid = NeedleParams(**{**params.__dict__, "rigid": True})
+    rigid = NeedleConfig(**{**params.__dict__, "rigid": True})
     rigid_diagram, _ = MakeNeedleSpringTissueDiagram(
         rigid, tissue_stiffness, anchors, nodes
     )

@@ -10,7 +10,7 @@ names below are re-exported here (imported on first use).
   :func:`simulate`, :class:`SimulationResult`, :func:`AddDivergenceMonitor`.
 * :mod:`~teleop_drake.diagrams.teleoperation` — the bilateral teleoperator of
   chs. 2–5: :func:`MakeTeleoperationDiagram`, :class:`TeleoperationConfig`,
-  :class:`IntentParams`, :class:`EnvironmentParams`, :class:`TeleoperationHandles`
+  :class:`IntentConfig`, :class:`EnvironmentConfig`, :class:`TeleoperationHandles`
   and the wiring helpers it is built from.
 * :mod:`~teleop_drake.diagrams.haptic_rendering` — the sampled haptic wall of
   ch. 6: :func:`MakeHapticRenderingDiagram`, :class:`HapticRenderingConfig`,
@@ -40,12 +40,12 @@ from teleop_drake._exports import lazy_exports
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "adaptive_teleoperation": (
         "AdaptiveTeleoperationConfig", "AdaptiveTeleoperationHandles",
-        "FourChannelBenchmarkParams", "MakeAdaptiveTeleoperationDiagram",
-        "SwitchingEnvironmentParams", "simulate_adaptive_teleoperation"),
+        "FourChannelBenchmarkConfig", "MakeAdaptiveTeleoperationDiagram",
+        "SwitchingEnvironmentConfig", "simulate_adaptive_teleoperation"),
     "contact_probe": (
         "ContactEnvironmentConfig", "ContactEstimatorConfig", "ContactProbeConfig",
-        "ContactProbeHandles", "MakeContactProbeDiagram", "ProbeControllerParams",
-        "ProbeTrajectoryParams", "simulate_contact"),
+        "ContactProbeHandles", "MakeContactProbeDiagram", "ProbeControllerConfig",
+        "ProbeTrajectoryConfig", "simulate_contact"),
     "graphviz": ("WriteDiagramGraphviz",),
     "haptic_rendering": (
         "DeviceModel", "HapticRenderingConfig", "HapticRenderingHandles",
@@ -65,7 +65,7 @@ __all__, __getattr__, __dir__ = lazy_exports(__name__, {
         "SimulationResult", "TeleoperatorRecord", "simulate"),
     "teleoperation": (
         "ARCHITECTURES", "AddLocalMeasurements", "AddTeleoperatorLoggers",
-        "ConnectTeleoperatorCommands", "EnvironmentParams", "IntentParams",
+        "ConnectTeleoperatorCommands", "EnvironmentConfig", "IntentConfig",
         "MakeOperatorSources", "MakeTeleoperationDiagram", "TeleoperationConfig",
         "TeleoperationHandles", "AddEnvironment"),
 })

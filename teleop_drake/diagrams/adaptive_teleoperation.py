@@ -7,10 +7,10 @@ to the bounded-impedance analysis of ch. 3–4 while the teleoperator runs,
 and the scheduled gain of the controller is the largest candidate whose
 BIAS margin clears the threshold: the master PD gain ``Kc`` of the §4.6
 position–position law
-(:class:`~teleop_drake.systems.stability_observer.ScheduledPositionPositionParams`,
+(:class:`~teleop_drake.systems.stability_observer.ScheduledPositionPositionConfig`,
 the default) or the force-feedback gain ``Kf`` of the §3.7.2
 force–position law
-(:class:`~teleop_drake.systems.stability_observer.ScheduledForcePositionParams`).
+(:class:`~teleop_drake.systems.stability_observer.ScheduledForcePositionConfig`).
 Every block is an existing one (:mod:`teleop_drake.systems.stability_observer`,
 :mod:`teleop_drake.systems.estimators`,
 :mod:`teleop_drake.systems.varying_environments`,
@@ -127,7 +127,7 @@ from teleop_drake.diagrams.teleoperation import (
     AddLocalMeasurements,
     AddTeleoperatorLoggers,
     ConnectTeleoperatorCommands,
-    IntentParams,
+    IntentConfig,
     TeleoperationConfig,
     four_channel_architecture,
     intent_trajectory,
@@ -138,35 +138,35 @@ from teleop_drake.estimation.contact_config import (
 )
 from teleop_drake.systems.communication import AddDelayLine, delay_samples
 from teleop_drake.systems.controllers import MakeFourChannelController
-from teleop_drake.systems.environments import KelvinVoigtParams
+from teleop_drake.systems.environments import KelvinVoigtConfig
 from teleop_drake.systems.estimate_uncertainty import (
     EstimateUncertainty,
-    EstimateUncertaintyParams,
+    EstimateUncertaintyConfig,
 )
 from teleop_drake.systems.estimators import OnlineEstimator
 from teleop_drake.systems.manipulators import (
     MakeMasterPlant,
     MakeSlavePlant,
-    ManipulatorParams,
-    OperatorParams,
+    ManipulatorConfig,
+    OperatorConfig,
 )
 from teleop_drake.systems.passivity import (
     AddTwoPortPassivityControl,
-    TwoPortPassivityControllerParams,
+    TwoPortPassivityControllerConfig,
 )
-from teleop_drake.systems.sensors import AddNoisyQuantizingSampler, SensorParams
+from teleop_drake.systems.sensors import AddNoisyQuantizingSampler, SensorConfig
 from teleop_drake.systems.stability_observer import (
     GainScheduler,
-    GainSchedulerParams,
+    GainSchedulerConfig,
     ScheduledMasterController,
-    ScheduledPositionPositionParams,
+    ScheduledPositionPositionConfig,
     StabilityObserver,
-    StabilityObserverParams,
+    StabilityObserverConfig,
 )
 from teleop_drake.systems.varying_environments import SwitchingContactEnvironment
 from teleop_drake.systems.wave_variable import (
     AddWaveVariableController,
-    WaveVariableParams,
+    WaveVariableConfig,
 )
 from teleop_drake.twoport.fourchannel import four_channel_network
 from teleop_drake.twoport.observer import BiasMarginEvaluator, sampled_network_delay
@@ -176,9 +176,9 @@ __all__ = [
     "SCHEMES",
     "AdaptiveTeleoperationConfig",
     "AdaptiveTeleoperationHandles",
-    "FourChannelBenchmarkParams",
+    "FourChannelBenchmarkConfig",
     "MakeAdaptiveTeleoperationDiagram",
-    "SwitchingEnvironmentParams",
+    "SwitchingEnvironmentConfig",
     "make_margin_evaluator",
     "reaction_latency_bounds",
     "simulate_adaptive_teleoperation",
@@ -200,7 +200,7 @@ def _default_law():
     # slave's (km = ks, the "tight PD" transparency of (4.17)) with six times
     # its damping. The scenario search behind these values is summarised in
     # the docstring of experiments/beyond_adaptive.py.
-    return ScheduledPositionPositionParams(
+    return ScheduledPositionPositionConfig(
         master_mass=0.7, slave_mass=0.5, master_kd=6 * 40.0 / math.sqrt(_TOP_KC),
         master_kp=5000.0 / _TOP_KC, slave_kd=40.0, slave_kp=5000.0,
         filter_tau=2e-3, time_step=1e-3, discretisation="bilinear")
@@ -211,12 +211,12 @@ def _default_gains():
 
 
 @dataclass
-class SwitchingEnvironmentParams:
+class SwitchingEnvironmentConfig:
     """Kelvin–Voigt materials visited in turn (§7.6.5's palpation, idealised).
 
     Attributes
     ----------
-    parameter_sets : list of KelvinVoigtParams
+    parameter_sets : list of KelvinVoigtConfig
         Two or more sets, all with the same ``wall_position`` (the tissue
         surface; the estimator's penetration is ``x_s − wall_position``).
         Default: soft tissue ``K = 300 N/m``, ``B = 10 N·s/m`` and a hard
@@ -229,14 +229,14 @@ class SwitchingEnvironmentParams:
     """
 
     parameter_sets: list = field(default_factory=lambda: [
-        KelvinVoigtParams(stiffness=300.0, damping=10.0, wall_position=0.002),
-        KelvinVoigtParams(stiffness=1.0e4, damping=5.0, wall_position=0.002)])
+        KelvinVoigtConfig(stiffness=300.0, damping=10.0, wall_position=0.002),
+        KelvinVoigtConfig(stiffness=1.0e4, damping=5.0, wall_position=0.002)])
     first_switch_time: float = 7.0  # s
     switch_period: float = 5.0  # s
 
 
 @dataclass
-class FourChannelBenchmarkParams:
+class FourChannelBenchmarkConfig:
     """The four-channel benchmark controller (``scheme="four_channel"``).
 
     Attributes
@@ -270,17 +270,17 @@ class AdaptiveTeleoperationConfig:
     delay : float
         One-way delay ``Td`` (s), a multiple of ``T``; ≥ ``T`` for the
         wave-variable benchmark.
-    master, slave : ManipulatorParams
+    master, slave : ManipulatorConfig
         Masses (kg) must equal ``law.master_mass`` / ``law.slave_mass`` and
         the dampings be 0 for the ``adaptive``, ``fixed`` and ``passivity``
         schemes (the §4.6 law's ``Zm = mm s``, ``Zs = ms s``), so that the
         observer's networks describe the simulated plant.
-    operator : OperatorParams
+    operator : OperatorConfig
         The hand (eq. (2.1)); default 0.5 kg, 5 N·s/m, 200 N/m.
-    intent : IntentParams
+    intent : IntentConfig
         The operator's intended master motion: from 0 to the operating point
         into the tissue, with a small sine for persistent excitation.
-    law : ScheduledPositionPositionParams or ScheduledForcePositionParams
+    law : ScheduledPositionPositionConfig or ScheduledForcePositionConfig
         The scheduled law: the §4.6 position–position law with master gain
         ``Kc`` (default) or the §3.7.2 force–position law with
         force-feedback gain ``Kf`` (its ``time_step`` is replaced by
@@ -302,17 +302,17 @@ class AdaptiveTeleoperationConfig:
     operator_damping : float
         The minimum operator damping ``P`` (N·s/m) the observer assumes, ≥ 0;
         default the hand's ``bh`` (``Re Zh = bh`` for ``Zh = mh s + bh + kh/s``).
-    observer : StabilityObserverParams
+    observer : StabilityObserverConfig
         Period, box half-width ``n_sigma``; the model must be
         ``"kelvin_voigt"``.
-    scheduler : GainSchedulerParams
+    scheduler : GainSchedulerConfig
         Threshold, hysteresis, rate limit, period, initial gain.
     estimator : ContactEstimatorConfig
         The slave-side online estimator (``model="kelvin_voigt"``), built by
         :func:`~teleop_drake.estimation.contact_config.make_contact_estimator`.
-    uncertainty : EstimateUncertaintyParams
+    uncertainty : EstimateUncertaintyConfig
         :class:`EstimateUncertainty` settings.
-    position_sensor, force_sensor : SensorParams
+    position_sensor, force_sensor : SensorConfig
         Noise and resolution of the penetration (m) and force (N) the
         *estimator* reads (the controllers use the ideal signals); default
         10 µm and 0.05 N resolution (§7.4.4's force resolution; a finer
@@ -325,24 +325,24 @@ class AdaptiveTeleoperationConfig:
     seed : int
         Seed of the sensor noise (``numpy.random.SeedSequence(seed)``, one
         child per sensor: penetration, then force).
-    environment : SwitchingEnvironmentParams
+    environment : SwitchingEnvironmentConfig
         The materials and the switching schedule.
-    four_channel : FourChannelBenchmarkParams
+    four_channel : FourChannelBenchmarkConfig
         ``scheme="four_channel"`` only.
-    wave : WaveVariableParams
+    wave : WaveVariableConfig
         ``scheme="wave_variable"`` only (its ``time_step`` is replaced).
     """
 
     scheme: str = "adaptive"
     time_step: float = 1e-3  # s
     delay: float = 0.01  # s
-    master: ManipulatorParams = field(default_factory=lambda: ManipulatorParams(0.7, 0.0))
-    slave: ManipulatorParams = field(default_factory=lambda: ManipulatorParams(0.5, 0.0))
-    operator: OperatorParams = field(default_factory=OperatorParams)
-    intent: IntentParams = field(default_factory=lambda: IntentParams(
+    master: ManipulatorConfig = field(default_factory=lambda: ManipulatorConfig(0.7, 0.0))
+    slave: ManipulatorConfig = field(default_factory=lambda: ManipulatorConfig(0.5, 0.0))
+    operator: OperatorConfig = field(default_factory=OperatorConfig)
+    intent: IntentConfig = field(default_factory=lambda: IntentConfig(
         amplitude=0.002, frequency_hz=1.0, operating_points=[0.0, 0.008], dwell=1.0,
         blend=0.9))
-    law: ScheduledPositionPositionParams = field(default_factory=_default_law)
+    law: ScheduledPositionPositionConfig = field(default_factory=_default_law)
     gains: list = field(default_factory=_default_gains)
     fixed_gain: float = _TOP_KC
     monitor: bool = True
@@ -350,9 +350,9 @@ class AdaptiveTeleoperationConfig:
     omega_max: float = 3000.0  # rad/s
     n_omega: int = 600
     operator_damping: float = 5.0  # N·s/m
-    observer: StabilityObserverParams = field(default_factory=lambda: StabilityObserverParams(
+    observer: StabilityObserverConfig = field(default_factory=lambda: StabilityObserverConfig(
         period_sec=0.01, n_sigma=3.0, environment_model="kelvin_voigt"))
-    scheduler: GainSchedulerParams = field(default_factory=lambda: GainSchedulerParams(
+    scheduler: GainSchedulerConfig = field(default_factory=lambda: GainSchedulerConfig(
         threshold=-1e-9, hysteresis=0.0, max_rate=20.0, period_sec=0.01,
         initial_gain=0.05))
     estimator: ContactEstimatorConfig = field(default_factory=lambda: ContactEstimatorConfig(
@@ -361,17 +361,17 @@ class AdaptiveTeleoperationConfig:
         initial_covariance=1e8, beta=1e7, gamma=2.5,
         reset_forgetting_on_perturbation=True, force_threshold=0.05,
         outside_contact="hold"))
-    uncertainty: EstimateUncertaintyParams = field(default_factory=EstimateUncertaintyParams)
-    position_sensor: SensorParams = field(default_factory=lambda: SensorParams(
+    uncertainty: EstimateUncertaintyConfig = field(default_factory=EstimateUncertaintyConfig)
+    position_sensor: SensorConfig = field(default_factory=lambda: SensorConfig(
         noise_std=0.0, resolution=1e-5))
-    force_sensor: SensorParams = field(default_factory=lambda: SensorParams(
+    force_sensor: SensorConfig = field(default_factory=lambda: SensorConfig(
         noise_std=0.02, resolution=0.05))
     velocity_source: str = "filtered_difference"
     velocity_cutoff: float = 2.0 * math.pi * 50.0  # rad/s
     seed: int = 0
-    environment: SwitchingEnvironmentParams = field(default_factory=SwitchingEnvironmentParams)
-    four_channel: FourChannelBenchmarkParams = field(default_factory=FourChannelBenchmarkParams)
-    wave: WaveVariableParams = field(default_factory=WaveVariableParams)
+    environment: SwitchingEnvironmentConfig = field(default_factory=SwitchingEnvironmentConfig)
+    four_channel: FourChannelBenchmarkConfig = field(default_factory=FourChannelBenchmarkConfig)
+    wave: WaveVariableConfig = field(default_factory=WaveVariableConfig)
 
 
 @dataclass
@@ -601,8 +601,8 @@ def _check_config(cfg):
     n = delay_samples(cfg.delay, T)
     env = cfg.environment
     sets = list(env.parameter_sets)
-    if len(sets) < 2 or not all(isinstance(s, KelvinVoigtParams) for s in sets):
-        raise ValueError("environment.parameter_sets must be ≥ 2 KelvinVoigtParams")
+    if len(sets) < 2 or not all(isinstance(s, KelvinVoigtConfig) for s in sets):
+        raise ValueError("environment.parameter_sets must be ≥ 2 KelvinVoigtConfig")
     walls = {float(s.wall_position) for s in sets}
     if len(walls) != 1:
         raise ValueError(f"environment.parameter_sets must share one wall_position (the "
@@ -613,7 +613,7 @@ def _check_config(cfg):
                                   ("slave", cfg.slave, law.slave_mass)):
             if float(plant.mass) != float(mass) or float(plant.damping) != 0.0:
                 raise ValueError(
-                    f"{side} must be ManipulatorParams({mass!r}, 0.0) to match the §4.6 "
+                    f"{side} must be ManipulatorConfig({mass!r}, 0.0) to match the §4.6 "
                     f"law's Z = m s (law.{side}_mass); got {plant!r}")
     if _monitored(cfg):
         if cfg.velocity_source not in ("filtered_difference", "true"):
@@ -749,7 +749,7 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             b.Connect(s_in.get_output_port(), sctl.get_input_port())
             m_force, s_force = mctl.get_output_port(), sctl.get_output_port()
         if scheme == "passivity":
-            port = TwoPortPassivityControllerParams(time_step=T, accounting="sampled",
+            port = TwoPortPassivityControllerConfig(time_step=T, accounting="sampled",
                                                     device_damping=0.0,
                                                     max_dissipation_coefficient=math.inf)
             passivity = AddTwoPortPassivityControl(b, port, port, cfg.delay, name="passivity")

@@ -14,7 +14,7 @@ quantised sensors and online estimators in the loop::
 
 * **Reference.** :class:`~teleop_drake.systems.probe.ProbeReference`, the
   desired penetration ``x_d(t)``
-  (:class:`~teleop_drake.systems.probe.ProbeTrajectoryParams`).
+  (:class:`~teleop_drake.systems.probe.ProbeTrajectoryConfig`).
 * **Coordinates.** The probe coordinate ``x`` *is* the penetration: the
   material's surface is at ``x = 0`` (every environment's ``wall_position``
   must be 0) and ``x > 0`` is inside.
@@ -69,21 +69,21 @@ from teleop_drake.estimation.contact_config import (
 )
 from teleop_drake.systems.environments import (
     HuntCrossleyEnvironment,
-    HuntCrossleyParams,
+    HuntCrossleyConfig,
     KelvinVoigtEnvironment,
-    KelvinVoigtParams,
+    KelvinVoigtConfig,
 )
 from teleop_drake.systems.estimators import OnlineEstimator
-from teleop_drake.systems.manipulators import MakeSlavePlant, ManipulatorParams
+from teleop_drake.systems.manipulators import MakeSlavePlant, ManipulatorConfig
 from teleop_drake.systems.probe import (
-    ProbeControllerParams,
+    ProbeControllerConfig,
     ProbeReference,
-    ProbeTrajectoryParams,
+    ProbeTrajectoryConfig,
     check_trajectory,
     pid_state_space,
     probe_reference,
 )
-from teleop_drake.systems.sensors import AddNoisyQuantizingSampler, SensorParams
+from teleop_drake.systems.sensors import AddNoisyQuantizingSampler, SensorConfig
 from teleop_drake.systems.varying_environments import (
     DeflatingKelvinVoigtEnvironment,
     SwitchingContactEnvironment,
@@ -138,14 +138,14 @@ def material_params(name):
 
     Returns
     -------
-    HuntCrossleyParams
+    HuntCrossleyConfig
         With ``wall_position = 0``. The values are this project's choice (the
         thesis tabulates only initial values); see the module source.
     """
     if name not in _MATERIALS:
         raise ValueError(f"name must be one of {MATERIALS}; got {name!r}")
     kc, bc, n = _MATERIALS[name]
-    return HuntCrossleyParams(stiffness=kc, damping=bc, exponent=n, wall_position=0.0)
+    return HuntCrossleyConfig(stiffness=kc, damping=bc, exponent=n, wall_position=0.0)
 
 
 # ----------------------------------------------------------------- environment
@@ -162,13 +162,13 @@ class ContactEnvironmentConfig:
         (§7.6.5: ``hunt_crossley`` and ``alternate`` in turn) or
         ``"deflating_kelvin_voigt"`` (§7.4.5's bubble wrap: ``kelvin_voigt``
         with a stiffness decaying in contact).
-    hunt_crossley : HuntCrossleyParams
+    hunt_crossley : HuntCrossleyConfig
         The HC material (default: the stand-in rubber ball,
         :func:`material_params`).
-    kelvin_voigt : KelvinVoigtParams
+    kelvin_voigt : KelvinVoigtConfig
         The KV material (N/m, N·s/m); our default 300 N/m, 5 N·s/m is of
         the order of the §7.4 sponge (fig. 7.3).
-    alternate : HuntCrossleyParams
+    alternate : HuntCrossleyConfig
         The second set of ``"switching"`` (default: the stand-in PVC with a
         hard inclusion).
     first_switch_time : float
@@ -185,15 +185,15 @@ class ContactEnvironmentConfig:
     """
 
     kind: str = "hunt_crossley"
-    hunt_crossley: HuntCrossleyParams = field(
+    hunt_crossley: HuntCrossleyConfig = field(
         default_factory=lambda: material_params("rubber_ball")
     )
-    kelvin_voigt: KelvinVoigtParams = field(
-        default_factory=lambda: KelvinVoigtParams(
+    kelvin_voigt: KelvinVoigtConfig = field(
+        default_factory=lambda: KelvinVoigtConfig(
             stiffness=300.0, damping=5.0, wall_position=0.0
         )
     )
-    alternate: HuntCrossleyParams = field(
+    alternate: HuntCrossleyConfig = field(
         default_factory=lambda: material_params("pvc_inclusion")
     )
     first_switch_time: float = 7.0  # s
@@ -216,7 +216,7 @@ class ContactEnvironmentConfig:
         """§7.4.5: a KV wall, 1000 → 100 N/m, ``τ_d = 3`` s in contact (our values)."""
         return cls(
             kind="deflating_kelvin_voigt",
-            kelvin_voigt=KelvinVoigtParams(
+            kelvin_voigt=KelvinVoigtConfig(
                 stiffness=1000.0, damping=10.0, wall_position=0.0
             ),
             final_stiffness=100.0,
@@ -275,18 +275,18 @@ class ContactProbeConfig:
     ----------
     time_step : float
         ``T`` (s), > 0: controller, sensors and estimators (1 kHz, §7.4.4).
-    probe : ManipulatorParams
+    probe : ManipulatorConfig
         The probe's mass (kg) and damping (N·s/m); default the Twin-Pantograph
         slave of eq. (5.24).
-    controller : ProbeControllerParams
+    controller : ProbeControllerConfig
         PID gains.
-    trajectory : ProbeTrajectoryParams
+    trajectory : ProbeTrajectoryConfig
         ``x_d(t)``.
     environment : ContactEnvironmentConfig
         The material.
-    position_sensor : SensorParams
+    position_sensor : SensorConfig
         Encoder noise (m) and resolution (m); default §7.4.4's 0.1 mm, no noise.
-    force_sensor : SensorParams
+    force_sensor : SensorConfig
         Force noise (N) and resolution (N); default §7.4.4's 0.05 N, no noise.
     velocity_source : str
         The estimators' ``ẋ``: ``"filtered_difference"`` of the measured
@@ -308,19 +308,19 @@ class ContactProbeConfig:
     """
 
     time_step: float = 1.0e-3  # s
-    probe: ManipulatorParams = field(
-        default_factory=lambda: ManipulatorParams(0.29, 0.38)
+    probe: ManipulatorConfig = field(
+        default_factory=lambda: ManipulatorConfig(0.29, 0.38)
     )
-    controller: ProbeControllerParams = field(default_factory=ProbeControllerParams)
-    trajectory: ProbeTrajectoryParams = field(default_factory=ProbeTrajectoryParams)
+    controller: ProbeControllerConfig = field(default_factory=ProbeControllerConfig)
+    trajectory: ProbeTrajectoryConfig = field(default_factory=ProbeTrajectoryConfig)
     environment: ContactEnvironmentConfig = field(
         default_factory=ContactEnvironmentConfig
     )
-    position_sensor: SensorParams = field(
-        default_factory=lambda: SensorParams(noise_std=0.0, resolution=1.0e-4)
+    position_sensor: SensorConfig = field(
+        default_factory=lambda: SensorConfig(noise_std=0.0, resolution=1.0e-4)
     )
-    force_sensor: SensorParams = field(
-        default_factory=lambda: SensorParams(noise_std=0.0, resolution=0.05)
+    force_sensor: SensorConfig = field(
+        default_factory=lambda: SensorConfig(noise_std=0.0, resolution=0.05)
     )
     velocity_source: str = "filtered_difference"
     velocity_cutoff: float = 2.0 * math.pi * 50.0  # rad/s
@@ -454,9 +454,9 @@ ESTIMATOR_PORTS = (
 
 def _check_config(cfg):
     T = check_real("time_step", cfg.time_step, low=0.0, strict=True, unit="s")
-    if not isinstance(cfg.probe, ManipulatorParams):
+    if not isinstance(cfg.probe, ManipulatorConfig):
         raise TypeError(
-            f"probe must be ManipulatorParams; got {type(cfg.probe).__name__}"
+            f"probe must be ManipulatorConfig; got {type(cfg.probe).__name__}"
         )
     check_trajectory(cfg.trajectory)
     pid_state_space(cfg.controller, T)
@@ -536,7 +536,7 @@ def MakeContactProbeDiagram(config):
     ValueError
         Invalid parameters (naming the field).
     TypeError
-        If ``config.probe`` is not a ``ManipulatorParams``.
+        If ``config.probe`` is not a ``ManipulatorConfig``.
     """
     T, duration, x0 = _check_config(config)
     n_samples = math.floor(duration / T + 1e-9) + 2

@@ -59,8 +59,8 @@ from pydrake.systems.primitives import (
 
 from teleop_drake.diagrams.simulation import Record, Signal, simulate
 from teleop_drake.haptics.device import DeviceModel, device_state_space
-from teleop_drake.haptics.wall import VirtualWallParams, check_virtual_wall
-from teleop_drake.manipulator_models import ManipulatorParams, OperatorParams
+from teleop_drake.haptics.wall import VirtualWallConfig, check_virtual_wall
+from teleop_drake.manipulator_models import ManipulatorConfig, OperatorConfig
 from teleop_drake.systems.manipulators import MakeHandForceSensor, MakeMasterPlant
 from teleop_drake.systems.sampling import MakeVirtualWall
 from teleop_drake.twoport.fourchannel import TransferFunction
@@ -103,7 +103,7 @@ class HapticRenderingConfig:
         ``"position"`` (fig. 6.1) or ``"velocity"`` (fig. 6.4).
     method : str
         ``"backward_difference"`` or ``"tustin"``.
-    operator : OperatorParams or None
+    operator : OperatorConfig or None
         The grasping hand (eq. (2.1)); ``None`` is the released device
         (``Zh = 0``). The factory also accepts a passive
         ``TransferFunction`` impedance ``Zh(s)`` (not loadable from YAML).
@@ -124,14 +124,14 @@ class HapticRenderingConfig:
     period: float = 1.0e-3
     sampling: str = "position"
     method: str = "backward_difference"
-    operator: OperatorParams | None = None
+    operator: OperatorConfig | None = None
     initial_state: list[float] = field(default_factory=lambda: [0.0, 0.1])
     device_model: str = "continuous"
     wall_state_offset: float = 0.0
 
     def wall(self):
-        """The :class:`~teleop_drake.haptics.wall.VirtualWallParams` of this config."""
-        return VirtualWallParams(self.stiffness, self.damping, self.period, self.sampling,
+        """The :class:`~teleop_drake.haptics.wall.VirtualWallConfig` of this config."""
+        return VirtualWallConfig(self.stiffness, self.damping, self.period, self.sampling,
                                  self.method)
 
 
@@ -142,12 +142,12 @@ class HapticRenderingHandles:
     Attributes
     ----------
     device : LinearSystem
-        The device (+ hand). State ``[x, v]`` (``OperatorParams`` hand) or a
+        The device (+ hand). State ``[x, v]`` (``OperatorConfig`` hand) or a
         canonical state (transfer-function hand); output ``[x, v]``.
     wall : LinearSystem
         The virtual wall (:func:`~teleop_drake.systems.sampling.MakeVirtualWall`).
     hand_force_sensor : MatrixGain
-        Output ``Fh`` (N). For an ``OperatorParams`` hand, its input is
+        Output ``Fh`` (N). For an ``OperatorConfig`` hand, its input is
         ``[x, v, um, x_ref, v_ref, F_ext]`` (:func:`MakeHandForceSensor`). For a
         transfer-function hand, it selects the device's third output.
     device_log, force_log : VectorLogSink
@@ -265,7 +265,7 @@ def MakeHapticRenderingDiagram(config):
         b.Connect(device.get_output_port(), sensor.get_input_port())
         state_port = state.get_output_port()
     else:
-        master = ManipulatorParams(float(config.device_mass), float(config.device_damping))
+        master = ManipulatorConfig(float(config.device_mass), float(config.device_damping))
         continuous = MakeMasterPlant(master, operator)
         device = DiscreteTimeApproximation(continuous, T) if discrete else continuous
         device.configure_default_state(x0)

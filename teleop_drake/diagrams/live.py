@@ -45,12 +45,12 @@ from teleop_drake.systems.controllers import (
     TunableFourChannelController,
 )
 from teleop_drake.systems.environments import (
-    HuntCrossleyParams,
-    KelvinVoigtParams,
+    HuntCrossleyConfig,
+    KelvinVoigtConfig,
     SetSymbolicEnvironmentParameters,
 )
 from teleop_drake.systems.visualization import (
-    MeshcatSceneParams,
+    MeshcatSceneConfig,
     TeleoperationMeshcatVisualizer,
 )
 from teleop_drake.twoport.fourchannel import four_channel_network
@@ -105,7 +105,7 @@ class LiveOptions:
     gain_range : float
         The gain sliders span ``(0, gain_range × default]`` (> 1); the wall
         sliders ``[0, gain_range × default]``.
-    scene : MeshcatSceneParams
+    scene : MeshcatSceneConfig
         The drawing (its ``wall_position`` is taken from the scenario).
     """
 
@@ -113,7 +113,7 @@ class LiveOptions:
     update_period: float = 0.05  # s
     margin_band: tuple = (0.1, 1000.0, 120)  # rad/s, rad/s, count
     gain_range: float = 4.0  # × the scenario's value
-    scene: MeshcatSceneParams = field(default_factory=MeshcatSceneParams)
+    scene: MeshcatSceneConfig = field(default_factory=MeshcatSceneConfig)
 
 
 @dataclass
@@ -346,9 +346,9 @@ def apply_settings(handles, root_context, settings):
         if handles.environment_law is None:
             raise ValueError("stiffness/damping need a kelvin_voigt or hunt_crossley wall")
         env = cfg.environment
-        params = (KelvinVoigtParams(env.stiffness, env.damping, env.wall_position)
+        params = (KelvinVoigtConfig(env.stiffness, env.damping, env.wall_position)
                   if env.kind == "kelvin_voigt" else
-                  HuntCrossleyParams(env.stiffness, env.damping, env.exponent, env.wall_position))
+                  HuntCrossleyConfig(env.stiffness, env.damping, env.exponent, env.wall_position))
         law = handles.environment_law
         SetSymbolicEnvironmentParameters(law, law.GetMyMutableContextFromRoot(root_context), params)
     if {"cm_kd", "cm_kp", "cs_kd", "cs_kp"} & set(settings):

@@ -60,15 +60,15 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from teleop_drake.diagrams.simulation import Record, Signal, simulate
-from teleop_drake.systems.needle import MakeNeedlePlant, NeedleParams, refine_needle
+from teleop_drake.systems.needle import MakeNeedlePlant, NeedleConfig, refine_needle
 from teleop_drake.systems.needle_tissue import (
     SUMMARY_FIELDS,
     AddNeedleTissueForce,
-    InteractionParams,
+    InteractionConfig,
     NeedlePoseSensor,
     NeedleTissueInteraction,
     TipTargetingController,
-    TipTargetingParams,
+    TipTargetingConfig,
 )
 from teleop_drake.tissue import (
     TissueMaterial,
@@ -107,7 +107,7 @@ inside a 35 mm insertion."""
 HUB_INERTIA = 6.25e-7
 """Hub/holder inertia (kg·m²) of :func:`insertion_needle`: a 5 g holder of
 11 mm radius of gyration. The sampled base-angle PD is bounded by the lightest
-inertia the base rotates alone (:class:`TipTargetingParams`); this keeps that
+inertia the base rotates alone (:class:`TipTargetingConfig`); this keeps that
 bound at the thesis preset's ``m L²`` however short the links."""
 
 
@@ -116,13 +116,13 @@ def insertion_needle():
 
     Returns
     -------
-    NeedleParams
+    NeedleConfig
         :func:`~teleop_drake.systems.needle.refine_needle` of the thesis preset
-        ``NeedleParams()`` (150 mm, ``EI = kb L = 2.5e-4 N·m²``, 5 g/m) into
+        ``NeedleConfig()`` (150 mm, ``EI = kb L = 2.5e-4 N·m²``, 5 g/m) into
         15 links of 10 mm (``kb = EI / L = 0.025 N·m/rad``), with a holder of
         :data:`HUB_INERTIA` at the base.
     """
-    return refine_needle(NeedleParams(hub_inertia=HUB_INERTIA), INSERTION_LINKS)
+    return refine_needle(NeedleConfig(hub_inertia=HUB_INERTIA), INSERTION_LINKS)
 
 
 @dataclass
@@ -175,8 +175,8 @@ class NeedleInsertionConfig:
 
     Attributes
     ----------
-    needle : NeedleParams
-        The RP2R needle (:class:`~teleop_drake.systems.needle.NeedleParams`);
+    needle : NeedleConfig
+        The RP2R needle (:class:`~teleop_drake.systems.needle.NeedleConfig`);
         default the thesis preset (3 × 50 mm, no pseudo joint inside a few
         centimetres of tissue). Insertion studies use :func:`insertion_needle`
         (the ch8 experiment does); its 10 mm links ring at up to ~1e4 rad/s,
@@ -184,9 +184,9 @@ class NeedleInsertionConfig:
         :func:`simulate_insertion` (fixed-step RK3 at 1 ms diverges).
     tissue : TissueBlockConfig
         The tissue block.
-    interaction : InteractionParams
+    interaction : InteractionConfig
         Tip, friction, cutting threshold, coupling mode.
-    controller : TipTargetingParams
+    controller : TipTargetingConfig
         Controller gains, ramp and target.
     initial_insertion : float
         ``α_0`` (m) at ``t = 0`` (the needle starts at rest).
@@ -208,10 +208,10 @@ class NeedleInsertionConfig:
         the deformed tissue with its cut path in Meshcat (off by default).
     """
 
-    needle: NeedleParams = field(default_factory=NeedleParams)
+    needle: NeedleConfig = field(default_factory=NeedleConfig)
     tissue: TissueBlockConfig = field(default_factory=TissueBlockConfig)
-    interaction: InteractionParams = field(default_factory=InteractionParams)
-    controller: TipTargetingParams = field(default_factory=TipTargetingParams)
+    interaction: InteractionConfig = field(default_factory=InteractionConfig)
+    controller: TipTargetingConfig = field(default_factory=TipTargetingConfig)
     initial_insertion: float = 0.0  # m
     log_period: float = 1e-3  # s
     snapshot_period: float = 0.05  # s

@@ -18,7 +18,7 @@ def MakeNeedleSpringTissueDiagram(params, tissue_stiffness, anchors, nodes):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     tissue_stiffness : float or tuple of float
         ``k`` (N/m) both along and perpendicular to the needle, or

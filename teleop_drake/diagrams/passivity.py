@@ -149,17 +149,17 @@ from teleop_drake.systems.manipulators import (
     MakeHandForceSensor,
     MakeMasterPlant,
     MakeSlavePlant,
-    ManipulatorParams,
-    OperatorParams,
+    ManipulatorConfig,
+    OperatorConfig,
 )
 from teleop_drake.systems.passivity import (
     ACCOUNTINGS,
     AddPassivityController,
     AddPassivityObserver,
     AddTwoPortPassivityControl,
-    PassivityControllerParams,
-    PassivityObserverParams,
-    TwoPortPassivityControllerParams,
+    PassivityControllerConfig,
+    PassivityObserverConfig,
+    TwoPortPassivityControllerConfig,
 )
 from teleop_drake.systems.ports import ConnectState
 from teleop_drake.systems.sampling import MakeVirtualWall
@@ -200,7 +200,7 @@ class HapticPassivityConfig:
     haptic : HapticRenderingConfig
         Device, hand, wall, period, initial state and device model, as for
         :func:`~teleop_drake.diagrams.haptic_rendering.MakeHapticRenderingDiagram`
-        (the hand must be ``OperatorParams`` or ``None``).
+        (the hand must be ``OperatorConfig`` or ``None``).
     controller : bool
         ``True``: the PC acts (:class:`~teleop_drake.systems.passivity.PassivityController`,
         impedance causality). ``False``: a passivity observer only.
@@ -343,8 +343,8 @@ def _check_haptic_config(config):
     if haptic.device_model not in DEVICE_MODELS:
         raise ValueError(f"haptic.device_model must be one of {DEVICE_MODELS}; "
                          f"got {haptic.device_model!r}")
-    if haptic.operator is not None and not isinstance(haptic.operator, OperatorParams):
-        raise TypeError("haptic.operator must be OperatorParams or None; got "
+    if haptic.operator is not None and not isinstance(haptic.operator, OperatorConfig):
+        raise TypeError("haptic.operator must be OperatorConfig or None; got "
                         f"{type(haptic.operator).__name__}")
     state = np.asarray(haptic.initial_state, dtype=float)
     if state.shape != (2,) or not np.all(np.isfinite(state)):
@@ -381,7 +381,7 @@ def MakeHapticPassivityDiagram(config):
     haptic = config.haptic
     T = float(haptic.period)
     discrete = haptic.device_model == "discrete"
-    master = ManipulatorParams(float(haptic.device_mass), float(haptic.device_damping))
+    master = ManipulatorConfig(float(haptic.device_mass), float(haptic.device_damping))
     credit = float(haptic.device_damping) if config.credit_device_damping else 0.0
     b = DiagramBuilder()
     continuous = MakeMasterPlant(master, haptic.operator)
@@ -396,13 +396,13 @@ def MakeHapticPassivityDiagram(config):
     b.Connect(device.get_output_port(), split.get_input_port())
     hold = None
     if config.controller:
-        block = AddPassivityController(b, PassivityControllerParams(
+        block = AddPassivityController(b, PassivityControllerConfig(
             time_step=T, accounting=config.accounting, device_damping=credit,
             max_dissipation_coefficient=config.max_dissipation_coefficient,
             held_output=not discrete), name="passivity_controller")
         applied = block.get_modified_output_port()
     else:
-        block = AddPassivityObserver(b, PassivityObserverParams(
+        block = AddPassivityObserver(b, PassivityObserverConfig(
             time_step=T, accounting=config.accounting, device_damping=credit),
             name="passivity_observer")
         applied = wall.get_output_port()
@@ -659,7 +659,7 @@ def _check_teleoperation_config(config):
 def _port_params(config, manipulator):
     limit = config.max_dissipation_coefficient if config.controller else 0.0
     damping = float(manipulator.damping) if config.credit_device_damping else 0.0
-    return TwoPortPassivityControllerParams(
+    return TwoPortPassivityControllerConfig(
         time_step=float(config.teleoperation.time_step), accounting=config.accounting,
         device_damping=damping, max_dissipation_coefficient=limit)
 

@@ -30,12 +30,12 @@ from teleop_drake.diagrams.passivity import (
     TeleoperationPassivityConfig,
 )
 from teleop_drake.diagrams.teleoperation import (
-    EnvironmentParams,
+    EnvironmentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
 )
 from teleop_drake.estimation.contact_config import ContactEstimatorConfig
-from teleop_drake.systems.manipulators import OperatorParams
+from teleop_drake.systems.manipulators import OperatorConfig
 
 __all__ = ["DIAGRAMS", "MakeRegisteredDiagram"]
 
@@ -47,17 +47,17 @@ def _teleop(**kw):
 DIAGRAMS = {
     "teleoperation_free": _teleop(delay=0.1),
     "teleoperation_contact": _teleop(
-        delay=0.1, environment=EnvironmentParams(kind="kelvin_voigt", stiffness=2000.0,
+        delay=0.1, environment=EnvironmentConfig(kind="kelvin_voigt", stiffness=2000.0,
                                                  damping=5.0, wall_position=0.018)),
     "teleoperation_linear": _teleop(
-        architecture="position_position", environment=EnvironmentParams(
+        architecture="position_position", environment=EnvironmentConfig(
             kind="linear", stiffness=500.0, damping=2.0)),
-    "two_port_toc": _teleop(architecture="toc", environment=EnvironmentParams(kind="port"),
+    "two_port_toc": _teleop(architecture="toc", environment=EnvironmentConfig(kind="port"),
                             continuous_controller=True),
     "haptic_position_backward_difference": lambda: MakeHapticRenderingDiagram(
         HapticRenderingConfig()),
     "haptic_velocity_tustin_held": lambda: MakeHapticRenderingDiagram(HapticRenderingConfig(
-        sampling="velocity", method="tustin", operator=OperatorParams())),
+        sampling="velocity", method="tustin", operator=OperatorConfig())),
     # ch. 7: the §7.6 comparison (HC single/double stage, KV; rubber ball) and
     # the §7.6.5 palpation with the SP single stage.
     "contact_probe_rubber_ball": lambda: MakeContactProbeDiagram(ContactProbeConfig()),
@@ -72,7 +72,7 @@ DIAGRAMS = {
     "teleoperation_passivity_controller": lambda: MakeTeleoperationPassivityDiagram(
         TeleoperationPassivityConfig(TeleoperationConfig(
             architecture="position_position", delay=0.1, cm_gains=(10.0, 1000.0),
-            cs_gains=(10.0, 1000.0), environment=EnvironmentParams(
+            cs_gains=(10.0, 1000.0), environment=EnvironmentConfig(
                 kind="kelvin_voigt", stiffness=2000.0, damping=5.0,
                 wall_position=0.018))), duration=10.0),
     # ch. 8 (issue 7): tip 1 mm above the tissue, so the generic tests' 0.3 s

@@ -51,9 +51,9 @@ from teleop_drake.systems.controllers import (
 )
 from teleop_drake.systems.environments import (
     HuntCrossleyEnvironment,
-    HuntCrossleyParams,
+    HuntCrossleyConfig,
     KelvinVoigtEnvironment,
-    KelvinVoigtParams,
+    KelvinVoigtConfig,
     MakeSymbolicHuntCrossleyEnvironment,
     MakeSymbolicKelvinVoigtEnvironment,
     SetSymbolicEnvironmentParameters,
@@ -62,8 +62,8 @@ from teleop_drake.systems.manipulators import (
     MakeHandForceSensor,
     MakeMasterManipulator,
     MakeSlaveManipulator,
-    ManipulatorParams,
-    OperatorParams,
+    ManipulatorConfig,
+    OperatorConfig,
 )
 from teleop_drake.systems.ports import (
     ConnectInputsByName,
@@ -72,7 +72,7 @@ from teleop_drake.systems.ports import (
 )
 from teleop_drake.systems.wave_variable import (
     AddWaveVariableController,
-    WaveVariableParams,
+    WaveVariableConfig,
 )
 from teleop_drake.twoport import fourchannel as fc
 from teleop_drake.twoport.fourchannel import FourChannel
@@ -82,8 +82,8 @@ __all__ = [
     "AddLocalMeasurements",
     "AddTeleoperatorLoggers",
     "ConnectTeleoperatorCommands",
-    "EnvironmentParams",
-    "IntentParams",
+    "EnvironmentConfig",
+    "IntentConfig",
     "MakeOperatorSources",
     "MakeTeleoperationDiagram",
     "TeleoperationConfig",
@@ -108,7 +108,7 @@ ENVIRONMENTS = ("none", "linear", "kelvin_voigt", "hunt_crossley", "port")
 
 
 @dataclass
-class IntentParams:
+class IntentConfig:
     """The operator's intended master trajectory (§5.7: ±25 mm at ≈ 0.5 Hz about operating points).
 
     Attributes
@@ -134,7 +134,7 @@ class IntentParams:
 
 
 @dataclass
-class EnvironmentParams:
+class EnvironmentConfig:
     """The slave's environment.
 
     Attributes
@@ -188,7 +188,7 @@ class TeleoperationConfig:
         Anderson–Spong / Niemeyer–Slotine benchmark (eqs. (5.26)–(5.28),
         gains ``wave`` ; needs ``delay ≥ time_step``). Both domains realise
         the description of :func:`four_channel_architecture`.
-    master, slave : ManipulatorParams
+    master, slave : ManipulatorConfig
         Twin-Pantograph defaults, eq. (5.24).
     cm_gains, cs_gains : (float, float)
         ``(kd, kp)`` of ``Cm = kd + kp/s``, ``Cs`` (N·s/m, N/m); eq. (5.25) defaults.
@@ -207,11 +207,11 @@ class TeleoperationConfig:
         0.64) it diverges unless the force measurement is filtered.
     discretisation : str
         Controller discretisation (``scipy.signal.cont2discrete`` method).
-    operator : OperatorParams
-    intent : IntentParams or None
+    operator : OperatorConfig
+    intent : IntentConfig or None
         ``None``: no intended motion (``x_ref = v_ref = 0``).
-    environment : EnvironmentParams
-    wave : WaveVariableParams
+    environment : EnvironmentConfig
+    wave : WaveVariableConfig
         Benchmark gains (§5.6); its ``time_step`` is replaced by ``time_step``.
     external_force : float
         A constant exogenous force ``F_ext`` on the handle (N).
@@ -225,8 +225,8 @@ class TeleoperationConfig:
 
     # typing.Union, not `|`: the form pydrake.common.yaml reads
     architecture: typing.Union[str, FourChannel] = "delay_robust_toc_nonideal"  # noqa: UP007
-    master: ManipulatorParams = field(default_factory=lambda: ManipulatorParams(0.28, 0.27))
-    slave: ManipulatorParams = field(default_factory=lambda: ManipulatorParams(0.29, 0.38))
+    master: ManipulatorConfig = field(default_factory=lambda: ManipulatorConfig(0.28, 0.27))
+    slave: ManipulatorConfig = field(default_factory=lambda: ManipulatorConfig(0.29, 0.38))
     cm_gains: list[float] = field(default_factory=lambda: [3.65, 28.1])
     cs_gains: list[float] = field(default_factory=lambda: [3.72, 29.3])
     delay: float = 0.0
@@ -234,10 +234,10 @@ class TeleoperationConfig:
     filter_tau: float = 2e-3
     force_filter_tau: float = 2e-3
     discretisation: str = "bilinear"
-    operator: OperatorParams = field(default_factory=OperatorParams)
-    intent: IntentParams | None = field(default_factory=IntentParams)
-    environment: EnvironmentParams = field(default_factory=EnvironmentParams)
-    wave: WaveVariableParams = field(default_factory=WaveVariableParams)
+    operator: OperatorConfig = field(default_factory=OperatorConfig)
+    intent: IntentConfig | None = field(default_factory=IntentConfig)
+    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
+    wave: WaveVariableConfig = field(default_factory=WaveVariableConfig)
     external_force: float = 0.0
     continuous_controller: bool = False
 
@@ -356,7 +356,7 @@ def intent_trajectory(intent, duration, time_step):
     ``x_ref(t) = c(t) + A sin(2π f t)`` with ``c(t)`` stepping through the
     operating points every ``dwell`` s with a raised-cosine blend; sampled at
     ``time_step`` with exact derivatives (first-order hold between samples).
-    ``intent`` is an :class:`IntentParams`, ``duration`` the length covered (s).
+    ``intent`` is an :class:`IntentConfig`, ``duration`` the length covered (s).
     """
     for name in ("amplitude", "frequency_hz", "dwell", "blend"):
         value = getattr(intent, name)
@@ -398,7 +398,7 @@ def AddEnvironment(builder, cfg):
     builder : DiagramBuilder
         The builder the environment is added to.
     cfg : TeleoperationConfig
-        Its ``environment`` (:class:`EnvironmentParams`) selects the model.
+        Its ``environment`` (:class:`EnvironmentConfig`) selects the model.
 
     Returns
     -------
@@ -430,10 +430,10 @@ def AddEnvironment(builder, cfg):
         law = MatrixGain(gain)
     else:
         if env.kind == "kelvin_voigt":
-            params = KelvinVoigtParams(env.stiffness, env.damping, env.wall_position)
+            params = KelvinVoigtConfig(env.stiffness, env.damping, env.wall_position)
             python, cpp = KelvinVoigtEnvironment, MakeSymbolicKelvinVoigtEnvironment
         else:
-            params = HuntCrossleyParams(env.stiffness, env.damping, env.exponent, env.wall_position)
+            params = HuntCrossleyConfig(env.stiffness, env.damping, env.exponent, env.wall_position)
             python, cpp = HuntCrossleyEnvironment, MakeSymbolicHuntCrossleyEnvironment
         if env.implementation not in ("cpp", "python"):
             raise ValueError("environment.implementation must be 'cpp' or 'python'; "
@@ -535,9 +535,9 @@ def AddLocalMeasurements(builder, master, slave, environment_force, master_param
         The slave plant (``MakeSlavePlant``), already in ``builder``.
     environment_force : OutputPort
         ``f_env``, the environment's force on the slave (N).
-    master_params : ManipulatorParams
+    master_params : ManipulatorConfig
         The master, for the hand force sensor.
-    operator : OperatorParams
+    operator : OperatorConfig
         The operator, for the hand force sensor.
     hand_force : OutputPort or None
         If given, ``Fh`` is taken from this port and no hand force sensor is
@@ -742,7 +742,7 @@ def MakeTeleoperationDiagram(cfg, duration=60.0, *, master_controller=None,
     arch = None if wave or custom else four_channel_architecture(cfg)
     b = DiagramBuilder()
     bare = two_port or operator is not None
-    hand = OperatorParams(0.0, 0.0, 0.0, True) if bare else cfg.operator
+    hand = OperatorConfig(0.0, 0.0, 0.0, True) if bare else cfg.operator
     master = b.AddSystem(MakeMasterManipulator(cfg.master, hand, "master"))
     slave = b.AddSystem(MakeSlaveManipulator(cfg.slave, "slave"))
     initialize = None

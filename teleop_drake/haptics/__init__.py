@@ -46,7 +46,7 @@ from .critical import (
     worst_passive_operator,
 )
 from .device import DeviceModel, device_state_space
-from .wall import VirtualWallParams, virtual_wall_response, wall_difference_equation
+from .wall import VirtualWallConfig, virtual_wall_response, wall_difference_equation
 
 __all__ = [
     "METHODS",
@@ -55,7 +55,7 @@ __all__ = [
     "CriticalDamping",
     "DeviceModel",
     "StabilityIntervalWarning",
-    "VirtualWallParams",
+    "VirtualWallConfig",
     "WorstCaseDamping",
     "aliasing_sum",
     "closed_loop_eigenvalues",

@@ -127,7 +127,7 @@ from teleop_drake.haptics.loop import (
     loop_increment,
     radius_minus_one,
 )
-from teleop_drake.manipulator_models import OperatorParams
+from teleop_drake.manipulator_models import OperatorConfig
 from teleop_drake.validation import check_real
 
 __all__ = [
@@ -176,7 +176,7 @@ def closed_loop_eigenvalues(b, device_mass, stiffness, damping, period, sampling
         ``T`` (s, > 0).
     sampling : {"position", "velocity"}
     method : {"backward_difference", "tustin"}
-    operator : OperatorParams, TransferFunction or None
+    operator : OperatorConfig, TransferFunction or None
         The grasping hand; ``None`` is the released device.
 
     Returns
@@ -410,7 +410,7 @@ def critical_device_damping(device_mass, stiffness, damping, period, sampling, m
     sampling : {"position", "velocity"}
     method : {"backward_difference", "tustin"}
         The wall's discretisation.
-    operator : OperatorParams, TransferFunction or None
+    operator : OperatorConfig, TransferFunction or None
         ``None``: released device (``Zh = 0``). ``TransferFunction``: a passive
         ``Zh(s)``.
     rtol : float
@@ -583,7 +583,7 @@ def worst_passive_operator(b, device_mass, stiffness, damping, period, sampling,
         Extra starts, uniform in the log-parameter box.
     max_hand_mass : float
         Upper bound on ``mh`` (kg). The default 2 kg is the top of the
-        hand/arm range in :class:`OperatorParams`. An unbounded, undamped
+        hand/arm range in :class:`OperatorConfig`. An unbounded, undamped
         heavy hand makes ``ρ → 1⁻`` trivially.
     min_hand_damping : float
         Lower bound on ``bh`` (N·s/m, > 0).
@@ -592,7 +592,7 @@ def worst_passive_operator(b, device_mass, stiffness, damping, period, sampling,
 
     Returns
     -------
-    (OperatorParams or None, float)
+    (OperatorConfig or None, float)
         The worst hand found and its spectral radius. If the released device
         (``Zh = 0``, the family's corner) is at least as bad, it returns
         ``(None, ρ_released)``, so the radius is never below the released
@@ -623,7 +623,7 @@ def worst_passive_operator(b, device_mass, stiffness, damping, period, sampling,
 
     def radius(p):
         mh, bh, kh = 10.0 ** np.clip(p, lo, hi)
-        return closed_loop_spectral_radius(b, *args, OperatorParams(mh, bh, kh))
+        return closed_loop_spectral_radius(b, *args, OperatorConfig(mh, bh, kh))
 
     starts = []
     for j in range(harmonics):
@@ -640,5 +640,5 @@ def worst_passive_operator(b, device_mass, stiffness, damping, period, sampling,
         if -r.fun > best:
             best = float(-r.fun)
             mh, bh, kh = 10.0 ** np.clip(r.x, lo, hi)
-            best_op = OperatorParams(float(mh), float(bh), float(kh))
+            best_op = OperatorConfig(float(mh), float(bh), float(kh))
     return best_op, best

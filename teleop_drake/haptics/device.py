@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from teleop_drake.manipulator_models import (
-    ManipulatorParams,
-    OperatorParams,
+    ManipulatorConfig,
+    OperatorConfig,
     master_coefficients,
 )
 from teleop_drake.twoport.fourchannel import TransferFunction
@@ -32,7 +32,7 @@ class DeviceModel:
     B : ndarray, shape (n, 1)
         Input: the wall force ``F`` (N).
     C : ndarray, shape (2, n)
-        Outputs ``[x (m), v (m/s)]``. For an ``OperatorParams`` hand the state
+        Outputs ``[x (m), v (m/s)]``. For an ``OperatorConfig`` hand the state
         is ``[x, v]`` itself and ``C = I``.
     hand_force : ndarray, shape (1, n + 1)
         ``Fh = hand_force @ [state; F]`` (N), the hand's force on the handle.
@@ -92,15 +92,15 @@ def device_state_space(device_mass, device_damping, operator=None):
         ``m`` (kg, > 0).
     device_damping : float
         ``b`` (N·s/m, ≥ 0).
-    operator : OperatorParams, TransferFunction or None
-        The grasping hand: ``OperatorParams`` (``Zh = mh s + bh + kh/s``),
+    operator : OperatorConfig, TransferFunction or None
+        The grasping hand: ``OperatorConfig`` (``Zh = mh s + bh + kh/s``),
         a passive impedance ``Zh(s)`` improper by at most one degree, or
         ``None`` (released, ``Zh = 0``).
 
     Returns
     -------
     DeviceModel
-        For ``None`` / ``OperatorParams``, these are the matrices of
+        For ``None`` / ``OperatorConfig``, these are the matrices of
         :func:`~teleop_drake.manipulator_models.master_coefficients` (input
         ``um``), which the Drake master plant and hand force sensor wrap.
         For a transfer function ``Zh = N/D``, they are the controllable
@@ -117,15 +117,15 @@ def device_state_space(device_mass, device_damping, operator=None):
     """
     m = _check_positive("device_mass", device_mass, strict=True)
     b = _check_positive("device_damping", device_damping, strict=False)
-    if operator is None or isinstance(operator, OperatorParams):
-        A, B, hand_force = master_coefficients(ManipulatorParams(m, b), operator)
+    if operator is None or isinstance(operator, OperatorConfig):
+        A, B, hand_force = master_coefficients(ManipulatorConfig(m, b), operator)
         holding = operator is not None and operator.holding
         mh = float(operator.mass) if holding else 0.0
         kh = float(operator.stiffness) if holding else 0.0
         return DeviceModel(A, B[:, :1].copy(), np.eye(2), hand_force[:3].reshape(1, 3),
                            m + mh, kh, kh > 0)
     if not isinstance(operator, TransferFunction):
-        raise TypeError("operator must be OperatorParams, a TransferFunction impedance or None; "
+        raise TypeError("operator must be OperatorConfig, a TransferFunction impedance or None; "
                         f"got {type(operator).__name__}")
     num, den = _passive_impedance(operator)
     mh = num[0] / den[0] if num.size == den.size + 1 else 0.0

@@ -36,11 +36,11 @@ from scipy.linalg import expm, svd
 
 from teleop_drake.haptics.device import device_state_space
 from teleop_drake.haptics.wall import (
-    VirtualWallParams,
+    VirtualWallConfig,
     wall_coefficients,
     wall_difference_equation,
 )
-from teleop_drake.manipulator_models import OperatorParams
+from teleop_drake.manipulator_models import OperatorConfig
 from teleop_drake.twoport.fourchannel import TransferFunction
 from teleop_drake.validation import check_real
 
@@ -56,7 +56,7 @@ __all__ = [
 
 
 def check_sampled_loop(device_mass, stiffness, damping, period, sampling, method, operator):
-    """Validate one loop's parameters; return ``(m, VirtualWallParams)``.
+    """Validate one loop's parameters; return ``(m, VirtualWallConfig)``.
 
     Parameters
     ----------
@@ -66,7 +66,7 @@ def check_sampled_loop(device_mass, stiffness, damping, period, sampling, method
         The wall's ``K`` (N/m, ≥ 0), ``B`` (N·s/m, finite), ``T`` (s, > 0).
     sampling : {"position", "velocity"}
     method : {"backward_difference", "tustin"}
-    operator : OperatorParams, TransferFunction or None
+    operator : OperatorConfig, TransferFunction or None
         The grasping hand; ``None`` is the released device.
 
     Raises
@@ -77,10 +77,10 @@ def check_sampled_loop(device_mass, stiffness, damping, period, sampling, method
         ``operator`` of another type.
     """
     m = check_real("device_mass", device_mass, low=0.0, strict=True, unit="kg")
-    wall = VirtualWallParams(stiffness, damping, period, sampling, method)
+    wall = VirtualWallConfig(stiffness, damping, period, sampling, method)
     wall_difference_equation(wall)   # validates K, B, T, sampling, method
-    if operator is not None and not isinstance(operator, (OperatorParams, TransferFunction)):
-        raise TypeError("operator must be None, OperatorParams or a TransferFunction impedance; "
+    if operator is not None and not isinstance(operator, (OperatorConfig, TransferFunction)):
+        raise TypeError("operator must be None, OperatorConfig or a TransferFunction impedance; "
                         f"got {type(operator).__name__}")
     return m, wall
 
@@ -214,8 +214,8 @@ def loop_increment(b, m, wall, operator):
         Device damping (N·s/m, ≥ 0).
     m : float
         Device mass (kg, > 0).
-    wall : VirtualWallParams
-    operator : OperatorParams, TransferFunction or None
+    wall : VirtualWallConfig
+    operator : OperatorConfig, TransferFunction or None
         The grasping hand (:func:`~teleop_drake.haptics.device.device_state_space`).
 
     Returns

@@ -51,7 +51,7 @@ from teleop_drake.validation import check_real
 __all__ = [
     "METHODS",
     "SAMPLINGS",
-    "VirtualWallParams",
+    "VirtualWallConfig",
     "check_virtual_wall",
     "virtual_wall_response",
     "wall_coefficients",
@@ -64,7 +64,7 @@ METHODS = ("backward_difference", "tustin")
 
 
 @dataclass
-class VirtualWallParams:
+class VirtualWallConfig:
     """A sampled spring–damper virtual environment (thesis §6.3).
 
     Defaults are the thesis's fig. 6.6 values: ``K = 10⁴ N/m``, ``T = 5 ms``,
@@ -97,7 +97,7 @@ def check_virtual_wall(params):
 
     Parameters
     ----------
-    params : VirtualWallParams
+    params : VirtualWallConfig
 
     Returns
     -------
@@ -124,7 +124,7 @@ def wall_difference_equation(params):
 
     Parameters
     ----------
-    params : VirtualWallParams
+    params : VirtualWallConfig
 
     Returns
     -------
@@ -167,7 +167,7 @@ def virtual_wall_response(params, z):
 
     Parameters
     ----------
-    params : VirtualWallParams
+    params : VirtualWallConfig
     z : array_like of complex
         Points of the z-plane, any shape, away from the wall's pole.
 
@@ -191,7 +191,7 @@ def wall_initial_state(params, position, velocity):
 
     Parameters
     ----------
-    params : VirtualWallParams
+    params : VirtualWallConfig
     position, velocity : float
         Device ``x_0`` (m) and ``v_0`` (m/s) at ``t = 0``.
 

@@ -6,14 +6,14 @@ with units. The names below are re-exported here (imported on first use).
 * :mod:`~teleop_drake.systems.manipulators` — master and slave 1-DOF plants,
   eqs. (2.3)–(2.4), (5.24): :func:`MakeMasterPlant`, :func:`MakeSlavePlant`,
   :func:`MakeMasterManipulator`, :func:`MakeSlaveManipulator`,
-  :func:`MakeHandForceSensor`, :class:`ManipulatorParams`, :class:`OperatorParams`.
+  :func:`MakeHandForceSensor`, :class:`ManipulatorConfig`, :class:`OperatorConfig`.
 * :mod:`~teleop_drake.systems.controllers` — the four-channel controller of
   fig. 2.3, §5.5.1: :func:`MakeFourChannelController`,
   :func:`AddFourChannelController`, :class:`TunableFourChannelController`.
 * :mod:`~teleop_drake.systems.environments` — Kelvin–Voigt (7.16) and
   Hunt–Crossley (7.26) contact: :class:`KelvinVoigtEnvironment`,
   :class:`HuntCrossleyEnvironment` (and their ``_`` templates),
-  :class:`KelvinVoigtParams`, :class:`HuntCrossleyParams`, the ``C++``
+  :class:`KelvinVoigtConfig`, :class:`HuntCrossleyConfig`, the ``C++``
   symbolic forms :func:`MakeSymbolicKelvinVoigtEnvironment`,
   :func:`MakeSymbolicHuntCrossleyEnvironment`,
   :func:`SetSymbolicEnvironmentParameters`.
@@ -23,12 +23,12 @@ with units. The names below are re-exported here (imported on first use).
 * :mod:`~teleop_drake.systems.communication` — delay lines between discrete
   controllers: :func:`AddDelayLine`, :func:`AddMeasurementChannel`,
   :class:`VariableDelayLine`, :class:`JitteryDelayLine`,
-  :func:`AddJitteryDelayLine`, :class:`JitteryDelayParams`, :class:`DelaySchedule`.
+  :func:`AddJitteryDelayLine`, :class:`JitteryDelayConfig`, :class:`DelaySchedule`.
 * :mod:`~teleop_drake.systems.wave_variable` — the wave-variable benchmark,
   eqs. (5.26)–(5.28): :class:`WaveVariableMaster`, :class:`WaveVariableSlave`,
   :func:`MakeWaveVariableMasterDiagram`, :func:`MakeWaveVariableSlaveDiagram`,
   :func:`AddWaveVariableController`, :class:`WaveVariableController`,
-  :class:`WaveVariableParams`.
+  :class:`WaveVariableConfig`.
 * :mod:`~teleop_drake.systems.ports` — the teleoperator port contract and
   named-port wrappers: :func:`MakeNamedPortDiagram`, :func:`MakeSignalRouter`,
   :func:`MakeSignalBundle`, :func:`ConnectInputsByName`, :func:`ConnectState`.
@@ -36,19 +36,19 @@ with units. The names below are re-exported here (imported on first use).
   :func:`MakeVirtualWall` (its parameters and difference equations are the numpy
   :mod:`teleop_drake.haptics.wall`).
 * :mod:`~teleop_drake.systems.probe` — the ch. 7 contact probe's reference and PID
-  blocks: :class:`ProbeReference`, :class:`ProbeTrajectoryParams`,
-  :class:`ProbeControllerParams`.
+  blocks: :class:`ProbeReference`, :class:`ProbeTrajectoryConfig`,
+  :class:`ProbeControllerConfig`.
 * :mod:`~teleop_drake.systems.sensors` — seeded noisy quantised sensors
   (§7.4.4): :class:`NoisyQuantizingSampler`, :func:`AddNoisyQuantizingSampler`,
-  :class:`SensorParams`.
+  :class:`SensorConfig`.
 * :mod:`~teleop_drake.systems.operator_damping` — minimum available operator
   damping, eqs. (4.2)–(4.3): :class:`OperatorDampingEstimator`,
-  :class:`OperatorDampingEstimatorParams`.
+  :class:`OperatorDampingEstimatorConfig`.
 * :mod:`~teleop_drake.systems.estimators` — any ch. 7 contact estimator as a
   periodic update: :class:`OnlineEstimator`.
 * :mod:`~teleop_drake.systems.estimate_uncertainty` — the standard deviations
   of a Kelvin–Voigt estimate: :class:`EstimateUncertainty`,
-  :class:`EstimateUncertaintyParams`.
+  :class:`EstimateUncertaintyConfig`.
 * :mod:`~teleop_drake.systems.stability_observer` — the BIAS stability
   observer and gain schedule of §9.2.1 (§3.6, §4.6): :class:`StabilityObserver`,
   :class:`GainScheduler`, :class:`ScheduledMasterController` and their params.
@@ -58,7 +58,7 @@ with units. The names below are re-exported here (imported on first use).
   :class:`TwoPortPassivityController`, their params and ``Add*`` helpers.
 * :mod:`~teleop_drake.systems.needle` — the RP2R robot–needle
   ``MultibodyPlant`` of fig. 8.4(a), eq. (8.14): :func:`MakeNeedlePlant`,
-  :func:`AddNeedlePlant`, :class:`NeedleParams`, :class:`NeedlePlantHandles`,
+  :func:`AddNeedlePlant`, :class:`NeedleConfig`, :class:`NeedlePlantHandles`,
   :class:`NodeSpringTissue`.
 * :mod:`~teleop_drake.systems.needle_tissue` — FE tissue and stick–slip cutting
   of §8.6: :class:`NeedleTissueInteraction`, :func:`AddNeedleTissueForce`; the
@@ -69,7 +69,7 @@ with units. The names below are re-exported here (imported on first use).
   :class:`TissueMeshcatDrawer` in :mod:`~teleop_drake.systems.needle_meshcat`.
 * :mod:`~teleop_drake.systems.visualization` — Meshcat drawing of a
   teleoperation run: :class:`TeleoperationMeshcatVisualizer`,
-  :class:`MeshcatSceneParams`.
+  :class:`MeshcatSceneConfig`.
 
 Numpy helpers (force laws, kinematics, difference equations) stay in their
 modules' ``__all__``.
@@ -80,49 +80,49 @@ from teleop_drake._exports import lazy_exports
 __all__, __getattr__, __dir__ = lazy_exports(__name__, {
     "communication": (
         "AddDelayLine", "AddJitteryDelayLine", "AddMeasurementChannel", "DelaySchedule",
-        "JitteryDelayLine", "JitteryDelayParams", "VariableDelayLine"),
+        "JitteryDelayLine", "JitteryDelayConfig", "VariableDelayLine"),
     "controllers": (
         "AddFourChannelController", "MakeFourChannelController",
         "TunableFourChannelController"),
     "environments": (
-        "HuntCrossleyEnvironment", "HuntCrossleyEnvironment_", "HuntCrossleyParams",
-        "KelvinVoigtEnvironment", "KelvinVoigtEnvironment_", "KelvinVoigtParams",
+        "HuntCrossleyEnvironment", "HuntCrossleyEnvironment_", "HuntCrossleyConfig",
+        "KelvinVoigtEnvironment", "KelvinVoigtEnvironment_", "KelvinVoigtConfig",
         "MakeSymbolicHuntCrossleyEnvironment", "MakeSymbolicKelvinVoigtEnvironment",
         "SetSymbolicEnvironmentParameters"),
-    "estimate_uncertainty": ("EstimateUncertainty", "EstimateUncertaintyParams"),
+    "estimate_uncertainty": ("EstimateUncertainty", "EstimateUncertaintyConfig"),
     "estimators": ("OnlineEstimator",),
     "manipulators": (
         "MakeHandForceSensor", "MakeMasterManipulator", "MakeMasterPlant",
-        "MakeSlaveManipulator", "MakeSlavePlant", "ManipulatorParams", "OperatorParams"),
+        "MakeSlaveManipulator", "MakeSlavePlant", "ManipulatorConfig", "OperatorConfig"),
     "needle": (
-        "AddNeedlePlant", "MakeNeedlePlant", "NeedleParams", "NeedlePlantHandles",
+        "AddNeedlePlant", "MakeNeedlePlant", "NeedleConfig", "NeedlePlantHandles",
         "NodeSpringTissue", "NodeSpringTissue_"),
-    "needle_control": ("NeedlePoseSensor", "TipTargetingController", "TipTargetingParams"),
-    "needle_forces": ("BevelTipParams", "ShaftFrictionParams"),
+    "needle_control": ("NeedlePoseSensor", "TipTargetingController", "TipTargetingConfig"),
+    "needle_forces": ("BevelTipConfig", "ShaftFrictionConfig"),
     "needle_meshcat": ("TissueMeshcatDrawer",),
-    "needle_tissue": ("AddNeedleTissueForce", "InteractionParams", "NeedleTissueInteraction"),
-    "operator_damping": ("OperatorDampingEstimator", "OperatorDampingEstimatorParams"),
+    "needle_tissue": ("AddNeedleTissueForce", "InteractionConfig", "NeedleTissueInteraction"),
+    "operator_damping": ("OperatorDampingEstimator", "OperatorDampingEstimatorConfig"),
     "passivity": (
         "AddPassivityController", "AddPassivityObserver", "AddTwoPortPassivityControl",
-        "PassivityController", "PassivityControllerParams", "PassivityObserver",
-        "PassivityObserverParams", "TwoPortPassivityControl", "TwoPortPassivityController",
-        "TwoPortPassivityControllerParams"),
+        "PassivityController", "PassivityControllerConfig", "PassivityObserver",
+        "PassivityObserverConfig", "TwoPortPassivityControl", "TwoPortPassivityController",
+        "TwoPortPassivityControllerConfig"),
     "ports": (
         "ConnectInputsByName", "ConnectState", "MakeNamedPortDiagram", "MakeSignalBundle",
         "MakeSignalRouter"),
-    "probe": ("ProbeControllerParams", "ProbeReference", "ProbeTrajectoryParams"),
+    "probe": ("ProbeControllerConfig", "ProbeReference", "ProbeTrajectoryConfig"),
     "sampling": ("MakeVirtualWall",),
-    "sensors": ("AddNoisyQuantizingSampler", "NoisyQuantizingSampler", "SensorParams"),
+    "sensors": ("AddNoisyQuantizingSampler", "NoisyQuantizingSampler", "SensorConfig"),
     "stability_observer": (
-        "GainScheduler", "GainSchedulerParams", "ScheduledForcePositionParams",
-        "ScheduledMasterController", "ScheduledPositionPositionParams", "StabilityObserver",
-        "StabilityObserverParams"),
+        "GainScheduler", "GainSchedulerConfig", "ScheduledForcePositionConfig",
+        "ScheduledMasterController", "ScheduledPositionPositionConfig", "StabilityObserver",
+        "StabilityObserverConfig"),
     "varying_environments": (
         "DeflatingKelvinVoigtEnvironment", "SwitchingContactEnvironment"),
-    "visualization": ("MeshcatSceneParams", "TeleoperationMeshcatVisualizer"),
+    "visualization": ("MeshcatSceneConfig", "TeleoperationMeshcatVisualizer"),
     "wave_variable": (
         "AddWaveVariableController", "MakeWaveVariableMasterDiagram",
         "MakeWaveVariableSlaveDiagram", "WaveVariableController", "WaveVariableMaster",
-        "WaveVariableMaster_", "WaveVariableParams", "WaveVariableSlave",
+        "WaveVariableMaster_", "WaveVariableConfig", "WaveVariableSlave",
         "WaveVariableSlave_"),
 })

@@ -39,7 +39,7 @@ __all__ = [
     "AddMeasurementChannel",
     "DelaySchedule",
     "JitteryDelayLine",
-    "JitteryDelayParams",
+    "JitteryDelayConfig",
     "MeasurementChannel",
     "VariableDelayLine",
     "delay_samples",
@@ -334,7 +334,7 @@ class VariableDelayLine(LeafSystem):
 
 
 @dataclass
-class JitteryDelayParams:
+class JitteryDelayConfig:
     """Settings of a :class:`JitteryDelayLine` (a network beyond the thesis).
 
     Attributes
@@ -400,7 +400,7 @@ def draw_delay_schedule(params, n_samples, seed):
 
     Parameters
     ----------
-    params : JitteryDelayParams
+    params : JitteryDelayConfig
         The nominal delay, jitter and loss probability.
     n_samples : int
         Number of samples to schedule, ≥ 1. The channel can then run for
@@ -421,7 +421,7 @@ def draw_delay_schedule(params, n_samples, seed):
     Raises
     ------
     ValueError
-        If a setting is out of range (see :class:`JitteryDelayParams`) or
+        If a setting is out of range (see :class:`JitteryDelayConfig`) or
         ``n_samples`` < 1.
     """
     n_nominal = _validate_jitter_params(params)
@@ -586,7 +586,7 @@ def AddJitteryDelayLine(builder, params, size, n_samples, seed, name):
     ----------
     builder : DiagramBuilder
         Receives the block.
-    params : JitteryDelayParams
+    params : JitteryDelayConfig
         Nominal delay, jitter, loss probability and ``time_step``.
     size : int
         Signal width, ≥ 1.

@@ -44,10 +44,10 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 __all__ = [
     "HuntCrossleyEnvironment",
     "HuntCrossleyEnvironment_",
-    "HuntCrossleyParams",
+    "HuntCrossleyConfig",
     "KelvinVoigtEnvironment",
     "KelvinVoigtEnvironment_",
-    "KelvinVoigtParams",
+    "KelvinVoigtConfig",
     "MakeSymbolicHuntCrossleyEnvironment",
     "MakeSymbolicKelvinVoigtEnvironment",
     "SetSymbolicEnvironmentParameters",
@@ -57,7 +57,7 @@ __all__ = [
 
 
 @dataclass
-class KelvinVoigtParams:
+class KelvinVoigtConfig:
     """Parameters of the Kelvin–Voigt wall, eq. (7.16).
 
     The defaults are the order of magnitude of the rubber ball in Table 7.5
@@ -109,14 +109,14 @@ class KelvinVoigtParams:
 
         Returns
         -------
-        KelvinVoigtParams
+        KelvinVoigtConfig
             A new instance (not shared).
         """
         return cls(stiffness=1e5, damping=150.0, wall_position=wall_position)
 
 
 @dataclass
-class HuntCrossleyParams:
+class HuntCrossleyConfig:
     """Parameters of the Hunt–Crossley wall, eq. (7.26).
 
     The defaults are the rubber ball's set III of Table 7.5 (``Kc0 = 2000``,
@@ -151,9 +151,9 @@ def _check_finite(name, value):
 
 def _validate(params):
     """Raise ValueError naming the parameter and its accepted range."""
-    if not isinstance(params, (KelvinVoigtParams, HuntCrossleyParams)):
+    if not isinstance(params, (KelvinVoigtConfig, HuntCrossleyConfig)):
         raise TypeError(
-            "params must be KelvinVoigtParams or HuntCrossleyParams; got "
+            "params must be KelvinVoigtConfig or HuntCrossleyConfig; got "
             f"{type(params).__name__}"
         )
     for f in fields(params):
@@ -162,7 +162,7 @@ def _validate(params):
         raise ValueError(f"stiffness must be >= 0 (N/m); got {params.stiffness}")
     if params.damping < 0:
         raise ValueError(f"damping must be >= 0 (N·s/m); got {params.damping}")
-    if isinstance(params, HuntCrossleyParams) and not params.exponent > 0:
+    if isinstance(params, HuntCrossleyConfig) and not params.exponent > 0:
         raise ValueError(f"exponent must be > 0; got {params.exponent}")
 
 
@@ -183,7 +183,7 @@ def kelvin_voigt_force(x, v, params, no_pulling=False):
         Slave position (m).
     v : float or numpy.ndarray
         Slave velocity (m/s). The wall is fixed, so ``δ̇ = v``.
-    params : KelvinVoigtParams
+    params : KelvinVoigtConfig
         ``K``, ``B`` and ``x_wall``.
     no_pulling : bool
         If True, the contact force never attracts:
@@ -212,7 +212,7 @@ def hunt_crossley_force(x, v, params, no_pulling=False):
         Slave position (m).
     v : float or numpy.ndarray
         Slave velocity (m/s). The wall is fixed, so ``δ̇ = v``.
-    params : HuntCrossleyParams
+    params : HuntCrossleyConfig
         ``Kc``, ``Bc``, ``n`` and ``x_wall``.
     no_pulling : bool
         If True, the contact force never attracts:
@@ -272,7 +272,7 @@ class _ContactMixin:
         ----------
         context : Context
             This system's context (use ``GetMyMutableContextFromRoot``).
-        params : KelvinVoigtParams or HuntCrossleyParams
+        params : KelvinVoigtConfig or HuntCrossleyConfig
             Must be the type this system was built with.
 
         Raises
@@ -347,7 +347,7 @@ def KelvinVoigtEnvironment_(T):
             + """
     Parameters
     ----------
-    params : KelvinVoigtParams
+    params : KelvinVoigtConfig
         Default ``K``, ``B`` and ``x_wall``. They are copied into the
         numeric parameter, so a Monte Carlo run can vary them per context.
     no_pulling : bool
@@ -358,9 +358,9 @@ def KelvinVoigtEnvironment_(T):
     Raises
     ------
     ValueError
-        If a parameter is out of range (see :class:`KelvinVoigtParams`).
+        If a parameter is out of range (see :class:`KelvinVoigtConfig`).
     TypeError
-        If ``params`` is not a :class:`KelvinVoigtParams`.
+        If ``params`` is not a :class:`KelvinVoigtConfig`.
 
     Notes
     -----
@@ -383,10 +383,10 @@ def KelvinVoigtEnvironment_(T):
 
         def _construct(self, params=None, no_pulling=False, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self._params_type = KelvinVoigtParams
+            self._params_type = KelvinVoigtConfig
             self._declare(
                 T,
-                KelvinVoigtParams() if params is None else params,
+                KelvinVoigtConfig() if params is None else params,
                 no_pulling,
                 self.CalcForce,
             )
@@ -429,7 +429,7 @@ def HuntCrossleyEnvironment_(T):
             + """
     Parameters
     ----------
-    params : HuntCrossleyParams
+    params : HuntCrossleyConfig
         Default ``Kc``, ``Bc``, ``n`` and ``x_wall``. They are copied into the
         numeric parameter.
     no_pulling : bool
@@ -441,9 +441,9 @@ def HuntCrossleyEnvironment_(T):
     Raises
     ------
     ValueError
-        If a parameter is out of range (see :class:`HuntCrossleyParams`).
+        If a parameter is out of range (see :class:`HuntCrossleyConfig`).
     TypeError
-        If ``params`` is not a :class:`HuntCrossleyParams`.
+        If ``params`` is not a :class:`HuntCrossleyConfig`.
 
     Notes
     -----
@@ -464,10 +464,10 @@ def HuntCrossleyEnvironment_(T):
 
         def _construct(self, params=None, no_pulling=False, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self._params_type = HuntCrossleyParams
+            self._params_type = HuntCrossleyConfig
             self._declare(
                 T,
-                HuntCrossleyParams() if params is None else params,
+                HuntCrossleyConfig() if params is None else params,
                 no_pulling,
                 self.CalcForce,
             )
@@ -618,11 +618,11 @@ def SetSymbolicEnvironmentParameters(system, context, params):
     ----------
     system : SymbolicVectorSystem
         From :func:`MakeSymbolicKelvinVoigtEnvironment` (takes
-        :class:`KelvinVoigtParams`) or :func:`MakeSymbolicHuntCrossleyEnvironment`
-        (takes :class:`HuntCrossleyParams`).
+        :class:`KelvinVoigtConfig`) or :func:`MakeSymbolicHuntCrossleyEnvironment`
+        (takes :class:`HuntCrossleyConfig`).
     context : Context
         That system's own context (``system.GetMyMutableContextFromRoot(root)``).
-    params : KelvinVoigtParams or HuntCrossleyParams
+    params : KelvinVoigtConfig or HuntCrossleyConfig
         The values, written in the dataclass's field order.
 
     Raises

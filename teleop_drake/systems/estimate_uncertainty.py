@@ -18,11 +18,11 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from teleop_drake.validation import check_real
 
-__all__ = ["EstimateUncertainty", "EstimateUncertaintyParams"]
+__all__ = ["EstimateUncertainty", "EstimateUncertaintyConfig"]
 
 
 @dataclass
-class EstimateUncertaintyParams:
+class EstimateUncertaintyConfig:
     """Settings of :class:`EstimateUncertainty` (project choices; the thesis gives none).
 
     Attributes
@@ -83,7 +83,7 @@ class EstimateUncertainty(LeafSystem):
 
     Parameters
     ----------
-    params : EstimateUncertaintyParams
+    params : EstimateUncertaintyConfig
         Relative parts, floors, decay and penetration floor.
     time_step : float
         Update period ``T`` (s), > 0: the estimator's.

@@ -19,8 +19,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Gain, LinearSystem, MatrixGain, PassThrough
 
 from teleop_drake.manipulator_models import (
-    ManipulatorParams,
-    OperatorParams,
+    ManipulatorConfig,
+    OperatorConfig,
     master_coefficients,
     slave_coefficients,
 )
@@ -32,8 +32,8 @@ __all__ = [
     "MakeMasterPlant",
     "MakeSlaveManipulator",
     "MakeSlavePlant",
-    "ManipulatorParams",
-    "OperatorParams",
+    "ManipulatorConfig",
+    "OperatorConfig",
 ]
 
 
@@ -42,8 +42,8 @@ def MakeMasterPlant(master, operator=None):
 
     Parameters
     ----------
-    master : ManipulatorParams
-    operator : OperatorParams or None
+    master : ManipulatorConfig
+    operator : OperatorConfig or None
         ``None`` or ``holding=False``: the free master, ``Fh = 0``.
 
     Returns
@@ -61,7 +61,7 @@ def MakeMasterPlant(master, operator=None):
 def MakeHandForceSensor(master, operator=None):
     """The handle's force sensor: ``Fh = mm a + bm v - um`` as a ``MatrixGain``.
 
-    Parameters ``master`` (ManipulatorParams) and ``operator`` (OperatorParams
+    Parameters ``master`` (ManipulatorConfig) and ``operator`` (OperatorConfig
     or None) as in :func:`MakeMasterPlant`.
 
     Input ``[x, v, um, x_ref, v_ref, F_ext]`` (the master plant's state and
@@ -79,7 +79,7 @@ def MakeSlavePlant(slave):
 
     Parameters
     ----------
-    slave : ManipulatorParams
+    slave : ManipulatorConfig
 
     Returns
     -------
@@ -132,8 +132,8 @@ def MakeMasterManipulator(master, operator=None, name="master"):
 
     Parameters
     ----------
-    master : ManipulatorParams
-    operator : OperatorParams or None
+    master : ManipulatorConfig
+    operator : OperatorConfig or None
         The grasping hand (eq. (2.1)); ``None`` or ``holding=False``: the
         free master.
     name : str
@@ -149,7 +149,7 @@ def MakeMasterManipulator(master, operator=None, name="master"):
         (``Fh``, N, :func:`MakeHandForceSensor`: direct feedthrough from
         ``command``), ``state`` ``[x, v]`` and ``state_and_force``
         ``[x, v, Fh]``. Subsystems ``"plant"`` and ``"hand_force_sensor"``
-        (for a holding hand of zero impedance, ``OperatorParams(0, 0, 0)``,
+        (for a holding hand of zero impedance, ``OperatorConfig(0, 0, 0)``,
         a wire: ``Fh = F_ext`` exactly, the two-port and user-operator case).
     """
     A, B, row = master_coefficients(master, operator)
@@ -188,7 +188,7 @@ def MakeSlaveManipulator(slave, name="slave"):
 
     Parameters
     ----------
-    slave : ManipulatorParams
+    slave : ManipulatorConfig
     name : str
         The diagram's name.
 

@@ -96,7 +96,7 @@ __all__ = [
     "AddNeedlePlant",
     "MakeNeedlePlant",
     "NeedleKinematics",
-    "NeedleParams",
+    "NeedleConfig",
     "NeedlePlantHandles",
     "NodeSpringTissue",
     "NodeSpringTissue_",
@@ -118,7 +118,7 @@ _BASE_ORDERS = ("PR", "RP")
 
 
 @dataclass
-class NeedleParams:
+class NeedleConfig:
     """Parameters of the RP2R robot–needle model (thesis Fig. 8.4(a), eq. (8.14)).
 
     The defaults are the **thesis preset**: three links (§8.5) joined by
@@ -260,7 +260,7 @@ def MakeNeedlePlant(params, *, builder=None, time_step=0.0, scene_graph=None):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Geometry, masses, springs and damping; validated here.
     builder : pydrake.systems.framework.DiagramBuilder, optional
         If given, the plant is added to it (named ``"needle_plant"``). Either
@@ -345,7 +345,7 @@ def AddNeedlePlant(builder, params, *, time_step=0.0):
     ----------
     builder : pydrake.systems.framework.DiagramBuilder
         The builder that receives the (finalized) plant.
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     time_step : float
         Plant time step (s); 0.0 is continuous.
@@ -380,7 +380,7 @@ def flexural_rigidity(params):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters (``bending_stiffness`` and ``link_length``).
 
     Returns
@@ -418,14 +418,14 @@ def refine_needle(params, n_links):
 
     Parameters
     ----------
-    params : NeedleParams
-        The needle to re-discretise (e.g. the thesis preset ``NeedleParams()``).
+    params : NeedleConfig
+        The needle to re-discretise (e.g. the thesis preset ``NeedleConfig()``).
     n_links : int
         New number of links, ≥ 1 (``n_links − 1`` pseudo joints).
 
     Returns
     -------
-    NeedleParams
+    NeedleConfig
         ``L' = n L / n'``, ``m' = m L' / L``, ``I' = I L' / L`` (the central
         moment of the distal mass scales with it), ``kb' = EI / L'``; every
         other field as in ``params``.
@@ -459,11 +459,11 @@ def tube_needle(outer_diameter, inner_diameter, needle_length, n_links, *,
     density : float
         ``ρ`` (kg/m³), > 0 (default steel).
     **fields
-        Any other :class:`NeedleParams` field (damping, carriage, hub, ...).
+        Any other :class:`NeedleConfig` field (damping, carriage, hub, ...).
 
     Returns
     -------
-    NeedleParams
+    NeedleConfig
         ``L = needle_length / n``, ``I_A = π (D⁴ − d⁴) / 64``,
         ``kb = E I_A / L``, ``m = ρ π (D² − d²) L / 4`` at each link's
         distal end, ``link_inertia = m (D² + d²) / 8`` (the tube's polar
@@ -485,7 +485,7 @@ def tube_needle(outer_diameter, inner_diameter, needle_length, n_links, *,
     L = float(needle_length) / int(n_links)
     area_moment = np.pi * (D**4 - d**4) / 64.0
     mass = density * np.pi * (D * D - d * d) / 4.0 * L
-    params = NeedleParams(n_links=int(n_links), link_length=L, link_mass=mass,
+    params = NeedleConfig(n_links=int(n_links), link_length=L, link_mass=mass,
                           link_inertia=mass * (D * D + d * d) / 8.0,
                           bending_stiffness=youngs_modulus * area_moment / L, **fields)
     _validate(params)
@@ -628,7 +628,7 @@ def needle_coordinate_names(params):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters (``base_order``, ``rigid``, ``n_links``).
 
     Returns
@@ -661,7 +661,7 @@ class NeedleKinematics:
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters; validated here.
 
     Attributes
@@ -774,7 +774,7 @@ def needle_kinematics(params, q):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     q : array_like, shape (nq,)
         Generalized positions in the plant's order.
@@ -801,7 +801,7 @@ def link_angles(params, q):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     q : array_like, shape (nq,)
         Generalized positions in the plant's order
@@ -820,7 +820,7 @@ def link_directions(params, q):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     q : array_like, shape (nq,)
         Generalized positions in the plant's order.
@@ -843,7 +843,7 @@ def needle_base_position(params, q):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     q : array_like, shape (nq,)
         Generalized positions in the plant's order.
@@ -861,7 +861,7 @@ def needle_node_positions(params, q):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     q : array_like, shape (nq,)
         Generalized positions in the plant's order.
@@ -880,7 +880,7 @@ def tip_pose(params, q):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     q : array_like, shape (nq,)
         Generalized positions in the plant's order.
@@ -901,7 +901,7 @@ def node_jacobians(params, q):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     q : array_like, shape (nq,)
         Generalized positions in the plant's order.
@@ -954,7 +954,7 @@ def NodeSpringTissue_(T):
 
         Parameters
         ----------
-        params : NeedleParams
+        params : NeedleConfig
             Needle parameters (for the kinematics).
         anchors : array_like, shape (n_links, 2)
             Insertion points ``a_k`` (m), one row per node; rows of nodes not

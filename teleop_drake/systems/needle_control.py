@@ -25,7 +25,7 @@ from teleop_drake.validation import check_real
 __all__ = [
     "NeedlePoseSensor",
     "TipTargetingController",
-    "TipTargetingParams",
+    "TipTargetingConfig",
 ]
 
 
@@ -44,7 +44,7 @@ class NeedlePoseSensor(LeafSystem):
 
     Parameters
     ----------
-    needle : NeedleParams
+    needle : NeedleConfig
         Needle parameters.
     """
 
@@ -93,11 +93,11 @@ class NeedlePoseSensor(LeafSystem):
 
 
 @dataclass
-class TipTargetingParams:
+class TipTargetingConfig:
     """Gains of :class:`TipTargetingController` (SI units).
 
     The defaults hold the 0.2 kg carriage of
-    :class:`~teleop_drake.systems.needle.NeedleParams` on a 10 mm/s ramp
+    :class:`~teleop_drake.systems.needle.NeedleConfig` on a 10 mm/s ramp
     (``ω ≈ 100 rad/s``, ``ζ ≈ 1``). The base-angle PD is sampled, so its
     gains are bounded by the *lightest* inertia it can excite: above the
     pseudo-joint frequencies the base rotates link 1 alone,
@@ -217,9 +217,9 @@ class TipTargetingController(LeafSystem):
 
     Parameters
     ----------
-    needle : NeedleParams
+    needle : NeedleConfig
         Needle parameters (kinematics).
-    params : TipTargetingParams
+    params : TipTargetingConfig
         Gains, ramp and target.
     initial_insertion : float
         ``α_0`` (m), the insertion coordinate at ``t = 0``.

@@ -35,8 +35,8 @@ from teleop_drake.validation import check_real
 
 __all__ = [
     "TIP_KINDS",
-    "BevelTipParams",
-    "ShaftFrictionParams",
+    "BevelTipConfig",
+    "ShaftFrictionConfig",
     "bevel_tip_forces",
     "karnopp_friction",
     "point_generalized_force",
@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 TIP_KINDS = ("bevel", "symmetric")
-"""Tip geometries of :class:`BevelTipParams`."""
+"""Tip geometries of :class:`BevelTipConfig`."""
 
 
 def bevel_tip_forces(KT, a, b, bevel_angle, beta):
@@ -178,12 +178,12 @@ def karnopp_friction(v, d, cn, bn, vs):
 
 
 @dataclass
-class BevelTipParams:
+class BevelTipConfig:
     """Needle tip geometry and its tissue constant (thesis §8.6.3, Fig. 8.6).
 
     The thesis gives ``K_T`` ≈ 4–13 kN/m² and ``β/λ`` ≈ 0.03–0.3 (from
     [116]) and no needle dimensions. The defaults are mid-range values for
-    the 0.9 mm wire of :class:`~teleop_drake.systems.needle.NeedleParams`
+    the 0.9 mm wire of :class:`~teleop_drake.systems.needle.NeedleConfig`
     with a 30° bevel: face length ``b = D / sin λ = 1.8 mm``.
 
     Attributes
@@ -216,7 +216,7 @@ class BevelTipParams:
 
 
 @dataclass
-class ShaftFrictionParams:
+class ShaftFrictionConfig:
     """Parameters of the shaft friction (8.15) (thesis §8.6.1).
 
     The thesis prints no values ("realistic system parameters [73]"). The
@@ -245,7 +245,7 @@ def tip_forces(tip):
 
     Parameters
     ----------
-    tip : BevelTipParams
+    tip : BevelTipConfig
         Tip geometry; validated here.
 
     Returns
@@ -277,7 +277,7 @@ def point_generalized_force(params, q, link, distance, force):
 
     Parameters
     ----------
-    params : NeedleParams
+    params : NeedleConfig
         Needle parameters.
     q : array_like, shape (nq,)
         Generalized positions in the plant's order.

@@ -28,7 +28,7 @@ along ``d(φ) = (sin φ, −cos φ)`` and its *left normal* is
 down, ``n`` at ``φ = 0`` is world ``+x``.
 
 * ``P`` acts on the tip along ``−d_tip`` (it resists insertion) and ``Q``
-  along ``side · n_tip``. ``BevelTipParams.side = +1`` (default) is a bevel
+  along ``side · n_tip``. ``BevelTipConfig.side = +1`` (default) is a bevel
   whose sharp point lies on the ``+n`` side, i.e. whose face looks towards
   ``−n``: the tissue compressed on the face pushes the tip along the
   face's inward normal, i.e. across the shaft towards the point and away
@@ -153,13 +153,13 @@ from pydrake.systems.primitives import (
 
 from teleop_drake.systems.needle import (
     NeedleKinematics,
-    NeedleParams,
+    NeedleConfig,
     needle_kinematics,
 )
 from teleop_drake.systems.needle_control import (
     NeedlePoseSensor,
     TipTargetingController,
-    TipTargetingParams,
+    TipTargetingConfig,
 )
 from teleop_drake.systems.needle_cut_state import (
     NODE_STATUS,
@@ -169,8 +169,8 @@ from teleop_drake.systems.needle_cut_state import (
 )
 from teleop_drake.systems.needle_forces import (
     TIP_KINDS,
-    BevelTipParams,
-    ShaftFrictionParams,
+    BevelTipConfig,
+    ShaftFrictionConfig,
     bevel_tip_forces,
     karnopp_friction,
     point_generalized_force,
@@ -193,13 +193,13 @@ __all__ = [
     "SUMMARY_FIELDS",
     "TIP_KINDS",
     "AddNeedleTissueForce",
-    "BevelTipParams",
-    "InteractionParams",
+    "BevelTipConfig",
+    "InteractionConfig",
     "NeedlePoseSensor",
     "NeedleTissueInteraction",
-    "ShaftFrictionParams",
+    "ShaftFrictionConfig",
     "TipTargetingController",
-    "TipTargetingParams",
+    "TipTargetingConfig",
     "bevel_tip_forces",
     "needle_kinematics",
     "point_generalized_force",
@@ -208,7 +208,7 @@ __all__ = [
 ]
 
 COUPLING_MODES = ("static", "dynamic")
-"""Tissue coupling modes of :class:`InteractionParams`."""
+"""Tissue coupling modes of :class:`InteractionConfig`."""
 
 SUMMARY_FIELDS = (
     "insertion_resistance",
@@ -223,14 +223,14 @@ SUMMARY_FIELDS = (
 """Entries of the ``interaction`` output port, in order (see the class docstring)."""
 
 @dataclass
-class InteractionParams:
+class InteractionConfig:
     """Parameters of :class:`NeedleTissueInteraction`.
 
     Attributes
     ----------
-    tip : BevelTipParams
+    tip : BevelTipConfig
         Tip geometry (bevel or symmetric).
-    friction : ShaftFrictionParams
+    friction : ShaftFrictionConfig
         Shaft friction (8.15).
     cutting_force : float
         ``F_cut`` (N), > 0: the push of the tip on its stick node, along the
@@ -247,8 +247,8 @@ class InteractionParams:
         ``k_tip = 200 N/m``, 10 mm/s, 1 ms).
     """
 
-    tip: BevelTipParams = field(default_factory=BevelTipParams)
-    friction: ShaftFrictionParams = field(default_factory=ShaftFrictionParams)
+    tip: BevelTipConfig = field(default_factory=BevelTipConfig)
+    friction: ShaftFrictionConfig = field(default_factory=ShaftFrictionConfig)
     cutting_force: float = 0.05  # N
     coupling: str = "static"  # "static" | "dynamic"
     update_period: float = 1e-3  # s
@@ -302,8 +302,8 @@ class _Coupling:
 
 
 def _check_params(params):
-    if not isinstance(params, InteractionParams):
-        raise TypeError(f"params must be InteractionParams; got {type(params).__name__}")
+    if not isinstance(params, InteractionConfig):
+        raise TypeError(f"params must be InteractionConfig; got {type(params).__name__}")
     P, Q = tip_forces(params.tip)
     fr = params.friction
     cn = check_real("friction.static_coefficient", fr.static_coefficient, low=0.0, unit="N/m")
@@ -369,14 +369,14 @@ class NeedleTissueInteraction(LeafSystem):
 
     Parameters
     ----------
-    needle : NeedleParams
+    needle : NeedleConfig
         Needle parameters (kinematics).
     tissue : TissueModel
         The assembled tissue (:func:`~teleop_drake.tissue.fem.assemble_tissue`).
     path_nodes : array_like of int
         Cut-path nodes in the order the tip meets them (top first, e.g.
         :func:`~teleop_drake.tissue.mesh.nodes_along_line`); all must be free.
-    params : InteractionParams
+    params : InteractionConfig
         Tip, friction, cutting threshold, coupling mode and event period.
 
     Notes
@@ -415,8 +415,8 @@ class NeedleTissueInteraction(LeafSystem):
 
     def __init__(self, needle, tissue, path_nodes, params):
         super().__init__()
-        if not isinstance(needle, NeedleParams):
-            raise TypeError(f"needle must be NeedleParams; got {type(needle).__name__}")
+        if not isinstance(needle, NeedleConfig):
+            raise TypeError(f"needle must be NeedleConfig; got {type(needle).__name__}")
         self._P, self._Q, self._cn, self._bn, self._vs, self._fcut, period = _check_params(
             params)
         self._side = float(params.tip.side)

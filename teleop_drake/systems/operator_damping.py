@@ -13,11 +13,11 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from teleop_drake.estimation.operator_damping import release_samples, window_samples
 
-__all__ = ["OperatorDampingEstimator", "OperatorDampingEstimatorParams"]
+__all__ = ["OperatorDampingEstimator", "OperatorDampingEstimatorConfig"]
 
 
 @dataclass
-class OperatorDampingEstimatorParams:
+class OperatorDampingEstimatorConfig:
     """Settings of :class:`OperatorDampingEstimator`.
 
     The thesis gives no values for the window, the grasp threshold or the
@@ -74,7 +74,7 @@ class OperatorDampingEstimator(LeafSystem):
 
     Parameters
     ----------
-    params : OperatorDampingEstimatorParams
+    params : OperatorDampingEstimatorConfig
         Sampling period, window length, grasp threshold and release debounce.
 
     Raises

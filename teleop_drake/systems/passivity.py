@@ -169,13 +169,13 @@ __all__ = [
     "AddPassivityObserver",
     "AddTwoPortPassivityControl",
     "PassivityController",
-    "PassivityControllerParams",
+    "PassivityControllerConfig",
     "PassivityObserver",
-    "PassivityObserverParams",
+    "PassivityObserverConfig",
     "PassivityRun",
     "TwoPortPassivityControl",
     "TwoPortPassivityController",
-    "TwoPortPassivityControllerParams",
+    "TwoPortPassivityControllerConfig",
     "TwoPortPassivityRun",
     "run_passivity_controller",
     "run_passivity_observer",
@@ -187,7 +187,7 @@ CAUSALITIES = ("impedance", "admittance")
 
 
 @dataclass
-class PassivityObserverParams:
+class PassivityObserverConfig:
     """Settings of :class:`PassivityObserver`.
 
     Attributes
@@ -212,7 +212,7 @@ class PassivityObserverParams:
 
 
 @dataclass
-class PassivityControllerParams:
+class PassivityControllerConfig:
     """Settings of :class:`PassivityController`.
 
     Attributes
@@ -225,9 +225,9 @@ class PassivityControllerParams:
         parallel PC, conductance ``β`` in m/(N·s)).
     accounting : str
         ``"sampled"``, or ``"zoh_exact"`` (impedance causality only), as in
-        :class:`PassivityObserverParams`.
+        :class:`PassivityObserverConfig`.
     device_damping : float
-        ``b`` (N·s/m), finite and ≥ 0, as in :class:`PassivityObserverParams`;
+        ``b`` (N·s/m), finite and ≥ 0, as in :class:`PassivityObserverConfig`;
         must be 0 for admittance causality.
     max_dissipation_coefficient : float
         ``α_max`` (N·s/m; m/(N·s) for admittance causality), ≥ 0, may be
@@ -251,7 +251,7 @@ class PassivityControllerParams:
 
 
 @dataclass
-class TwoPortPassivityControllerParams:
+class TwoPortPassivityControllerConfig:
     """Settings of :class:`TwoPortPassivityController` (one port of the TDPN).
 
     Attributes
@@ -305,7 +305,7 @@ def _check_observer_params(params):
 
 
 def _check_controller_params(params):
-    """Validate :class:`PassivityControllerParams`; return its values."""
+    """Validate :class:`PassivityControllerConfig`; return its values."""
     T, accounting, damping = _check_observer_params(params)
     causality = _check_choice("causality", params.causality, CAUSALITIES)
     if causality == "admittance" and accounting != "sampled":
@@ -325,7 +325,7 @@ def _check_controller_params(params):
 
 
 def _check_two_port_params(params):
-    """Validate :class:`TwoPortPassivityControllerParams`; return its values."""
+    """Validate :class:`TwoPortPassivityControllerConfig`; return its values."""
     T, accounting, damping = _check_observer_params(params)
     return T, accounting, damping, _check_limit(params.max_dissipation_coefficient)
 
@@ -465,7 +465,7 @@ class PassivityObserver(_PassivityBlock):
 
     Parameters
     ----------
-    params : PassivityObserverParams
+    params : PassivityObserverConfig
         Period, accounting and device damping credit.
 
     Raises
@@ -563,7 +563,7 @@ class PassivityController(_PassivityBlock):
 
     Parameters
     ----------
-    params : PassivityControllerParams
+    params : PassivityControllerConfig
         Period, causality, accounting, damping credit, cap and output form.
 
     Raises
@@ -708,7 +708,7 @@ class TwoPortPassivityController(_PassivityBlock):
 
     Parameters
     ----------
-    params : TwoPortPassivityControllerParams
+    params : TwoPortPassivityControllerConfig
         Period, accounting, damping credit and coefficient cap.
 
     Raises
@@ -934,7 +934,7 @@ def run_passivity_observer(params, force, velocity, position=None):
 
     Parameters
     ----------
-    params : PassivityObserverParams
+    params : PassivityObserverConfig
     force : array_like, shape (n,)
         ``F(k)`` (N), the element's force on the device at tick ``k``.
     velocity : array_like, shape (n,)
@@ -962,7 +962,7 @@ def run_passivity_controller(params, force, velocity, position=None):
 
     Parameters
     ----------
-    params : PassivityControllerParams
+    params : PassivityControllerConfig
         ``held_output`` does not matter here.
     force : array_like, shape (n,)
         ``F1(k)`` (impedance) or ``F(k)`` (admittance causality), N.
@@ -988,7 +988,7 @@ def run_two_port_passivity_controller(
 
     Parameters
     ----------
-    params : TwoPortPassivityControllerParams
+    params : TwoPortPassivityControllerConfig
     force : array_like, shape (n,)
         ``F1(k)`` (N).
     velocity : array_like, shape (n,)
@@ -1028,7 +1028,7 @@ def AddPassivityObserver(builder, params, name="passivity_observer"):
     ----------
     builder : DiagramBuilder
         Receives the block.
-    params : PassivityObserverParams
+    params : PassivityObserverConfig
         Period, accounting and damping credit.
     name : str
         The block's name in the diagram.
@@ -1048,7 +1048,7 @@ def AddPassivityController(builder, params, name="passivity_controller"):
     ----------
     builder : DiagramBuilder
         Receives the block.
-    params : PassivityControllerParams
+    params : PassivityControllerConfig
         Period, causality, accounting, damping credit, cap and output form.
     name : str
         The block's name in the diagram.
@@ -1092,7 +1092,7 @@ def AddTwoPortPassivityControl(builder, master_params, slave_params, delay_sec,
     ----------
     builder : DiagramBuilder
         Receives the blocks.
-    master_params, slave_params : TwoPortPassivityControllerParams
+    master_params, slave_params : TwoPortPassivityControllerConfig
         Settings of each port (e.g. each manipulator's damping credit); the
         periods must be equal, and are the channels' sample period.
     delay_sec : float

@@ -43,7 +43,7 @@ Inputs ``position`` (m) and ``velocity`` (m/s) of the handle; output
 ``force`` (N): the hand's force on the handle, ``Fh``. The handle's force
 sensor reads it exactly; a hand mass must be part of the system's own
 dynamics (an output depending on the handle's acceleration would be an
-algebraic loop). The built-in operator (:class:`OperatorParams`) instead
+algebraic loop). The built-in operator (:class:`OperatorConfig`) instead
 moves its mass rigidly with the handle, inside the master plant.
 
 Manipulators (built by the package)

@@ -1,10 +1,10 @@
 """The position-controlled probe's own blocks (thesis ch. 7, §7.4.4, §7.5.5).
 
-* :class:`ProbeTrajectoryParams` and :func:`probe_reference` — the desired
+* :class:`ProbeTrajectoryConfig` and :func:`probe_reference` — the desired
   penetration ``x_d(t)``: a sum of sines about a bias (§7.5.5's three
   sines, §7.6.4's one and two sines) or smooth square pulses (§7.4.4);
   :class:`ProbeReference` is its Drake source block.
-* :class:`ProbeControllerParams` and :func:`pid_state_space` — the discrete
+* :class:`ProbeControllerConfig` and :func:`pid_state_space` — the discrete
   PID with a held output, realised as a discrete ``LinearSystem`` by
   :func:`~teleop_drake.diagrams.contact_probe.MakeContactProbeDiagram`.
 """
@@ -19,9 +19,9 @@ from teleop_drake.validation import check_real
 
 __all__ = [
     "TRAJECTORY_KINDS",
-    "ProbeControllerParams",
+    "ProbeControllerConfig",
     "ProbeReference",
-    "ProbeTrajectoryParams",
+    "ProbeTrajectoryConfig",
     "check_trajectory",
     "pid_state_space",
     "probe_reference",
@@ -31,7 +31,7 @@ TRAJECTORY_KINDS = ("sines", "square_pulses")
 
 
 @dataclass
-class ProbeTrajectoryParams:
+class ProbeTrajectoryConfig:
     """The desired probe position ``x_d(t)`` (m).
 
     The defaults are §7.5.5's three sines,
@@ -104,7 +104,7 @@ class ProbeTrajectoryParams:
 
         Returns
         -------
-        ProbeTrajectoryParams
+        ProbeTrajectoryConfig
             A new instance.
         """
         return cls(
@@ -131,11 +131,11 @@ def _smoothstep(u):
 
 
 def check_trajectory(p):
-    """Validate a :class:`ProbeTrajectoryParams`.
+    """Validate a :class:`ProbeTrajectoryConfig`.
 
     Parameters
     ----------
-    p : ProbeTrajectoryParams
+    p : ProbeTrajectoryConfig
 
     Raises
     ------
@@ -197,7 +197,7 @@ def probe_reference(t, params):
     ----------
     t : float or array_like
         Time (s).
-    params : ProbeTrajectoryParams
+    params : ProbeTrajectoryConfig
         The trajectory.
 
     Returns
@@ -264,7 +264,7 @@ class ProbeReference(LeafSystem):
 
     Parameters
     ----------
-    params : ProbeTrajectoryParams
+    params : ProbeTrajectoryConfig
         The trajectory (copied).
 
     Raises
@@ -307,7 +307,7 @@ class ProbeReference(LeafSystem):
 
 
 @dataclass
-class ProbeControllerParams:
+class ProbeControllerConfig:
     """Discrete PID position controller of the probe (our gains; the thesis gives none).
 
     With the default probe the sampled loop's spectral radius is 0.988 in
@@ -341,7 +341,7 @@ def pid_state_space(params, time_step):
 
     Parameters
     ----------
-    params : ProbeControllerParams
+    params : ProbeControllerConfig
         Gains.
     time_step : float
         ``T`` (s), > 0.

@@ -33,7 +33,7 @@ def MakeVirtualWall(params, *, held_output=True, initial_state=None, initial_off
 
     Parameters
     ----------
-    params : VirtualWallParams
+    params : VirtualWallConfig
     held_output : bool
         ``True`` (default) gives the sampled-output form. The state is
         ``[w; F]`` and the output is the state ``F``, held over ``[t_k, t_{k+1})``:

@@ -20,14 +20,14 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 __all__ = [
     "AddNoisyQuantizingSampler",
     "NoisyQuantizingSampler",
-    "SensorParams",
+    "SensorConfig",
     "draw_sensor_noise",
     "quantize",
 ]
 
 
 @dataclass
-class SensorParams:
+class SensorConfig:
     """Noise and resolution of one sampled sensor channel.
 
     The defaults are an ideal sensor. §7.4.4 gives 0.1 mm (``1e-4`` m) for
@@ -325,7 +325,7 @@ def AddNoisyQuantizingSampler(
     ----------
     builder : DiagramBuilder
         Where to add it.
-    params : SensorParams
+    params : SensorConfig
         Noise standard deviation and resolution.
     time_step : float
         Sample period (s), > 0.
@@ -343,8 +343,8 @@ def AddNoisyQuantizingSampler(
     NoisyQuantizingSampler
         The added system.
     """
-    if not isinstance(params, SensorParams):
-        raise TypeError(f"params must be SensorParams; got {type(params).__name__}")
+    if not isinstance(params, SensorConfig):
+        raise TypeError(f"params must be SensorConfig; got {type(params).__name__}")
     for field in ("noise_std", "resolution"):
         value = getattr(params, field)
         try:

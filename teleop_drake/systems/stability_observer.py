@@ -10,9 +10,9 @@
 * :class:`ScheduledMasterController` — the master side of a four-channel law
   whose blocks scale with a gain read from a ``gain`` input port, i.e. how a
   controller consumes the scheduled gain: the §4.6 position–position law
-  ``Cm = 29.4 √Kc + 630 Kc / s`` (:class:`ScheduledPositionPositionParams`)
+  ``Cm = 29.4 √Kc + 630 Kc / s`` (:class:`ScheduledPositionPositionConfig`)
   or the §3.7.2 force–position law with the reflected force scaled by ``Kf``
-  (:class:`ScheduledForcePositionParams`).
+  (:class:`ScheduledForcePositionConfig`).
 
 Typical wiring (the estimators of ch. 4 and ch. 7 upstream)::
 
@@ -60,12 +60,12 @@ from teleop_drake.twoport.observer import (
 __all__ = [
     "ENVIRONMENT_MODELS",
     "GainScheduler",
-    "GainSchedulerParams",
-    "ScheduledForcePositionParams",
+    "GainSchedulerConfig",
+    "ScheduledForcePositionConfig",
     "ScheduledMasterController",
-    "ScheduledPositionPositionParams",
+    "ScheduledPositionPositionConfig",
     "StabilityObserver",
-    "StabilityObserverParams",
+    "StabilityObserverConfig",
 ]
 
 ENVIRONMENT_MODELS = ("kelvin_voigt", "hunt_crossley")
@@ -87,7 +87,7 @@ def _optional(port, context, size):
 
 
 @dataclass
-class StabilityObserverParams:
+class StabilityObserverConfig:
     """Settings of :class:`StabilityObserver` (the thesis gives none; project choices).
 
     Attributes
@@ -152,7 +152,7 @@ class StabilityObserver(LeafSystem):
     ----------
     evaluator : BiasMarginEvaluator
         The candidate networks, precomputed.
-    params : StabilityObserverParams
+    params : StabilityObserverConfig
         Period, box width, environment model, mass range.
 
     Raises
@@ -278,7 +278,7 @@ class StabilityObserver(LeafSystem):
 
 
 @dataclass
-class GainSchedulerParams:
+class GainSchedulerConfig:
     """Settings of :class:`GainScheduler` (project choices; the thesis gives none).
 
     Attributes
@@ -334,7 +334,7 @@ class GainScheduler(LeafSystem):
     gains : array_like, shape (n_gain,)
         Candidate gains, finite, strictly increasing (the evaluator's
         ``gains``).
-    params : GainSchedulerParams
+    params : GainSchedulerConfig
         Threshold, hysteresis, rate limit, period, initial gain.
 
     Notes
@@ -422,7 +422,7 @@ def _check_gain(gain, what):
 
 
 @dataclass
-class ScheduledPositionPositionParams:
+class ScheduledPositionPositionConfig:
     """The §4.6 position–position law with the master PD scaled by a gain ``Kc``.
 
     ``Cm(Kc) = kd √Kc + kp Kc / s`` (fixed master damping ratio), ``Cs``
@@ -509,7 +509,7 @@ class ScheduledPositionPositionParams:
 
 
 @dataclass
-class ScheduledForcePositionParams:
+class ScheduledForcePositionConfig:
     """The force–position law of §3.7.2 with the force feedback scaled by a gain ``Kf``.
 
     ``C1 = Cs`` (the slave tracks the delayed master position), ``C2 = Kf``
@@ -619,7 +619,7 @@ class ScheduledMasterController(LeafSystem):
 
     Parameters
     ----------
-    law : ScheduledPositionPositionParams or ScheduledForcePositionParams
+    law : ScheduledPositionPositionConfig or ScheduledForcePositionConfig
         Anything with ``master_parts()`` (a list of ``(FourChannel,
         exponent)``), ``time_step`` (s) and ``discretisation``.
 

@@ -25,8 +25,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from teleop_drake.systems.environments import (
-    HuntCrossleyParams,
-    KelvinVoigtParams,
+    HuntCrossleyConfig,
+    KelvinVoigtConfig,
     hunt_crossley_force,
     kelvin_voigt_force,
 )
@@ -62,7 +62,7 @@ class SwitchingContactEnvironment(LeafSystem):
 
     Parameters
     ----------
-    parameter_sets : list of HuntCrossleyParams or list of KelvinVoigtParams
+    parameter_sets : list of HuntCrossleyConfig or list of KelvinVoigtConfig
         Two or more sets of one type, visited in order and cyclically. Each
         set has its own ``wall_position``.
     first_switch_time : float
@@ -102,14 +102,14 @@ class SwitchingContactEnvironment(LeafSystem):
         if len(sets) < 2:
             raise ValueError(f"parameter_sets must hold >= 2 sets; got {len(sets)}")
         kind = type(sets[0])
-        if kind not in (HuntCrossleyParams, KelvinVoigtParams) or any(
+        if kind not in (HuntCrossleyConfig, KelvinVoigtConfig) or any(
             type(s) is not kind for s in sets
         ):
             raise TypeError(
-                "parameter_sets must be all HuntCrossleyParams or all KelvinVoigtParams"
+                "parameter_sets must be all HuntCrossleyConfig or all KelvinVoigtConfig"
             )
         for s in sets:  # validates each set (ValueError names the field)
-            (hunt_crossley_force if kind is HuntCrossleyParams else kelvin_voigt_force)(
+            (hunt_crossley_force if kind is HuntCrossleyConfig else kelvin_voigt_force)(
                 0.0, 0.0, s
             )
         self._kind = kind
@@ -195,7 +195,7 @@ class SwitchingContactEnvironment(LeafSystem):
         x, v = self._state_port.Eval(context)
         j = int(context.get_discrete_state(self._index).GetAtIndex(0))
         p = self._table[j]
-        if self._kind is HuntCrossleyParams:
+        if self._kind is HuntCrossleyConfig:
             stiffness, damping, exponent, wall = p
             delta = x - wall
             if delta > 0:
@@ -238,7 +238,7 @@ class DeflatingKelvinVoigtEnvironment(LeafSystem):
 
     Parameters
     ----------
-    params : KelvinVoigtParams
+    params : KelvinVoigtConfig
         The fresh wall: ``params.stiffness`` is ``K_0`` (N/m), and ``B``
         and ``x_wall`` are constant.
     final_stiffness : float
@@ -255,7 +255,7 @@ class DeflatingKelvinVoigtEnvironment(LeafSystem):
     ValueError
         If a parameter is out of range.
     TypeError
-        If ``params`` is not a ``KelvinVoigtParams``.
+        If ``params`` is not a ``KelvinVoigtConfig``.
 
     Notes
     -----
@@ -278,9 +278,9 @@ class DeflatingKelvinVoigtEnvironment(LeafSystem):
         self, params, final_stiffness, time_constant, time_step, *, no_pulling=False
     ):
         super().__init__()
-        if not isinstance(params, KelvinVoigtParams):
+        if not isinstance(params, KelvinVoigtConfig):
             raise TypeError(
-                f"params must be KelvinVoigtParams; got {type(params).__name__}"
+                f"params must be KelvinVoigtConfig; got {type(params).__name__}"
             )
         kelvin_voigt_force(0.0, 0.0, params)  # validates
         self._k0 = float(params.stiffness)

@@ -27,7 +27,7 @@ from pydrake.systems.framework import LeafSystem
 
 __all__ = [
     "SCENE_PATHS",
-    "MeshcatSceneParams",
+    "MeshcatSceneConfig",
     "TeleoperationMeshcatVisualizer",
     "margin_colour",
 ]
@@ -47,7 +47,7 @@ _COLOURS = {"master": Rgba(0.15, 0.35, 0.8, 1.0), "slave": Rgba(0.9, 0.5, 0.1, 1
 
 
 @dataclass
-class MeshcatSceneParams:
+class MeshcatSceneConfig:
     """How a teleoperation run is drawn (display choices, not physics).
 
     Attributes
@@ -120,7 +120,7 @@ class TeleoperationMeshcatVisualizer(LeafSystem):
     ----------
     meshcat : Meshcat
         Where to draw; the scene under ``/teleop`` is (re)created here.
-    params : MeshcatSceneParams
+    params : MeshcatSceneConfig
 
     Notes
     -----

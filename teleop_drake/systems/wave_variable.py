@@ -126,14 +126,14 @@ __all__ = [
     "WaveVariableController",
     "WaveVariableMaster",
     "WaveVariableMaster_",
-    "WaveVariableParams",
+    "WaveVariableConfig",
     "WaveVariableSlave",
     "WaveVariableSlave_",
 ]
 
 
 @dataclass
-class WaveVariableParams:
+class WaveVariableConfig:
     """Gains of the wave-variable benchmark controller (§5.6).
 
     The defaults are the thesis's values, with the loop rate of §5.7.1.
@@ -168,9 +168,9 @@ class WaveVariableParams:
 
 
 def _validate(params):
-    if not isinstance(params, WaveVariableParams):
+    if not isinstance(params, WaveVariableConfig):
         raise TypeError(
-            f"params must be WaveVariableParams; got {type(params).__name__}"
+            f"params must be WaveVariableConfig; got {type(params).__name__}"
         )
     for f in fields(params):
         value = getattr(params, f.name)
@@ -250,7 +250,7 @@ class _WaveSideMixin:
         ----------
         context : Context
             This system's context.
-        params : WaveVariableParams
+        params : WaveVariableConfig
             Its ``time_step`` must equal the one the block was built with,
             because the update period is fixed at construction. Give both
             sides the same ``wave_impedance``, or the channel is no longer
@@ -261,7 +261,7 @@ class _WaveSideMixin:
         ValueError
             If a gain is out of range or ``time_step`` differs.
         TypeError
-            If ``params`` is not a :class:`WaveVariableParams`.
+            If ``params`` is not a :class:`WaveVariableConfig`.
         """
         _validate(params)
         if params.time_step != self._time_step:
@@ -305,14 +305,14 @@ _MASTER_DOC = """Master side of the wave controller: ``(V_h, v_m) → (u_m, u_m^
 
     Parameters
     ----------
-    params : WaveVariableParams
+    params : WaveVariableConfig
         Uses ``time_step``, ``wave_impedance`` and ``master_damping``. The
         numeric parameter 0 is ``[b, Bm]``.
 
     Raises
     ------
     ValueError
-        If a gain is out of range (see :class:`WaveVariableParams`).
+        If a gain is out of range (see :class:`WaveVariableConfig`).
 
     Notes
     -----
@@ -360,7 +360,7 @@ _SLAVE_DOC = """Wave controller, slave side: ``(u_s, Ve, F_env) → (v_s, u_s^cm
 
     Parameters
     ----------
-    params : WaveVariableParams
+    params : WaveVariableConfig
         Uses ``time_step``, ``wave_impedance``, ``coupling_damping``,
         ``coupling_stiffness``, ``slave_damping`` and ``force_feedforward``.
         The numeric parameter 0 is ``[b, Bs1, Ks, Bs2, α]``.
@@ -368,7 +368,7 @@ _SLAVE_DOC = """Wave controller, slave side: ``(u_s, Ve, F_env) → (v_s, u_s^cm
     Raises
     ------
     ValueError
-        If a gain is out of range (see :class:`WaveVariableParams`).
+        If a gain is out of range (see :class:`WaveVariableConfig`).
 
     Notes
     -----
@@ -387,7 +387,7 @@ def WaveVariableMaster_(T):
 
         def _construct(self, params=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            params = WaveVariableParams() if params is None else params
+            params = WaveVariableConfig() if params is None else params
             _validate(params)
             self._params = params
             self._time_step = float(params.time_step)
@@ -457,7 +457,7 @@ def WaveVariableSlave_(T):
 
         def _construct(self, params=None, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            params = WaveVariableParams() if params is None else params
+            params = WaveVariableConfig() if params is None else params
             _validate(params)
             self._params = params
             self._time_step = float(params.time_step)
@@ -609,7 +609,7 @@ def MakeWaveVariableMasterDiagram(params=None):
 
     Parameters
     ----------
-    params : WaveVariableParams, optional
+    params : WaveVariableConfig, optional
         The gains, fixed at construction. The defaults are the §5.6 values.
 
     Returns
@@ -628,7 +628,7 @@ def MakeWaveVariableMasterDiagram(params=None):
     ValueError
         If a gain is out of range.
     """
-    params = WaveVariableParams() if params is None else params
+    params = WaveVariableConfig() if params is None else params
     _validate(params)
 
     def step(memory, inputs):
@@ -655,7 +655,7 @@ def MakeWaveVariableSlaveDiagram(params=None):
 
     Parameters
     ----------
-    params : WaveVariableParams, optional
+    params : WaveVariableConfig, optional
         The gains, fixed at construction. The defaults are the §5.6 values.
 
     Returns
@@ -673,7 +673,7 @@ def MakeWaveVariableSlaveDiagram(params=None):
     ValueError
         If a gain is out of range.
     """
-    params = WaveVariableParams() if params is None else params
+    params = WaveVariableConfig() if params is None else params
     _validate(params)
     gains = _slave_vector(params)
 
@@ -738,7 +738,7 @@ def AddWaveVariableController(
     ----------
     builder : DiagramBuilder
         Receives the four blocks.
-    params : WaveVariableParams
+    params : WaveVariableConfig
         The controller's gains and ``time_step``.
     delay_sec : float
         One-way delay ``Td = d T`` (s) with ``d ≥ 1``. The slave at ``t_k``

@@ -23,13 +23,13 @@ from teleop_drake.diagrams.adaptive_teleoperation import (
     reaction_latency_bounds,
     simulate_adaptive_teleoperation,
 )
-from teleop_drake.systems.environments import KelvinVoigtParams
+from teleop_drake.systems.environments import KelvinVoigtConfig
 from teleop_drake.systems.estimate_uncertainty import (
     EstimateUncertainty,
-    EstimateUncertaintyParams,
+    EstimateUncertaintyConfig,
 )
-from teleop_drake.systems.manipulators import ManipulatorParams
-from teleop_drake.systems.stability_observer import ScheduledForcePositionParams
+from teleop_drake.systems.manipulators import ManipulatorConfig
+from teleop_drake.systems.stability_observer import ScheduledForcePositionConfig
 from teleop_drake.twoport import four_channel_network
 from teleop_drake.twoport.observer import (
     BiasMarginEvaluator,
@@ -50,7 +50,7 @@ SWITCHING = replace(SMALL, environment=replace(
 # The force–position law of the experiment (C2 = Kf, master damping 20 N·s/m) on
 # 8 candidates Kf ∈ [0.05, 1]; soft 0–1.6 s, hard 1.6–2.6 s
 FORCE_POSITION = replace(
-    SMALL, law=ScheduledForcePositionParams(master_kd=20.0),
+    SMALL, law=ScheduledForcePositionConfig(master_kd=20.0),
     gains=np.geomspace(0.05, 1.0, 8).tolist(), fixed_gain=1.0,
     environment=replace(SMALL.environment, first_switch_time=1.6, switch_period=1.0))
 
@@ -119,7 +119,7 @@ def test_latency_bounds():
 
 
 def test_uncertainty_one_step():
-    p = EstimateUncertaintyParams(relative_stiffness=0.1, relative_damping=0.2,
+    p = EstimateUncertaintyConfig(relative_stiffness=0.1, relative_damping=0.2,
                                   stiffness_floor=10.0, damping_floor=0.5,
                                   innovation_time_constant=0.2, min_penetration=1e-3)
     block = EstimateUncertainty(p, 1e-3)
@@ -249,7 +249,7 @@ def test_evaluator_matches_the_config():
 
 @pytest.mark.parametrize("change, match", [
     ({"scheme": "nope"}, "scheme must be one of"),
-    ({"master": ManipulatorParams(0.28, 0.27)}, "master must be ManipulatorParams"),
+    ({"master": ManipulatorConfig(0.28, 0.27)}, "master must be ManipulatorConfig"),
     ({"delay": 0.0105}, "integer multiple"),
     ({"fixed_gain": 100.0, "scheme": "fixed"}, "fixed_gain must lie"),
     ({"velocity_source": "magic"}, "velocity_source"),
@@ -262,7 +262,7 @@ def test_config_errors(change, match):
 
 def test_environment_errors():
     env = SMALL.environment
-    walls = [KelvinVoigtParams(300.0, 10.0, 0.002), KelvinVoigtParams(1e4, 5.0, 0.003)]
+    walls = [KelvinVoigtConfig(300.0, 10.0, 0.002), KelvinVoigtConfig(1e4, 5.0, 0.003)]
     with pytest.raises(ValueError, match="share one wall_position"):
         MakeAdaptiveTeleoperationDiagram(replace(SMALL, environment=replace(
             env, parameter_sets=walls)), 1.0)

@@ -23,14 +23,14 @@ import pytest
 
 from teleop_drake.diagrams.simulation import simulate
 from teleop_drake.diagrams.teleoperation import (
-    EnvironmentParams,
+    EnvironmentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
 )
 from teleop_drake.twoport import TransferFunction, closed_loop_roots, dominant_mode
 
-OPERATOR = TransferFunction([0.5, 5.0, 200.0], [1.0, 0.0])   # the default OperatorParams
-WALL = EnvironmentParams(kind="linear", stiffness=1e4, damping=50.0)
+OPERATOR = TransferFunction([0.5, 5.0, 200.0], [1.0, 0.0])   # the default OperatorConfig
+WALL = EnvironmentConfig(kind="linear", stiffness=1e4, damping=50.0)
 WALL_IMPEDANCE = TransferFunction([50.0, 1e4], [1.0, 0.0])
 
 

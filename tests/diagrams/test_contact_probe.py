@@ -27,14 +27,14 @@ from teleop_drake.estimation.contact_config import (
 )
 from teleop_drake.systems.environments import hunt_crossley_force
 from teleop_drake.systems.probe import (
-    ProbeTrajectoryParams,
+    ProbeTrajectoryConfig,
     pid_state_space,
     probe_reference,
 )
-from teleop_drake.systems.sensors import SensorParams, draw_sensor_noise, quantize
+from teleop_drake.systems.sensors import SensorConfig, draw_sensor_noise, quantize
 
 T = 1e-3
-IDEAL = SensorParams()
+IDEAL = SensorConfig()
 
 
 def test_structure_and_names():
@@ -103,7 +103,7 @@ def test_tracks_the_reference_out_of_contact_exactly():
     # RK3 truncation (|A h| ≈ 1e-3: ~1e-12 relative per step).
     cfg = ContactProbeConfig(
         trajectory=replace(
-            ProbeTrajectoryParams.three_sines(),
+            ProbeTrajectoryConfig.three_sines(),
             start_position=-0.02,
             bias=-0.01,
             delay=0.2,
@@ -140,8 +140,8 @@ def test_tracks_the_reference_out_of_contact_exactly():
 
 def test_logged_force_is_the_environment_law_and_sensors_are_exact():
     cfg = ContactProbeConfig(
-        position_sensor=SensorParams(2e-5, 1e-4),
-        force_sensor=SensorParams(0.01, 0.05),
+        position_sensor=SensorConfig(2e-5, 1e-4),
+        force_sensor=SensorConfig(0.01, 0.05),
         estimators=[],
         seed=11,
     )
@@ -173,8 +173,8 @@ def test_logged_force_is_the_environment_law_and_sensors_are_exact():
 
 def test_determinism_and_seed():
     cfg = ContactProbeConfig(
-        position_sensor=SensorParams(2e-5, 1e-4),
-        force_sensor=SensorParams(0.01, 0.05),
+        position_sensor=SensorConfig(2e-5, 1e-4),
+        force_sensor=SensorConfig(0.01, 0.05),
         duration=2.3,
     )
     a, b = simulate_contact(cfg), simulate_contact(cfg)
@@ -192,8 +192,8 @@ def test_in_loop_estimators_equal_offline_runs():
     # Noisy, quantised sensors and the (7.18) velocity: every in-loop estimate
     # equals the numpy estimator run offline on the logged samples, bit for bit.
     cfg = ContactProbeConfig(
-        position_sensor=SensorParams(2e-5, 1e-4),
-        force_sensor=SensorParams(0.01, 0.05),
+        position_sensor=SensorConfig(2e-5, 1e-4),
+        force_sensor=SensorConfig(0.01, 0.05),
         seed=3,
     )
     run = simulate_contact(cfg, duration=3.0)
@@ -248,7 +248,7 @@ def test_bubble_wrap_environment_builds_and_softens():
     cfg = ContactProbeConfig(
         environment=ContactEnvironmentConfig.bubble_wrap(),
         trajectory=replace(
-            ProbeTrajectoryParams.three_sines(),
+            ProbeTrajectoryConfig.three_sines(),
             bias=0.005,
             amplitudes=[],
             frequencies=[],
@@ -329,7 +329,7 @@ def test_divergence_is_a_result():
             },
             "controller.proportional_gain",
         ),
-        ({"position_sensor": SensorParams(-1.0, 0.0)}, "position_sensor.noise_std"),
+        ({"position_sensor": SensorConfig(-1.0, 0.0)}, "position_sensor.noise_std"),
     ],
 )
 def test_config_errors(change, match):
@@ -364,7 +364,7 @@ def test_registry_entries_build():
 def test_realtime_factor_three_estimators():
     # 10 s at 1 kHz with the three §7.6 estimators (report's timing).
     cfg = ContactProbeConfig(
-        position_sensor=SensorParams(2e-5, 1e-4), force_sensor=SensorParams(0.01, 0.05)
+        position_sensor=SensorConfig(2e-5, 1e-4), force_sensor=SensorConfig(0.01, 0.05)
     )
     best = math.inf
     for _ in range(2):

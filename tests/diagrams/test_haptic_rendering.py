@@ -45,7 +45,7 @@ from teleop_drake.diagrams.haptic_rendering import (
 from teleop_drake.diagrams.simulation import SimulationHandles, simulate
 from teleop_drake.haptics.device import device_state_space
 from teleop_drake.haptics.wall import (
-    VirtualWallParams,
+    VirtualWallConfig,
     check_virtual_wall,
     virtual_wall_response,
     wall_difference_equation,
@@ -53,14 +53,14 @@ from teleop_drake.haptics.wall import (
 )
 from teleop_drake.systems.manipulators import (
     MakeMasterPlant,
-    ManipulatorParams,
-    OperatorParams,
+    ManipulatorConfig,
+    OperatorConfig,
 )
 from teleop_drake.systems.sampling import MakeVirtualWall
 from teleop_drake.twoport.fourchannel import TransferFunction
 
 CASES = list(itertools.product(("position", "velocity"), ("backward_difference", "tustin")))
-HAND = OperatorParams(mass=0.5, damping=5.0, stiffness=200.0)   # OperatorParams defaults
+HAND = OperatorConfig(mass=0.5, damping=5.0, stiffness=200.0)   # OperatorConfig defaults
 
 
 def thesis_h(sampling, method, K, B, T, z):
@@ -77,7 +77,7 @@ def thesis_h(sampling, method, K, B, T, z):
 
 @pytest.mark.parametrize("sampling, method", CASES)
 def test_realisation_is_the_thesis_transfer_function(sampling, method):
-    p = VirtualWallParams(1e4, 20.0, 1e-3, sampling, method)
+    p = VirtualWallConfig(1e4, 20.0, 1e-3, sampling, method)
     z = np.exp(1j * np.linspace(0.1, 3.0, 9))   # unit circle, away from the poles ±1
     # rational identities evaluated in floating point: round-off of |H| ~ 4e4 N/m
     np.testing.assert_allclose(virtual_wall_response(p, z), thesis_h(sampling, method, 1e4, 20.0,
@@ -87,7 +87,7 @@ def test_realisation_is_the_thesis_transfer_function(sampling, method):
 @pytest.mark.parametrize("sampling, method", CASES)
 def test_held_wall_one_step(sampling, method):
     """EvalUniquePeriodicDiscreteUpdate: F_k from the sample at t_k lands in the held state."""
-    p = VirtualWallParams(1e4, 20.0, 1e-3, sampling, method)
+    p = VirtualWallConfig(1e4, 20.0, 1e-3, sampling, method)
     a, b, c, d = wall_difference_equation(p)
     wall = MakeVirtualWall(p)
     assert not wall.HasAnyDirectFeedthrough(), "the held output must not depend on the input"
@@ -113,11 +113,11 @@ def test_initial_state_is_consistent():
     As the docstring of wall_initial_state states.
     """
     x0, v0, T = 2e-3, 0.1, 1e-3
-    bd = VirtualWallParams(1e4, 20.0, T, "position", "backward_difference")
+    bd = VirtualWallConfig(1e4, 20.0, T, "position", "backward_difference")
     assert (x0 - wall_initial_state(bd, x0, v0)) / T == pytest.approx(v0, rel=1e-12)
-    tu = VirtualWallParams(1e4, 20.0, T, "position", "tustin")
+    tu = VirtualWallConfig(1e4, 20.0, T, "position", "tustin")
     assert 2 / T * (x0 - 2 * wall_initial_state(tu, x0, v0)) == pytest.approx(v0, rel=1e-12)
-    vt = VirtualWallParams(1e4, 20.0, T, "velocity", "tustin")
+    vt = VirtualWallConfig(1e4, 20.0, T, "velocity", "tustin")
     assert wall_initial_state(vt, x0, v0) + T / 2 * v0 == pytest.approx(x0, rel=1e-15)
     held = MakeVirtualWall(tu, initial_state=(x0, v0))
     _, f0 = held.CreateDefaultContext().get_discrete_state_vector().CopyToVector()
@@ -204,7 +204,7 @@ def test_discrete_plant_behind_a_hold_is_one_sample_late():
     """The pitfall the factory avoids: a discrete plant reading the held output sees F_{k−1}."""
     cfg = HapticRenderingConfig(initial_state=[1e-3, 0.1])
     b = DiagramBuilder()
-    plant = DiscreteTimeApproximation(MakeMasterPlant(ManipulatorParams(0.28, 0.27)), 1e-3)
+    plant = DiscreteTimeApproximation(MakeMasterPlant(ManipulatorConfig(0.28, 0.27)), 1e-3)
     plant.configure_default_state([1e-3, 0.1])
     plant = b.AddSystem(plant)
     wall = b.AddSystem(MakeVirtualWall(cfg.wall(), held_output=True, initial_state=(1e-3, 0.1)))
@@ -298,15 +298,15 @@ def test_velocity_sampling_settles_on_the_equilibrium_family():
 
 def test_validation():
     with pytest.raises(ValueError, match="sampling"):
-        check_virtual_wall(VirtualWallParams(sampling="acceleration"))
+        check_virtual_wall(VirtualWallConfig(sampling="acceleration"))
     with pytest.raises(ValueError, match="method"):
-        check_virtual_wall(VirtualWallParams(method="euler"))
+        check_virtual_wall(VirtualWallConfig(method="euler"))
     with pytest.raises(ValueError, match="period"):
-        check_virtual_wall(VirtualWallParams(period=0.0))
+        check_virtual_wall(VirtualWallConfig(period=0.0))
     with pytest.raises(ValueError, match="stiffness"):
-        check_virtual_wall(VirtualWallParams(stiffness=-1.0))
+        check_virtual_wall(VirtualWallConfig(stiffness=-1.0))
     with pytest.raises(ValueError, match="damping"):
-        check_virtual_wall(VirtualWallParams(damping=float("nan")))
+        check_virtual_wall(VirtualWallConfig(damping=float("nan")))
     with pytest.raises(ValueError, match="device_model"):
         MakeHapticRenderingDiagram(HapticRenderingConfig(device_model="hybrid"))
     with pytest.raises(ValueError, match="initial_state"):
@@ -340,7 +340,7 @@ device_model: discrete
 wall_state_offset: 0.0
 """
     cfg = yaml_load_typed(schema=HapticRenderingConfig, data=text, allow_schema_with_no_yaml=False)
-    assert cfg.operator == OperatorParams(0.4, 2.0, 100.0, True)
+    assert cfg.operator == OperatorConfig(0.4, 2.0, 100.0, True)
     assert cfg.initial_state == [0.0, 0.05]
     assert simulate_haptic(*MakeHapticRenderingDiagram(cfg), 0.05).status == "completed"
     assert yaml_load_typed(schema=HapticRenderingConfig, data="operator: null").operator is None

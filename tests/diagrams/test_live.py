@@ -34,7 +34,7 @@ from teleop_drake.systems.visualization import (
     SCENE_PATHS,
     STABLE,
     UNKNOWN,
-    MeshcatSceneParams,
+    MeshcatSceneConfig,
     TeleoperationMeshcatVisualizer,
     margin_colour,
 )
@@ -185,7 +185,7 @@ def test_live_diagram_bad_options(wall, meshcat):
         MakeLiveTeleoperationDiagram(wall, meshcat, 1.0, LiveOptions(max_delay=0.002))
     with pytest.raises(ValueError, match="scene.publish_period must be a positive multiple"):
         MakeLiveTeleoperationDiagram(wall, meshcat, 1.0, LiveOptions(
-            scene=MeshcatSceneParams(publish_period=1 / 30)))
+            scene=MeshcatSceneConfig(publish_period=1 / 30)))
     with pytest.raises(ValueError, match="environment.kind = 'port'"):
         MakeLiveTeleoperationDiagram(
             replace(wall, environment=replace(wall.environment, kind="port")), meshcat)
@@ -213,9 +213,9 @@ def test_margin_colour_thresholds():
 
 def test_visualizer_bad_params(meshcat):
     with pytest.raises(ValueError, match="publish_period must be finite and > 0"):
-        TeleoperationMeshcatVisualizer(meshcat, MeshcatSceneParams(publish_period=0.0))
+        TeleoperationMeshcatVisualizer(meshcat, MeshcatSceneConfig(publish_period=0.0))
     with pytest.raises(ValueError, match="wall_position"):
-        TeleoperationMeshcatVisualizer(meshcat, MeshcatSceneParams(wall_position=math.inf))
+        TeleoperationMeshcatVisualizer(meshcat, MeshcatSceneConfig(wall_position=math.inf))
 
 
 def test_run_live_draws_the_scene_and_ends(wall, meshcat):

@@ -14,13 +14,13 @@ from teleop_drake.diagrams.needle_insertion import (
     TissueBlockConfig,
     simulate_insertion,
 )
-from teleop_drake.systems.needle import NeedleParams
+from teleop_drake.systems.needle import NeedleConfig
 from teleop_drake.systems.needle_tissue import (
     NODE_STATUS,
     SUMMARY_FIELDS,
-    BevelTipParams,
-    InteractionParams,
-    TipTargetingParams,
+    BevelTipConfig,
+    InteractionConfig,
+    TipTargetingConfig,
 )
 
 GAP = 1e-3  # m, tip above the surface at t = 0 (surface 5 mm below the tip at α = 0)
@@ -28,11 +28,11 @@ GAP = 1e-3  # m, tip above the surface at t = 0 (surface 5 mm below the tip at �
 
 def config(kind="bevel", side=1, rigid=False, coupling="static", **tissue):
     return NeedleInsertionConfig(
-        needle=NeedleParams(rigid=rigid),
+        needle=NeedleConfig(rigid=rigid),
         tissue=TissueBlockConfig(**tissue),
-        interaction=InteractionParams(tip=BevelTipParams(kind=kind, side=side),
+        interaction=InteractionConfig(tip=BevelTipConfig(kind=kind, side=side),
                                       coupling=coupling),
-        controller=TipTargetingParams(insertion_speed=0.02),
+        controller=TipTargetingConfig(insertion_speed=0.02),
         initial_insertion=0.005 - GAP)
 
 
@@ -71,9 +71,9 @@ def test_insertion_needle_has_joints_inside_the_tissue():
     from teleop_drake.diagrams.needle_insertion import insertion_needle
     from teleop_drake.systems.needle import flexural_rigidity
 
-    assert NeedleInsertionConfig().needle == NeedleParams(), "the config keeps the thesis preset"
+    assert NeedleInsertionConfig().needle == NeedleConfig(), "the config keeps the thesis preset"
     needle = insertion_needle()
-    assert flexural_rigidity(needle) == pytest.approx(flexural_rigidity(NeedleParams()),
+    assert flexural_rigidity(needle) == pytest.approx(flexural_rigidity(NeedleConfig()),
                                                       rel=1e-14)
     # pseudo joints k L from the tip: three within a 35 mm insertion
     inside = [k * needle.link_length for k in range(1, needle.n_links)
@@ -114,7 +114,7 @@ def test_rigid_needle_straight_path(rigid_symmetric):
     ramp = 0.005 - GAP + 0.02 * r.t
     assert np.abs(r.q[0] - ramp).max() < 2e-4
     # deep in the tissue the bevel face is fully embedded: ℓ = b cos λ
-    tip = BevelTipParams()
+    tip = BevelTipConfig()
     assert r.interaction[SUMMARY_FIELDS.index("bevel_embedded_length"), -1] == pytest.approx(
         tip.edge_b * np.cos(tip.bevel_angle), rel=1e-12)
 

@@ -43,14 +43,14 @@ from teleop_drake.diagrams.passivity import (
 from teleop_drake.diagrams.registry import DIAGRAMS
 from teleop_drake.diagrams.simulation import simulate
 from teleop_drake.diagrams.teleoperation import (
-    EnvironmentParams,
+    EnvironmentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
 )
-from teleop_drake.systems.manipulators import OperatorParams
+from teleop_drake.systems.manipulators import OperatorConfig
 from teleop_drake.systems.passivity import (
-    PassivityControllerParams,
-    TwoPortPassivityControllerParams,
+    PassivityControllerConfig,
+    TwoPortPassivityControllerConfig,
     run_passivity_controller,
     run_two_port_passivity_controller,
 )
@@ -58,7 +58,7 @@ from teleop_drake.twoport.fourchannel import TransferFunction
 
 EPS = 2.0**-53
 T = 1e-3
-HAND = OperatorParams()   # mh = 0.5 kg, bh = 5 N·s/m, kh = 200 N/m
+HAND = OperatorConfig()   # mh = 0.5 kg, bh = 5 N·s/m, kh = 200 N/m
 
 
 def unstable_wall(**kw):
@@ -68,7 +68,7 @@ def unstable_wall(**kw):
 def delayed_teleoperator(delay=0.1):
     return TeleoperationConfig(
         architecture="position_position", delay=delay, cm_gains=(10.0, 1000.0),
-        cs_gains=(10.0, 1000.0), environment=EnvironmentParams(
+        cs_gains=(10.0, 1000.0), environment=EnvironmentConfig(
             kind="kelvin_voigt", stiffness=2000.0, damping=5.0, wall_position=0.018))
 
 
@@ -126,7 +126,7 @@ def test_pc_samples_what_the_wall_sampled():
     np.testing.assert_array_equal(r.wall_force, -3.0e4 * r.position)
     # replaying the logged F1(k), v(k), x(k) reproduces the block's E, alpha, F2:
     # the PC read exactly these samples at t_k
-    replay = run_passivity_controller(PassivityControllerParams(
+    replay = run_passivity_controller(PassivityControllerConfig(
         time_step=T, accounting="zoh_exact", device_damping=0.27),
         r.wall_force, r.velocity, r.position)
     np.testing.assert_array_equal(replay.observed_energy, r.observed_energy)
@@ -290,7 +290,7 @@ def test_teleop_benchmark_pc_keeps_energy_nonnegative_and_motion_bounded():
 def test_teleop_pc_replay_matches_the_blocks():
     r, handles = teleop_run(delayed_teleoperator(), 3.0)
     n = handles.delay_steps
-    params = TwoPortPassivityControllerParams(time_step=T)
+    params = TwoPortPassivityControllerConfig(time_step=T)
     for side, velocity, other in ((0, r.master[1], 1), (1, r.slave[1], 0)):
         replay = run_two_port_passivity_controller(
             params, r.controller_forces[side], velocity,
@@ -322,7 +322,7 @@ def test_teleop_pc_is_deterministic():
 
 @pytest.mark.parametrize("change, match", [
     ({"architecture": "wave_variable"}, "four-channel"),
-    ({"environment": EnvironmentParams(kind="port")}, "port"),
+    ({"environment": EnvironmentConfig(kind="port")}, "port"),
     ({"continuous_controller": True}, "continuous_controller"),
 ])
 def test_teleop_config_errors(change, match):

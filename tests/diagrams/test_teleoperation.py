@@ -8,11 +8,11 @@ from scipy.signal import cont2discrete
 from teleop_drake.diagrams.simulation import simulate
 from teleop_drake.diagrams.teleoperation import (
     ARCHITECTURES,
-    EnvironmentParams,
+    EnvironmentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
 )
-from teleop_drake.manipulator_models import OperatorParams, master_coefficients
+from teleop_drake.manipulator_models import OperatorConfig, master_coefficients
 from teleop_drake.systems.communication import delay_samples
 from teleop_drake.systems.controllers import controller_state_space
 from teleop_drake.twoport import four_channel_network
@@ -39,7 +39,7 @@ def test_linearised_diagram_matches_hybrid_matrix(arch):
     normalised by the size of the terms; 1e-6 is the issue's bound (measured
     ~1e-9: round-off of (jωI - A)⁻¹ with |A| up to ~1e6 for the 2 ms filters).
     """
-    cfg = TeleoperationConfig(architecture=arch, environment=EnvironmentParams(kind="port"),
+    cfg = TeleoperationConfig(architecture=arch, environment=EnvironmentConfig(kind="port"),
                               continuous_controller=True)
     d, h = MakeTeleoperationDiagram(cfg)
     ctx = d.CreateDefaultContext()
@@ -109,7 +109,7 @@ def test_sampled_data_loop_matches_exact_zoh(arch, td):
     """
     K, B = 800.0, 2.0
     cfg = TeleoperationConfig(architecture=arch, delay=td, intent=None, external_force=0.5,
-                              environment=EnvironmentParams(kind="linear", stiffness=K, damping=B))
+                              environment=EnvironmentConfig(kind="linear", stiffness=K, damping=B))
     d, h = MakeTeleoperationDiagram(cfg, duration=1.0)
     res = simulate(d, h, 0.5, integration_scheme="runge_kutta5", accuracy=1e-12,
                    initial_state={"slave": [0.01, 0.0]})
@@ -131,7 +131,7 @@ def test_divergence_is_reported_not_raised():
 
 
 def test_same_config_same_numbers():
-    cfg = TeleoperationConfig(delay=0.1, environment=EnvironmentParams(kind="linear", stiffness=100.0))
+    cfg = TeleoperationConfig(delay=0.1, environment=EnvironmentConfig(kind="linear", stiffness=100.0))
     runs = [simulate(*MakeTeleoperationDiagram(cfg, duration=1.0), 1.0) for _ in range(2)]
     np.testing.assert_array_equal(runs[0].master, runs[1].master)   # deterministic: bitwise
     assert np.all(np.isfinite(runs[0].slave))
@@ -145,6 +145,6 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="continuous_controller needs delay = 0"):
         MakeTeleoperationDiagram(TeleoperationConfig(delay=0.1, continuous_controller=True))
     with pytest.raises(ValueError, match="environment.kind"):
-        MakeTeleoperationDiagram(TeleoperationConfig(environment=EnvironmentParams(kind="jelly")))
+        MakeTeleoperationDiagram(TeleoperationConfig(environment=EnvironmentConfig(kind="jelly")))
     with pytest.raises(ValueError, match="operator.mass"):
-        MakeTeleoperationDiagram(TeleoperationConfig(operator=OperatorParams(mass=-1.0)))
+        MakeTeleoperationDiagram(TeleoperationConfig(operator=OperatorConfig(mass=-1.0)))

@@ -16,15 +16,15 @@ from teleop_drake.diagrams.registry import DIAGRAMS
 from teleop_drake.diagrams.simulation import simulate
 from teleop_drake.diagrams.teleoperation import (
     ARCHITECTURES,
-    EnvironmentParams,
-    IntentParams,
+    EnvironmentConfig,
+    IntentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
     four_channel_architecture,
 )
 from teleop_drake.manipulator_models import (
-    ManipulatorParams,
-    OperatorParams,
+    ManipulatorConfig,
+    OperatorConfig,
     master_coefficients,
 )
 from teleop_drake.systems.controllers import controller_state_space
@@ -40,8 +40,8 @@ def _configs():
     yield "wave_variable", TeleoperationConfig(architecture="wave_variable", delay=0.01)
     yield "continuous", TeleoperationConfig(
         continuous_controller=True,
-        environment=EnvironmentParams(kind="linear", stiffness=100.0, damping=1.0))
-    yield "hunt_crossley_python", TeleoperationConfig(delay=0.01, environment=EnvironmentParams(
+        environment=EnvironmentConfig(kind="linear", stiffness=100.0, damping=1.0))
+    yield "hunt_crossley_python", TeleoperationConfig(delay=0.01, environment=EnvironmentConfig(
         kind="hunt_crossley", stiffness=1e3, damping=1e4, implementation="python"))
 
 
@@ -87,7 +87,7 @@ def _run(cfg, duration=2.0, **systems):
     return simulate(d, h, duration), h
 
 
-CONTACT = EnvironmentParams(kind="kelvin_voigt", stiffness=2000.0, damping=5.0,
+CONTACT = EnvironmentConfig(kind="kelvin_voigt", stiffness=2000.0, damping=5.0,
                             wall_position=0.018)
 
 
@@ -112,8 +112,8 @@ def test_hand_built_four_channel_in_both_domains():
     """The issue's user: position–force, master 0.5 kg, slave 2 kg, own PD gains."""
     zm, zs = TF.mass_damper(0.5, 1.0), TF.mass_damper(2.0, 3.0)
     arch = fc.force_position(zm, zs, TF.pd(8.0, 60.0), TF.pd(20.0, 300.0))
-    cfg = TeleoperationConfig(architecture=arch, master=ManipulatorParams(0.5, 1.0),
-                              slave=ManipulatorParams(2.0, 3.0), delay=0.01)
+    cfg = TeleoperationConfig(architecture=arch, master=ManipulatorConfig(0.5, 1.0),
+                              slave=ManipulatorConfig(2.0, 3.0), delay=0.01)
     res, h = _run(cfg)
     assert res.status == "completed" and np.ptp(res.master[0]) > 1e-3
     filtered = four_channel_architecture(cfg)
@@ -176,7 +176,7 @@ def test_user_controller_environment_and_operator_replace_the_built_in_blocks():
 
     The built-in side: a FourChannel with ``Cm = Cs = kp/s`` (P on position),
     ``C1 = Cs``, ``C4 = -Cm``; a ``linear`` spring; the hand as
-    ``OperatorParams(0, b, k)`` with ``F_ext = F0``. Both integrate the same
+    ``OperatorConfig(0, b, k)`` with ``F_ext = F0``. Both integrate the same
     equations with the same steps, so 1e-9 relative bounds round-off.
     """
     kp, K, (F0, bh, kh), T = 150.0, 400.0, (0.8, 3.0, 50.0), 1e-3
@@ -185,8 +185,8 @@ def test_user_controller_environment_and_operator_replace_the_built_in_blocks():
                           c1=pd, c4=-pd)
     builtin = TeleoperationConfig(
         architecture=arch, delay=0.01, intent=None, external_force=F0,
-        operator=OperatorParams(0.0, bh, kh), discretisation="zoh",
-        environment=EnvironmentParams(kind="linear", stiffness=K))
+        operator=OperatorConfig(0.0, bh, kh), discretisation="zoh",
+        environment=EnvironmentConfig(kind="linear", stiffness=K))
     ref, _ = _run(builtin)
     user, h = _run(TeleoperationConfig(delay=0.01), master_controller=PositionPosition(kp, T),
                    slave_controller=PositionPosition(kp, T), environment=Spring(K),
@@ -224,9 +224,9 @@ def test_continuous_loop_with_a_holding_hand_matches_the_two_port(arch):
     Normalised residual 1e-6, as the two-port linearisation test (measured ≤ 3e-11).
     """
     K, B = 300.0, 2.0
-    op = OperatorParams(0.5, 5.0, 200.0)
+    op = OperatorConfig(0.5, 5.0, 200.0)
     cfg = TeleoperationConfig(architecture=arch, continuous_controller=True, intent=None,
-                              operator=op, environment=EnvironmentParams(
+                              operator=op, environment=EnvironmentConfig(
                                   kind="linear", stiffness=K, damping=B))
     d, h = MakeTeleoperationDiagram(cfg, duration=1.0)
     ctx = d.CreateDefaultContext()
@@ -312,8 +312,8 @@ def test_ideal_delay_robust_toc_simulates_as_the_exact_sampled_loop_predicts(
     so is the simulation. Margins: ρ is 13 vs 1 + 1e-9.
     """
     cfg = TeleoperationConfig(architecture="delay_robust_toc", filter_tau=filter_tau,
-                              operator=OperatorParams(mass=hand_mass),
-                              intent=IntentParams(0.025, 0.5))
+                              operator=OperatorConfig(mass=hand_mass),
+                              intent=IntentConfig(0.025, 0.5))
     rho = _sampled_spectral_radius(cfg)
     assert (rho < 1 + 1e-9) == stable
     res, _ = _run(cfg, duration=4.0)
@@ -324,17 +324,17 @@ def test_ideal_delay_robust_toc_simulates_as_the_exact_sampled_loop_predicts(
 
 def test_bad_input_is_a_value_error_naming_the_parameter():
     bad = {
-        "environment.stiffness": {"environment": EnvironmentParams(kind="linear",
+        "environment.stiffness": {"environment": EnvironmentConfig(kind="linear",
                                                                     stiffness=np.nan)},
-        "environment.damping": {"environment": EnvironmentParams(kind="linear", damping=np.nan)},
-        "intent.amplitude": {"intent": IntentParams(amplitude=np.nan)},
-        "intent.operating_points": {"intent": IntentParams(operating_points=[0.0, np.nan])},
+        "environment.damping": {"environment": EnvironmentConfig(kind="linear", damping=np.nan)},
+        "intent.amplitude": {"intent": IntentConfig(amplitude=np.nan)},
+        "intent.operating_points": {"intent": IntentConfig(operating_points=[0.0, np.nan])},
         "external_force": {"external_force": np.nan},
         "cm_gains": {"cm_gains": (np.nan, 1.0)},
     }
-    for name, kw in [*bad.items(), ("environment.damping", {"environment": EnvironmentParams(
+    for name, kw in [*bad.items(), ("environment.damping", {"environment": EnvironmentConfig(
             kind="kelvin_voigt", damping=np.nan)}), ("environment.stiffness", {
-            "environment": EnvironmentParams(kind="hunt_crossley", stiffness=np.nan,
+            "environment": EnvironmentConfig(kind="hunt_crossley", stiffness=np.nan,
                                           implementation="python")})]:
         with pytest.raises(ValueError, match=name.replace(".", r"\.")):
             MakeTeleoperationDiagram(TeleoperationConfig(**kw), duration=1.0)

@@ -31,11 +31,11 @@ from teleop_drake.haptics.critical import (
     released_velocity_threshold,
     worst_passive_operator,
 )
-from teleop_drake.manipulator_models import OperatorParams
+from teleop_drake.manipulator_models import OperatorConfig
 from teleop_drake.twoport.fourchannel import TransferFunction
 
 BD, TU = "backward_difference", "tustin"
-HAND = OperatorParams(mass=0.2, damping=0.5, stiffness=500.0)   # a lightly damped grasp
+HAND = OperatorConfig(mass=0.2, damping=0.5, stiffness=500.0)   # a lightly damped grasp
 
 # (m kg, K N/m, B N·s/m, T s, sampling, method, hand); every set has 0 < b* < ∞
 AGREEMENT_SETS = [

@@ -12,8 +12,8 @@ from teleop_drake.haptics.loop import (
     sampled_output,
     zoh_increment,
 )
-from teleop_drake.haptics.wall import VirtualWallParams, wall_difference_equation
-from teleop_drake.manipulator_models import OperatorParams
+from teleop_drake.haptics.wall import VirtualWallConfig, wall_difference_equation
+from teleop_drake.manipulator_models import OperatorConfig
 
 CASES = [(s, m) for s in ("position", "velocity") for m in ("backward_difference", "tustin")]
 
@@ -56,8 +56,8 @@ def test_batched_increment_equals_each_loop_bit_for_bit():
 @pytest.mark.parametrize("sampling, method", CASES)
 def test_loop_increment_is_the_difference_equation(sampling, method):
     """One step of ``M`` equals the plant update and the wall's equations written out."""
-    hand = OperatorParams(0.4, 3.0, 150.0)
-    wall = VirtualWallParams(2e4, 15.0, 1e-3, sampling, method)
+    hand = OperatorConfig(0.4, 3.0, 150.0)
+    wall = VirtualWallConfig(2e4, 15.0, 1e-3, sampling, method)
     m, b = 0.3, 0.5
     model = device_state_space(m, b, hand)
     dphi, gamma = zoh_increment(model.A, model.B, wall.period)

@@ -26,7 +26,7 @@ from teleop_drake.systems.communication import (
     AddJitteryDelayLine,
     DelaySchedule,
     JitteryDelayLine,
-    JitteryDelayParams,
+    JitteryDelayConfig,
     delay_samples,
     draw_delay_schedule,
 )
@@ -127,7 +127,7 @@ def test_jittery_line_structure():
 @pytest.mark.parametrize("n", [1, 3, 100])
 def test_jittery_line_without_jitter_or_loss_equals_the_delay_line(n):
     ticks = n + 30
-    params = JitteryDelayParams(time_step=T, delay_sec=n * T)
+    params = JitteryDelayConfig(time_step=T, delay_sec=n * T)
     z = _run_counter_through(
         lambda b: AddJitteryDelayLine(b, params, 1, ticks, seed=7, name="net"), ticks
     )
@@ -154,7 +154,7 @@ def test_loss_after_the_first_sample_holds_it():
 
 def test_certain_loss_keeps_the_initial_value():
     ticks = 20
-    params = JitteryDelayParams(time_step=T, delay_sec=2 * T, loss_probability=1.0)
+    params = JitteryDelayConfig(time_step=T, delay_sec=2 * T, loss_probability=1.0)
     z = _run_counter_through(
         lambda b: AddJitteryDelayLine(b, params, 1, ticks, seed=1, name="net"), ticks
     )
@@ -186,7 +186,7 @@ def _reference_channel(schedule, ticks):
 
 def test_jitter_and_loss_match_the_definition():
     ticks = 200
-    params = JitteryDelayParams(
+    params = JitteryDelayConfig(
         time_step=T, delay_sec=10 * T, jitter_sec=6 * T, loss_probability=0.3
     )
     schedule = draw_delay_schedule(params, ticks, seed=20111)
@@ -201,7 +201,7 @@ def test_jitter_and_loss_match_the_definition():
 
 
 def test_schedule_is_deterministic_per_seed():
-    params = JitteryDelayParams(
+    params = JitteryDelayConfig(
         time_step=T, delay_sec=5 * T, jitter_sec=3 * T, loss_probability=0.2
     )
     a = draw_delay_schedule(params, 500, seed=3)
@@ -212,7 +212,7 @@ def test_schedule_is_deterministic_per_seed():
     assert not np.array_equal(a.delay_steps, c.delay_steps)
     assert not np.array_equal(a.lost, c.lost)
     # The loss pattern of a seed does not depend on the jitter setting.
-    no_jitter = JitteryDelayParams(time_step=T, delay_sec=5 * T, loss_probability=0.2)
+    no_jitter = JitteryDelayConfig(time_step=T, delay_sec=5 * T, loss_probability=0.2)
     np.testing.assert_array_equal(
         draw_delay_schedule(no_jitter, 500, seed=3).lost, a.lost
     )
@@ -236,11 +236,11 @@ def test_running_past_the_schedule_raises():
 @pytest.mark.parametrize(
     "params, match",
     [
-        (JitteryDelayParams(delay_sec=0.0), "delay_sec"),
-        (JitteryDelayParams(delay_sec=0.0105), "integer multiple"),
-        (JitteryDelayParams(jitter_sec=-1e-3), "jitter_sec"),
-        (JitteryDelayParams(loss_probability=1.5), "loss_probability"),
-        (JitteryDelayParams(time_step=0.0), "time_step"),
+        (JitteryDelayConfig(delay_sec=0.0), "delay_sec"),
+        (JitteryDelayConfig(delay_sec=0.0105), "integer multiple"),
+        (JitteryDelayConfig(jitter_sec=-1e-3), "jitter_sec"),
+        (JitteryDelayConfig(loss_probability=1.5), "loss_probability"),
+        (JitteryDelayConfig(time_step=0.0), "time_step"),
     ],
 )
 def test_jittery_validation(params, match):
@@ -256,4 +256,4 @@ def test_bad_schedules_are_rejected():
     with pytest.raises(ValueError, match="bool"):
         JitteryDelayLine(T, 1, DelaySchedule(np.array([1, 2]), np.zeros(2)))
     with pytest.raises(ValueError, match="n_samples"):
-        draw_delay_schedule(JitteryDelayParams(), 0, seed=0)
+        draw_delay_schedule(JitteryDelayConfig(), 0, seed=0)

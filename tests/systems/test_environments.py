@@ -26,9 +26,9 @@ from pydrake.systems.primitives import (
 
 from teleop_drake.systems.environments import (
     HuntCrossleyEnvironment,
-    HuntCrossleyParams,
+    HuntCrossleyConfig,
     KelvinVoigtEnvironment,
-    KelvinVoigtParams,
+    KelvinVoigtConfig,
     MakeSymbolicHuntCrossleyEnvironment,
     MakeSymbolicKelvinVoigtEnvironment,
     SetSymbolicEnvironmentParameters,
@@ -40,8 +40,8 @@ T = 1e-3  # s, the thesis's 1 kHz loop (§5.7.1)
 SLAVE_MASS = 0.29  # kg, Zs = 0.29 s + 0.38 (eq. (5.24))
 SLAVE_DAMPING = 0.38  # N·s/m
 
-KV = KelvinVoigtParams(stiffness=2.0e3, damping=15.0, wall_position=0.01)
-HC = HuntCrossleyParams(
+KV = KelvinVoigtConfig(stiffness=2.0e3, damping=15.0, wall_position=0.01)
+HC = HuntCrossleyConfig(
     stiffness=3.0e3, damping=2.0e3, exponent=1.5, wall_position=0.01
 )
 LAWS = [
@@ -179,20 +179,20 @@ def test_parameters_live_in_the_context(name, cls, params, func, make_symbolic):
 @pytest.mark.parametrize(
     "params, field",
     [
-        (KelvinVoigtParams(stiffness=-1.0), "stiffness"),
-        (KelvinVoigtParams(damping=-0.1), "damping"),
-        (KelvinVoigtParams(wall_position=np.nan), "wall_position"),
-        (KelvinVoigtParams(stiffness=np.inf), "stiffness"),
-        (HuntCrossleyParams(exponent=0.0), "exponent"),
-        (HuntCrossleyParams(exponent=-1.0), "exponent"),
-        (HuntCrossleyParams(damping=-1.0), "damping"),
-        (HuntCrossleyParams(stiffness="1e3"), "stiffness"),
+        (KelvinVoigtConfig(stiffness=-1.0), "stiffness"),
+        (KelvinVoigtConfig(damping=-0.1), "damping"),
+        (KelvinVoigtConfig(wall_position=np.nan), "wall_position"),
+        (KelvinVoigtConfig(stiffness=np.inf), "stiffness"),
+        (HuntCrossleyConfig(exponent=0.0), "exponent"),
+        (HuntCrossleyConfig(exponent=-1.0), "exponent"),
+        (HuntCrossleyConfig(damping=-1.0), "damping"),
+        (HuntCrossleyConfig(stiffness="1e3"), "stiffness"),
     ],
 )
 def test_validation_names_the_parameter(params, field):
     cls = (
         KelvinVoigtEnvironment
-        if isinstance(params, KelvinVoigtParams)
+        if isinstance(params, KelvinVoigtConfig)
         else HuntCrossleyEnvironment
     )
     with pytest.raises(ValueError, match=field):
@@ -203,15 +203,15 @@ def test_validation_names_the_parameter(params, field):
 
 
 def test_wrong_params_type_is_rejected():
-    with pytest.raises(TypeError, match="KelvinVoigtParams"):
-        KelvinVoigtEnvironment(HuntCrossleyParams())
+    with pytest.raises(TypeError, match="KelvinVoigtConfig"):
+        KelvinVoigtEnvironment(HuntCrossleyConfig())
     system = HuntCrossleyEnvironment()
-    with pytest.raises(TypeError, match="HuntCrossleyParams"):
-        system.SetParameters(system.CreateDefaultContext(), KelvinVoigtParams())
+    with pytest.raises(TypeError, match="HuntCrossleyConfig"):
+        system.SetParameters(system.CreateDefaultContext(), KelvinVoigtConfig())
     symbolic = MakeSymbolicKelvinVoigtEnvironment()
     with pytest.raises(ValueError, match="parameters"):
         SetSymbolicEnvironmentParameters(
-            symbolic, symbolic.CreateDefaultContext(), HuntCrossleyParams()
+            symbolic, symbolic.CreateDefaultContext(), HuntCrossleyConfig()
         )
 
 
@@ -271,7 +271,7 @@ def _spectral_radius_runge_kutta(stiffness, damping, order):
 
 
 def test_steel_is_stable_at_one_kilohertz_in_every_wiring():
-    steel = KelvinVoigtParams.steel()
+    steel = KelvinVoigtConfig.steel()
     assert steel.stiffness == 1e5 and steel.wall_position == 0.018  # §5.7.2: 18 mm
     radii = [_spectral_radius_sampled(steel.stiffness, steel.damping)] + [
         _spectral_radius_runge_kutta(steel.stiffness, steel.damping, order)
@@ -292,7 +292,7 @@ def test_steel_contact_settles_under_a_steady_push(wiring):
     # ~0.36 m/s and must come to rest at δ = F/K = 10 µm. A spectral radius
     # ≤ 0.91 leaves after 1 s a residue below 0.91**800 ≈ 1e-33 of the impact
     # transient, so the tolerances are set by round-off.
-    steel = KelvinVoigtParams.steel()
+    steel = KelvinVoigtConfig.steel()
     push = 1.0  # N
     a = [[0.0, 1.0], [0.0, -SLAVE_DAMPING / SLAVE_MASS]]
     b = [[0.0, 0.0], [1.0 / SLAVE_MASS, 1.0 / SLAVE_MASS]]

@@ -7,8 +7,8 @@ from teleop_drake.systems.manipulators import (
     MakeHandForceSensor,
     MakeMasterPlant,
     MakeSlavePlant,
-    ManipulatorParams,
-    OperatorParams,
+    ManipulatorConfig,
+    OperatorConfig,
 )
 
 
@@ -20,7 +20,7 @@ def derivatives(sys, x, u):
 
 
 def test_master_with_hand_obeys_newton():
-    m, op = ManipulatorParams(0.28, 0.27), OperatorParams(0.5, 5.0, 200.0, True)
+    m, op = ManipulatorConfig(0.28, 0.27), OperatorConfig(0.5, 5.0, 200.0, True)
     plant, sensor = MakeMasterPlant(m, op), MakeHandForceSensor(m, op)
     x, u = np.array([0.01, -0.2]), np.array([1.5, 0.02, 0.1, 0.3])   # [um, x_ref, v_ref, F_ext]
     a = derivatives(plant, x, u)[1]
@@ -35,8 +35,8 @@ def test_master_with_hand_obeys_newton():
 
 
 def test_released_hand_exerts_nothing():
-    m = ManipulatorParams(0.28, 0.27)
-    sensor = MakeHandForceSensor(m, OperatorParams(holding=False))
+    m = ManipulatorConfig(0.28, 0.27)
+    sensor = MakeHandForceSensor(m, OperatorConfig(holding=False))
     ctx = sensor.CreateDefaultContext()
     x, u = np.array([0.01, -0.2]), np.array([1.5, 0.02, 0.1, 0.3])
     sensor.get_input_port().FixValue(ctx, np.concatenate([x, u]))
@@ -46,7 +46,7 @@ def test_released_hand_exerts_nothing():
 
 
 def test_slave_plant():
-    s = ManipulatorParams(0.29, 0.38)
+    s = ManipulatorConfig(0.29, 0.38)
     xd = derivatives(MakeSlavePlant(s), np.array([0.0, 0.5]), np.array([2.0, -1.0]))
     assert xd[0] == 0.5 and xd[1] == pytest.approx((2.0 - 1.0 - 0.38 * 0.5) / 0.29, rel=1e-12)
 
@@ -54,4 +54,4 @@ def test_slave_plant():
 @pytest.mark.parametrize("kw", [{"mass": 0.0}, {"mass": np.nan}, {"damping": -1.0}])
 def test_bad_parameters(kw):
     with pytest.raises(ValueError, match="master"):
-        MakeMasterPlant(ManipulatorParams(**{"mass": 1.0, "damping": 0.0, **kw}))
+        MakeMasterPlant(ManipulatorConfig(**{"mass": 1.0, "damping": 0.0, **kw}))

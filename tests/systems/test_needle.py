@@ -20,7 +20,7 @@ from teleop_drake.systems.needle import (
     STEEL_YOUNGS_MODULUS,
     AddNeedlePlant,
     MakeNeedlePlant,
-    NeedleParams,
+    NeedleConfig,
     NodeSpringTissue,
     flexural_rigidity,
     link_angles,
@@ -36,11 +36,11 @@ from teleop_drake.systems.needle import (
 )
 
 VARIANTS = [
-    NeedleParams(),
-    NeedleParams(base_order="RP"),
-    NeedleParams(rigid=True),
-    NeedleParams(rigid=True, base_order="RP"),
-    NeedleParams(n_links=5, link_length=0.03),
+    NeedleConfig(),
+    NeedleConfig(base_order="RP"),
+    NeedleConfig(rigid=True),
+    NeedleConfig(rigid=True, base_order="RP"),
+    NeedleConfig(n_links=5, link_length=0.03),
 ]
 IDS = ["PR", "RP", "PR-rigid", "RP-rigid", "PR-5links"]
 # Closed-form kinematics against Drake's tree: both are exact, so the only
@@ -83,7 +83,7 @@ def test_structure(params):
 
 def test_builder_variant_is_finalized_and_owned():
     builder = DiagramBuilder()
-    plant, _ = AddNeedlePlant(builder, NeedleParams())
+    plant, _ = AddNeedlePlant(builder, NeedleConfig())
     assert plant.is_finalized()
     assert plant.get_name() == "needle_plant"
     diagram = builder.Build()
@@ -126,7 +126,7 @@ def test_tip_pose_closed_form():
     # Hand computation, L = 50 mm: base at (0, −α); link 1 straight down to
     # (0, −α − L); γ1 = π/2 turns links 2 and 3 to +x, so the tip is at
     # (2L, −α − L) with heading π/2.
-    params = NeedleParams()
+    params = NeedleConfig()
     alpha, L = 0.01, params.link_length
     q = np.array([alpha, 0.0, np.pi / 2, 0.0])
     np.testing.assert_allclose(
@@ -135,7 +135,7 @@ def test_tip_pose_closed_form():
     np.testing.assert_allclose(link_angles(params, q), [0, np.pi / 2, np.pi / 2])
     # RP, q = [θ, α, γ1, γ2] = [π/2, α, −π/2, 0]: the base is α d(π/2) =
     # (α, 0); link 1 points along +x to (α + L, 0); links 2–3 point down.
-    rp = NeedleParams(base_order="RP")
+    rp = NeedleConfig(base_order="RP")
     q = np.array([np.pi / 2, alpha, -np.pi / 2, 0.0])
     np.testing.assert_allclose(
         tip_pose(rp, q), [alpha + L, -2 * L, 0.0], rtol=0, atol=1e-15
@@ -146,7 +146,7 @@ def test_tip_pose_closed_form():
 def test_springs_give_minus_kb_gamma(order, rng):
     # At v = 0 there are no Coriolis or damping forces, so M v̇ = τ_spring =
     # [0, 0, −kb γ1, −kb γ2] (the F of (8.14) without tissue or inputs).
-    params = NeedleParams(base_order=order)
+    params = NeedleConfig(base_order=order)
     plant, _ = MakeNeedlePlant(params)
     context = plant.CreateDefaultContext()
     q = rng.uniform(-0.5, 0.5, 4)
@@ -164,7 +164,7 @@ def test_rigid_mass_matrix_against_8_3_and_8_4():
     # carriage to M_αα and has the cross term M_αθ = −(1+2+3) m L sin θ,
     # which (8.3)–(8.4) omit (zero only at θ = 0). Exact sums of products:
     # 1e-15 relative to each entry.
-    params = NeedleParams(rigid=True)
+    params = NeedleConfig(rigid=True)
     plant, _ = MakeNeedlePlant(params)
     context = plant.CreateDefaultContext()
     m, L, link_inertia, mc = (
@@ -182,7 +182,7 @@ def test_rigid_mass_matrix_against_8_3_and_8_4():
             M[0, 1], -6 * m * L * np.sin(theta), rtol=1e-12, atol=1e-20
         )
     # RP: diagonal, but M_θθ = Σ m (α + iL)² + 3I + carriage + pivot arm.
-    rp = NeedleParams(rigid=True, base_order="RP")
+    rp = NeedleConfig(rigid=True, base_order="RP")
     plant, _ = MakeNeedlePlant(rp)
     context = plant.CreateDefaultContext()
     box_izz = mc * (0.02**2 + 0.02**2) / 12.0  # 20 mm carriage cube
@@ -209,7 +209,7 @@ def test_kinetic_energy_8_2_holds_only_where_documented():
     # −Σ m i L α̇ θ̇ sin θ elsewhere. RP: exact at α = 0 (carriage inertia
     # aside), off by the (α + iL)² terms elsewhere.
     qdot = np.array([0.002, 0.04])  # §8.7.2: α̇ = 0.2 cm/s, θ̇ = 0.04 rad/s
-    params = NeedleParams(rigid=True, carriage_mass=1e-9)
+    params = NeedleConfig(rigid=True, carriage_mass=1e-9)
     plant, _ = MakeNeedlePlant(params)
     context = plant.CreateDefaultContext()
     K_thesis = _thesis_kinetic_energy(params, *qdot)
@@ -224,7 +224,7 @@ def test_kinetic_energy_8_2_holds_only_where_documented():
 
 
 def test_node_spring_tissue_force_law(rng):
-    params = NeedleParams()
+    params = NeedleConfig()
     q0 = np.array([0.02, np.pi / 4, 0.0, 0.0])
     anchors = needle_node_positions(params, q0)
     k_par, k_perp = 1e4, 3e3
@@ -250,7 +250,7 @@ def test_node_spring_tissue_force_law(rng):
 
 def test_node_spring_tissue_linearizes_with_the_plant():
     # Linearize needs AutoDiffXd conversion of every system in the diagram.
-    params = NeedleParams()
+    params = NeedleConfig()
     builder = DiagramBuilder()
     plant, _ = AddNeedlePlant(builder, params)
     anchors = needle_node_positions(params, np.zeros(4))
@@ -272,7 +272,7 @@ def test_node_spring_tissue_linearizes_with_the_plant():
 
 
 def test_kinematics_accept_autodiff():
-    params = NeedleParams()
+    params = NeedleConfig()
     q = np.array(
         [AutoDiffXd(v, np.eye(4)[i]) for i, v in enumerate([0.02, 0.3, 0.1, -0.2])]
     )
@@ -296,12 +296,12 @@ def test_kinematics_accept_autodiff():
 )
 def test_validation(change, message):
     with pytest.raises(ValueError, match=message):
-        MakeNeedlePlant(NeedleParams(**change))
+        MakeNeedlePlant(NeedleConfig(**change))
 
 
 def test_bad_q_shape():
     with pytest.raises(ValueError, match="q must have shape"):
-        needle_node_positions(NeedleParams(), np.zeros(3))
+        needle_node_positions(NeedleConfig(), np.zeros(3))
 
 
 def test_thesis_base_motion_8_2_is_not_holonomic():
@@ -323,7 +323,7 @@ def test_thesis_base_motion_8_2_is_not_holonomic():
     )
     point = np.array([0.0, -0.02, np.pi / 4])
     bracket, _ = lie_bracket(x_theta, x_alpha, point)
-    _, normals = link_directions(NeedleParams(rigid=True), np.array([0.02, np.pi / 4]))
+    _, normals = link_directions(NeedleConfig(rigid=True), np.array([0.02, np.pi / 4]))
     np.testing.assert_allclose(bracket[:2], normals[0], atol=1e-16)
     columns = np.column_stack([x_alpha(point), x_theta(point), bracket])
     assert rank_report(columns).rank == 3
@@ -331,7 +331,7 @@ def test_thesis_base_motion_8_2_is_not_holonomic():
 
 def test_thesis_preset_and_its_needle():
     """kb = 5000 µN·m/rad on 50 mm links (§8.7.2) is EI = kb L = 2.5e-4 N·m²."""
-    p = NeedleParams()
+    p = NeedleConfig()
     assert flexural_rigidity(p) == pytest.approx(2.5e-4, rel=1e-15)
     # a solid steel wire of that EI: D = (64 EI / (π E))^(1/4) ≈ 0.40 mm
     D = solid_wire_diameter(flexural_rigidity(p))
@@ -342,14 +342,14 @@ def test_thesis_preset_and_its_needle():
 
 
 def test_refine_needle_keeps_the_beam():
-    p = refine_needle(NeedleParams(), 15)
+    p = refine_needle(NeedleConfig(), 15)
     assert p.n_links == 15 and p.link_length == pytest.approx(0.01, rel=1e-15)
     # same EI, total length and mass per length (round-off of one division)
-    assert flexural_rigidity(p) == pytest.approx(flexural_rigidity(NeedleParams()), rel=1e-14)
+    assert flexural_rigidity(p) == pytest.approx(flexural_rigidity(NeedleConfig()), rel=1e-14)
     assert p.bending_stiffness == pytest.approx(0.025, rel=1e-14)
-    assert p.n_links * p.link_mass == pytest.approx(3 * NeedleParams().link_mass, rel=1e-14)
+    assert p.n_links * p.link_mass == pytest.approx(3 * NeedleConfig().link_mass, rel=1e-14)
     with pytest.raises(ValueError, match="n_links"):
-        refine_needle(NeedleParams(), 0)
+        refine_needle(NeedleConfig(), 0)
 
 
 def test_tube_needle_22G():
@@ -359,18 +359,18 @@ def test_tube_needle_22G():
     assert p.bending_stiffness * p.link_length == pytest.approx(200e9 * area_moment, rel=1e-14)
     assert p.link_mass == pytest.approx(7850 * np.pi * (D**2 - d**2) / 4 * 0.015, rel=1e-14)
     # the 22G steel tube is ~9× stiffer in bending than the thesis preset
-    assert 8 < flexural_rigidity(p) / flexural_rigidity(NeedleParams()) < 10
+    assert 8 < flexural_rigidity(p) / flexural_rigidity(NeedleConfig()) < 10
     with pytest.raises(ValueError, match="inner_diameter"):
         tube_needle(D, D, 0.15, 10)
 
 
 def test_hub_inertia_adds_to_the_rotation():
-    plain, _ = MakeNeedlePlant(NeedleParams())
-    hub, _ = MakeNeedlePlant(NeedleParams(hub_inertia=1e-6))
+    plain, _ = MakeNeedlePlant(NeedleConfig())
+    hub, _ = MakeNeedlePlant(NeedleConfig(hub_inertia=1e-6))
     M0 = plain.CalcMassMatrix(plain.CreateDefaultContext())
     M1 = hub.CalcMassMatrix(hub.CreateDefaultContext())
     expected = M0.copy()
     expected[1, 1] += 1e-6          # θ is coordinate 1 ("PR")
     np.testing.assert_allclose(M1, expected, rtol=1e-12, atol=1e-18)
     with pytest.raises(ValueError, match="hub_inertia"):
-        MakeNeedlePlant(NeedleParams(hub_inertia=-1.0))
+        MakeNeedlePlant(NeedleConfig(hub_inertia=-1.0))

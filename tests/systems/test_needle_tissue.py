@@ -25,7 +25,7 @@ from teleop_drake.diagrams.needle_insertion import (
 )
 from teleop_drake.systems.needle import (
     MakeNeedlePlant,
-    NeedleParams,
+    NeedleConfig,
     needle_base_position,
     needle_coordinate_names,
     node_jacobians,
@@ -33,13 +33,13 @@ from teleop_drake.systems.needle import (
 from teleop_drake.systems.needle_tissue import (
     NODE_STATUS,
     SUMMARY_FIELDS,
-    BevelTipParams,
-    InteractionParams,
+    BevelTipConfig,
+    InteractionConfig,
     NeedlePoseSensor,
     NeedleTissueInteraction,
-    ShaftFrictionParams,
+    ShaftFrictionConfig,
     TipTargetingController,
-    TipTargetingParams,
+    TipTargetingConfig,
     bevel_tip_forces,
     needle_kinematics,
     point_generalized_force,
@@ -83,8 +83,8 @@ def test_bevel_forces_special_angles():
 
 
 def test_symmetric_tip_has_no_lateral_force():
-    bevel = BevelTipParams()
-    sym = BevelTipParams(kind="symmetric")
+    bevel = BevelTipConfig()
+    sym = BevelTipConfig(kind="symmetric")
     assert tip_forces(sym)[1] == 0.0
     assert tip_forces(sym)[0] == tip_forces(bevel)[0]     # same axial P
     assert tip_forces(bevel)[1] > 0.0                     # default bevel pushes towards +n
@@ -105,9 +105,9 @@ def test_bevel_forces_reject_nonsense(kwargs, name):
 
 def test_tip_params_validation():
     with pytest.raises(ValueError, match="kind"):
-        tip_forces(BevelTipParams(kind="conical"))
+        tip_forces(BevelTipConfig(kind="conical"))
     with pytest.raises(ValueError, match="side"):
-        tip_forces(BevelTipParams(side=0))
+        tip_forces(BevelTipConfig(side=0))
 
 
 # ----------------------------------------------------------------- friction
@@ -135,8 +135,8 @@ def test_friction_law():
 
 
 # --------------------------------------------------------- kinematics, J^T F
-PARAMS = [NeedleParams(), NeedleParams(base_order="RP"), NeedleParams(rigid=True),
-          NeedleParams(n_links=4, link_length=0.04)]
+PARAMS = [NeedleConfig(), NeedleConfig(base_order="RP"), NeedleConfig(rigid=True),
+          NeedleConfig(n_links=4, link_length=0.04)]
 IDS = ["PR", "RP", "rigid", "4links"]
 
 
@@ -187,9 +187,9 @@ def test_generalized_force_equals_drake_spatial_force(params, rng):
 
 def test_point_generalized_force_validation():
     with pytest.raises(ValueError, match="link"):
-        point_generalized_force(NeedleParams(), np.zeros(4), 3, 0.0, [1.0, 0.0])
+        point_generalized_force(NeedleConfig(), np.zeros(4), 3, 0.0, [1.0, 0.0])
     with pytest.raises(ValueError, match="force"):
-        point_generalized_force(NeedleParams(), np.zeros(4), 0, 0.0, [1.0])
+        point_generalized_force(NeedleConfig(), np.zeros(4), 0, 0.0, [1.0])
 
 
 # ------------------------------------------------------------- FE coupling
@@ -219,8 +219,8 @@ def _state(n_path, stick=-1, offset=(0.0, 0.0), cut=(), axis=(0.0, -1.0), statio
 
 def _interaction(tissue, coupling="static", kind="symmetric", needle=None):
     model, path = tissue
-    needle = needle or NeedleParams()
-    params = InteractionParams(tip=BevelTipParams(kind=kind), coupling=coupling)
+    needle = needle or NeedleConfig()
+    params = InteractionConfig(tip=BevelTipConfig(kind=kind), coupling=coupling)
     return NeedleTissueInteraction(needle, model, path, params)
 
 
@@ -264,7 +264,7 @@ def test_static_coupling_equals_condensed_stiffness(tissue):
                                atol=STATIC_TOL * np.abs(uw).max())
     Fw = model.working_forces(wd, uw)           # forces on the tissue, eq. (8.5)
     P, _ = sys_.tip_force_magnitudes
-    needle = NeedleParams()
+    needle = NeedleConfig()
     L = needle.link_length
     X = model.mesh.nodes[path]
     tip_y = -0.15 - q[0]
@@ -289,7 +289,7 @@ def test_static_coupling_rotated_channel(tissue):
     q = np.array([0.012, phi, 0.0, 0.0])
     d = np.array([math.sin(phi), -math.cos(phi)])
     n = np.array([math.cos(phi), math.sin(phi)])
-    pts, _, _, _ = needle_kinematics(NeedleParams(), q)
+    pts, _, _, _ = needle_kinematics(NeedleConfig(), q)
     X = model.mesh.nodes[path]
     stations = X[:2] @ d
     lateral = np.array([2e-5, 4e-5])
@@ -415,7 +415,7 @@ def test_bevel_face_load_follows_the_embedding(tissue, depth, front, expected):
     """Q scales with (ℓ / b cos λ)², ℓ the embedded face length (class notes)."""
     model, path = tissue
     sys_ = _interaction(tissue, kind="bevel")
-    tip = BevelTipParams()
+    tip = BevelTipConfig()
     face = tip.edge_b * math.cos(tip.bevel_angle)
     ell = {"face": face, "face - 0.5e-3": face - 0.5e-3}.get(expected, expected)
     X0 = model.mesh.nodes[path[0]]
@@ -429,7 +429,7 @@ def test_bevel_face_load_follows_the_embedding(tissue, depth, front, expected):
                                                          abs=1e-18)
     assert summary["tip_axial_force"] == 0.0, "P acts only while a node sticks"
     got = sys_.get_generalized_force_output_port().Eval(ctx)
-    want = point_generalized_force(NeedleParams(), q, 2, NeedleParams().link_length,
+    want = point_generalized_force(NeedleConfig(), q, 2, NeedleConfig().link_length,
                                    [Q * (ell / face) ** 2, 0.0])
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-18)
 
@@ -437,16 +437,16 @@ def test_bevel_face_load_follows_the_embedding(tissue, depth, front, expected):
 def test_interaction_validation(tissue):
     model, path = tissue
     with pytest.raises(ValueError, match="coupling"):
-        NeedleTissueInteraction(NeedleParams(), model, path, InteractionParams(coupling="x"))
+        NeedleTissueInteraction(NeedleConfig(), model, path, InteractionConfig(coupling="x"))
     with pytest.raises(ValueError, match="cutting_force"):
-        NeedleTissueInteraction(NeedleParams(), model, path,
-                                InteractionParams(cutting_force=0.0))
+        NeedleTissueInteraction(NeedleConfig(), model, path,
+                                InteractionConfig(cutting_force=0.0))
     with pytest.raises(ValueError, match="stick_velocity"):
-        NeedleTissueInteraction(NeedleParams(), model, path, InteractionParams(
-            friction=ShaftFrictionParams(stick_velocity=0.0)))
+        NeedleTissueInteraction(NeedleConfig(), model, path, InteractionConfig(
+            friction=ShaftFrictionConfig(stick_velocity=0.0)))
     bottom = model.mesh.boundary_nodes("bottom")
     with pytest.raises(ValueError, match="path_nodes"):
-        NeedleTissueInteraction(NeedleParams(), model, bottom[:1], InteractionParams())
+        NeedleTissueInteraction(NeedleConfig(), model, bottom[:1], InteractionConfig())
 
 
 def test_ports_are_named(tissue):
@@ -457,15 +457,15 @@ def test_ports_are_named(tissue):
     assert names == ["force_matrix", "force_offset", "generalized_force",
                      "tissue_displacement", "interaction", "cut_state"]
     assert not sys_.HasDirectFeedthrough(0, sys_.get_cut_state_output_port().get_index())
-    sensor = NeedlePoseSensor(NeedleParams())
+    sensor = NeedlePoseSensor(NeedleConfig())
     assert [sensor.get_output_port(i).get_name() for i in range(2)] == ["tip_pose",
                                                                          "base_pose"]
 
 
 # -------------------------------------------------------------- controller
 def test_controller_one_step():
-    needle = NeedleParams()
-    p = TipTargetingParams(steering_gain=0.5, target=[0.01, -0.2])
+    needle = NeedleConfig()
+    p = TipTargetingConfig(steering_gain=0.5, target=[0.01, -0.2])
     ctrl = TipTargetingController(needle, p, initial_insertion=0.002)
     ctx = ctrl.CreateDefaultContext()
     q = np.array([0.003, 0.01, 0.0, 0.0])
@@ -487,7 +487,7 @@ def test_controller_one_step():
     u = ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
     assert u[0] == pytest.approx(p.max_force)
     # withdrawal: after the 50 mm stroke the reference ramps back at −v_ref
-    pw = TipTargetingParams(withdrawal_depth=0.02)
+    pw = TipTargetingConfig(withdrawal_depth=0.02)
     ctrl = TipTargetingController(needle, pw, initial_insertion=0.002)
     ctx = ctrl.CreateDefaultContext()
     for t, alpha_ref, v_ref in ((6.0, 0.002 + 0.04, -0.01), (10.0, 0.002 + 0.03, 0.0)):
@@ -499,11 +499,11 @@ def test_controller_one_step():
         f_in = pw.position_gain * 2e-4 + pw.velocity_gain * (v_ref - v[0])
         assert abs(f_in) < pw.max_force and u[0] == pytest.approx(f_in, rel=1e-9)
     with pytest.raises(ValueError, match="withdrawal_depth"):
-        TipTargetingController(needle, TipTargetingParams(withdrawal_depth=-1.0))
+        TipTargetingController(needle, TipTargetingConfig(withdrawal_depth=-1.0))
     with pytest.raises(ValueError, match="angle_damping"):
-        TipTargetingController(needle, TipTargetingParams(angle_damping=-1.0))
+        TipTargetingController(needle, TipTargetingConfig(angle_damping=-1.0))
     with pytest.raises(ValueError, match="target"):
-        TipTargetingController(needle, TipTargetingParams(target=[0.0]))
+        TipTargetingController(needle, TipTargetingConfig(target=[0.0]))
 
 
 
@@ -524,7 +524,7 @@ def test_dynamic_step_solves_the_constrained_newmark_equations(tissue, rng):
     u1, v1, a1 = dyn.tissue_state(dyn.EvalUniquePeriodicDiscreteUpdate(ctx))
     # independent: the constraint rows and values at q, then the dense KKT system
     pos = {d: i for i, d in enumerate(free)}
-    pts, _, _, _ = needle_kinematics(NeedleParams(), q)
+    pts, _, _, _ = needle_kinematics(NeedleConfig(), q)
     X = model.mesh.nodes[path]
     rows, values = [], []
     for axis in range(2):                       # stick node 2: tip + a − X

@@ -34,7 +34,7 @@ from pydrake.systems.primitives import (
 from teleop_drake.estimation import min_operator_damping
 from teleop_drake.systems import (
     OperatorDampingEstimator,
-    OperatorDampingEstimatorParams,
+    OperatorDampingEstimatorConfig,
 )
 
 H = 1e-3  # s, the thesis's 1 kHz loop (§5.7.1)
@@ -98,7 +98,7 @@ def make_hand_device_diagram(mass, damping, stiffness, phases, params):
 
 def simulate(mass, damping, stiffness, rng, holding_threshold=0.0, duration=DURATION):
     """Run the closed loop; return ``(logged P̂, [q̇, G, q])`` at ``t_k = k h``."""
-    params = OperatorDampingEstimatorParams(H, WINDOW_SEC, holding_threshold)
+    params = OperatorDampingEstimatorConfig(H, WINDOW_SEC, holding_threshold)
     phases = rng.uniform(0, 2 * np.pi, FREQUENCIES_HZ.size)
     diagram, handles = make_hand_device_diagram(
         mass, damping, stiffness, phases, params
@@ -126,7 +126,7 @@ def step(system, context, force, velocity):
 
 
 def test_ports_state_and_event_structure():
-    params = OperatorDampingEstimatorParams(
+    params = OperatorDampingEstimatorConfig(
         time_step=0.01, window_sec=0.5, holding_threshold=0.2
     )
     system = OperatorDampingEstimator(params)
@@ -166,7 +166,7 @@ def test_ports_state_and_event_structure():
     ],
 )
 def test_constructor_validates_params(field, value, match):
-    params = OperatorDampingEstimatorParams()
+    params = OperatorDampingEstimatorConfig()
     setattr(params, field, value)
     with pytest.raises(ValueError, match=match):
         OperatorDampingEstimator(params)
@@ -177,7 +177,7 @@ def test_constructor_validates_params(field, value, match):
 
 def test_one_step_updates_by_hand():
     # n = 2 samples at h = 0.5 s, threshold 0.5 N. Exact binary arithmetic.
-    system = OperatorDampingEstimator(OperatorDampingEstimatorParams(0.5, 1.0, 0.5))
+    system = OperatorDampingEstimator(OperatorDampingEstimatorConfig(0.5, 1.0, 0.5))
     context = system.CreateDefaultContext()
     memory = context.get_discrete_state(1).get_value()
     assert np.all(memory[:5] == 0.0) and memory[6] == np.inf
@@ -199,14 +199,14 @@ def test_one_step_updates_by_hand():
 
 def test_release_default_matches_plain_function():
     default = inspect.signature(min_operator_damping).parameters["release_sec"]
-    assert OperatorDampingEstimatorParams().release_sec == default.default == 0.05
+    assert OperatorDampingEstimatorConfig().release_sec == default.default == 0.05
 
 
 def test_one_step_release_debounce_by_hand():
     # n = 2, n_r = round(1.0 / 0.5) = 2 samples at h = 0.5 s, threshold 0.5 N:
     # one sub-threshold sample is a dip, two in a row a release. Exact
     # binary arithmetic; the plain function gives the same samples.
-    params = OperatorDampingEstimatorParams(0.5, 1.0, 0.5, release_sec=1.0)
+    params = OperatorDampingEstimatorConfig(0.5, 1.0, 0.5, release_sec=1.0)
     system = OperatorDampingEstimator(params)
     assert system.release_samples() == 2
     context = system.CreateDefaultContext()
@@ -236,7 +236,7 @@ def test_one_step_release_debounce_by_hand():
 
 
 def test_zero_motion_window_is_skipped():
-    system = OperatorDampingEstimator(OperatorDampingEstimatorParams(0.5, 1.0, 0.0))
+    system = OperatorDampingEstimator(OperatorDampingEstimatorConfig(0.5, 1.0, 0.0))
     context = system.CreateDefaultContext()
     for _ in range(4):
         assert step(system, context, 1.0, 0.0) == 0.0
@@ -246,7 +246,7 @@ def test_zero_motion_window_is_skipped():
 
 
 def test_nonfinite_input_raises():
-    system = OperatorDampingEstimator(OperatorDampingEstimatorParams())
+    system = OperatorDampingEstimator(OperatorDampingEstimatorConfig())
     context = system.CreateDefaultContext()
     system.get_force_input_port().FixValue(context, [np.nan])
     system.get_velocity_input_port().FixValue(context, [1.0])
@@ -259,7 +259,7 @@ def test_matches_plain_function_sample_by_sample(rng, release_sec):
     # Grasped noise with damping-like, active and released stretches, n = 25;
     # release_sec = 0.05 s is n_r = 5 samples at h = 0.01 s.
     n_samples = 600
-    params = OperatorDampingEstimatorParams(0.01, 0.25, 0.3, release_sec)
+    params = OperatorDampingEstimatorConfig(0.01, 0.25, 0.3, release_sec)
     velocity = rng.normal(size=n_samples)
     force = 3.0 * velocity + rng.normal(scale=2.0, size=n_samples)
     force[150:170] = 0.1 * rng.normal(size=20)  # released (|f| < 0.3 N)

@@ -20,11 +20,11 @@ from teleop_drake.systems.passivity import (
     AddPassivityObserver,
     AddTwoPortPassivityControl,
     PassivityController,
-    PassivityControllerParams,
+    PassivityControllerConfig,
     PassivityObserver,
-    PassivityObserverParams,
+    PassivityObserverConfig,
     TwoPortPassivityController,
-    TwoPortPassivityControllerParams,
+    TwoPortPassivityControllerConfig,
     run_passivity_controller,
     run_passivity_observer,
     run_two_port_passivity_controller,
@@ -80,26 +80,26 @@ def series(records, name, index=0):
 
 # ------------------------------------------------------------------ structure
 def test_observer_ports_and_state_only_output():
-    po = PassivityObserver(PassivityObserverParams(time_step=T))
+    po = PassivityObserver(PassivityObserverConfig(time_step=T))
     assert [po.get_input_port(i).get_name() for i in range(po.num_input_ports())] == [
         "force", "velocity"], "sampled accounting has no position input"
     assert po.get_observed_energy_output_port().get_name() == "observed_energy"
     assert not po.HasAnyDirectFeedthrough(), "the PO output must be state only"
     with pytest.raises(ValueError, match="zoh_exact"):
         po.get_position_input_port()
-    exact = PassivityObserver(PassivityObserverParams(time_step=T, accounting="zoh_exact"))
+    exact = PassivityObserver(PassivityObserverConfig(time_step=T, accounting="zoh_exact"))
     assert exact.get_position_input_port().get_name() == "position"
 
 
 def test_controller_held_output_has_no_feedthrough():
-    pc = PassivityController(PassivityControllerParams(time_step=T, accounting="zoh_exact"))
+    pc = PassivityController(PassivityControllerConfig(time_step=T, accounting="zoh_exact"))
     names = [pc.get_output_port(i).get_name() for i in range(pc.num_output_ports())]
     assert names == ["modified_force", "observed_energy", "dissipation_coefficient"]
     assert not pc.HasAnyDirectFeedthrough(), "held PC outputs must be state only"
 
 
 def test_controller_feedthrough_output_is_declared():
-    pc = PassivityController(PassivityControllerParams(time_step=T, held_output=False))
+    pc = PassivityController(PassivityControllerConfig(time_step=T, held_output=False))
     out = pc.get_modified_output_port().get_index()
     for name in ("force", "velocity"):
         assert pc.HasDirectFeedthrough(pc.GetInputPort(name).get_index(), out)
@@ -108,12 +108,12 @@ def test_controller_feedthrough_output_is_declared():
 
 
 def test_admittance_controller_modifies_velocity():
-    pc = PassivityController(PassivityControllerParams(time_step=T, causality="admittance"))
+    pc = PassivityController(PassivityControllerConfig(time_step=T, causality="admittance"))
     assert pc.get_modified_output_port().get_name() == "modified_velocity"
 
 
 def test_two_port_input_energy_does_not_depend_on_remote():
-    port = TwoPortPassivityController(TwoPortPassivityControllerParams(
+    port = TwoPortPassivityController(TwoPortPassivityControllerConfig(
         time_step=T, accounting="zoh_exact"))
     energy = port.get_input_energy_output_port().get_index()
     remote = port.get_remote_input_energy_input_port().get_index()
@@ -130,7 +130,7 @@ def test_two_port_input_energy_does_not_depend_on_remote():
 def test_observer_energy_is_the_hand_computed_sum():
     # E(n) = -T sum_{k<=n} F(k) v(k) (Hannaford & Ryu 2002, f = -F): exact here
     force, velocity = [1.0, -2.0, 3.0, 0.5], [0.5, 0.25, -1.0, 2.0]
-    after, _ = step_block(PassivityObserver(PassivityObserverParams(time_step=T)),
+    after, _ = step_block(PassivityObserver(PassivityObserverConfig(time_step=T)),
                           {"force": force, "velocity": velocity})
     expected = -T * np.cumsum(np.multiply(force, velocity))
     np.testing.assert_array_equal(series(after, "observed_energy"), expected)
@@ -142,7 +142,7 @@ def test_observer_zoh_exact_with_damping_credit():
     b = 0.5
     force, velocity, position = [2.0, -1.0, 4.0], [1.0, -0.5, 0.25], [0.0, T, T / 2]
     after, _ = step_block(
-        PassivityObserver(PassivityObserverParams(T, "zoh_exact", b)),
+        PassivityObserver(PassivityObserverConfig(T, "zoh_exact", b)),
         {"force": force, "velocity": velocity, "position": position})
     s = [0.0]
     for k in (1, 2):
@@ -156,7 +156,7 @@ def test_observer_zoh_exact_with_damping_credit():
 def test_controller_cancels_the_deficit_exactly():
     # tick 0: W = -T -> alpha = 1, F2 = 0, E = 0; tick 1: W = T > 0, inactive;
     # tick 2: W = -T -> alpha = T / (T * 0.25) = 4, F2 = 4 - 4 * 0.5 = 2, E = 0
-    pc = PassivityController(PassivityControllerParams(time_step=T))
+    pc = PassivityController(PassivityControllerConfig(time_step=T))
     after, _ = step_block(pc, {"force": [1.0, 2.0, 4.0], "velocity": [1.0, -0.5, 0.5]})
     np.testing.assert_array_equal(series(after, "dissipation_coefficient"), [1.0, 0.0, 4.0])
     np.testing.assert_array_equal(series(after, "modified_force"), [0.0, 2.0, 2.0])
@@ -164,7 +164,7 @@ def test_controller_cancels_the_deficit_exactly():
 
 
 def test_controller_cap_leaves_the_rest_of_the_deficit():
-    pc = PassivityController(PassivityControllerParams(
+    pc = PassivityController(PassivityControllerConfig(
         time_step=T, max_dissipation_coefficient=2.0))
     after, _ = step_block(pc, {"force": [1.0, 2.0, 4.0], "velocity": [1.0, -0.5, 0.5]})
     # tick 0: alpha = min(1, 2) = 1; tick 2: alpha = min(4, 2) = 2, F2 = 3,
@@ -176,10 +176,10 @@ def test_controller_cap_leaves_the_rest_of_the_deficit():
 
 def test_controller_with_zero_cap_is_the_observer():
     force, velocity = [1.0, 2.0, 4.0], [1.0, -0.5, 0.5]
-    pc, _ = step_block(PassivityController(PassivityControllerParams(
+    pc, _ = step_block(PassivityController(PassivityControllerConfig(
         time_step=T, max_dissipation_coefficient=0.0)),
         {"force": force, "velocity": velocity})
-    po, _ = step_block(PassivityObserver(PassivityObserverParams(time_step=T)),
+    po, _ = step_block(PassivityObserver(PassivityObserverConfig(time_step=T)),
                        {"force": force, "velocity": velocity})
     np.testing.assert_array_equal(series(pc, "observed_energy"),
                                   series(po, "observed_energy"))
@@ -189,12 +189,12 @@ def test_controller_with_zero_cap_is_the_observer():
 def test_controller_cannot_act_at_zero_velocity():
     # ZOH-exact: the held F2(0) = 3 and a displacement of T give S(1) = -3 T,
     # but v(1) = 0, so no damper can dissipate it: alpha = 0, E = S < 0.
-    pc = PassivityController(PassivityControllerParams(
+    pc = PassivityController(PassivityControllerConfig(
         time_step=T, accounting="zoh_exact", max_dissipation_coefficient=0.0))
     after, _ = step_block(pc, {"force": [3.0, 1.0], "velocity": [0.0, 0.0],
                                "position": [0.0, T]})
     assert series(after, "observed_energy").tolist() == [0.0, -3 * T]
-    pc = PassivityController(PassivityControllerParams(time_step=T, accounting="zoh_exact"))
+    pc = PassivityController(PassivityControllerConfig(time_step=T, accounting="zoh_exact"))
     after, _ = step_block(pc, {"force": [3.0, 1.0], "velocity": [0.0, 0.0],
                                "position": [0.0, T]})
     assert series(after, "dissipation_coefficient").tolist() == [0.0, 0.0]
@@ -204,7 +204,7 @@ def test_controller_cannot_act_at_zero_velocity():
 def test_zoh_exact_controller_charges_the_held_force():
     # tick 0: W = -T*1*1 -> alpha = 1, F2(0) = 0. tick 1 settles the interval
     # with the *held* F2(0) = 0, so S(1) = 0, then W = -T*2*1 -> alpha = 2.
-    pc = PassivityController(PassivityControllerParams(time_step=T, accounting="zoh_exact"))
+    pc = PassivityController(PassivityControllerConfig(time_step=T, accounting="zoh_exact"))
     after, _ = step_block(pc, {"force": [1.0, 2.0], "velocity": [1.0, 1.0],
                                "position": [0.0, 5 * T]})
     np.testing.assert_array_equal(series(after, "dissipation_coefficient"), [1.0, 2.0])
@@ -214,7 +214,7 @@ def test_zoh_exact_controller_charges_the_held_force():
 
 def test_admittance_controller_is_the_parallel_pc():
     # W = E(n-1) - T F v1; beta = -W / (T F^2); v2 = v1 - beta F
-    pc = PassivityController(PassivityControllerParams(time_step=T, causality="admittance"))
+    pc = PassivityController(PassivityControllerConfig(time_step=T, causality="admittance"))
     after, _ = step_block(pc, {"force": [2.0, -1.0], "velocity": [0.5, 0.25]})
     # tick 0: W = -T -> beta = 1/4, v2 = 0.5 - 0.5 = 0, E = 0
     # tick 1: W = 0 + T/4 > 0 -> inactive
@@ -224,11 +224,11 @@ def test_admittance_controller_is_the_parallel_pc():
 
 
 def test_feedthrough_output_equals_the_stored_force(rng):
-    params = PassivityControllerParams(time_step=T, held_output=False)
+    params = PassivityControllerConfig(time_step=T, held_output=False)
     samples = {"force": rng.normal(size=50), "velocity": rng.normal(size=50)}
     _, before = step_block(PassivityController(params), samples)
     held, _ = step_block(PassivityController(
-        PassivityControllerParams(time_step=T)), samples)
+        PassivityControllerConfig(time_step=T)), samples)
     np.testing.assert_array_equal(series(before, "modified_force"),
                                   series(held, "modified_force"))
 
@@ -237,7 +237,7 @@ def test_two_port_hand_computed():
     # port power p = -T F v. tick 0: R = 0, p = -T (outflow) -> W- = -T,
     # alpha = T / T = 1, F2 = 0, E_out = 0. tick 1: p = +T/2 (inflow),
     # E_in = T/2. tick 2: R = 2T, p = -T -> W- = 2T - 0 - T = T >= 0, inactive.
-    port = TwoPortPassivityController(TwoPortPassivityControllerParams(time_step=T))
+    port = TwoPortPassivityController(TwoPortPassivityControllerConfig(time_step=T))
     after, before = step_block(port, {
         "force": [1.0, 1.0, 2.0], "velocity": [1.0, -0.5, 0.5],
         "remote_input_energy": [0.0, 0.0, 2 * T]})
@@ -254,12 +254,12 @@ def test_two_port_pc_reduces_outflow_at_most_to_zero():
     # ZOH-exact: the settled outflow S_out(1) = 4T exceeds R = T; the port
     # lets out T at tick 1, so the PC can only remove that T (alpha = 1) and
     # W(1) = R - S_out = -3T remains.
-    port = TwoPortPassivityController(TwoPortPassivityControllerParams(
+    port = TwoPortPassivityController(TwoPortPassivityControllerConfig(
         time_step=T, accounting="zoh_exact", max_dissipation_coefficient=0.0))
     after, _ = step_block(port, {"force": [4.0, 1.0], "velocity": [0.0, 1.0],
                                  "position": [0.0, T], "remote_input_energy": [0.0, T]})
     assert series(after, "energy_flows", 1).tolist() == [0.0, 5 * T]
-    port = TwoPortPassivityController(TwoPortPassivityControllerParams(
+    port = TwoPortPassivityController(TwoPortPassivityControllerConfig(
         time_step=T, accounting="zoh_exact"))
     after, _ = step_block(port, {"force": [4.0, 1.0], "velocity": [0.0, 1.0],
                                  "position": [0.0, T], "remote_input_energy": [0.0, T]})
@@ -269,7 +269,7 @@ def test_two_port_pc_reduces_outflow_at_most_to_zero():
 
 
 def test_two_port_damping_credit_counts_as_input():
-    port = TwoPortPassivityController(TwoPortPassivityControllerParams(
+    port = TwoPortPassivityController(TwoPortPassivityControllerConfig(
         time_step=T, device_damping=2.0))
     after, _ = step_block(port, {"force": [1.0], "velocity": [1.0],
                                  "remote_input_energy": [0.0]})
@@ -286,11 +286,11 @@ def test_blocks_match_the_batch_recursions(rng, accounting):
     if accounting == "zoh_exact":
         samples["position"] = np.cumsum(rng.normal(size=n)) * 1e-3
     position = samples.get("position")
-    po_params = PassivityObserverParams(T, accounting, 0.3)
+    po_params = PassivityObserverConfig(T, accounting, 0.3)
     after, _ = step_block(PassivityObserver(po_params), samples)
     run = run_passivity_observer(po_params, samples["force"], samples["velocity"], position)
     np.testing.assert_array_equal(series(after, "observed_energy"), run.observed_energy)
-    pc_params = PassivityControllerParams(T, accounting=accounting, device_damping=0.3,
+    pc_params = PassivityControllerConfig(T, accounting=accounting, device_damping=0.3,
                                           max_dissipation_coefficient=50.0)
     after, _ = step_block(PassivityController(pc_params), samples)
     run = run_passivity_controller(pc_params, samples["force"], samples["velocity"],
@@ -300,7 +300,7 @@ def test_blocks_match_the_batch_recursions(rng, accounting):
                                   run.dissipation_coefficient)
     np.testing.assert_array_equal(series(after, "modified_force"), run.modified)
     remote = np.cumsum(np.abs(rng.normal(size=n))) * 1e-4
-    tp_params = TwoPortPassivityControllerParams(T, accounting, 0.3, 80.0)
+    tp_params = TwoPortPassivityControllerConfig(T, accounting, 0.3, 80.0)
     after, _ = step_block(TwoPortPassivityController(tp_params),
                           {**samples, "remote_input_energy": remote})
     run = run_two_port_passivity_controller(
@@ -319,7 +319,7 @@ def test_sampled_pc_keeps_energy_nonnegative(rng):
     n, step = 5000, 1e-3
     velocity = rng.normal(size=n)
     force = 0.3 * velocity + 0.5 * rng.normal(size=n)   # active on average
-    run = run_passivity_controller(PassivityControllerParams(time_step=step),
+    run = run_passivity_controller(PassivityControllerConfig(time_step=step),
                                    force, velocity)
     # (T v) F: the block's operation order, so inactive ticks compare exactly
     w = np.concatenate([[0.0], run.observed_energy[:-1]]) - step * velocity * force
@@ -337,7 +337,7 @@ def test_sampled_tdpn_keeps_observed_energy_nonnegative(rng):
     n = 5000
     remote = np.cumsum(np.abs(rng.normal(size=n))) * 2e-4
     run = run_two_port_passivity_controller(
-        TwoPortPassivityControllerParams(time_step=1e-3), rng.normal(size=n),
+        TwoPortPassivityControllerConfig(time_step=1e-3), rng.normal(size=n),
         rng.normal(size=n), remote)
     assert np.sum(run.dissipation_coefficient > 0) > n // 10
     tolerance = 4 * EPS * np.maximum(remote, run.output_energy)
@@ -347,7 +347,7 @@ def test_sampled_tdpn_keeps_observed_energy_nonnegative(rng):
 
 
 def test_nonfinite_input_raises():
-    pc = PassivityController(PassivityControllerParams(time_step=T))
+    pc = PassivityController(PassivityControllerConfig(time_step=T))
     context = pc.CreateDefaultContext()
     pc.get_force_input_port().FixValue(context, [math.nan])
     pc.get_velocity_input_port().FixValue(context, [1.0])
@@ -366,7 +366,7 @@ def test_nonfinite_input_raises():
     ("max_dissipation_coefficient", math.nan, "max_dissipation_coefficient"),
 ])
 def test_controller_params_are_validated(field, value, match):
-    params = PassivityControllerParams()
+    params = PassivityControllerConfig()
     setattr(params, field, value)
     with pytest.raises(ValueError, match=match):
         PassivityController(params)
@@ -374,25 +374,25 @@ def test_controller_params_are_validated(field, value, match):
 
 def test_admittance_restrictions():
     with pytest.raises(ValueError, match="accounting"):
-        PassivityController(PassivityControllerParams(
+        PassivityController(PassivityControllerConfig(
             causality="admittance", accounting="zoh_exact"))
     with pytest.raises(ValueError, match="device_damping"):
-        PassivityController(PassivityControllerParams(
+        PassivityController(PassivityControllerConfig(
             causality="admittance", device_damping=1.0))
     with pytest.raises(TypeError, match="held_output"):
-        PassivityController(PassivityControllerParams(held_output="yes"))
+        PassivityController(PassivityControllerConfig(held_output="yes"))
 
 
 def test_observer_and_two_port_params_are_validated():
     with pytest.raises(ValueError, match="accounting"):
-        PassivityObserver(PassivityObserverParams(accounting="x"))
+        PassivityObserver(PassivityObserverConfig(accounting="x"))
     with pytest.raises(ValueError, match="max_dissipation_coefficient"):
-        TwoPortPassivityController(TwoPortPassivityControllerParams(
+        TwoPortPassivityController(TwoPortPassivityControllerConfig(
             max_dissipation_coefficient=-0.5))
 
 
 def test_batch_runs_validate_sequences():
-    params = PassivityControllerParams(accounting="zoh_exact")
+    params = PassivityControllerConfig(accounting="zoh_exact")
     with pytest.raises(ValueError, match="position is required"):
         run_passivity_controller(params, [1.0], [1.0])
     with pytest.raises(ValueError, match="one length"):
@@ -406,10 +406,10 @@ def test_batch_runs_validate_sequences():
 # -------------------------------------------------------------- builders
 def test_add_helpers_name_and_wire():
     b = DiagramBuilder()
-    po = AddPassivityObserver(b, PassivityObserverParams(), name="po")
-    pc = AddPassivityController(b, PassivityControllerParams(), name="pc")
+    po = AddPassivityObserver(b, PassivityObserverConfig(), name="po")
+    pc = AddPassivityController(b, PassivityControllerConfig(), name="pc")
     control = AddTwoPortPassivityControl(
-        b, TwoPortPassivityControllerParams(), TwoPortPassivityControllerParams(),
+        b, TwoPortPassivityControllerConfig(), TwoPortPassivityControllerConfig(),
         0.005, name="tdpn")
     assert (po.get_name(), pc.get_name()) == ("po", "pc")
     assert control.delay_steps == 5
@@ -420,12 +420,12 @@ def test_add_helpers_name_and_wire():
 def test_two_port_helper_rejects_mismatched_periods_and_delays():
     with pytest.raises(ValueError, match="time_step"):
         AddTwoPortPassivityControl(
-            DiagramBuilder(), TwoPortPassivityControllerParams(time_step=1e-3),
-            TwoPortPassivityControllerParams(time_step=2e-3), 0.0)
+            DiagramBuilder(), TwoPortPassivityControllerConfig(time_step=1e-3),
+            TwoPortPassivityControllerConfig(time_step=2e-3), 0.0)
     with pytest.raises(ValueError, match="multiple"):
         AddTwoPortPassivityControl(
-            DiagramBuilder(), TwoPortPassivityControllerParams(),
-            TwoPortPassivityControllerParams(), 0.0015)
+            DiagramBuilder(), TwoPortPassivityControllerConfig(),
+            TwoPortPassivityControllerConfig(), 0.0015)
 
 
 # --------------------------------------------------------- docstrings

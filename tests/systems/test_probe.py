@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from teleop_drake.systems.probe import (
-    ProbeControllerParams,
+    ProbeControllerConfig,
     ProbeReference,
-    ProbeTrajectoryParams,
+    ProbeTrajectoryConfig,
     check_trajectory,
     pid_state_space,
     probe_reference,
@@ -17,7 +17,7 @@ from teleop_drake.systems.probe import (
 
 
 def test_reference_trajectories():
-    p = ProbeTrajectoryParams.three_sines()
+    p = ProbeTrajectoryConfig.three_sines()
     assert probe_reference(1.99, p) == 0.0  # held during the 2 s delay (§7.5.5)
     t = np.array([3.0, 4.5, 7.25])  # after the 1 s ramp
     expected = (
@@ -26,12 +26,12 @@ def test_reference_trajectories():
         + 1.8e-3 * (np.sin(11 * (t - 2)) + np.sin(15 * (t - 2)))
     )
     np.testing.assert_allclose(probe_reference(t, p), expected, rtol=1e-15)
-    one = ProbeTrajectoryParams.one_sine()
+    one = ProbeTrajectoryConfig.one_sine()
     assert probe_reference(5.0, one) == pytest.approx(
         0.010 + 1.8e-3 * math.sin(33.0), rel=1e-15
     )
-    assert ProbeTrajectoryParams.two_sines().frequencies == [11.0, 15.0]
-    pulses = ProbeTrajectoryParams.square_pulses()
+    assert ProbeTrajectoryConfig.two_sines().frequencies == [11.0, 15.0]
+    pulses = ProbeTrajectoryConfig.square_pulses()
     # (7.25): low −15 mm, high +5 mm after the 1 s edge, plus a sin(20πτ)
     tau = np.array([5.0, 15.0])
     x = probe_reference(2.0 + tau, pulses)
@@ -45,7 +45,7 @@ def test_reference_trajectories():
 
 
 def test_reference_block_outputs_the_trajectory_at_the_context_time():
-    p = ProbeTrajectoryParams.three_sines()
+    p = ProbeTrajectoryConfig.three_sines()
     block = ProbeReference(p)
     context = block.CreateDefaultContext()
     for t in (0.0, 2.5, 7.25):
@@ -57,12 +57,12 @@ def test_reference_block_outputs_the_trajectory_at_the_context_time():
 
 def test_check_trajectory_names_the_field():
     with pytest.raises(ValueError, match="trajectory.delay"):
-        check_trajectory(replace(ProbeTrajectoryParams(), delay=-1.0))
+        check_trajectory(replace(ProbeTrajectoryConfig(), delay=-1.0))
 
 
 def test_pid_one_step_is_the_printed_recursion():
     """One step of (A, B, C) from rest against the recursion in the docstring."""
-    params = ProbeControllerParams()
+    params = ProbeControllerConfig()
     T = 1e-3
     A, B, C, D = pid_state_space(params, T)
     e = 2e-3                                    # x_d − x_m at t_0, from z = 0

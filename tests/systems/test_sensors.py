@@ -11,7 +11,7 @@ from pydrake.systems.primitives import LogVectorOutput, Sine, ZeroOrderHold
 from teleop_drake.systems.sensors import (
     AddNoisyQuantizingSampler,
     NoisyQuantizingSampler,
-    SensorParams,
+    SensorConfig,
     draw_sensor_noise,
     quantize,
 )
@@ -119,7 +119,7 @@ def test_add_helper_and_errors():
     from pydrake.systems.framework import DiagramBuilder as Builder
 
     b = Builder()
-    s = AddNoisyQuantizingSampler(b, SensorParams(0.0, 0.05), T, 10, 0, "force_sensor")
+    s = AddNoisyQuantizingSampler(b, SensorConfig(0.0, 0.05), T, 10, 0, "force_sensor")
     assert (
         s.get_name() == "force_sensor"
         and not s.held_output()
@@ -127,7 +127,7 @@ def test_add_helper_and_errors():
     )
     with pytest.raises(ValueError, match="force_sensor.noise_std"):
         AddNoisyQuantizingSampler(
-            Builder(), SensorParams(-1.0, 0.0), T, 10, 0, "force_sensor"
+            Builder(), SensorConfig(-1.0, 0.0), T, 10, 0, "force_sensor"
         )
     with pytest.raises(ValueError, match="time_step"):
         NoisyQuantizingSampler(0.0, 1)

@@ -25,12 +25,12 @@ from scipy.signal import lfilter
 from teleop_drake.systems.controllers import MakeFourChannelController
 from teleop_drake.systems.stability_observer import (
     GainScheduler,
-    GainSchedulerParams,
-    ScheduledForcePositionParams,
+    GainSchedulerConfig,
+    ScheduledForcePositionConfig,
     ScheduledMasterController,
-    ScheduledPositionPositionParams,
+    ScheduledPositionPositionConfig,
     StabilityObserver,
-    StabilityObserverParams,
+    StabilityObserverConfig,
 )
 from teleop_drake.twoport import four_channel_network
 from teleop_drake.twoport.observer import (
@@ -40,7 +40,7 @@ from teleop_drake.twoport.observer import (
     box_from_hunt_crossley,
 )
 
-LAW = ScheduledPositionPositionParams()
+LAW = ScheduledPositionPositionConfig()
 OMEGA = np.logspace(-1, 3, 80)  # rad/s
 KC = np.linspace(1.0, 25000 / 630, 12)  # §4.6: Kc ∈ [1, 39.68]
 
@@ -61,7 +61,7 @@ def update(system, context):
 
 
 def test_observer_structure(evaluator):
-    kv = StabilityObserver(evaluator, StabilityObserverParams())
+    kv = StabilityObserver(evaluator, StabilityObserverConfig())
     assert [kv.get_input_port(i).get_name() for i in range(kv.num_input_ports())] == [
         "environment_estimate",
         "estimate_uncertainty",
@@ -77,7 +77,7 @@ def test_observer_structure(evaluator):
     with pytest.raises(RuntimeError, match="hunt_crossley"):
         kv.get_penetration_input_port()
     hc = StabilityObserver(
-        evaluator, StabilityObserverParams(environment_model="hunt_crossley")
+        evaluator, StabilityObserverConfig(environment_model="hunt_crossley")
     )
     assert [hc.get_input_port(i).get_name() for i in range(hc.num_input_ports())] == [
         "environment_estimate",
@@ -100,7 +100,7 @@ def test_observer_structure(evaluator):
 
 
 def test_scheduler_and_controller_structure():
-    sch = GainScheduler(KC, GainSchedulerParams())
+    sch = GainScheduler(KC, GainSchedulerConfig())
     assert sch.get_margin_input_port().get_name() == "margin"
     assert sch.get_margin_input_port().size() == KC.size
     assert sch.get_gain_output_port().get_name() == "gain"
@@ -124,7 +124,7 @@ def test_scheduler_and_controller_structure():
 
 def test_observer_step_kelvin_voigt(evaluator):
     obs = StabilityObserver(
-        evaluator, StabilityObserverParams(n_sigma=2.0, mass=(0, 0.1))
+        evaluator, StabilityObserverConfig(n_sigma=2.0, mass=(0, 0.1))
     )
     ctx = obs.CreateDefaultContext()
     obs.get_environment_estimate_input_port().FixValue(ctx, [1500.0, 30.0])
@@ -146,7 +146,7 @@ def test_observer_step_kelvin_voigt(evaluator):
 
 def test_observer_step_hunt_crossley(evaluator):
     obs = StabilityObserver(
-        evaluator, StabilityObserverParams(environment_model="hunt_crossley")
+        evaluator, StabilityObserverConfig(environment_model="hunt_crossley")
     )
     ctx = obs.CreateDefaultContext()
     obs.get_environment_estimate_input_port().FixValue(ctx, [2000.0, 4000.0, 1.5])
@@ -164,7 +164,7 @@ def test_observer_step_hunt_crossley(evaluator):
 
 
 def test_observer_update_errors(evaluator):
-    obs = StabilityObserver(evaluator, StabilityObserverParams())
+    obs = StabilityObserver(evaluator, StabilityObserverConfig())
     ctx = obs.CreateDefaultContext()
     obs.get_environment_estimate_input_port().FixValue(ctx, [np.nan, 1.0])
     with pytest.raises(ValueError, match="stiffness must be finite"):
@@ -190,16 +190,16 @@ def test_observer_update_errors(evaluator):
 )
 def test_observer_params_errors(evaluator, kwargs, match):
     with pytest.raises(ValueError, match=match):
-        StabilityObserver(evaluator, StabilityObserverParams(**kwargs))
+        StabilityObserver(evaluator, StabilityObserverConfig(**kwargs))
 
 
 def test_observer_needs_an_evaluator():
     with pytest.raises(TypeError, match="BiasMarginEvaluator"):
-        StabilityObserver(None, StabilityObserverParams())
+        StabilityObserver(None, StabilityObserverConfig())
 
 
 def test_scheduler_step():
-    params = GainSchedulerParams(
+    params = GainSchedulerConfig(
         threshold=0.0,
         hysteresis=0.01,
         max_rate=50.0,
@@ -234,7 +234,7 @@ def test_scheduler_step():
 )
 def test_scheduler_params_errors(kwargs, match):
     with pytest.raises(ValueError, match=match):
-        GainScheduler(KC, GainSchedulerParams(**kwargs))
+        GainScheduler(KC, GainSchedulerConfig(**kwargs))
 
 
 def run_controller(system, inputs, gains):
@@ -267,7 +267,7 @@ def test_constant_gain_equals_the_lti_controller(rng, kc, discretisation):
     same transfer function, so equal up to round-off of the recursion
     (outputs ~1e4 N for unit inputs; tolerance 1e-9 relative).
     """
-    law = ScheduledPositionPositionParams(discretisation=discretisation)
+    law = ScheduledPositionPositionConfig(discretisation=discretisation)
     lti = MakeFourChannelController(
         law.architecture(kc), "master", law.time_step, discretisation
     )
@@ -290,7 +290,7 @@ def test_force_position_constant_gain_equals_the_lti_controller(rng, kf, discret
     block as one system of the same blocks: equal up to round-off of the
     recursions (tolerance 1e-9 relative to the largest output).
     """
-    law = ScheduledForcePositionParams(master_kp=30.0, discretisation=discretisation)
+    law = ScheduledForcePositionConfig(master_kp=30.0, discretisation=discretisation)
     lti = MakeFourChannelController(
         law.architecture(kf), "master", law.time_step, discretisation
     )
@@ -312,7 +312,7 @@ def test_force_position_gain_scales_the_reflected_force(rng):
     run by ``lfilter``; the position inputs are ignored. Tolerance 1e-10
     relative: two recursions of one stable first-order filter.
     """
-    law = ScheduledForcePositionParams(master_kd=0.0, master_kp=0.0)
+    law = ScheduledForcePositionConfig(master_kd=0.0, master_kp=0.0)
     inputs = rng.normal(size=(80, 4))
     kf = rng.uniform(0.05, 1.0, 80)
     got = run_controller(ScheduledMasterController(law), inputs, kf)
@@ -331,7 +331,7 @@ def test_gain_scales_the_filter_outputs(rng):
     linear in the transfer function). Tolerance 1e-10 relative: two
     recursions of the same stable first-order filter.
     """
-    law = ScheduledPositionPositionParams()
+    law = ScheduledPositionPositionConfig()
     inputs = rng.normal(size=(60, 4))
     kc = rng.uniform(1, 39, 60)
     got = run_controller(ScheduledMasterController(law), inputs, kc)
@@ -350,26 +350,26 @@ def test_controller_errors():
         ValueError, match="filter_tau must be a finite time constant > 0"
     ):
         ScheduledMasterController(
-            ScheduledPositionPositionParams(filter_tau=0)
+            ScheduledPositionPositionConfig(filter_tau=0)
         )
     with pytest.raises(ValueError, match="discretisation must be one of"):
         ScheduledMasterController(
-            ScheduledPositionPositionParams(discretisation="magic")
+            ScheduledPositionPositionConfig(discretisation="magic")
         )
     with pytest.raises(ValueError, match="time_step must be a finite period > 0"):
         ScheduledMasterController(
-            ScheduledPositionPositionParams(time_step=0)
+            ScheduledPositionPositionConfig(time_step=0)
         )
     with pytest.raises(ValueError, match="master_kp must be finite and ≥ 0"):
         ScheduledMasterController(
-            ScheduledPositionPositionParams(master_kp=-1)
+            ScheduledPositionPositionConfig(master_kp=-1)
         )
     with pytest.raises(ValueError, match="gain must be finite and > 0"):
         LAW.architecture(0.0)
     with pytest.raises(ValueError, match=r"gain must be finite and > 0 \(Kf"):
-        ScheduledForcePositionParams().architecture(float("nan"))
+        ScheduledForcePositionConfig().architecture(float("nan"))
     with pytest.raises(ValueError, match="slave_kd must be finite and ≥ 0"):
-        ScheduledMasterController(ScheduledForcePositionParams(slave_kd=-1.0))
+        ScheduledMasterController(ScheduledForcePositionConfig(slave_kd=-1.0))
     ctl = ScheduledMasterController(LAW)
     ctx = ctl.CreateDefaultContext()
     ctl.get_measurements_input_port().FixValue(ctx, np.zeros(4))
@@ -400,12 +400,12 @@ def test_short_simulation_follows_the_schedule(evaluator):
     b = DiagramBuilder()
     obs = b.AddNamedSystem(
         "observer",
-        StabilityObserver(evaluator, StabilityObserverParams(period_sec=period)),
+        StabilityObserver(evaluator, StabilityObserverConfig(period_sec=period)),
     )
     sch = b.AddNamedSystem(
         "scheduler",
         GainScheduler(
-            KC, GainSchedulerParams(threshold=-1e-9, max_rate=50.0, period_sec=period)
+            KC, GainSchedulerConfig(threshold=-1e-9, max_rate=50.0, period_sec=period)
         ),
     )
     ctl = b.AddNamedSystem("controller", ScheduledMasterController(LAW))

@@ -9,8 +9,8 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
 from teleop_drake.systems.environments import (
-    HuntCrossleyParams,
-    KelvinVoigtParams,
+    HuntCrossleyConfig,
+    KelvinVoigtConfig,
     hunt_crossley_force,
     kelvin_voigt_force,
 )
@@ -20,8 +20,8 @@ from teleop_drake.systems.varying_environments import (
 )
 
 T = 1e-3  # s
-PVC = HuntCrossleyParams(4000.0, 8000.0, 1.8, 0.0)
-INCLUSION = HuntCrossleyParams(15000.0, 15000.0, 1.8, 0.0)
+PVC = HuntCrossleyConfig(4000.0, 8000.0, 1.8, 0.0)
+INCLUSION = HuntCrossleyConfig(15000.0, 15000.0, 1.8, 0.0)
 
 
 class _Motion(LeafSystem):
@@ -79,9 +79,9 @@ def test_switching_force_is_the_active_sets_law():
 
 def test_switching_state_and_kv_sets():
     kv = [
-        KelvinVoigtParams(300.0, 5.0, 0.0),
-        KelvinVoigtParams(900.0, 2.0, 0.0),
-        KelvinVoigtParams(100.0, 1.0, 0.0),
+        KelvinVoigtConfig(300.0, 5.0, 0.0),
+        KelvinVoigtConfig(900.0, 2.0, 0.0),
+        KelvinVoigtConfig(100.0, 1.0, 0.0),
     ]
     env = SwitchingContactEnvironment(kv, first_switch_time=0.1, switch_period=0.1)
     t, state, force, ctx = simulate(env, 0.35, 0.005)
@@ -99,9 +99,9 @@ def test_switching_errors():
     with pytest.raises(ValueError, match=">= 2"):
         SwitchingContactEnvironment([PVC], 1.0, 1.0)
     with pytest.raises(TypeError, match="all"):
-        SwitchingContactEnvironment([PVC, KelvinVoigtParams()], 1.0, 1.0)
+        SwitchingContactEnvironment([PVC, KelvinVoigtConfig()], 1.0, 1.0)
     with pytest.raises(ValueError, match="exponent"):
-        SwitchingContactEnvironment([PVC, HuntCrossleyParams(exponent=0.0)], 1.0, 1.0)
+        SwitchingContactEnvironment([PVC, HuntCrossleyConfig(exponent=0.0)], 1.0, 1.0)
     with pytest.raises(ValueError, match="first_switch_time"):
         SwitchingContactEnvironment([PVC, INCLUSION], 0.0, 1.0)
     with pytest.raises(ValueError, match="switch_period"):
@@ -109,7 +109,7 @@ def test_switching_errors():
 
 
 def test_deflating_stiffness_follows_contact_time():
-    params = KelvinVoigtParams(1000.0, 10.0, 0.0)
+    params = KelvinVoigtConfig(1000.0, 10.0, 0.0)
     env = DeflatingKelvinVoigtEnvironment(params, 100.0, 0.05, T)
     # x = 1 mm + 3 mm sin(11t): in contact on part of each cycle
     _t, state, force, ctx = simulate(env, 0.6, 0.001)
@@ -126,11 +126,11 @@ def test_deflating_stiffness_follows_contact_time():
 
 
 def test_deflating_errors():
-    with pytest.raises(TypeError, match="KelvinVoigtParams"):
+    with pytest.raises(TypeError, match="KelvinVoigtConfig"):
         DeflatingKelvinVoigtEnvironment(PVC, 1.0, 1.0, T)
     with pytest.raises(ValueError, match="final_stiffness"):
-        DeflatingKelvinVoigtEnvironment(KelvinVoigtParams(), -1.0, 1.0, T)
+        DeflatingKelvinVoigtEnvironment(KelvinVoigtConfig(), -1.0, 1.0, T)
     with pytest.raises(ValueError, match="time_constant"):
-        DeflatingKelvinVoigtEnvironment(KelvinVoigtParams(), 1.0, 0.0, T)
+        DeflatingKelvinVoigtEnvironment(KelvinVoigtConfig(), 1.0, 0.0, T)
     with pytest.raises(ValueError, match="time_step"):
-        DeflatingKelvinVoigtEnvironment(KelvinVoigtParams(), 1.0, 1.0, 0.0)
+        DeflatingKelvinVoigtEnvironment(KelvinVoigtConfig(), 1.0, 1.0, 0.0)

@@ -35,7 +35,7 @@ from teleop_drake.systems.wave_variable import (
     MakeWaveVariableMasterDiagram,
     MakeWaveVariableSlaveDiagram,
     WaveVariableMaster,
-    WaveVariableParams,
+    WaveVariableConfig,
     WaveVariableSlave,
 )
 
@@ -44,7 +44,7 @@ T = 1e-3  # s, the thesis's 1 kHz loop (§5.7.1)
 MASTER_MASS, MASTER_DAMPING = 0.28, 0.27  # kg, N·s/m
 SLAVE_MASS, SLAVE_DAMPING = 0.29, 0.38  # kg, N·s/m
 # Non-default b and α so that every gain shows up in the checks.
-ODD = WaveVariableParams(wave_impedance=2.5, force_feedforward=0.5)
+ODD = WaveVariableConfig(wave_impedance=2.5, force_feedforward=0.5)
 IMPLEMENTATIONS = ["python", "cpp"]
 
 
@@ -71,7 +71,7 @@ def _port_names(system):
 
 def test_defaults_are_the_thesis_gains():
     # §5.6: Bs1 = 3.75, Ks = 29, Bm = Bs2 = 0.37, n = 1; α is not given.
-    p = WaveVariableParams()
+    p = WaveVariableConfig()
     assert (p.coupling_damping, p.coupling_stiffness) == (3.75, 29.0)
     assert p.master_damping == p.slave_damping == 0.37
     assert p.wave_impedance == 1.0 and p.force_feedforward == 0.0
@@ -315,7 +315,7 @@ def test_channel_is_passive_energy_in_transit(rng, d):
     # for every k: the scattering transformation's defining property.
     n = 600
     signals = _random_signals(rng, n)
-    data = _run_open_loop(WaveVariableParams(), d, "cpp", signals)
+    data = _run_open_loop(WaveVariableConfig(), d, "cpp", signals)
     f_md, v_h = data["master", "power_variables"]
     f_s, v_sd = data["slave", "power_variables"]
     u_m = data["master", "sent_wave"][0]
@@ -417,7 +417,7 @@ def test_static_contact_force_is_the_pd_law_and_is_reflected(d, alpha):
     # F_md = F_s (the channel transmits statics exactly, for any Td),
     # F_s = Bs1·0 + Ks Δx (PD law, ΔV = 0), the master balances F_h = F_md,
     # and the slave balances F_s = (1 + α) K_e x_s.
-    params = WaveVariableParams(force_feedforward=alpha)
+    params = WaveVariableConfig(force_feedforward=alpha)
     hand, k_env = 1.0, 200.0  # N, N/m
     data = _closed_loop(
         params, d, ConstantVectorSource([hand]), k_env, 2.0, duration=8.0
@@ -452,7 +452,7 @@ def test_transmitted_impedance_matches_eq_5_27(omega):
     #   Zc = (Z1 + 1 + e^{−2sTd}(Z1 − 1)) / (Z1 + 1 − e^{−2sTd}(Z1 − 1)),
     #   Z1 = (Ms s + bs + Bs2 + (1 + α) Ze) || (Bs1 + Ks/s)    (5.28),
     # where bs = 0.38 is the slave's own damping, which (5.28) lumps into Bs2.
-    params = WaveVariableParams(force_feedforward=0.5)
+    params = WaveVariableConfig(force_feedforward=0.5)
     d, k_env, b_env = 50, 100.0, 3.0
     # Sine outputs [x, v] = [−cos ωt / ω, sin ωt] (amplitude 1 m/s).
     operator = Sine(
@@ -482,9 +482,9 @@ def test_transmitted_impedance_matches_eq_5_27(omega):
 
 
 def test_python_parameters_live_in_the_context():
-    slave = WaveVariableSlave(WaveVariableParams())
+    slave = WaveVariableSlave(WaveVariableConfig())
     context = slave.CreateDefaultContext()
-    stiffer = WaveVariableParams(coupling_stiffness=290.0, coupling_damping=0.0)
+    stiffer = WaveVariableConfig(coupling_stiffness=290.0, coupling_damping=0.0)
     slave.SetParameters(context, stiffer)
     context.get_mutable_discrete_state(3).SetAtIndex(0, 0.01)  # Δx_prev = 1 cm
     out = _one_step(
@@ -495,7 +495,7 @@ def test_python_parameters_live_in_the_context():
     force, _ = out["power_variables"]
     assert force == pytest.approx(290.0 * out["position_error"][0], rel=1e-13)
     with pytest.raises(ValueError, match="time_step"):
-        slave.SetParameters(context, WaveVariableParams(time_step=2e-3))
+        slave.SetParameters(context, WaveVariableConfig(time_step=2e-3))
 
 
 @pytest.mark.parametrize(
@@ -509,7 +509,7 @@ def test_python_parameters_live_in_the_context():
     ],
 )
 def test_validation(kwargs, match):
-    params = WaveVariableParams(**kwargs)
+    params = WaveVariableConfig(**kwargs)
     with pytest.raises(ValueError, match=match):
         WaveVariableMaster(params)
     with pytest.raises(ValueError, match=match):
@@ -518,10 +518,10 @@ def test_validation(kwargs, match):
 
 def test_controller_helper_validation():
     with pytest.raises(ValueError, match="d >= 1"):
-        AddWaveVariableController(DiagramBuilder(), WaveVariableParams(), 0.0)
+        AddWaveVariableController(DiagramBuilder(), WaveVariableConfig(), 0.0)
     with pytest.raises(ValueError, match="integer multiple"):
-        AddWaveVariableController(DiagramBuilder(), WaveVariableParams(), 1.5e-3)
+        AddWaveVariableController(DiagramBuilder(), WaveVariableConfig(), 1.5e-3)
     with pytest.raises(ValueError, match="implementation"):
         AddWaveVariableController(
-            DiagramBuilder(), WaveVariableParams(), 1e-3, "matlab"
+            DiagramBuilder(), WaveVariableConfig(), 1e-3, "matlab"
         )

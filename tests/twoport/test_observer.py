@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from twoport_helpers import EPS, conversion_condition, random_network
 
-from teleop_drake.systems.environments import HuntCrossleyParams, hunt_crossley_force
+from teleop_drake.systems.environments import HuntCrossleyConfig, hunt_crossley_force
 from teleop_drake.twoport import (
     ImpedanceBox,
     TwoPort,
@@ -312,7 +312,7 @@ def test_hunt_crossley_linearisation_matches_finite_differences(rng):
         kc, bc = rng.uniform(100, 5000), rng.uniform(0, 5000)
         n = rng.uniform(1.0, 2.0)
         delta, v = rng.uniform(1e-3, 2e-2), rng.uniform(-0.2, 0.2)
-        params = HuntCrossleyParams(kc, bc, n, 0.0)
+        params = HuntCrossleyConfig(kc, bc, n, 0.0)
 
         def force(x, vel, params=params):
             # F of (7.26): the environment pushes back, -force on the slave
