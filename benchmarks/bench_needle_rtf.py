@@ -155,7 +155,7 @@ def plant_only(cfg, duration, accuracy):
     diagram = b.Build()
     sim = Simulator(diagram)
     ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", accuracy=accuracy,
-                                         max_step_size=cfg.controller.period,
+                                         max_step_size=cfg.controller.time_step,
                                          use_error_control=True), sim)
     sim.Initialize()
     t0 = time.process_time()

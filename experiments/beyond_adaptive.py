@@ -441,7 +441,7 @@ def material_metrics(res, tc, cfg, duration):
     intent = tc.intent
     settled = intent.dwell * (len(intent.operating_points) - 1) + intent.blend + 0.5
     omega = 2 * np.pi * intent.frequency_hz
-    period = 1.0 / intent.frequency_hz
+    intent_period = 1.0 / intent.frequency_hz
     sets = tc.environment.parameter_sets
     slack = 50 * T   # the divergence check's granularity (simulate's check_every)
     out = {}
@@ -453,7 +453,7 @@ def material_metrics(res, tc, cfg, duration):
             if math.isfinite(res.divergence_time) and a <= res.divergence_time <= b + slack:
                 diverged = True
             start = max(0.5 * (a + b), settled)
-            if t[-1] >= b - 2 * T and b - start >= period - T / 2:
+            if t[-1] >= b - 2 * T and b - start >= intent_period - T / 2:
                 windows.append((t >= start) & (t < b))
         row = {"stiffness_true": float(sets[j].stiffness),
                "damping_true": float(sets[j].damping), "n_windows": len(windows)}
@@ -550,8 +550,8 @@ def _scheme_config(tc, name, gains):
         return replace(tc, scheme="adaptive")
     if name == "adaptive_50hz":
         return replace(tc, scheme="adaptive",
-                       observer=replace(tc.observer, period_sec=gains["slow_period"]),
-                       scheduler=replace(tc.scheduler, period_sec=gains["slow_period"]))
+                       observer=replace(tc.observer, time_step=gains["slow_period"]),
+                       scheduler=replace(tc.scheduler, time_step=gains["slow_period"]))
     if name.startswith("fixed_"):
         # unmonitored: the monitor does not act on the loop, and its estimator
         # and observer are most of a run's cost
@@ -765,8 +765,8 @@ def run_case(tc, cfg, quick, progress, benchmarks=False):
             # margins the scheduler read: row j-1 at update j)
             core = GainSchedule(handles.evaluator.gains, tc.scheduler.threshold,
                                 tc.scheduler.hysteresis, tc.scheduler.max_rate,
-                                tc.scheduler.period_sec)
-            stride = round(tc.scheduler.period_sec / tc.time_step)
+                                tc.scheduler.time_step)
+            stride = round(tc.scheduler.time_step / tc.time_step)
             logged = res.gain[::stride][:res.margins.shape[0]]
             replay = core.run(tc.scheduler.initial_gain,
                               np.vstack([res.margins[:1], res.margins[:-1]]))
@@ -780,7 +780,7 @@ def run_case(tc, cfg, quick, progress, benchmarks=False):
     if "adaptive_50hz" in runs:
         fast = runs["adaptive"]["metrics"]["wall_per_sim_second"]
         slow = runs["adaptive_50hz"]["metrics"]["wall_per_sim_second"]
-        calls = 1 / tc.observer.period_sec - 1 / cfg.slow_observer_period
+        calls = 1 / tc.observer.time_step - 1 / cfg.slow_observer_period
         cost["in_loop_update_sec"] = (fast - slow) / calls
     r["observer_cost"] = cost
     r["frequency_transparency"] = frequency_transparency(tc, a, runs)

@@ -200,7 +200,7 @@ def _growth_case(case):
     fit = dominant_mode(res.t[keep], np.vstack([res.master[0], res.slave[0]])[:, keep],
                         order=order)
     pred = closed_loop_roots(handles.architecture, _operator_impedance(tcfg.operator), ze,
-                             tcfg.delay, sample_period=tcfg.time_step)
+                             tcfg.delay, time_step=tcfg.time_step)
     return {"case": label, "status": res.status, "predicted": pred.rightmost,
             "simulated": fit, "unstable": pred.unstable}
 

@@ -42,7 +42,7 @@ class Ch6Config:
 
     Attributes
     ----------
-    period : float
+    time_step : float
         Sampling period T (s), 0.005 in figs. 6.2–6.6.
     stiffness : float
         Wall stiffness K (N/m) of the bound claims (fig. 6.6 uses 1e4).
@@ -60,7 +60,7 @@ class Ch6Config:
         Nelder–Mead iterations per start of the worst-hand search.
     """
 
-    period: float = 0.005
+    time_step: float = 0.005
     stiffness: float = 1e4
     damping: float = 20.0
     device_masses: tuple = (0.1, 1.0)
@@ -83,7 +83,7 @@ class PassiveOperatorSpec:
     ----------
     b : float
         Device damping (N·s/m).
-    device_mass, stiffness, damping, period : float
+    device_mass, stiffness, damping, time_step : float
         kg, N/m, N·s/m, s.
     sampling, method : str
     """
@@ -92,7 +92,7 @@ class PassiveOperatorSpec:
     device_mass: float = 0.1
     stiffness: float = 1e4
     damping: float = 20.0
-    period: float = 0.005
+    time_step: float = 0.005
     sampling: str = "position"
     method: str = "backward_difference"
 
@@ -106,14 +106,14 @@ class PassiveOperatorSpec:
         """Spectral radius of the exact ZOH closed loop with that hand."""
         op = OperatorConfig(params["mass"], params["damping"], params["stiffness"], True)
         rho = hc.closed_loop_spectral_radius(self.b, self.device_mass, self.stiffness,
-                                             self.damping, self.period, self.sampling,
+                                             self.damping, self.time_step, self.sampling,
                                              self.method, op)
         return {"spectral_radius": float(rho), "stable": bool(rho < 1)}
 
 
 def run_analysis(cfg, quick=False):
     """Worst-case bounds, printed-form checks and figure surfaces."""
-    K, B, T = cfg.stiffness, cfg.damping, cfg.period
+    K, B, T = cfg.stiffness, cfg.damping, cfg.time_step
     worst = {}
     for sampling in ("position", "velocity"):
         for method in (_BD, _TU):
@@ -141,7 +141,7 @@ def analysis_claims(r, td, cfg):
     device (the time-domain evaluation of §9.2.3) where the thesis states a stability
     bound; the analytic supremum is in the note.
     """
-    K, B, T = cfg.stiffness, cfg.damping, cfg.period
+    K, B, T = cfg.stiffness, cfg.damping, cfg.time_step
     w = r["worst"]
     checks = {c.equation: c for c in r["checks"]}
     out = []
@@ -207,7 +207,7 @@ def analysis_claims(r, td, cfg):
 
 def run_time_domain(cfg, out_dir, quick=False, progress=print):
     """Critical damping of the exact loop (eigenvalues and Drake simulation), MC, worst hands."""
-    K, B, T = cfg.stiffness, cfg.damping, cfg.period
+    K, B, T = cfg.stiffness, cfg.damping, cfg.time_step
     r = {"released": {}, "released_sim": {}}
     for m in cfg.device_masses:
         for sampling in ("position", "velocity"):
@@ -235,7 +235,7 @@ def run_time_domain(cfg, out_dir, quick=False, progress=print):
     n = min(200, cfg.monte_carlo_samples) if quick else cfg.monte_carlo_samples
     progress(f"Monte Carlo: {n} random passive hands at b = {cfg.bound_margin:g} × bound")
     spec = PassiveOperatorSpec(b=cfg.bound_margin * bound, device_mass=m0, stiffness=K,
-                               damping=B, period=T)
+                               damping=B, time_step=T)
     out = Path(out_dir) / "monte_carlo_passive_hands.jsonl"
     summary = run_monte_carlo(spec, n, seed=cfg.monte_carlo_seed, out=out, workers=2,
                               overwrite=True, quiet=True)
@@ -362,7 +362,7 @@ def analysis_figures(r, writer, device_mass=0.1, n_curves=4):
                         continue
                     k, bw = ((s.swept_values[j], s.spec.fixed) if s.spec.swept == "stiffness"
                              else (s.spec.fixed, s.swept_values[j]))
-                    crit = hc.critical_device_damping(device_mass, k, bw, s.spec.period,
+                    crit = hc.critical_device_damping(device_mass, k, bw, s.spec.time_step,
                                                       s.spec.sampling, method,
                                                       check_interval=False)
                     if np.isfinite(crit):
@@ -386,7 +386,7 @@ def analysis_figures(r, writer, device_mass=0.1, n_curves=4):
         number = f"{fig_no[0]}.{int(fig_no[2:])}"
         writer.save(fig, f"fig{fig_no}_min_damping.png",
                     f"Fig. {number}: minimum device damping b, {_FIGURE_NAMES[fig_no]}, "
-                    f"T = {s0.spec.period:g} s, against ωT = {format_range(s0.omega_t, 'rad')} "
+                    f"T = {s0.spec.time_step:g} s, against ωT = {format_range(s0.omega_t, 'rad')} "
                     f"({s0.omega_t.size} points), for {sym} = "
                     + ", ".join(format_number(s0.swept_values[j]) for j in picks)
                     + f" {unit} ({picks.size} of the {s0.swept_values.size} computed); rows "

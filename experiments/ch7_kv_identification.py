@@ -234,9 +234,9 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
     trajectory = ProbeTrajectoryConfig.square_pulses()
     run = shared.simulate_probe(cfg, env, trajectory, cfg.kv_duration, seed, controller)
     d = slice(0, None, cfg.kv_decimation)
-    period = cfg.time_step * cfg.kv_decimation
+    time_step = cfg.time_step * cfg.kv_decimation
     t, X, F = run.t[d], run.measured_penetration[d], run.measured_force[d]
-    V = filtered_difference(X, period, cfg.velocity_cutoff)
+    V = filtered_difference(X, time_step, cfg.velocity_cutoff)
     k_true = _true_stiffness(run, env)[d]
     gate = (X > 0) & (F > 0)
     episodes = contact_episodes(gate)
@@ -257,19 +257,19 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
     }
     traces = {}
     for label, spec in kv_estimator_specs(cfg).items():
-        r = make_contact_estimator(spec, period).run(X, V, F)
+        r = make_contact_estimator(spec, time_step).run(X, V, F)
         if not np.array_equal(r.in_contact, gate):
             raise AssertionError("the KV contact gate is (x > 0) & (F > 0)")
         predicted = F - r.prediction_error
-        out["rmse"][label] = rmse_percent(F, predicted, period, gate, exclude_sec=0.0)
+        out["rmse"][label] = rmse_percent(F, predicted, time_step, gate, exclude_sec=0.0)
         out["rmse_excluding_onset"][label] = rmse_percent(
-            F, predicted, period, gate, exclude_sec=cfg.rmse_exclude
+            F, predicted, time_step, gate, exclude_sec=cfg.rmse_exclude
         )
         out["convergence"][label] = convergence_time(
-            r.params[a:b, 0], k_true[a:b], period, cfg.kv_convergence_band
+            r.params[a:b, 0], k_true[a:b], time_step, cfg.kv_convergence_band
         )
-        out["std_theta1"][label] = std_after_rise(r.params[a:b_steady, 0], period)
-        n_steady = round(cfg.kv_steady_window / period)
+        out["std_theta1"][label] = std_after_rise(r.params[a:b_steady, 0], time_step)
+        n_steady = round(cfg.kv_steady_window / time_step)
         out["steady_std_theta1"][label] = detrended_std(
             t[max(a, b_steady - n_steady) : b_steady],
             r.params[max(a, b_steady - n_steady) : b_steady, 0],
@@ -283,12 +283,12 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
             for label, spec in kv_estimator_specs(cfg, p0).items():
                 if label not in ("SPRLS", "EWRLS"):
                     continue
-                r = make_contact_estimator(spec, period).run(X, V, F)
+                r = make_contact_estimator(spec, time_step).run(X, V, F)
                 row[label] = convergence_time(
-                    r.params[a:b, 0], k_true[a:b], period, cfg.kv_convergence_band
+                    r.params[a:b, 0], k_true[a:b], time_step, cfg.kv_convergence_band
                 )
                 row[label + " rmse"] = rmse_percent(
-                    F, F - r.prediction_error, period, gate, exclude_sec=0.0
+                    F, F - r.prediction_error, time_step, gate, exclude_sec=0.0
                 )
             out["sensitivity"][float(p0)] = row
     if keep_trace:

@@ -131,13 +131,13 @@ def _hann(n):
     return np.sin(np.pi * (np.arange(n) + 0.5) / n) ** 2
 
 
-def simulation_verdict(b, device_mass, stiffness, damping, period, sampling, method,
+def simulation_verdict(b, device_mass, stiffness, damping, time_step, sampling, method,
                        operator=None, settings=None):
     """Judge stability at ``b`` from the energy of a Drake simulation.
 
     Parameters
     ----------
-    b, device_mass, stiffness, damping, period, sampling, method
+    b, device_mass, stiffness, damping, time_step, sampling, method
         As in :func:`~teleop_drake.haptics.critical.closed_loop_eigenvalues`.
     operator : OperatorConfig, TransferFunction or None
         The grasping hand. The energy of a transfer-function hand counts its
@@ -191,7 +191,7 @@ def simulation_verdict(b, device_mass, stiffness, damping, period, sampling, met
     ``KT/2 + |B|``.
     """
     settings = settings or SimulationSettings()
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, sampling, method,
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method,
                                  operator)
     b = check_real("b", b, low=0.0, unit="N·s/m")
     if float(settings.cycles) < 2 or int(settings.max_samples) < 4 * int(settings.min_window):
@@ -199,11 +199,11 @@ def simulation_verdict(b, device_mass, stiffness, damping, period, sampling, met
     start = time.perf_counter()
     cfg = HapticRenderingConfig(
         device_mass=m, device_damping=b, stiffness=wall.stiffness, damping=wall.damping,
-        period=wall.period, sampling=sampling, method=method, operator=operator,
+        time_step=wall.time_step, sampling=sampling, method=method, operator=operator,
         initial_state=list(settings.initial_state), device_model=settings.device_model,
         wall_state_offset=settings.wall_state_offset)
     diagram, handles = MakeHapticRenderingDiagram(cfg)
-    T = float(wall.period)
+    T = float(wall.time_step)
     substeps = settings.substeps
     if substeps is None:
         lam = float(np.max(np.abs(np.linalg.eigvals(handles.model.A))))
@@ -264,14 +264,14 @@ def simulation_verdict(b, device_mass, stiffness, damping, period, sampling, met
                              time.perf_counter() - start)
 
 
-def simulated_critical_device_damping(device_mass, stiffness, damping, period, sampling, method,
+def simulated_critical_device_damping(device_mass, stiffness, damping, time_step, sampling, method,
                                       operator=None, *, rtol=1e-4, b_max=None,
                                       check_interval=False, settings=None, full_output=False):
     """:func:`~teleop_drake.haptics.critical.critical_device_damping` by Drake simulation.
 
     Parameters
     ----------
-    device_mass, stiffness, damping, period, sampling, method, operator
+    device_mass, stiffness, damping, time_step, sampling, method, operator
         As in :func:`~teleop_drake.haptics.critical.critical_device_damping`:
         ``m`` (kg), the wall's ``K`` (N/m), ``B`` (N·s/m), ``T`` (s), the
         sampled signal, the wall's discretisation and the grasping hand.
@@ -302,16 +302,16 @@ def simulated_critical_device_damping(device_mass, stiffness, damping, period, s
     resolution is ``settings.resolution ×`` the damping scale ``s``.
     """
     start = time.perf_counter()
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, sampling, method,
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method,
                                  operator)
-    scale = damping_scale(wall.stiffness, wall.damping, wall.period, m)
+    scale = damping_scale(wall.stiffness, wall.damping, wall.time_step, m)
     b_max = 1e4 * scale if b_max is None else check_real("b_max", b_max, low=0.0, strict=True,
                                                     unit="N·s/m")
     rtol = check_real("rtol", rtol, low=0.0, strict=True)
     verdicts = []
 
     def rate(b):
-        v = simulation_verdict(b, m, wall.stiffness, wall.damping, wall.period, sampling,
+        v = simulation_verdict(b, m, wall.stiffness, wall.damping, wall.time_step, sampling,
                                method, operator, settings)
         verdicts.append((b, v))
         return v.growth_rate

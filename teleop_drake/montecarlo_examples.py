@@ -182,7 +182,7 @@ def simulate_haptic_wall(mass, damping, stiffness, wall_damping, time_step, dura
     """
     config = HapticRenderingConfig(
         device_mass=mass, device_damping=damping, stiffness=stiffness, damping=wall_damping,
-        period=time_step, sampling="position", method="backward_difference", operator=None,
+        time_step=time_step, sampling="position", method="backward_difference", operator=None,
         initial_state=[0.0, initial_velocity], device_model="continuous",
         wall_state_offset=time_step * initial_velocity)   # x_{-1} = x_0 - T v_0 + T v_0 = 0
     diagram, handles = MakeHapticRenderingDiagram(config)

@@ -88,8 +88,8 @@ that of the §4.6 family).
 Timing (all discrete blocks at offset 0)
 ----------------------------------------
 Controllers, delay lines, estimator and :class:`EstimateUncertainty` run at
-``T``; the observer and the scheduler at ``observer.period_sec`` (which must
-equal ``scheduler.period_sec`` and be a multiple of ``T``). The estimator's
+``T``; the observer and the scheduler at ``observer.time_step`` (which must
+equal ``scheduler.time_step`` and be a multiple of ``T``). The estimator's
 update is unrestricted, so a discrete consumer at ``t_k`` (the uncertainty
 block, the delay line) already sees sample ``k``
 (:class:`~teleop_drake.systems.estimators.OnlineEstimator`, Notes). All
@@ -351,9 +351,9 @@ class AdaptiveTeleoperationConfig:
     n_omega: int = 600
     operator_damping: float = 5.0  # N·s/m
     observer: StabilityObserverConfig = field(default_factory=lambda: StabilityObserverConfig(
-        period_sec=0.01, n_sigma=3.0, environment_model="kelvin_voigt"))
+        time_step=0.01, n_sigma=3.0, environment_model="kelvin_voigt"))
     scheduler: GainSchedulerConfig = field(default_factory=lambda: GainSchedulerConfig(
-        threshold=-1e-9, hysteresis=0.0, max_rate=20.0, period_sec=0.01,
+        threshold=-1e-9, hysteresis=0.0, max_rate=20.0, time_step=0.01,
         initial_gain=0.05))
     estimator: ContactEstimatorConfig = field(default_factory=lambda: ContactEstimatorConfig(
         name="kv_sprls", model="kelvin_voigt", core="sprls", initial_stiffness=0.0,
@@ -583,7 +583,7 @@ def reaction_latency_bounds(config):
         ``(2 T + Td + P_o, 2 T + Td + 2 P_o)`` (s); the upper bound is
         approached, not reached.
     """
-    T, po = float(config.time_step), float(config.observer.period_sec)
+    T, po = float(config.time_step), float(config.observer.time_step)
     base = 2 * T + float(config.delay) + po
     return base, base + po
 
@@ -625,14 +625,14 @@ def _check_config(cfg):
         if cfg.estimator.model != "kelvin_voigt":
             raise ValueError(f"estimator.model must be 'kelvin_voigt'; got "
                              f"{cfg.estimator.model!r}")
-        po = check_real("observer.period_sec", cfg.observer.period_sec, low=0.0,
+        po = check_real("observer.time_step", cfg.observer.time_step, low=0.0,
                         strict=True, unit="s")
-        if float(cfg.scheduler.period_sec) != po:
-            raise ValueError(f"scheduler.period_sec must equal observer.period_sec "
-                             f"({po:g} s); got {cfg.scheduler.period_sec!r}")
+        if float(cfg.scheduler.time_step) != po:
+            raise ValueError(f"scheduler.time_step must equal observer.time_step "
+                             f"({po:g} s); got {cfg.scheduler.time_step!r}")
         ratio = po / T
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError(f"observer.period_sec must be a whole multiple of time_step "
+            raise ValueError(f"observer.time_step must be a whole multiple of time_step "
                              f"({T:g} s); got {po:g} s")
         check_real("operator_damping", cfg.operator_damping, low=0.0, unit="N·s/m")
     if cfg.scheme in ("fixed", "passivity"):
@@ -650,8 +650,8 @@ def _check_config(cfg):
     return T, n
 
 
-def _log(builder, port, period, name):
-    logger = LogVectorOutput(port, builder, publish_period=period)
+def _log(builder, port, publish_period, name):
+    logger = LogVectorOutput(port, builder, publish_period=publish_period)
     logger.set_name(name)
     return logger
 
@@ -845,7 +845,7 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
                 uncertainty_log=None, passivity_log=None)
     po = None
     if _monitored(cfg):
-        po = float(cfg.observer.period_sec)
+        po = float(cfg.observer.time_step)
         b.ExportOutput(gain_port, "gain")
         b.ExportOutput(observer.get_margin_output_port(), "margin")
         b.ExportOutput(estimator.get_estimate_output_port(), "environment_estimate")

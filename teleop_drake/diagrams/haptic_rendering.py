@@ -97,7 +97,7 @@ class HapticRenderingConfig:
         Virtual spring ``K`` (N/m, ≥ 0).
     damping : float
         Virtual damper ``B`` (N·s/m, finite).
-    period : float
+    time_step : float
         Sample period ``T`` (s, > 0).
     sampling : str
         ``"position"`` (fig. 6.1) or ``"velocity"`` (fig. 6.4).
@@ -121,7 +121,7 @@ class HapticRenderingConfig:
     device_damping: float = 0.27
     stiffness: float = 1.0e4
     damping: float = 20.0
-    period: float = 1.0e-3
+    time_step: float = 1.0e-3
     sampling: str = "position"
     method: str = "backward_difference"
     operator: OperatorConfig | None = None
@@ -131,7 +131,7 @@ class HapticRenderingConfig:
 
     def wall(self):
         """The :class:`~teleop_drake.haptics.wall.VirtualWallConfig` of this config."""
-        return VirtualWallConfig(self.stiffness, self.damping, self.period, self.sampling,
+        return VirtualWallConfig(self.stiffness, self.damping, self.time_step, self.sampling,
                                  self.method)
 
 
@@ -243,7 +243,7 @@ def MakeHapticRenderingDiagram(config):
         Invalid parameters (naming the field).
     """
     x0 = _check_config(config)
-    T = float(config.period)
+    T = float(config.time_step)
     operator = config.operator
     model = device_state_space(config.device_mass, config.device_damping, operator)
     discrete = config.device_model == "discrete"

@@ -479,7 +479,7 @@ def MakeNeedleInsertionDiagram(config, *, meshcat=None):
     plant.SetDefaultPositions(q0)
     handles = NeedleInsertionHandles(
         plant=plant, plant_handles=ph, interaction=interaction, controller=controller,
-        pose_sensor=sensor, tissue=model, path_nodes=path, time_step=config.controller.period,
+        pose_sensor=sensor, tissue=model, path_nodes=path, time_step=config.controller.time_step,
         config=config, meshcat=meshcat, **logs)
     return diagram, handles
 

@@ -379,7 +379,7 @@ def MakeHapticPassivityDiagram(config):
     """
     x0 = _check_haptic_config(config)
     haptic = config.haptic
-    T = float(haptic.period)
+    T = float(haptic.time_step)
     discrete = haptic.device_model == "discrete"
     master = ManipulatorConfig(float(haptic.device_mass), float(haptic.device_damping))
     credit = float(haptic.device_damping) if config.credit_device_damping else 0.0

@@ -191,14 +191,14 @@ def DivergenceMonitor_(T):
         """Ends a run when a monitored position leaves ``±limit``: a periodic publish event.
 
         Input ports ``state_0``, ``state_1``, … (sizes given); the monitored
-        positions are the entries ``rows[i]`` of them (m). Every ``period`` s
-        (from ``t = period``) the event returns
+        positions are the entries ``rows[i]`` of them (m). Every ``check_period`` s
+        (from ``t = check_period``) the event returns
         ``EventStatus.ReachedTermination`` if a position is beyond the
         numeric parameter ``limit`` (m; default 1, :func:`simulate` writes
         its ``divergence_limit``) or not finite; one Python call per check,
         no cost per integration step. No output, so it never changes the
         dynamics (``Linearize`` of a diagram holding it is the diagram's).
-        Its event times ``(j + 1) · period`` can differ from the controller
+        Its event times ``(j + 1) · check_period`` can differ from the controller
         ticks ``k T`` by an ulp, which splits off a step of ~1e-17 s (a
         round-off-level change, the same as the chunked ``AdvanceTo`` loop the
         teleoperation diagram had before); the step-counting ``Simulator``
@@ -210,22 +210,22 @@ def DivergenceMonitor_(T):
             Sizes of the input ports.
         rows : sequence of int
             The monitored entry of each.
-        period : float
+        check_period : float
             s (> 0).
         """
 
-        def _construct(self, sizes, rows, period, converter=None):
+        def _construct(self, sizes, rows, check_period, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self._sizes = [int(n) for n in sizes]
             self._rows = [int(r) for r in rows]
             self._inputs = [self.DeclareVectorInputPort(f"state_{i}", n)
                             for i, n in enumerate(self._sizes)]
             self._limit = self.DeclareNumericParameter(BasicVector_[T]([1.0]))
-            self.period = float(period)
-            self.DeclarePeriodicPublishEvent(self.period, self.period, self.Check)
+            self.check_period = float(check_period)
+            self.DeclarePeriodicPublishEvent(self.check_period, self.check_period, self.Check)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._sizes, other._rows, other.period, converter=converter)
+            Impl._construct(self, other._sizes, other._rows, other.check_period, converter=converter)
 
         def set_limit(self, context, limit):
             """Write ``limit`` (m) into this system's ``context``."""
@@ -246,11 +246,11 @@ def DivergenceMonitor_(T):
 DivergenceMonitor = DivergenceMonitor_[None]
 """The ``float`` :class:`DivergenceMonitor_` (see its docstring).
 
-``DivergenceMonitor(sizes, rows, period)``.
+``DivergenceMonitor(sizes, rows, check_period)``.
 """
 
 
-def AddDivergenceMonitor(builder, states, period):
+def AddDivergenceMonitor(builder, states, check_period):
     """Add a :class:`DivergenceMonitor` named ``"divergence_monitor"`` watching ``states``.
 
     Parameters
@@ -258,7 +258,7 @@ def AddDivergenceMonitor(builder, states, period):
     builder : DiagramBuilder
     states : sequence of (OutputPort, int)
         Each port and the entry of it that is a position (m).
-    period : float
+    check_period : float
         Check period (s), a multiple of the controller period.
 
     Returns
@@ -266,7 +266,7 @@ def AddDivergenceMonitor(builder, states, period):
     DivergenceMonitor
     """
     monitor = builder.AddNamedSystem("divergence_monitor", DivergenceMonitor(
-        [p.size() for p, _ in states], [r for _, r in states], period))
+        [p.size() for p, _ in states], [r for _, r in states], check_period))
     for i, (port, _) in enumerate(states):
         builder.Connect(port, monitor.get_input_port(i))
     return monitor
@@ -493,7 +493,7 @@ def simulate(diagram, handles, duration, *, integration_scheme="runge_kutta3", a
     T = float(handles.time_step)
     built_in = getattr(handles, "divergence_monitor", None)
     if check_every is None:
-        check_every = DEFAULT_CHECK_EVERY if built_in is None else round(built_in.period / T)
+        check_every = DEFAULT_CHECK_EVERY if built_in is None else round(built_in.check_period / T)
     substeps, check_every = _count("substeps", substeps), _count("check_every", check_every)
     if integration_scheme not in GetIntegrationSchemes():
         raise ValueError(f"integration_scheme must be one of {GetIntegrationSchemes()}; "
@@ -510,7 +510,7 @@ def simulate(diagram, handles, duration, *, integration_scheme="runge_kutta3", a
     ctx = sim.get_mutable_context()
     if handles.initialize_context is not None:
         handles.initialize_context(ctx)
-    use_built_in = built_in is not None and abs(built_in.period - check_every * T) <= 1e-9 * T
+    use_built_in = built_in is not None and abs(built_in.check_period - check_every * T) <= 1e-9 * T
     if built_in is not None:   # disabled (limit ∞) when the Simulator monitor checks instead
         built_in.set_limit(built_in.GetMyMutableContextFromRoot(ctx),
                            limit if use_built_in else math.inf)

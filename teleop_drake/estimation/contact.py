@@ -543,10 +543,10 @@ class KelvinVoigtContactEstimator(ContactEstimator):
         return self._theta
 
 
-def _smoothing_coefficient(period, cutoff):
-    T = float(period)
+def _smoothing_coefficient(time_step, cutoff):
+    T = float(time_step)
     if not (math.isfinite(T) and T > 0):
-        raise ValueError(f"period must be finite and > 0 (s); got {period!r}")
+        raise ValueError(f"time_step must be finite and > 0 (s); got {time_step!r}")
     try:
         wc = float(cutoff)
     except (TypeError, ValueError):
@@ -584,7 +584,7 @@ class FilteredDifference:
 
     Parameters
     ----------
-    period : float
+    time_step : float
         Sample period ``T`` (s), > 0.
     cutoff : float
         Cutoff ``ω_c`` of the low-pass (rad/s), > 0; ``math.inf`` (the
@@ -593,7 +593,7 @@ class FilteredDifference:
     Raises
     ------
     ValueError
-        If ``period`` or ``cutoff`` is out of range.
+        If ``time_step`` or ``cutoff`` is out of range.
 
     Notes
     -----
@@ -607,13 +607,13 @@ class FilteredDifference:
         new.__dict__.update(self.__dict__)  # floats and None only
         return new
 
-    def __init__(self, period, cutoff=math.inf):
-        self._period, self._alpha = _smoothing_coefficient(period, cutoff)
+    def __init__(self, time_step, cutoff=math.inf):
+        self._period, self._alpha = _smoothing_coefficient(time_step, cutoff)
         self._gain = 1.0 - self._alpha
         self.reset()
 
     @property
-    def period(self):
+    def time_step(self):
         """``T`` (s)."""
         return self._period
 
@@ -655,14 +655,14 @@ class FilteredDifference:
         return self._v
 
 
-def filtered_difference(x, period, cutoff=math.inf):
+def filtered_difference(x, time_step, cutoff=math.inf):
     """Velocity from sampled positions by a filtered backward difference, eq. (7.18).
 
     Parameters
     ----------
     x : array_like
         Positions ``x_0 … x_{N−1}`` (m), shape ``(N,)``, finite.
-    period : float
+    time_step : float
         Sample period ``T`` (s), > 0.
     cutoff : float
         Cutoff ``ω_c`` of the first-order low-pass (rad/s), > 0;
@@ -676,14 +676,14 @@ def filtered_difference(x, period, cutoff=math.inf):
     Raises
     ------
     ValueError
-        If ``x`` is not 1-D and finite, or ``period`` / ``cutoff`` is out of
+        If ``x`` is not 1-D and finite, or ``time_step`` / ``cutoff`` is out of
         range.
 
     Notes
     -----
     Bit-identical to :class:`FilteredDifference` stepped over ``x``.
     """
-    T, alpha = _smoothing_coefficient(period, cutoff)
+    T, alpha = _smoothing_coefficient(time_step, cutoff)
     x = np.asarray(x, dtype=float)
     if x.ndim != 1:
         raise ValueError(f"x must be 1-D; got shape {x.shape}")
@@ -699,7 +699,7 @@ def filtered_difference(x, period, cutoff=math.inf):
 filtered_difference.__doc__ += _FILTER_NOTES
 
 
-def rmse_percent(force, predicted_force, period, in_contact=None, exclude_sec=0.2):
+def rmse_percent(force, predicted_force, time_step, in_contact=None, exclude_sec=0.2):
     """Relative RMS force prediction error in percent (RMSE%, §7.4.5 and §7.6).
 
     Parameters
@@ -709,7 +709,7 @@ def rmse_percent(force, predicted_force, period, in_contact=None, exclude_sec=0.
     predicted_force : array_like
         Prediction ``F̂_k`` (N), shape ``(N,)``; for an online estimator the
         a-priori prediction, i.e. ``force − ContactEstimateRun.prediction_error``.
-    period : float
+    time_step : float
         Sample period ``T`` (s), > 0.
     in_contact : array_like of bool or None
         Samples in contact, shape ``(N,)``; ``None`` means all.
@@ -752,9 +752,9 @@ def rmse_percent(force, predicted_force, period, in_contact=None, exclude_sec=0.
             "force and predicted_force must be 1-D of one shape; "
             f"got {f.shape}, {fh.shape}"
         )
-    T = float(period)
+    T = float(time_step)
     if not (math.isfinite(T) and T > 0):
-        raise ValueError(f"period must be finite and > 0 (s); got {period!r}")
+        raise ValueError(f"time_step must be finite and > 0 (s); got {time_step!r}")
     exclude = _check_nonnegative("exclude_sec", exclude_sec, "s")
     contact = (
         np.ones(f.size, bool) if in_contact is None else np.asarray(in_contact, bool)

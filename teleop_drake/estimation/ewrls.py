@@ -62,7 +62,7 @@ class ExponentialForgetting:
     with ``k`` the number of samples since the estimator started (or was
     reset, or restarted the schedule); the first sample uses ``λ_0``. The
     thesis uses ``λ = 1 − 0.01 exp(−5 (t − 2))`` with identification starting
-    at ``t = 2 s``: ``initial = 0.99``, ``rate = 5`` 1/s and ``period`` the
+    at ``t = 2 s``: ``initial = 0.99``, ``rate = 5`` 1/s and ``time_step`` the
     sample period. Validated by the estimator that uses it.
 
     Parameters
@@ -71,13 +71,13 @@ class ExponentialForgetting:
         ``λ_0`` in (0, 1] (dimensionless).
     rate : float
         ``β`` ≥ 0 (1/s).
-    period : float
+    time_step : float
         Sample period ``T`` > 0 (s).
     """
 
     initial: float  # λ_0, dimensionless, (0, 1]
     rate: float  # β, 1/s, ≥ 0
-    period: float  # T, s, > 0
+    time_step: float  # T, s, > 0
 
     def factor(self, k):
         """``λ_k`` after ``k`` samples since the (re)start of the schedule.
@@ -90,9 +90,9 @@ class ExponentialForgetting:
         Returns
         -------
         float
-            ``1 − (1 − initial) exp(−rate k period)``.
+            ``1 − (1 − initial) exp(−rate k time_step)``.
         """
-        return 1.0 - (1.0 - self.initial) * math.exp(-self.rate * k * self.period)
+        return 1.0 - (1.0 - self.initial) * math.exp(-self.rate * k * self.time_step)
 
 
 def check_forgetting(forgetting_factor):
@@ -102,7 +102,7 @@ def check_forgetting(forgetting_factor):
     ----------
     forgetting_factor : float or ExponentialForgetting
         Constant ``λ_f`` in (0, 1], or a schedule whose ``initial`` is in
-        (0, 1], ``rate`` ≥ 0 (1/s) and ``period`` > 0 (s).
+        (0, 1], ``rate`` ≥ 0 (1/s) and ``time_step`` > 0 (s).
     """
     if isinstance(forgetting_factor, ExponentialForgetting):
         return ExponentialForgetting(
@@ -116,9 +116,9 @@ def check_forgetting(forgetting_factor):
             rate=check_interval(
                 "forgetting_factor.rate", forgetting_factor.rate, 0.0, math.inf, unit="1/s"
             ),
-            period=check_interval(
-                "forgetting_factor.period",
-                forgetting_factor.period,
+            time_step=check_interval(
+                "forgetting_factor.time_step",
+                forgetting_factor.time_step,
                 0.0,
                 math.inf,
                 low_open=True,

@@ -51,18 +51,18 @@ ESTIMATORS = ("ewrls", "sprls")
 _LOG_TOLERANCE = 1e-6  # |ln x| below which Γ2 has no information (x ≈ 1 m)
 
 
-def thesis_forgetting_factor(period):
+def thesis_forgetting_factor(time_step):
     """The forgetting schedule of §7.6.1, ``λ = 1 − 0.01 exp(−5 (t − 2))``.
 
     Parameters
     ----------
-    period : float
+    time_step : float
         Sample period ``T`` (s), > 0: the schedule's time base.
 
     Returns
     -------
     ExponentialForgetting
-        ``ExponentialForgetting(initial=0.99, rate=5.0, period=period)``:
+        ``ExponentialForgetting(initial=0.99, rate=5.0, time_step=time_step)``:
         ``λ_k = 1 − 0.01 exp(−5 k T)``, ``k`` counting the core's updates.
 
     Notes
@@ -72,7 +72,7 @@ def thesis_forgetting_factor(period):
     start (or the last reset), which is ``t − 2`` for the §7.6 experiments
     where the probe never leaves the material.
     """
-    return ExponentialForgetting(0.99, 5.0, period)
+    return ExponentialForgetting(0.99, 5.0, time_step)
 
 
 def log_linearisation_residual(velocity, stiffness, damping):

@@ -58,7 +58,7 @@ def contact_episodes(in_contact):
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
 
 
-def convergence_time(estimate, reference, period, band):
+def convergence_time(estimate, reference, time_step, band):
     """Time until an estimate first comes within a relative band of the truth.
 
     Parameters
@@ -67,7 +67,7 @@ def convergence_time(estimate, reference, period, band):
         Estimates over one contact episode, shape ``(M,)``.
     reference : array_like
         True values at the same samples, shape ``(M,)``, non-zero.
-    period : float
+    time_step : float
         Sample period (s).
     band : float
         Relative band, e.g. 0.10.
@@ -82,17 +82,17 @@ def convergence_time(estimate, reference, period, band):
     est = np.asarray(estimate, dtype=float)
     ref = np.asarray(reference, dtype=float)
     inside = np.flatnonzero(np.abs(est - ref) <= band * np.abs(ref))
-    return float(inside[0] * period) if inside.size else math.nan
+    return float(inside[0] * time_step) if inside.size else math.nan
 
 
-def std_after_rise(estimate, period, settle=1.0):
+def std_after_rise(estimate, time_step, settle=1.0):
     """Table 7.3's statistic: STD of an estimate once within 90 % of its final value.
 
     Parameters
     ----------
     estimate : array_like
         θ1 over the steady part of one contact episode, shape ``(M,)``.
-    period : float
+    time_step : float
         Sample period (s).
     settle : float
         Length (s) of the end segment whose median is the "final value".
@@ -106,7 +106,7 @@ def std_after_rise(estimate, period, settle=1.0):
         fewer than 3 samples remain.
     """
     est = np.asarray(estimate, dtype=float)
-    n_end = max(1, round(settle / period))
+    n_end = max(1, round(settle / time_step))
     final = float(np.median(est[-n_end:]))
     hits = np.flatnonzero(np.abs(est - final) <= 0.1 * abs(final))
     if hits.size == 0 or est.size - hits[0] < 3:
@@ -128,7 +128,7 @@ def detrended_std(t, values):
     return float(np.sqrt(np.sum(residual**2) / (v.size - 2)))
 
 
-def agreement_time(estimates, period, tolerance):
+def agreement_time(estimates, time_step, tolerance):
     """Footnote 4: time from which the estimates of all initial sets agree.
 
     Parameters
@@ -136,7 +136,7 @@ def agreement_time(estimates, period, tolerance):
     estimates : list of numpy.ndarray
         One ``(M, n_params)`` array per initial set, sampled from contact
         onset (row 0) on.
-    period : float
+    time_step : float
         Sample period (s).
     tolerance : float
         Relative spread, e.g. 0.05.
@@ -158,17 +158,17 @@ def agreement_time(estimates, period, tolerance):
     if bad[-1]:
         return math.nan
     last = np.flatnonzero(bad)
-    return float((last[-1] + 1) * period) if last.size else 0.0
+    return float((last[-1] + 1) * time_step) if last.size else 0.0
 
 
-def settling_time(estimate, period, tolerance):
+def settling_time(estimate, time_step, tolerance):
     """Time from which every parameter stays within a tolerance of its final value.
 
     Parameters
     ----------
     estimate : numpy.ndarray
         Shape ``(M, n_params)``, from contact onset (row 0) on.
-    period : float
+    time_step : float
         Sample period (s).
     tolerance : float
         Relative band about the last row, e.g. 0.05.
@@ -183,7 +183,7 @@ def settling_time(estimate, period, tolerance):
     final = est[-1]
     bad = (np.abs(est - final) > tolerance * np.abs(final)).any(axis=1)
     last = np.flatnonzero(bad)
-    return float((last[-1] + 1) * period) if last.size else 0.0
+    return float((last[-1] + 1) * time_step) if last.size else 0.0
 
 
 def convergence_iterations(estimate, truth, start, end, criterion, old_value):

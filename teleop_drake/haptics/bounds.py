@@ -141,14 +141,14 @@ def _one_minus_zinv(theta):
 
 
 # ------------------------------------------------------- walls, H(z), Hv(z)
-def digital_integrator(z, period, method="backward_difference"):
+def digital_integrator(z, time_step, method="backward_difference"):
     r"""Digital integrator ``I(z)`` relating ``Hv = H I`` (Appendix C, (C.2)).
 
     Parameters
     ----------
     z : array_like of complex
         Points of the z-plane (any shape, nonzero).
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
     method : {"backward_difference", "tustin"}
         ``"backward_difference"``: ``I = T/(1 − z⁻¹)``,
@@ -168,7 +168,7 @@ def digital_integrator(z, period, method="backward_difference"):
     walls printed in §6.3.4: ``K T/(1 − z⁻¹) + B`` and
     ``(T/2) K (1 + z⁻¹)/(1 − z⁻¹) + B``.
     """
-    t = check_period(period)
+    t = check_period(time_step)
     check_choice("method", method, METHODS)
     zi = _check_z(z)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -185,7 +185,7 @@ def _check_z(z):
 
 
 def virtual_wall_transfer_function(
-    z, stiffness, damping, period, *, sampling="position", method="backward_difference"
+    z, stiffness, damping, time_step, *, sampling="position", method="backward_difference"
 ):
     r"""Discrete damper–spring wall ``H(z)`` (position) or ``Hv(z)`` (velocity), §6.3.
 
@@ -198,7 +198,7 @@ def virtual_wall_transfer_function(
         Wall stiffness ``K`` in N/m (≥ 0).
     damping : float or array_like
         Wall damping ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
     sampling : {"position", "velocity"}
         Signal the wall acts on: the sampled position (fig. 6.1) or the
@@ -234,7 +234,7 @@ def virtual_wall_transfer_function(
     §6.3.5 prints ``Hv = K + B(1 − z⁻¹)/T`` for the BD case. That is the
     position wall: (6.20) follows only from ``H_{v,BD}`` above.
     """
-    t = check_period(period)
+    t = check_period(time_step)
     check_choice("sampling", sampling, SAMPLINGS)
     check_choice("method", method, METHODS)
     k = check_nonnegative("stiffness", stiffness, "N/m")
@@ -249,7 +249,7 @@ def virtual_wall_transfer_function(
 
 
 def virtual_wall_frequency_response(
-    omega, stiffness, damping, period, *, sampling="position", method="backward_difference"
+    omega, stiffness, damping, time_step, *, sampling="position", method="backward_difference"
 ):
     r"""Wall response ``H(e^{jωT})`` or ``Hv(e^{jωT})`` on ω ∈ (0, π/T].
 
@@ -261,14 +261,14 @@ def virtual_wall_frequency_response(
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``; broadcast with
+        Frequencies in rad/s, in ``(0, π/time_step]``; broadcast with
         ``stiffness`` and ``damping`` (frequency first: pass
         ``omega[:, None]`` to sweep a parameter along the second axis).
     stiffness : float or array_like
         Wall stiffness ``K`` in N/m (≥ 0).
     damping : float or array_like
         Wall damping ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
     sampling : {"position", "velocity"}
         Sampled signal (figs. 6.1, 6.4).
@@ -288,7 +288,7 @@ def virtual_wall_frequency_response(
     wall is ``K + j·(2B/T)·tan(π/2)``, which is huge but finite in floating point. Its
     product with ``1 − e^{−jπ}`` still has the right real part.
     """
-    t = check_period(period)
+    t = check_period(time_step)
     check_choice("sampling", sampling, SAMPLINGS)
     check_choice("method", method, METHODS)
     w = check_omega(omega, t)
@@ -306,14 +306,14 @@ def virtual_wall_frequency_response(
 
 
 # ----------------------------------------------- sampler model, r(jω), sums
-def aliasing_sum(omega, period, power):
+def aliasing_sum(omega, time_step, power):
     r"""Closed form of the alias sum ``Σn 1/(ω + n ωs)^p``, ``ωs = 2π/T``.
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
-    period : float
+        Frequencies in rad/s, in ``(0, π/time_step]``.
+    time_step : float
         Sampling period ``T`` in s (> 0).
     power : {1, 2}
         ``2`` for position sampling (Colgate's sum behind (6.4)), ``1`` for
@@ -343,7 +343,7 @@ def aliasing_sum(omega, period, power):
     ``2ω/(ωs²(N + ½))``. The approximate (``1/T``) sampler keeps only
     ``n = 0``: ``1/ω²`` and ``1/ω``.
     """
-    t = check_period(period)
+    t = check_period(time_step)
     w = check_omega(omega, t)
     if power not in (1, 2):
         raise ValueError(f"power must be 1 (velocity sampling) or 2 (position sampling); got {power!r}")
@@ -353,7 +353,7 @@ def aliasing_sum(omega, period, power):
     return 0.5 * t / np.tan(half)
 
 
-def rotation_scaling_factor(omega, period, *, sampling="position", model="accurate"):
+def rotation_scaling_factor(omega, time_step, *, sampling="position", model="accurate"):
     r"""Factor ``r(jω)`` with region of ``G*(jω)`` = ``r(jω) R1`` ((C.5)–(C.9)).
 
     ``R1`` is Colgate's disk of ``[m s + b + Zh]⁻¹`` over passive ``Zh``:
@@ -362,8 +362,8 @@ def rotation_scaling_factor(omega, period, *, sampling="position", model="accura
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
-    period : float
+        Frequencies in rad/s, in ``(0, π/time_step]``.
+    time_step : float
         Sampling period ``T`` in s (> 0).
     sampling : {"position", "velocity"}
         Sampled signal (figs. 6.1, 6.4).
@@ -392,7 +392,7 @@ def rotation_scaling_factor(omega, period, *, sampling="position", model="accura
     with ``S_p`` from :func:`aliasing_sum` (accurate) or ``1/ω^p``
     (approximate). The velocity form is (C.9).
     """
-    t = check_period(period)
+    t = check_period(time_step)
     check_choice("sampling", sampling, SAMPLINGS)
     check_choice("model", model, MODELS)
     w = check_omega(omega, t)
@@ -402,7 +402,7 @@ def rotation_scaling_factor(omega, period, *, sampling="position", model="accura
     return (-q if sampling == "position" else -1j * q) * s / t
 
 
-def general_condition(omega, wall_response, period, *, sampling="position", model="accurate"):
+def general_condition(omega, wall_response, time_step, *, sampling="position", model="accurate"):
     r"""Minimum ``b`` from the general condition, ``b > −Re{r(jω) H(e^{jωT})}``.
 
     Use it for any wall response. For the damper–spring walls of ch. 6 use
@@ -411,11 +411,11 @@ def general_condition(omega, wall_response, period, *, sampling="position", mode
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     wall_response : array_like of complex
         ``H(e^{jωT})`` in N/m (position sampling) or ``Hv(e^{jωT})`` in
         N·s/m (velocity sampling), broadcastable against ``omega``.
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
     sampling : {"position", "velocity"}
         Sampled signal (figs. 6.1, 6.4).
@@ -442,22 +442,22 @@ def general_condition(omega, wall_response, period, *, sampling="position", mode
     For ``b > 0``, ``|x/(2b + x)| < 1 ⇔ Re x > −b`` with ``x = r H``. This is
     (C.10) and Colgate's small-gain test, see :func:`small_gain_satisfied`.
     """
-    r = rotation_scaling_factor(omega, period, sampling=sampling, model=model)
+    r = rotation_scaling_factor(omega, time_step, sampling=sampling, model=model)
     h = np.asarray(wall_response, dtype=complex)
     r = r.reshape(r.shape + (1,) * max(h.ndim - r.ndim, 0))
     return -np.real(r * h)
 
 
-def eq_6_4(omega, wall_response, period):
+def eq_6_4(omega, wall_response, time_step):
     """General condition (6.4): position sampling, accurate sampler model.
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     wall_response : array_like of complex
         ``H(e^{jωT})`` in N/m.
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
 
     Returns
@@ -465,19 +465,19 @@ def eq_6_4(omega, wall_response, period):
     ndarray of float
         ``T/(2(1 − cos ωT)) Re{(1 − e^{−jωT}) H}`` in N·s/m.
     """
-    return general_condition(omega, wall_response, period, sampling="position", model="accurate")
+    return general_condition(omega, wall_response, time_step, sampling="position", model="accurate")
 
 
-def eq_6_9(omega, wall_response, period):
+def eq_6_9(omega, wall_response, time_step):
     """General condition (6.9): position sampling, approximate (``1/T``) sampler.
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     wall_response : array_like of complex
         ``H(e^{jωT})`` in N/m.
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
 
     Returns
@@ -485,19 +485,19 @@ def eq_6_9(omega, wall_response, period):
     ndarray of float
         ``Re{(1 − e^{−jωT}) H} / (T ω²)`` in N·s/m.
     """
-    return general_condition(omega, wall_response, period, sampling="position", model="approximate")
+    return general_condition(omega, wall_response, time_step, sampling="position", model="approximate")
 
 
-def eq_6_13(omega, wall_response, period):
+def eq_6_13(omega, wall_response, time_step):
     """General condition (6.13) (Theorem 7): velocity sampling, accurate sampler.
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     wall_response : array_like of complex
         ``Hv(e^{jωT})`` in N·s/m.
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
 
     Returns
@@ -505,19 +505,19 @@ def eq_6_13(omega, wall_response, period):
     ndarray of float
         ``½ cot(ωT/2) Re{j (1 − e^{−jωT}) Hv}`` in N·s/m.
     """
-    return general_condition(omega, wall_response, period, sampling="velocity", model="accurate")
+    return general_condition(omega, wall_response, time_step, sampling="velocity", model="accurate")
 
 
-def eq_6_19(omega, wall_response, period):
+def eq_6_19(omega, wall_response, time_step):
     """General condition (6.19): velocity sampling, approximate (``1/T``) sampler.
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     wall_response : array_like of complex
         ``Hv(e^{jωT})`` in N·s/m.
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
 
     Returns
@@ -525,11 +525,11 @@ def eq_6_19(omega, wall_response, period):
     ndarray of float
         ``Re{j (1 − e^{−jωT}) Hv} / (T ω)`` in N·s/m.
     """
-    return general_condition(omega, wall_response, period, sampling="velocity", model="approximate")
+    return general_condition(omega, wall_response, time_step, sampling="velocity", model="approximate")
 
 
 def minimum_device_damping(
-    omega, stiffness, damping, period, sampling="position", method="backward_difference",
+    omega, stiffness, damping, time_step, sampling="position", method="backward_difference",
     model="accurate",
 ):
     r"""Minimum device damping ``b(ω)`` for stability against all passive operators.
@@ -540,14 +540,14 @@ def minimum_device_damping(
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``. Broadcast with
+        Frequencies in rad/s, in ``(0, π/time_step]``. Broadcast with
         ``stiffness`` and ``damping`` (frequency first: ``omega[:, None]``
         against a row of ``K`` gives shape ``(n_omega, n_K)``).
     stiffness : float or array_like
         Wall stiffness ``K`` in N/m (≥ 0).
     damping : float or array_like
         Wall damping ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
     sampling : {"position", "velocity"}
         Sampled signal (figs. 6.1, 6.4).
@@ -582,15 +582,15 @@ def minimum_device_damping(
     45.0
     """
     h = virtual_wall_frequency_response(
-        omega, stiffness, damping, period, sampling=sampling, method=method
+        omega, stiffness, damping, time_step, sampling=sampling, method=method
     )
     w = np.asarray(omega, dtype=float)
-    r = rotation_scaling_factor(w, period, sampling=sampling, model=model)
+    r = rotation_scaling_factor(w, time_step, sampling=sampling, model=model)
     return -np.real(r * h)
 
 
 def small_gain_satisfied(
-    device_damping, omega, stiffness, damping, period, sampling="position",
+    device_damping, omega, stiffness, damping, time_step, sampling="position",
     method="backward_difference", model="accurate",
 ):
     r"""Evaluate the small-gain test ``|r H / (2b + r H)| < 1`` literally, (C.10).
@@ -604,12 +604,12 @@ def small_gain_satisfied(
     device_damping : float
         Device damping ``b`` in N·s/m (> 0).
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         Wall stiffness ``K`` in N/m (≥ 0).
     damping : float or array_like
         Wall damping ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
     sampling : {"position", "velocity"}
         Sampled signal.
@@ -627,9 +627,9 @@ def small_gain_satisfied(
     if not np.isfinite(bd) or bd <= 0.0:
         raise ValueError(f"device_damping must be finite and > 0 N·s/m; got {device_damping!r}")
     h = virtual_wall_frequency_response(
-        omega, stiffness, damping, period, sampling=sampling, method=method
+        omega, stiffness, damping, time_step, sampling=sampling, method=method
     )
-    x = rotation_scaling_factor(omega, period, sampling=sampling, model=model) * h
+    x = rotation_scaling_factor(omega, time_step, sampling=sampling, model=model) * h
     return np.abs(x) < np.abs(2.0 * bd + x)
 
 
@@ -704,7 +704,7 @@ def _position_bd_approximate_sup(k, b, t):
 
 
 def worst_case_device_damping(
-    stiffness, damping, period, sampling="position", method="backward_difference",
+    stiffness, damping, time_step, sampling="position", method="backward_difference",
     model="accurate",
 ):
     r"""Frequency-independent bound: ``sup`` of :func:`minimum_device_damping` on (0, π/T].
@@ -715,7 +715,7 @@ def worst_case_device_damping(
         Wall stiffness ``K`` in N/m (≥ 0).
     damping : float
         Wall damping ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         Sampling period ``T`` in s (> 0).
     sampling : {"position", "velocity"}
         Sampled signal.
@@ -751,7 +751,7 @@ def worst_case_device_damping(
     implied by it (``KT/2 − B`` after (6.12), (6.17) and (6.22)). No case is
     unbounded.
     """
-    k, b, t = check_scalar_wall(stiffness, damping, period)
+    k, b, t = check_scalar_wall(stiffness, damping, time_step)
     check_choice("sampling", sampling, SAMPLINGS)
     check_choice("method", method, METHODS)
     check_choice("model", model, MODELS)

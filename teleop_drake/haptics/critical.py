@@ -153,14 +153,14 @@ class StabilityIntervalWarning(RuntimeWarning):
 
 
 
-def _increments(b, device_mass, stiffness, damping, period, sampling, method, operator):
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, sampling, method,
+def _increments(b, device_mass, stiffness, damping, time_step, sampling, method, operator):
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method,
                                  operator)
     b = check_real("b", b, low=0.0, unit="N·s/m")
     return np.linalg.eigvals(loop_increment(b, m, wall, operator))
 
 
-def closed_loop_eigenvalues(b, device_mass, stiffness, damping, period, sampling, method,
+def closed_loop_eigenvalues(b, device_mass, stiffness, damping, time_step, sampling, method,
                             operator=None):
     """Eigenvalues of the exact ZOH-discretised loop, structural ``z = 1`` modes removed.
 
@@ -172,7 +172,7 @@ def closed_loop_eigenvalues(b, device_mass, stiffness, damping, period, sampling
         ``m`` (kg, > 0).
     stiffness, damping : float
         Virtual ``K`` (N/m, ≥ 0) and ``B`` (N·s/m, finite).
-    period : float
+    time_step : float
         ``T`` (s, > 0).
     sampling : {"position", "velocity"}
     method : {"backward_difference", "tustin"}
@@ -185,17 +185,17 @@ def closed_loop_eigenvalues(b, device_mass, stiffness, damping, period, sampling
         ``n`` = device states + wall state (if it reaches the force) − deflated
         drift modes (module docstring).
     """
-    return 1.0 + _increments(b, device_mass, stiffness, damping, period, sampling, method,
+    return 1.0 + _increments(b, device_mass, stiffness, damping, time_step, sampling, method,
                              operator)
 
 
-def closed_loop_spectral_radius(b, device_mass, stiffness, damping, period, sampling, method,
+def closed_loop_spectral_radius(b, device_mass, stiffness, damping, time_step, sampling, method,
                                 operator=None):
     """Spectral radius of the exact ZOH-discretised loop (module docstring).
 
     Parameters
     ----------
-    b, device_mass, stiffness, damping, period, sampling, method, operator
+    b, device_mass, stiffness, damping, time_step, sampling, method, operator
         As in :func:`closed_loop_eigenvalues`: ``b`` and ``m`` of the device
         (N·s/m, kg), the wall's ``K`` (N/m), ``B`` (N·s/m) and ``T`` (s), the
         sampled signal, the wall's discretisation, and the grasping hand.
@@ -207,16 +207,16 @@ def closed_loop_spectral_radius(b, device_mass, stiffness, damping, period, samp
         equilibrium family of velocity-sampled walls) if and only if
         ``ρ < 1``.
     """
-    mu = _increments(b, device_mass, stiffness, damping, period, sampling, method, operator)
+    mu = _increments(b, device_mass, stiffness, damping, time_step, sampling, method, operator)
     return 1.0 + radius_minus_one(mu)
 
 
-def damping_scale(stiffness, damping, period, device_mass):
+def damping_scale(stiffness, damping, time_step, device_mass):
     """The damping scale of the scans: Colgate's ``KT/2 + |B|`` (6.6).
 
     Parameters
     ----------
-    stiffness, damping, period, device_mass : float
+    stiffness, damping, time_step, device_mass : float
         ``K`` (N/m), ``B`` (N·s/m), ``T`` (s), ``m`` (kg).
 
     Returns
@@ -224,8 +224,8 @@ def damping_scale(stiffness, damping, period, device_mass):
     float
         ``KT/2 + |B|``, or ``10⁻³ m/T`` if that is zero (no wall) (N·s/m).
     """
-    s = float(stiffness) * float(period) / 2.0 + abs(float(damping))
-    return s if s > 0 else 1e-3 * float(device_mass) / float(period)
+    s = float(stiffness) * float(time_step) / 2.0 + abs(float(damping))
+    return s if s > 0 else 1e-3 * float(device_mass) / float(time_step)
 
 
 @dataclass
@@ -394,7 +394,7 @@ def critical_damping_scan(rate, grid, *, solver, resolution, rtol, check_interva
     return result(float(b_star), (float(lo), float(hi)), runs, interval)
 
 
-def critical_device_damping(device_mass, stiffness, damping, period, sampling, method,
+def critical_device_damping(device_mass, stiffness, damping, time_step, sampling, method,
                             operator=None, *, rtol=1e-10, b_max=None, check_interval=True,
                             full_output=False):
     """Smallest device damping ``b ≥ 0`` for which the exact sampled loop is asymptotically stable.
@@ -405,7 +405,7 @@ def critical_device_damping(device_mass, stiffness, damping, period, sampling, m
         ``m`` (kg, > 0).
     stiffness, damping : float
         Virtual ``K`` (N/m, ≥ 0) and ``B`` (N·s/m).
-    period : float
+    time_step : float
         ``T`` (s, > 0).
     sampling : {"position", "velocity"}
     method : {"backward_difference", "tustin"}
@@ -449,27 +449,27 @@ def critical_device_damping(device_mass, stiffness, damping, period, sampling, m
     :class:`StabilityIntervalWarning` is issued.
     """
     start = time.perf_counter()
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, sampling, method,
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method,
                                  operator)
-    scale = damping_scale(wall.stiffness, wall.damping, wall.period, m)
+    scale = damping_scale(wall.stiffness, wall.damping, wall.time_step, m)
     b_max = 1e4 * scale if b_max is None else check_real("b_max", b_max, low=0.0, strict=True,
                                                     unit="N·s/m")
     rtol = check_real("rtol", rtol, low=0.0, strict=True)
 
     def rate(b):
-        mu = _increments(b, m, wall.stiffness, wall.damping, wall.period, sampling, method,
+        mu = _increments(b, m, wall.stiffness, wall.damping, wall.time_step, sampling, method,
                          operator)
         return radius_minus_one(mu) + STABILITY_MARGIN
 
     moving = device_state_space(m, 0.0, operator).moving_mass
     out = critical_damping_scan(
         rate, scale * 2.0 ** (np.arange(-160, 1000) / 8.0), solver="eigenvalue",
-        resolution=10 * STABILITY_MARGIN * 2 * moving / float(wall.period), rtol=rtol,
+        resolution=10 * STABILITY_MARGIN * 2 * moving / float(wall.time_step), rtol=rtol,
         check_interval=bool(check_interval), b_max=b_max, margin=STABILITY_MARGIN, start=start)
     return out if full_output else out.damping
 
 
-def released_position_bd_threshold(device_mass, stiffness, damping, period):
+def released_position_bd_threshold(device_mass, stiffness, damping, time_step):
     """Critical damping of the released, position-sampled BD wall, from the Jury test.
 
     Parameters
@@ -478,7 +478,7 @@ def released_position_bd_threshold(device_mass, stiffness, damping, period):
         ``m`` (kg, > 0).
     stiffness, damping : float
         ``K`` (N/m, ≥ 0), ``B`` (N·s/m).
-    period : float
+    time_step : float
         ``T`` (s, > 0).
 
     Returns
@@ -489,9 +489,9 @@ def released_position_bd_threshold(device_mass, stiffness, damping, period):
         boundary ``a₃² − a₀² = a₃ a₁ − a₀ a₂``, a complex pair is on the unit
         circle. Returns 0 if ``b → 0⁺`` is already stable.
     """
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, "position",
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, "position",
                              "backward_difference", None)
-    K, B, T = float(wall.stiffness), float(wall.damping), float(wall.period)
+    K, B, T = float(wall.stiffness), float(wall.damping), float(wall.time_step)
 
     def margins(b):
         delta = b * T / m
@@ -521,7 +521,7 @@ def released_position_bd_threshold(device_mass, stiffness, damping, period):
     return float(brentq(lambda b: margins(b)[worst], lo, hi, xtol=1e-300, rtol=1e-13))
 
 
-def released_velocity_threshold(device_mass, stiffness, damping, period, method):
+def released_velocity_threshold(device_mass, stiffness, damping, time_step, method):
     """Critical damping of the released, velocity-sampled wall, in closed form (module docstring).
 
     Parameters
@@ -530,7 +530,7 @@ def released_velocity_threshold(device_mass, stiffness, damping, period, method)
         ``m`` (kg, > 0).
     stiffness, damping : float
         ``K`` (N/m, ≥ 0), ``B`` (N·s/m, ≥ 0).
-    period : float
+    time_step : float
         ``T`` (s, > 0).
     method : {"backward_difference", "tustin"}
 
@@ -543,8 +543,8 @@ def released_velocity_threshold(device_mass, stiffness, damping, period, method)
         else 0 (N·s/m). A result of 0 means ``b → 0⁺`` is stable. The loop is
         marginal at ``b = 0`` itself when ``B = 0``.
     """
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, "velocity", method, None)
-    K, B, T = float(wall.stiffness), float(wall.damping), float(wall.period)
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, "velocity", method, None)
+    K, B, T = float(wall.stiffness), float(wall.damping), float(wall.time_step)
     if B < 0:
         raise ValueError(f"damping must be ≥ 0 for the closed form; got {B!r}")
 
@@ -560,7 +560,7 @@ def released_velocity_threshold(device_mass, stiffness, damping, period, method)
     return max(K * T / 2 - B, fixed_point(B))
 
 
-def worst_passive_operator(b, device_mass, stiffness, damping, period, sampling, method, *,
+def worst_passive_operator(b, device_mass, stiffness, damping, time_step, sampling, method, *,
                            seed=0, harmonics=4, n_random=8, max_hand_mass=2.0,
                            min_hand_damping=1e-4, maxiter=800):
     """Search for the passive hand ``Zh = mh s + bh + kh/s`` that maximises ``ρ`` at ``b``.
@@ -569,7 +569,7 @@ def worst_passive_operator(b, device_mass, stiffness, damping, period, sampling,
     ----------
     b : float
         Device damping (N·s/m, ≥ 0).
-    device_mass, stiffness, damping, period, sampling, method
+    device_mass, stiffness, damping, time_step, sampling, method
         As in :func:`closed_loop_eigenvalues`.
     seed : int
         Seed of the random starting points (``numpy.random.default_rng``).
@@ -607,19 +607,19 @@ def worst_passive_operator(b, device_mass, stiffness, damping, period, sampling,
     A radius above 1 proves that the bound tested is not robust; a radius
     below 1 is evidence, not proof, that it is.
     """
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, period, sampling, method, None)
+    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method, None)
     b = check_real("b", b, low=0.0, unit="N·s/m")
     mh_max = check_real("max_hand_mass", max_hand_mass, low=1e-4, strict=True, unit="kg")
     bh_min = check_real("min_hand_damping", min_hand_damping, low=0.0, strict=True, unit="N·s/m")
     harmonics, n_random, maxiter = int(harmonics), int(n_random), int(maxiter)
     if harmonics < 1 or n_random < 0 or maxiter < 1:
         raise ValueError("need harmonics ≥ 1, n_random ≥ 0, maxiter ≥ 1")
-    wn = math.pi / float(wall.period)
+    wn = math.pi / float(wall.time_step)
     lo = np.array([-4.0, math.log10(bh_min), -2.0])
     hi = np.array([math.log10(mh_max), 3.0, math.log10((m + mh_max) * (2 * harmonics * wn) ** 2)])
     if np.any(hi <= lo):
         raise ValueError("empty search box: raise max_hand_mass or lower min_hand_damping")
-    args = (m, wall.stiffness, wall.damping, wall.period, sampling, method)
+    args = (m, wall.stiffness, wall.damping, wall.time_step, sampling, method)
 
     def radius(p):
         mh, bh, kh = 10.0 ** np.clip(p, lo, hi)

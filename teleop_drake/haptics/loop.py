@@ -55,14 +55,14 @@ __all__ = [
 ]
 
 
-def check_sampled_loop(device_mass, stiffness, damping, period, sampling, method, operator):
+def check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method, operator):
     """Validate one loop's parameters; return ``(m, VirtualWallConfig)``.
 
     Parameters
     ----------
     device_mass : float
         ``m`` (kg, > 0).
-    stiffness, damping, period : float
+    stiffness, damping, time_step : float
         The wall's ``K`` (N/m, ≥ 0), ``B`` (N·s/m, finite), ``T`` (s, > 0).
     sampling : {"position", "velocity"}
     method : {"backward_difference", "tustin"}
@@ -77,7 +77,7 @@ def check_sampled_loop(device_mass, stiffness, damping, period, sampling, method
         ``operator`` of another type.
     """
     m = check_real("device_mass", device_mass, low=0.0, strict=True, unit="kg")
-    wall = VirtualWallConfig(stiffness, damping, period, sampling, method)
+    wall = VirtualWallConfig(stiffness, damping, time_step, sampling, method)
     wall_difference_equation(wall)   # validates K, B, T, sampling, method
     if operator is not None and not isinstance(operator, (OperatorConfig, TransferFunction)):
         raise TypeError("operator must be None, OperatorConfig or a TransferFunction impedance; "
@@ -85,7 +85,7 @@ def check_sampled_loop(device_mass, stiffness, damping, period, sampling, method
     return m, wall
 
 
-def zoh_increment(A, B, period):
+def zoh_increment(A, B, time_step):
     """``(Φ − I, Γ)`` of the ZOH discretisation of ``ẋ = A x + B F`` at period ``T``.
 
     Parameters
@@ -93,7 +93,7 @@ def zoh_increment(A, B, period):
     A : ndarray, shape (n, n)
     B : ndarray, shape (n, 1)
         Input: the held force ``F`` (N).
-    period : float
+    time_step : float
         ``T`` (s, > 0).
 
     Returns
@@ -106,7 +106,7 @@ def zoh_increment(A, B, period):
     n = A.shape[0]
     aug = np.zeros((2 * n, 2 * n))
     aug[:n, :n], aug[:n, n:] = A, np.eye(n)
-    psi = expm(aug * period)[:n, n:]
+    psi = expm(aug * time_step)[:n, n:]
     return A @ psi, psi @ B
 
 
@@ -128,12 +128,12 @@ def _phi(x):
     return phi1, np.where(small, series, phi2)
 
 
-def released_zoh_increment(mass, damping, period, *, increment=True):
+def released_zoh_increment(mass, damping, time_step, *, increment=True):
     """:func:`zoh_increment` of the released device ``1/(m s² + b s)``, in closed form.
 
     Parameters
     ----------
-    mass, damping, period : float or array_like
+    mass, damping, time_step : float or array_like
         ``m`` (kg, > 0), ``b`` (N·s/m), ``T`` (s, > 0); they broadcast to a
         batch shape ``(...)``.
     increment : bool
@@ -149,7 +149,7 @@ def released_zoh_increment(mass, damping, period, *, increment=True):
         ``Φ − I = [[0, T φ1], [0, x φ1]]`` and ``Γ = [T² φ2, T φ1]ᵀ / m``
         (the ``expm`` of the augmented matrix, by hand).
     """
-    m, b, t = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (mass, damping, period)))
+    m, b, t = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (mass, damping, time_step)))
     x = -b * t / m
     phi1, phi2 = _phi(x)
     dphi = np.zeros(m.shape + (2, 2))
@@ -229,9 +229,9 @@ def loop_increment(b, m, wall, operator):
         (:mod:`teleop_drake.haptics.critical`).
     """
     model = device_state_space(m, b, operator)
-    dphi, gamma = zoh_increment(model.A, model.B, wall.period)
+    dphi, gamma = zoh_increment(model.A, model.B, wall.time_step)
     coefficients = wall_coefficients(float(wall.stiffness), float(wall.damping),
-                                     float(wall.period), wall.sampling, wall.method)
+                                     float(wall.time_step), wall.sampling, wall.method)
     c_y = model.C[0:1] if wall.sampling == "position" else model.C[1:2]
     D = closed_loop_increment(dphi, gamma, c_y, coefficients)
     if coefficients[2] == 0.0:

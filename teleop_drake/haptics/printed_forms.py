@@ -54,8 +54,8 @@ __all__ = [
 ]
 
 
-def _printed_args(omega, stiffness, damping, period):
-    t = check_period(period)
+def _printed_args(omega, stiffness, damping, time_step):
+    t = check_period(time_step)
     w = check_omega(omega, t)
     k = check_nonnegative("stiffness", stiffness, "N/m")
     b = check_nonnegative("damping", damping, "N·s/m")
@@ -66,18 +66,18 @@ def _sinc2_half(theta):
     return np.sinc(theta / (2 * np.pi)) ** 2  # [sin(θ/2)/(θ/2)]²
 
 
-def eq_6_5(omega, stiffness, damping, period):
+def eq_6_5(omega, stiffness, damping, time_step):
     """Printed (6.5): position, BD, accurate, ``b > KT/2 − B cos ωT``. Correct.
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``; broadcast with the rest.
+        Frequencies in rad/s, in ``(0, π/time_step]``; broadcast with the rest.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -85,23 +85,23 @@ def eq_6_5(omega, stiffness, damping, period):
     ndarray of float
         Required ``b`` in N·s/m.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return 0.5 * k * t - b * np.cos(th)
 
 
-def eq_6_6(omega, stiffness, damping, period):
+def eq_6_6(omega, stiffness, damping, time_step):
     """Printed (6.6): worst case of (6.5), ``b > KT/2 + B``. Correct (sup at ω = π/T).
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]`` (the bound is constant;
+        Frequencies in rad/s, in ``(0, π/time_step]`` (the bound is constant;
         ``omega`` only sets the output shape).
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -109,11 +109,11 @@ def eq_6_6(omega, stiffness, damping, period):
     ndarray of float
         ``KT/2 + B`` in N·s/m, broadcast shape.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return 0.5 * k * t + b + 0.0 * th
 
 
-def eq_6_7(omega, stiffness, damping, period):
+def eq_6_7(omega, stiffness, damping, time_step):
     """Printed (6.7): position, Tustin, accurate, ``b > KT/2 − B``. Correct.
 
     The intermediate ``B sin²(ωT)/(1 − cos²(ωT))`` equals ``B`` identically
@@ -122,12 +122,12 @@ def eq_6_7(omega, stiffness, damping, period):
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]`` (sets the output shape).
+        Frequencies in rad/s, in ``(0, π/time_step]`` (sets the output shape).
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -135,11 +135,11 @@ def eq_6_7(omega, stiffness, damping, period):
     ndarray of float
         ``KT/2 − B`` in N·s/m, broadcast shape.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return 0.5 * k * t - b + 0.0 * th
 
 
-def eq_6_10(omega, stiffness, damping, period):
+def eq_6_10(omega, stiffness, damping, time_step):
     """Printed (6.10) as printed: ``[sin(ωT/2)/(ωT/2)]² KT/2 − B cos ωT``. Wrong.
 
     Claims to simplify (6.9) for the BD position wall. The factor belongs on the
@@ -149,12 +149,12 @@ def eq_6_10(omega, stiffness, damping, period):
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -162,22 +162,22 @@ def eq_6_10(omega, stiffness, damping, period):
     ndarray of float
         Required ``b`` in N·s/m as printed.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return _sinc2_half(th) * 0.5 * k * t - b * np.cos(th)
 
 
-def eq_6_10_corrected(omega, stiffness, damping, period):
+def eq_6_10_corrected(omega, stiffness, damping, time_step):
     """Corrected (6.10): ``[sin(ωT/2)/(ωT/2)]² (KT/2 − B cos ωT)``, equal to (6.9).
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -191,11 +191,11 @@ def eq_6_10_corrected(omega, stiffness, damping, period):
     Dividing by ``Tω² = θ²/T`` and using ``1 − cos θ = 2 sin²(θ/2)`` gives
     the form above.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return _sinc2_half(th) * (0.5 * k * t - b * np.cos(th))
 
 
-def eq_6_12(omega, stiffness, damping, period):
+def eq_6_12(omega, stiffness, damping, time_step):
     """Printed (6.12) as printed: ``[sin(ωT/2)/(ωT/2)]² KT/2 − B``. Wrong.
 
     Claims to simplify (6.9)/(6.11) for the Tustin position wall. The factor belongs
@@ -205,12 +205,12 @@ def eq_6_12(omega, stiffness, damping, period):
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -218,22 +218,22 @@ def eq_6_12(omega, stiffness, damping, period):
     ndarray of float
         Required ``b`` in N·s/m as printed.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return _sinc2_half(th) * 0.5 * k * t - b
 
 
-def eq_6_12_corrected(omega, stiffness, damping, period):
+def eq_6_12_corrected(omega, stiffness, damping, time_step):
     """Corrected (6.12): ``[sin(ωT/2)/(ωT/2)]² (KT/2 − B)``, equal to (6.9).
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -246,11 +246,11 @@ def eq_6_12_corrected(omega, stiffness, damping, period):
     ``Re{(1 − e^{−jθ}) j tan(θ/2)} = −(1 − cos θ)``, so
     ``Re{(1 − e^{−jθ}) H_T} = (1 − cos θ)(K − 2B/T)``.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return _sinc2_half(th) * (0.5 * k * t - b)
 
 
-def eq_6_15(omega, stiffness, damping, period):
+def eq_6_15(omega, stiffness, damping, time_step):
     """Printed (6.15): velocity, BD, accurate, ``b > −B cos²(ωT/2)``. Correct.
 
     It does not depend on ``K``. Its supremum is 0 at ω = π/T, so any
@@ -259,12 +259,12 @@ def eq_6_15(omega, stiffness, damping, period):
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0); only sets the output shape.
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -272,11 +272,11 @@ def eq_6_15(omega, stiffness, damping, period):
     ndarray of float
         Required ``b`` in N·s/m.
     """
-    th, k, b, _ = _printed_args(omega, stiffness, damping, period)
+    th, k, b, _ = _printed_args(omega, stiffness, damping, time_step)
     return -b * np.cos(th / 2) ** 2 + 0.0 * k
 
 
-def eq_6_17(omega, stiffness, damping, period):
+def eq_6_17(omega, stiffness, damping, time_step):
     """Printed (6.17) as printed: ``cos²(ωT/2) KT/2 − B``. Wrong.
 
     Claims to simplify (6.13)/(6.16) for the Tustin velocity wall. The factor
@@ -286,12 +286,12 @@ def eq_6_17(omega, stiffness, damping, period):
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -299,22 +299,22 @@ def eq_6_17(omega, stiffness, damping, period):
     ndarray of float
         Required ``b`` in N·s/m as printed.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return np.cos(th / 2) ** 2 * 0.5 * k * t - b
 
 
-def eq_6_17_corrected(omega, stiffness, damping, period):
+def eq_6_17_corrected(omega, stiffness, damping, time_step):
     """Corrected (6.17): ``cos²(ωT/2) (KT/2 − B)``, equal to (6.13).
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -329,11 +329,11 @@ def eq_6_17_corrected(omega, stiffness, damping, period):
     ``½cot(θ/2)`` gives ``cos²(θ/2)(KT/2 − B)``. This is also the form the
     thesis's §6.4 difference ``(6.15) − (6.17) = −(KT/2) cos²(ωT/2)`` needs.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return np.cos(th / 2) ** 2 * (0.5 * k * t - b)
 
 
-def eq_6_20(omega, stiffness, damping, period):
+def eq_6_20(omega, stiffness, damping, time_step):
     """Printed (6.20): velocity, BD, approximate, ``b > −B sin(ωT)/(ωT)``. Correct.
 
     It follows from ``Hv = KT/(1 − z⁻¹) + B``, not from the wall printed
@@ -342,12 +342,12 @@ def eq_6_20(omega, stiffness, damping, period):
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0); only sets the output shape.
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -355,11 +355,11 @@ def eq_6_20(omega, stiffness, damping, period):
     ndarray of float
         Required ``b`` in N·s/m.
     """
-    th, k, b, _ = _printed_args(omega, stiffness, damping, period)
+    th, k, b, _ = _printed_args(omega, stiffness, damping, time_step)
     return -b * np.sinc(th / np.pi) + 0.0 * k
 
 
-def eq_6_22(omega, stiffness, damping, period):
+def eq_6_22(omega, stiffness, damping, time_step):
     """Printed (6.22) as printed: ``sin(ωT)/(ωT) KT/2 − B``. Wrong.
 
     Claims to simplify (6.19)/(6.21) for the Tustin velocity wall. The factor
@@ -369,12 +369,12 @@ def eq_6_22(omega, stiffness, damping, period):
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -382,22 +382,22 @@ def eq_6_22(omega, stiffness, damping, period):
     ndarray of float
         Required ``b`` in N·s/m as printed.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return np.sinc(th / np.pi) * 0.5 * k * t - b
 
 
-def eq_6_22_corrected(omega, stiffness, damping, period):
+def eq_6_22_corrected(omega, stiffness, damping, time_step):
     """Corrected (6.22): ``sin(ωT)/(ωT) (KT/2 − B)``, equal to (6.19).
 
     Parameters
     ----------
     omega : array_like
-        Frequencies in rad/s, in ``(0, π/period]``.
+        Frequencies in rad/s, in ``(0, π/time_step]``.
     stiffness : float or array_like
         ``K`` in N/m (≥ 0).
     damping : float or array_like
         ``B`` in N·s/m (≥ 0).
-    period : float
+    time_step : float
         ``T`` in s (> 0).
 
     Returns
@@ -405,7 +405,7 @@ def eq_6_22_corrected(omega, stiffness, damping, period):
     ndarray of float
         Required ``b`` in N·s/m.
     """
-    th, k, b, t = _printed_args(omega, stiffness, damping, period)
+    th, k, b, t = _printed_args(omega, stiffness, damping, time_step)
     return np.sinc(th / np.pi) * (0.5 * k * t - b)
 
 
@@ -423,7 +423,7 @@ class PrintedForm:
     general : str
         The general condition it simplifies.
     printed : callable
-        ``f(omega, stiffness, damping, period)`` as printed.
+        ``f(omega, stiffness, damping, time_step)`` as printed.
     corrected : callable or None
         The correct simplification when the printed form is wrong.
     correction : str
@@ -604,7 +604,7 @@ class FigureSpec:
         ``"stiffness"`` (K, N/m) or ``"damping"`` (B, N·s/m).
     swept_range : tuple of float
         Axis range of the swept parameter in the thesis figure.
-    period : float
+    time_step : float
         ``T`` in s.
     fixed : float
         The other wall parameter (B in N·s/m, or K in N/m).
@@ -619,7 +619,7 @@ class FigureSpec:
     sampling: str
     swept: str
     swept_range: tuple
-    period: float
+    time_step: float
     fixed: float
     curves: tuple
     caption: str
@@ -717,7 +717,7 @@ def figure_surfaces(figure, omega_t=None, swept_values=None):
     if figure not in FIGURES:
         raise ValueError(f"figure must be one of {tuple(FIGURES)}; got {figure!r}")
     spec = FIGURES[figure]
-    t = spec.period
+    t = spec.time_step
     th = (np.pi * np.arange(1, 65) / 64 if omega_t is None
           else np.atleast_1d(np.asarray(omega_t, dtype=float)))
     if th.ndim != 1:

@@ -77,7 +77,7 @@ class VirtualWallConfig:
     damping : float
         Virtual damper ``B`` (N·s/m), finite. Negative values are allowed;
         the thesis assumes ``B > 0``.
-    period : float
+    time_step : float
         Sample period ``T`` (s), finite and > 0.
     sampling : str
         ``"position"`` (fig. 6.1) or ``"velocity"`` (fig. 6.4).
@@ -87,7 +87,7 @@ class VirtualWallConfig:
 
     stiffness: float = 1.0e4
     damping: float = 20.0
-    period: float = 5.0e-3
+    time_step: float = 5.0e-3
     sampling: str = "position"
     method: str = "backward_difference"
 
@@ -111,7 +111,7 @@ def check_virtual_wall(params):
     """
     K = check_real("stiffness", params.stiffness, low=0.0, unit="N/m")
     B = check_real("damping", params.damping, unit="N·s/m")
-    T = check_real("period", params.period, low=0.0, strict=True, unit="s")
+    T = check_real("time_step", params.time_step, low=0.0, strict=True, unit="s")
     if params.sampling not in SAMPLINGS:
         raise ValueError(f"sampling must be one of {SAMPLINGS}; got {params.sampling!r}")
     if params.method not in METHODS:
@@ -136,12 +136,12 @@ def wall_difference_equation(params):
     return wall_coefficients(*check_virtual_wall(params))
 
 
-def wall_coefficients(stiffness, damping, period, sampling, method):
+def wall_coefficients(stiffness, damping, time_step, sampling, method):
     """:func:`wall_difference_equation` of unvalidated, broadcastable parameters.
 
     Parameters
     ----------
-    stiffness, damping, period : float or ndarray
+    stiffness, damping, time_step : float or ndarray
         ``K`` (N/m), ``B`` (N·s/m), ``T`` (s), already checked (a batch of walls
         broadcasts elementwise).
     sampling : {"position", "velocity"}
@@ -152,7 +152,7 @@ def wall_coefficients(stiffness, damping, period, sampling, method):
     (a, b, c, d)
         As in :func:`wall_difference_equation`; floats for float arguments.
     """
-    K, B, T = stiffness, damping, period
+    K, B, T = stiffness, damping, time_step
     if sampling == "position":
         if method == "backward_difference":
             return 0.0, 1.0, B / T, -(K + B / T)

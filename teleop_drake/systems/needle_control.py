@@ -110,7 +110,7 @@ class TipTargetingConfig:
 
     Attributes
     ----------
-    period : float
+    time_step : float
         Controller period ``T`` (s), > 0 (1 kHz).
     insertion_speed : float
         Commanded insertion speed ``v_ref`` (m/s), ≥ 0.
@@ -140,7 +140,7 @@ class TipTargetingConfig:
         Target ``[x, y]`` (m) in the world frame.
     """
 
-    period: float = 1e-3  # s
+    time_step: float = 1e-3  # s
     insertion_speed: float = 0.01  # m/s
     insertion_depth: float = 0.05  # m
     withdrawal_depth: float = 0.0  # m, pulled back after the stroke
@@ -155,8 +155,8 @@ class TipTargetingConfig:
 
 
 def _check_controller(p):
-    period = check_real("period", p.period, low=0.0, strict=True, unit="s")
-    out = {"period": period}
+    time_step = check_real("time_step", p.time_step, low=0.0, strict=True, unit="s")
+    out = {"time_step": time_step}
     for name, unit in (("insertion_speed", "m/s"), ("insertion_depth", "m"),
                        ("withdrawal_depth", "m"),
                        ("position_gain", "N/m"), ("velocity_gain", "N·s/m"),
@@ -234,7 +234,7 @@ class TipTargetingController(LeafSystem):
         self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
         self._u = self.DeclareDiscreteState(2)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._p["period"], offset_sec=0.0, update=self.Update)
+            period_sec=self._p["time_step"], offset_sec=0.0, update=self.Update)
         self._output = self.DeclareStateOutputPort("actuation", self._u)
 
     def get_needle_state_input_port(self):

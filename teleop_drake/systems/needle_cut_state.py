@@ -8,7 +8,7 @@ rules; the interaction supplies the forces and positions they need).
 The cut-path nodes (``nodes_along_line``, top first) are visited in order.
 Each is, in turn, *intact* → *stick* (attached to the tip) → *cut* (on the
 shaft), and possibly *released* (the tip was withdrawn past it). The state
-changes only in a periodic discrete event every ``update_period`` (never
+changes only in a periodic discrete event every ``time_step`` (never
 inside a derivative evaluation), so the forces are smooth between events
 and error-controlled integration is not disturbed:
 

@@ -38,7 +38,7 @@ class TissueMeshcatDrawer(LeafSystem):
       interaction's output of the same name.
     * input ``cut_state`` (2 + 7 N_p): the interaction's ``cut_state``.
 
-    A periodic publish event (no state, no outputs) at ``period`` s.
+    A periodic publish event (no state, no outputs) at ``publish_period`` s.
 
     Parameters
     ----------
@@ -48,21 +48,21 @@ class TissueMeshcatDrawer(LeafSystem):
         The mesh (reference node positions and triangles).
     path_nodes : array_like of int
         The interaction's cut-path nodes, top first.
-    period : float
+    publish_period : float
         Publish period (s), > 0 (e.g. 1/30 s).
     """
 
-    def __init__(self, meshcat, tissue, path_nodes, period):
+    def __init__(self, meshcat, tissue, path_nodes, publish_period):
         super().__init__()
-        if not np.isfinite(period) or period <= 0.0:
-            raise ValueError(f"period must be finite and > 0 s; got {period!r}")
+        if not np.isfinite(publish_period) or publish_period <= 0.0:
+            raise ValueError(f"publish_period must be finite and > 0 s; got {publish_period!r}")
         self._meshcat = meshcat
         self._nodes = np.asarray(tissue.mesh.nodes, dtype=float)
         self._faces = np.asfortranarray(np.asarray(tissue.mesh.triangles, dtype=np.int32).T)
         self._path = np.asarray(path_nodes, dtype=np.intp)
         self._u = self.DeclareVectorInputPort("tissue_displacement", tissue.n_dofs)
         self._cut = self.DeclareVectorInputPort("cut_state", 2 + 7 * self._path.size)
-        self.DeclarePeriodicPublishEvent(period, 0.0, self.Publish)
+        self.DeclarePeriodicPublishEvent(publish_period, 0.0, self.Publish)
         meshcat.SetObject("tissue/stick_node", Sphere(1e-3), _CUT_RGBA)
         meshcat.SetProperty("tissue/stick_node", "visible", False)
 

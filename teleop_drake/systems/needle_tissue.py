@@ -50,7 +50,7 @@ embedding (:class:`NeedleTissueInteraction` notes).
 
 Coupling modes
 --------------
-Both modes share one form. Over an event period ``h`` (``update_period``)
+Both modes share one form. Over an event period ``h`` (``time_step``)
 the forces on the tissue along the constraint rows ``T`` (unit vectors on
 the working nodes' DOFs) are, with ``S = (T G_h Tᵀ)⁻¹``,
 
@@ -239,11 +239,11 @@ class InteractionConfig:
         (``k_b = 5e-3 N·m/rad``, 50 mm links) buckles outside the tissue.
     coupling : str
         ``"static"`` or ``"dynamic"`` (module docstring).
-    update_period : float
+    time_step : float
         Period ``h`` (s), > 0, of the engage/cut/release event, of the
         needle force model and, for ``"dynamic"``, the Newmark step of the
         tissue. A cut is detected at most one period late, overshooting
-        ``F_cut`` by at most about ``k_tip · α̇ · update_period`` (2e-3 N for
+        ``F_cut`` by at most about ``k_tip · α̇ · time_step`` (2e-3 N for
         ``k_tip = 200 N/m``, 10 mm/s, 1 ms).
     """
 
@@ -251,7 +251,7 @@ class InteractionConfig:
     friction: ShaftFrictionConfig = field(default_factory=ShaftFrictionConfig)
     cutting_force: float = 0.05  # N
     coupling: str = "static"  # "static" | "dynamic"
-    update_period: float = 1e-3  # s
+    time_step: float = 1e-3  # s
 
 
 class _Evaluation:
@@ -314,8 +314,8 @@ def _check_params(params):
     fcut = check_real("cutting_force", params.cutting_force, low=0.0, strict=True, unit="N")
     if params.coupling not in COUPLING_MODES:
         raise ValueError(f"coupling must be one of {COUPLING_MODES}; got {params.coupling!r}")
-    period = check_real("update_period", params.update_period, low=0.0, strict=True, unit="s")
-    return P, Q, cn, bn, vs, fcut, period
+    time_step = check_real("time_step", params.time_step, low=0.0, strict=True, unit="s")
+    return P, Q, cn, bn, vs, fcut, time_step
 
 
 class NeedleTissueInteraction(LeafSystem):
@@ -356,7 +356,7 @@ class NeedleTissueInteraction(LeafSystem):
       offset ``a`` (m); the channel axis ``d`` and station ``s`` (m) and the
       lateral offset ``e`` (m) of a cut node).
 
-    State (all discrete, updated every ``update_period`` s at offset 0):
+    State (all discrete, updated every ``time_step`` s at offset 0):
     ``front`` (1), ``nodes`` (1 + 7 N_p: the stick node and the per-node
     block of ``cut_state``), ``force_matrix``, ``force_offset``, ``rows``
     (the constraint rows' ``m × m`` matrices, recomputed when the nodes
@@ -417,7 +417,7 @@ class NeedleTissueInteraction(LeafSystem):
         super().__init__()
         if not isinstance(needle, NeedleConfig):
             raise TypeError(f"needle must be NeedleConfig; got {type(needle).__name__}")
-        self._P, self._Q, self._cn, self._bn, self._vs, self._fcut, period = _check_params(
+        self._P, self._Q, self._cn, self._bn, self._vs, self._fcut, time_step = _check_params(
             params)
         self._side = float(params.tip.side)
         self._kin = NeedleKinematics(needle)
@@ -426,7 +426,7 @@ class NeedleTissueInteraction(LeafSystem):
         nq = self._kin.nq
         self._nq = nq
         self._dynamic = params.coupling == "dynamic"
-        fe = PathCoupling(tissue, path_nodes, period if self._dynamic else None)
+        fe = PathCoupling(tissue, path_nodes, time_step if self._dynamic else None)
         self._fe = fe
         self._path = np.asarray(path_nodes).astype(np.intp)
         self._np = self._path.size
@@ -476,7 +476,7 @@ class NeedleTissueInteraction(LeafSystem):
             # [t_k, r_k (one per constraint row, at most 2 + N_p)]: the step's start
             self._start_index = self.DeclareDiscreteState(3 + self._np)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=period, offset_sec=0.0, update=self.Update)
+            period_sec=time_step, offset_sec=0.0, update=self.Update)
         ticket = self.discrete_state_ticket
         self._structure_cache = self.DeclareCacheEntry(
             description="cut structure of the nodes state",

@@ -65,7 +65,7 @@ def MakeVirtualWall(params, *, held_output=True, initial_state=None, initial_off
         Output: ``F`` (state), so ``F(t) = F_k`` for ``t_k ≤ t < t_{k+1}``.
     """
     a, b, c, d = wall_difference_equation(params)
-    T = float(params.period)
+    T = float(params.time_step)
     select = np.array([[1.0, 0.0]]) if params.sampling == "position" else np.array([[0.0, 1.0]])
     w0 = check_real("initial_offset", initial_offset, unit="m")
     f0 = c * w0

@@ -92,7 +92,7 @@ class StabilityObserverConfig:
 
     Attributes
     ----------
-    period_sec : float
+    time_step : float
         Update period (s), > 0; 0.01 s is 100 Hz, ten 1 kHz control samples.
     n_sigma : float
         Half-width of the impedance box in standard deviations, ≥ 0: 3 covers
@@ -105,7 +105,7 @@ class StabilityObserverConfig:
         Environment mass range of the box (kg); ``(0, 0)``: damper–spring.
     """
 
-    period_sec: float = 0.01  # s
+    time_step: float = 0.01  # s
     n_sigma: float = 3.0  # standard deviations
     environment_model: str = "kelvin_voigt"
     mass: tuple = (0.0, 0.0)  # kg
@@ -164,7 +164,7 @@ class StabilityObserver(LeafSystem):
 
     Notes
     -----
-    At each update ``t_k = k · period_sec`` (and at initialization, so the
+    At each update ``t_k = k · time_step`` (and at initialization, so the
     output is a computed margin from ``t = 0`` on) the inputs at ``t_k`` give
     the box
 
@@ -189,7 +189,7 @@ class StabilityObserver(LeafSystem):
         if params.environment_model not in ENVIRONMENT_MODELS:
             raise ValueError(f"environment_model must be one of {ENVIRONMENT_MODELS}; "
                              f"got {params.environment_model!r}")
-        self._period = _check_period("period_sec", params.period_sec)
+        self._period = _check_period("time_step", params.time_step)
         n_sigma = float(params.n_sigma)
         if not (np.isfinite(n_sigma) and n_sigma >= 0):
             raise ValueError(f"n_sigma must be finite and ≥ 0; got {params.n_sigma!r}")
@@ -293,7 +293,7 @@ class GainSchedulerConfig:
         Largest rise of the gain per second (gain units/s), > 0 (``inf``: no
         limit); 10/s sweeps the §4.6 range 1 ≤ Kc ≤ 39.68 in about 4 s.
         Lowering is immediate.
-    period_sec : float
+    time_step : float
         Update period (s), > 0.
     initial_gain : float
         Gain before the first update, inside the candidate range; 1 is the
@@ -303,7 +303,7 @@ class GainSchedulerConfig:
     threshold: float = 0.0  # dimensionless
     hysteresis: float = 0.0  # dimensionless
     max_rate: float = 10.0  # gain units / s
-    period_sec: float = 0.01  # s
+    time_step: float = 0.01  # s
     initial_gain: float = 1.0  # gain units
 
 
@@ -339,11 +339,11 @@ class GainScheduler(LeafSystem):
 
     Notes
     -----
-    At ``t_k = k · period_sec`` the update reads the margins ``m_k`` and sets
+    At ``t_k = k · time_step`` the update reads the margins ``m_k`` and sets
     ``g_k = GainSchedule.step(g_{k-1}, m_k)``
     (:class:`~teleop_drake.twoport.observer.GainSchedule`: lower at once to
     the largest safe candidate when ``M(g_{k-1}) < threshold``; otherwise rise
-    by at most ``max_rate · period_sec`` through candidates whose margins are
+    by at most ``max_rate · time_step`` through candidates whose margins are
     all ``≥ threshold + hysteresis``; else hold). The state starts at
     ``g_{-1} = initial_gain`` and ``M = -inf`` (none read yet); the output
     holds ``g_k`` on ``(t_k, t_{k+1}]``.
@@ -352,7 +352,7 @@ class GainScheduler(LeafSystem):
     def __init__(self, gains, params):
         super().__init__()
         self._core = GainSchedule(gains, params.threshold, params.hysteresis,
-                                  params.max_rate, params.period_sec)
+                                  params.max_rate, params.time_step)
         g0 = float(params.initial_gain)
         lo, hi = self._core.gains[0], self._core.gains[-1]
         if not lo <= g0 <= hi:
@@ -363,7 +363,7 @@ class GainScheduler(LeafSystem):
         self._gain_index = self.DeclareDiscreteState(BasicVector([g0]))
         self._current_index = self.DeclareDiscreteState(BasicVector([-np.inf]))
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=float(params.period_sec), offset_sec=0.0, update=self.Update)
+            period_sec=float(params.time_step), offset_sec=0.0, update=self.Update)
         self._gain_out = self.DeclareStateOutputPort("gain", self._gain_index)
         self._current_out = self.DeclareStateOutputPort("current_margin",
                                                         self._current_index)
@@ -400,11 +400,11 @@ def _check_law(law):
     if not (np.isfinite(tau) and tau > 0):
         raise ValueError(f"filter_tau must be a finite time constant > 0 s; "
                          f"got {law.filter_tau!r}")
-    period = _check_period("time_step", law.time_step)
+    time_step = _check_period("time_step", law.time_step)
     if law.discretisation not in _DISCRETISATIONS:
         raise ValueError(f"discretisation must be one of {_DISCRETISATIONS}; "
                          f"got {law.discretisation!r}")
-    return tau, period
+    return tau, time_step
 
 
 def _check_nonnegative(law, names):

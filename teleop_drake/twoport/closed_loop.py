@@ -383,7 +383,7 @@ class ClosedLoopRoots:
         is complete (also verified by the argument principle).
     delay : float
         One-way delay ``Td`` (s).
-    sample_period : float or None
+    time_step : float or None
         ``T`` (s) of the sampled-data loop; ``None`` for the continuous one.
     z : ndarray of complex or None
         For the sampled-data loop, the eigenvalues ``e^{sT}`` of the lifted map.
@@ -398,7 +398,7 @@ class ClosedLoopRoots:
     unstable: int
     abscissa: float
     delay: float
-    sample_period: object
+    time_step: object
     z: object = None
     zero_roots: int = 0
 
@@ -468,7 +468,7 @@ def _termination(name, tf):
     return tuple(float(v) for v in num)
 
 
-def _side_controller(arch, channels, sample_period, discretisation):
+def _side_controller(arch, channels, time_step, discretisation):
     """Discretised ``(Ad, Bd, Cd, Dd)`` of one controller side, 4 inputs (block diagonal)."""
     blocks = []
     for name, sign, on_position in channels:
@@ -491,11 +491,11 @@ def _side_controller(arch, channels, sample_period, discretisation):
         d[0, j] = di[0, 0]
         i += m
     if n:
-        a, bm, c, d, _ = cont2discrete((a, bm, c, d), sample_period, method=discretisation)
+        a, bm, c, d, _ = cont2discrete((a, bm, c, d), time_step, method=discretisation)
     return a, bm, c, d
 
 
-def _lifted_map(arch, operator, environment, sample_period, discretisation):
+def _lifted_map(arch, operator, environment, time_step, discretisation):
     """``(P, Q, M)``: ``w_{k+1} = P w_k + Q d_k`` with ``d_k = M w_{k-N}``.
 
     ``w = [xm, vm, xs, vs, master controller state, um, slave controller state, us]``;
@@ -504,7 +504,7 @@ def _lifted_map(arch, operator, environment, sample_period, discretisation):
     mh, bh, kh = _termination("operator", as_transfer_function("operator", operator))
     me, be, ke = _termination("environment", as_transfer_function("environment", environment))
     (mm, bm), (ms, bs) = (_termination(k, as_transfer_function(k, getattr(arch, k)))[:2] for k in ("zm", "zs"))
-    T = sample_period
+    T = time_step
     # Continuous plant: side i with M a = u - (b + bt) v - kt x.
     ac, bc = np.zeros((4, 4)), np.zeros((4, 2))
     for i, (m, b, mt, bt, kt) in enumerate(((mm, bm, mh, bh, kh), (ms, bs, me, be, ke))):
@@ -561,8 +561,8 @@ class _SampledCharacteristic:
     The ``k`` integrator modes at ``z = 1`` (``zero_roots``) are divided out.
     """
 
-    def __init__(self, p, e, n_delay, sample_period, k):
-        self.p, self.e, self.N, self.T, self.k = p, e, n_delay, sample_period, k
+    def __init__(self, p, e, n_delay, time_step, k):
+        self.p, self.e, self.N, self.T, self.k = p, e, n_delay, time_step, k
         self.n = p.shape[0]
 
     def matrix(self, z):
@@ -634,15 +634,15 @@ def _dense_lifted(p, q, meas, n_delay):
     return lifted
 
 
-def _sampled_roots(arch, operator, environment, delay, sample_period, discretisation, n_roots):
-    T = float(sample_period)
+def _sampled_roots(arch, operator, environment, delay, time_step, discretisation, n_roots):
+    T = float(time_step)
     if not np.isfinite(T) or T <= 0:
-        raise ValueError(f"sample_period must be a finite period > 0 s (or None); got {sample_period!r}")
+        raise ValueError(f"time_step must be a finite period > 0 s (or None); got {time_step!r}")
     if discretisation not in _DISCRETISATIONS:
         raise ValueError(f"discretisation must be one of {_DISCRETISATIONS}; got {discretisation!r}")
     n_delay = round(delay / T)
     if abs(delay - n_delay * T) > 1e-9:
-        raise ValueError(f"delay must be an integer multiple of sample_period = {T:g} s; got {delay!r}")
+        raise ValueError(f"delay must be an integer multiple of time_step = {T:g} s; got {delay!r}")
     a, b, k, m = _split_zero_roots(*characteristic_quasi_polynomial(arch, operator, environment))
     k += m
     p, q, meas = _lifted_map(arch, operator, environment, T, discretisation)
@@ -708,7 +708,7 @@ def _sampled_roots(arch, operator, environment, delay, sample_period, discretisa
     return ClosedLoopRoots(roots, unstable, sigma, delay, T, np.exp(roots * T), zero_roots=k)
 
 
-def closed_loop_roots(architecture, operator, environment, delay, *, sample_period=None,
+def closed_loop_roots(architecture, operator, environment, delay, *, time_step=None,
                       discretisation="bilinear", n_roots=6):
     """Rightmost closed-loop roots of architecture + operator + environment at delay ``Td``.
 
@@ -725,8 +725,8 @@ def closed_loop_roots(architecture, operator, environment, delay, *, sample_peri
         loop both must be mass–damper–springs ``m s + b + k/s``.
     delay : float
         One-way delay ``Td`` (s, ≥ 0); for the sampled loop a multiple of
-        ``sample_period``.
-    sample_period : float or None
+        ``time_step``.
+    time_step : float or None
         ``None``: the continuous loop, ``f(s) = a + b e^{-2sTd}`` (module
         docstring). A period ``T`` (s): the sampled-data loop (exact ZOH
         plants, controllers discretised by ``discretisation``, held outputs,
@@ -751,8 +751,8 @@ def closed_loop_roots(architecture, operator, environment, delay, *, sample_peri
     """
     td = _check_delay(delay)
     n_roots = _check_n_roots(n_roots)
-    if sample_period is not None:
-        return _sampled_roots(architecture, operator, environment, td, sample_period,
+    if time_step is not None:
+        return _sampled_roots(architecture, operator, environment, td, time_step,
                               discretisation, n_roots)
     a, b, k, m = _split_zero_roots(*characteristic_quasi_polynomial(architecture, operator,
                                                                    environment))

@@ -513,13 +513,13 @@ class GainSchedule:
        rate limited;
     2. otherwise **raise** towards ``g_k``, the top of the run of consecutive
        candidates from the one at or below ``g`` upwards whose margins are all
-       ``≥ threshold + hysteresis``, by at most ``max_rate · period_sec``:
-       ``min(g_k, g + max_rate · period_sec)``; every gain passed on the way,
+       ``≥ threshold + hysteresis``, by at most ``max_rate · time_step``:
+       ``min(g_k, g + max_rate · time_step)``; every gain passed on the way,
        and the new gain, has ``M ≥ threshold + hysteresis``;
     3. otherwise hold ``g``.
 
     Hence the gain never rises while ``M(g) < threshold``, rises by at most
-    ``max_rate · period_sec`` per step, rises only to gains whose margin
+    ``max_rate · time_step`` per step, rises only to gains whose margin
     clears ``threshold + hysteresis`` (no chatter at the threshold), and never
     falls while ``M(g) ≥ threshold``.
 
@@ -538,11 +538,11 @@ class GainSchedule:
     max_rate : float
         Largest rise of the gain per second (gain units/s), > 0 (``inf``:
         no limit).
-    period_sec : float
+    time_step : float
         Time between steps (s), finite and > 0.
     """
 
-    def __init__(self, gains, threshold, hysteresis, max_rate, period_sec):
+    def __init__(self, gains, threshold, hysteresis, max_rate, time_step):
         g = np.asarray(gains, dtype=float)
         if g.ndim != 1 or g.size == 0:
             raise ValueError(
@@ -555,11 +555,11 @@ class GainSchedule:
         if not rate > 0:
             raise ValueError(f"max_rate must be > 0 (gain units/s; inf for no limit); "
                              f"got {max_rate!r}")
-        period = _finite("period_sec", period_sec, "s")
-        if period <= 0:
+        time_step = _finite("time_step", time_step, "s")
+        if time_step <= 0:
             raise ValueError(
-                f"period_sec must be finite and > 0 (s); got {period_sec!r}")
-        self._max_step = rate * period
+                f"time_step must be finite and > 0 (s); got {time_step!r}")
+        self._max_step = rate * time_step
 
     @property
     def gains(self):
@@ -568,7 +568,7 @@ class GainSchedule:
 
     @property
     def max_step(self):
-        """Largest rise per step, ``max_rate · period_sec`` (gain units)."""
+        """Largest rise per step, ``max_rate · time_step`` (gain units)."""
         return self._max_step
 
     def _check_gain(self, gain):

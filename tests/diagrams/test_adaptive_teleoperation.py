@@ -165,13 +165,13 @@ def test_closed_loop_gain_follows_the_schedule(closed_loop):
     res, h = closed_loop
     assert res.status == "completed", res.message
     sch = SWITCHING.scheduler
-    stride = round(sch.period_sec / SWITCHING.time_step)
+    stride = round(sch.time_step / SWITCHING.time_step)
     gains = res.gain[::stride][:res.margins.shape[0]]     # g_j after update j
     # update j reads the margins the observer held from update j−1 (row 0 at j = 0:
     # the observer's initialization equals its first update)
     read = np.vstack([res.margins[:1], res.margins[:-1]])
     core = GainSchedule(h.evaluator.gains, sch.threshold, sch.hysteresis, sch.max_rate,
-                        sch.period_sec)
+                        sch.time_step)
     np.testing.assert_array_equal(gains, core.run(sch.initial_gain, read))
     # the rule of the issue: never a rise while M(g_{j−1}) (margins read at j) < τ
     previous = np.concatenate([[sch.initial_gain], gains[:-1]])
@@ -266,9 +266,9 @@ def test_environment_errors():
     with pytest.raises(ValueError, match="share one wall_position"):
         MakeAdaptiveTeleoperationDiagram(replace(SMALL, environment=replace(
             env, parameter_sets=walls)), 1.0)
-    with pytest.raises(ValueError, match="scheduler.period_sec must equal"):
+    with pytest.raises(ValueError, match="scheduler.time_step must equal"):
         MakeAdaptiveTeleoperationDiagram(replace(SMALL, scheduler=replace(
-            SMALL.scheduler, period_sec=0.02)), 1.0)
+            SMALL.scheduler, time_step=0.02)), 1.0)
 
 
 def test_docstrings_cover_every_parameter():

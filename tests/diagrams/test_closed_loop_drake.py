@@ -4,7 +4,7 @@ For each case the teleoperation diagram runs from a 1 mm master offset with no
 intent; the dominant mode of the logged master and slave positions (a
 least-squares linear predictor on the late part of the run) must match the
 rightmost root of :func:`teleop_drake.twoport.closed_loop_roots` with the
-diagram's own filtered architecture and ``sample_period = T``: σ to 2 % and ω
+diagram's own filtered architecture and ``time_step = T``: σ to 2 % and ω
 to 0.5 % (the issue's bounds). The lifted map is exact at the sample instants,
 so the agreement is limited by the fixed-step RK3 integration (~1e-8) and by
 the modes the fit leaves out; measured agreement is 1e-5 or better.
@@ -49,7 +49,7 @@ def simulated_and_predicted_mode(cfg, environment, duration, start, step, order)
     fit = dominant_mode(res.t[keep], np.vstack([res.master[0], res.slave[0]])[:, keep],
                         order=order)
     pred = closed_loop_roots(handles.architecture, OPERATOR, environment, cfg.delay,
-                             sample_period=cfg.time_step)
+                             time_step=cfg.time_step)
     return fit, pred.rightmost, pred.unstable
 
 
@@ -97,6 +97,6 @@ def test_ideal_delay_robust_toc_verdict_agrees_with_drake():
     diagram, handles = MakeTeleoperationDiagram(cfg, duration=0.5)
     res = simulate(diagram, handles, 0.5, initial_state={"master": [1e-3, 0.0]})
     pred = closed_loop_roots(handles.architecture, OPERATOR, 0.0, cfg.delay,
-                             sample_period=cfg.time_step)
+                             time_step=cfg.time_step)
     assert (res.status == "unstable") == (pred.unstable > 0), (res.message, pred.roots[:2])
     assert closed_loop_roots(handles.architecture, OPERATOR, 0.0, cfg.delay).unstable == 0

@@ -130,7 +130,7 @@ def test_force_is_held_from_the_current_sample():
     diagram, _ = MakeHapticRenderingDiagram(cfg)
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
-    K, B, T = cfg.stiffness, cfg.damping, cfg.period
+    K, B, T = cfg.stiffness, cfg.damping, cfg.time_step
     port = diagram.GetOutputPort("wall_force")
     state = diagram.GetOutputPort("device_state")
     x_prev = 1e-3 - T * 0.1          # BD wall at rest: D(x)_0 = v_0
@@ -154,8 +154,8 @@ def reference(cfg, n):
     M = m + mh
     A = np.array([[0.0, 1.0], [-kh / M, -(b + bh) / M]])
     Bm = np.array([[0.0], [1.0 / M]])
-    Phi, Gam, *_ = cont2discrete((A, Bm, np.eye(2), np.zeros((2, 1))), cfg.period, method="zoh")
-    K, B, T = cfg.stiffness, cfg.damping, cfg.period
+    Phi, Gam, *_ = cont2discrete((A, Bm, np.eye(2), np.zeros((2, 1))), cfg.time_step, method="zoh")
+    K, B, T = cfg.stiffness, cfg.damping, cfg.time_step
     x0, v0 = cfg.initial_state
     s = np.array([x0, v0], dtype=float)
     # histories chosen so the first estimate is exact (wall_initial_state)
@@ -301,8 +301,8 @@ def test_validation():
         check_virtual_wall(VirtualWallConfig(sampling="acceleration"))
     with pytest.raises(ValueError, match="method"):
         check_virtual_wall(VirtualWallConfig(method="euler"))
-    with pytest.raises(ValueError, match="period"):
-        check_virtual_wall(VirtualWallConfig(period=0.0))
+    with pytest.raises(ValueError, match="time_step"):
+        check_virtual_wall(VirtualWallConfig(time_step=0.0))
     with pytest.raises(ValueError, match="stiffness"):
         check_virtual_wall(VirtualWallConfig(stiffness=-1.0))
     with pytest.raises(ValueError, match="damping"):
@@ -331,7 +331,7 @@ device_mass: 0.3
 device_damping: 1.0
 stiffness: 5000.0
 damping: 10.0
-period: 0.001
+time_step: 0.001
 sampling: velocity
 method: tustin
 operator: {mass: 0.4, damping: 2.0, stiffness: 100.0, holding: true}
@@ -366,7 +366,7 @@ def test_samples_equal_the_numpy_loop(sampling, method, hand):
     diagram, h = MakeHapticRenderingDiagram(cfg)
     r = simulate_haptic(diagram, h, 1.0, substeps=4)
     wall = cfg.wall()
-    dphi, gamma = zoh_increment(h.model.A, h.model.B, cfg.period)
+    dphi, gamma = zoh_increment(h.model.A, h.model.B, cfg.time_step)
     M = np.eye(3) + closed_loop_increment(dphi, gamma, sampled_output(sampling),
                                           wall_difference_equation(wall))
     z = np.r_[cfg.initial_state, wall_initial_state(wall, *cfg.initial_state) + 2e-4]

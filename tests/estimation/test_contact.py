@@ -239,7 +239,7 @@ def test_filtered_difference_against_analytic_derivative():
 
 
 def test_filtered_difference_errors():
-    with pytest.raises(ValueError, match="period"):
+    with pytest.raises(ValueError, match="time_step"):
         filtered_difference([0.0, 1.0], 0.0)
     with pytest.raises(ValueError, match="cutoff"):
         filtered_difference([0.0, 1.0], T, 0.0)

@@ -173,8 +173,8 @@ def test_schedule_is_copied():
         (ExponentialForgetting(0.0, 5.0, PERIOD), r"forgetting_factor.initial .* \(0, 1\]"),
         (ExponentialForgetting(1.2, 5.0, PERIOD), r"forgetting_factor.initial .* \(0, 1\]"),
         (ExponentialForgetting(0.99, -1.0, PERIOD), r"forgetting_factor.rate .* \[0, inf\)"),
-        (ExponentialForgetting(0.99, 5.0, 0.0), r"forgetting_factor.period .* \(0, inf\)"),
-        (ExponentialForgetting(0.99, 5.0, np.inf), r"forgetting_factor.period"),
+        (ExponentialForgetting(0.99, 5.0, 0.0), r"forgetting_factor.time_step .* \(0, inf\)"),
+        (ExponentialForgetting(0.99, 5.0, np.inf), r"forgetting_factor.time_step"),
     ],
 )
 def test_bad_forgetting_factor_raises(forgetting, match):

@@ -46,7 +46,7 @@ def regularised_ls(phi, y, theta0, p0):
 
 def test_thesis_forgetting_factor():
     f = thesis_forgetting_factor(T)
-    assert (f.initial, f.rate, f.period) == (0.99, 5.0, T)
+    assert (f.initial, f.rate, f.time_step) == (0.99, 5.0, T)
     assert f.factor(0) == 0.99 and f.factor(1000) == pytest.approx(
         1 - 0.01 * math.exp(-5)
     )

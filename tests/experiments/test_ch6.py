@@ -31,7 +31,7 @@ def test_claims(analysis, time_domain, pinned):
     base = ch6.Ch6Config()
     p = pinned
     # Colgate's bound from the general condition, to round-off (closed form KT/2 + B)
-    colgate = p.near(base.stiffness * base.period / 2 + base.damping, 1e-9)
+    colgate = p.near(base.stiffness * base.time_step / 2 + base.damping, 1e-9)
     p.check(claims, {
         "ch6.position_bd_bound": ("reproduced", colgate),
         # no b stabilises the Tustin position wall

@@ -513,21 +513,21 @@ def test_figure_6_2_worst_case_dominates():
     ({"omega": 0.0}, "omega"),
     ({"omega": -1.0}, "omega"),
     ({"omega": np.nan}, "omega"),
-    ({"omega": np.pi / T * (1 + 1e-9)}, r"omega must lie in \(0, π/period\]"),
+    ({"omega": np.pi / T * (1 + 1e-9)}, r"omega must lie in \(0, π/time_step\]"),
     ({"omega": []}, "omega"),
     ({"stiffness": -1.0}, "stiffness"),
     ({"stiffness": np.inf}, "stiffness"),
     ({"damping": -0.1}, "damping"),
-    ({"period": 0.0}, "period"),
-    ({"period": -T}, "period"),
-    ({"period": np.nan}, "period"),
-    ({"period": "fast"}, "period"),
+    ({"time_step": 0.0}, "time_step"),
+    ({"time_step": -T}, "time_step"),
+    ({"time_step": np.nan}, "time_step"),
+    ({"time_step": "fast"}, "time_step"),
     ({"sampling": "pos"}, "sampling"),
     ({"method": "euler"}, "method"),
     ({"model": "exact"}, "model"),
 ])
 def test_minimum_device_damping_validation(kwargs, match):
-    args = {"omega": 100.0, "stiffness": 1e4, "damping": 20.0, "period": T}
+    args = {"omega": 100.0, "stiffness": 1e4, "damping": 20.0, "time_step": T}
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         minimum_device_damping(**args)

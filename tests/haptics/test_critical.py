@@ -261,7 +261,7 @@ def test_validation():
         critical_device_damping(0.0, *good[1:])
     with pytest.raises(ValueError, match="sampling"):
         critical_device_damping(1.0, 1e4, 20.0, 1e-3, "force", BD)
-    with pytest.raises(ValueError, match="period"):
+    with pytest.raises(ValueError, match="time_step"):
         critical_device_damping(1.0, 1e4, 20.0, -1e-3, "position", BD)
     with pytest.raises(TypeError, match="operator"):
         critical_device_damping(*good, operator="hand")

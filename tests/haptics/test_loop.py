@@ -60,7 +60,7 @@ def test_loop_increment_is_the_difference_equation(sampling, method):
     wall = VirtualWallConfig(2e4, 15.0, 1e-3, sampling, method)
     m, b = 0.3, 0.5
     model = device_state_space(m, b, hand)
-    dphi, gamma = zoh_increment(model.A, model.B, wall.period)
+    dphi, gamma = zoh_increment(model.A, model.B, wall.time_step)
     a, bw, c, d = wall_difference_equation(wall)
     c_y = sampled_output(sampling)
     M = np.eye(3) + closed_loop_increment(dphi, gamma, c_y, (a, bw, c, d))

@@ -182,7 +182,7 @@ def test_observer_update_errors(evaluator):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"period_sec": 0.0}, "period_sec must be a finite period > 0 s"),
+        ({"time_step": 0.0}, "time_step must be a finite period > 0 s"),
         ({"n_sigma": -1.0}, "n_sigma must be finite and ≥ 0"),
         ({"environment_model": "spring"}, "environment_model must be one of"),
         ({"mass": (0.2, 0.1)}, "mass must satisfy 0 ≤ low ≤ high"),
@@ -203,7 +203,7 @@ def test_scheduler_step():
         threshold=0.0,
         hysteresis=0.01,
         max_rate=50.0,
-        period_sec=0.02,
+        time_step=0.02,
         initial_gain=KC[3],
     )
     sch = GainScheduler(KC, params)
@@ -227,7 +227,7 @@ def test_scheduler_step():
             {"initial_gain": 0.5},
             r"initial_gain must lie in the candidate range \[1, 39.6825",
         ),
-        ({"period_sec": -1.0}, "period_sec must be finite and > 0"),
+        ({"time_step": -1.0}, "time_step must be finite and > 0"),
         ({"max_rate": 0.0}, "max_rate must be > 0"),
         ({"hysteresis": -1.0}, "hysteresis must be finite and ≥ 0"),
     ],
@@ -396,16 +396,16 @@ def test_short_simulation_follows_the_schedule(evaluator):
     gains[k] = 1 + 0.5 (k - 51) from k = 52, capped at 39.68 from k = 129;
     P returns to 0 at update 200 and the gain drops to 1 at update 201.
     """
-    period, duration = 0.01, 3.0
+    time_step, duration = 0.01, 3.0
     b = DiagramBuilder()
     obs = b.AddNamedSystem(
         "observer",
-        StabilityObserver(evaluator, StabilityObserverConfig(period_sec=period)),
+        StabilityObserver(evaluator, StabilityObserverConfig(time_step=time_step)),
     )
     sch = b.AddNamedSystem(
         "scheduler",
         GainScheduler(
-            KC, GainSchedulerConfig(threshold=-1e-9, max_rate=50.0, period_sec=period)
+            KC, GainSchedulerConfig(threshold=-1e-9, max_rate=50.0, time_step=time_step)
         ),
     )
     ctl = b.AddNamedSystem("controller", ScheduledMasterController(LAW))
@@ -422,20 +422,20 @@ def test_short_simulation_follows_the_schedule(evaluator):
     b.Connect(obs.get_margin_output_port(), sch.get_margin_input_port())
     b.Connect(sch.get_gain_output_port(), ctl.get_gain_input_port())
     b.Connect(meas.get_output_port(), ctl.get_measurements_input_port())
-    margin_log = LogVectorOutput(obs.get_margin_output_port(), b, publish_period=period)
-    gain_log = LogVectorOutput(sch.get_gain_output_port(), b, publish_period=period)
-    force_log = LogVectorOutput(ctl.get_force_output_port(), b, publish_period=period)
+    margin_log = LogVectorOutput(obs.get_margin_output_port(), b, publish_period=time_step)
+    gain_log = LogVectorOutput(sch.get_gain_output_port(), b, publish_period=time_step)
+    force_log = LogVectorOutput(ctl.get_force_output_port(), b, publish_period=time_step)
     sim = Simulator(b.Build())
     sim.AdvanceTo(duration)
     ctx = sim.get_context()
     log = gain_log.FindLog(ctx)
     np.testing.assert_allclose(
-        log.sample_times(), np.arange(log.num_samples()) * period, atol=1e-12
+        log.sample_times(), np.arange(log.num_samples()) * time_step, atol=1e-12
     )
     margins = margin_log.FindLog(ctx).data().T  # row k: what update k reads
     gains = log.data()[0]  # gains[k] = g_{k-1}
     assert np.all(np.isfinite(margins)), "initialization computed the first margins"
-    core = GainSchedule(KC, -1e-9, 0.0, 50.0, period)
+    core = GainSchedule(KC, -1e-9, 0.0, 50.0, time_step)
     np.testing.assert_array_equal(gains[1:], core.run(1.0, margins[:-1]))
     k = np.arange(gains.size)
     np.testing.assert_array_equal(gains[:52], 1.0)

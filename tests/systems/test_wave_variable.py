@@ -438,8 +438,8 @@ def test_static_contact_force_is_the_pd_law_and_is_reflected(d, alpha):
 def _phasor(t, y, omega, window):
     """Complex amplitude of the ``omega`` component over the whole periods that
     fit in the last ``window`` seconds (a lock-in over samples t_k)."""
-    period = 2 * np.pi / omega
-    span = max(1, int(window // period)) * period
+    time_step = 2 * np.pi / omega
+    span = max(1, int(window // time_step)) * time_step
     keep = t > t[-1] - span + 1e-9
     return 2 * np.mean(y[keep] * np.exp(-1j * omega * t[keep]))
 

@@ -114,7 +114,7 @@ def test_sampled_roots_are_eigenvalues_of_the_lifted_matrix(n_delay):
     arch = filtered_architecture(ARCH, tau, tau)
     ze = T([50.0, 1e4], [1.0, 0.0])
     T_ = 1e-3
-    r = closed_loop_roots(arch, OPERATOR, ze, n_delay * T_, sample_period=T_)
+    r = closed_loop_roots(arch, OPERATOR, ze, n_delay * T_, time_step=T_)
     z = np.linalg.eigvals(_full_lifted(arch, OPERATOR, ze, T_, n_delay))
     z = z[np.abs(z) > math.exp(r.abscissa * T_)]
     z = np.delete(z, np.argsort(np.abs(z - 1))[:r.zero_roots])   # the modes at z = 1
@@ -139,15 +139,15 @@ def test_bad_input():
         closed_loop_roots(ARCH, OPERATOR, 0.0, -0.1)
     with pytest.raises(ValueError, match="n_roots"):
         closed_loop_roots(ARCH, OPERATOR, 0.0, 0.1, n_roots=0)
-    with pytest.raises(ValueError, match="sample_period"):
-        closed_loop_roots(ARCH, OPERATOR, 0.0, 0.1, sample_period=-1.0)
+    with pytest.raises(ValueError, match="time_step"):
+        closed_loop_roots(ARCH, OPERATOR, 0.0, 0.1, time_step=-1.0)
     with pytest.raises(ValueError, match="improper"):   # unfiltered PD on position
-        closed_loop_roots(ARCH, OPERATOR, 0.0, 0.1, sample_period=1e-3)
+        closed_loop_roots(ARCH, OPERATOR, 0.0, 0.1, time_step=1e-3)
     with pytest.raises(ValueError, match="multiple"):
         from teleop_drake.systems.controllers import filtered_architecture
 
         closed_loop_roots(filtered_architecture(ARCH, 2e-3), OPERATOR, 0.0, 0.0105,
-                          sample_period=1e-3)
+                          time_step=1e-3)
     with pytest.raises(TypeError, match="FourChannel"):
         closed_loop_roots("toc", OPERATOR, 0.0, 0.1)
 

@@ -455,8 +455,8 @@ def test_schedule_invariants_on_random_sequences(rng):
     for _ in range(200):
         threshold = rng.uniform(-0.2, 0.2)
         hysteresis = rng.choice([0.0, rng.uniform(0, 0.3)])
-        rate, period = rng.choice([0.5, 3.0, 50.0, np.inf]), 0.01 * rng.integers(1, 5)
-        sch = GainSchedule(GAINS, threshold, hysteresis, rate, period)
+        rate, time_step = rng.choice([0.5, 3.0, 50.0, np.inf]), 0.01 * rng.integers(1, 5)
+        sch = GainSchedule(GAINS, threshold, hysteresis, rate, time_step)
         seq = random_margin_sequence(rng, 300, GAINS.size)
         g = float(rng.choice(GAINS))
         for m in seq:
@@ -529,7 +529,7 @@ def test_schedule_run_equals_steps(rng):
         ({"hysteresis": -0.1}, "hysteresis must be finite and ≥ 0"),
         ({"max_rate": 0.0}, r"max_rate must be > 0 \(gain units/s"),
         ({"max_rate": "fast"}, "max_rate must be > 0"),
-        ({"period_sec": 0.0}, r"period_sec must be finite and > 0 \(s\)"),
+        ({"time_step": 0.0}, r"time_step must be finite and > 0 \(s\)"),
     ],
 )
 def test_schedule_construction_errors(kwargs, match):
@@ -538,7 +538,7 @@ def test_schedule_construction_errors(kwargs, match):
         "threshold": 0.0,
         "hysteresis": 0.0,
         "max_rate": 1.0,
-        "period_sec": 0.01,
+        "time_step": 0.01,
     }
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
