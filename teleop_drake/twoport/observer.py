@@ -130,10 +130,10 @@ def sampled_network_delay(delay, time_step):
         ``Td + T`` (s).
     """
     td = _finite("delay", delay, "s", minimum=0.0)
-    period = _finite("time_step", time_step, "s")
-    if period <= 0:
+    t = _finite("time_step", time_step, "s")
+    if t <= 0:
         raise ValueError(f"time_step must be finite and > 0 (s); got {time_step!r}")
-    return td + period
+    return td + t
 
 
 def _check_gains(gains, n):
