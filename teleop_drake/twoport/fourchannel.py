@@ -93,8 +93,12 @@ class TransferFunction:
 
     @classmethod
     def pd(cls, kd, kp):
-        """Velocity-input PD position controller ``kd + kp/s`` (N·s/m, N/m)."""
-        return cls([kd, kp], [1.0, 0.0])
+        """Velocity-input PD position controller ``kd + kp/s`` (N·s/m, N/m).
+
+        ``kp = 0`` is the static gain ``kd``: no cancelling pole–zero pair at
+        ``s = 0`` (which would add an unobservable integrator to a realisation).
+        """
+        return cls([kd]) if kp == 0 else cls([kd, kp], [1.0, 0.0])
 
     @classmethod
     def mass_damper(cls, mass, damping=0.0):
@@ -213,7 +217,7 @@ BLOCKS = ("zm", "zs", "cm", "cs", "c1", "c2", "c3", "c4", "c5", "c6")
 """The transfer-function fields of :class:`FourChannel`, in order."""
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, repr=False)
 class FourChannel:
     """A four-channel bilateral controller with its master and slave (fig. 2.3).
 
@@ -267,6 +271,12 @@ class FourChannel:
             return NotImplemented
         return self.delay == other.delay and all(
             getattr(self, k) == getattr(other, k) for k in BLOCKS)
+
+    def __repr__(self):
+        """Name, delay and the non-zero blocks (the blocks themselves are the fields)."""
+        nonzero = [k for k in BLOCKS if np.any(getattr(getattr(self, k), "num", 1.0))]
+        return (f"<FourChannel {self.name!r}: delay {self.delay!r} s, "
+                f"non-zero blocks {' '.join(nonzero) or 'none'}>")
 
     def with_delay(self, delay):
         """Copy with another one-way delay ``Td`` (s)."""

@@ -455,3 +455,20 @@ def test_four_channel_equality_by_blocks_not_name():
     assert hand_built != replace(preset, c6=TransferFunction([0.1]))
     assert hand_built != preset.with_delay(0.01)
     assert FourChannel().zm is not FourChannel().zm   # fresh default blocks (YAML merges into them)
+
+
+def test_pd_without_kp_is_a_static_gain():
+    """``kd + 0/s`` is ``kd``: no zero numerator term and no pole at s = 0 to cancel."""
+    tf = TransferFunction.pd(5.0, 0.0)
+    assert tf.num.tolist() == [5.0] and tf.den.tolist() == [1.0]
+    assert tf == TransferFunction.constant(5.0) and tf.poles().size == 0
+    assert TransferFunction.pd(5.0, 100.0).den.tolist() == [1.0, 0.0]
+
+
+def test_four_channel_repr_is_short():
+    zm, zs = TransferFunction.mass_damper(0.5), TransferFunction.mass_damper(2.0)
+    arch = force_position(zm, zs, TransferFunction.pd(5.0, 100.0), TransferFunction.pd(40.0, 800.0))
+    text = repr(arch.with_delay(0.01))
+    assert text == (f"<FourChannel {arch.name!r}: delay 0.01 s, "
+                    "non-zero blocks zm zs cm cs c1 c2>"), text
+    assert repr(FourChannel()) == "<FourChannel 'four-channel': delay 0.0 s, non-zero blocks none>"
