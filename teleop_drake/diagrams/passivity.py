@@ -42,8 +42,8 @@ A stiff wall ``K = 3·10⁴ N/m`` at ``T = 1 ms`` on the 0.28 kg device with
 ``b = 0.27 N·s/m`` violates Colgate's bound ``b > KT/2 + B`` (15 N·s/m for
 ``B = 0``) and diverges. The energy source is the ZOH (thesis §6.3), which
 Hannaford & Ryu's same-tick PO ``−T Σ F(n) v(n)`` does not see: on that run
-it stays within 0.1 mJ of zero while the device diverges, and its PC
-barely acts (numbers below). The ZOH-exact accounting charges
+it stays near zero while the device diverges, and its PC barely acts
+and does not prevent the divergence. The ZOH-exact accounting charges
 each hold interval its exact energy ``−F2(n)(x(n+1) − x(n))`` and stabilises
 the run. The device's own damper is part of the port (Colgate & Schenkel's
 passivity is that of the damper plus the sampled wall), so by default the
@@ -74,28 +74,13 @@ keeps ``W ≥ 0`` at both ports by construction. ZOH-exact accounting is
 available (the exact network energy then stays closer to zero) but its
 one-interval corrections make ``W`` dip slightly below zero.
 
-Measured (the simulate functions below with ``check_every=1``)
----------------------------------------------------------------
-``tests/diagrams/test_passivity.py`` asserts the corresponding bounds.
-
-Haptic wall ``K = 3·10⁴ N/m``, ``B = 0``, ``T = 1 ms``, released device
-``m = 0.28 kg``, ``b = 0.27 N·s/m``, ``x(0) = 0``, ``v(0) = 0.1 m/s``
-(kinetic energy 1.4 mJ): without PC ``|x| > 1 m`` at 0.324 s (1.241 s with
-the default hand) and the exact port energy reaches −1.9·10⁴ J, while the
-same-tick PO's minimum is −3.5·10⁻⁵ J (0 with the hand); the same-tick PC
-acts twice and does not prevent the divergence. With the ZOH-exact PO/PC
-(damping credited) over 10 s: peak ``|x|`` 0.348 mm (0.534 mm with the
-hand), ``min E = −5.4·10⁻²⁰ J`` (round-off), exact settled energy
-``min S = −1.1·10⁻⁴ J`` (the one-interval prediction error), ``α ≤ 61 N·s/m``
-(80 N·s/m with the hand).
-
-Teleoperator position–position, ``Cm = Cs = 10 + 1000/s`` (N·s/m, N/m),
-``Td = 0.1 s``, default hand, Kelvin–Voigt wall (2000 N/m, 5 N·s/m at
-18 mm): without PC ``|x_s| > 1 m`` at 3.859 s, TDPN observed energies down
-to −2.0·10³ J (master) and −67 J (slave). With the sampled TDPN PO/PC over
-20 s: ``W ≥ 0`` at both ports (minimum exactly 0), peak ``|x|`` 25.3 mm
-(master) and 27.1 mm (slave), commands ≤ 18.5 N, exact network energy
-≥ −0.43 J (ZOH-exact accounting: ≥ −1.1·10⁻⁴ J, ``W ≥ −1.2 mJ``).
+Outcomes
+--------
+``tests/diagrams/test_passivity.py`` asserts them (wall
+``K = 3·10⁴ N/m``, ``B = 0``, ``T = 1 ms`` on the released or held device; position–position teleoperator, ``Cm = Cs = 10 + 1000/s``,
+``Td = 0.1 s``, Kelvin–Voigt wall): both diverge without the PC; the
+same-tick haptic PO/PC does not prevent the divergence; the ZOH-exact haptic
+PO/PC and the sampled TDPN PO/PC keep ``W ≥ 0`` and the motion bounded.
 
 References
 ----------

@@ -35,7 +35,7 @@ samples, and at the end) that finds a monitored position beyond the limit,
 ``EventStatus.ReachedTermination`` is returned by the diagram's
 :class:`DivergenceMonitor` (a periodic publish event, no per-step cost) or,
 for handles without one, by a ``Simulator`` monitor (a Python call per
-step, about 1 µs), so a
+step), so a
 diverging simulation is a result (``status = "unstable"``, ``message =
 "unstable at t = … s"``), not a crash. A bounded run ends ``"completed"`` with
 a :func:`growth_verdict` of its monitored positions, so a slowly growing
@@ -534,8 +534,8 @@ def simulate(diagram, handles, duration, *, integration_scheme="runge_kutta3", a
         return not np.all(np.isfinite(x)) or bool(np.any(np.abs(x) > limit))
 
     # The check runs at t = j · check_every · T. The monitor is called after
-    # every step, so it only counts steps until a check is due (about 1 µs a
-    # step; returning None is Drake's "did nothing"): with a fixed step
+    # every step, so it only counts steps until a check is due (returning
+    # None is Drake's "did nothing"): with a fixed step
     # T / substeps a check is due every check_every · substeps steps, with
     # error control the time is read at every step.
     chunk = check_every * T

@@ -60,17 +60,14 @@ class BLS(WindowedEstimator):
     *Implementation and drift.* For ``m = 2`` the 2 × 2 system is solved in
     closed form (``rcond(C) = (1 − |ρ|)/(1 + |ρ|)``, ``ρ = S₀₁/√(S₀₀S₁₁)``);
     otherwise by ``numpy.linalg.eigh`` of ``C``, which gives ``rcond(C)`` and
-    the solution at once (the closed form takes ≈ 1 µs, ``eigh`` ≈ 6 µs). The
-    Gram matrix is re-accumulated from the buffer when its drift budget is spent
+    the solution at once (the closed form avoids the ``eigh`` call). The Gram
+    matrix is re-accumulated from the buffer when its drift budget is spent
     (see :class:`~teleop_drake.estimation._core.GramWindow`): stationary data
     every ≈ ``W`` samples, at once after the data magnitude collapses.
-    Measured by ``benchmarks/bench_estimators.py`` (KV data, ``W = 300``):
-    the largest deviation of an entry of the maintained ``[Φ F]ᵀ[Φ F]`` from
-    the same product recomputed from the window, relative to
-    ``√(M_ii M_jj)``, is 4.9e-15 over 2·10⁵ samples (2.5e-14 with plain
-    rank-one updates, still growing like a random walk), and 1.5e-14 after a
-    transient 10⁶ times larger has left the window (7.6e-4 with plain
-    updates: cancellation).
+    Without re-accumulation, plain rank-one updates drift like a random walk
+    and lose the small entries to cancellation once a large transient has
+    left the window; ``benchmarks/bench_estimators.py`` measures that drift
+    with and without the rule.
     """
 
     window_type = GramWindow

@@ -139,9 +139,8 @@ def AddDelayLine(builder, delay_sec, time_step, size, name):
     the direct wire, as in the module's timing convention.
 
     Both blocks are C++, so the delay line is ``AutoDiffXd``- and
-    ``Expression``-convertible. One tick of a ``DiscreteTimeDelay`` costs
-    about 1 µs, for N = 1 or N = 100 with size 2. That was measured in a
-    20 000-tick simulation; a :class:`JitteryDelayLine` costs about 8 µs.
+    ``Expression``-convertible and a tick costs no Python call (unlike the
+    Python :class:`JitteryDelayLine`).
     """
     return builder.AddNamedSystem(name, _delay_block(delay_sec, time_step, size))
 

@@ -14,7 +14,8 @@ Two implementations of each law are provided.
   their parameters are Drake numeric parameters.
 * :func:`MakeSymbolicKelvinVoigtEnvironment` and
   :func:`MakeSymbolicHuntCrossleyEnvironment` build the same laws as a C++
-  ``SymbolicVectorSystem`` for speed (about 3× cheaper per evaluation). They
+  ``SymbolicVectorSystem`` for speed (a C++ evaluation, no Python call;
+  ``benchmarks/bench_teleop_rtf.py`` compares the two). They
   need a dummy state (see their Notes), and :func:`SetSymbolicEnvironmentParameters`
   sets their parameters.
 
@@ -512,8 +513,10 @@ _SYMBOLIC_NOTES = """
     The system has one continuous **dummy state** ``z`` with ``ż = 0``. It
     does not affect the output. It is there because a stateless
     ``SymbolicVectorSystem`` in a diagram with continuous state aborts the
-    process (``DRAKE_DEMAND`` in ``DoCalcTimeDerivatives``; see the project's
-    Drake notes). The dummy state adds a zero row and column to a
+    process: a ``DRAKE_DEMAND`` in ``SymbolicVectorSystem``'s
+    ``DoCalcTimeDerivatives`` (``drake/systems/primitives/symbolic_vector_system.cc``)
+    fails when the diagram asks a system without continuous state for its
+    derivatives. The dummy state adds a zero row and column to a
     linearisation and contributes nothing to an integrator's error estimate.
 
     Ports are unnamed: input 0 (``u0``) is ``[x (m), v (m/s)]`` and output 0

@@ -96,9 +96,8 @@ Two implementations with identical ports and samples are provided:
 :class:`WaveVariableMaster` and :class:`WaveVariableSlave`, Python
 ``TemplateSystem``\\ s with the gains as numeric parameters, and
 :func:`MakeWaveVariableMasterDiagram` and :func:`MakeWaveVariableSlaveDiagram`,
-C++ discrete ``LinearSystem``\\ s with the gains fixed at construction. The
-C++ pair is about 3.5× faster. Measured for both sides plus two
-100-sample delay lines: about 7 µs per tick against 24 µs.
+C++ discrete ``LinearSystem``\\ s with the gains fixed at construction,
+which cost no Python call per tick.
 
 References
 ----------
