@@ -137,7 +137,13 @@ def load_scenario(path=None, *, data=None):
         except _LOAD_ERRORS:
             key = None
         at = f" (key {key!r})" if key else ""
+        if key in RENAMED_KEYS:
+            at = f" (key {key!r}, renamed to {RENAMED_KEYS[key]!r})"
         raise ScenarioError(f"{where}{at}: {err}") from None
+
+
+# keys of older scenario files: old dotted key -> its new name
+RENAMED_KEYS = {"intent.frequency": "intent.frequency_hz"}
 
 
 # yaml's parser errors, Drake's schema errors (RuntimeError) and the field

@@ -176,3 +176,10 @@ def test_cli_list(capsys):
     assert main(["simulate", "--list"]) == 0
     assert "free_motion" in capsys.readouterr().out
     assert main(["simulate", "free_motion"]) == 2    # no --out
+
+
+def test_old_key_names_its_new_name():
+    """A scenario written before IntentConfig.frequency became frequency_hz fails and says so."""
+    with pytest.raises(ScenarioError, match=r"key 'intent.frequency', renamed to 'intent.frequency_hz'"):
+        load_scenario(data="intent:\n  frequency: 0.5\n")
+    assert load_scenario(data="intent:\n  frequency_hz: 0.25\n").intent.frequency_hz == 0.25
