@@ -82,7 +82,9 @@ def _estimators():
     return {
         "single": HuntCrossleySingleStage(0.1, 0.0, 1.0, forgetting_factor=ff),
         "double": HuntCrossleyDoubleStage(0.1, 0.0, 1.0, forgetting_factor=ff),
-        "kv": KelvinVoigtContactEstimator(EWRLS(2, ff, 100.0, [0.0, 0.0]), 0.0, "reset"),
+        "kv": KelvinVoigtContactEstimator(
+            EWRLS(2, ff, 100.0, [0.0, 0.0]), 0.0, "reset"
+        ),
     }
 
 
@@ -101,12 +103,20 @@ def estimator_ticks(repeats, ticks=2000):
         block.get_force_input_port().FixValue(ctx, [2.5])
         block.get_velocity_input_port().FixValue(ctx, [0.01])
         sim.Initialize()
-        drake = best_of(repeats, lambda s=sim: s.AdvanceTo(
-            s.get_context().get_time() + ticks * PERIOD)) / ticks
+        drake = (
+            best_of(
+                repeats,
+                lambda s=sim: s.AdvanceTo(s.get_context().get_time() + ticks * PERIOD),
+            )
+            / ticks
+        )
         bare = _estimators()[name]
-        numpy_step = best_of(
-            repeats, lambda e=bare: [e.step(0.01, 0.01, 2.5) for _ in range(ticks)]
-        ) / ticks
+        numpy_step = (
+            best_of(
+                repeats, lambda e=bare: [e.step(0.01, 0.01, 2.5) for _ in range(ticks)]
+            )
+            / ticks
+        )
         out[name] = (drake, numpy_step)
     return out
 
@@ -119,18 +129,24 @@ def main(argv=None):
         parser.error(f"--repeats must be ≥ 1; got {args.repeats}")
     unit = calibration(args.repeats)
     print(f"calibration (50 LU solves, 200 × 200): {unit * 1e3:.2f} ms")
-    rows = [("FE assembly, 625 nodes", fem_assembly(args.repeats), 0.5),
-            ("controllability study", controllability_study(1), 10.0)]
+    rows = [
+        ("FE assembly, 625 nodes", fem_assembly(args.repeats), 0.5),
+        ("controllability study", controllability_study(1), 10.0),
+    ]
     for name, (drake, bare) in estimator_ticks(args.repeats).items():
-        label = (f"OnlineEstimator tick, {name} (numpy step {bare * 1e6:.0f} µs, "
-                 f"Drake/numpy {drake / bare:.1f})")
+        label = (
+            f"OnlineEstimator tick, {name} (numpy step {bare * 1e6:.0f} µs, "
+            f"Drake/numpy {drake / bare:.1f})"
+        )
         rows.append((label, drake, 2 * PERIOD))
     over = False
     for name, seconds, budget in rows:
         flag = "ok" if seconds <= budget else "OVER BUDGET"
         over |= seconds > budget
-        print(f"{name}: {seconds * 1e3:.2f} ms = {seconds / unit:.3g} calibration units; "
-              f"budget {budget * 1e3:g} ms ({seconds / budget:.2%}): {flag}")
+        print(
+            f"{name}: {seconds * 1e3:.2f} ms = {seconds / unit:.3g} calibration units; "
+            f"budget {budget * 1e3:g} ms ({seconds / budget:.2%}): {flag}"
+        )
     return 1 if over else 0
 
 

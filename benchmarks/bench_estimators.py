@@ -170,7 +170,8 @@ def main(argv=None):
 
     print(f"Per-sample cost (µs), m = 2, {n} samples, best of {repeats}, 1 thread")
     header = (
-        f"{'method':7s}" + "".join(f"  step W={w:<4d}" for w in WINDOWS)
+        f"{'method':7s}"
+        + "".join(f"  step W={w:<4d}" for w in WINDOWS)
         + "".join(f"  run W={w:<4d} " for w in WINDOWS)
         + "  Table 7.4 W=10 / W=300 (MATLAB, P4)"
     )
@@ -181,7 +182,11 @@ def main(argv=None):
         for w in WINDOWS:
             for use_step, out in ((True, step_us), (False, run_us)):
                 cost = best_per_sample(
-                    lambda w=w, factory=factory: factory(w), phi, force, repeats, use_step
+                    lambda w=w, factory=factory: factory(w),
+                    phi,
+                    force,
+                    repeats,
+                    use_step,
                 )
                 out.append(1e6 * cost)
         results[name] = step_us, run_us
@@ -195,10 +200,14 @@ def main(argv=None):
             + "".join(f"  {t:11.1f}" for t in run_us)
             + f"  {thesis_text}"
         )
-    per_iteration = {k: [1e6 * s / 1500 for s in v] for k, v in TABLE_B_2_S_PER_1500.items()}
+    per_iteration = {
+        k: [1e6 * s / 1500 for s in v] for k, v in TABLE_B_2_S_PER_1500.items()
+    }
     print(
         "Table B.2 (m = 4, µs/iteration at L = 10/50/100): "
-        + "; ".join(f"{k} " + "/".join(f"{t:.0f}" for t in v) for k, v in per_iteration.items())
+        + "; ".join(
+            f"{k} " + "/".join(f"{t:.0f}" for t in v) for k, v in per_iteration.items()
+        )
     )
 
     print("\nBLS (incremental) against per-step numpy.linalg.lstsq, same data")
@@ -218,8 +227,13 @@ def main(argv=None):
     long_n = 20_000 if args.quick else 200_000
     long_phi, long_force = kv_record(long_n, args.seed + 1)
     every = 97  # samples between checks (prime, so every ring position is visited)
-    print(f"\nBLS Gram drift, W = 300, {long_n} samples, max over checks every {every}:")
-    for label, window_type in (("re-accumulated", GramWindow), ("plain", PlainGramWindow)):
+    print(
+        f"\nBLS Gram drift, W = 300, {long_n} samples, max over checks every {every}:"
+    )
+    for label, window_type in (
+        ("re-accumulated", GramWindow),
+        ("plain", PlainGramWindow),
+    ):
         drift = gram_drift(window_type, long_phi, long_force, 300, every)
         print(f"  {label:15s} stationary: {drift:.1e}", end="")
         burst_phi, burst_force = long_phi[:2000].copy(), long_force[:2000].copy()

@@ -89,14 +89,19 @@ def main(argv=None):
 
     rng = np.random.default_rng(args.seed)
     omega = np.linspace(0.1, 1000.0, args.n_freq)
-    arch = transparency_optimized(T([0.7, 0]), T([0.5, 0]), T.pd(29.4, 630), T.pd(1300, 25000),
-                                  acceleration=False)
+    arch = transparency_optimized(
+        T([0.7, 0]), T([0.5, 0]), T.pd(29.4, 630), T.pd(1300, 25000), acceleration=False
+    )
     tp = four_channel_network(omega, arch)
-    z_e = mass_damper_spring(omega, rng.uniform(0, 2, args.n_env), rng.uniform(0, 20, args.n_env),
-                             rng.uniform(0, 5000, args.n_env))
+    z_e = mass_damper_spring(
+        omega,
+        rng.uniform(0, 2, args.n_env),
+        rng.uniform(0, 20, args.n_env),
+        rng.uniform(0, 5000, args.n_env),
+    )
 
     def vectorised():
-        tp._s = None   # include the H -> S conversion, as the loop does
+        tp._s = None  # include the H -> S conversion, as the loop does
         return robust_stability_parameter(tp, z_e)
 
     t_vec, g_vec = best_of(vectorised, args.repeats)
@@ -105,9 +110,13 @@ def main(argv=None):
     err = max(np.max(np.abs(g_vec - g) / (1 + np.abs(g))) for g in (g_np, g_py))
     print(f"γe over {args.n_freq} frequencies × {args.n_env} environments")
     print(f"  vectorised (best of {args.repeats})       {t_vec * 1e3:10.1f} ms")
-    print(f"  numpy per frequency (best of {args.repeats})  {t_np * 1e3:10.1f} ms"
-          f"   ratio {t_np / t_vec:7.1f} x")
-    print(f"  python loop (1 run)             {t_py * 1e3:10.1f} ms   ratio {t_py / t_vec:7.1f} x")
+    print(
+        f"  numpy per frequency (best of {args.repeats})  {t_np * 1e3:10.1f} ms"
+        f"   ratio {t_np / t_vec:7.1f} x"
+    )
+    print(
+        f"  python loop (1 run)             {t_py * 1e3:10.1f} ms   ratio {t_py / t_vec:7.1f} x"
+    )
     print(f"  max rel. difference             {err:10.2e}")
     if err > 1e-9:
         raise SystemExit("vectorised and loop results disagree")

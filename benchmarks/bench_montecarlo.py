@@ -57,11 +57,15 @@ from teleop_drake.montecarlo_pool import TaskPool, parallel_map
 class CheapSpec:
     """A verdict costing about a microsecond: what the runner's overhead is measured on."""
 
-    limit: float = 2.0   # "stable" when the sum of the draws is below this
+    limit: float = 2.0  # "stable" when the sum of the draws is below this
 
     def sample(self, rng):
-        return {"a": float(rng.random()), "b": float(rng.random()),
-                "c": float(rng.random()), "d": float(rng.random())}
+        return {
+            "a": float(rng.random()),
+            "b": float(rng.random()),
+            "c": float(rng.random()),
+            "d": float(rng.random()),
+        }
 
     def evaluate(self, params):
         total = params["a"] + params["b"] + params["c"] + params["d"]
@@ -70,11 +74,15 @@ class CheapSpec:
 
 def timed_run(spec, n, seed, workers, out):
     t0 = time.perf_counter()
-    summary = run_monte_carlo(spec, n, seed=seed, out=out, workers=workers, overwrite=True,
-                              quiet=True)
+    summary = run_monte_carlo(
+        spec, n, seed=seed, out=out, workers=workers, overwrite=True, quiet=True
+    )
     seconds = time.perf_counter() - t0
     assert summary.n_failed == 0, f"failed samples: {summary.failed_indices}"
-    inside = [json.loads(line)["seconds"] for line in timing_path(out).read_text().splitlines()]
+    inside = [
+        json.loads(line)["seconds"]
+        for line in timing_path(out).read_text().splitlines()
+    ]
     return seconds, float(np.mean(inside)), Path(out).read_bytes()
 
 
@@ -102,79 +110,150 @@ def verdict(ok):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--samples", type=int, default=200, help="simulation samples per run")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--samples", type=int, default=200, help="simulation samples per run"
+    )
     parser.add_argument("--repeats", type=int, default=3, help="runs per configuration")
-    parser.add_argument("--cheap-samples", type=int, default=20000,
-                        help="samples of the cheap and eigenvalue studies")
+    parser.add_argument(
+        "--cheap-samples",
+        type=int,
+        default=20000,
+        help="samples of the cheap and eigenvalue studies",
+    )
     parser.add_argument("--seed", type=int, default=2011)
     args = parser.parse_args(argv)
 
     cpus = len(os.sched_getaffinity(0))
-    print(f"CPUs usable: {cpus}; OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}; "
-          f"load average before: {os.getloadavg()[0]:.2f}")
+    print(
+        f"CPUs usable: {cpus}; OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}; "
+        f"load average before: {os.getloadavg()[0]:.2f}"
+    )
     n = args.cheap_samples
     with tempfile.TemporaryDirectory() as tmp:
         # --- runner overhead on a cheap verdict, in wall-clock and in CPU time
         cheap = CheapSpec()
         rng = np.random.default_rng(args.seed)
-        print(f"\nrunner overhead, {n} cheap samples, workers=1, best of {args.repeats}:")
-        for label, clock in (("wall-clock", time.perf_counter), ("CPU time", time.process_time)):
-            direct = best_of(args.repeats, lambda: [cheap.evaluate(cheap.sample(rng))
-                                                    for _ in range(n)], clock) / n
-            runner = best_of(args.repeats, lambda: run_monte_carlo(
-                cheap, n, seed=args.seed, out=Path(tmp) / "cheap.jsonl", workers=1,
-                overwrite=True, quiet=True), clock) / n
+        print(
+            f"\nrunner overhead, {n} cheap samples, workers=1, best of {args.repeats}:"
+        )
+        for label, clock in (
+            ("wall-clock", time.perf_counter),
+            ("CPU time", time.process_time),
+        ):
+            direct = (
+                best_of(
+                    args.repeats,
+                    lambda: [cheap.evaluate(cheap.sample(rng)) for _ in range(n)],
+                    clock,
+                )
+                / n
+            )
+            runner = (
+                best_of(
+                    args.repeats,
+                    lambda: run_monte_carlo(
+                        cheap,
+                        n,
+                        seed=args.seed,
+                        out=Path(tmp) / "cheap.jsonl",
+                        workers=1,
+                        overwrite=True,
+                        quiet=True,
+                    ),
+                    clock,
+                )
+                / n
+            )
             overhead = runner - direct
-            print(f"  {label:10s}: sample + evaluate {1e6 * direct:6.2f} us, through the "
-                  f"runner {1e6 * runner:6.2f} us: overhead {1e6 * overhead:6.2f} us per sample "
-                  f"({verdict(overhead <= 20e-6)} the 20 us target)")
+            print(
+                f"  {label:10s}: sample + evaluate {1e6 * direct:6.2f} us, through the "
+                f"runner {1e6 * runner:6.2f} us: overhead {1e6 * overhead:6.2f} us per sample "
+                f"({verdict(overhead <= 20e-6)} the 20 us target)"
+            )
 
         # --- the batched eigenvalue verdict
         eig = HAPTIC_WALL_EIGENVALUE
         rng = np.random.default_rng(args.seed)
         params = [eig.sample(rng) for _ in range(n)]
         single_n = max(1, n // 20)
-        print(f"\neigenvalue verdict (exact ZOH loop, spectral radius), best of {args.repeats}:")
-        for label, clock in (("wall-clock", time.perf_counter), ("CPU time", time.process_time)):
-            single = best_of(args.repeats, lambda: [eig.evaluate(p) for p in params[:single_n]],
-                             clock) / single_n
-            batched = best_of(args.repeats, lambda: eig.evaluate_batch(params), clock) / n
-            through = best_of(args.repeats, lambda: run_monte_carlo(
-                eig, n, seed=args.seed, out=Path(tmp) / "eig.jsonl", workers=1,
-                overwrite=True, quiet=True), clock) / n
-            print(f"  {label:10s}: evaluate one at a time {1 / single:9,.0f} samples/s; "
-                  f"evaluate_batch of {n} {1 / batched:9,.0f} samples/s "
-                  f"({single / batched:.0f}x, {verdict(1 / batched >= 20e3)} the 20 000/s "
-                  f"target); through run_monte_carlo {1 / through:8,.0f} samples/s")
+        print(
+            f"\neigenvalue verdict (exact ZOH loop, spectral radius), best of {args.repeats}:"
+        )
+        for label, clock in (
+            ("wall-clock", time.perf_counter),
+            ("CPU time", time.process_time),
+        ):
+            single = (
+                best_of(
+                    args.repeats,
+                    lambda: [eig.evaluate(p) for p in params[:single_n]],
+                    clock,
+                )
+                / single_n
+            )
+            batched = (
+                best_of(args.repeats, lambda: eig.evaluate_batch(params), clock) / n
+            )
+            through = (
+                best_of(
+                    args.repeats,
+                    lambda: run_monte_carlo(
+                        eig,
+                        n,
+                        seed=args.seed,
+                        out=Path(tmp) / "eig.jsonl",
+                        workers=1,
+                        overwrite=True,
+                        quiet=True,
+                    ),
+                    clock,
+                )
+                / n
+            )
+            print(
+                f"  {label:10s}: evaluate one at a time {1 / single:9,.0f} samples/s; "
+                f"evaluate_batch of {n} {1 / batched:9,.0f} samples/s "
+                f"({single / batched:.0f}x, {verdict(1 / batched >= 20e3)} the 20 000/s "
+                f"target); through run_monte_carlo {1 / through:8,.0f} samples/s"
+            )
 
         # --- two workers against one, Drake simulation verdict
         sim = HAPTIC_WALL_SIMULATION
-        for p in params[:5]:   # warm-up: first Drake simulator, imports
+        for p in params[:5]:  # warm-up: first Drake simulator, imports
             sim.evaluate(p)
         best = {1: (np.inf, 0.0), 2: (np.inf, 0.0)}
         files = {}
         for _ in range(args.repeats):
             for workers in (1, 2):
                 out = Path(tmp) / f"w{workers}.jsonl"
-                seconds, inside, data = timed_run(sim, args.samples, args.seed, workers, out)
+                seconds, inside, data = timed_run(
+                    sim, args.samples, args.seed, workers, out
+                )
                 files[workers] = data
                 if seconds < best[workers][0]:
                     best[workers] = (seconds, inside)
         assert files[1] == files[2], "1 and 2 workers wrote different files"
         rate = {w: args.samples / best[w][0] for w in best}
-        print(f"\nthroughput, {args.samples} simulation samples, best of {args.repeats}:")
+        print(
+            f"\nthroughput, {args.samples} simulation samples, best of {args.repeats}:"
+        )
         for w in (1, 2):
             label = "in-process" if w == 1 else "forked pool"
-            print(f"  {w} worker{'s' if w > 1 else ' '} ({label:11s}): {rate[w]:6.1f} samples/s  "
-                  f"(mean {1e3 * best[w][1]:.1f} ms inside evaluate)")
+            print(
+                f"  {w} worker{'s' if w > 1 else ' '} ({label:11s}): {rate[w]:6.1f} samples/s  "
+                f"(mean {1e3 * best[w][1]:.1f} ms inside evaluate)"
+            )
         ratio = rate[2] / rate[1]
-        print(f"  ratio 2 / 1 workers: {ratio:.2f}x ({verdict(ratio >= 1.8)} the 1.8x target); "
-              "files identical")
+        print(
+            f"  ratio 2 / 1 workers: {ratio:.2f}x ({verdict(ratio >= 1.8)} the 1.8x target); "
+            "files identical"
+        )
 
         # --- the same evaluations on the run-wide task pool (reproduce --jobs 2)
-        sims = params[:args.samples]
+        sims = params[: args.samples]
         best_pool = {1: np.inf, 2: np.inf}
         values = {}
         with TaskPool(2) as pool:
@@ -187,11 +266,15 @@ def main(argv=None):
                 best_pool[2] = min(best_pool[2], time.perf_counter() - t0)
         assert values[1] == values[2], "the pool returned other values"
         pool_ratio = best_pool[1] / best_pool[2]
-        print(f"\ntask pool (reproduce --jobs), {len(sims)} simulations nested in one task, "
-              f"best of {args.repeats}:")
-        print(f"  in this process {len(sims) / best_pool[1]:6.1f} samples/s; 2 workers "
-              f"{len(sims) / best_pool[2]:6.1f} samples/s: {pool_ratio:.2f}x "
-              f"({verdict(pool_ratio >= 1.8)} the 1.8x target); values identical")
+        print(
+            f"\ntask pool (reproduce --jobs), {len(sims)} simulations nested in one task, "
+            f"best of {args.repeats}:"
+        )
+        print(
+            f"  in this process {len(sims) / best_pool[1]:6.1f} samples/s; 2 workers "
+            f"{len(sims) / best_pool[2]:6.1f} samples/s: {pool_ratio:.2f}x "
+            f"({verdict(pool_ratio >= 1.8)} the 1.8x target); values identical"
+        )
     print(f"\nload average after: {os.getloadavg()[0]:.2f}")
 
 

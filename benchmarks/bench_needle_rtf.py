@@ -117,8 +117,10 @@ def insertion_config(coupling, nx, ny, force_model="affine"):
     """The benchmark insertion: flexible bevel needle, 525-node block, tip 1 mm above."""
     return NeedleInsertionConfig(
         tissue=TissueBlockConfig(nx=nx, ny=ny),
-        interaction=InteractionConfig(coupling=coupling), initial_insertion=0.004,
-        force_model=force_model)
+        interaction=InteractionConfig(coupling=coupling),
+        initial_insertion=0.004,
+        force_model=force_model,
+    )
 
 
 def timed_insertion(cfg, duration, accuracy):
@@ -130,8 +132,9 @@ def timed_insertion(cfg, duration, accuracy):
     inter = handles.interaction
     # the evaluation behind every port and the derivatives, and the events
     timer.wrap(inter, "_evaluate")
-    run = simulate_insertion(cfg, duration, accuracy=accuracy, diagram=diagram,
-                             handles=handles)
+    run = simulate_insertion(
+        cfg, duration, accuracy=accuracy, diagram=diagram, handles=handles
+    )
     return run, timer.seconds, timer.calls
 
 
@@ -141,22 +144,34 @@ def plant_only(cfg, duration, accuracy):
     b = DiagramBuilder()
     plant, _ = MakeNeedlePlant(needle, builder=b)
     nq = plant.num_positions()
-    ctrl = b.AddNamedSystem("controller", TipTargetingController(
-        needle, cfg.controller, cfg.initial_insertion))
+    ctrl = b.AddNamedSystem(
+        "controller",
+        TipTargetingController(needle, cfg.controller, cfg.initial_insertion),
+    )
     sensor = b.AddNamedSystem("pose_sensor", NeedlePoseSensor(needle))
     zero = b.AddNamedSystem("no_tissue", ConstantVectorSource(np.zeros(nq)))
     b.Connect(zero.get_output_port(), plant.get_applied_generalized_force_input_port())
     b.Connect(plant.get_state_output_port(), ctrl.get_needle_state_input_port())
     b.Connect(ctrl.get_actuation_output_port(), plant.get_actuation_input_port())
     b.Connect(plant.get_state_output_port(), sensor.get_needle_state_input_port())
-    for port in (plant.get_state_output_port(), sensor.get_tip_pose_output_port(),
-                 sensor.get_base_pose_output_port(), ctrl.get_actuation_output_port()):
+    for port in (
+        plant.get_state_output_port(),
+        sensor.get_tip_pose_output_port(),
+        sensor.get_base_pose_output_port(),
+        ctrl.get_actuation_output_port(),
+    ):
         LogVectorOutput(port, b, publish_period=cfg.log_period)
     diagram = b.Build()
     sim = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", accuracy=accuracy,
-                                         max_step_size=cfg.controller.time_step,
-                                         use_error_control=True), sim)
+    ApplySimulatorConfig(
+        SimulatorConfig(
+            integration_scheme="runge_kutta3",
+            accuracy=accuracy,
+            max_step_size=cfg.controller.time_step,
+            use_error_control=True,
+        ),
+        sim,
+    )
     sim.Initialize()
     t0 = time.process_time()
     sim.AdvanceTo(duration)
@@ -178,8 +193,9 @@ class _PrescribedNeedle(LeafSystem):
     def __init__(self, alpha0):
         super().__init__()
         self._a0 = alpha0
-        self.DeclareVectorOutputPort("needle_state", 8, self._calc,
-                                     prerequisites_of_calc={self.time_ticket()})
+        self.DeclareVectorOutputPort(
+            "needle_state", 8, self._calc, prerequisites_of_calc={self.time_ticket()}
+        )
 
     @staticmethod
     def motion(t):
@@ -187,8 +203,11 @@ class _PrescribedNeedle(LeafSystem):
         if t >= RAMP_TIME:
             return STROKE, 0.0, 0.0
         w = math.pi / RAMP_TIME
-        return (0.5 * STROKE * (1.0 - math.cos(w * t)), 0.5 * STROKE * w * math.sin(w * t),
-                0.5 * STROKE * w * w * math.cos(w * t))
+        return (
+            0.5 * STROKE * (1.0 - math.cos(w * t)),
+            0.5 * STROKE * w * math.sin(w * t),
+            0.5 * STROKE * w * w * math.cos(w * t),
+        )
 
     def _calc(self, context, output):
         d, v, _ = self.motion(context.get_time())
@@ -202,19 +221,20 @@ def tissue_only(nx, ny, duration):
     cfg = TissueBlockConfig(nx=nx, ny=ny)
     model, path = make_insertion_tissue(cfg)
     X0 = model.mesh.nodes[path[0]]
-    alpha0 = -X0[1] - 0.15                         # tip on the surface node
-    params = InteractionConfig(coupling="dynamic", cutting_force=1e3)   # never cut
+    alpha0 = -X0[1] - 0.15  # tip on the surface node
+    params = InteractionConfig(coupling="dynamic", cutting_force=1e3)  # never cut
     b = DiagramBuilder()
     needle = b.AddNamedSystem("needle", _PrescribedNeedle(alpha0))
-    inter = b.AddNamedSystem("interaction", NeedleTissueInteraction(
-        NeedleConfig(), model, path, params))
+    inter = b.AddNamedSystem(
+        "interaction", NeedleTissueInteraction(NeedleConfig(), model, path, params)
+    )
     b.Connect(needle.get_output_port(), inter.get_needle_state_input_port())
     log = LogVectorOutput(inter.get_interaction_output_port(), b, publish_period=1e-3)
     diagram = b.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     cut = inter.get_cut_state_output_port().Eval(inter.GetMyContextFromRoot(ctx))
-    cut[1] = 0.0                                   # node 0 in stick, no offset
+    cut[1] = 0.0  # node 0 in stick, no offset
     cut[2] = 1.0
     inter.set_cut_state(inter.GetMyMutableContextFromRoot(ctx), cut)
     sim.Initialize()
@@ -239,11 +259,11 @@ def stepper_reference(model, path, duration, time_step):
     forces = [0.0]
     for k in range(1, n + 1):
         d = _PrescribedNeedle.motion(k * time_step)[0]
-        uw = np.array([0.0, -d])                   # the node moves with the tip, −y
+        uw = np.array([0.0, -d])  # the node moves with the tip, −y
         state = stepper.advance(state, uw)
         if k % stride == 0:
-            f = stepper.working_forces(state, uw)   # rows without inertia or damping
-            forces.append(-f[1])                   # F_w · d, d = −e_y
+            f = stepper.working_forces(state, uw)  # rows without inertia or damping
+            forces.append(-f[1])  # F_w · d, d = −e_y
     return np.array(forces)
 
 
@@ -254,8 +274,11 @@ def main(argv=None):
     parser.add_argument("--nx", type=int, default=21, help="mesh columns (odd)")
     parser.add_argument("--ny", type=int, default=25, help="mesh rows")
     parser.add_argument("--accuracy", type=float, default=1e-3, help="RK3 accuracy")
-    parser.add_argument("--quick", action="store_true",
-                        help="1.5 s, one repeat, dynamic mode over 0.5 s")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="1.5 s, one repeat, dynamic mode over 0.5 s",
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.duration, args.repeats = 1.5, 1
@@ -278,43 +301,55 @@ def main(argv=None):
         base = min(plant_only(cfg, dur, args.accuracy)[0] for _ in range(args.repeats))
         rows[coupling] = (dur, runs, base)
 
-    print(f"needle insertion, flexible RP2R needle, bevel tip, {nodes}-node tissue "
-          f"({2 * nodes} DOFs), 10 mm/s, 1 kHz PD, RK3 accuracy {args.accuracy:g}; "
-          "one BLAS thread")
-    print(f"  {'coupling':8s} {'force':6s} {'sim (s)':>7s} {'wall (s)':>8s} {'CPU RTF':>7s} "
-          f"{'tissue %':>8s} {'µs/eval':>8s} {'evals':>6s} {'steps':>6s} {'cuts':>4s} "
-          f"{'ratio':>6s} {'x_tip (µm)':>11s}")
+    print(
+        f"needle insertion, flexible RP2R needle, bevel tip, {nodes}-node tissue "
+        f"({2 * nodes} DOFs), 10 mm/s, 1 kHz PD, RK3 accuracy {args.accuracy:g}; "
+        "one BLAS thread"
+    )
+    print(
+        f"  {'coupling':8s} {'force':6s} {'sim (s)':>7s} {'wall (s)':>8s} {'CPU RTF':>7s} "
+        f"{'tissue %':>8s} {'µs/eval':>8s} {'evals':>6s} {'steps':>6s} {'cuts':>4s} "
+        f"{'ratio':>6s} {'x_tip (µm)':>11s}"
+    )
     for coupling, (dur, runs, base) in rows.items():
         for model, (run, tissue_s, calls) in runs.items():
-            print(f"  {coupling:8s} {model:6s} {dur:7.2f} {run.wall_time:8.3f} "
-                  f"{dur / run.cpu_time:7.2f} {100 * tissue_s / run.wall_time:7.1f}% "
-                  f"{1e6 * tissue_s / max(calls, 1):8.1f} {calls:6d} {run.steps:6d} "
-                  f"{len(run.cut_sequence):4d} {base / run.cpu_time:5.3f}x "
-                  f"{run.tip[0, -1] * 1e6:11.4f}")
+            print(
+                f"  {coupling:8s} {model:6s} {dur:7.2f} {run.wall_time:8.3f} "
+                f"{dur / run.cpu_time:7.2f} {100 * tissue_s / run.wall_time:7.1f}% "
+                f"{1e6 * tissue_s / max(calls, 1):8.1f} {calls:6d} {run.steps:6d} "
+                f"{len(run.cut_sequence):4d} {base / run.cpu_time:5.3f}x "
+                f"{run.tip[0, -1] * 1e6:11.4f}"
+            )
     for coupling, (dur, runs, base) in rows.items():
         affine, full = runs["affine"][0], runs["full"][0]
         rtf = dur / affine.cpu_time
         dx = abs(affine.tip[0, -1] / full.tip[0, -1] - 1.0)
         verdict = "met" if rtf >= TARGETS[coupling] else "NOT met"
-        print(f"  {coupling}: target CPU RTF ≥ {TARGETS[coupling]:g} ({nodes} nodes): "
-              f"{verdict} (CPU RTF {rtf:.2f}; full-evaluation baseline "
-              f"{dur / full.cpu_time:.2f}, speed-up {full.cpu_time / affine.cpu_time:.1f}x; "
-              f"loop without tissue {dur / base:.1f}); final lateral tip "
-              f"deflection affine vs full: {dx:.1e} relative, same "
-              f"{'cuts' if affine.cut_sequence == full.cut_sequence else 'NUMBER of cuts'}")
+        print(
+            f"  {coupling}: target CPU RTF ≥ {TARGETS[coupling]:g} ({nodes} nodes): "
+            f"{verdict} (CPU RTF {rtf:.2f}; full-evaluation baseline "
+            f"{dur / full.cpu_time:.2f}, speed-up {full.cpu_time / affine.cpu_time:.1f}x; "
+            f"loop without tissue {dur / base:.1f}); final lateral tip "
+            f"deflection affine vs full: {dx:.1e} relative, same "
+            f"{'cuts' if affine.cut_sequence == full.cut_sequence else 'NUMBER of cuts'}"
+        )
 
     # is the accuracy enough? the static run's result against tighter ones
     if not args.quick:
         cfg = insertion_config("static", args.nx, args.ny)
-        print(f"static coupling, accuracy sweep ({D:g} s): final lateral tip deflection")
+        print(
+            f"static coupling, accuracy sweep ({D:g} s): final lateral tip deflection"
+        )
         sweep = {}
         for acc in (1e-3, 1e-4, 1e-5):
             sweep[acc] = simulate_insertion(cfg, D, accuracy=acc)
         ref_x = sweep[1e-5].tip[0, -1]
         for acc, r in sweep.items():
-            print(f"  accuracy {acc:g}: x_tip = {r.tip[0, -1] * 1e6:.4f} µm (relative to 1e-5: "
-                  f"{abs(r.tip[0, -1] / ref_x - 1):.1e}), {r.steps} steps, "
-                  f"{len(r.cut_sequence)} cuts, CPU RTF {D / r.cpu_time:.2f}")
+            print(
+                f"  accuracy {acc:g}: x_tip = {r.tip[0, -1] * 1e6:.4f} µm (relative to 1e-5: "
+                f"{abs(r.tip[0, -1] / ref_x - 1):.1e}), {r.steps} steps, "
+                f"{len(r.cut_sequence)} cuts, CPU RTF {D / r.cpu_time:.2f}"
+            )
 
     # dynamic tissue alone: Newmark at the 1 ms event rate versus a converged reference
     dur = 0.2
@@ -322,13 +357,21 @@ def main(argv=None):
     ref = stepper_reference(model, path, dur, 1e-5)
     n = min(ref.size, force.size)
     err = np.abs(force[:n] - ref[:n]).max()
-    print(f"dynamic tissue alone ({nodes} nodes): stick node on a {STROKE * 1e3:g} mm cosine "
-          f"ramp over {RAMP_TIME:g} s, {dur:g} s; ω_max = {model.max_frequency():.0f} rad/s, "
-          f"ω_max h = {model.max_frequency() * 1e-3:.1f} at h = 1 ms")
-    print(f"  interaction, Newmark h = 1 ms: CPU {cpu:.3f} s (CPU RTF {dur / cpu:.1f}); "
-          f"max |ΔF_w| against Newmark h = 10 µs: {err:.3e} N of {np.abs(ref).max():.3g} N "
-          f"({err / np.abs(ref).max():.1e} relative)")
-    if any(r[0].status != "completed" for _, runs, _ in rows.values() for r in runs.values()):
+    print(
+        f"dynamic tissue alone ({nodes} nodes): stick node on a {STROKE * 1e3:g} mm cosine "
+        f"ramp over {RAMP_TIME:g} s, {dur:g} s; ω_max = {model.max_frequency():.0f} rad/s, "
+        f"ω_max h = {model.max_frequency() * 1e-3:.1f} at h = 1 ms"
+    )
+    print(
+        f"  interaction, Newmark h = 1 ms: CPU {cpu:.3f} s (CPU RTF {dur / cpu:.1f}); "
+        f"max |ΔF_w| against Newmark h = 10 µs: {err:.3e} N of {np.abs(ref).max():.3g} N "
+        f"({err / np.abs(ref).max():.1e} relative)"
+    )
+    if any(
+        r[0].status != "completed"
+        for _, runs, _ in rows.values()
+        for r in runs.values()
+    ):
         raise SystemExit("an insertion did not complete")
 
 

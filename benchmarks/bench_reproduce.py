@@ -21,35 +21,63 @@ import tempfile
 import time
 from pathlib import Path
 
-WALL_CLOCK_CLAIMS = {"ch7.blmf_highest_cost"}   # Table 7.4's measured cost: load decides it
+WALL_CLOCK_CLAIMS = {
+    "ch7.blmf_highest_cost"
+}  # Table 7.4's measured cost: load decides it
 
 
 def run(out, quick, jobs, only):
     """One ``reproduce`` in a subprocess: ``(wall s, CPU s of it and its children, ledger)``."""
-    cmd = [sys.executable, "-m", "teleop_drake", "reproduce", "--out", str(out),
-           "--jobs", str(jobs), *(["--quick"] if quick else []),
-           *(["--only", *only] if only else [])]
+    cmd = [
+        sys.executable,
+        "-m",
+        "teleop_drake",
+        "reproduce",
+        "--out",
+        str(out),
+        "--jobs",
+        str(jobs),
+        *(["--quick"] if quick else []),
+        *(["--only", *only] if only else []),
+    ]
     env = {**os.environ, "MPLBACKEND": "Agg"}
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, env=env)
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
     if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f"{' '.join(cmd)} exited with {os.waitstatus_to_exitcode(status)}")
-    return wall, usage.ru_utime + usage.ru_stime, json.loads((out / "claims.json").read_text())
+        raise RuntimeError(
+            f"{' '.join(cmd)} exited with {os.waitstatus_to_exitcode(status)}"
+        )
+    return (
+        wall,
+        usage.ru_utime + usage.ru_stime,
+        json.loads((out / "claims.json").read_text()),
+    )
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--full", action="store_true", help="the full grids (default: --quick)")
-    parser.add_argument("--jobs", type=int, default=len(os.sched_getaffinity(0)),
-                        help="workers of the parallel run (default: all usable CPUs)")
-    parser.add_argument("--only", nargs="+", metavar="NAME", help="these experiments only")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--full", action="store_true", help="the full grids (default: --quick)"
+    )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=len(os.sched_getaffinity(0)),
+        help="workers of the parallel run (default: all usable CPUs)",
+    )
+    parser.add_argument(
+        "--only", nargs="+", metavar="NAME", help="these experiments only"
+    )
     args = parser.parse_args(argv)
     quick = not args.full
-    print(f"CPUs usable: {len(os.sched_getaffinity(0))}; load average before: "
-          f"{os.getloadavg()[0]:.2f}; {'quick' if quick else 'full'} grids")
+    print(
+        f"CPUs usable: {len(os.sched_getaffinity(0))}; load average before: "
+        f"{os.getloadavg()[0]:.2f}; {'quick' if quick else 'full'} grids"
+    )
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for jobs in (1, args.jobs):
@@ -58,15 +86,21 @@ def main(argv=None):
     names = list(l1["experiments"])
     print(f"\n{'experiment':10s} {'jobs=1 (s)':>11s} {f'jobs={args.jobs} (s)':>11s}")
     for name in names:
-        print(f"{name:10s} {l1['experiments'][name]['seconds']:11.1f} "
-              f"{ln['experiments'][name]['seconds']:11.1f}")
+        print(
+            f"{name:10s} {l1['experiments'][name]['seconds']:11.1f} "
+            f"{ln['experiments'][name]['seconds']:11.1f}"
+        )
     target = 20.0 if quick else 180.0
-    print(f"{'run':10s} {w1:11.1f} {wn:11.1f}   wall: {w1 / wn:.2f}x "
-          f"({'meets' if wn <= target else 'over'} the {target:g} s target)")
+    print(
+        f"{'run':10s} {w1:11.1f} {wn:11.1f}   wall: {w1 / wn:.2f}x "
+        f"({'meets' if wn <= target else 'over'} the {target:g} s target)"
+    )
     print(f"{'CPU':10s} {c1:11.1f} {cn:11.1f}   (run and workers, user + system)")
 
     def claims(ledger):
-        return json.dumps([c for c in ledger["claims"] if c["id"] not in WALL_CLOCK_CLAIMS])
+        return json.dumps(
+            [c for c in ledger["claims"] if c["id"] not in WALL_CLOCK_CLAIMS]
+        )
 
     same = claims(l1) == claims(ln)
     print(f"claims bit-identical (but {', '.join(sorted(WALL_CLOCK_CLAIMS))}): {same}")

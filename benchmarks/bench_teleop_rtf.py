@@ -110,8 +110,8 @@ from teleop_drake.systems.controllers import (
     controller_state_space,
 )
 from teleop_drake.systems.environments import (
-    HuntCrossleyEnvironment,
     HuntCrossleyConfig,
+    HuntCrossleyEnvironment,
     MakeSymbolicHuntCrossleyEnvironment,
     SetSymbolicEnvironmentParameters,
 )
@@ -429,7 +429,16 @@ def MakePythonOnlyDiagram(cfg, duration):
     diagram = b.Build()
     diagram.set_name("teleoperation, Python LeafSystems only")
     handles = TeleoperationHandles(
-        master, slave, ctl["master"], ctl["slave"], environment, *logs, arch, n, T, None,
+        master,
+        slave,
+        ctl["master"],
+        ctl["slave"],
+        environment,
+        *logs,
+        arch,
+        n,
+        T,
+        None,
         monitor,
     )
     return diagram, handles
@@ -514,23 +523,34 @@ def MakeFlatDiagram(cfg, duration):
     """
     env = cfg.environment
     if env.kind != "hunt_crossley" or env.implementation != "cpp" or cfg.intent is None:
-        raise ValueError("the flat baseline covers a C++ Hunt–Crossley wall with intent")
+        raise ValueError(
+            "the flat baseline covers a C++ Hunt–Crossley wall with intent"
+        )
     T = float(cfg.time_step)
     n = delay_samples(cfg.delay, T)
     arch = four_channel_architecture(cfg)
     b = DiagramBuilder()
     master = b.AddNamedSystem("master", MakeMasterPlant(cfg.master, cfg.operator))
     slave = b.AddNamedSystem("slave", MakeSlavePlant(cfg.slave))
-    law = b.AddNamedSystem("environment", MakeSymbolicHuntCrossleyEnvironment(
-        no_pulling=env.no_pulling))
-    params = HuntCrossleyConfig(env.stiffness, env.damping, env.exponent, env.wall_position)
+    law = b.AddNamedSystem(
+        "environment", MakeSymbolicHuntCrossleyEnvironment(no_pulling=env.no_pulling)
+    )
+    params = HuntCrossleyConfig(
+        env.stiffness, env.damping, env.exponent, env.wall_position
+    )
     b.Connect(slave.get_output_port(), law.get_input_port())
     env_out = law.get_output_port()
     meas = AddLocalMeasurements(b, master, slave, env_out, cfg.master, cfg.operator)
-    ctl, local, lines = {}, {"master": meas.master_sensors, "slave": meas.slave_sensors}, {}
+    ctl, local, lines = (
+        {},
+        {"master": meas.master_sensors, "slave": meas.slave_sensors},
+        {},
+    )
     for side, other in (("master", "slave"), ("slave", "master")):
-        ctl[side] = b.AddNamedSystem(f"{side}_controller", MakeFourChannelController(
-            arch, side, T, cfg.discretisation))
+        ctl[side] = b.AddNamedSystem(
+            f"{side}_controller",
+            MakeFourChannelController(arch, side, T, cfg.discretisation),
+        )
         lines[side] = AddDelayLine(b, cfg.delay, T, 2, f"delay_{side}_to_{other}")
         b.Connect(local[side].get_output_port(), lines[side].get_input_port(0))
     for side, other in (("master", "slave"), ("slave", "master")):
@@ -539,17 +559,26 @@ def MakeFlatDiagram(cfg, duration):
         b.Connect(lines[other].get_output_port(0), mux.get_input_port(1))
         b.Connect(mux.get_output_port(), ctl[side].get_input_port())
     cmd = ConnectTeleoperatorCommands(
-        b, meas, ctl["master"].get_output_port(), ctl["slave"].get_output_port(), env_out,
-        intent_trajectory(cfg.intent, duration, T), cfg.external_force)
+        b,
+        meas,
+        ctl["master"].get_output_port(),
+        ctl["slave"].get_output_port(),
+        env_out,
+        intent_trajectory(cfg.intent, duration, T),
+        cfg.external_force,
+    )
     logs = AddTeleoperatorLoggers(b, meas, env_out, cmd.get_output_port(), T)
     diagram = b.Build()
     diagram.set_name("teleoperation, flat pre-rework wiring")
 
     def initialize(root):
-        SetSymbolicEnvironmentParameters(law, law.GetMyMutableContextFromRoot(root), params)
+        SetSymbolicEnvironmentParameters(
+            law, law.GetMyMutableContextFromRoot(root), params
+        )
 
-    handles = TeleoperationHandles(master, slave, ctl["master"], ctl["slave"], law, *logs,
-                                   arch, n, T, initialize)
+    handles = TeleoperationHandles(
+        master, slave, ctl["master"], ctl["slave"], law, *logs, arch, n, T, initialize
+    )
     return diagram, handles
 
 
@@ -557,7 +586,10 @@ def relative_difference(a, b):
     """``max_i max_t |a_i − b_i| / max_t |b_i|`` over paired signals (inf if lengths differ)."""
     if any(x.shape != y.shape for x, y in zip(a, b, strict=True)):
         return np.inf
-    return max(float(np.max(np.abs(x - y)) / np.max(np.abs(y))) for x, y in zip(a, b, strict=True))
+    return max(
+        float(np.max(np.abs(x - y)) / np.max(np.abs(y)))
+        for x, y in zip(a, b, strict=True)
+    )
 
 
 def make_config(stiffness, damping, implementation):
@@ -682,7 +714,10 @@ def main(argv=None):
     )
     steps = round(D / cfg.time_step)
     for how, monitored in (("simulate()", True), ("bare Simulator", False)):
-        new, old = walls[("C++", "RK3", monitored)], walls[("C++ flat (before)", "RK3", monitored)]
+        new, old = (
+            walls[("C++", "RK3", monitored)],
+            walls[("C++ flat (before)", "RK3", monitored)],
+        )
         print(
             f"  named-port vs flat pre-rework wiring, RK3, {how}: {new / steps * 1e6:.1f} vs "
             f"{old / steps * 1e6:.1f} µs CPU per step (cost ratio {new / old:.2f})"

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")   # as `teleop-drake reproduce` does
+    os.environ.setdefault(_var, "1")  # as `teleop-drake reproduce` does
 
 import matplotlib
 
@@ -38,21 +38,30 @@ def cumulative(stats, predicate):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--full", action="store_true", help="the full grids (default: --quick)")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--full", action="store_true", help="the full grids (default: --quick)"
+    )
     parser.add_argument("--only", nargs="+", metavar="NAME", choices=sorted(REGISTRY))
-    parser.add_argument("--profiles", default="profiles", help="folder of the .prof/.txt files")
+    parser.add_argument(
+        "--profiles", default="profiles", help="folder of the .prof/.txt files"
+    )
     args = parser.parse_args(argv)
     folder = Path(args.profiles)
     folder.mkdir(parents=True, exist_ok=True)
-    print(f"load average before: {os.getloadavg()[0]:.2f}; {'full' if args.full else 'quick'}")
+    print(
+        f"load average before: {os.getloadavg()[0]:.2f}; {'full' if args.full else 'quick'}"
+    )
     print(f"{'experiment':10s} {'CPU (s)':>8s} {'figures':>8s} {'imports':>8s}")
     with tempfile.TemporaryDirectory() as out:
         for name in args.only or list(REGISTRY):
             profile = cProfile.Profile(time.process_time)
             profile.enable()
-            run_experiments(REGISTRY, [name], out, quick=not args.full, log=lambda m: None)
+            run_experiments(
+                REGISTRY, [name], out, quick=not args.full, log=lambda m: None
+            )
             profile.disable()
             profile.dump_stats(folder / f"{name}.prof")
             text = io.StringIO()
@@ -60,11 +69,21 @@ def main(argv=None):
             stats.sort_stats("cumulative").print_stats(60)
             (folder / f"{name}.txt").write_text(text.getvalue())
             total = stats.total_tt
-            figures = cumulative(stats, lambda f, _, n: n == "save" and f.endswith("reproduce.py"))
-            imports = cumulative(stats, lambda f, _, n: n == "import_module"
-                                 and f.endswith(os.path.join("importlib", "__init__.py")))
-            print(f"{name:10s} {total:8.1f} {100 * figures / total:7.0f}% "
-                  f"{100 * imports / total:7.0f}%", flush=True)
+            figures = cumulative(
+                stats, lambda f, _, n: n == "save" and f.endswith("reproduce.py")
+            )
+            imports = cumulative(
+                stats,
+                lambda f, _, n: (
+                    n == "import_module"
+                    and f.endswith(os.path.join("importlib", "__init__.py"))
+                ),
+            )
+            print(
+                f"{name:10s} {total:8.1f} {100 * figures / total:7.0f}% "
+                f"{100 * imports / total:7.0f}%",
+                flush=True,
+            )
     print(f"profiles in {folder}/; load average after: {os.getloadavg()[0]:.2f}")
 
 

@@ -96,16 +96,21 @@ def toc_architectures(cfg):
     zm, zs = _manipulators(cfg)
     cm = TransferFunction.pd(cfg.cm_kd, cfg.cm_kp)
     cs = TransferFunction.pd(cfg.cs_kd, cfg.cs_kp)
-    return (transparency_optimized(zm, zs, cm, cs, acceleration=True),
-            transparency_optimized(zm, zs, cm, cs, acceleration=False))
+    return (
+        transparency_optimized(zm, zs, cm, cs, acceleration=True),
+        transparency_optimized(zm, zs, cm, cs, acceleration=False),
+    )
 
 
 def fp_architecture(cfg, cs_kp=None, cs_derivative=False):
     """Force–position law of §3.7.2; ``cs_derivative`` reads "250s" literally."""
     zm, zs = _manipulators(cfg)
     kp = cfg.fp_cs_kp if cs_kp is None else cs_kp
-    cs = (TransferFunction([kp, cfg.fp_cs_kd]) if cs_derivative
-          else TransferFunction.pd(cfg.fp_cs_kd, kp))
+    cs = (
+        TransferFunction([kp, cfg.fp_cs_kd])
+        if cs_derivative
+        else TransferFunction.pd(cfg.fp_cs_kd, kp)
+    )
     return force_position(zm, zs, TransferFunction.pd(cfg.fp_cm_kd, cfg.fp_cm_kp), cs)
 
 
@@ -160,8 +165,12 @@ def run(cfg, quick=False, progress=print):
     r["toc_noacc_min_damping_any_mass"] = any_mass.value
     thesis_b = 1.45
     mass_bound = bias_parameter_bound(
-        tp_noacc, lambda m: ImpedanceBox((thesis_b, np.inf), (0.0, np.inf), (0.0, m)),
-        grows=True, start=0.0, limit=1e4)
+        tp_noacc,
+        lambda m: ImpedanceBox((thesis_b, np.inf), (0.0, np.inf), (0.0, m)),
+        grows=True,
+        start=0.0,
+        limit=1e4,
+    )
     r["toc_noacc_max_mass_at_1p45"] = mass_bound.value
 
     progress("force–position law: single environment (fig. 3.14)")
@@ -171,7 +180,9 @@ def run(cfg, quick=False, progress=print):
     ze = mass_damper_spring(w_lin, 0.0, cfg.fp_env_damping, cfg.fp_env_stiffness)
     r["fp_gamma_single"] = robust_stability_parameter(tp_fp_lin, ze)
     ze_log = mass_damper_spring(w_log, 0.0, cfg.fp_env_damping, cfg.fp_env_stiffness)
-    r["fp_gamma_single_log_min"] = float(robust_stability_parameter(tp_fp_log, ze_log).min())
+    r["fp_gamma_single_log_min"] = float(
+        robust_stability_parameter(tp_fp_log, ze_log).min()
+    )
     r["fp_eta"] = llewellyn_eta(tp_fp_lin)
 
     progress("force–position law: largest stabilising stiffness (fig. 3.15)")
@@ -179,18 +190,27 @@ def run(cfg, quick=False, progress=print):
     r["fp_max_stiffness"] = kb.value
     r["fp_tangent_frequency"] = kb.omega_critical
     r["fp_box_gamma"] = region_robust_stability_parameter(
-        tp_fp_lin, ImpedanceBox(cfg.fp_damping_range, (0.0, kb.value)))
+        tp_fp_lin, ImpedanceBox(cfg.fp_damping_range, (0.0, kb.value))
+    )
     # Alternative readings of the printed gains, for the claims' notes.
     r["fp_max_stiffness_cs_25000"] = max_stiffness_refined(
-        fp_architecture(cfg, cs_kp=cfg.cs_kp), w_lin, cfg.fp_damping_range).value
+        fp_architecture(cfg, cs_kp=cfg.cs_kp), w_lin, cfg.fp_damping_range
+    ).value
     alt = fp_architecture(cfg, cs_derivative=True)
     r["fp_max_stiffness_cs_derivative"] = max_stabilizing_stiffness(
-        four_channel_network(w_lin, alt), cfg.fp_damping_range, limit=1e7).value
+        four_channel_network(w_lin, alt), cfg.fp_damping_range, limit=1e7
+    ).value
     g330 = robust_stability_parameter(
         four_channel_network(np.array([kb.omega_critical, 330.0]), fp),
-        mass_damper_spring(np.array([kb.omega_critical, 330.0]), 0.0, 0.0, kb.value))
+        mass_damper_spring(np.array([kb.omega_critical, 330.0]), 0.0, 0.0, kb.value),
+    )
     r["fp_gamma_route_at_tangent_and_330"] = g330
-    r["tp"] = {"toc_acc": tp_acc, "toc_noacc": tp_noacc, "fp_lin": tp_fp_lin, "fp_log": tp_fp_log}
+    r["tp"] = {
+        "toc_acc": tp_acc,
+        "toc_noacc": tp_noacc,
+        "fp_lin": tp_fp_lin,
+        "fp_log": tp_fp_log,
+    }
     return r
 
 
@@ -200,64 +220,121 @@ def claims(r, quick=False):
     out = []
     eta = r["toc_eta"]
     worst = float(eta[np.argmax(np.abs(eta - 1))])
-    out.append(make_claim(
-        "ch3.toc_eta_unity", "§3.7.1, fig. 3.10(b)", 1.0, worst, "", 1e-9,
-        f"η farthest from 1 over 0.01–1000 rad/s ({grid}); max|S11| = {r['toc_s11_max']:.1e}, "
-        f"max|S22| = {r['toc_s22_max']:.1e}. Tolerance 1e-9: TOC cancels exactly, the "
-        "residual is round-off of H entries of size ~1e4."))
+    out.append(
+        make_claim(
+            "ch3.toc_eta_unity",
+            "§3.7.1, fig. 3.10(b)",
+            1.0,
+            worst,
+            "",
+            1e-9,
+            f"η farthest from 1 over 0.01–1000 rad/s ({grid}); max|S11| = {r['toc_s11_max']:.1e}, "
+            f"max|S22| = {r['toc_s22_max']:.1e}. Tolerance 1e-9: TOC cancels exactly, the "
+            "residual is round-off of H entries of size ~1e4.",
+        )
+    )
     eta_n = r["toc_noacc_eta"]
     deficit = r["toc_noacc_eta_deficit"]
-    out.append(make_claim(
-        "ch3.toc_noacc_eta_min", "§3.7.1, fig. 3.11(b)", 1.0, float(eta_n.min()), "", 0.0,
-        f"min η over 0.01–1000 rad/s (fig. 3.11(b) spans 0.99–1.002); η < 1 at every "
-        f"frequency: 1 − η = 2 sin²(φ/2) > 0 with min {deficit.min():.2e} (at 0.01 rad/s, "
-        "below double-precision resolution of η itself, hence the exact form; "
-        f"h22 = 0 exactly, max|h22| = {r['toc_noacc_h22_max']:.0e}).",
-        relation="lt") if np.all(deficit > 0) else make_claim(
-        "ch3.toc_noacc_eta_min", "§3.7.1, fig. 3.11(b)", 1.0, float(eta_n.max()), "", 0.0,
-        "η reaches 1 at some frequency: the claim η < 1 ∀ω fails.", relation="lt"))
+    out.append(
+        make_claim(
+            "ch3.toc_noacc_eta_min",
+            "§3.7.1, fig. 3.11(b)",
+            1.0,
+            float(eta_n.min()),
+            "",
+            0.0,
+            f"min η over 0.01–1000 rad/s (fig. 3.11(b) spans 0.99–1.002); η < 1 at every "
+            f"frequency: 1 − η = 2 sin²(φ/2) > 0 with min {deficit.min():.2e} (at 0.01 rad/s, "
+            "below double-precision resolution of η itself, hence the exact form; "
+            f"h22 = 0 exactly, max|h22| = {r['toc_noacc_h22_max']:.0e}).",
+            relation="lt",
+        )
+        if np.all(deficit > 0)
+        else make_claim(
+            "ch3.toc_noacc_eta_min",
+            "§3.7.1, fig. 3.11(b)",
+            1.0,
+            float(eta_n.max()),
+            "",
+            0.0,
+            "η reaches 1 at some frequency: the claim η < 1 ∀ω fails.",
+            relation="lt",
+        )
+    )
     bmin = r["toc_noacc_min_damping"]
-    out.append(make_claim(
-        "ch3.toc_noacc_min_damping", "§3.7.1, fig. 3.12", 1.45, bmin, "N·s/m", 0.005,
-        f"Exact smallest Be making every Ze = Be + Ke/s (Ke ≥ 0, Me = 0) BIAS on 0.01–1000 "
-        f"rad/s: {bmin:.4f} N·s/m, bound set at ω = {r['toc_noacc_min_damping_omega']:.0f} "
-        "rad/s (the smallest stability circle). Tolerance 0.005 = half a unit of the printed "
-        "last digit. The thesis's 1.45 is sufficient but 2.4 % conservative (read off fig. "
-        "3.12). 'Any mass' does not hold: with Me unbounded no finite damping is BIAS "
-        f"(search gives {r['toc_noacc_min_damping_any_mass']}); at Be ≥ 1.45 the family stays "
-        f"BIAS for Me ≤ {r['toc_noacc_max_mass_at_1p45']:.4g} kg (any Ke)."))
+    out.append(
+        make_claim(
+            "ch3.toc_noacc_min_damping",
+            "§3.7.1, fig. 3.12",
+            1.45,
+            bmin,
+            "N·s/m",
+            0.005,
+            f"Exact smallest Be making every Ze = Be + Ke/s (Ke ≥ 0, Me = 0) BIAS on 0.01–1000 "
+            f"rad/s: {bmin:.4f} N·s/m, bound set at ω = {r['toc_noacc_min_damping_omega']:.0f} "
+            "rad/s (the smallest stability circle). Tolerance 0.005 = half a unit of the printed "
+            "last digit. The thesis's 1.45 is sufficient but 2.4 % conservative (read off fig. "
+            "3.12). 'Any mass' does not hold: with Me unbounded no finite damping is BIAS "
+            f"(search gives {r['toc_noacc_min_damping_any_mass']}); at Be ≥ 1.45 the family stays "
+            f"BIAS for Me ≤ {r['toc_noacc_max_mass_at_1p45']:.4g} kg (any Ke).",
+        )
+    )
     g = r["fp_gamma_single"]
     w = r["omega_lin"]
     band = w >= 1.0
-    out.append(make_claim(
-        "ch3.fp_gamma_positive", "§3.7.2, fig. 3.14", 0.0, float(g[band].min()), "", 0.0,
-        "min γe for Ze = 10 + 0.7/s on 1–1000 rad/s (fig. 3.14's linear axis; "
-        "0.37–0.38 as plotted). γe stays > 0 down to 0.01 rad/s (min "
-        f"{r['fp_gamma_single_log_min']:.2e}: γe → 0+ as ω → 0 because Γe → 1 "
-        "on the unit circle). Cs = 1300 + 250/s (printed '250s'); the sign of "
-        "γe is the same for either reading.",
-        relation="gt"))
+    out.append(
+        make_claim(
+            "ch3.fp_gamma_positive",
+            "§3.7.2, fig. 3.14",
+            0.0,
+            float(g[band].min()),
+            "",
+            0.0,
+            "min γe for Ze = 10 + 0.7/s on 1–1000 rad/s (fig. 3.14's linear axis; "
+            "0.37–0.38 as plotted). γe stays > 0 down to 0.01 rad/s (min "
+            f"{r['fp_gamma_single_log_min']:.2e}: γe → 0+ as ω → 0 because Γe → 1 "
+            "on the unit circle). Cs = 1300 + 250/s (printed '250s'); the sign of "
+            "γe is the same for either reading.",
+            relation="gt",
+        )
+    )
     k = r["fp_max_stiffness"]
-    out.append(make_claim(
-        "ch3.fp_max_stiffness", "§3.7.2, fig. 3.15", 264.0, k, "N/m", 1.0,
-        f"Box 0 ≤ Be ≤ 10, 0 ≤ Ke ≤ K is BIAS on 0–1000 rad/s up to K = {k:.3f} "
-        "N/m (region γe, bisection to 1e-10, refined grid at the tangency). "
-        "Tolerance 1 N/m: the thesis prints an integer bound ('0 < Ke < 264'). "
-        "Other readings: Cs = 1300 + 25000/s (§3.7.1's Cs) gives "
-        f"{r['fp_max_stiffness_cs_25000']:.2f} N/m; Cs = 1300 + 250 s (literal) "
-        f"gives {r['fp_max_stiffness_cs_derivative']} N/m. Cm's stiffness term "
-        "does not enter (only Re Cm = 0.1 does), so '6s' vs 6/s is immaterial.",
-        correction="§3.7.2 prints Cs = 1300 + 250s; read as 1300 + 250/s (a PD position "
-                   "controller, like every Cm/Cs in the thesis)."))
+    out.append(
+        make_claim(
+            "ch3.fp_max_stiffness",
+            "§3.7.2, fig. 3.15",
+            264.0,
+            k,
+            "N/m",
+            1.0,
+            f"Box 0 ≤ Be ≤ 10, 0 ≤ Ke ≤ K is BIAS on 0–1000 rad/s up to K = {k:.3f} "
+            "N/m (region γe, bisection to 1e-10, refined grid at the tangency). "
+            "Tolerance 1 N/m: the thesis prints an integer bound ('0 < Ke < 264'). "
+            "Other readings: Cs = 1300 + 25000/s (§3.7.1's Cs) gives "
+            f"{r['fp_max_stiffness_cs_25000']:.2f} N/m; Cs = 1300 + 250 s (literal) "
+            f"gives {r['fp_max_stiffness_cs_derivative']} N/m. Cm's stiffness term "
+            "does not enter (only Re Cm = 0.1 does), so '6s' vs 6/s is immaterial.",
+            correction="§3.7.2 prints Cs = 1300 + 250s; read as 1300 + 250/s (a PD position "
+            "controller, like every Cm/Cs in the thesis).",
+        )
+    )
     wt = r["fp_tangent_frequency"]
     g_t, g_330 = r["fp_gamma_route_at_tangent_and_330"]
-    out.append(make_claim(
-        "ch3.fp_tangent_frequency", "§3.7.2, fig. 3.15", 330.0, wt, "rad/s", 33.0,
-        f"Frequency where the route Be = 0, Ke = K_max touches the tunnel (argmin of region "
-        f"γe at the bound): {wt:.1f} rad/s. Tolerance 10 % for the thesis's '≈ 330'. The "
-        f"minimum is shallow: point γe of that route is {g_t:.1e} at the tangency and "
-        f"{g_330:.1e} at 330 rad/s, below what fig. 3.15(b)'s 0–0.05 axis resolves, which "
-        "may explain the reading; the exact computation does not support 330."))
+    out.append(
+        make_claim(
+            "ch3.fp_tangent_frequency",
+            "§3.7.2, fig. 3.15",
+            330.0,
+            wt,
+            "rad/s",
+            33.0,
+            f"Frequency where the route Be = 0, Ke = K_max touches the tunnel (argmin of region "
+            f"γe at the bound): {wt:.1f} rad/s. Tolerance 10 % for the thesis's '≈ 330'. The "
+            f"minimum is shallow: point γe of that route is {g_t:.1e} at the tangency and "
+            f"{g_330:.1e} at 330 rad/s, below what fig. 3.15(b)'s 0–0.05 axis resolves, which "
+            "may explain the reading; the exact computation does not support 330.",
+        )
+    )
     return out
 
 
@@ -286,32 +363,47 @@ def figures(r, out_dir):
 
     fig, ax = subplots(columns=1, aspect=1.0)
     tpl.smith_chart(ax)
-    save(fig, "fig3_07_smith_circles.png",
-         "Fig. 3.7: Smith circles of the Γe plane: constant damping Re Ze = 0, 0.25, 0.5, 1, 2 "
-         "N·s/m and constant reactance Im Ze = ±0.25, ±0.5, ±1, ±2 N·s/m (b = 1 N·s/m).")
+    save(
+        fig,
+        "fig3_07_smith_circles.png",
+        "Fig. 3.7: Smith circles of the Γe plane: constant damping Re Ze = 0, 0.25, 0.5, 1, 2 "
+        "N·s/m and constant reactance Im Ze = ±0.25, ±0.5, ±1, ±2 N·s/m (b = 1 N·s/m).",
+    )
 
     w = r["omega_lin"]
     fig = plt.figure(figsize=figsize(2, 0.42), layout="constrained")
-    fig.get_layout_engine().set(wspace=0.12)   # room for the 3-D axes' ω label
+    fig.get_layout_engine().set(wspace=0.12)  # room for the 3-D axes' ω label
     ax3 = fig.add_subplot(1, 2, 1, projection="3d")
     ax2 = fig.add_subplot(1, 2, 2)
     for i, k in enumerate((500.0, 10.0)):
         g = impedance_route(w, 0.0, 1.5, k)
         ax3.plot(g.real, g.imag, w, **series(i))
         tpl.plot_route(ax2, w, g, label=f"Ke = {k:g} N/m", **series(i))
-    ax3.set_xlabel("Re(Γe)"); ax3.set_ylabel("Im(Γe)"); ax3.set_zlabel(omega_label)
-    ax3.set_title("(a) impedance routes"); ax2.set_title("(b) impedance circle (top view)")
-    ax2.set_xlabel("Re(Γe)"); ax2.set_ylabel("Im(Γe)")
+    ax3.set_xlabel("Re(Γe)")
+    ax3.set_ylabel("Im(Γe)")
+    ax3.set_zlabel(omega_label)
+    ax3.set_title("(a) impedance routes")
+    ax2.set_title("(b) impedance circle (top view)")
+    ax2.set_xlabel("Re(Γe)")
+    ax2.set_ylabel("Im(Γe)")
     legend_outside(ax2, where="below", ncols=2)
-    save(fig, "fig3_08_impedance_routes.png",
-         f"Fig. 3.8: routes of Ze = 1.5 + Ke/s (Be = 1.5 N·s/m, Ke = 10 and 500 N/m) for "
-         f"ω = {format_range(w, 'rad/s')}: (a) in (Γe, ω), (b) top view, the Be = 1.5 "
-         "impedance circle.")
+    save(
+        fig,
+        "fig3_08_impedance_routes.png",
+        f"Fig. 3.8: routes of Ze = 1.5 + Ke/s (Be = 1.5 N·s/m, Ke = 10 and 500 N/m) for "
+        f"ω = {format_range(w, 'rad/s')}: (a) in (Γe, ω), (b) top view, the Be = 1.5 "
+        "impedance circle.",
+    )
 
     for key, name, fig_no, title, eta_lim in (
         ("toc_acc", "fig3_10_toc.png", "3.10", "TOC with acceleration", (0.0, 2.0)),
-        ("toc_noacc", "fig3_11_toc_noacc.png", "3.11", "TOC without acceleration",
-         (0.99, 1.002)),
+        (
+            "toc_noacc",
+            "fig3_11_toc_noacc.png",
+            "3.11",
+            "TOC without acceleration",
+            (0.99, 1.002),
+        ),
     ):
         fig, (a, b) = subplots(1, 2, aspect=0.42)
         sm = tpl.plot_stability_circles(a, tps[key], every=every_log)
@@ -320,28 +412,40 @@ def figures(r, out_dir):
         tpl.plot_eta(b, tps[key], color="k")
         b.set_ylim(*eta_lim)
         b.set_title("(b) Llewellyn's η")
-        save(fig, name,
-             f"Fig. {fig_no}: {title}: (a) environment stability circles at "
-             f"{len(sm.get_paths())} of the {tps[key].n_freq} grid frequencies, ω = "
-             f"{_drawn_range(sm)} (colour), inside the unit passivity circle (black); (b) "
-             f"Llewellyn's η over {format_range(tps[key].omega, 'rad/s')}, dashed η = 1.")
+        save(
+            fig,
+            name,
+            f"Fig. {fig_no}: {title}: (a) environment stability circles at "
+            f"{len(sm.get_paths())} of the {tps[key].n_freq} grid frequencies, ω = "
+            f"{_drawn_range(sm)} (colour), inside the unit passivity circle (black); (b) "
+            f"Llewellyn's η over {format_range(tps[key].omega, 'rad/s')}, dashed η = 1.",
+        )
 
     fig, ax = subplots(columns=1, aspect=1.1)
     tpl.smith_chart(ax, resistances=(0,), reactances=())
     c, rad = r["toc_noacc_circle_wmax"]
     t = np.linspace(0, 2 * np.pi, 400)
     w_max = tps["toc_noacc"].omega[-1]
-    ax.plot(c.real + rad * np.cos(t), c.imag + rad * np.sin(t), color="k", ls="--",
-            label=f"stability circle, ω = {format_number(w_max)} rad/s")
+    ax.plot(
+        c.real + rad * np.cos(t),
+        c.imag + rad * np.sin(t),
+        color="k",
+        ls="--",
+        label=f"stability circle, ω = {format_number(w_max)} rad/s",
+    )
     bmin = r["toc_noacc_min_damping"]
     for i, bd in enumerate((bmin, 2 * bmin, 5 * bmin)):
-        tpl.plot_impedance_circle(ax, bd, half="lower", label=f"Be = {bd:.3g} N·s/m",
-                                  **series(i))
+        tpl.plot_impedance_circle(
+            ax, bd, half="lower", label=f"Be = {bd:.3g} N·s/m", **series(i)
+        )
     legend_outside(ax, where="below", ncols=2)
-    save(fig, "fig3_12_toc_noacc_bound.png",
-         f"Fig. 3.12: TOC without acceleration: damper–spring environments Ze = Be + Ke/s "
-         f"(lower half circles) with Be ≥ {bmin:.4f} N·s/m lie inside the smallest stability "
-         f"circle, that of ω = {format_number(w_max)} rad/s, inside the unit passivity circle.")
+    save(
+        fig,
+        "fig3_12_toc_noacc_bound.png",
+        f"Fig. 3.12: TOC without acceleration: damper–spring environments Ze = Be + Ke/s "
+        f"(lower half circles) with Be ≥ {bmin:.4f} N·s/m lie inside the smallest stability "
+        f"circle, that of ω = {format_number(w_max)} rad/s, inside the unit passivity circle.",
+    )
 
     tp_fp = tps["fp_lin"]
     every_lin = max(1, tp_fp.n_freq // 40)
@@ -352,28 +456,42 @@ def figures(r, out_dir):
     a = fig.add_subplot(1, 2, 1)
     sm = tpl.plot_stability_circles(a, tp_fp, every=every_lin)
     fig.colorbar(sm, ax=a, label=omega_label)
-    tpl.plot_impedance_circle(a, cfg.fp_env_damping, half="lower", color="k", ls=":",
-                              label=f"Be = {cfg.fp_env_damping:g} N·s/m impedance circle")
+    tpl.plot_impedance_circle(
+        a,
+        cfg.fp_env_damping,
+        half="lower",
+        color="k",
+        ls=":",
+        label=f"Be = {cfg.fp_env_damping:g} N·s/m impedance circle",
+    )
     tpl.plot_route(a, w, route, color=series(1)["color"], lw=2.0, label=ze_label)
     legend_outside(a, where="below")
     a.set_title("(a) 2-D (top) view")
     b3 = fig.add_subplot(1, 2, 2, projection="3d")
-    tunnel = tpl.plot_stability_tunnel(b3, tp_fp, every=every_lin, routes=[(route, ze_label)])
+    tunnel = tpl.plot_stability_tunnel(
+        b3, tp_fp, every=every_lin, routes=[(route, ze_label)]
+    )
     b3.set_title("(b) 3-D view")
-    save(fig, "fig3_13_fp_tunnel.png",
-         f"Fig. 3.13: force–position law without acceleration: (a) environment stability "
-         f"circles at {len(sm.get_paths())} of the {tp_fp.n_freq} grid frequencies, ω = "
-         f"{_drawn_range(sm)} (colour), and the route of {ze_label} (N·s/m, N/m) on its "
-         f"impedance circle; (b) the stability tunnel (circles at ω = "
-         f"{format_range(tunnel.omega, 'rad/s')}) and the same route in (Γe, ω).")
+    save(
+        fig,
+        "fig3_13_fp_tunnel.png",
+        f"Fig. 3.13: force–position law without acceleration: (a) environment stability "
+        f"circles at {len(sm.get_paths())} of the {tp_fp.n_freq} grid frequencies, ω = "
+        f"{_drawn_range(sm)} (colour), and the route of {ze_label} (N·s/m, N/m) on its "
+        f"impedance circle; (b) the stability tunnel (circles at ω = "
+        f"{format_range(tunnel.omega, 'rad/s')}) and the same route in (Γe, ω).",
+    )
 
     fig, ax = subplots(columns=1, aspect=0.7)
     tpl.plot_gamma(ax, w, r["fp_gamma_single"], color=series(0)["color"])
     ax.set_title(f"{ze_label}: γe(ω) > 0 means stability")
     ax.grid(True)
-    save(fig, "fig3_14_fp_gamma.png",
-         f"Fig. 3.14: robust stability parameter γe(ω) of the force–position law for "
-         f"{ze_label}, ω = {format_range(w, 'rad/s')} (linear axis).")
+    save(
+        fig,
+        "fig3_14_fp_gamma.png",
+        f"Fig. 3.14: robust stability parameter γe(ω) of the force–position law for "
+        f"{ze_label}, ω = {format_range(w, 'rad/s')} (linear axis).",
+    )
 
     k = r["fp_max_stiffness"]
     lo, hi = cfg.fp_damping_range
@@ -381,27 +499,39 @@ def figures(r, out_dir):
     fig.get_layout_engine().set(wspace=0.12)
     gs = fig.add_gridspec(2, 2)
     a3 = fig.add_subplot(gs[:, 0], projection="3d")
-    routes = [(impedance_route(w, 0.0, bd, k), f"Be = {bd:g} N·s/m, Ke = {k:.1f} N/m")
-              for bd in (lo, hi)]
+    routes = [
+        (impedance_route(w, 0.0, bd, k), f"Be = {bd:g} N·s/m, Ke = {k:.1f} N/m")
+        for bd in (lo, hi)
+    ]
     tunnel = tpl.plot_stability_tunnel(a3, tp_fp, every=every_lin, routes=routes)
     a3.set_title("(a) tunnel and routes")
     top = fig.add_subplot(gs[0, 1])
     tpl.plot_eta(top, tp_fp, color="k")
-    top.set_xscale("linear"); top.set_xlabel(""); top.set_ylim(0.92, 1.02)
+    top.set_xscale("linear")
+    top.set_xlabel("")
+    top.set_ylim(0.92, 1.02)
     top.set_title("(b) top: Llewellyn's η; bottom: region γe")
     bot = fig.add_subplot(gs[1, 1], sharex=top)
     tpl.plot_gamma(bot, w, r["fp_box_gamma"], color=series(0)["color"])
     wt = r["fp_tangent_frequency"]
     bot.axvline(wt, color="k", ls=":", lw=0.8)
-    bot.annotate(f"min at ω = {wt:.0f} rad/s", (wt, 0.0), xytext=(6, 30),
-                 textcoords="offset points", fontsize="small",
-                 arrowprops={"arrowstyle": "-", "linewidth": 0.5})
-    save(fig, "fig3_15_fp_box.png",
-         f"Fig. 3.15: force–position law, box 0 ≤ Be ≤ {hi:g} N·s/m, 0 ≤ Ke ≤ {k:.1f} N/m: "
-         f"(a) stability tunnel (circles at ω = {format_range(tunnel.omega, 'rad/s')}) and the "
-         f"routes of the corners Be = {lo:g}, {hi:g} with Ke = {k:.1f}; (b) Llewellyn's η "
-         f"(top) and the region γe of the box (bottom) over ω = {format_range(w, 'rad/s')}, "
-         f"minimum at ω = {wt:.0f} rad/s.")
+    bot.annotate(
+        f"min at ω = {wt:.0f} rad/s",
+        (wt, 0.0),
+        xytext=(6, 30),
+        textcoords="offset points",
+        fontsize="small",
+        arrowprops={"arrowstyle": "-", "linewidth": 0.5},
+    )
+    save(
+        fig,
+        "fig3_15_fp_box.png",
+        f"Fig. 3.15: force–position law, box 0 ≤ Be ≤ {hi:g} N·s/m, 0 ≤ Ke ≤ {k:.1f} N/m: "
+        f"(a) stability tunnel (circles at ω = {format_range(tunnel.omega, 'rad/s')}) and the "
+        f"routes of the corners Be = {lo:g}, {hi:g} with Ke = {k:.1f}; (b) Llewellyn's η "
+        f"(top) and the region γe of the box (bottom) over ω = {format_range(w, 'rad/s')}, "
+        f"minimum at ω = {wt:.0f} rad/s.",
+    )
     return writer.figures
 
 

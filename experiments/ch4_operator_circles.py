@@ -94,17 +94,23 @@ class Ch4Config:
 def _toc(cfg, acceleration):
     T = TransferFunction
     return transparency_optimized(
-        T.mass_damper(cfg.master_mass), T.mass_damper(cfg.slave_mass),
-        T.pd(cfg.cm_kd, cfg.cm_kp), T.pd(cfg.cs_kd, cfg.cs_kp), acceleration=acceleration)
+        T.mass_damper(cfg.master_mass),
+        T.mass_damper(cfg.slave_mass),
+        T.pd(cfg.cm_kd, cfg.cm_kp),
+        T.pd(cfg.cs_kd, cfg.cs_kp),
+        acceleration=acceleration,
+    )
 
 
 def pp_architecture(cfg, kc, cs_kd=None):
     """Position–position law of §4.6 with master gains scaled by ``kc``."""
     T = TransferFunction
     return position_position(
-        T.mass_damper(cfg.master_mass), T.mass_damper(cfg.slave_mass),
+        T.mass_damper(cfg.master_mass),
+        T.mass_damper(cfg.slave_mass),
         T.pd(cfg.cm_kd * np.sqrt(kc), cfg.cm_kp * kc),
-        T.pd(cfg.cs_kd if cs_kd is None else cs_kd, cfg.cs_kp))
+        T.pd(cfg.cs_kd if cs_kd is None else cs_kd, cfg.cs_kp),
+    )
 
 
 def pp_damping_dc(cfg, kc, cs_kd):
@@ -115,13 +121,19 @@ def pp_damping_dc(cfg, kc, cs_kd):
 
 def pp_kc_max_closed_form(cfg, p, cs_kd):
     """Largest Kc with MSN+P absolutely stable: inverse of :func:`pp_damping_dc`."""
-    x = (cfg.cm_kd * cfg.cs_kp + np.sqrt(4 * cs_kd * cfg.cm_kp * cfg.cs_kp * p)) / (cs_kd * cfg.cm_kp)
+    x = (cfg.cm_kd * cfg.cs_kp + np.sqrt(4 * cs_kd * cfg.cm_kp * cfg.cs_kp * p)) / (
+        cs_kd * cfg.cm_kp
+    )
     return x**2
 
 
 def pp_damping_needed(cfg, kc, omega, cs_kd):
     """Numeric ``max_ω P_min(ω)`` for the P–P law at gain ``kc``."""
-    return float(absolute_stability_damping(four_channel_network(omega, pp_architecture(cfg, kc, cs_kd))).max())
+    return float(
+        absolute_stability_damping(
+            four_channel_network(omega, pp_architecture(cfg, kc, cs_kd))
+        ).max()
+    )
 
 
 def pp_kc_max(cfg, p, omega, cs_kd, rtol=1e-9, atol=1e-9):
@@ -131,6 +143,7 @@ def pp_kc_max(cfg, p, omega, cs_kd, rtol=1e-9, atol=1e-9):
     grows on either side; the search runs on the upper branch from there.
     ``atol`` (N·s/m) absorbs round-off of ``P_min`` (≈ 1e-14 at the match).
     """
+
     def ok(kc):
         return pp_damping_needed(cfg, kc, omega, cs_kd) <= p + atol
 
@@ -165,7 +178,9 @@ def noacc_circle_constants(tp, index=-1):
     alpha = np.conj(ce) / abs(u) ** 2
     p0 = -de / abs(u) ** 2
     return {
-        "a": float(-alpha.real), "b": float(alpha.imag), "p0": float(p0),
+        "a": float(-alpha.real),
+        "b": float(alpha.imag),
+        "p0": float(p0),
         "rho": float(abs(s12 * s21) / abs(u) ** 2),
         "slope": float(alpha.imag / (p0 + alpha.real)),
         "kappa": complex(np.conj(u) * (1 - s11) / abs(u) ** 2),
@@ -188,7 +203,9 @@ def run(cfg, quick=False, progress=print):
     oa = stability_circle(tp_acc, operator_damping=ps)
     pc = ps[:, None]
     c412, r412 = pc / (pc - 1), 1 / np.abs(pc - 1)
-    r["toc_oa_centre_err"] = float(np.max(np.abs(oa.centre - c412) / (1 + np.abs(c412))))
+    r["toc_oa_centre_err"] = float(
+        np.max(np.abs(oa.centre - c412) / (1 + np.abs(c412)))
+    )
     r["toc_oa_radius_err"] = float(np.max(np.abs(oa.radius - r412) / r412))
     r["toc_oa_sign_ok"] = bool(np.all(oa.sign == np.sign(pc - 1)))
     r["toc_oa_d_err"] = float(np.max(np.abs(oa.d - (pc - 1))))
@@ -202,11 +219,17 @@ def run(cfg, quick=False, progress=print):
     oa_na = stability_circle(tp_na, operator_damping=p_check)
     pred_c = (p_check - const["a"] + 1j * const["b"]) / (p_check - const["p0"])
     pred_r = const["rho"] / np.abs(p_check - const["p0"])
-    r["noacc_form_err"] = float(max(np.max(np.abs(oa_na.centre[:, -1] - pred_c)),
-                                    np.max(np.abs(oa_na.radius[:, -1] - pred_r))))
+    r["noacc_form_err"] = float(
+        max(
+            np.max(np.abs(oa_na.centre[:, -1] - pred_c)),
+            np.max(np.abs(oa_na.radius[:, -1] - pred_r)),
+        )
+    )
     mus = stability_mu(tp_na, operator_damping=p_check)
     r["noacc_smallest_at_wmax"] = bool(np.all(np.argmin(mus, axis=1) == w.size - 1))
-    p_all = np.concatenate([[0.0], np.logspace(-3, 6, 91 if quick else 361), [const["p0"]]])
+    p_all = np.concatenate(
+        [[0.0], np.logspace(-3, 6, 91 if quick else 361), [const["p0"]]]
+    )
     mu_all = stability_mu(tp_na, operator_damping=p_all).min(axis=1)
     r["noacc_mu_sup"] = float(mu_all.max())
     r["noacc_mu_sup_p"] = float(p_all[np.argmax(mu_all)])
@@ -214,15 +237,25 @@ def run(cfg, quick=False, progress=print):
     # (|che - 1| ≈ rhe both large near P0; both tiny against |che| ≈ 1 for large P)
     p_far = p_all[(np.abs(p_all - const["p0"]) > 0.02) & (p_all <= 100)]
     circ = stability_circle(tp_na, operator_damping=p_far)
-    through_one = np.abs(np.abs(circ.centre[:, -1] - 1) - circ.radius[:, -1]) / circ.radius[:, -1]
+    through_one = (
+        np.abs(np.abs(circ.centre[:, -1] - 1) - circ.radius[:, -1]) / circ.radius[:, -1]
+    )
     r["noacc_through_one_err"] = float(through_one.max())
-    r["noacc_crossing_angle_deg"] = float(np.degrees(np.arctan2(const["b"], const["p0"] - const["a"])))
+    r["noacc_crossing_angle_deg"] = float(
+        np.degrees(np.arctan2(const["b"], const["p0"] - const["a"]))
+    )
     r["noacc_h22_max"] = float(np.max(np.abs(tp_na.h[:, 1, 1])))
     r["noacc_eta_max"] = float(llewellyn_eta(tp_na).max())
     r["noacc_bias_damping"] = min_bias_damping(tp_na).value
-    r["fig44"] = {"P": np.array(FIG44_P),
-                  "centre": stability_circle(tp_na, operator_damping=np.array(FIG44_P)).centre[:, -1],
-                  "radius": stability_circle(tp_na, operator_damping=np.array(FIG44_P)).radius[:, -1]}
+    r["fig44"] = {
+        "P": np.array(FIG44_P),
+        "centre": stability_circle(tp_na, operator_damping=np.array(FIG44_P)).centre[
+            :, -1
+        ],
+        "radius": stability_circle(tp_na, operator_damping=np.array(FIG44_P)).radius[
+            :, -1
+        ],
+    }
 
     progress("position–position law: damping needed and largest Kc (figs. 4.5–4.6)")
     kc1, kc2 = cfg.kc_range
@@ -238,8 +271,12 @@ def run(cfg, quick=False, progress=print):
         r[f"fig46_kc_{tag}_closed"] = pp_kc_max_closed_form(cfg, p_grid, bs)
     r["pp_kc_at_p268"] = float(pp_kc_max_closed_form(cfg, 268.0, cfg.cs_kd))
     tp_pp1 = four_channel_network(w, pp_architecture(cfg, kc1))
-    r["pp_mu_p0"] = {"kc1": float(stability_mu(tp_pp1).min()),
-                     "kc_max": float(stability_mu(four_channel_network(w, pp_architecture(cfg, kc2))).min())}
+    r["pp_mu_p0"] = {
+        "kc1": float(stability_mu(tp_pp1).min()),
+        "kc_max": float(
+            stability_mu(four_channel_network(w, pp_architecture(cfg, kc2))).min()
+        ),
+    }
 
     progress("transparency ratio (4.16) (fig. 4.7)")
     s = 1j * w
@@ -249,97 +286,184 @@ def run(cfg, quick=False, progress=print):
     for kc in kcs:
         arch = pp_architecture(cfg, kc)
         cs, cm, zcs = arch.cs(s), arch.cm(s), arch.zs(s) + arch.cs(s)
-        printed.append(cs * cm / (zcs * zcs))     # eq. (4.16) with Ze = 0
-        exact.append(input_impedance(four_channel_network(w, arch), ze_exact) / ze_exact)
-    r["fig47"] = {"kc": kcs, "printed_db": 20 * np.log10(np.abs(printed)),
-                  "exact_db": 20 * np.log10(np.abs(exact))}
+        printed.append(cs * cm / (zcs * zcs))  # eq. (4.16) with Ze = 0
+        exact.append(
+            input_impedance(four_channel_network(w, arch), ze_exact) / ze_exact
+        )
+    r["fig47"] = {
+        "kc": kcs,
+        "printed_db": 20 * np.log10(np.abs(printed)),
+        "exact_db": 20 * np.log10(np.abs(exact)),
+    }
     r["pp_transparency_db_kc1"] = float(r["fig47"]["printed_db"][0][0])
     r["pp_transparency_db_dc"] = float(20 * np.log10(cfg.cm_kp * kc1 / cfg.cs_kp))
-    r["pp_stiffness_for_73p7db"] = float(cfg.cm_kp * kc1 * 10 ** (73.7 / 20) - cfg.cs_kp)
-    r["tp"] = {"toc_na": tp_na, "pp_kc1": tp_pp1,
-               "pp_kc_max": four_channel_network(w, pp_architecture(cfg, kc2))}
+    r["pp_stiffness_for_73p7db"] = float(
+        cfg.cm_kp * kc1 * 10 ** (73.7 / 20) - cfg.cs_kp
+    )
+    r["tp"] = {
+        "toc_na": tp_na,
+        "pp_kc1": tp_pp1,
+        "pp_kc_max": four_channel_network(w, pp_architecture(cfg, kc2)),
+    }
     return r
 
 
 def claims(r):
     """The §4.5–§4.6 claims from ``run``'s result."""
     c = r["noacc_constants"]
-    out = [make_claim(
-        "ch4.toc_oa_circle", "eq. (4.12), fig. 4.3", 0.0,
-        max(r["toc_oa_centre_err"], r["toc_oa_radius_err"]), "", 1e-9,
-        "Largest relative deviation of the OA-ES circles of the ideal TOC (eqs. (4.4)–(4.6) "
-        f"on the computed S, P ∈ {list(FIG43_P)}, 0.001–1000 rad/s) from (4.12) "
-        f"che = P/(P-1), rhe = 1/|P-1|; Dhe = P - 1 to {r['toc_oa_d_err']:.1e}, "
-        f"sign(Dhe) = sign(P-1): {r['toc_oa_sign_ok']}. Tolerance 1e-9: TOC's S11 = S22 = 0 "
-        "holds to ~1e-11, amplified by 1/|P-1|² ≤ 25.")]
-    out.append(make_claim(
-        "ch4.noacc_smallest_circle_centre", "eq. (4.14)", 1.4841, c["a"], "", 5e-5,
-        f"Real offset a of che = (P - a + bj)/(P - P0) at ω = 1000 rad/s (the smallest circle "
-        f"for every P checked: {r['noacc_smallest_at_wmax']}); the form holds to "
-        f"{r['noacc_form_err']:.1e} against eqs. (4.4)–(4.6) (κ = {c['kappa'].real:.12f}). "
-        "Tolerance: half a unit of the printed 4th decimal."))
-    out.append(make_claim(
-        "ch4.noacc_smallest_circle_centre_imag", "eq. (4.14)", 0.1335, c["b"], "", 5e-5,
-        "Imaginary offset b of che = (P - a + bj)/(P - P0) at ω = 1000 rad/s. Tolerance: "
-        "half a unit of the printed 4th decimal."))
-    out.append(make_claim(
-        "ch4.noacc_P0", "eq. (4.14), §4.5.1", 2.5317, c["p0"], "N·s/m", 5e-5,
-        "P0 = -De/|S22 - Δ|² at ω = 1000 rad/s, where Dhe changes sign and the OA-ES "
-        "circle is a line. Tolerance: half a unit of the printed 4th decimal."))
+    out = [
+        make_claim(
+            "ch4.toc_oa_circle",
+            "eq. (4.12), fig. 4.3",
+            0.0,
+            max(r["toc_oa_centre_err"], r["toc_oa_radius_err"]),
+            "",
+            1e-9,
+            "Largest relative deviation of the OA-ES circles of the ideal TOC (eqs. (4.4)–(4.6) "
+            f"on the computed S, P ∈ {list(FIG43_P)}, 0.001–1000 rad/s) from (4.12) "
+            f"che = P/(P-1), rhe = 1/|P-1|; Dhe = P - 1 to {r['toc_oa_d_err']:.1e}, "
+            f"sign(Dhe) = sign(P-1): {r['toc_oa_sign_ok']}. Tolerance 1e-9: TOC's S11 = S22 = 0 "
+            "holds to ~1e-11, amplified by 1/|P-1|² ≤ 25.",
+        )
+    ]
+    out.append(
+        make_claim(
+            "ch4.noacc_smallest_circle_centre",
+            "eq. (4.14)",
+            1.4841,
+            c["a"],
+            "",
+            5e-5,
+            f"Real offset a of che = (P - a + bj)/(P - P0) at ω = 1000 rad/s (the smallest circle "
+            f"for every P checked: {r['noacc_smallest_at_wmax']}); the form holds to "
+            f"{r['noacc_form_err']:.1e} against eqs. (4.4)–(4.6) (κ = {c['kappa'].real:.12f}). "
+            "Tolerance: half a unit of the printed 4th decimal.",
+        )
+    )
+    out.append(
+        make_claim(
+            "ch4.noacc_smallest_circle_centre_imag",
+            "eq. (4.14)",
+            0.1335,
+            c["b"],
+            "",
+            5e-5,
+            "Imaginary offset b of che = (P - a + bj)/(P - P0) at ω = 1000 rad/s. Tolerance: "
+            "half a unit of the printed 4th decimal.",
+        )
+    )
+    out.append(
+        make_claim(
+            "ch4.noacc_P0",
+            "eq. (4.14), §4.5.1",
+            2.5317,
+            c["p0"],
+            "N·s/m",
+            5e-5,
+            "P0 = -De/|S22 - Δ|² at ω = 1000 rad/s, where Dhe changes sign and the OA-ES "
+            "circle is a line. Tolerance: half a unit of the printed 4th decimal.",
+        )
+    )
     thesis_rho = float(np.hypot(2.5317 - 1.4841, 0.1335))
-    out.append(make_claim(
-        "ch4.noacc_smallest_circle_radius", "eq. (4.14)", 1.0563, c["rho"], "", 5e-5,
-        f"rho of rhe = rho/|P - P0|: {c['rho']:.6f}. Every OA-ES circle of this law passes "
-        f"through Γe = 1 (| |che - 1| - rhe | / rhe ≤ {r['noacc_through_one_err']:.1e} for "
-        "0 ≤ P ≤ 100, |P - P0| > 0.02), so rho = |P0 - a + bj|; the thesis's own a, b, P0 give "
-        f"{thesis_rho:.5f}. Tolerance: half a unit of the 4th decimal.",
-        correction="the printed 1.0563 contradicts the printed centre constants of (4.14), "
-                   "which imply 1.0561.",
-        corrected_value=round(thesis_rho, 4)))
-    out.append(make_claim(
-        "ch4.noacc_centre_slope", "eq. (4.15)", 0.1274, c["slope"], "", 5e-5,
-        "Slope of the line through the centres, b/(P0 - a). Tolerance: half a unit of the "
-        "printed 4th decimal."))
-    out.append(make_claim(
-        "ch4.noacc_potentially_unstable_all_P", "§4.5.1, fig. 4.4", 1.0, r["noacc_mu_sup"], "", 0.0,
-        "sup over P ∈ {0} ∪ [1e-3, 1e6] ∪ {P0} of min_ω μe(P) (OA form): "
-        f"{r['noacc_mu_sup']:.10f} (at P = {r['noacc_mu_sup_p']:.3g}) < 1. "
-        "Exact argument: every OA-ES circle passes through Γe = 1 with its "
-        "centre off the real axis, crossing the unit circle there at "
-        f"{r['noacc_crossing_angle_deg']:.2f}°, so part of the passive disk "
-        "next to Γe = 1 is unstable for every finite P; Llewellyn agrees (h22 = "
-        f"0 exactly, max|h22| = {r['noacc_h22_max']:.0e}, so η_P = η ≤ "
-        f"{r['noacc_eta_max']:.6f} for all P).",
-        relation="lt"))
-    out.append(make_claim(
-        "ch4.pp_P_at_kc1", "§4.6, fig. 4.5(a)", 0.1, r["pp_1300_P_kc1"], "N·s/m", 0.05,
-        "max_ω P_min for Kc = 1 with Cs = 1300 + 25000/s: "
-        f"{r['pp_1300_P_kc1']:.6f} (ω → 0 closed form (bm ks - bs km)²/(4 bs km "
-        f"ks) = {r['pp_1300_P_kc1_dc']:.6f}). Tolerance 0.05: the thesis prints "
-        "one significant digit. With §4.6's printed Cs = 300 + 25000/s it is "
-        f"{r['pp_300_P_kc1']:.3f}, which contradicts 'P = 0.1'.",
-        correction="§4.6 prints Cs = 300 + 25,000/s; the §4.5.1 value 1300 + 25000/s is used, "
-                   "the only reading consistent with P = 0.1 at Kc = 1 and with fig. 4.6's scale."))
-    out.append(make_claim(
-        "ch4.pp_P_at_kc_max", "§4.6, fig. 4.5(b), fig. 4.6", 267.5, r["pp_1300_P_kc_max"],
-        "N·s/m", 0.5,
-        "max_ω P_min for Kc = 25000/630 (Cs = 1300 + 25000/s): "
-        f"{r['pp_1300_P_kc_max']:.4f} (closed form "
-        f"{r['pp_1300_P_kc_max_dc']:.4f}; binding as ω → 0, independent of the "
-        "masses). The thesis gives 267 (fig. 4.5) and 268 (§4.6): tolerance "
-        "covers that range. The exact value is 10.7 % lower; with 268 N·s/m the "
-        f"largest stabilising gain is Kc = {r['pp_kc_at_p268']:.2f}. The Cs = "
-        f"300 reading gives {r['pp_300_P_kc_max']:.3f}."))
-    out.append(make_claim(
-        "ch4.pp_transparency_db", "eq. (4.16), fig. 4.7", -73.7, r["pp_transparency_db_kc1"], "dB",
-        0.05,
-        "20 log10|Zin/Ze| of (4.16) at ω = 1e-3 rad/s, Kc = 1, Ze = 0 (free "
-        f"motion): {r['pp_transparency_db_kc1']:.2f} dB. At low frequency "
-        "(4.16) tends to km/(ks + ke) for Ze = Be + ke/s (any Be, Me), i.e. "
-        f"{r['pp_transparency_db_dc']:.2f} dB for ke ≪ ks; −73.7 dB would need "
-        f"ke ≈ {r['pp_stiffness_for_73p7db']:.3g} N/m. The exact Zin/Ze of the "
-        "P–P network equals (4.16) only as ω → 0 (fig. 4.7 shows both). "
-        "Tolerance: half a unit of the printed decimal."))
+    out.append(
+        make_claim(
+            "ch4.noacc_smallest_circle_radius",
+            "eq. (4.14)",
+            1.0563,
+            c["rho"],
+            "",
+            5e-5,
+            f"rho of rhe = rho/|P - P0|: {c['rho']:.6f}. Every OA-ES circle of this law passes "
+            f"through Γe = 1 (| |che - 1| - rhe | / rhe ≤ {r['noacc_through_one_err']:.1e} for "
+            "0 ≤ P ≤ 100, |P - P0| > 0.02), so rho = |P0 - a + bj|; the thesis's own a, b, P0 give "
+            f"{thesis_rho:.5f}. Tolerance: half a unit of the 4th decimal.",
+            correction="the printed 1.0563 contradicts the printed centre constants of (4.14), "
+            "which imply 1.0561.",
+            corrected_value=round(thesis_rho, 4),
+        )
+    )
+    out.append(
+        make_claim(
+            "ch4.noacc_centre_slope",
+            "eq. (4.15)",
+            0.1274,
+            c["slope"],
+            "",
+            5e-5,
+            "Slope of the line through the centres, b/(P0 - a). Tolerance: half a unit of the "
+            "printed 4th decimal.",
+        )
+    )
+    out.append(
+        make_claim(
+            "ch4.noacc_potentially_unstable_all_P",
+            "§4.5.1, fig. 4.4",
+            1.0,
+            r["noacc_mu_sup"],
+            "",
+            0.0,
+            "sup over P ∈ {0} ∪ [1e-3, 1e6] ∪ {P0} of min_ω μe(P) (OA form): "
+            f"{r['noacc_mu_sup']:.10f} (at P = {r['noacc_mu_sup_p']:.3g}) < 1. "
+            "Exact argument: every OA-ES circle passes through Γe = 1 with its "
+            "centre off the real axis, crossing the unit circle there at "
+            f"{r['noacc_crossing_angle_deg']:.2f}°, so part of the passive disk "
+            "next to Γe = 1 is unstable for every finite P; Llewellyn agrees (h22 = "
+            f"0 exactly, max|h22| = {r['noacc_h22_max']:.0e}, so η_P = η ≤ "
+            f"{r['noacc_eta_max']:.6f} for all P).",
+            relation="lt",
+        )
+    )
+    out.append(
+        make_claim(
+            "ch4.pp_P_at_kc1",
+            "§4.6, fig. 4.5(a)",
+            0.1,
+            r["pp_1300_P_kc1"],
+            "N·s/m",
+            0.05,
+            "max_ω P_min for Kc = 1 with Cs = 1300 + 25000/s: "
+            f"{r['pp_1300_P_kc1']:.6f} (ω → 0 closed form (bm ks - bs km)²/(4 bs km "
+            f"ks) = {r['pp_1300_P_kc1_dc']:.6f}). Tolerance 0.05: the thesis prints "
+            "one significant digit. With §4.6's printed Cs = 300 + 25000/s it is "
+            f"{r['pp_300_P_kc1']:.3f}, which contradicts 'P = 0.1'.",
+            correction="§4.6 prints Cs = 300 + 25,000/s; the §4.5.1 value 1300 + 25000/s is used, "
+            "the only reading consistent with P = 0.1 at Kc = 1 and with fig. 4.6's scale.",
+        )
+    )
+    out.append(
+        make_claim(
+            "ch4.pp_P_at_kc_max",
+            "§4.6, fig. 4.5(b), fig. 4.6",
+            267.5,
+            r["pp_1300_P_kc_max"],
+            "N·s/m",
+            0.5,
+            "max_ω P_min for Kc = 25000/630 (Cs = 1300 + 25000/s): "
+            f"{r['pp_1300_P_kc_max']:.4f} (closed form "
+            f"{r['pp_1300_P_kc_max_dc']:.4f}; binding as ω → 0, independent of the "
+            "masses). The thesis gives 267 (fig. 4.5) and 268 (§4.6): tolerance "
+            "covers that range. The exact value is 10.7 % lower; with 268 N·s/m the "
+            f"largest stabilising gain is Kc = {r['pp_kc_at_p268']:.2f}. The Cs = "
+            f"300 reading gives {r['pp_300_P_kc_max']:.3f}.",
+        )
+    )
+    out.append(
+        make_claim(
+            "ch4.pp_transparency_db",
+            "eq. (4.16), fig. 4.7",
+            -73.7,
+            r["pp_transparency_db_kc1"],
+            "dB",
+            0.05,
+            "20 log10|Zin/Ze| of (4.16) at ω = 1e-3 rad/s, Kc = 1, Ze = 0 (free "
+            f"motion): {r['pp_transparency_db_kc1']:.2f} dB. At low frequency "
+            "(4.16) tends to km/(ks + ke) for Ze = Be + ke/s (any Be, Me), i.e. "
+            f"{r['pp_transparency_db_dc']:.2f} dB for ke ≪ ks; −73.7 dB would need "
+            f"ke ≈ {r['pp_stiffness_for_73p7db']:.3g} N/m. The exact Zin/Ze of the "
+            "P–P network equals (4.16) only as ω → 0 (fig. 4.7 shows both). "
+            "Tolerance: half a unit of the printed decimal.",
+        )
+    )
     return out
 
 
@@ -361,83 +485,156 @@ def figures(r, out_dir):
     def circles(ax, centres, radii, labels, styles):
         for cc, rr, lab, style in zip(centres, radii, labels, styles, strict=True):
             if np.isfinite(rr):
-                ax.plot(cc.real + rr * np.cos(theta), cc.imag + rr * np.sin(theta),
-                        label=lab, **style)
+                ax.plot(
+                    cc.real + rr * np.cos(theta),
+                    cc.imag + rr * np.sin(theta),
+                    label=lab,
+                    **style,
+                )
 
     fig, ax = subplots(columns=1, aspect=0.8)
     tpl.smith_chart(ax, resistances=(0,), reactances=())
     d = r["fig43"]
     # Eleven P values: a dark-to-light family, solid below P = 1, dashed above.
     shades = plt.cm.viridis(np.linspace(0.0, 0.85, d["P"].size))
-    circles(ax, d["centre"], d["radius"], [f"P = {p:g} N·s/m" for p in d["P"]],
-            [{"color": c, "ls": "-" if p < 1 else "--"} for c, p in zip(shades, d["P"], strict=True)])
-    ax.set_xlim(-4, 4); ax.set_ylim(-4, 4)
+    circles(
+        ax,
+        d["centre"],
+        d["radius"],
+        [f"P = {p:g} N·s/m" for p in d["P"]],
+        [
+            {"color": c, "ls": "-" if p < 1 else "--"}
+            for c, p in zip(shades, d["P"], strict=True)
+        ],
+    )
+    ax.set_xlim(-4, 4)
+    ax.set_ylim(-4, 4)
     legend_outside(ax, where="right")
     w43 = format_number(r["omega"][-1])
-    save(fig, "fig4_03_toc_oa_circles.png",
-         f"Fig. 4.3: operator-affected environment stability (OA-ES) circles (4.12) of the "
-         f"ideal TOC at ω = {w43} rad/s for P = " + ", ".join(f"{p:g}" for p in d["P"])
-         + " N·s/m, with the unit passivity circle (grey).")
+    save(
+        fig,
+        "fig4_03_toc_oa_circles.png",
+        f"Fig. 4.3: operator-affected environment stability (OA-ES) circles (4.12) of the "
+        f"ideal TOC at ω = {w43} rad/s for P = "
+        + ", ".join(f"{p:g}" for p in d["P"])
+        + " N·s/m, with the unit passivity circle (grey).",
+    )
 
     fig, ax = subplots(columns=2, aspect=0.5)
     tpl.smith_chart(ax, resistances=(0,), reactances=())
     d = r["fig44"]
-    circles(ax, d["centre"], d["radius"], [f"P = {p:g} N·s/m" for p in d["P"]],
-            [series(i) for i in range(d["P"].size)])
+    circles(
+        ax,
+        d["centre"],
+        d["radius"],
+        [f"P = {p:g} N·s/m" for p in d["P"]],
+        [series(i) for i in range(d["P"].size)],
+    )
     ax.plot(d["centre"].real, d["centre"].imag, "kx", label="circle centres")
     x = np.linspace(-1, 2, 10)
     c = r["noacc_constants"]
-    ax.plot(x, c["slope"] * (x - 1), color="k", ls="--", lw=0.8,
-            label=f"y = {c['slope']:.4f}(x − 1), eq. (4.15)")
-    tpl.plot_impedance_circle(ax, r["noacc_bias_damping"], color="0.3", ls=":",
-                              label=f"Be = {r['noacc_bias_damping']:.3f} N·s/m")
-    ax.set_xlim(-1, 2); ax.set_ylim(-1, 1)
+    ax.plot(
+        x,
+        c["slope"] * (x - 1),
+        color="k",
+        ls="--",
+        lw=0.8,
+        label=f"y = {c['slope']:.4f}(x − 1), eq. (4.15)",
+    )
+    tpl.plot_impedance_circle(
+        ax,
+        r["noacc_bias_damping"],
+        color="0.3",
+        ls=":",
+        label=f"Be = {r['noacc_bias_damping']:.3f} N·s/m",
+    )
+    ax.set_xlim(-1, 2)
+    ax.set_ylim(-1, 1)
     legend_outside(ax, where="right")
-    save(fig, "fig4_04_noacc_oa_circles.png",
-         "Fig. 4.4: smallest OA-ES circles (ω = 1000 rad/s) of TOC without acceleration for P = "
-         + ", ".join(f"{p:g}" for p in d["P"]) + " N·s/m; centres (×) on the line (4.15), and "
-         "the impedance circle of the BIAS damping bound.")
+    save(
+        fig,
+        "fig4_04_noacc_oa_circles.png",
+        "Fig. 4.4: smallest OA-ES circles (ω = 1000 rad/s) of TOC without acceleration for P = "
+        + ", ".join(f"{p:g}" for p in d["P"])
+        + " N·s/m; centres (×) on the line (4.15), and "
+        "the impedance circle of the BIAS damping bound.",
+    )
 
     fig, axs = subplots(1, 2, aspect=0.42)
     drawn = []
-    for ax, key, title in ((axs[0], "pp_kc1", "(a) Kc = 1"), (axs[1], "pp_kc_max", "(b) Kc = 39.68")):
+    for ax, key, title in (
+        (axs[0], "pp_kc1", "(a) Kc = 1"),
+        (axs[1], "pp_kc_max", "(b) Kc = 39.68"),
+    ):
         tp = r["tp"][key]
         drawn.append(tpl.plot_stability_circles(ax, tp, every=max(1, tp.n_freq // 40)))
-        ax.set_xlim(-3, 3); ax.set_ylim(-2, 2); ax.set_title(f"{title}, P = 0")
+        ax.set_xlim(-3, 3)
+        ax.set_ylim(-2, 2)
+        ax.set_title(f"{title}, P = 0")
     fig.colorbar(drawn[-1], ax=axs, label=omega_label)
-    save(fig, "fig4_05_pp_regions.png",
-         f"Fig. 4.5: environment stability circles of the P–P law at P = 0 for (a) Kc = 1 and "
-         f"(b) Kc = 39.68, at {len(drawn[0].get_paths())} of the {r['tp']['pp_kc1'].n_freq} grid "
-         f"frequencies, ω = {format_range(drawn[0].get_array(), 'rad/s')} (colour).")
+    save(
+        fig,
+        "fig4_05_pp_regions.png",
+        f"Fig. 4.5: environment stability circles of the P–P law at P = 0 for (a) Kc = 1 and "
+        f"(b) Kc = 39.68, at {len(drawn[0].get_paths())} of the {r['tp']['pp_kc1'].n_freq} grid "
+        f"frequencies, ω = {format_range(drawn[0].get_array(), 'rad/s')} (colour).",
+    )
 
     fig, ax = subplots(columns=1, aspect=0.75)
     p = r["fig46_P"]
-    ax.plot(p, r["fig46_kc_1300_closed"], label="Cs = 1300 + 25000/s, closed form", **series(0))
-    ax.plot(p, r["fig46_kc_1300"], "o", color=series(0)["color"], ms=3,
-            label="numeric (μe / Llewellyn on MSN+P)")
-    ax.plot(p, r["fig46_kc_300_closed"], label="Cs = 300 + 25000/s (§4.6 as printed)",
-            **series(1))
-    ax.set_ylim(0, 60); ax.set_xlabel(axis_label("minimum operator damping P", "N·s/m"))
-    ax.set_ylabel("maximum stabilising Kc"); ax.grid(True)
+    ax.plot(
+        p,
+        r["fig46_kc_1300_closed"],
+        label="Cs = 1300 + 25000/s, closed form",
+        **series(0),
+    )
+    ax.plot(
+        p,
+        r["fig46_kc_1300"],
+        "o",
+        color=series(0)["color"],
+        ms=3,
+        label="numeric (μe / Llewellyn on MSN+P)",
+    )
+    ax.plot(
+        p,
+        r["fig46_kc_300_closed"],
+        label="Cs = 300 + 25000/s (§4.6 as printed)",
+        **series(1),
+    )
+    ax.set_ylim(0, 60)
+    ax.set_xlabel(axis_label("minimum operator damping P", "N·s/m"))
+    ax.set_ylabel("maximum stabilising Kc")
+    ax.grid(True)
     legend_outside(ax, where="below")
-    save(fig, "fig4_06_kc_max.png",
-         f"Fig. 4.6: largest absolutely stabilising Kc against the minimum operator damping "
-         f"P = {format_range(p, 'N·s/m')}, closed form and numeric check.")
+    save(
+        fig,
+        "fig4_06_kc_max.png",
+        f"Fig. 4.6: largest absolutely stabilising Kc against the minimum operator damping "
+        f"P = {format_range(p, 'N·s/m')}, closed form and numeric check.",
+    )
 
     fig, axs = subplots(1, 2, aspect=0.4, sharey=True)
     d = r["fig47"]
-    for ax, key, title in ((axs[0], "printed_db", "(a) eq. (4.16) as printed, Ze = 0"),
-                           (axs[1], "exact_db", "(b) exact Zin/Ze, Ze = 1000/s")):
+    for ax, key, title in (
+        (axs[0], "printed_db", "(a) eq. (4.16) as printed, Ze = 0"),
+        (axs[1], "exact_db", "(b) exact Zin/Ze, Ze = 1000/s"),
+    ):
         for i, (kc, y) in enumerate(zip(d["kc"], d[key], strict=True)):
             ax.semilogx(r["omega"], y, label=f"Kc = {kc:.4g}", **series(i))
-        ax.set_title(title); ax.set_xlabel(omega_label); ax.grid(True)
+        ax.set_title(title)
+        ax.set_xlabel(omega_label)
+        ax.grid(True)
     axs[0].set_ylabel(axis_label("|Zin/Ze|", "dB"))
     legend_outside(fig, handles=axs[0].get_lines(), where="right")
-    save(fig, "fig4_07_transparency.png",
-         "Fig. 4.7: transparency ratio |Zin/Ze| of the P–P law for Kc = "
-         + ", ".join(f"{kc:.4g}" for kc in d["kc"])
-         + f" over ω = {format_range(r['omega'], 'rad/s')}: (a) the printed (4.16) with Ze = 0, "
-         "(b) the exact ratio of the network with Ze = 1000/s.")
+    save(
+        fig,
+        "fig4_07_transparency.png",
+        "Fig. 4.7: transparency ratio |Zin/Ze| of the P–P law for Kc = "
+        + ", ".join(f"{kc:.4g}" for kc in d["kc"])
+        + f" over ω = {format_range(r['omega'], 'rad/s')}: (a) the printed (4.16) with Ze = 0, "
+        "(b) the exact ratio of the network with Ze = 1000/s.",
+    )
     return writer.figures
 
 

@@ -114,8 +114,11 @@ N_PARAMS = 4
 # Keys: window length L; values: (BLMF, BLMS, EWRLS).
 THESIS_TABLE_B1 = {
     "convergence": {10: (10, 180, 21), 50: (32, 226, 121), 100: (185, 251, 230)},
-    "std": {10: (0.107, 0.105, 0.071), 50: (0.069, 0.058, 0.039),
-            100: (0.054, 0.039, 0.015)},
+    "std": {
+        10: (0.107, 0.105, 0.071),
+        50: (0.069, 0.058, 0.039),
+        100: (0.054, 0.039, 0.015),
+    },
 }
 
 # Convergence criteria of θ̂2 after the jump at k = 100
@@ -221,7 +224,7 @@ def parameter_schedule(n_samples, change_start, change_end, theta_k1, theta_k2):
         Row ``k`` is ``θ_k``.
     """
     theta = np.tile(np.asarray(theta_k1, dtype=float), (n_samples, 1))
-    theta[change_start:change_end + 1] = np.asarray(theta_k2, dtype=float)
+    theta[change_start : change_end + 1] = np.asarray(theta_k2, dtype=float)
     return theta
 
 
@@ -321,8 +324,9 @@ def generate_trial(seed, cfg):
     n = cfg.n_samples
     inputs = rng.normal(0.0, cfg.input_std, n)
     noise = rng.normal(0.0, cfg.noise_std, n)
-    theta = parameter_schedule(n, cfg.change_start, cfg.change_end, cfg.theta_k1,
-                               cfg.theta_k2)
+    theta = parameter_schedule(
+        n, cfg.change_start, cfg.change_end, cfg.theta_k1, cfg.theta_k2
+    )
     phi, y = simulate_b1(theta, inputs, noise)
     return Trial(theta, inputs, noise, phi, y)
 
@@ -437,8 +441,11 @@ def evaluate_trial(trial, cfg, windows=None, covariances=()):
     a, b, n = cfg.change_start, cfg.change_end, cfg.n_samples
     th1, th2 = np.asarray(cfg.theta_k1), np.asarray(cfg.theta_k2)
     events = change_events(cfg)
-    before_after = {"start": (np.zeros(N_PARAMS), th1), "jump": (th1, th2),
-                    "return": (th2, th1)}
+    before_after = {
+        "start": (np.zeros(N_PARAMS), th1),
+        "jump": (th1, th2),
+        "return": (th2, th1),
+    }
     segment_end = {"start": a - 1, "jump": b, "return": n - 1}
     stats, tracks = {}, {}
     for window in windows:
@@ -451,21 +458,35 @@ def evaluate_trial(trial, cfg, windows=None, covariances=()):
             err = tr.theta - trial.theta
             s = {}
             for c in CRITERIA:
-                _censored(s, f"conv_{c}", convergence_iterations(
-                    tr.theta[:, 1], th2[1], a, b, c, th1[1]), b - a + 2)
-            _censored(s, "conv_return", convergence_iterations(
-                tr.theta[:, 1], th1[1], b + 1, n - 1, PRIMARY, th2[1]), n - b)
+                _censored(
+                    s,
+                    f"conv_{c}",
+                    convergence_iterations(tr.theta[:, 1], th2[1], a, b, c, th1[1]),
+                    b - a + 2,
+                )
+            _censored(
+                s,
+                "conv_return",
+                convergence_iterations(
+                    tr.theta[:, 1], th1[1], b + 1, n - 1, PRIMARY, th2[1]
+                ),
+                n - b,
+            )
             converged_at = a + int(s[f"conv_{PRIMARY}"]) - 1  # first sample of the tail
             lo, hi = cfg.std_window
             s["converged_before_std_window"] = float(converged_at <= lo)
-            s["std"] = float(np.std(err[lo:hi + 1, 1], ddof=1)) \
-                if s["converged_before_std_window"] else math.nan
-            s["bias"] = float(np.mean(err[lo:hi + 1, 1]))
-            lo, hi = cfg.late_std_window
-            s["std_late"] = float(np.std(err[lo:hi + 1, 1], ddof=1))
-            tail = err[converged_at:b + 1, 1]
-            s["std_from_convergence"] = float(np.std(tail, ddof=1)) if tail.size > 2 \
+            s["std"] = (
+                float(np.std(err[lo : hi + 1, 1], ddof=1))
+                if s["converged_before_std_window"]
                 else math.nan
+            )
+            s["bias"] = float(np.mean(err[lo : hi + 1, 1]))
+            lo, hi = cfg.late_std_window
+            s["std_late"] = float(np.std(err[lo : hi + 1, 1], ddof=1))
+            tail = err[converged_at : b + 1, 1]
+            s["std_from_convergence"] = (
+                float(np.std(tail, ddof=1)) if tail.size > 2 else math.nan
+            )
             for name, k0 in events.items():
                 old, new = before_after[name]
                 seg = slice(k0, k0 + cfg.response_window)
@@ -473,20 +494,40 @@ def evaluate_trial(trial, cfg, windows=None, covariances=()):
                 s[f"response_{name}"] = float(np.mean(relative))
                 s[f"peak_{name}"] = float(np.max(relative))
                 s[f"gain_peak_{name}"] = float(np.max(tr.gain[seg]))
-                e = tr.error[k0:segment_end[name] + 1]
-                _censored(s, f"error_below_{name}",
-                          first_run_below(e, cfg.error_threshold, cfg.error_run),
-                          e.size + 1)
+                e = tr.error[k0 : segment_end[name] + 1]
+                _censored(
+                    s,
+                    f"error_below_{name}",
+                    first_run_below(e, cfg.error_threshold, cfg.error_run),
+                    e.size + 1,
+                )
                 above = np.flatnonzero(np.abs(e) >= cfg.error_threshold)
-                s[f"error_last_above_{name}"] = float(above[-1] + 2) if above.size \
-                    else 0.0
+                s[f"error_last_above_{name}"] = (
+                    float(above[-1] + 2) if above.size else 0.0
+                )
             for i in range(3):
-                _censored(s, f"rise_theta{i + 1}", convergence_iterations(
-                    tr.theta[:, i], th2[i], a, b, "rise90", th1[i]), b - a + 2)
-                _censored(s, f"rise_start_theta{i + 1}", convergence_iterations(
-                    tr.theta[:, i], th1[i], 0, a - 1, "rise90", 0.0), a + 1)
-            _censored(s, "stay_start_theta1", convergence_iterations(
-                tr.theta[:, 0], th1[0], 0, a - 1, "stay10", 0.0), a + 1)
+                _censored(
+                    s,
+                    f"rise_theta{i + 1}",
+                    convergence_iterations(
+                        tr.theta[:, i], th2[i], a, b, "rise90", th1[i]
+                    ),
+                    b - a + 2,
+                )
+                _censored(
+                    s,
+                    f"rise_start_theta{i + 1}",
+                    convergence_iterations(
+                        tr.theta[:, i], th1[i], 0, a - 1, "rise90", 0.0
+                    ),
+                    a + 1,
+                )
+            _censored(
+                s,
+                "stay_start_theta1",
+                convergence_iterations(tr.theta[:, 0], th1[0], 0, a - 1, "stay10", 0.0),
+                a + 1,
+            )
             stats[window][label] = s
     return stats, tracks
 
@@ -522,7 +563,9 @@ def aggregate(per_trial):
                     "median": float(np.median(ok)) if ok.size else nan,
                     "p5": float(np.percentile(ok, 5)) if ok.size else nan,
                     "p95": float(np.percentile(ok, 95)) if ok.size else nan,
-                    "n": int(ok.size), "values": v.tolist()}
+                    "n": int(ok.size),
+                    "values": v.tolist(),
+                }
     return out
 
 
@@ -543,15 +586,21 @@ def table_b1(agg, windows):
         mean}}, "std_late": …, "std_from_convergence": …, "censored":
         {criterion: {L: {method: fraction}}}}``.
     """
-    out = {"convergence": {c: {} for c in CRITERIA}, "censored": {c: {} for c in CRITERIA}}
+    out = {
+        "convergence": {c: {} for c in CRITERIA},
+        "censored": {c: {} for c in CRITERIA},
+    }
     keys = ("std", "std_late", "std_from_convergence")
     out.update({k: {} for k in keys})
     for window in windows:
         by = agg[window]
         for c in CRITERIA:
-            out["convergence"][c][window] = {m: by[m][f"conv_{c}"]["mean"] for m in METHODS}
-            out["censored"][c][window] = {m: by[m][f"conv_{c}_censored"]["mean"]
-                                          for m in METHODS}
+            out["convergence"][c][window] = {
+                m: by[m][f"conv_{c}"]["mean"] for m in METHODS
+            }
+            out["censored"][c][window] = {
+                m: by[m][f"conv_{c}_censored"]["mean"] for m in METHODS
+            }
         for k in keys:
             out[k][window] = {m: by[m][k]["mean"] for m in METHODS}
     return out
@@ -575,15 +624,19 @@ def regressor_conditioning(trial, cfg):
         ``weakest_direction`` (unit eigenvector of the smallest eigenvalue).
     """
     out = {}
-    for name, rows in (("K1", slice(0, cfg.change_start)),
-                       ("K2", slice(cfg.change_start, cfg.change_end + 1))):
+    for name, rows in (
+        ("K1", slice(0, cfg.change_start)),
+        ("K2", slice(cfg.change_start, cfg.change_end + 1)),
+    ):
         phi = trial.phi[rows]
         gram = phi.T @ phi / phi.shape[0]
         w, v = np.linalg.eigh(gram)
         weakest = v[:, 0] * np.sign(v[np.argmax(np.abs(v[:, 0])), 0])
-        out[name] = {"condition": float(w[-1] / w[0]),
-                     "second_moments": np.diag(gram).tolist(),
-                     "weakest_direction": weakest.tolist()}
+        out[name] = {
+            "condition": float(w[-1] / w[0]),
+            "second_moments": np.diag(gram).tolist(),
+            "weakest_direction": weakest.tolist(),
+        }
     return out
 
 
@@ -619,9 +672,11 @@ def steady_state_std(cfg, n_samples, discard=1000):
         out[window] = {}
         for method in METHODS:
             theta = make_estimator(method, window, cfg.ewrls_covariance).run(
-                trial.phi, trial.y)
-            out[window][method] = float(np.std(theta[discard:, 1] - trial.theta[discard:, 1],
-                                               ddof=1))
+                trial.phi, trial.y
+            )
+            out[window][method] = float(
+                np.std(theta[discard:, 1] - trial.theta[discard:, 1], ddof=1)
+            )
     return out
 
 
@@ -670,26 +725,37 @@ def run(cfg, quick=False, progress=print):
         cfg = replace(cfg, table_trials=2, spread_trials=3, covariance_sweep=(1e0, 1e6))
     n = max(cfg.table_trials, cfg.spread_trials)
     progress(f"{n} trials")
-    outs = parallel_map(_run_trial, [(i, seed, cfg) for i, seed in
-                                     enumerate(trial_seeds(cfg.master_seed, n))])
+    outs = parallel_map(
+        _run_trial,
+        [(i, seed, cfg) for i, seed in enumerate(trial_seeds(cfg.master_seed, n))],
+    )
     per_trial = [stats for stats, _, _ in outs]
     max_abs_y = [peak for _, peak, _ in outs]
     tracks, trial0 = outs[0][2]
     progress("steady-state STD (stationary K2 record)")
     steady = steady_state_std(cfg, 3000 if quick else 20000)
-    table = aggregate(per_trial[:cfg.table_trials])
-    spread = aggregate(per_trial[:cfg.spread_trials])
-    return {"cfg": cfg, "table": table, "spread": spread,
-            "table_b1": table_b1(table, cfg.windows),
-            "table_b1_spread": table_b1(spread, cfg.windows),
-            "steady_state_std": steady, "conditioning": regressor_conditioning(trial0, cfg),
-            "per_trial": per_trial, "max_abs_y": max_abs_y, "tracks": tracks,
-            "trial0": trial0}
+    table = aggregate(per_trial[: cfg.table_trials])
+    spread = aggregate(per_trial[: cfg.spread_trials])
+    return {
+        "cfg": cfg,
+        "table": table,
+        "spread": spread,
+        "table_b1": table_b1(table, cfg.windows),
+        "table_b1_spread": table_b1(spread, cfg.windows),
+        "steady_state_std": steady,
+        "conditioning": regressor_conditioning(trial0, cfg),
+        "per_trial": per_trial,
+        "max_abs_y": max_abs_y,
+        "tracks": tracks,
+        "trial0": trial0,
+    }
 
 
 def _table_tolerance(stat, half_unit, table_trials):
     """2σ of (our mean − thesis 5-trial mean), plus half the printed unit."""
-    return 2.0 * stat["sd"] * math.sqrt(1.0 / table_trials + 1.0 / stat["n"]) + half_unit
+    return (
+        2.0 * stat["sd"] * math.sqrt(1.0 / table_trials + 1.0 / stat["n"]) + half_unit
+    )
 
 
 def _single_run(values, thesis, half_unit):
@@ -701,13 +767,15 @@ def _single_run(values, thesis, half_unit):
     above = thesis >= median
     tol = float(p95 - median if above else median - p5) + half_unit
     beyond = np.mean(v >= thesis) if above else np.mean(v <= thesis)
-    note = (f"Median over {v.size} single runs {median:.3g} (mean {v.mean():.3g}, "
-            f"5–95 % range {p5:.3g}–{p95:.3g}); {100 * beyond:.0f} % of runs are at or "
-            f"beyond the thesis's {thesis:g}. The thesis number comes from one run (one "
-            "figure), so the tolerance is the distance from the median to the 5th or "
-            f"95th percentile on the thesis's side, plus {half_unit:g} (printed "
-            "precision): 'reproduced' means the printed run lies in the central 90 % of "
-            "single runs, a weak test.")
+    note = (
+        f"Median over {v.size} single runs {median:.3g} (mean {v.mean():.3g}, "
+        f"5–95 % range {p5:.3g}–{p95:.3g}); {100 * beyond:.0f} % of runs are at or "
+        f"beyond the thesis's {thesis:g}. The thesis number comes from one run (one "
+        "figure), so the tolerance is the distance from the median to the 5th or "
+        f"95th percentile on the thesis's side, plus {half_unit:g} (printed "
+        "precision): 'reproduced' means the printed run lies in the central 90 % of "
+        "single runs, a weak test."
+    )
     return median, tol, note
 
 
@@ -715,8 +783,9 @@ def _ratios(result, window, key, numerator, denominator):
     """Per-trial ratios ``numerator[key] / denominator[key]`` over the spread trials."""
     n = result["cfg"].spread_trials
     trials = result["per_trial"][:n]
-    return np.array([t[window][numerator][key] / t[window][denominator][key]
-                     for t in trials])
+    return np.array(
+        [t[window][numerator][key] / t[window][denominator][key] for t in trials]
+    )
 
 
 def _suffix(method):
@@ -731,7 +800,9 @@ def _convergence(window, j, method):
         tab = result["table_b1"]
         others = ", ".join(
             f"{c} {result['table_b1_spread']['convergence'][c][window][method]:.1f}"
-            for c in CRITERIA if c != PRIMARY)
+            for c in CRITERIA
+            if c != PRIMARY
+        )
         censored = st[f"conv_{PRIMARY}_censored"]["mean"]
         crit = CRITERIA[PRIMARY]
         return Measured(
@@ -745,7 +816,9 @@ def _convergence(window, j, method):
             "the difference between our mean and the thesis's 5-trial mean, "
             "2·SD·√(1/5 + 1/n), plus 0.5 (integer print).",
             thesis=THESIS_TABLE_B1["convergence"][window][j],
-            tolerance=_table_tolerance(conv, 0.5, cfg.table_trials))
+            tolerance=_table_tolerance(conv, 0.5, cfg.table_trials),
+        )
+
     return measure
 
 
@@ -776,23 +849,30 @@ def _std(window, j, method):
             "biased low (roughly by √(1 − (2L + 1)/201)). Tolerance: "
             "2·SD·√(1/5 + 1/n) plus 0.0005 (3-decimal print).",
             thesis=THESIS_TABLE_B1["std"][window][j],
-            tolerance=_table_tolerance(std, 0.0005, cfg.table_trials))
+            tolerance=_table_tolerance(std, 0.0005, cfg.table_trials),
+        )
+
     return measure
 
 
 def _convergence_grows_with_l(result):
     cfg, spread = result["cfg"], result["spread"]
-    conv = {m: [spread[w][m][f"conv_{PRIMARY}"]["mean"] for w in cfg.windows]
-            for m in METHODS}
+    conv = {
+        m: [spread[w][m][f"conv_{PRIMARY}"]["mean"] for w in cfg.windows]
+        for m in METHODS
+    }
     grows = sum(all(b > a for a, b in itertools.pairwise(v)) for v in conv.values())
     return Measured(
         grows,
         "Methods whose mean primary convergence iterations increase with L over "
-        f"L = {list(cfg.windows)}: " + "; ".join(
-            f"{m} " + " → ".join(f"{x:.0f}" for x in v) for m, v in conv.items())
+        f"L = {list(cfg.windows)}: "
+        + "; ".join(
+            f"{m} " + " → ".join(f"{x:.0f}" for x in v) for m, v in conv.items()
+        )
         + f" ({spread[cfg.windows[0]]['BLMF'][f'conv_{PRIMARY}']['n']}-trial means). "
         "The thesis: 'short window lengths result in higher convergence rates for all "
-        "block-wise methods', and its Table B.1 grows with L for all three.")
+        "block-wise methods', and its Table B.1 grows with L for all three.",
+    )
 
 
 def _ewrls_least_noise(result):
@@ -802,11 +882,14 @@ def _ewrls_least_noise(result):
     return Measured(
         least,
         "Window lengths at which EWRLS has the smallest mean θ2-error SD (window "
-        f"k = {cfg.std_window[0]}…{cfg.std_window[1]}): " + "; ".join(
+        f"k = {cfg.std_window[0]}…{cfg.std_window[1]}): "
+        + "; ".join(
             f"L = {w}: " + ", ".join(f"{m} {x:.3f}" for m, x in d.items())
-            for w, d in stds.items())
+            for w, d in stds.items()
+        )
         + ". The thesis: 'EWRLS has the minimum sensitivity to noise'.",
-        thesis=len(cfg.windows))
+        thesis=len(cfg.windows),
+    )
 
 
 def _ewrls_forgetting_l10(result):
@@ -814,14 +897,15 @@ def _ewrls_forgetting_l10(result):
         make_estimator("EWRLS", 10, result["cfg"].ewrls_covariance).forgetting_factor,
         "λ_f of the EWRLS built for L = 10 by λ_f/(1 − λ_f) = L, i.e. L/(L + 1); "
         "tolerance half the 4th printed decimal. (§B.1.3 instead says the equivalent "
-        "window is 1/(1 − λ_f) = L + 1: the two readings differ by one sample.)")
+        "window is 1/(1 − λ_f) = L + 1: the two readings differ by one sample.)",
+    )
 
 
 def _theta1_start(method, thesis):
     def measure(result):
         cfg = result["cfg"]
         l10 = cfg.windows[0]
-        trials = result["per_trial"][:cfg.spread_trials]
+        trials = result["per_trial"][: cfg.spread_trials]
         v = [t[l10][method]["stay_start_theta1"] for t in trials]
         first = result["spread"][l10][method]["rise_start_theta1"]
         med, tol, note = _single_run(v, thesis, 0.5)
@@ -829,11 +913,14 @@ def _theta1_start(method, thesis):
             med,
             f"{method}, L = {l10}: samples from k = 0 (θ̂ = 0) until θ̂1 stays within "
             "[1.8, 2.2] (10 % of θ1 = 2) up to k = 99 — the text: 'θ1 converges to 1.8 "
-            "in about 10 time steps using BLMF, whereas with BLMS … about 50'. " + note
+            "in about 10 time steps using BLMF, whereas with BLMS … about 50'. "
+            + note
             + " First reaching 1.8 is no measure here: the first step fits the single "
             "sample in the window exactly and often overshoots (median "
             f"{first['median']:.1f}, mean {first['mean']:.1f}).",
-            tolerance=tol)
+            tolerance=tol,
+        )
+
     return measure
 
 
@@ -852,7 +939,9 @@ def _rise_ratio(i, text, tail):
             f"the jump at k = 100), L = {l10}, per-run ratio: median {med:.3g}, "
             f"5–95 % {p5:.3g}–{p95:.3g}, {100 * np.mean(q >= 8):.0f} % of runs ≥ 8; "
             f"mean rise times BLMF {f:.1f}, BLMS {s:.1f} (ratio of means "
-            f"{s / f:.3g}). Thesis: {text}." + tail)
+            f"{s / f:.3g}). Thesis: {text}." + tail,
+        )
+
     return measure
 
 
@@ -864,7 +953,8 @@ def _gain_ratio(event, thesis):
         med, tol, note = _single_run(q, thesis, 0.5)
         by_l = ", ".join(
             f"L = {w}: {np.median(_ratios(result, w, f'gain_peak_{event}', 'BLMF', 'BLMS')):.3g}"
-            for w in cfg.windows)
+            for w in cfg.windows
+        )
         k0 = change_events(cfg)[event]
         return Measured(
             med,
@@ -874,7 +964,9 @@ def _gain_ratio(event, thesis):
             f"{l10}. " + note + f" Median ratio by window length: {by_l} (the ratio "
             "grows with L: the quartic cost weights the new large errors, the "
             "quadratic one dilutes them in the window).",
-            tolerance=tol)
+            tolerance=tol,
+        )
+
     return measure
 
 
@@ -883,7 +975,7 @@ def _error_below_one(method, thesis):
         cfg, spread = result["cfg"], result["spread"]
         l10 = cfg.windows[0]
         cond = result["conditioning"]
-        trials = result["per_trial"][:cfg.spread_trials]
+        trials = result["per_trial"][: cfg.spread_trials]
         v = [t[l10][method]["error_below_jump"] for t in trials]
         med, tol, note = _single_run(v, thesis, 0.5)
         ret = spread[l10][method]["error_below_return"]
@@ -900,7 +992,9 @@ def _error_below_one(method, thesis):
             f"{cond['K2']['second_moments'][3]:.0f} against ≲ 3 for 1, u, u²) and its "
             "weakest direction is mostly θ1, along which one steepest-descent step "
             "per sample creeps (figs. B.1, B.5, B.6).",
-            tolerance=tol)
+            tolerance=tol,
+        )
+
     return measure
 
 
@@ -908,29 +1002,51 @@ def _blmf_fastest_initial(result):
     cfg, spread = result["cfg"], result["spread"]
     resp = {}
     for w in cfg.windows:
-        resp[w] = {m: np.mean([spread[w][m][f"response_{e}"]["mean"]
-                               for e in change_events(cfg)]) for m in METHODS}
+        resp[w] = {
+            m: np.mean(
+                [spread[w][m][f"response_{e}"]["mean"] for e in change_events(cfg)]
+            )
+            for m in METHODS
+        }
     ratio = {w: d["BLMF"] / min(d["BLMS"], d["EWRLS"]) for w, d in resp.items()}
     by_p0 = {}
     for c in cfg.covariance_sweep:
         label = f"EWRLS P0={c:g}"
         by_p0[c] = max(
-            resp[w]["BLMF"] / min(resp[w]["BLMS"], np.mean(
-                [spread[w][label][f"response_{e}"]["mean"] for e in change_events(cfg)]))
-            for w in cfg.windows)
+            resp[w]["BLMF"]
+            / min(
+                resp[w]["BLMS"],
+                np.mean(
+                    [
+                        spread[w][label][f"response_{e}"]["mean"]
+                        for e in change_events(cfg)
+                    ]
+                ),
+            )
+            for w in cfg.windows
+        )
     peaks = "; ".join(
-        f"{e}: " + ", ".join(
-            f"L={w} " + "/".join(f"{spread[w][m][f'peak_{e}']['mean']:.2f}"
-                                 for m in METHODS) for w in cfg.windows)
-        for e in ("start", "jump"))
+        f"{e}: "
+        + ", ".join(
+            f"L={w} "
+            + "/".join(f"{spread[w][m][f'peak_{e}']['mean']:.2f}" for m in METHODS)
+            for w in cfg.windows
+        )
+        for e in ("start", "jump")
+    )
     detail = "; ".join(
-        f"L = {w}: " + ", ".join(f"{m} {x:.3f}" for m, x in d.items()) for w, d in
-        resp.items())
+        f"L = {w}: " + ", ".join(f"{m} {x:.3f}" for m, x in d.items())
+        for w, d in resp.items()
+    )
     per_event = "; ".join(
-        f"{e}: " + ", ".join(
-            f"L={w} " + "/".join(f"{spread[w][m][f'response_{e}']['mean']:.2f}"
-                                 for m in METHODS) for w in cfg.windows)
-        for e in change_events(cfg))
+        f"{e}: "
+        + ", ".join(
+            f"L={w} "
+            + "/".join(f"{spread[w][m][f'response_{e}']['mean']:.2f}" for m in METHODS)
+            for w in cfg.windows
+        )
+        for e in change_events(cfg)
+    )
     return Measured(
         max(ratio.values()),
         "Initial-response statistic: mean over the first "
@@ -939,35 +1055,48 @@ def _blmf_fastest_initial(result):
         f"over the three changes and {cfg.spread_trials} trials: {detail}. Value: the "
         "largest over "
         "L of BLMF over the better of BLMS and EWRLS (the thesis: BLMF 'shows faster "
-        "initial convergence rate in all cases'); ratios " + ", ".join(
-            f"L = {w}: {x:.3f}" for w, x in ratio.items())
+        "initial convergence rate in all cases'); ratios "
+        + ", ".join(f"L = {w}: {x:.3f}" for w, x in ratio.items())
         + f". Per change (BLMF/BLMS/EWRLS) — {per_event}. EWRLS's start depends on "
-        "P_0; the value with each P_0 = c I of the sweep: " + ", ".join(
-            f"c = {c:g}: {x:.3f}" for c, x in by_p0.items())
+        "P_0; the value with each P_0 = c I of the sweep: "
+        + ", ".join(f"c = {c:g}: {x:.3f}" for c, x in by_p0.items())
         + ". 'Less fluctuations at k = 0 and k = 100' (fig. B.4): mean peak of the "
         f"same normalised error over the {cfg.response_window} samples (BLMF/BLMS/"
         f"EWRLS) — {peaks}. Tolerance 0: the verdict is the sign of our "
-        "Monte-Carlo mean difference.")
+        "Monte-Carlo mean difference.",
+    )
 
 
 def _blmf_beats_blms_at_jumps(result):
     cfg, spread = result["cfg"], result["spread"]
-    jump_ratio = {w: np.mean([spread[w]["BLMF"][f"response_{e}"]["mean"]
-                              / spread[w]["BLMS"][f"response_{e}"]["mean"]
-                              for e in ("jump", "return")]) for w in cfg.windows}
+    jump_ratio = {
+        w: np.mean(
+            [
+                spread[w]["BLMF"][f"response_{e}"]["mean"]
+                / spread[w]["BLMS"][f"response_{e}"]["mean"]
+                for e in ("jump", "return")
+            ]
+        )
+        for w in cfg.windows
+    }
     return Measured(
         max(jump_ratio.values()),
         "BLMF over BLMS initial-response statistic (as appB.blmf_fastest_initial) at "
         "the two abrupt changes k = 100 and 601, mean of the two ratios, largest over "
-        "L: " + ", ".join(f"L = {w}: {x:.3f}" for w, x in jump_ratio.items())
+        "L: "
+        + ", ".join(f"L = {w}: {x:.3f}" for w, x in jump_ratio.items())
         + ". The thesis: BLMF 'shows superior performance compared to BLMS … when an "
-        "abrupt change occurs'.")
+        "abrupt change occurs'.",
+    )
 
 
-_ALMOST_EQUAL = (" Tolerance 0.5: 'almost equal' read as within ±50 %, the thesis "
-                 "contrasting it with 8–18× for θ2, θ3.")
-_AT_LEAST = (" Relation: the median run's ratio is at least the lower end of the "
-             "printed range.")
+_ALMOST_EQUAL = (
+    " Tolerance 0.5: 'almost equal' read as within ±50 %, the thesis "
+    "contrasting it with 8–18× for θ2, θ3."
+)
+_AT_LEAST = (
+    " Relation: the median run's ratio is at least the lower end of the printed range."
+)
 
 
 def claim_table(windows):
@@ -988,57 +1117,158 @@ def claim_table(windows):
     """
     b1, b11 = "Table B.1", "§B.1.1, fig. B.1"
     return (
-        *(ClaimSpec(f"appB.convergence_L{w}{_suffix(m)}", b1,
-                    thesis=None, unit="iterations", tolerance=None, relation="approx",
-                    measure=_convergence(w, j, m))
-          for w in windows for j, m in enumerate(METHODS)),
-        *(ClaimSpec(f"appB.std_L{w}{_suffix(m)}", b1,
-                    thesis=None, unit="", tolerance=None, relation="approx",
-                    measure=_std(w, j, m))
-          for w in windows for j, m in enumerate(METHODS)),
-        ClaimSpec("appB.convergence_grows_with_L", "§B.1.3 item 1, Table B.1",
-                  thesis=3, unit="methods", tolerance=0, relation="approx",
-                  measure=_convergence_grows_with_l),
-        ClaimSpec("appB.ewrls_least_noise", "§B.1.3 item 2, Table B.1",
-                  thesis=None, unit="window lengths", tolerance=0, relation="approx",
-                  measure=_ewrls_least_noise),
-        ClaimSpec("appB.ewrls_forgetting_L10", "§B.1.2",
-                  thesis=0.9091, unit="", tolerance=5e-5, relation="approx",
-                  measure=_ewrls_forgetting_l10),
-        ClaimSpec("appB.theta1_start_blmf", b11,
-                  thesis=10, unit="iterations", tolerance=None, relation="approx",
-                  measure=_theta1_start("BLMF", 10)),
-        ClaimSpec("appB.theta1_start_blms", b11,
-                  thesis=50, unit="iterations", tolerance=None, relation="approx",
-                  measure=_theta1_start("BLMS", 50)),
-        ClaimSpec("appB.rise_ratio_theta1", b11,
-                  thesis=1.0, unit="", tolerance=0.5, relation="approx",
-                  measure=_rise_ratio(1, "'almost equal'", _ALMOST_EQUAL)),
-        ClaimSpec("appB.rise_ratio_theta2", b11,
-                  thesis=8.0, unit="", tolerance=0.0, relation="ge",
-                  measure=_rise_ratio(2, "'8 to 18 times'", _AT_LEAST)),
-        ClaimSpec("appB.rise_ratio_theta3", b11,
-                  thesis=8.0, unit="", tolerance=0.0, relation="ge",
-                  measure=_rise_ratio(3, "'8 to 18 times'", _AT_LEAST)),
-        ClaimSpec("appB.gain_ratio_at_jump", "§B.1.1, fig. B.3",
-                  thesis=25.0, unit="", tolerance=None, relation="approx",
-                  measure=_gain_ratio("jump", 25.0)),
-        ClaimSpec("appB.gain_ratio_at_return", "§B.1.1, fig. B.3",
-                  thesis=17.0, unit="", tolerance=None, relation="approx",
-                  measure=_gain_ratio("return", 17.0)),
-        ClaimSpec("appB.error_below_one", "§B.1.1, fig. B.2",
-                  thesis=50, unit="iterations", tolerance=None, relation="approx",
-                  measure=_error_below_one("BLMF", 50)),
-        ClaimSpec("appB.error_below_one_blms", "§B.1.1, fig. B.2",
-                  thesis=200, unit="iterations", tolerance=None, relation="approx",
-                  measure=_error_below_one("BLMS", 200)),
-        ClaimSpec("appB.blmf_fastest_initial",
-                  "§B.1.2, fig. B.4; §B.1.3, figs. B.5–B.6",
-                  thesis=1.0, unit="", tolerance=0.0, relation="lt",
-                  measure=_blmf_fastest_initial),
-        ClaimSpec("appB.blmf_beats_blms_at_jumps", b11,
-                  thesis=1.0, unit="", tolerance=0.0, relation="lt",
-                  measure=_blmf_beats_blms_at_jumps),
+        *(
+            ClaimSpec(
+                f"appB.convergence_L{w}{_suffix(m)}",
+                b1,
+                thesis=None,
+                unit="iterations",
+                tolerance=None,
+                relation="approx",
+                measure=_convergence(w, j, m),
+            )
+            for w in windows
+            for j, m in enumerate(METHODS)
+        ),
+        *(
+            ClaimSpec(
+                f"appB.std_L{w}{_suffix(m)}",
+                b1,
+                thesis=None,
+                unit="",
+                tolerance=None,
+                relation="approx",
+                measure=_std(w, j, m),
+            )
+            for w in windows
+            for j, m in enumerate(METHODS)
+        ),
+        ClaimSpec(
+            "appB.convergence_grows_with_L",
+            "§B.1.3 item 1, Table B.1",
+            thesis=3,
+            unit="methods",
+            tolerance=0,
+            relation="approx",
+            measure=_convergence_grows_with_l,
+        ),
+        ClaimSpec(
+            "appB.ewrls_least_noise",
+            "§B.1.3 item 2, Table B.1",
+            thesis=None,
+            unit="window lengths",
+            tolerance=0,
+            relation="approx",
+            measure=_ewrls_least_noise,
+        ),
+        ClaimSpec(
+            "appB.ewrls_forgetting_L10",
+            "§B.1.2",
+            thesis=0.9091,
+            unit="",
+            tolerance=5e-5,
+            relation="approx",
+            measure=_ewrls_forgetting_l10,
+        ),
+        ClaimSpec(
+            "appB.theta1_start_blmf",
+            b11,
+            thesis=10,
+            unit="iterations",
+            tolerance=None,
+            relation="approx",
+            measure=_theta1_start("BLMF", 10),
+        ),
+        ClaimSpec(
+            "appB.theta1_start_blms",
+            b11,
+            thesis=50,
+            unit="iterations",
+            tolerance=None,
+            relation="approx",
+            measure=_theta1_start("BLMS", 50),
+        ),
+        ClaimSpec(
+            "appB.rise_ratio_theta1",
+            b11,
+            thesis=1.0,
+            unit="",
+            tolerance=0.5,
+            relation="approx",
+            measure=_rise_ratio(1, "'almost equal'", _ALMOST_EQUAL),
+        ),
+        ClaimSpec(
+            "appB.rise_ratio_theta2",
+            b11,
+            thesis=8.0,
+            unit="",
+            tolerance=0.0,
+            relation="ge",
+            measure=_rise_ratio(2, "'8 to 18 times'", _AT_LEAST),
+        ),
+        ClaimSpec(
+            "appB.rise_ratio_theta3",
+            b11,
+            thesis=8.0,
+            unit="",
+            tolerance=0.0,
+            relation="ge",
+            measure=_rise_ratio(3, "'8 to 18 times'", _AT_LEAST),
+        ),
+        ClaimSpec(
+            "appB.gain_ratio_at_jump",
+            "§B.1.1, fig. B.3",
+            thesis=25.0,
+            unit="",
+            tolerance=None,
+            relation="approx",
+            measure=_gain_ratio("jump", 25.0),
+        ),
+        ClaimSpec(
+            "appB.gain_ratio_at_return",
+            "§B.1.1, fig. B.3",
+            thesis=17.0,
+            unit="",
+            tolerance=None,
+            relation="approx",
+            measure=_gain_ratio("return", 17.0),
+        ),
+        ClaimSpec(
+            "appB.error_below_one",
+            "§B.1.1, fig. B.2",
+            thesis=50,
+            unit="iterations",
+            tolerance=None,
+            relation="approx",
+            measure=_error_below_one("BLMF", 50),
+        ),
+        ClaimSpec(
+            "appB.error_below_one_blms",
+            "§B.1.1, fig. B.2",
+            thesis=200,
+            unit="iterations",
+            tolerance=None,
+            relation="approx",
+            measure=_error_below_one("BLMS", 200),
+        ),
+        ClaimSpec(
+            "appB.blmf_fastest_initial",
+            "§B.1.2, fig. B.4; §B.1.3, figs. B.5–B.6",
+            thesis=1.0,
+            unit="",
+            tolerance=0.0,
+            relation="lt",
+            measure=_blmf_fastest_initial,
+        ),
+        ClaimSpec(
+            "appB.blmf_beats_blms_at_jumps",
+            b11,
+            thesis=1.0,
+            unit="",
+            tolerance=0.0,
+            relation="lt",
+            measure=_blmf_beats_blms_at_jumps,
+        ),
     )
 
 
@@ -1073,9 +1303,13 @@ def _parameter_figure(result, window, methods, writer, name, caption):
         ax.grid(True)
     axs[3].set_ylim(-1, 3)
     axs[-1].set_xlabel("Number of iterations k")
-    legend_outside(fig, handles=axs[0].get_lines(), where="below", ncols=len(methods) + 1)
-    axs[0].set_title(f"L = {window}" + (f", EWRLS λ_f = {window / (window + 1):.4f}"
-                                        if "EWRLS" in methods else ""))
+    legend_outside(
+        fig, handles=axs[0].get_lines(), where="below", ncols=len(methods) + 1
+    )
+    axs[0].set_title(
+        f"L = {window}"
+        + (f", EWRLS λ_f = {window / (window + 1):.4f}" if "EWRLS" in methods else "")
+    )
     writer.save(fig, name, caption)
 
 
@@ -1096,9 +1330,15 @@ def figures(result, writer):
     tracks = result["tracks"]
     k = np.arange(cfg.n_samples)
     seed_text = f"trial 0 of master seed {cfg.master_seed}"
-    _parameter_figure(result, l10, ("BLMF", "BLMS"), writer, "figB_01_blmf_blms.png",
-                      f"Fig. B.1: BLMF vs BLMS with optimal gains, L = {l10}, actual θ "
-                      f"dashed ({seed_text}).")
+    _parameter_figure(
+        result,
+        l10,
+        ("BLMF", "BLMS"),
+        writer,
+        "figB_01_blmf_blms.png",
+        f"Fig. B.1: BLMF vs BLMS with optimal gains, L = {l10}, actual θ "
+        f"dashed ({seed_text}).",
+    )
     fig, axs = subplots(2, 2, aspect=0.6, sharex=True)
     for row, m in enumerate(("BLMS", "BLMF")):
         e = np.abs(tracks[l10][m].error)
@@ -1113,63 +1353,98 @@ def figures(result, writer):
             ax.grid(True)
     for ax in axs[-1]:
         ax.set_xlabel("Number of iterations k")
-    writer.save(fig, "figB_02_prediction_error.png",
-                f"Fig. B.2: absolute a-priori prediction error |y_k − φ_kᵀθ̂_(k−1)|, BLMS "
-                f"and BLMF, L = {l10}; right: zoomed, dotted line |e| = 1 ({seed_text}).")
+    writer.save(
+        fig,
+        "figB_02_prediction_error.png",
+        f"Fig. B.2: absolute a-priori prediction error |y_k − φ_kᵀθ̂_(k−1)|, BLMS "
+        f"and BLMF, L = {l10}; right: zoomed, dotted line |e| = 1 ({seed_text}).",
+    )
     fig, axs = subplots(2, 1, columns=1, aspect=0.9, sharex=True)
     for ax, m in zip(axs, ("BLMS", "BLMF"), strict=True):
         ax.plot(k, tracks[l10][m].gain, **_STYLE[m])
         ax.set_ylabel(f"λ_g ({m})")
         ax.grid(True)
     axs[-1].set_xlabel("Number of iterations k")
-    writer.save(fig, "figB_03_correcting_gain.png",
-                f"Fig. B.3: optimal correcting gain λ_gk (7.8) of BLMS and (7.12) of BLMF "
-                f"per step, L = {l10} ({seed_text}).")
-    _parameter_figure(result, l10, ("BLMF", "EWRLS"), writer, "figB_04_blmf_ewrls.png",
-                      f"Fig. B.4: BLMF vs EWRLS (λ_f = L/(L + 1), P_0 = "
-                      f"{cfg.ewrls_covariance:g} I), L = {l10} ({seed_text}).")
+    writer.save(
+        fig,
+        "figB_03_correcting_gain.png",
+        f"Fig. B.3: optimal correcting gain λ_gk (7.8) of BLMS and (7.12) of BLMF "
+        f"per step, L = {l10} ({seed_text}).",
+    )
+    _parameter_figure(
+        result,
+        l10,
+        ("BLMF", "EWRLS"),
+        writer,
+        "figB_04_blmf_ewrls.png",
+        f"Fig. B.4: BLMF vs EWRLS (λ_f = L/(L + 1), P_0 = "
+        f"{cfg.ewrls_covariance:g} I), L = {l10} ({seed_text}).",
+    )
     for fig_no, window in (("05", 50), ("06", 100)):
         if window in cfg.windows:
-            _parameter_figure(result, window, METHODS, writer,
-                              f"figB_{fig_no}_window_{window}.png",
-                              f"Fig. B.{int(fig_no)}: BLMF, BLMS and EWRLS, L = {window} "
-                              f"({seed_text}).")
+            _parameter_figure(
+                result,
+                window,
+                METHODS,
+                writer,
+                f"figB_{fig_no}_window_{window}.png",
+                f"Fig. B.{int(fig_no)}: BLMF, BLMS and EWRLS, L = {window} "
+                f"({seed_text}).",
+            )
     sweep = [m for m in tracks[l10] if m.startswith("EWRLS P0=")]
     fig, axs = subplots(2, len(cfg.windows), aspect=0.55, squeeze=False)
     for col, window in enumerate(cfg.windows):
         for row, (i, span) in enumerate(((0, slice(0, 60)), (1, slice(90, 400)))):
             ax = axs[row, col]
-            ax.plot(k[span], result["trial0"].theta[span, i], "k--", lw=1.2,
-                    label="Actual")
+            ax.plot(
+                k[span], result["trial0"].theta[span, i], "k--", lw=1.2, label="Actual"
+            )
             for j, m in enumerate(sweep):
-                ax.plot(k[span], tracks[window][m].theta[span, i], lw=0.9,
-                        color=plt.cm.viridis(j / max(len(sweep) - 1, 1)),
-                        label=m.replace("EWRLS P0=", "P_0 = ") + " I")
+                ax.plot(
+                    k[span],
+                    tracks[window][m].theta[span, i],
+                    lw=0.9,
+                    color=plt.cm.viridis(j / max(len(sweep) - 1, 1)),
+                    label=m.replace("EWRLS P0=", "P_0 = ") + " I",
+                )
             ax.set_ylabel(f"θ{i + 1}")
             ax.set_title(f"EWRLS, L = {window}")
             ax.set_xlabel("Number of iterations k")
             ax.grid(True)
     legend_outside(fig, handles=axs[0, 0].get_lines(), where="right")
-    writer.save(fig, "figB_ewrls_p0_sensitivity.png",
-                "EWRLS initial covariance P_0 = c I (not given in the thesis): θ̂1 from "
-                "the start and θ̂2 after the jump at k = 100, for each c "
-                f"({seed_text}).")
+    writer.save(
+        fig,
+        "figB_ewrls_p0_sensitivity.png",
+        "EWRLS initial covariance P_0 = c I (not given in the thesis): θ̂1 from "
+        "the start and θ̂2 after the jump at k = 100, for each c "
+        f"({seed_text}).",
+    )
     fig, axs = subplots(1, len(cfg.windows), aspect=0.4, squeeze=False)
     for ax, window in zip(axs[0], cfg.windows, strict=True):
-        data = [result["spread"][window][m][f"conv_{PRIMARY}"]["values"] for m in METHODS]
+        data = [
+            result["spread"][window][m][f"conv_{PRIMARY}"]["values"] for m in METHODS
+        ]
         ax.boxplot(data)
         ax.set_xticks(range(1, len(METHODS) + 1), METHODS)
-        ax.plot(range(1, 4), THESIS_TABLE_B1["convergence"][window], "r*", ms=12,
-                label="thesis Table B.1")
+        ax.plot(
+            range(1, 4),
+            THESIS_TABLE_B1["convergence"][window],
+            "r*",
+            ms=12,
+            label="thesis Table B.1",
+        )
         ax.plot(range(1, 4), [np.mean(d) for d in data], "kD", ms=5, label="mean")
         ax.set_title(f"L = {window}")
         ax.set_ylabel("θ2 convergence (iterations)")
         ax.grid(True)
     legend_outside(fig, handles=axs[0, 0].get_lines()[-2:], where="below", ncols=2)
-    writer.save(fig, "figB_table1_convergence_spread.png",
-                f"Table B.1, convergence columns: θ2 iterations after k = 100 until it "
-                f"{CRITERIA[PRIMARY]}, over {cfg.spread_trials} trials (boxes), their "
-                "mean (diamonds) and the thesis's 5-trial means (stars).")
+    writer.save(
+        fig,
+        "figB_table1_convergence_spread.png",
+        f"Table B.1, convergence columns: θ2 iterations after k = 100 until it "
+        f"{CRITERIA[PRIMARY]}, over {cfg.spread_trials} trials (boxes), their "
+        "mean (diamonds) and the thesis's 5-trial means (stars).",
+    )
 
 
 def _sensitivity(result):
@@ -1187,9 +1462,13 @@ def _sensitivity(result):
 
 def _summary(agg):
     """Aggregated statistics without the per-trial value lists (for results.json)."""
-    return {w: {m: {k: {q: v for q, v in d.items() if q != "values"}
-                    for k, d in by.items()} for m, by in per.items()}
-            for w, per in agg.items()}
+    return {
+        w: {
+            m: {k: {q: v for q, v in d.items() if q != "values"} for k, d in by.items()}
+            for m, by in per.items()
+        }
+        for w, per in agg.items()
+    }
 
 
 def reproduce(out_dir, *, quick=False, progress=print):
@@ -1223,17 +1502,20 @@ def reproduce(out_dir, *, quick=False, progress=print):
         "statistics_spread_trials": _summary(result["spread"]),
         "primary_convergence_per_trial": {
             w: {m: result["spread"][w][m][f"conv_{PRIMARY}"]["values"] for m in METHODS}
-            for w in cfg.windows},
+            for w in cfg.windows
+        },
         "ewrls_initial_covariance": _sensitivity(result),
         "steady_state_std": result["steady_state_std"],
         "regressor_conditioning_trial0": result["conditioning"],
         "ewrls_steady_state_std_theory": {
             w: cfg.noise_std / cfg.input_std * math.sqrt(1.0 / (2 * w + 1))
-            for w in cfg.windows},
+            for w in cfg.windows
+        },
         "max_abs_output_per_trial": result["max_abs_y"],
     }
-    return ExperimentOutput(claims=claims(result), figures=writer.figures,
-                            results=results)
+    return ExperimentOutput(
+        claims=claims(result), figures=writer.figures, results=results
+    )
 
 
 def main(argv=None):

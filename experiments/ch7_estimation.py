@@ -37,8 +37,11 @@ def reproduce(out_dir, *, quick=False, progress=print):
     """
     b = appendix_b.reproduce(out_dir, quick=quick, progress=progress)
     c = contact.reproduce(out_dir, quick=quick, progress=progress)
-    return ExperimentOutput(claims=b.claims + c.claims, figures=b.figures + c.figures,
-                            results={"appendix_b": b.results, "contact": c.results})
+    return ExperimentOutput(
+        claims=b.claims + c.claims,
+        figures=b.figures + c.figures,
+        results={"appendix_b": b.results, "contact": c.results},
+    )
 
 
 def main(argv=None):

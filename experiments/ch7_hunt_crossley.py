@@ -903,46 +903,120 @@ CLAIMS = (
     ClaimSpec(
         "ch7.single_stage_insensitive_to_initial_values",
         "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
-        thesis=None, unit="", tolerance=0.0, relation="le",
-        measure=_single_stage_insensitive),
-    ClaimSpec("ch7.double_stage_sensitive", "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
-              thesis=0.1, unit="", tolerance=0.0, relation="gt",
-              measure=_double_stage_sensitive),
-    ClaimSpec("ch7.rmse_single_lt_double", "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
-              thesis=None, unit="cells", tolerance=0, relation="ge",
-              measure=_rmse_single_lt_double),
-    ClaimSpec("ch7.rmse_hc_lt_kv", "Tables 7.6, 7.8, 7.10; §7.7",
-              thesis=None, unit="cells", tolerance=0, relation="approx",
-              measure=_rmse_hc_lt_kv),
+        thesis=None,
+        unit="",
+        tolerance=0.0,
+        relation="le",
+        measure=_single_stage_insensitive,
+    ),
+    ClaimSpec(
+        "ch7.double_stage_sensitive",
+        "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
+        thesis=0.1,
+        unit="",
+        tolerance=0.0,
+        relation="gt",
+        measure=_double_stage_sensitive,
+    ),
+    ClaimSpec(
+        "ch7.rmse_single_lt_double",
+        "Tables 7.6, 7.8, 7.10; §7.6.1–7.6.3",
+        thesis=None,
+        unit="cells",
+        tolerance=0,
+        relation="ge",
+        measure=_rmse_single_lt_double,
+    ),
+    ClaimSpec(
+        "ch7.rmse_hc_lt_kv",
+        "Tables 7.6, 7.8, 7.10; §7.7",
+        thesis=None,
+        unit="cells",
+        tolerance=0,
+        relation="approx",
+        measure=_rmse_hc_lt_kv,
+    ),
     ClaimSpec(
         "ch7.single_stage_converges_faster_than_double",
         "§7.6.1–7.6.3, footnote 4",
-        thesis=3, unit="materials", tolerance=0, relation="approx",
-        measure=_single_faster_than_double),
-    ClaimSpec("ch7.single_stage_repeatable", "figs. 7.16, 7.22, 7.25",
-              thesis=None, unit="", tolerance=0.0, relation="lt",
-              measure=_single_stage_repeatable),
-    ClaimSpec("ch7.validity_rubber_ball", "§7.6.1, fig. 7.17, eq. (7.35)",
-              thesis=None, unit="s", tolerance=0.41, relation="le",
-              measure=_validity_rubber_ball),
-    ClaimSpec("ch7.validity_sponge_after_5s", "§7.6.2, fig. 7.23, eq. (7.35)",
-              thesis=1.0, unit="", tolerance=0.01, relation="approx",
-              measure=_validity_sponge),
-    ClaimSpec("ch7.validity_pvc", "§7.6.3, fig. 7.26, eq. (7.35)",
-              thesis=0.99, unit="", tolerance=0.0, relation="ge",
-              measure=_validity_pvc),
-    ClaimSpec("ch7.one_sine_converges_slower", "§7.6.4, figs. 7.28–7.29",
-              thesis=1.0, unit="", tolerance=0.0, relation="gt",
-              measure=_one_sine_slower),
-    ClaimSpec("ch7.one_sine_convergence_time", "§7.6.4, fig. 7.28",
-              thesis=None, unit="s", tolerance=250.0, relation="approx",
-              measure=_one_sine_convergence_time),
-    ClaimSpec("ch7.sprls_tracks_inclusion", "§7.6.5, fig. 7.30",
-              thesis=None, unit="zones", tolerance=0, relation="approx",
-              measure=_sprls_tracks_inclusion),
-    ClaimSpec("ch7.kv_negative_force", "§7.6.1, fig. 7.21",
-              thesis=0.0, unit="N", tolerance=0.0, relation="lt",
-              measure=_kv_negative_force),
+        thesis=3,
+        unit="materials",
+        tolerance=0,
+        relation="approx",
+        measure=_single_faster_than_double,
+    ),
+    ClaimSpec(
+        "ch7.single_stage_repeatable",
+        "figs. 7.16, 7.22, 7.25",
+        thesis=None,
+        unit="",
+        tolerance=0.0,
+        relation="lt",
+        measure=_single_stage_repeatable,
+    ),
+    ClaimSpec(
+        "ch7.validity_rubber_ball",
+        "§7.6.1, fig. 7.17, eq. (7.35)",
+        thesis=None,
+        unit="s",
+        tolerance=0.41,
+        relation="le",
+        measure=_validity_rubber_ball,
+    ),
+    ClaimSpec(
+        "ch7.validity_sponge_after_5s",
+        "§7.6.2, fig. 7.23, eq. (7.35)",
+        thesis=1.0,
+        unit="",
+        tolerance=0.01,
+        relation="approx",
+        measure=_validity_sponge,
+    ),
+    ClaimSpec(
+        "ch7.validity_pvc",
+        "§7.6.3, fig. 7.26, eq. (7.35)",
+        thesis=0.99,
+        unit="",
+        tolerance=0.0,
+        relation="ge",
+        measure=_validity_pvc,
+    ),
+    ClaimSpec(
+        "ch7.one_sine_converges_slower",
+        "§7.6.4, figs. 7.28–7.29",
+        thesis=1.0,
+        unit="",
+        tolerance=0.0,
+        relation="gt",
+        measure=_one_sine_slower,
+    ),
+    ClaimSpec(
+        "ch7.one_sine_convergence_time",
+        "§7.6.4, fig. 7.28",
+        thesis=None,
+        unit="s",
+        tolerance=250.0,
+        relation="approx",
+        measure=_one_sine_convergence_time,
+    ),
+    ClaimSpec(
+        "ch7.sprls_tracks_inclusion",
+        "§7.6.5, fig. 7.30",
+        thesis=None,
+        unit="zones",
+        tolerance=0,
+        relation="approx",
+        measure=_sprls_tracks_inclusion,
+    ),
+    ClaimSpec(
+        "ch7.kv_negative_force",
+        "§7.6.1, fig. 7.21",
+        thesis=0.0,
+        unit="N",
+        tolerance=0.0,
+        relation="lt",
+        measure=_kv_negative_force,
+    ),
 )
 """The §7.5–7.6 claims, one :class:`~teleop_drake.claim_table.ClaimSpec` each."""
 
@@ -1000,7 +1074,10 @@ def _material_figures(result, writer):
         for k, (label, tr) in enumerate(runs):
             for i in range(3):
                 axs[i].plot(
-                    tr["t"], tr["params"]["single I"][:, i], lw=0.8, label=label,
+                    tr["t"],
+                    tr["params"]["single I"][:, i],
+                    lw=0.8,
+                    label=label,
                     **plotting.series(k),
                 )
         for i in range(3):
@@ -1036,7 +1113,10 @@ def _material_figures(result, writer):
                 **plotting.series(0),
             )
             ax.plot(
-                trace["t"][contact], bound[contact], lw=1.0, label="0.1 K̂c/B̂c",
+                trace["t"][contact],
+                bound[contact],
+                lw=1.0,
+                label="0.1 K̂c/B̂c",
                 **plotting.series(1),
             )
             ax.set_xlabel(plotting.axis_label("time", "s"))
@@ -1075,11 +1155,16 @@ def _material_figures(result, writer):
                 pr = trace["params"][name]
                 for i in range(pr.shape[1]):
                     axs[row, i].plot(
-                        trace["t"], pr[:, i], lw=0.8, label=f"set {s}",
+                        trace["t"],
+                        pr[:, i],
+                        lw=0.8,
+                        label=f"set {s}",
                         **plotting.series(_SET_INDEX[s]),
                     )
                 axs[row, 3].plot(
-                    trace["t"], trace["error"][name], lw=0.4,
+                    trace["t"],
+                    trace["error"][name],
+                    lw=0.4,
                     **plotting.series(_SET_INDEX[s]),
                 )
             columns = names if method != "kv" else ("K (N/m)", "B (N·s/m)")
@@ -1143,8 +1228,15 @@ def _other_figures(result, writer):
         ("KV model", "kv", "x", plotting.COLORS[1]),
         ("HC model", "hc", "+", plotting.COLORS[0]),
     ):
-        axs[1].plot(1e3 * neg["x"], neg[key], marker, ms=1.5, color=color, label=label,
-                    ls="none")
+        axs[1].plot(
+            1e3 * neg["x"],
+            neg[key],
+            marker,
+            ms=1.5,
+            color=color,
+            label=label,
+            ls="none",
+        )
     axs[1].axhline(0, color="k", lw=0.6)
     axs[1].set_xlabel(plotting.axis_label("penetration x", "mm"))
     axs[1].set_ylabel(plotting.axis_label("force", "N"))
@@ -1164,12 +1256,18 @@ def _other_figures(result, writer):
         tr = result["sines"][key]["trace"]
         for i in range(3):
             axs[0, i].plot(
-                tr["t"], tr["params"]["single I"][:, i], lw=0.8, label=label,
+                tr["t"],
+                tr["params"]["single I"][:, i],
+                lw=0.8,
+                label=label,
                 **plotting.series(k),
             )
         for i in range(2):
             axs[1, i].plot(
-                tr["t"], tr["params"]["kv I"][:, i], lw=0.8, label=label,
+                tr["t"],
+                tr["params"]["kv I"][:, i],
+                lw=0.8,
+                label=label,
                 **plotting.series(k),
             )
     truth = result["sines"]["two_sines"]["truth"]
@@ -1233,8 +1331,14 @@ def _other_figures(result, writer):
     edges = np.arange(pal["first_switch"], pal["t"][-1], pal["switch_period"])
     for j, e in enumerate(edges):
         ax.axvline(e, color=plotting.COLORS[1], lw=0.6, ls="--")
-        ax.text(e + 0.5 * pal["switch_period"], 0.05, "21"[j % 2], ha="center",
-                transform=ax.get_xaxis_transform(), clip_on=True)
+        ax.text(
+            e + 0.5 * pal["switch_period"],
+            0.05,
+            "21"[j % 2],
+            ha="center",
+            transform=ax.get_xaxis_transform(),
+            clip_on=True,
+        )
     ax.set_title("(c) zone 1: PVC, 2: PVC with inclusion")
     ax.set_ylabel(plotting.axis_label("penetration", "mm"))
     for a in axs[1]:

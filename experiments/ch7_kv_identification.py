@@ -261,7 +261,9 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
         if not np.array_equal(r.in_contact, gate):
             raise AssertionError("the KV contact gate is (x > 0) & (F > 0)")
         predicted = F - r.prediction_error
-        out["rmse"][label] = rmse_percent(F, predicted, time_step, gate, exclude_sec=0.0)
+        out["rmse"][label] = rmse_percent(
+            F, predicted, time_step, gate, exclude_sec=0.0
+        )
         out["rmse_excluding_onset"][label] = rmse_percent(
             F, predicted, time_step, gate, exclude_sec=cfg.rmse_exclude
         )
@@ -614,10 +616,7 @@ def _block_methods_lowest_rmse(d):
         + "; ".join(f"{m}: {shared.format_row(t71_th[m])}" for m in KV_METHODS)
         + "). BLS alone is lowest in "
         + str(
-            sum(
-                t71["BLS"][j] == min(t71[m][j] for m in KV_METHODS)
-                for j in range(3)
-            )
+            sum(t71["BLS"][j] == min(t71[m][j] for m in KV_METHODS) for j in range(3))
         )
         + " of 3. BLMF's error is dominated by its onset transient (steepest "
         "descent from zero along a gradient dominated by the velocity regressor); "
@@ -733,27 +732,69 @@ def _blmf_highest_cost(d):
 
 # thesis None: the measure supplies it (from the printed tables or text, or the config)
 CLAIMS = (
-    ClaimSpec("ch7.block_methods_converge_fastest", "§7.4.5, figs. 7.3, 7.7, 7.9; §7.7",
-              thesis=3, unit="environments", tolerance=0, relation="approx",
-              measure=_block_methods_converge_fastest),
-    ClaimSpec("ch7.block_methods_lowest_rmse", "Table 7.1, §7.4.5",
-              thesis=None, unit="environments", tolerance=0, relation="approx",
-              measure=_block_methods_lowest_rmse),
-    ClaimSpec("ch7.ewrls_rmse_below_sprls_soft", "§7.4.5, Table 7.1",
-              thesis=None, unit="environments", tolerance=0, relation="approx",
-              measure=_ewrls_rmse_below_sprls_soft),
-    ClaimSpec("ch7.window_rmse_directions", "Table 7.2, §7.4.6",
-              thesis=None, unit="directions", tolerance=0, relation="approx",
-              measure=_window_rmse_directions),
-    ClaimSpec("ch7.small_window_noisier", "Table 7.3, §7.4.6",
-              thesis=None, unit="methods", tolerance=0, relation="approx",
-              measure=_small_window_noisier),
-    ClaimSpec("ch7.blmf_less_noisy_than_bls_small_window", "Table 7.3, §7.4.6",
-              thesis=1.0, unit="", tolerance=0.0, relation="lt",
-              measure=_blmf_less_noisy_than_bls),
-    ClaimSpec("ch7.blmf_highest_cost", "Table 7.4, §7.4.6",
-              thesis=None, unit="window sizes", tolerance=0, relation="approx",
-              measure=_blmf_highest_cost),
+    ClaimSpec(
+        "ch7.block_methods_converge_fastest",
+        "§7.4.5, figs. 7.3, 7.7, 7.9; §7.7",
+        thesis=3,
+        unit="environments",
+        tolerance=0,
+        relation="approx",
+        measure=_block_methods_converge_fastest,
+    ),
+    ClaimSpec(
+        "ch7.block_methods_lowest_rmse",
+        "Table 7.1, §7.4.5",
+        thesis=None,
+        unit="environments",
+        tolerance=0,
+        relation="approx",
+        measure=_block_methods_lowest_rmse,
+    ),
+    ClaimSpec(
+        "ch7.ewrls_rmse_below_sprls_soft",
+        "§7.4.5, Table 7.1",
+        thesis=None,
+        unit="environments",
+        tolerance=0,
+        relation="approx",
+        measure=_ewrls_rmse_below_sprls_soft,
+    ),
+    ClaimSpec(
+        "ch7.window_rmse_directions",
+        "Table 7.2, §7.4.6",
+        thesis=None,
+        unit="directions",
+        tolerance=0,
+        relation="approx",
+        measure=_window_rmse_directions,
+    ),
+    ClaimSpec(
+        "ch7.small_window_noisier",
+        "Table 7.3, §7.4.6",
+        thesis=None,
+        unit="methods",
+        tolerance=0,
+        relation="approx",
+        measure=_small_window_noisier,
+    ),
+    ClaimSpec(
+        "ch7.blmf_less_noisy_than_bls_small_window",
+        "Table 7.3, §7.4.6",
+        thesis=1.0,
+        unit="",
+        tolerance=0.0,
+        relation="lt",
+        measure=_blmf_less_noisy_than_bls,
+    ),
+    ClaimSpec(
+        "ch7.blmf_highest_cost",
+        "Table 7.4, §7.4.6",
+        thesis=None,
+        unit="window sizes",
+        tolerance=0,
+        relation="approx",
+        measure=_blmf_highest_cost,
+    ),
 )
 """The §7.4 claims, one :class:`~teleop_drake.claim_table.ClaimSpec` each."""
 
@@ -874,8 +915,9 @@ def figures(result, out_dir):
             full = slice(trace["onset"], trace["end"])
             ax = axs[2, 1]
             for m in KV_METHODS:
-                ax.plot(trace["t"][full], trace["params"][m][full, 0], lw=0.8,
-                        **_style(m))
+                ax.plot(
+                    trace["t"][full], trace["params"][m][full, 0], lw=0.8, **_style(m)
+                )
             ax.plot(trace["t"][full], trace["true_K"][full], **shared.TRUTH_STYLE)
             ax.set_ylabel(plotting.axis_label("K̂, whole contact", "N/m"))
             ax.set_xlabel(plotting.axis_label("time", "s"))
@@ -886,9 +928,7 @@ def figures(result, out_dir):
                 "deflating truth K(τ) (bottom right)"
             )
         else:
-            _kv_estimates_axes(
-                axs[0, 1], axs[1, 1], trace, KV_METHODS, zoom, axs[2, 1]
-            )
+            _kv_estimates_axes(axs[0, 1], axs[1, 1], trace, KV_METHODS, zoom, axs[2, 1])
             axs[2, 1].axhline(
                 result["kv"][env][0]["true_damping"],
                 label="simulated material",

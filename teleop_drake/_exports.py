@@ -41,8 +41,9 @@ def lazy_exports(package, exports):
     for module, names in exports.items():
         for name in names:
             if name in owner:
-                raise ValueError(f"{package}: {name!r} exported by both "
-                                 f".{owner[name]} and .{module}")
+                raise ValueError(
+                    f"{package}: {name!r} exported by both .{owner[name]} and .{module}"
+                )
             owner[name] = module
 
     def __getattr__(name):

@@ -97,7 +97,15 @@ def evaluate_claims(table, data):
                 "or by its measure"
             )
         out.append(
-            make_claim(spec.id, spec.source, thesis, m.value, spec.unit, tolerance,
-                       m.note, relation=spec.relation)
+            make_claim(
+                spec.id,
+                spec.source,
+                thesis,
+                m.value,
+                spec.unit,
+                tolerance,
+                m.note,
+                relation=spec.relation,
+            )
         )
     return out

@@ -89,8 +89,17 @@ def _holds(relation, value, target, tolerance):
 
 
 def make_claim(
-    id, source, thesis_value, value, unit, tolerance, note, *, relation="approx",
-    correction=None, corrected_value=None,
+    id,
+    source,
+    thesis_value,
+    value,
+    unit,
+    tolerance,
+    note,
+    *,
+    relation="approx",
+    correction=None,
+    corrected_value=None,
 ):
     """Build a :class:`Claim`, deriving its status.
 
@@ -131,7 +140,11 @@ def make_claim(
         status = "reproduced-with-correction" if correction else "reproduced"
     else:
         status = "differs"
-    shown = thesis_value if relation == "approx" else f"{_RELATIONS[relation]} {thesis_value:g}"
+    shown = (
+        thesis_value
+        if relation == "approx"
+        else f"{_RELATIONS[relation]} {thesis_value:g}"
+    )
     full_note = note if not correction else f"Correction: {correction} {note}"
     return Claim(id, source, shown, value, unit, float(tolerance), status, full_note)
 
@@ -305,7 +318,9 @@ def read_ledger(path):
             experiments[name] = ExperimentRecord(**rec)
         claims = []
         for row in doc["claims"]:
-            row = dict(row, value=_float(row["value"]), tolerance=_float(row["tolerance"]))
+            row = dict(
+                row, value=_float(row["value"]), tolerance=_float(row["tolerance"])
+            )
             claims.append(Claim(**row))
         return Ledger(list(doc["registered"]), dict(doc["run"]), experiments, claims)
     except (KeyError, TypeError, AttributeError, ValueError) as exc:

@@ -54,21 +54,47 @@ def main(argv=None):
         "reproduce",
         help="run the experiments; write figures, results.json, claims.json and report.md",
     )
-    rep.add_argument("--only", nargs="+", metavar="NAME", choices=sorted(registry),
-                     help=f"run only these experiments (choices: {', '.join(sorted(registry))})")
-    rep.add_argument("--out", default="out", metavar="DIR", help="output folder (default: out/)")
-    rep.add_argument("--quick", action="store_true",
-                     help="coarser grids for a fast check (same claims, looser numerics)")
-    rep.add_argument("--jobs", type=int, default=None, metavar="N",
-                     help="processes running the experiments and their independent trials "
-                          "(default: all usable CPUs; 1 runs everything in this process; "
-                          "the claims do not depend on N)")
-    graph = sub.add_parser("graph", help="write a registered diagram's graph (.dot/.svg/.png)")
-    graph.add_argument("name", help="diagram name (see `teleop-drake graph --list`)", nargs="?")
+    rep.add_argument(
+        "--only",
+        nargs="+",
+        metavar="NAME",
+        choices=sorted(registry),
+        help=f"run only these experiments (choices: {', '.join(sorted(registry))})",
+    )
+    rep.add_argument(
+        "--out", default="out", metavar="DIR", help="output folder (default: out/)"
+    )
+    rep.add_argument(
+        "--quick",
+        action="store_true",
+        help="coarser grids for a fast check (same claims, looser numerics)",
+    )
+    rep.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="processes running the experiments and their independent trials "
+        "(default 1: everything in this process; N > 1 is experimental: "
+        "nested trials can deadlock the pool; the claims do not depend on N)",
+    )
+    graph = sub.add_parser(
+        "graph", help="write a registered diagram's graph (.dot/.svg/.png)"
+    )
+    graph.add_argument(
+        "name", help="diagram name (see `teleop-drake graph --list`)", nargs="?"
+    )
     graph.add_argument("--out", metavar="FILE", help="output file (.dot, .svg or .png)")
-    graph.add_argument("--max-depth", type=int, default=1, metavar="N",
-                       help="depth of nested diagrams to expand (>= 0, default 1)")
-    graph.add_argument("--list", action="store_true", help="list the registered diagrams")
+    graph.add_argument(
+        "--max-depth",
+        type=int,
+        default=1,
+        metavar="N",
+        help="depth of nested diagrams to expand (>= 0, default 1)",
+    )
+    graph.add_argument(
+        "--list", action="store_true", help="list the registered diagrams"
+    )
     _add_montecarlo_parser(sub)
     _add_scenario_parsers(sub)
     _add_live_parser(sub)
@@ -94,26 +120,34 @@ def main(argv=None):
     # This works only before numpy is first imported; set the variables to override.
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    from teleop_drake.montecarlo_pool import usable_cpus
     from teleop_drake.reproduce import run_experiments
 
-    jobs = usable_cpus() if args.jobs is None else args.jobs
+    jobs = 1 if args.jobs is None else args.jobs
 
     names = args.only or list(registry)
     try:
         _, failures = run_experiments(
-            registry, names, args.out, quick=args.quick, log=lambda m: print(m, flush=True),
+            registry,
+            names,
+            args.out,
+            quick=args.quick,
+            log=lambda m: print(m, flush=True),
             jobs=jobs,
         )
     except (ValueError, OSError) as exc:
         parser.error(str(exc))
     except KeyboardInterrupt:
-        print(f"\ninterrupted: {args.out}/claims.json records the experiments finished so far",
-              file=sys.stderr)
+        print(
+            f"\ninterrupted: {args.out}/claims.json records the experiments finished so far",
+            file=sys.stderr,
+        )
         return 130
     if failures:
-        print(f"experiments failed: {', '.join(failures)} (the reasons are in "
-              f"{args.out}/report.md)", file=sys.stderr)
+        print(
+            f"experiments failed: {', '.join(failures)} (the reasons are in "
+            f"{args.out}/report.md)",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -128,9 +162,13 @@ def _graph(parser, args):
     if not args.name or not args.out:
         parser.error("graph needs NAME and --out FILE (or --list)")
     if args.name not in DIAGRAMS:
-        parser.error(f"unknown diagram {args.name!r}; choose from {', '.join(sorted(DIAGRAMS))}")
+        parser.error(
+            f"unknown diagram {args.name!r}; choose from {', '.join(sorted(DIAGRAMS))}"
+        )
     if args.max_depth < 0:
-        return _fail("graph", f"--max-depth must be an integer >= 0; got {args.max_depth}")
+        return _fail(
+            "graph", f"--max-depth must be an integer >= 0; got {args.max_depth}"
+        )
     diagram, _ = MakeRegisteredDiagram(args.name)
     try:
         written = WriteDiagramGraphviz(diagram, args.out, max_depth=args.max_depth)
@@ -143,7 +181,10 @@ def _graph(parser, args):
 
 def _fail(command, message):
     """Print ``teleop-drake COMMAND: error: MESSAGE`` as one line on stderr; return 2."""
-    print(f"teleop-drake {command}: error: {' '.join(str(message).split())}", file=sys.stderr)
+    print(
+        f"teleop-drake {command}: error: {' '.join(str(message).split())}",
+        file=sys.stderr,
+    )
     return 2
 
 
@@ -157,7 +198,11 @@ def _describe(exc, path):
         if files:
             return f"cannot write {path}: {files[0]} is a file, not a folder"
     if isinstance(exc, OSError) and exc.strerror and exc.filename:
-        where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(path) else ""
+        where = (
+            f" ({exc.filename})"
+            if exc.filename and str(exc.filename) != str(path)
+            else ""
+        )
         return f"cannot write {path}: {exc.strerror}{where}"
     return str(exc)
 
@@ -167,29 +212,54 @@ def _add_montecarlo_parser(sub):
         "montecarlo",
         help="run a seeded, resumable Monte Carlo study in parallel (one JSON line per sample)",
         description="Run N seeded samples of SPEC (parameters -> evaluation) in worker "
-                    "processes and write one JSON line per sample to FILE, in index order; "
-                    "timings go to FILE.timing.jsonl. Identical SPEC, N and seed give "
-                    "identical files.",
+        "processes and write one JSON line per sample to FILE, in index order; "
+        "timings go to FILE.timing.jsonl. Identical SPEC, N and seed give "
+        "identical files.",
     )
-    mc.add_argument("spec", metavar="SPEC",
-                    help="'package.module:name' of an object with sample(rng) and "
-                         "evaluate(params), of its class, or of a function annotated to "
-                         "return one, e.g. teleop_drake.montecarlo_examples:HAPTIC_WALL; "
-                         "modules are imported from the current directory first")
-    mc.add_argument("--samples", type=int, required=True, metavar="N", help="number of samples")
-    mc.add_argument("--seed", type=int, required=True, metavar="S", help="master seed (>= 0)")
-    mc.add_argument("--workers", type=int, default=None, metavar="W",
-                    help="worker processes (default: all usable CPUs; 1 runs in-process)")
+    mc.add_argument(
+        "spec",
+        metavar="SPEC",
+        help="'package.module:name' of an object with sample(rng) and "
+        "evaluate(params), of its class, or of a function annotated to "
+        "return one, e.g. teleop_drake.montecarlo_examples:HAPTIC_WALL; "
+        "modules are imported from the current directory first",
+    )
+    mc.add_argument(
+        "--samples", type=int, required=True, metavar="N", help="number of samples"
+    )
+    mc.add_argument(
+        "--seed", type=int, required=True, metavar="S", help="master seed (>= 0)"
+    )
+    mc.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="W",
+        help="worker processes (default: all usable CPUs; 1 runs in-process)",
+    )
     mc.add_argument("--out", required=True, metavar="FILE", help="JSONL results file")
     mode = mc.add_mutually_exclusive_group()
-    mode.add_argument("--resume", action="store_true",
-                      help="keep the samples already in FILE and run the rest")
-    mode.add_argument("--overwrite", action="store_true", help="replace an existing FILE")
-    mc.add_argument("--timeout", type=float, default=None, metavar="SECONDS",
-                    help="record a sample whose evaluate runs longer as a Timeout failure "
-                         "(its worker is replaced)")
-    mc.add_argument("--scheduler", metavar="ADDRESS",
-                    help="Dask scheduler address (tcp://host:port); needs the 'cluster' extra")
+    mode.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the samples already in FILE and run the rest",
+    )
+    mode.add_argument(
+        "--overwrite", action="store_true", help="replace an existing FILE"
+    )
+    mc.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="record a sample whose evaluate runs longer as a Timeout failure "
+        "(its worker is replaced)",
+    )
+    mc.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Dask scheduler address (tcp://host:port); needs the 'cluster' extra",
+    )
     mc.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -211,18 +281,31 @@ def _montecarlo(parser, args):
     except (ImportError, AttributeError, ValueError, TypeError) as exc:
         return _fail("montecarlo", f"cannot load SPEC {args.spec!r}: {exc}")
     try:
-        summary = run_monte_carlo(spec, args.samples, seed=args.seed, out=args.out,
-                                  workers=args.workers, resume=args.resume,
-                                  overwrite=args.overwrite, timeout=args.timeout,
-                                  scheduler=args.scheduler, quiet=args.quiet)
+        summary = run_monte_carlo(
+            spec,
+            args.samples,
+            seed=args.seed,
+            out=args.out,
+            workers=args.workers,
+            resume=args.resume,
+            overwrite=args.overwrite,
+            timeout=args.timeout,
+            scheduler=args.scheduler,
+            quiet=args.quiet,
+        )
     except (OSError, ValueError, OutputLockedError) as exc:
         return _fail("montecarlo", _describe(exc, args.out))
     except KeyboardInterrupt:
-        print(f"\ninterrupted: the finished samples are in {args.out}; add --resume to "
-              "continue", file=sys.stderr)
+        print(
+            f"\ninterrupted: the finished samples are in {args.out}; add --resume to "
+            "continue",
+            file=sys.stderr,
+        )
         return 130
-    print(f"montecarlo: {summary.n_ok} ok, {summary.n_failed} failed of {summary.n_samples} "
-          f"samples ({summary.n_resumed} resumed) in {summary.seconds:.1f} s")
+    print(
+        f"montecarlo: {summary.n_ok} ok, {summary.n_failed} failed of {summary.n_samples} "
+        f"samples ({summary.n_resumed} resumed) in {summary.seconds:.1f} s"
+    )
     if summary.failed_indices:
         shown = ", ".join(map(str, summary.failed_indices[:10]))
         more = ", ..." if len(summary.failed_indices) > 10 else ""
@@ -234,33 +317,73 @@ def _montecarlo(parser, args):
 
 def _add_scenario_parsers(sub):
     for name, help_text in (
-            ("simulate", "run a scenario file in the time domain: signals (CSV), figure, graph"),
-            ("analyze", ("frequency-domain view of a scenario: η, μ, circles, BIAS bounds, "
-                         "Z-width, transparency (figure + JSON)"))):
+        (
+            "simulate",
+            "run a scenario file in the time domain: signals (CSV), figure, graph",
+        ),
+        (
+            "analyze",
+            (
+                "frequency-domain view of a scenario: η, μ, circles, BIAS bounds, "
+                "Z-width, transparency (figure + JSON)"
+            ),
+        ),
+    ):
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                       help="a scenario YAML file or the name of a shipped one (see --list)")
+        p.add_argument(
+            "scenario",
+            nargs="?",
+            metavar="SCENARIO",
+            help="a scenario YAML file or the name of a shipped one (see --list)",
+        )
         p.add_argument("--out", metavar="DIR", help="output folder")
         p.add_argument("--list", action="store_true", help="list the shipped scenarios")
         if name == "simulate":
-            p.add_argument("--duration", type=float, default=10.0, metavar="S",
-                           help="simulated time in s (default 10)")
-            p.add_argument("--graphviz", metavar="FILE",
-                           help="also write the diagram graph here (.dot, .svg or .png)")
+            p.add_argument(
+                "--duration",
+                type=float,
+                default=10.0,
+                metavar="S",
+                help="simulated time in s (default 10)",
+            )
+            p.add_argument(
+                "--graphviz",
+                metavar="FILE",
+                help="also write the diagram graph here (.dot, .svg or .png)",
+            )
 
 
 def _add_live_parser(sub):
-    text = ("run a scenario in real time in a Meshcat scene: sliders for the delay, wall "
-            "and gains; the wall's colour is the BIAS margin (green stable, red at risk)")
+    text = (
+        "run a scenario in real time in a Meshcat scene: sliders for the delay, wall "
+        "and gains; the wall's colour is the BIAS margin (green stable, red at risk)"
+    )
     p = sub.add_parser("live", help=text, description=text)
-    p.add_argument("scenario", nargs="?", metavar="SCENARIO",
-                   help="a scenario YAML file or the name of a shipped one (see --list)")
-    p.add_argument("--duration", type=float, metavar="S",
-                   help="simulated time in s (default: until Ctrl-C)")
-    p.add_argument("--port", type=int, metavar="N",
-                   help="Meshcat's port (default: the first free one from 7000)")
-    p.add_argument("--max-delay", type=float, default=0.2, metavar="S",
-                   help="range of the delay slider in s (default 0.2)")
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        metavar="SCENARIO",
+        help="a scenario YAML file or the name of a shipped one (see --list)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="simulated time in s (default: until Ctrl-C)",
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        metavar="N",
+        help="Meshcat's port (default: the first free one from 7000)",
+    )
+    p.add_argument(
+        "--max-delay",
+        type=float,
+        default=0.2,
+        metavar="S",
+        help="range of the delay slider in s (default 0.2)",
+    )
     p.add_argument("--list", action="store_true", help="list the shipped scenarios")
 
 
@@ -273,8 +396,12 @@ def _live(args):
     cfg, code = _load_scenario_args(args, needs_out=False)
     if cfg is None:
         return code
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        return _scenario_error(f"--duration must be finite and > 0 s; got {args.duration!r}")
+    if args.duration is not None and not (
+        math.isfinite(args.duration) and args.duration > 0
+    ):
+        return _scenario_error(
+            f"--duration must be finite and > 0 s; got {args.duration!r}"
+        )
     if args.port is not None and not 1 <= args.port <= 65535:
         return _scenario_error(f"--port must be in [1, 65535]; got {args.port!r}")
 
@@ -282,9 +409,16 @@ def _live(args):
         print(m, flush=True)
 
     try:
-        meshcat = Meshcat(MeshcatParams(port=args.port) if args.port else MeshcatParams())
-        run_live(cfg, meshcat=meshcat, duration=args.duration,
-                 options=LiveOptions(max_delay=args.max_delay), log=log)
+        meshcat = Meshcat(
+            MeshcatParams(port=args.port) if args.port else MeshcatParams()
+        )
+        run_live(
+            cfg,
+            meshcat=meshcat,
+            duration=args.duration,
+            options=LiveOptions(max_delay=args.max_delay),
+            log=log,
+        )
     except (ValueError, TypeError) as err:
         return _scenario_error(err)
     except KeyboardInterrupt:
@@ -293,21 +427,46 @@ def _live(args):
 
 
 def _add_needle_parser(sub):
-    text = ("run the ch. 8 needle insertion (flexible bevel-tip needle, 10 mm/s, FE tissue "
-            "block); print its summary, or watch it in Meshcat with --meshcat")
+    text = (
+        "run the ch. 8 needle insertion (flexible bevel-tip needle, 10 mm/s, FE tissue "
+        "block); print its summary, or watch it in Meshcat with --meshcat"
+    )
     p = sub.add_parser("needle", help=text, description=text)
-    p.add_argument("--coupling", choices=("static", "dynamic"), default="static",
-                   help="tissue coupling: static eq. (8.5) or dynamic eq. (8.16) (default static)")
-    p.add_argument("--duration", type=float, default=4.0, metavar="S",
-                   help="simulated time in s (default 4: 39 mm deep)")
-    p.add_argument("--nx", type=int, default=21, metavar="N", help="mesh columns, odd (21)")
+    p.add_argument(
+        "--coupling",
+        choices=("static", "dynamic"),
+        default="static",
+        help="tissue coupling: static eq. (8.5) or dynamic eq. (8.16) (default static)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=4.0,
+        metavar="S",
+        help="simulated time in s (default 4: 39 mm deep)",
+    )
+    p.add_argument(
+        "--nx", type=int, default=21, metavar="N", help="mesh columns, odd (21)"
+    )
     p.add_argument("--ny", type=int, default=25, metavar="N", help="mesh rows (25)")
-    p.add_argument("--meshcat", action="store_true",
-                   help="draw the needle and the deformed tissue in Meshcat (prints the URL)")
-    p.add_argument("--port", type=int, metavar="N",
-                   help="Meshcat's port (default: the first free one from 7000)")
-    p.add_argument("--realtime-rate", type=float, default=1.0, metavar="R",
-                   help="with --meshcat: target real-time rate, 0 as fast as possible (1)")
+    p.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="draw the needle and the deformed tissue in Meshcat (prints the URL)",
+    )
+    p.add_argument(
+        "--port",
+        type=int,
+        metavar="N",
+        help="Meshcat's port (default: the first free one from 7000)",
+    )
+    p.add_argument(
+        "--realtime-rate",
+        type=float,
+        default=1.0,
+        metavar="R",
+        help="with --meshcat: target real-time rate, 0 as fast as possible (1)",
+    )
 
 
 def _needle(parser, args):
@@ -329,21 +488,31 @@ def _needle(parser, args):
     if args.port is not None and not 1 <= args.port <= 65535:
         return fail(f"--port must be in [1, 65535]; got {args.port!r}")
     if not (math.isfinite(args.realtime_rate) and args.realtime_rate >= 0):
-        return fail(f"--realtime-rate must be finite and >= 0; got {args.realtime_rate!r}")
+        return fail(
+            f"--realtime-rate must be finite and >= 0; got {args.realtime_rate!r}"
+        )
     cfg = NeedleInsertionConfig(
-        needle=insertion_needle(), tissue=TissueBlockConfig(nx=args.nx, ny=args.ny),
-        interaction=InteractionConfig(coupling=args.coupling), initial_insertion=0.004)
+        needle=insertion_needle(),
+        tissue=TissueBlockConfig(nx=args.nx, ny=args.ny),
+        interaction=InteractionConfig(coupling=args.coupling),
+        initial_insertion=0.004,
+    )
     try:
         if args.meshcat:
             from pydrake.geometry import Meshcat, MeshcatParams
 
-            meshcat = Meshcat(MeshcatParams(port=args.port) if args.port else MeshcatParams())
+            meshcat = Meshcat(
+                MeshcatParams(port=args.port) if args.port else MeshcatParams()
+            )
             print(f"Meshcat: {meshcat.web_url()}", flush=True)
-            _, handles, sim = watch_insertion(cfg, args.duration, meshcat=meshcat,
-                                              realtime_rate=args.realtime_rate)
+            _, handles, sim = watch_insertion(
+                cfg, args.duration, meshcat=meshcat, realtime_rate=args.realtime_rate
+            )
             tip = handles.tip_log.FindLog(sim.get_context()).data()[:, -1]
-            print(f"t = {sim.get_context().get_time():.3f} s: tip at ({tip[0] * 1e3:.4f}, "
-                  f"{tip[1] * 1e3:.3f}) mm, heading {tip[2] * 1e3:.3f} mrad")
+            print(
+                f"t = {sim.get_context().get_time():.3f} s: tip at ({tip[0] * 1e3:.4f}, "
+                f"{tip[1] * 1e3:.3f}) mm, heading {tip[2] * 1e3:.3f} mrad"
+            )
             return 0
         run = simulate_insertion(cfg, args.duration)
     except ValueError as err:
@@ -352,10 +521,12 @@ def _needle(parser, args):
         print("stopped")
         return 130
     tip = run.tip[:, -1]
-    print(f"{run.status} after {args.duration:g} s ({args.coupling} coupling, "
-          f"{args.nx * args.ny} nodes): tip at ({tip[0] * 1e3:.4f}, {tip[1] * 1e3:.3f}) mm, "
-          f"heading {tip[2] * 1e3:.3f} mrad, {len(run.cut_sequence)} nodes cut; "
-          f"{run.steps} steps, CPU real-time factor {args.duration / run.cpu_time:.2f}")
+    print(
+        f"{run.status} after {args.duration:g} s ({args.coupling} coupling, "
+        f"{args.nx * args.ny} nodes): tip at ({tip[0] * 1e3:.4f}, {tip[1] * 1e3:.3f}) mm, "
+        f"heading {tip[2] * 1e3:.3f} mrad, {len(run.cut_sequence)} nodes cut; "
+        f"{run.steps} steps, CPU real-time factor {args.duration / run.cpu_time:.2f}"
+    )
     return 0 if run.status == "completed" else 1
 
 
@@ -373,8 +544,12 @@ def _load_scenario_args(args, needs_out=True):
             print(f"{name}\t{path}")
         return None, 0
     if not args.scenario or (needs_out and not args.out):
-        print("teleop-drake: needs SCENARIO" + (" and --out DIR" if needs_out else "")
-              + " (or --list)", file=sys.stderr)
+        print(
+            "teleop-drake: needs SCENARIO"
+            + (" and --out DIR" if needs_out else "")
+            + " (or --list)",
+            file=sys.stderr,
+        )
         return None, 2
     try:
         return load_scenario(args.scenario), None
@@ -405,10 +580,14 @@ def _simulate(args):
     if cfg is None:
         return code
     if not (math.isfinite(args.duration) and args.duration > 0):
-        return _scenario_error(f"--duration must be finite and > 0 s; got {args.duration!r}")
+        return _scenario_error(
+            f"--duration must be finite and > 0 s; got {args.duration!r}"
+        )
     if cfg.environment.kind == "port":
-        return _scenario_error("environment.kind: 'port' is the bare two-port (use `analyze`); "
-                               "`simulate` needs an environment")
+        return _scenario_error(
+            "environment.kind: 'port' is the bare two-port (use `analyze`); "
+            "`simulate` needs an environment"
+        )
     try:
         diagram, handles = MakeTeleoperationDiagram(cfg, duration=args.duration)
         result = simulate(diagram, handles, args.duration)
@@ -417,8 +596,10 @@ def _simulate(args):
     out = _output_dir(args.out)
     if out is None:
         return 2
-    written = [save_scenario(cfg, out / "scenario.yaml") and out / "scenario.yaml",
-               result.to_csv(out / "signals.csv")]
+    written = [
+        save_scenario(cfg, out / "scenario.yaml") and out / "scenario.yaml",
+        result.to_csv(out / "signals.csv"),
+    ]
     fig = result.plot()
     fig.savefig(out / "signals.png", dpi=120)
     written.append(out / "signals.png")
@@ -429,10 +610,17 @@ def _simulate(args):
         except (ValueError, OSError, RuntimeError) as err:
             print(f"teleop-drake: --graphviz {args.graphviz}: {err}", file=sys.stderr)
             return 2
-    summary = {"status": result.status, "message": result.message, "verdict": result.verdict,
-               "growth_rate": result.growth_rate if math.isfinite(result.growth_rate) else None,
-               "duration": args.duration, "t_end": float(result.time[-1]),
-               "wall_time": result.wall_time}
+    summary = {
+        "status": result.status,
+        "message": result.message,
+        "verdict": result.verdict,
+        "growth_rate": result.growth_rate
+        if math.isfinite(result.growth_rate)
+        else None,
+        "duration": args.duration,
+        "t_end": float(result.time[-1]),
+        "wall_time": result.wall_time,
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     written.append(out / "summary.json")
     for p in written:
@@ -467,10 +655,12 @@ def _analyze(args):
     print(f"wrote {out / 'analysis.png'}")
     eta = summary["eta"]
     stable = eta.get("absolutely_stable")
-    print(f"{summary['architecture']}: η min {eta.get('min', 'undefined')} "
-          f"({'absolutely stable' if stable else 'not absolutely stable'}), "
-          f"μe min {summary['mu_e']['min']}, BIAS K_max {summary['bias']['max_stiffness']} N/m, "
-          f"B_min {summary['bias']['min_damping']} N·s/m")
+    print(
+        f"{summary['architecture']}: η min {eta.get('min', 'undefined')} "
+        f"({'absolutely stable' if stable else 'not absolutely stable'}), "
+        f"μe min {summary['mu_e']['min']}, BIAS K_max {summary['bias']['max_stiffness']} N/m, "
+        f"B_min {summary['bias']['min_damping']} N·s/m"
+    )
     return 0
 
 

@@ -20,8 +20,8 @@ import numpy as np
 from teleop_drake.diagrams.haptic_rendering import (
     HapticRenderingConfig,
     MakeHapticRenderingDiagram,
-    haptic_energy,
     MakeHapticSimulator,
+    haptic_energy,
 )
 from teleop_drake.haptics.critical import critical_damping_scan, damping_scale
 from teleop_drake.haptics.loop import check_sampled_loop
@@ -131,8 +131,17 @@ def _hann(n):
     return np.sin(np.pi * (np.arange(n) + 0.5) / n) ** 2
 
 
-def simulation_verdict(b, device_mass, stiffness, damping, time_step, sampling, method,
-                       operator=None, settings=None):
+def simulation_verdict(
+    b,
+    device_mass,
+    stiffness,
+    damping,
+    time_step,
+    sampling,
+    method,
+    operator=None,
+    settings=None,
+):
     """Judge stability at ``b`` from the energy of a Drake simulation.
 
     Parameters
@@ -191,17 +200,28 @@ def simulation_verdict(b, device_mass, stiffness, damping, time_step, sampling, 
     ``KT/2 + |B|``.
     """
     settings = settings or SimulationSettings()
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method,
-                                 operator)
+    m, wall = check_sampled_loop(
+        device_mass, stiffness, damping, time_step, sampling, method, operator
+    )
     b = check_real("b", b, low=0.0, unit="N·s/m")
-    if float(settings.cycles) < 2 or int(settings.max_samples) < 4 * int(settings.min_window):
+    if float(settings.cycles) < 2 or int(settings.max_samples) < 4 * int(
+        settings.min_window
+    ):
         raise ValueError("settings need cycles ≥ 2 and max_samples ≥ 4 min_window")
     start = time.perf_counter()
     cfg = HapticRenderingConfig(
-        device_mass=m, device_damping=b, stiffness=wall.stiffness, damping=wall.damping,
-        time_step=wall.time_step, sampling=sampling, method=method, operator=operator,
-        initial_state=list(settings.initial_state), device_model=settings.device_model,
-        wall_state_offset=settings.wall_state_offset)
+        device_mass=m,
+        device_damping=b,
+        stiffness=wall.stiffness,
+        damping=wall.damping,
+        time_step=wall.time_step,
+        sampling=sampling,
+        method=method,
+        operator=operator,
+        initial_state=list(settings.initial_state),
+        device_model=settings.device_model,
+        wall_state_offset=settings.wall_state_offset,
+    )
     diagram, handles = MakeHapticRenderingDiagram(cfg)
     T = float(wall.time_step)
     substeps = settings.substeps
@@ -215,8 +235,12 @@ def simulation_verdict(b, device_mass, stiffness, damping, time_step, sampling, 
     max_window = int(settings.max_window)
     L = max_window if w0 == 0 else math.ceil(settings.cycles * math.pi / (w0 * T))
     L = int(min(max(L, settings.min_window), max_window))
-    floor = float(settings.resolution) * damping_scale(wall.stiffness, wall.damping, T, m) \
-        * T / (2 * M)
+    floor = (
+        float(settings.resolution)
+        * damping_scale(wall.stiffness, wall.damping, T, m)
+        * T
+        / (2 * M)
+    )
     lag = handles.force_lag
     energy = np.zeros(0)
     max_samples = int(settings.max_samples)
@@ -230,7 +254,9 @@ def simulation_verdict(b, device_mass, stiffness, damping, time_step, sampling, 
             states = handles.device_log.FindLog(ctx).data()
             forces = handles.force_log.FindLog(ctx).data()[0]
             k = slice(energy.size, n)
-            e = haptic_energy(cfg, states[0, k], states[1, k], forces[k.start + lag:n + lag])
+            e = haptic_energy(
+                cfg, states[0, k], states[1, k], forces[k.start + lag : n + lag]
+            )
             energy = np.concatenate([energy, e])
             if not np.all(np.isfinite(e)) or np.max(e) > _EXIT * energy[0]:
                 return "diverged"
@@ -244,7 +270,7 @@ def simulation_verdict(b, device_mass, stiffness, damping, time_step, sampling, 
         while exit_reason is None:
             n_w = energy.size // L
             weights = _hann(L)
-            means = energy[:n_w * L].reshape(n_w, L) @ weights / weights.sum()
+            means = energy[: n_w * L].reshape(n_w, L) @ weights / weights.sum()
             rates = np.diff(np.log(means[1:])) / (2 * L)
             g = float(rates[-1])
             if abs(rates[-1] - rates[-2]) <= max(settings.agreement * abs(g), floor):
@@ -259,14 +285,30 @@ def simulation_verdict(b, device_mass, stiffness, damping, time_step, sampling, 
                 break
             exit_reason = extend(energy.size + L)
         if exit_reason is not None:
-            reason, g = exit_reason, (math.inf if exit_reason == "diverged" else -math.inf)
-    return SimulationVerdict(bool(g < 0), float(g), int(energy.size), L, reason,
-                             time.perf_counter() - start)
+            reason, g = (
+                exit_reason,
+                (math.inf if exit_reason == "diverged" else -math.inf),
+            )
+    return SimulationVerdict(
+        bool(g < 0), float(g), int(energy.size), L, reason, time.perf_counter() - start
+    )
 
 
-def simulated_critical_device_damping(device_mass, stiffness, damping, time_step, sampling, method,
-                                      operator=None, *, rtol=1e-4, b_max=None,
-                                      check_interval=False, settings=None, full_output=False):
+def simulated_critical_device_damping(
+    device_mass,
+    stiffness,
+    damping,
+    time_step,
+    sampling,
+    method,
+    operator=None,
+    *,
+    rtol=1e-4,
+    b_max=None,
+    check_interval=False,
+    settings=None,
+    full_output=False,
+):
     """:func:`~teleop_drake.haptics.critical.critical_device_damping` by Drake simulation.
 
     Parameters
@@ -302,22 +344,42 @@ def simulated_critical_device_damping(device_mass, stiffness, damping, time_step
     resolution is ``settings.resolution ×`` the damping scale ``s``.
     """
     start = time.perf_counter()
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method,
-                                 operator)
+    m, wall = check_sampled_loop(
+        device_mass, stiffness, damping, time_step, sampling, method, operator
+    )
     scale = damping_scale(wall.stiffness, wall.damping, wall.time_step, m)
-    b_max = 1e4 * scale if b_max is None else check_real("b_max", b_max, low=0.0, strict=True,
-                                                    unit="N·s/m")
+    b_max = (
+        1e4 * scale
+        if b_max is None
+        else check_real("b_max", b_max, low=0.0, strict=True, unit="N·s/m")
+    )
     rtol = check_real("rtol", rtol, low=0.0, strict=True)
     verdicts = []
 
     def rate(b):
-        v = simulation_verdict(b, m, wall.stiffness, wall.damping, wall.time_step, sampling,
-                               method, operator, settings)
+        v = simulation_verdict(
+            b,
+            m,
+            wall.stiffness,
+            wall.damping,
+            wall.time_step,
+            sampling,
+            method,
+            operator,
+            settings,
+        )
         verdicts.append((b, v))
         return v.growth_rate
 
     out = critical_damping_scan(
-        rate, scale * 2.0 ** np.arange(-10, 200, dtype=float), solver="simulation",
-        resolution=float((settings or SimulationSettings()).resolution) * scale, rtol=rtol,
-        check_interval=bool(check_interval), b_max=b_max, verdicts=verdicts, start=start)
+        rate,
+        scale * 2.0 ** np.arange(-10, 200, dtype=float),
+        solver="simulation",
+        resolution=float((settings or SimulationSettings()).resolution) * scale,
+        rtol=rtol,
+        check_interval=bool(check_interval),
+        b_max=b_max,
+        verdicts=verdicts,
+        start=start,
+    )
     return out if full_output else out.damping

@@ -59,7 +59,9 @@ class LiveRun:
     wall_time: float
 
 
-def run_live(cfg, *, meshcat, duration=None, options=None, realtime_rate=1.0, log=print):
+def run_live(
+    cfg, *, meshcat, duration=None, options=None, realtime_rate=1.0, log=print
+):
     """Run ``cfg`` in real time with the Meshcat view and live sliders.
 
     Parameters
@@ -82,12 +84,15 @@ def run_live(cfg, *, meshcat, duration=None, options=None, realtime_rate=1.0, lo
     LiveRun
     """
     if duration is not None and not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be finite and > 0 s (or None); got {duration!r}")
+        raise ValueError(
+            f"duration must be finite and > 0 s (or None); got {duration!r}"
+        )
     if not (math.isfinite(realtime_rate) and realtime_rate > 0):
         raise ValueError(f"realtime_rate must be finite and > 0; got {realtime_rate!r}")
     options = options or LiveOptions()
     diagram, handles = MakeLiveTeleoperationDiagram(
-        cfg, meshcat, 300.0 if duration is None else duration, options)
+        cfg, meshcat, 300.0 if duration is None else duration, options
+    )
     shown = AddLiveSliders(meshcat, cfg, options)
     settings = {}
     sim = Simulator(diagram)
@@ -105,26 +110,36 @@ def run_live(cfg, *, meshcat, duration=None, options=None, realtime_rate=1.0, lo
     sim.Initialize()
     with np.errstate(all="ignore"):
         while ctx.get_time() < end:
-            read = {key: meshcat.GetSliderValue(slider_label(key, cfg)) for key in shown}
+            read = {
+                key: meshcat.GetSliderValue(slider_label(key, cfg)) for key in shown
+            }
             changed = {k: v for k, v in read.items() if v != shown[k]}
             if changed:
                 try:
                     current = apply_settings(handles, ctx, {**settings, **changed})
                     settings.update(changed)
-                    log(f"t = {ctx.get_time():.2f} s: set " + ", ".join(
-                        f"{k} = {v:g}" for k, v in changed.items()) + "; in effect: " + " ".join(
-                        f"{k}={v:.6g}" for k, v in read_settings(handles, ctx).items()))
+                    log(
+                        f"t = {ctx.get_time():.2f} s: set "
+                        + ", ".join(f"{k} = {v:g}" for k, v in changed.items())
+                        + "; in effect: "
+                        + " ".join(
+                            f"{k}={v:.6g}"
+                            for k, v in read_settings(handles, ctx).items()
+                        )
+                    )
                 except ValueError as err:
                     log(f"t = {ctx.get_time():.2f} s: not applied ({err})")
                 shown.update(changed)
             x_s = slave.GetOutputPort("state").Eval(slave.GetMyContextFromRoot(ctx))
             margin = stability_margin(current, x_s, cache)
             handles.margin_source.get_mutable_source_value(
-                handles.margin_source.GetMyMutableContextFromRoot(ctx)).SetAtIndex(0, margin)
+                handles.margin_source.GetMyMutableContextFromRoot(ctx)
+            ).SetAtIndex(0, margin)
             status = sim.AdvanceTo(min(ctx.get_time() + options.update_period, end))
             if status.reason() == status.ReturnReason.kReachedTerminationCondition:
                 message = f"unstable at t = {ctx.get_time():.4g} s"
                 break
     log(message or f"done at t = {ctx.get_time():.4g} s")
-    return LiveRun(sim, diagram, handles, dict(settings), margin, message,
-                   time.perf_counter() - t0)
+    return LiveRun(
+        sim, diagram, handles, dict(settings), margin, message, time.perf_counter() - t0
+    )

@@ -93,7 +93,7 @@ def master_coefficients(master, operator=None):
     bm = _check("master.damping", master.damping)
     if operator is None or not operator.holding:
         mh = bh = kh = 0.0
-        gain = 0.0   # a released device: the hand exerts no force
+        gain = 0.0  # a released device: the hand exerts no force
     else:
         mh = _check("operator.mass", operator.mass)
         bh = _check("operator.damping", operator.damping)

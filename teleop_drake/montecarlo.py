@@ -152,7 +152,7 @@ from teleop_drake.montecarlo_workers import (
 
 try:
     import fcntl
-except ImportError:   # pragma: no cover - not POSIX: runs are not locked
+except ImportError:  # pragma: no cover - not POSIX: runs are not locked
     fcntl = None
 
 __all__ = [
@@ -172,7 +172,7 @@ __all__ = [
 FORMAT = "teleop_drake.montecarlo/2"
 """The ``header.format`` of the files this version writes and resumes."""
 
-_COMMIT_SECONDS = 0.5    # s between fsynced commits of the finished records
+_COMMIT_SECONDS = 0.5  # s between fsynced commits of the finished records
 
 
 @runtime_checkable
@@ -297,10 +297,12 @@ def spec_fingerprint(spec):
     for name in ("sample", "evaluate", "evaluate_batch"):
         if hasattr(spec, name):
             code[name] = _digest(getattr(spec, name))
-    return {"name": f"{cls.__module__}.{cls.__qualname__}",
-            "config": json.loads(json.dumps(_spec_config(spec), default=_config_default)),
-            "code": code,
-            "package": f"teleop-drake {__version__}"}
+    return {
+        "name": f"{cls.__module__}.{cls.__qualname__}",
+        "config": json.loads(json.dumps(_spec_config(spec), default=_config_default)),
+        "code": code,
+        "package": f"teleop-drake {__version__}",
+    }
 
 
 def load_spec(ref):
@@ -339,11 +341,14 @@ def load_spec(ref):
         raise TypeError(
             f"{ref} is a {type(obj).__name__}, not a spec: name an object with "
             "sample(rng) and evaluate(params), its class, or a function annotated "
-            "to return one (-> MonteCarloSpec)")
+            "to return one (-> MonteCarloSpec)"
+        )
     spec = obj()
     if isinstance(spec, type) or not _is_spec(spec):
-        raise TypeError(f"{ref}() returned a {type(spec).__name__}, not a spec "
-                        "(an object with sample(rng) and evaluate(params))")
+        raise TypeError(
+            f"{ref}() returned a {type(spec).__name__}, not a spec "
+            "(an object with sample(rng) and evaluate(params))"
+        )
     return spec
 
 
@@ -386,9 +391,20 @@ def read_records(path):
     return _parse(Path(path))[0]
 
 
-def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
-                    overwrite=False, timeout=None, scheduler=None, start_method=None,
-                    quiet=False):
+def run_monte_carlo(
+    spec,
+    n_samples,
+    *,
+    seed,
+    out,
+    workers=None,
+    resume=False,
+    overwrite=False,
+    timeout=None,
+    scheduler=None,
+    start_method=None,
+    quiet=False,
+):
     """Run ``n_samples`` seeded samples of ``spec`` and stream them to ``out``.
 
     Parameters
@@ -467,11 +483,18 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
     n_samples = _non_negative_int("n_samples", n_samples)
     seed = _non_negative_int("seed", seed)
     if timeout is not None:
-        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) \
-                or not 0 < timeout < math.inf:
-            raise ValueError(f"timeout must be a finite number of seconds > 0; got {timeout!r}")
+        if (
+            isinstance(timeout, bool)
+            or not isinstance(timeout, (int, float))
+            or not 0 < timeout < math.inf
+        ):
+            raise ValueError(
+                f"timeout must be a finite number of seconds > 0; got {timeout!r}"
+            )
         if scheduler is not None:
-            raise ValueError("timeout needs local workers: Dask cannot stop a running task")
+            raise ValueError(
+                "timeout needs local workers: Dask cannot stop a running task"
+            )
     if scheduler is None:
         workers = usable_cpus() if workers is None else workers
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -487,8 +510,9 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
         raise IsADirectoryError(errno.EISDIR, "it is a folder", str(out))
     with _OutputLock(out):
         if out.exists() and not (resume or overwrite):
-            raise FileExistsError(f"{out} exists: resume it (--resume) or replace it "
-                                  "(--overwrite)")
+            raise FileExistsError(
+                f"{out} exists: resume it (--resume) or replace it (--overwrite)"
+            )
         existing = []
         if resume and out.exists():
             existing = _prepare_resume(out, tpath, header, spec, n_samples)
@@ -497,8 +521,9 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
             sink = _Sink(out, tpath, _header_line(header))
         failed = [r["index"] for r in existing if "error" in r]
         n_resumed = len(existing)
-        progress = _Progress(n_samples, n_resumed, len(failed),
-                             enabled=not quiet and sys.stderr.isatty())
+        progress = _Progress(
+            n_samples, n_resumed, len(failed), enabled=not quiet and sys.stderr.isatty()
+        )
         writer = _OrderedWriter(sink, n_resumed, failed, progress)
         complete = False
         try:
@@ -512,7 +537,8 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
                     _run_on_task_pool(spec, source, writer, pool_workers())
                 else:
                     _WorkerPool(spec, workers, _mp_context(start_method), timeout).run(
-                        source, writer)
+                        source, writer
+                    )
             writer.commit()
             complete = True
         finally:
@@ -521,22 +547,33 @@ def run_monte_carlo(spec, n_samples, *, seed, out, workers=None, resume=False,
             sink.close(complete)
             progress.close()
         if writer.pending:
-            raise RuntimeError(f"samples {sorted(writer.pending)} were evaluated but "
-                               "not written (an earlier sample is missing)")
+            raise RuntimeError(
+                f"samples {sorted(writer.pending)} were evaluated but "
+                "not written (an earlier sample is missing)"
+            )
     return MonteCarloSummary(
-        path=out, timing_path=tpath, n_samples=n_samples,
-        n_ok=n_samples - len(failed), n_failed=len(failed), n_resumed=n_resumed,
-        failed_indices=tuple(sorted(failed)), seconds=time.perf_counter() - t_start)
+        path=out,
+        timing_path=tpath,
+        n_samples=n_samples,
+        n_ok=n_samples - len(failed),
+        n_failed=len(failed),
+        n_resumed=n_resumed,
+        failed_indices=tuple(sorted(failed)),
+        seconds=time.perf_counter() - t_start,
+    )
 
 
 # --- specs and records -------------------------------------------------------
+
 
 def _sibling(path, suffix):
     return path.with_name(path.name + suffix)
 
 
 def _is_spec(obj):
-    return callable(getattr(obj, "sample", None)) and callable(getattr(obj, "evaluate", None))
+    return callable(getattr(obj, "sample", None)) and callable(
+        getattr(obj, "evaluate", None)
+    )
 
 
 def _is_factory(obj):
@@ -547,8 +584,11 @@ def _is_factory(obj):
         signature = inspect.signature(obj, eval_str=True)
     except Exception:  # noqa: BLE001 - an unresolvable annotation is no annotation
         return False
-    required = [p for p in signature.parameters.values()
-                if p.default is p.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+    required = [
+        p
+        for p in signature.parameters.values()
+        if p.default is p.empty and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+    ]
     returns = signature.return_annotation
     return not required and isinstance(returns, type) and _is_spec(returns)
 
@@ -572,7 +612,7 @@ def _digest(obj):
     func = getattr(obj, "__func__", obj)
     try:
         data = inspect.getsource(func).encode()
-    except (OSError, TypeError):   # no source file (interactive, C, builtins)
+    except (OSError, TypeError):  # no source file (interactive, C, builtins)
         code = getattr(func, "__code__", None)
         data = marshal.dumps(code) if code is not None else repr(func).encode()
     return hashlib.sha256(data).hexdigest()[:16]
@@ -583,7 +623,7 @@ def _header_line(header):
 
 
 def _canonical(obj):
-    return json.dumps(obj, sort_keys=True)   # NaN-safe equality
+    return json.dumps(obj, sort_keys=True)  # NaN-safe equality
 
 
 def _header_mismatch(found, expected):
@@ -599,8 +639,11 @@ def _header_mismatch(found, expected):
         if _canonical(a) == _canonical(b):
             continue
         if isinstance(a, dict) and isinstance(b, dict):
-            parts = [f"{k}: {a.get(k)!r} in the file, {b.get(k)!r} now"
-                     for k in sorted(set(a) | set(b)) if _canonical(a.get(k)) != _canonical(b.get(k))]
+            parts = [
+                f"{k}: {a.get(k)!r} in the file, {b.get(k)!r} now"
+                for k in sorted(set(a) | set(b))
+                if _canonical(a.get(k)) != _canonical(b.get(k))
+            ]
             diffs.append(f"{key} ({'; '.join(parts)})")
         else:
             diffs.append(f"{key} ({a!r} in the file, {b!r} now)")
@@ -620,15 +663,17 @@ def _draws(master_seed, start, stop):
     re-seeded for each sample (vectorised seeding costs about 1/10 of
     building each): it is valid until the next sample is drawn.
     """
-    if stop > 2**32:   # pragma: no cover - beyond the vectorised index range
+    if stop > 2**32:  # pragma: no cover - beyond the vectorised index range
         for index in range(start, stop):
             seed = sample_seed(master_seed, index)
             yield index, seed, np.random.default_rng(seed)
         return
     seeds = sample_seeds(master_seed, start, stop).tolist()
     shared = np.random.Generator(np.random.PCG64())
-    for index, seed, state in zip(range(start, stop), seeds, generator_states(seeds), strict=True):
-        if state is None:   # a seed below 2**32 (one in 4e9): seed it the slow way
+    for index, seed, state in zip(
+        range(start, stop), seeds, generator_states(seeds), strict=True
+    ):
+        if state is None:  # a seed below 2**32 (one in 4e9): seed it the slow way
             yield index, seed, np.random.default_rng(seed)
         else:
             shared.bit_generator.state = state
@@ -649,15 +694,21 @@ def _draw(spec, rng):
 def _parse(path):
     """Complete records of ``path``, the byte length they occupy, and the header."""
     data = path.read_bytes()
-    end = data.rfind(b"\n") + 1   # bytes after the last newline: a truncated write
+    end = data.rfind(b"\n") + 1  # bytes after the last newline: a truncated write
     records, header = [], None
     for lineno, line in enumerate(data[:end].splitlines(), 1):
         try:
             obj = json.loads(line)
         except ValueError as exc:
-            raise ValueError(f"{path}:{lineno} is not a JSON line ({exc}); only a "
-                             "truncated last line can be repaired") from None
-        if lineno == 1 and isinstance(obj, dict) and isinstance(obj.get("header"), dict):
+            raise ValueError(
+                f"{path}:{lineno} is not a JSON line ({exc}); only a "
+                "truncated last line can be repaired"
+            ) from None
+        if (
+            lineno == 1
+            and isinstance(obj, dict)
+            and isinstance(obj.get("header"), dict)
+        ):
             header = obj["header"]
         else:
             records.append(obj)
@@ -667,27 +718,39 @@ def _parse(path):
 def _prepare_resume(out, tpath, header, spec, n_samples):
     records, end, found = _parse(out)
     if found is None:
-        raise ValueError(f"{out} has no header line (written by an older teleop-drake, "
-                         "or not by this runner), so its spec cannot be checked; start a "
-                         "new file, or replace it (--overwrite)")
+        raise ValueError(
+            f"{out} has no header line (written by an older teleop-drake, "
+            "or not by this runner), so its spec cannot be checked; start a "
+            "new file, or replace it (--overwrite)"
+        )
     problem = _header_mismatch(found, header)
     if problem:
-        raise ValueError(f"{out} was written {problem}; resume with the spec and seed it "
-                         "was written with, or start a new file")
+        raise ValueError(
+            f"{out} was written {problem}; resume with the spec and seed it "
+            "was written with, or start a new file"
+        )
     if len(records) > n_samples:
-        raise ValueError(f"{out} already holds {len(records)} samples, more than "
-                         f"the {n_samples} asked for")
-    for (i, expected, rng), rec in zip(_draws(header["seed"], 0, len(records)), records, strict=True):
+        raise ValueError(
+            f"{out} already holds {len(records)} samples, more than "
+            f"the {n_samples} asked for"
+        )
+    for (i, expected, rng), rec in zip(
+        _draws(header["seed"], 0, len(records)), records, strict=True
+    ):
         if not isinstance(rec, dict) or rec.get("index") != i:
             raise ValueError(f"{out}: line {i + 2} is not the record of sample {i}")
         if rec.get("seed") != expected:
-            raise ValueError(f"{out}: sample {i} has seed {rec.get('seed')}, but seed "
-                             f"{header['seed']} gives {expected}; the file is corrupt")
+            raise ValueError(
+                f"{out}: sample {i} has seed {rec.get('seed')}, but seed "
+                f"{header['seed']} gives {expected}; the file is corrupt"
+            )
         params_json, _ = _draw(spec, rng)
         if json.dumps(rec.get("params"), separators=_SEP) != (params_json or "null"):
-            raise ValueError(f"{out}: the parameters of sample {i} differ from what "
-                             "the spec draws now; resume with the spec the file was "
-                             "written with")
+            raise ValueError(
+                f"{out}: the parameters of sample {i} differ from what "
+                "the spec draws now; resume with the spec the file was "
+                "written with"
+            )
     os.truncate(out, end)
     # Keep the timings of the kept samples only (the sidecar may be ahead, or
     # truncated).
@@ -708,16 +771,17 @@ def _prepare_resume(out, tpath, header, spec, n_samples):
 
 # --- output ----------------------------------------------------------------
 
+
 def _write_all(fd, data):
     view = memoryview(data)
     while view:
-        view = view[os.write(fd, view):]
+        view = view[os.write(fd, view) :]
 
 
 def _fsync_dir(folder):
     try:
         fd = os.open(folder, os.O_RDONLY)
-    except OSError:   # not supported here (e.g. Windows)
+    except OSError:  # not supported here (e.g. Windows)
         return
     try:
         os.fsync(fd)
@@ -734,7 +798,7 @@ class _OutputLock:
         self.out, self.path, self.fd = out, _sibling(out, ".lock"), None
 
     def __enter__(self):
-        if fcntl is None:   # pragma: no cover - not POSIX: no locking
+        if fcntl is None:  # pragma: no cover - not POSIX: no locking
             return self
         while True:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -764,7 +828,7 @@ class _OutputLock:
     def __exit__(self, *exc_info):
         if self.fd is not None:
             try:
-                os.unlink(self.path)   # while still holding the lock (see __enter__)
+                os.unlink(self.path)  # while still holding the lock (see __enter__)
             except FileNotFoundError:
                 pass
             os.close(self.fd)
@@ -830,7 +894,12 @@ class _OrderedWriter:
     """Collects records, releases them in index order, commits them in batches."""
 
     def __init__(self, sink, next_index, failed, progress):
-        self.sink, self.next, self.failed, self.progress = sink, next_index, failed, progress
+        self.sink, self.next, self.failed, self.progress = (
+            sink,
+            next_index,
+            failed,
+            progress,
+        )
         self.pending = {}
         self.lines, self.timings = [], []
         self.last = time.monotonic()
@@ -843,7 +912,7 @@ class _OrderedWriter:
         while self.next in self.pending:
             line, failed, seconds = self.pending.pop(self.next)
             self.lines.append(line)
-            seconds = "NaN" if math.isnan(seconds) else repr(seconds)   # as json.dumps
+            seconds = "NaN" if math.isnan(seconds) else repr(seconds)  # as json.dumps
             self.timings.append(f'{{"index": {self.next}, "seconds": {seconds}}}\n')
             if failed:
                 self.failed.append(self.next)
@@ -863,7 +932,10 @@ class _OrderedWriter:
             return
         self.last = now
         if self.lines:
-            timings, lines = "".join(self.timings).encode(), "".join(self.lines).encode()
+            timings, lines = (
+                "".join(self.timings).encode(),
+                "".join(self.lines).encode(),
+            )
             self.lines.clear()
             self.timings.clear()
             with _sigint_blocked():
@@ -879,6 +951,7 @@ class _OrderedWriter:
 
 # --- execution -------------------------------------------------------------
 
+
 class _JobSource:
     """Draws the parameters of samples ``start … stop-1`` in order, in the parent.
 
@@ -887,7 +960,12 @@ class _JobSource:
     """
 
     def __init__(self, spec, master_seed, start, stop, writer, guard):
-        self.spec, self.master_seed, self.next, self.stop = spec, master_seed, start, stop
+        self.spec, self.master_seed, self.next, self.stop = (
+            spec,
+            master_seed,
+            start,
+            stop,
+        )
         self.writer, self.guard = writer, guard
 
     @property
@@ -943,14 +1021,16 @@ class _Progress:
             eta = f"{minutes // 60}:{minutes % 60:02d}:{seconds:02d}"
         else:
             eta = "?:??:??"
-        self.stream.write(f"\rmontecarlo {self.done:>{len(str(self.total))}}/{self.total} "
-                          f"[{bar}] {100 * frac:3.0f}%  failed {self.failed}  "
-                          f"{rate:6.1f} samples/s  ETA {eta}")
+        self.stream.write(
+            f"\rmontecarlo {self.done:>{len(str(self.total))}}/{self.total} "
+            f"[{bar}] {100 * frac:3.0f}%  failed {self.failed}  "
+            f"{rate:6.1f} samples/s  ETA {eta}"
+        )
         self.stream.flush()
 
     def close(self):
         if self.enabled:
-            if self.done != self.total:   # interrupted: show where it stopped
+            if self.done != self.total:  # interrupted: show where it stopped
                 self._draw()
             self.stream.write("\n")
             self.stream.flush()

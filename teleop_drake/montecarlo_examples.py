@@ -107,10 +107,16 @@ def haptic_wall_closed_loop(mass, damping, stiffness, wall_damping, time_step):
 
 def _loop(phi, gamma, stiffness, wall_damping, time_step, *, increment):
     """``A_cl`` or ``A_cl − I`` (:func:`~teleop_drake.haptics.loop.closed_loop_increment`)."""
-    k, bw, t = (np.asarray(v, dtype=float) for v in (stiffness, wall_damping, time_step))
-    return closed_loop_increment(phi, gamma, sampled_output("position"),
-                                 wall_coefficients(k, bw, t, "position", "backward_difference"),
-                                 increment=increment)
+    k, bw, t = (
+        np.asarray(v, dtype=float) for v in (stiffness, wall_damping, time_step)
+    )
+    return closed_loop_increment(
+        phi,
+        gamma,
+        sampled_output("position"),
+        wall_coefficients(k, bw, t, "position", "backward_difference"),
+        increment=increment,
+    )
 
 
 def haptic_wall_spectral_radius(mass, damping, stiffness, wall_damping, time_step):
@@ -137,14 +143,16 @@ def haptic_wall_spectral_radius(mass, damping, stiffness, wall_damping, time_ste
         element equals the scalar call bit for bit).
     """
     dphi, gamma = released_zoh_increment(mass, damping, time_step)
-    mu = np.linalg.eigvals(_loop(dphi, gamma, stiffness, wall_damping, time_step,
-                                 increment=True))
+    mu = np.linalg.eigvals(
+        _loop(dphi, gamma, stiffness, wall_damping, time_step, increment=True)
+    )
     rho = 1.0 + radius_minus_one(mu)
     return float(rho) if np.ndim(rho) == 0 else rho
 
 
-def simulate_haptic_wall(mass, damping, stiffness, wall_damping, time_step, duration,
-                         initial_velocity):
+def simulate_haptic_wall(
+    mass, damping, stiffness, wall_damping, time_step, duration, initial_velocity
+):
     """Simulate the device against the sampled wall in Drake.
 
     The diagram is
@@ -181,10 +189,18 @@ def simulate_haptic_wall(mass, damping, stiffness, wall_damping, time_step, dura
         ``[x (m), v (m/s)]`` at ``t``.
     """
     config = HapticRenderingConfig(
-        device_mass=mass, device_damping=damping, stiffness=stiffness, damping=wall_damping,
-        time_step=time_step, sampling="position", method="backward_difference", operator=None,
-        initial_state=[0.0, initial_velocity], device_model="continuous",
-        wall_state_offset=time_step * initial_velocity)   # x_{-1} = x_0 - T v_0 + T v_0 = 0
+        device_mass=mass,
+        device_damping=damping,
+        stiffness=stiffness,
+        damping=wall_damping,
+        time_step=time_step,
+        sampling="position",
+        method="backward_difference",
+        operator=None,
+        initial_state=[0.0, initial_velocity],
+        device_model="continuous",
+        wall_state_offset=time_step * initial_velocity,
+    )  # x_{-1} = x_0 - T v_0 + T v_0 = 0
     diagram, handles = MakeHapticRenderingDiagram(config)
     simulator = MakeHapticSimulator(diagram, handles, integration_scheme="runge_kutta3")
     with np.errstate(all="ignore"):
@@ -223,23 +239,29 @@ class HapticWallSpec:
         ``"both"``, ``"eigenvalue"`` or ``"simulation"``.
     """
 
-    mass_range: tuple = (0.2, 2.0)                # kg
-    device_damping_range: tuple = (0.0, 4.0)      # N·s/m
-    wall_stiffness_range: tuple = (1e3, 3e4)      # N/m
-    wall_damping_range: tuple = (-5.0, 20.0)      # N·s/m
-    time_step: float = 1e-3                       # s
-    duration: float = 2.0                         # s
-    initial_velocity: float = 0.1                 # m/s
-    window: float = 0.3                           # s
+    mass_range: tuple = (0.2, 2.0)  # kg
+    device_damping_range: tuple = (0.0, 4.0)  # N·s/m
+    wall_stiffness_range: tuple = (1e3, 3e4)  # N/m
+    wall_damping_range: tuple = (-5.0, 20.0)  # N·s/m
+    time_step: float = 1e-3  # s
+    duration: float = 2.0  # s
+    initial_velocity: float = 0.1  # m/s
+    window: float = 0.3  # s
     verdict: str = "both"
 
     def _validate(self):
-        for name in ("mass_range", "device_damping_range", "wall_stiffness_range",
-                     "wall_damping_range"):
+        for name in (
+            "mass_range",
+            "device_damping_range",
+            "wall_stiffness_range",
+            "wall_damping_range",
+        ):
             low, high = getattr(self, name)
             if not (math.isfinite(low) and math.isfinite(high) and low <= high):
-                raise ValueError(f"{name} must be finite (low, high) with low ≤ high; "
-                                 f"got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"{name} must be finite (low, high) with low ≤ high; "
+                    f"got {getattr(self, name)!r}"
+                )
         if self.mass_range[0] <= 0:
             raise ValueError(f"mass_range must be > 0 kg; got {self.mass_range!r}")
         if not self.time_step > 0 or not self.duration > 0:
@@ -247,7 +269,9 @@ class HapticWallSpec:
         if not 0 < self.window <= self.duration:
             raise ValueError(f"window must be in (0, duration]; got {self.window!r}")
         if not self.initial_velocity:
-            raise ValueError("initial_velocity must be non-zero (it sets the energy scale)")
+            raise ValueError(
+                "initial_velocity must be non-zero (it sets the energy scale)"
+            )
         if self.verdict not in VERDICTS:
             raise ValueError(f"verdict must be one of {VERDICTS}; got {self.verdict!r}")
 
@@ -265,10 +289,17 @@ class HapticWallSpec:
             SI values (kg, N·s/m, N/m, N·s/m).
         """
         self._validate()
-        ranges = (self.mass_range, self.device_damping_range, self.wall_stiffness_range,
-                  self.wall_damping_range)
+        ranges = (
+            self.mass_range,
+            self.device_damping_range,
+            self.wall_stiffness_range,
+            self.wall_damping_range,
+        )
         names = ("mass", "device_damping", "wall_stiffness", "wall_damping")
-        return {n: float(rng.uniform(lo, hi)) for n, (lo, hi) in zip(names, ranges, strict=True)}
+        return {
+            n: float(rng.uniform(lo, hi))
+            for n, (lo, hi) in zip(names, ranges, strict=True)
+        }
 
     def evaluate(self, params):
         """Stability verdicts of one sample (:meth:`evaluate_batch` of one).
@@ -307,8 +338,10 @@ class HapticWallSpec:
         self._validate()
         results = [{} for _ in params_list]
         if self.verdict in ("both", "eigenvalue"):
-            columns = [np.array([p[name] for p in params_list], dtype=float) for name in
-                       ("mass", "device_damping", "wall_stiffness", "wall_damping")]
+            columns = [
+                np.array([p[name] for p in params_list], dtype=float)
+                for name in ("mass", "device_damping", "wall_stiffness", "wall_damping")
+            ]
             rho = haptic_wall_spectral_radius(*columns, self.time_step)
             for result, r in zip(results, rho.tolist(), strict=True):
                 result.update(spectral_radius=r, stable_eigenvalue=r < 1.0)
@@ -317,21 +350,32 @@ class HapticWallSpec:
                 result.update(self._simulation_verdict(p))
         if self.verdict == "both":
             for result in results:
-                result["agree"] = result["stable_eigenvalue"] == result["stable_simulation"]
+                result["agree"] = (
+                    result["stable_eigenvalue"] == result["stable_simulation"]
+                )
         return results
 
     def _simulation_verdict(self, params):
         m, k = params["mass"], params["wall_stiffness"]
-        _, state = simulate_haptic_wall(m, params["device_damping"], k, params["wall_damping"],
-                                        self.time_step, self.duration, self.initial_velocity)
+        _, state = simulate_haptic_wall(
+            m,
+            params["device_damping"],
+            k,
+            params["wall_damping"],
+            self.time_step,
+            self.duration,
+            self.initial_velocity,
+        )
         n_window = round(self.window / self.time_step) + 1
         x, v = state[:, -n_window:]
         with np.errstate(all="ignore"):
             energy = 0.5 * m * v**2 + 0.5 * k * x**2
             growth = float(np.sqrt(energy.max() / (0.5 * m * self.initial_velocity**2)))
         finite = bool(np.isfinite(growth))
-        return {"energy_growth": growth if finite else None,
-                "stable_simulation": finite and growth < 1.0}
+        return {
+            "energy_growth": growth if finite else None,
+            "stable_simulation": finite and growth < 1.0,
+        }
 
 
 HAPTIC_WALL = HapticWallSpec()

@@ -37,11 +37,19 @@ from teleop_drake.montecarlo_workers import (
     _sigint_blocked,
 )
 
-__all__ = ["TaskPool", "WorkerCrash", "finish_background", "parallel_map", "pool_log",
-           "pool_workers", "run_in_background", "usable_cpus"]
+__all__ = [
+    "TaskPool",
+    "WorkerCrash",
+    "finish_background",
+    "parallel_map",
+    "pool_log",
+    "pool_workers",
+    "run_in_background",
+    "usable_cpus",
+]
 
 _PICKLE = pickle.HIGHEST_PROTOCOL
-_CLIENT = None   # in a worker process of a TaskPool: its _Client
+_CLIENT = None  # in a worker process of a TaskPool: its _Client
 
 
 class WorkerCrash(RuntimeError):
@@ -59,8 +67,9 @@ def _run_payload(payload):
         try:
             return pickle.dumps((False, exc, trace), _PICKLE)
         except Exception:  # noqa: BLE001 - an exception that does not pickle
-            return pickle.dumps((False, RuntimeError(f"{type(exc).__name__}: {exc}"), trace),
-                                _PICKLE)
+            return pickle.dumps(
+                (False, RuntimeError(f"{type(exc).__name__}: {exc}"), trace), _PICKLE
+            )
 
 
 def _unpack(blob):
@@ -74,8 +83,9 @@ def _unpack(blob):
 
 
 def _crash_blob(tid):
-    return pickle.dumps((False, WorkerCrash(f"the worker process died running task {tid}"),
-                         ""), _PICKLE)
+    return pickle.dumps(
+        (False, WorkerCrash(f"the worker process died running task {tid}"), ""), _PICKLE
+    )
 
 
 class _Client:
@@ -84,8 +94,8 @@ class _Client:
     def __init__(self, conn, slot, n_workers):
         self.conn, self.slot, self.n_workers = conn, slot, n_workers
         self.counter = itertools.count()
-        self.results = {}   # task id -> pickled outcome, for tasks this worker submitted
-        self.background = []   # ids of run_in_background tasks not yet finished
+        self.results = {}  # task id -> pickled outcome, for tasks this worker submitted
+        self.background = []  # ids of run_in_background tasks not yet finished
 
     def run(self, tid, payload):
         self.conn.send(("done", tid, _run_payload(payload)))
@@ -102,20 +112,29 @@ class _Client:
     def submit(self, function, items):
         """Queue ``function(item)`` for each item on the pool; return their task ids."""
         ids = [(self.slot, os.getpid(), next(self.counter)) for _ in items]
-        self.conn.send(("submit", [(tid, pickle.dumps((function, item), _PICKLE))
-                                   for tid, item in zip(ids, items)]))
+        self.conn.send(
+            (
+                "submit",
+                [
+                    (tid, pickle.dumps((function, item), _PICKLE))
+                    for tid, item in zip(ids, items, strict=False)
+                ],
+            )
+        )
         return ids
 
     def collect(self, ids):
         """The pickled outcomes of tasks ``ids``, running queued tasks while they are out."""
         wanting = False
         while any(tid not in self.results for tid in ids):
-            if not wanting:   # run queued nested tasks (ours or others') while we wait
+            if not wanting:  # run queued nested tasks (ours or others') while we wait
                 self.conn.send(("want", False))
                 wanting = True
             if self.receive() == "run":
                 wanting = False
-        if wanting:   # withdraw the offer; run what the parent assigned before it saw that
+        if (
+            wanting
+        ):  # withdraw the offer; run what the parent assigned before it saw that
             self.conn.send(("unwant",))
             while self.receive() != "ack":
                 pass
@@ -125,7 +144,7 @@ class _Client:
 def _worker_main(conn, slot, n_workers, parent_pid):
     """Run tasks from ``conn`` until told to stop."""
     global _CLIENT
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's to handle
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _die_with_parent(parent_pid)
@@ -146,7 +165,7 @@ def _send_all(conn, outbox):
     while (message := outbox.get()) is not None:
         try:
             conn.send(message)
-        except OSError:   # the worker died: the parent sees it on the sentinel
+        except OSError:  # the worker died: the parent sees it on the sentinel
             pass
 
 
@@ -170,14 +189,14 @@ class TaskPool:
             raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
         self.n_workers, self.log = workers, log
         self._context = _mp_context(start_method)
-        self._nested = collections.deque()   # (task id, payload): before top-level ones
+        self._nested = collections.deque()  # (task id, payload): before top-level ones
         self._top = collections.deque()
-        self._origin = {}      # task id -> slot of the worker that submitted it (None: us)
-        self._running = {}     # slot -> task ids it runs
-        self._wanting = {}     # slot -> whether it takes top-level tasks
+        self._origin = {}  # task id -> slot of the worker that submitted it (None: us)
+        self._running = {}  # slot -> task ids it runs
+        self._wanting = {}  # slot -> whether it takes top-level tasks
         self._counter = itertools.count()
         self._workers = [None] * workers
-        for slot in range(workers):   # fork them all before any sender thread runs
+        for slot in range(workers):  # fork them all before any sender thread runs
             self._start(slot, start_sender=False)
         for worker in self._workers:
             worker[3].start()
@@ -185,17 +204,24 @@ class TaskPool:
     def _start(self, slot, start_sender=True):
         parent_conn, child_conn = self._context.Pipe(duplex=True)
         process = self._context.Process(
-            target=_worker_main, name=f"taskpool-worker-{slot}", daemon=True,
-            args=(child_conn, slot, self.n_workers, os.getpid()))
-        with _sigint_blocked():   # until the worker has set SIGINT to be ignored
+            target=_worker_main,
+            name=f"taskpool-worker-{slot}",
+            daemon=True,
+            args=(child_conn, slot, self.n_workers, os.getpid()),
+        )
+        with _sigint_blocked():  # until the worker has set SIGINT to be ignored
             process.start()
         child_conn.close()
         # Messages to a worker go through a sender thread: a worker may be blocked
         # sending a large message (a result, a figure) to us, and we must go on
         # reading it while our own large message to it waits in the pipe.
         outbox = queue.SimpleQueue()
-        sender = threading.Thread(target=_send_all, args=(parent_conn, outbox), daemon=True,
-                                  name=f"taskpool-sender-{slot}")
+        sender = threading.Thread(
+            target=_send_all,
+            args=(parent_conn, outbox),
+            daemon=True,
+            name=f"taskpool-sender-{slot}",
+        )
         self._workers[slot] = (process, parent_conn, outbox, sender)
         self._running[slot] = set()
         self._wanting.pop(slot, None)
@@ -287,7 +313,9 @@ class TaskPool:
         origin = self._origin.pop(tid)
         if origin is None:
             return [(tid, blob)]
-        self._send(origin, ("result", tid, blob))   # lost if the submitter died meanwhile
+        self._send(
+            origin, ("result", tid, blob)
+        )  # lost if the submitter died meanwhile
         return []
 
     def _receive(self):

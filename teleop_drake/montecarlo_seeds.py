@@ -101,7 +101,7 @@ def sample_seeds(master_seed, start, stop):
     if not 0 <= start <= stop <= 2**32:
         raise ValueError(f"need 0 <= start <= stop <= 2**32; got {start}, {stop}")
     run = _words(int(master_seed))
-    run += [0] * (_POOL - len(run))   # padded to the pool size when spawn keys follow
+    run += [0] * (_POOL - len(run))  # padded to the pool size when spawn keys follow
     entropy = np.empty((stop - start, len(run) + 1), np.uint32)
     entropy[:, :-1] = np.array(run, np.uint32)
     # Indices below 2**32 are one word each (0 included).
@@ -124,8 +124,13 @@ def generator_states(seeds):
         For each seed, the ``bit_generator.state`` dict of its generator.
     """
     seeds = np.asarray(seeds, np.uint64)
-    entropy = np.stack([(seeds & np.uint64(_M32)).astype(np.uint32),
-                        (seeds >> np.uint64(32)).astype(np.uint32)], axis=1)
+    entropy = np.stack(
+        [
+            (seeds & np.uint64(_M32)).astype(np.uint32),
+            (seeds >> np.uint64(32)).astype(np.uint32),
+        ],
+        axis=1,
+    )
     words = _generate_uint64(_pools(entropy), 4).tolist()
     states = []
     for seed, (s0, s1, i0, i1) in zip(seeds.tolist(), words, strict=True):
@@ -133,7 +138,15 @@ def generator_states(seeds):
             states.append(None)
             continue
         inc = ((((i0 << 64) | i1) << 1) | 1) & _M128
-        state = ((inc + ((s0 << 64) | s1)) * _PCG_MULT + inc) & _M128   # two LCG steps from 0
-        states.append({"bit_generator": "PCG64", "state": {"state": state, "inc": inc},
-                       "has_uint32": 0, "uinteger": 0})
+        state = (
+            (inc + ((s0 << 64) | s1)) * _PCG_MULT + inc
+        ) & _M128  # two LCG steps from 0
+        states.append(
+            {
+                "bit_generator": "PCG64",
+                "state": {"state": state, "inc": inc},
+                "has_uint32": 0,
+                "uinteger": 0,
+            }
+        )
     return states

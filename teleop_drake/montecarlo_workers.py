@@ -27,11 +27,13 @@ import numpy as np
 __all__ = []
 
 _SEP = (",", ":")
-_CRASH_MESSAGE = ("the worker process died while evaluating this sample "
-                  "(os._exit, a segfault or a C++ abort), again when re-run alone")
-_BATCH_SECONDS = 0.05    # s of evaluation per batch: amortises the messages
-_MAX_BATCH = 4096        # samples per batch, whatever their cost
-_WATCHDOG_PERIOD = 0.5   # s between a worker's checks that its parent lives
+_CRASH_MESSAGE = (
+    "the worker process died while evaluating this sample "
+    "(os._exit, a segfault or a C++ abort), again when re-run alone"
+)
+_BATCH_SECONDS = 0.05  # s of evaluation per batch: amortises the messages
+_MAX_BATCH = 4096  # samples per batch, whatever their cost
+_WATCHDOG_PERIOD = 0.5  # s between a worker's checks that its parent lives
 
 
 def _json_default(obj):
@@ -48,10 +50,19 @@ def _make_encoder():
     recorded as that sample's failure.
     """
     c_make_encoder = getattr(json.encoder, "c_make_encoder", None)
-    if c_make_encoder is None:   # pragma: no cover - json built without its C part
+    if c_make_encoder is None:  # pragma: no cover - json built without its C part
         return json.JSONEncoder(separators=_SEP, default=_json_default).encode
-    chunks = c_make_encoder(None, _json_default, json.encoder.encode_basestring_ascii, None,
-                            _SEP[1], _SEP[0], False, False, True)
+    chunks = c_make_encoder(
+        None,
+        _json_default,
+        json.encoder.encode_basestring_ascii,
+        None,
+        _SEP[1],
+        _SEP[0],
+        False,
+        False,
+        True,
+    )
     return lambda obj: "".join(chunks(obj, 0))
 
 
@@ -71,8 +82,9 @@ def _error_tail(type_name, message, trace=""):
 
 
 def _exception_tail(exc):
-    return _error_tail(type(exc).__name__, str(exc),
-                       "".join(traceback.format_exception(exc)))
+    return _error_tail(
+        type(exc).__name__, str(exc), "".join(traceback.format_exception(exc))
+    )
 
 
 def _result_tail(result, what):
@@ -98,7 +110,10 @@ def _evaluate(spec, params_json):
     """
     t0 = time.perf_counter()
     try:
-        tail, failed = _result_tail(spec.evaluate(_decode(params_json)), "evaluate"), False
+        tail, failed = (
+            _result_tail(spec.evaluate(_decode(params_json)), "evaluate"),
+            False,
+        )
     except (Exception, SystemExit) as exc:  # noqa: BLE001 - a failing sample is data
         tail, failed = _exception_tail(exc), True
     return tail, failed, time.perf_counter() - t0
@@ -131,7 +146,7 @@ def _batch_size(n_done, seconds, limit):
 @contextlib.contextmanager
 def _sigint_blocked():
     """Hold ``SIGINT`` pending in this thread (delivered on exit)."""
-    if not hasattr(signal, "pthread_sigmask"):   # pragma: no cover - not POSIX
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
         yield
         return
     mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
@@ -183,14 +198,18 @@ def _run_in_process(spec, source, writer, guard):
             else:
                 for job in jobs:
                     outcome = _evaluate(spec, job[2])
-                    guard.check()   # an interrupted sample is not recorded
+                    guard.check()  # an interrupted sample is not recorded
                     outcomes.append(outcome)
         finally:
-            for job, outcome in zip(jobs, outcomes, strict=False):  # fewer if interrupted
+            for job, outcome in zip(
+                jobs, outcomes, strict=False
+            ):  # fewer if interrupted
                 writer.add(job, *outcome)
         writer.commit(force=False)
         if outcomes:
-            size = _batch_size(len(outcomes), sum(o[2] for o in outcomes), source.remaining)
+            size = _batch_size(
+                len(outcomes), sum(o[2] for o in outcomes), source.remaining
+            )
 
 
 def _evaluate_chunk(task):
@@ -209,15 +228,20 @@ def _run_on_task_pool(spec, source, writer, n_workers):
 
     jobs = source.take(source.remaining)
     size = max(1, -(-len(jobs) // (4 * n_workers)))
-    chunks = [jobs[i:i + size] for i in range(0, len(jobs), size)]
-    for chunk, outcomes in zip(chunks, parallel_map(
-            _evaluate_chunk, [(spec, [job[2] for job in chunk]) for chunk in chunks])):
-        for job, outcome in zip(chunk, outcomes):
+    chunks = [jobs[i : i + size] for i in range(0, len(jobs), size)]
+    for chunk, outcomes in zip(
+        chunks,
+        parallel_map(
+            _evaluate_chunk, [(spec, [job[2] for job in chunk]) for chunk in chunks]
+        ),
+        strict=False,
+    ):
+        for job, outcome in zip(chunk, outcomes, strict=False):
             writer.add(job, *outcome)
     writer.commit()
 
 
-_PR_SET_PDEATHSIG = 1   # <linux/prctl.h>
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
 def _die_with_parent(parent_pid):
@@ -226,12 +250,16 @@ def _die_with_parent(parent_pid):
         try:
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
-        except (OSError, AttributeError):   # pragma: no cover - no prctl
+        except (OSError, AttributeError):  # pragma: no cover - no prctl
             pass
-    if os.getppid() != parent_pid:   # the parent died before prctl took effect
+    if os.getppid() != parent_pid:  # the parent died before prctl took effect
         os._exit(1)
-    threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True,
-                     name="montecarlo-watchdog").start()
+    threading.Thread(
+        target=_watch_parent,
+        args=(parent_pid,),
+        daemon=True,
+        name="montecarlo-watchdog",
+    ).start()
 
 
 def _watch_parent(parent_pid):
@@ -247,7 +275,7 @@ def _worker_main(conn, slots, slot, spec, parent_pid):
     batches) and ``slots[2 slot + 1]`` its start (``time.monotonic``, 0 while
     the index changes), for the parent's crash and timeout handling.
     """
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's to handle
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     if hasattr(signal, "pthread_sigmask"):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _die_with_parent(parent_pid)
@@ -263,13 +291,21 @@ def _worker_main(conn, slots, slot, spec, parent_pid):
         outcomes = []
         try:
             if vectorise:
-                slots[t_slot], slots[i_slot], slots[t_slot] = 0.0, jobs[0][0], time.monotonic()
+                slots[t_slot], slots[i_slot], slots[t_slot] = (
+                    0.0,
+                    jobs[0][0],
+                    time.monotonic(),
+                )
                 outcomes = _evaluate_batch(spec, [params for _, params in jobs])
             else:
                 for index, params_json in jobs:
-                    slots[t_slot], slots[i_slot], slots[t_slot] = 0.0, index, time.monotonic()
+                    slots[t_slot], slots[i_slot], slots[t_slot] = (
+                        0.0,
+                        index,
+                        time.monotonic(),
+                    )
                     outcomes.append(_evaluate(spec, params_json))
-        except KeyboardInterrupt:   # raised by the spec itself: stop the run
+        except KeyboardInterrupt:  # raised by the spec itself: stop the run
             conn.send(("interrupted", None))
             return
         slots[t_slot], slots[i_slot] = 0.0, -1.0
@@ -294,7 +330,12 @@ class _WorkerPool:
     """Local worker processes fed batch by batch through one pipe each."""
 
     def __init__(self, spec, n_workers, context, timeout):
-        self.spec, self.n, self.context, self.timeout = spec, n_workers, context, timeout
+        self.spec, self.n, self.context, self.timeout = (
+            spec,
+            n_workers,
+            context,
+            timeout,
+        )
         self.batched = callable(getattr(spec, "evaluate_batch", None))
         self.slots = context.RawArray("d", 2 * n_workers)
         self.workers = []
@@ -302,18 +343,20 @@ class _WorkerPool:
     def _start(self, slot):
         parent_conn, child_conn = self.context.Pipe(duplex=True)
         process = self.context.Process(
-            target=_worker_main, name=f"montecarlo-worker-{slot}",
-            args=(child_conn, self.slots, slot, self.spec, os.getpid()))
+            target=_worker_main,
+            name=f"montecarlo-worker-{slot}",
+            args=(child_conn, self.slots, slot, self.spec, os.getpid()),
+        )
         self.slots[2 * slot], self.slots[2 * slot + 1] = -1.0, 0.0
-        with _sigint_blocked():   # until the worker has set SIGINT to be ignored
+        with _sigint_blocked():  # until the worker has set SIGINT to be ignored
             process.start()
         child_conn.close()
         return _Worker(process, parent_conn)
 
     def run(self, source, writer):
         """Evaluate every job of ``source``, recording outcomes in ``writer``."""
-        retry = []      # batches to run again before new ones (after a crash or timeout)
-        crashes = {}    # index -> times its worker died on it
+        retry = []  # batches to run again before new ones (after a crash or timeout)
+        crashes = {}  # index -> times its worker died on it
         size = 1
         completed = False
         try:
@@ -330,8 +373,12 @@ class _WorkerPool:
                         if jobs:
                             worker.jobs, worker.vectorise = jobs, vectorise
                             try:
-                                worker.conn.send((vectorise, [(j[0], j[2]) for j in jobs]))
-                            except OSError:   # it died idle (the OOM killer?): no suspect
+                                worker.conn.send(
+                                    (vectorise, [(j[0], j[2]) for j in jobs])
+                                )
+                            except (
+                                OSError
+                            ):  # it died idle (the OOM killer?): no suspect
                                 worker.stop(kill=True)
                                 self.workers[slot] = self._start(slot)
                                 retry.append(jobs)
@@ -343,10 +390,12 @@ class _WorkerPool:
                     continue
                 ready = multiprocessing.connection.wait(
                     [w.conn for w in busy] + [w.process.sentinel for w in busy],
-                    timeout=self._wait_time(busy))
+                    timeout=self._wait_time(busy),
+                )
                 for slot, worker in enumerate(self.workers):
-                    if worker.jobs is None or not (worker.conn in ready
-                                                   or worker.process.sentinel in ready):
+                    if worker.jobs is None or not (
+                        worker.conn in ready or worker.process.sentinel in ready
+                    ):
                         continue
                     try:
                         message = worker.conn.recv() if worker.conn.poll() else None
@@ -361,8 +410,11 @@ class _WorkerPool:
                         for job, outcome in zip(worker.jobs, outcomes, strict=True):
                             writer.add(job, *outcome)
                         worker.jobs = None
-                        size = _batch_size(len(outcomes), sum(o[2] for o in outcomes),
-                                           max(1, source.remaining))
+                        size = _batch_size(
+                            len(outcomes),
+                            sum(o[2] for o in outcomes),
+                            max(1, source.remaining),
+                        )
                 if self.timeout is not None:
                     self._check_timeouts(retry, crashes, writer)
             for worker in self.workers:
@@ -389,10 +441,14 @@ class _WorkerPool:
                 continue
             started = self.slots[2 * slot + 1]
             index = self.slots[2 * slot]
-            if started > 0 and started == self.slots[2 * slot + 1] \
-                    and now - started > self.timeout:
-                self._replace(slot, retry, crashes, writer,
-                              timed_out=(int(index), now - started))
+            if (
+                started > 0
+                and started == self.slots[2 * slot + 1]
+                and now - started > self.timeout
+            ):
+                self._replace(
+                    slot, retry, crashes, writer, timed_out=(int(index), now - started)
+                )
 
     def _replace(self, slot, retry, crashes, writer, timed_out):
         """Replace a dead (``timed_out=None``) or overdue worker; re-queue its batch.
@@ -405,11 +461,11 @@ class _WorkerPool:
         worker.stop(kill=True)
         jobs, vectorise = worker.jobs, worker.vectorise
         self.workers[slot] = self._start(slot)
-        if vectorise:   # the batch call failed as a whole: run its samples one by one
+        if vectorise:  # the batch call failed as a whole: run its samples one by one
             retry.append(jobs)
             return
         position = next((p for p, job in enumerate(jobs) if job[0] == index), 0)
-        suspect, rest = jobs[position], jobs[:position] + jobs[position + 1:]
+        suspect, rest = jobs[position], jobs[:position] + jobs[position + 1 :]
         if rest:
             retry.append(rest)
         if timed_out:
@@ -419,7 +475,7 @@ class _WorkerPool:
         if crashes[suspect[0]] >= 2:
             writer.add(suspect, _crash_tail(), True, math.nan)
         else:
-            retry.append([suspect])   # alone, and first
+            retry.append([suspect])  # alone, and first
 
 
 def _dask_task(spec, params_json):
@@ -444,8 +500,10 @@ def _run_dask(spec, source, writer, scheduler):
     try:
         from distributed import Client, KilledWorker, wait
     except ImportError as exc:  # pragma: no cover - depends on the environment
-        raise ImportError("a Dask scheduler needs the 'cluster' extra: "
-                          "pip install 'teleop-drake[cluster]'") from exc
+        raise ImportError(
+            "a Dask scheduler needs the 'cluster' extra: "
+            "pip install 'teleop-drake[cluster]'"
+        ) from exc
     own = not isinstance(scheduler, Client)
     client = Client(scheduler) if own else scheduler
 
@@ -471,7 +529,7 @@ def _run_dask(spec, source, writer, scheduler):
 
     try:
         limit = 2 * max(1, sum(client.nthreads().values()))
-        futures = {}   # future -> job
+        futures = {}  # future -> job
         while True:
             while len(futures) < limit and source.remaining:
                 for job in source.take(1):
@@ -482,7 +540,7 @@ def _run_dask(spec, source, writer, scheduler):
             done, _ = wait(list(futures), return_when="FIRST_COMPLETED")
             suspects = collect(done, futures)
             if suspects:
-                while futures:   # let the rest finish, so that each suspect runs alone
+                while futures:  # let the rest finish, so that each suspect runs alone
                     done, _ = wait(list(futures))
                     suspects += collect(done, futures)
                 for job in sorted(suspects):

@@ -18,7 +18,9 @@ from teleop_drake.validation import check_real
 __all__ = ["watch_insertion"]
 
 
-def watch_insertion(config, duration, *, meshcat=None, realtime_rate=1.0, accuracy=1e-3):
+def watch_insertion(
+    config, duration, *, meshcat=None, realtime_rate=1.0, accuracy=1e-3
+):
     """Run an insertion in Meshcat at ``realtime_rate`` (the ``teleop-drake needle`` command).
 
     Parameters
@@ -44,16 +46,22 @@ def watch_insertion(config, duration, *, meshcat=None, realtime_rate=1.0, accura
         gives the logs.
     """
 
-
     duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
     rate = check_real("realtime_rate", realtime_rate, low=0.0, unit="1")
-    diagram, handles = MakeNeedleInsertionDiagram(replace(config, meshcat=True),
-                                                  meshcat=meshcat)
+    diagram, handles = MakeNeedleInsertionDiagram(
+        replace(config, meshcat=True), meshcat=meshcat
+    )
     sim = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(
-        integration_scheme="runge_kutta3", accuracy=accuracy,
-        max_step_size=handles.time_step, use_error_control=True,
-        target_realtime_rate=rate), sim)
+    ApplySimulatorConfig(
+        SimulatorConfig(
+            integration_scheme="runge_kutta3",
+            accuracy=accuracy,
+            max_step_size=handles.time_step,
+            use_error_control=True,
+            target_realtime_rate=rate,
+        ),
+        sim,
+    )
     sim.Initialize()
     sim.AdvanceTo(duration)
     return diagram, handles, sim

@@ -37,12 +37,12 @@ __all__ = [
     "subplots",
 ]
 
-ONE_COLUMN = 3.5    # in, single-column text width (IEEE, Elsevier: 88–90 mm)
-TWO_COLUMN = 7.16   # in, full text width of a two-column page (IEEE: 182 mm)
-FONT_SIZE = 8.0     # pt, tick labels, legends and annotations
-LABEL_SIZE = 8.5    # pt, axis labels
-TITLE_SIZE = 9.0    # pt, panel titles
-PNG_DPI = 200       # dots per inch of the raster copy (1432 px across two columns)
+ONE_COLUMN = 3.5  # in, single-column text width (IEEE, Elsevier: 88–90 mm)
+TWO_COLUMN = 7.16  # in, full text width of a two-column page (IEEE: 182 mm)
+FONT_SIZE = 8.0  # pt, tick labels, legends and annotations
+LABEL_SIZE = 8.5  # pt, axis labels
+TITLE_SIZE = 9.0  # pt, panel titles
+PNG_DPI = 200  # dots per inch of the raster copy (1432 px across two columns)
 
 #: Okabe & Ito (2008) colour-blind-safe palette without its black (kept for
 #: references and truths: thesis values, zero lines, actual parameters).
@@ -93,7 +93,7 @@ def rc_params():
         "savefig.pad_inches": 0.03,
         "pdf.fonttype": 42,
         "svg.fonttype": "none",
-        "svg.hashsalt": "teleop-drake",   # stable SVG ids across reruns
+        "svg.hashsalt": "teleop-drake",  # stable SVG ids across reruns
         "image.cmap": "viridis",
     }
 
@@ -286,10 +286,24 @@ def legend_outside(target, handles=None, labels=None, where="right", ncols=1, **
         loc = "outside right upper" if where == "right" else "outside lower center"
         return target.legend(handles, labels, loc=loc, ncols=ncols, **kw)
     if where == "right":
-        return target.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.02, 1.0),
-                             borderaxespad=0.0, ncols=ncols, **kw)
-    return target.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.18),
-                         borderaxespad=0.0, ncols=ncols, **kw)
+        return target.legend(
+            handles,
+            labels,
+            loc="upper left",
+            bbox_to_anchor=(1.02, 1.0),
+            borderaxespad=0.0,
+            ncols=ncols,
+            **kw,
+        )
+    return target.legend(
+        handles,
+        labels,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.18),
+        borderaxespad=0.0,
+        ncols=ncols,
+        **kw,
+    )
 
 
 def label_lines(ax, lines, labels=None, spacing=1.15):
@@ -315,10 +329,12 @@ def label_lines(ax, lines, labels=None, spacing=1.15):
     """
     labels = [ln.get_label() for ln in lines] if labels is None else list(labels)
     if len(labels) != len(lines):
-        raise ValueError(f"labels must match lines: {len(labels)} labels, {len(lines)} lines")
+        raise ValueError(
+            f"labels must match lines: {len(labels)} labels, {len(lines)} lines"
+        )
     if not lines:
         return []
-    ax.get_xlim(), ax.get_ylim()    # apply pending autoscaling before reading transData
+    ax.get_xlim(), ax.get_ylim()  # apply pending autoscaling before reading transData
     to_axes = ax.transAxes.inverted()
     heights = []
     for ln in lines:
@@ -340,6 +356,17 @@ def label_lines(ax, lines, labels=None, spacing=1.15):
         placed[k] = previous = max(h, previous + step)
     overflow = max(0.0, placed.max() - 1.0)
     placed -= min(overflow, max(0.0, placed.min()))
-    return [ax.text(1.02, placed[k], labels[k], transform=ax.transAxes, color=ln.get_color(),
-                    va="center", ha="left", fontsize=FONT_SIZE, clip_on=False)
-            for k, ln in enumerate(lines)]
+    return [
+        ax.text(
+            1.02,
+            placed[k],
+            labels[k],
+            transform=ax.transAxes,
+            color=ln.get_color(),
+            va="center",
+            ha="left",
+            fontsize=FONT_SIZE,
+            clip_on=False,
+        )
+        for k, ln in enumerate(lines)
+    ]

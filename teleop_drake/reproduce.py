@@ -30,8 +30,14 @@ from .atomic_io import exclusive_lock, write_text_atomic
 from .claims import STATUSES, Claim, ExperimentRecord, Ledger, read_ledger, write_ledger
 from .montecarlo_pool import finish_background, pool_workers, run_in_background
 
-__all__ = ["ExperimentOutput", "FigureWriter", "experiment_main", "run_experiments", "to_jsonable",
-           "write_report"]
+__all__ = [
+    "ExperimentOutput",
+    "FigureWriter",
+    "experiment_main",
+    "run_experiments",
+    "to_jsonable",
+    "write_report",
+]
 
 
 @dataclass
@@ -54,7 +60,7 @@ class ExperimentOutput:
     results: dict = field(default_factory=dict)
 
 
-_FORMATS = ("png", "pdf")   # FigureWriter's default formats (PNG only in quick runs)
+_FORMATS = ("png", "pdf")  # FigureWriter's default formats (PNG only in quick runs)
 
 
 @contextlib.contextmanager
@@ -98,7 +104,9 @@ class FigureWriter:
 
         formats = tuple(_FORMATS if formats is None else formats)
         if not formats or formats[0] != "png" or len(set(formats)) != len(formats):
-            raise ValueError(f"formats must start with 'png' and not repeat; got {formats!r}")
+            raise ValueError(
+                f"formats must start with 'png' and not repeat; got {formats!r}"
+            )
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.dpi = plotting.PNG_DPI if dpi is None else dpi
@@ -138,10 +146,25 @@ class FigureWriter:
             # beside the experiment's own work, with the rcParams in force now.
             import matplotlib
 
-            queued = run_in_background(_render_pickled, (
-                pickle.dumps(fig, pickle.HIGHEST_PROTOCOL), paths, self.formats, self.dpi,
-                dict(matplotlib.rcParams))) if pool_workers() > 1 else False
-        except (pickle.PicklingError, TypeError, AttributeError):  # an unpicklable artist
+            queued = (
+                run_in_background(
+                    _render_pickled,
+                    (
+                        pickle.dumps(fig, pickle.HIGHEST_PROTOCOL),
+                        paths,
+                        self.formats,
+                        self.dpi,
+                        dict(matplotlib.rcParams),
+                    ),
+                )
+                if pool_workers() > 1
+                else False
+            )
+        except (
+            pickle.PicklingError,
+            TypeError,
+            AttributeError,
+        ):  # an unpicklable artist
             queued = False
         try:
             if not queued:
@@ -155,9 +178,12 @@ class FigureWriter:
 def _render(fig, paths, formats, dpi):
     """Write ``fig`` to ``paths`` (one per format), with no timestamps in the files, so that
     reruns write identical vector copies."""
-    metadata = {"png": {"Software": None}, "pdf": {"CreationDate": None, "Producer": None},
-                "svg": {"Date": None, "Creator": None}}
-    for path, ext in zip(paths, formats):
+    metadata = {
+        "png": {"Software": None},
+        "pdf": {"CreationDate": None, "Producer": None},
+        "svg": {"Date": None, "Creator": None},
+    }
+    for path, ext in zip(paths, formats, strict=False):
         fig.savefig(path, dpi=dpi, bbox_inches="tight", metadata=metadata.get(ext))
 
 
@@ -201,8 +227,10 @@ def experiment_main(reproduce, description, default_out, argv=None):
     res = reproduce(out, quick=args.quick, progress=print)
     width = max((len(c.id) for c in res.claims), default=10) + 2
     for c in res.claims:
-        print(f"{c.id:{width}s} {c.status:28s} thesis {c.thesis_value!s:>8} "
-              f"computed {c.value:.6g} {c.unit}")
+        print(
+            f"{c.id:{width}s} {c.status:28s} thesis {c.thesis_value!s:>8} "
+            f"computed {c.value:.6g} {c.unit}"
+        )
 
 
 def to_jsonable(obj):
@@ -220,7 +248,9 @@ def to_jsonable(obj):
         return [to_jsonable(float(obj.real)), to_jsonable(float(obj.imag))]
     if isinstance(obj, (np.floating, float)):
         x = float(obj)
-        return x if math.isfinite(x) else ("inf" if x > 0 else "-inf" if x < 0 else "nan")
+        return (
+            x if math.isfinite(x) else ("inf" if x > 0 else "-inf" if x < 0 else "nan")
+        )
     if isinstance(obj, (np.integer,)):
         return int(obj)
     if isinstance(obj, (np.bool_,)):
@@ -248,7 +278,9 @@ def _fmt(x):
 # links to anchors, [text](#anchor); headings carry GitHub's anchor names.
 
 _NUMBER = r"(?:[A-Z]|\d+)\.\d+(?:\([a-z]\))?"
-_FIGURE_CITATION = re.compile(rf"\b[Ff]igs?\.\s*({_NUMBER}(?:\s*(?:[–-]|,|and|vs\.?)\s*{_NUMBER})*)")
+_FIGURE_CITATION = re.compile(
+    rf"\b[Ff]igs?\.\s*({_NUMBER}(?:\s*(?:[–-]|,|and|vs\.?)\s*{_NUMBER})*)"
+)
 _FIGURE_FILE = re.compile(r"fig([A-Z]|\d+)_(\d+)(?:_(\d+)(?![^_.]))?")
 
 
@@ -278,8 +310,18 @@ def _figure_numbers(path):
 
 def _claims_table(claims):
     header = ["claim", "source", "thesis", "computed", "unit", "tolerance", "status"]
-    rows = [[f"`{c.id}`", c.source, _fmt(c.thesis_value), _fmt(c.value), c.unit,
-             _fmt(c.tolerance), f"**{c.status}**"] for c in claims]
+    rows = [
+        [
+            f"`{c.id}`",
+            c.source,
+            _fmt(c.thesis_value),
+            _fmt(c.value),
+            c.unit,
+            _fmt(c.tolerance),
+            f"**{c.status}**",
+        ]
+        for c in claims
+    ]
     return ("table", header, rows)
 
 
@@ -289,56 +331,106 @@ def _status_counts(claims):
 
 def _report_blocks(ledger):
     by_id = {c.id: c for c in ledger.claims}
-    owned = {n: [by_id[i] for i in r.claim_ids if i in by_id] for n, r in ledger.experiments.items()}
+    owned = {
+        n: [by_id[i] for i in r.claim_ids if i in by_id]
+        for n, r in ledger.experiments.items()
+    }
     stale = set(ledger.stale())
     run = ledger.run
     state = "complete" if ledger.complete else "incomplete"
-    headline = (f"Ledger **{state}**: last run {run.get('state', '?')} "
-                f"(started {run.get('started', '?')}, experiments "
-                f"{', '.join(run.get('requested', [])) or 'none'}"
-                f"{', quick grids' if run.get('quick') else ''}), "
-                f"package version {run.get('package_version', '?')}.")
-    blocks = [("heading", 1, "teleop-drake: thesis reproduction report", "top"),
-              ("text", headline)]
+    headline = (
+        f"Ledger **{state}**: last run {run.get('state', '?')} "
+        f"(started {run.get('started', '?')}, experiments "
+        f"{', '.join(run.get('requested', [])) or 'none'}"
+        f"{', quick grids' if run.get('quick') else ''}), "
+        f"package version {run.get('package_version', '?')}."
+    )
+    blocks = [
+        ("heading", 1, "teleop-drake: thesis reproduction report", "top"),
+        ("text", headline),
+    ]
     missing = [n for n in ledger.registered if n not in ledger.experiments]
     problems = [n for n, r in ledger.experiments.items() if r.status != "ok"]
     if problems:
-        blocks.append(("text", "**Not ok:** " + "; ".join(
-            f"`{n}` {ledger.experiments[n].status}"
-            + (f" ({ledger.experiments[n].error})" if ledger.experiments[n].error else "")
-            for n in problems) + "."))
+        blocks.append(
+            (
+                "text",
+                "**Not ok:** "
+                + "; ".join(
+                    f"`{n}` {ledger.experiments[n].status}"
+                    + (
+                        f" ({ledger.experiments[n].error})"
+                        if ledger.experiments[n].error
+                        else ""
+                    )
+                    for n in problems
+                )
+                + ".",
+            )
+        )
     if stale:
-        blocks.append(("text", "**Stale** (kept from an earlier run, not re-run by the last "
-                               "one): " + ", ".join(
-                                   f"`{n}` (run {ledger.experiments[n].started}, version "
-                                   f"{ledger.experiments[n].package_version})"
-                                   for n in ledger.experiments if n in stale) + "."))
+        blocks.append(
+            (
+                "text",
+                "**Stale** (kept from an earlier run, not re-run by the last "
+                "one): "
+                + ", ".join(
+                    f"`{n}` (run {ledger.experiments[n].started}, version "
+                    f"{ledger.experiments[n].package_version})"
+                    for n in ledger.experiments
+                    if n in stale
+                )
+                + ".",
+            )
+        )
     if missing:
-        blocks.append(("text", "**Never run:** " + ", ".join(f"`{n}`" for n in missing) + "."))
+        blocks.append(
+            ("text", "**Never run:** " + ", ".join(f"`{n}`" for n in missing) + ".")
+        )
     rows, totals, seconds = [], [0] * len(STATUSES), 0.0
     for name, rec in ledger.experiments.items():
         counts = _status_counts(owned[name])
         totals = [a + b for a, b in zip(totals, counts, strict=True)]
         seconds += rec.seconds if math.isfinite(rec.seconds) else 0.0
         label = rec.status + (", stale" if name in stale else "")
-        rows.append([f"[`{name}`](#experiment-{name})", f"**{label}**" if label != "ok" else label,
-                     rec.started[:19].replace("T", " ") + (" (quick)" if rec.quick else ""),
-                     *map(str, counts), f"{rec.seconds:.1f}" if math.isfinite(rec.seconds) else "–"])
+        rows.append(
+            [
+                f"[`{name}`](#experiment-{name})",
+                f"**{label}**" if label != "ok" else label,
+                rec.started[:19].replace("T", " ") + (" (quick)" if rec.quick else ""),
+                *map(str, counts),
+                f"{rec.seconds:.1f}" if math.isfinite(rec.seconds) else "–",
+            ]
+        )
     rows.append(["all", "", "", *map(str, totals), f"{seconds:.1f}"])
-    blocks += [("heading", 2, "Summary", "summary"),
-               ("table", ["experiment", "state", "started (UTC)", *STATUSES, "time (s)"], rows)]
+    blocks += [
+        ("heading", 2, "Summary", "summary"),
+        (
+            "table",
+            ["experiment", "state", "started (UTC)", *STATUSES, "time (s)"],
+            rows,
+        ),
+    ]
     for name, rec in ledger.experiments.items():
         blocks.append(("heading", 2, f"Experiment {name}", f"experiment-{name}"))
-        when = (f"Run {rec.started} ({rec.seconds:.1f} s, "
-                f"{'quick grids' if rec.quick else 'full grids'}, version {rec.package_version})"
-                if math.isfinite(rec.seconds) else f"Started {rec.started}")
+        when = (
+            f"Run {rec.started} ({rec.seconds:.1f} s, "
+            f"{'quick grids' if rec.quick else 'full grids'}, version {rec.package_version})"
+            if math.isfinite(rec.seconds)
+            else f"Started {rec.started}"
+        )
         if name in stale:
             when += "; **stale**: not re-run by the last run"
         blocks.append(("text", when + "."))
         if rec.status != "ok":
-            blocks.append(("text", f"**{rec.status.capitalize()}**"
-                                   + (f": `{rec.error}`" if rec.error else "")
-                                   + "; this experiment has no claims in the ledger."))
+            blocks.append(
+                (
+                    "text",
+                    f"**{rec.status.capitalize()}**"
+                    + (f": `{rec.error}`" if rec.error else "")
+                    + "; this experiment has no claims in the ledger.",
+                )
+            )
             if rec.traceback:
                 blocks.append(("code", "Traceback", rec.traceback))
             continue
@@ -346,8 +438,14 @@ def _report_blocks(ledger):
         placed = {}
         for c in claims:
             cited = _cited_figures(c.source)
-            home = next((i for i, f in enumerate(rec.figures)
-                         if _figure_numbers(f["path"]) & cited), None)
+            home = next(
+                (
+                    i
+                    for i, f in enumerate(rec.figures)
+                    if _figure_numbers(f["path"]) & cited
+                ),
+                None,
+            )
             placed.setdefault(home, []).append(c)
         if None in placed:
             blocks.append(_claims_table(placed[None]))
@@ -356,8 +454,13 @@ def _report_blocks(ledger):
             if i in placed:
                 blocks.append(_claims_table(placed[i]))
         if claims:
-            blocks.append(("details", f"Notes on the {len(claims)} {name} claims",
-                           [(f"`{c.id}`", c.note) for c in claims]))
+            blocks.append(
+                (
+                    "details",
+                    f"Notes on the {len(claims)} {name} claims",
+                    [(f"`{c.id}`", c.note) for c in claims],
+                )
+            )
     return blocks
 
 
@@ -377,11 +480,18 @@ def _markdown(blocks):
             header, rows = args
             lines.append("| " + " | ".join(header) + " |")
             lines.append("|" + "---|" * len(header))
-            lines += ["| " + " | ".join(_md_cell(c) for c in row) + " |" for row in rows]
+            lines += [
+                "| " + " | ".join(_md_cell(c) for c in row) + " |" for row in rows
+            ]
             lines.append("")
         elif kind == "figure":
             path, caption = args
-            lines += [f"![{_md_cell(caption)}]({Path(path).as_posix()})", "", f"*{caption}*", ""]
+            lines += [
+                f"![{_md_cell(caption)}]({Path(path).as_posix()})",
+                "",
+                f"*{caption}*",
+                "",
+            ]
         elif kind == "details":
             summary, items = args
             lines += [f"<details><summary>{summary}</summary>", ""]
@@ -389,8 +499,16 @@ def _markdown(blocks):
             lines += ["", "</details>", ""]
         elif kind == "code":
             summary, text = args
-            lines += [f"<details><summary>{summary}</summary>", "", "```", text.rstrip(), "```",
-                      "", "</details>", ""]
+            lines += [
+                f"<details><summary>{summary}</summary>",
+                "",
+                "```",
+                text.rstrip(),
+                "```",
+                "",
+                "</details>",
+                "",
+            ]
     return "\n".join(lines)
 
 
@@ -401,29 +519,50 @@ def _inline_html(text):
     return re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text)
 
 
-_MIME = {".png": "image/png", ".svg": "image/svg+xml", ".jpg": "image/jpeg", ".pdf": None}
-_CSS = ("body{font-family:sans-serif;max-width:70em;margin:auto;padding:1em;line-height:1.4}"
-        "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #bbb;"
-        "padding:.2em .5em;vertical-align:top}th{background:#eee}img{max-width:100%}"
-        "figure{margin:1em 0}figcaption{font-style:italic}pre{background:#f6f6f6;"
-        "padding:.5em;overflow-x:auto}")
+_MIME = {
+    ".png": "image/png",
+    ".svg": "image/svg+xml",
+    ".jpg": "image/jpeg",
+    ".pdf": None,
+}
+_CSS = (
+    "body{font-family:sans-serif;max-width:70em;margin:auto;padding:1em;line-height:1.4}"
+    "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #bbb;"
+    "padding:.2em .5em;vertical-align:top}th{background:#eee}img{max-width:100%}"
+    "figure{margin:1em 0}figcaption{font-style:italic}pre{background:#f6f6f6;"
+    "padding:.5em;overflow-x:auto}"
+)
 
 
 def _html(blocks, out_dir, title):
-    parts = [(f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-              f"</title><style>{_CSS}</style></head><body>")]
+    parts = [
+        (
+            f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+            f"</title><style>{_CSS}</style></head><body>"
+        )
+    ]
     for kind, *args in blocks:
         if kind == "heading":
             level, text, anchor = args
-            parts.append(f"<h{level} id='{html.escape(anchor)}'>{_inline_html(text)}</h{level}>")
+            parts.append(
+                f"<h{level} id='{html.escape(anchor)}'>{_inline_html(text)}</h{level}>"
+            )
         elif kind == "text":
             parts.append(f"<p>{_inline_html(args[0])}</p>")
         elif kind == "table":
             header, rows = args
-            parts.append("<table><tr>" + "".join(f"<th>{_inline_html(h)}</th>" for h in header)
-                         + "</tr>" + "".join("<tr>" + "".join(f"<td>{_inline_html(c)}</td>"
-                                                              for c in row) + "</tr>"
-                                             for row in rows) + "</table>")
+            parts.append(
+                "<table><tr>"
+                + "".join(f"<th>{_inline_html(h)}</th>" for h in header)
+                + "</tr>"
+                + "".join(
+                    "<tr>"
+                    + "".join(f"<td>{_inline_html(c)}</td>" for c in row)
+                    + "</tr>"
+                    for row in rows
+                )
+                + "</table>"
+            )
         elif kind == "figure":
             path, caption = args
             file = out_dir / path
@@ -433,16 +572,25 @@ def _html(blocks, out_dir, title):
                 image = f"<img src='data:{mime};base64,{data}' alt='{html.escape(caption)}'>"
             else:
                 image = f"<p>(figure file {html.escape(str(path))} is missing)</p>"
-            parts.append(f"<figure>{image}<figcaption>{_inline_html(caption)}</figcaption></figure>")
+            parts.append(
+                f"<figure>{image}<figcaption>{_inline_html(caption)}</figcaption></figure>"
+            )
         elif kind == "details":
             summary, items = args
-            parts.append(f"<details><summary>{_inline_html(summary)}</summary><ul>"
-                         + "".join(f"<li>{_inline_html(label)}: {_inline_html(text)}</li>"
-                                   for label, text in items) + "</ul></details>")
+            parts.append(
+                f"<details><summary>{_inline_html(summary)}</summary><ul>"
+                + "".join(
+                    f"<li>{_inline_html(label)}: {_inline_html(text)}</li>"
+                    for label, text in items
+                )
+                + "</ul></details>"
+            )
         elif kind == "code":
             summary, text = args
-            parts.append(f"<details><summary>{_inline_html(summary)}</summary>"
-                         f"<pre>{html.escape(text)}</pre></details>")
+            parts.append(
+                f"<details><summary>{_inline_html(summary)}</summary>"
+                f"<pre>{html.escape(text)}</pre></details>"
+            )
     parts.append("</body></html>\n")
     return "\n".join(parts)
 
@@ -483,7 +631,9 @@ def _relative(path, out_dir):
 
 def _check_claims(name, claims, ledger):
     """Raise if ``claims`` holds a non-Claim or an id repeated or owned by another experiment."""
-    owners = {i: n for n, r in ledger.experiments.items() if n != name for i in r.claim_ids}
+    owners = {
+        i: n for n, r in ledger.experiments.items() if n != name for i in r.claim_ids
+    }
     seen = set()
     for c in claims:
         if not isinstance(c, Claim):
@@ -491,8 +641,10 @@ def _check_claims(name, claims, ledger):
         if c.id in seen:
             raise ValueError(f"{name} returned the claim id {c.id!r} twice")
         if c.id in owners:
-            raise ValueError(f"{name} returned the claim id {c.id!r}, which belongs to "
-                             f"experiment {owners[c.id]!r}")
+            raise ValueError(
+                f"{name} returned the claim id {c.id!r}, which belongs to "
+                f"experiment {owners[c.id]!r}"
+            )
         seen.add(c.id)
 
 
@@ -502,7 +654,9 @@ def _save(ledger, registry, out_dir, claims=None):
     order = [n for n in registry if n in ledger.experiments]
     order += [n for n in ledger.experiments if n not in registry]
     ledger.experiments = {n: ledger.experiments[n] for n in order}
-    ledger.claims = [by_id[i] for n in order for i in ledger.experiments[n].claim_ids if i in by_id]
+    ledger.claims = [
+        by_id[i] for n in order for i in ledger.experiments[n].claim_ids if i in by_id
+    ]
     write_ledger(ledger, out_dir / "claims.json")
     write_report(out_dir, ledger)
 
@@ -522,17 +676,31 @@ def _execute(task):
     try:
         module = importlib.import_module(module_name)
         with _default_formats(("png",) if quick else ("png", "pdf")):
-            out = module.reproduce(exp_dir, quick=quick, progress=_Prefixed(log, prefix))
-        finish_background()   # the figures the pool renders
-        results = {"experiment": name, "quick": quick, "seconds": time.perf_counter() - t0,
-                   "claims": [asdict(c) for c in out.claims], **out.results}
-        write_text_atomic(exp_dir / "results.json",
-                          json.dumps(to_jsonable(results), indent=2, ensure_ascii=False) + "\n")
-        out.results = {}   # written; not sent back
+            out = module.reproduce(
+                exp_dir, quick=quick, progress=_Prefixed(log, prefix)
+            )
+        finish_background()  # the figures the pool renders
+        results = {
+            "experiment": name,
+            "quick": quick,
+            "seconds": time.perf_counter() - t0,
+            "claims": [asdict(c) for c in out.claims],
+            **out.results,
+        }
+        write_text_atomic(
+            exp_dir / "results.json",
+            json.dumps(to_jsonable(results), indent=2, ensure_ascii=False) + "\n",
+        )
+        out.results = {}  # written; not sent back
     except Exception as exc:  # noqa: BLE001 -- a failed experiment is reported, the others run
         finish_background(raise_errors=False)
-        return (None, time.perf_counter() - t0, time.process_time() - c0,
-                f"{type(exc).__name__}: {exc}".splitlines()[0], traceback.format_exc())
+        return (
+            None,
+            time.perf_counter() - t0,
+            time.process_time() - c0,
+            f"{type(exc).__name__}: {exc}".splitlines()[0],
+            traceback.format_exc(),
+        )
     return out, time.perf_counter() - t0, time.process_time() - c0, "", ""
 
 
@@ -548,8 +716,9 @@ class _Prefixed:
 
 
 def _start_record(name, ledger, registry, out_dir, quick):
-    ledger.experiments[name] = ExperimentRecord("running", _now(), quick=quick,
-                                                package_version=__version__)
+    ledger.experiments[name] = ExperimentRecord(
+        "running", _now(), quick=quick, package_version=__version__
+    )
     _save(ledger, registry, out_dir)
 
 
@@ -561,8 +730,11 @@ def _finish_record(name, outcome, ledger, registry, out_dir, *, log, prefix):
         try:
             _check_claims(name, out.claims, ledger)
         except (TypeError, ValueError) as exc:
-            out, error, trace = None, f"{type(exc).__name__}: {exc}".splitlines()[0], \
-                traceback.format_exc()
+            out, error, trace = (
+                None,
+                f"{type(exc).__name__}: {exc}".splitlines()[0],
+                traceback.format_exc(),
+            )
     rec.finished, rec.seconds = _now(), seconds
     if out is None:
         rec.status, rec.error, rec.traceback = "failed", error, trace
@@ -571,21 +743,33 @@ def _finish_record(name, outcome, ledger, registry, out_dir, *, log, prefix):
         return None
     rec.status = "ok"
     rec.claim_ids = [c.id for c in out.claims]
-    rec.figures = [{"path": _relative(p, out_dir), "caption": str(c)} for p, c in out.figures]
-    _save(ledger, registry, out_dir, {**{c.id: c for c in ledger.claims},
-                                      **{c.id: c for c in out.claims}})
+    rec.figures = [
+        {"path": _relative(p, out_dir), "caption": str(c)} for p, c in out.figures
+    ]
+    _save(
+        ledger,
+        registry,
+        out_dir,
+        {**{c.id: c for c in ledger.claims}, **{c.id: c for c in out.claims}},
+    )
     summary = ", ".join(f"{c.id.split('.', 1)[-1]}={c.status}" for c in out.claims)
-    log(f"{prefix}: done in {seconds:.1f} s ({cpu:.1f} s CPU in its process); "
-        f"{len(out.figures)} figures; {summary}")
+    log(
+        f"{prefix}: done in {seconds:.1f} s ({cpu:.1f} s CPU in its process); "
+        f"{len(out.figures)} figures; {summary}"
+    )
     return out.claims
 
 
 def _longest_first(names, ledger):
     """``names`` by the run time their earlier ledger records give, longest first
     (unrecorded ones first, in the given order), so that the workers finish together."""
+
     def seconds(name):
         rec = ledger.experiments.get(name)
-        return rec.seconds if rec is not None and math.isfinite(rec.seconds) else math.inf
+        return (
+            rec.seconds if rec is not None and math.isfinite(rec.seconds) else math.inf
+        )
+
     return sorted(names, key=lambda n: -seconds(n))
 
 
@@ -643,39 +827,75 @@ def run_experiments(registry, names, out_dir, *, quick=False, log=print, jobs=1)
     names = list(dict.fromkeys(names))
     unknown = [n for n in names if n not in registry]
     if unknown:
-        raise ValueError(f"unknown experiment(s) {unknown}; registered: {sorted(registry)}")
+        raise ValueError(
+            f"unknown experiment(s) {unknown}; registered: {sorted(registry)}"
+        )
     if not isinstance(jobs, int) or isinstance(jobs, bool) or jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1; got {jobs!r}")
     out_dir.mkdir(parents=True, exist_ok=True)
     with exclusive_lock(out_dir / ".reproduce.lock", f"output folder {out_dir}"):
         ledger = read_ledger(out_dir / "claims.json") or Ledger(list(registry), {})
         ledger.registered = list(registry)
-        ledger.run = {"started": _now(), "finished": "", "state": "running",
-                      "requested": names, "quick": quick, "package_version": __version__}
+        ledger.run = {
+            "started": _now(),
+            "finished": "",
+            "state": "running",
+            "requested": names,
+            "quick": quick,
+            "package_version": __version__,
+        }
         prefixes = {n: f"[{i}/{len(names)}] {n}" for i, n in enumerate(names, 1)}
         outs = {}
         try:
             if jobs == 1:
                 for name in names:
                     _start_record(name, ledger, registry, out_dir, quick)
-                    outcome = _execute((name, registry[name], out_dir / name, quick,
-                                        prefixes[name], log))
-                    outs[name] = _finish_record(name, outcome, ledger, registry, out_dir,
-                                                log=log, prefix=prefixes[name])
+                    outcome = _execute(
+                        (
+                            name,
+                            registry[name],
+                            out_dir / name,
+                            quick,
+                            prefixes[name],
+                            log,
+                        )
+                    )
+                    outs[name] = _finish_record(
+                        name,
+                        outcome,
+                        ledger,
+                        registry,
+                        out_dir,
+                        log=log,
+                        prefix=prefixes[name],
+                    )
             else:
-                _run_pooled(_longest_first(names, ledger), registry, ledger, out_dir, outs,
-                            quick=quick, log=log, jobs=jobs, prefixes=prefixes)
+                _run_pooled(
+                    _longest_first(names, ledger),
+                    registry,
+                    ledger,
+                    out_dir,
+                    outs,
+                    quick=quick,
+                    log=log,
+                    jobs=jobs,
+                    prefixes=prefixes,
+                )
         except KeyboardInterrupt:
             for rec in ledger.experiments.values():
                 if rec.status == "running":
                     rec.status, rec.finished = "interrupted", _now()
             ledger.run.update(state="interrupted", finished=_now())
             _save(ledger, registry, out_dir)
-            log(f"interrupted: {out_dir / 'claims.json'} records the experiments finished so far")
+            log(
+                f"interrupted: {out_dir / 'claims.json'} records the experiments finished so far"
+            )
             raise
         ledger.run.update(state="finished", finished=_now())
         _save(ledger, registry, out_dir)
-    log(f"wrote {out_dir / 'claims.json'}, {out_dir / 'report.md'} and {out_dir / 'report.html'}")
+    log(
+        f"wrote {out_dir / 'claims.json'}, {out_dir / 'report.md'} and {out_dir / 'report.html'}"
+    )
     claims = [c for n in names if outs[n] is not None for c in outs[n]]
     return claims, [n for n in names if outs[n] is None]
 
@@ -684,7 +904,7 @@ def _run_pooled(order, registry, ledger, out_dir, outs, *, quick, log, jobs, pre
     """Run the experiments ``order`` on one pool of ``jobs`` workers into ``outs``."""
     from .montecarlo_pool import TaskPool, pool_log
 
-    for name in order:   # the workers fork with the experiments (and pydrake) imported
+    for name in order:  # the workers fork with the experiments (and pydrake) imported
         importlib.import_module(registry[name])
     tasks = [(n, registry[n], out_dir / n, quick, prefixes[n], pool_log) for n in order]
 
@@ -693,8 +913,9 @@ def _run_pooled(order, registry, ledger, out_dir, outs, *, quick, log, jobs, pre
 
     def finished(k, outcome):
         name = order[k]
-        outs[name] = _finish_record(name, outcome, ledger, registry, out_dir, log=log,
-                                    prefix=prefixes[name])
+        outs[name] = _finish_record(
+            name, outcome, ledger, registry, out_dir, log=log, prefix=prefixes[name]
+        )
 
     with TaskPool(jobs, log=log) as pool:
         pool.map(_execute, tasks, on_start=started, on_done=finished)

@@ -85,8 +85,11 @@ class ScenarioError(ValueError):
 def shipped_scenarios():
     """``{name: path}`` of the scenario files shipped with the package."""
     root = resources.files("teleop_drake.scenarios")
-    return {p.name[:-5]: Path(str(p)) for p in sorted(root.iterdir(), key=lambda p: p.name)
-            if p.name.endswith(".yaml")}
+    return {
+        p.name[:-5]: Path(str(p))
+        for p in sorted(root.iterdir(), key=lambda p: p.name)
+        if p.name.endswith(".yaml")
+    }
 
 
 def _resolve(path):
@@ -96,7 +99,9 @@ def _resolve(path):
     shipped = shipped_scenarios()
     if str(path) in shipped:
         return shipped[str(path)]
-    raise ScenarioError(f"no scenario file {str(path)!r} (shipped: {', '.join(shipped)})")
+    raise ScenarioError(
+        f"no scenario file {str(path)!r} (shipped: {', '.join(shipped)})"
+    )
 
 
 def load_scenario(path=None, *, data=None):
@@ -153,8 +158,11 @@ _LOAD_ERRORS = (RuntimeError, ValueError, TypeError, KeyError, yaml.YAMLError)
 
 def _nested_schema(schema, value):
     """The dataclass a YAML mapping ``value`` is read into for a field of type ``schema``."""
-    options = typing.get_args(schema) if typing.get_origin(schema) in (
-        typing.Union, types.UnionType) else (schema,)
+    options = (
+        typing.get_args(schema)
+        if typing.get_origin(schema) in (typing.Union, types.UnionType)
+        else (schema,)
+    )
     options = [o for o in options if dataclasses.is_dataclass(o)]
     if isinstance(value, dict) and "_tag" in value:
         options = [o for o in options if "!" + o.__name__ == value["_tag"]]
@@ -191,7 +199,9 @@ def save_scenario(config, path=None):
     text = yaml_dump_typed(config)
     hints = typing.get_type_hints(type(config))
     for f in dataclasses.fields(config):
-        if getattr(config, f.name) is None and type(None) in typing.get_args(hints[f.name]):
+        if getattr(config, f.name) is None and type(None) in typing.get_args(
+            hints[f.name]
+        ):
             text += f"{f.name}: null\n"
     if path is not None:
         Path(path).write_text(text)
@@ -252,49 +262,70 @@ def analyze_scenario(config, settings=None):
     if isinstance(s.n_omega, bool) or not isinstance(s.n_omega, int) or s.n_omega < 16:
         raise ValueError(f"n_omega must be an integer ≥ 16; got {s.n_omega!r}")
     if config.architecture == WAVE_VARIABLE:
-        raise ValueError("architecture: the frequency-domain analysis needs a four-channel "
-                         f"controller, not {WAVE_VARIABLE!r}")
+        raise ValueError(
+            "architecture: the frequency-domain analysis needs a four-channel "
+            f"controller, not {WAVE_VARIABLE!r}"
+        )
     arch = four_channel_architecture(config)
     omega = np.geomspace(lo, hi, s.n_omega)
     tp = four_channel_network(omega, arch)
-    curves = {"omega": omega, "tp": tp, "mu_e": stability_mu(tp, "environment"),
-              "mu_h": stability_mu(tp, "operator"), "zin_min": zin_min(tp),
-              "zin_max": zin_max(tp), "z_width": z_width(tp)}
-    summary = {"architecture": arch.name, "delay": arch.delay,
-               "band_rad_s": [lo, hi], "n_omega": s.n_omega}
+    curves = {
+        "omega": omega,
+        "tp": tp,
+        "mu_e": stability_mu(tp, "environment"),
+        "mu_h": stability_mu(tp, "operator"),
+        "zin_min": zin_min(tp),
+        "zin_max": zin_max(tp),
+        "z_width": z_width(tp),
+    }
+    summary = {
+        "architecture": arch.name,
+        "delay": arch.delay,
+        "band_rad_s": [lo, hi],
+        "n_omega": s.n_omega,
+    }
     try:
         curves["eta"] = llewellyn_eta(tp)
         p_min = absolute_stability_damping(tp)
-        summary["eta"] = {**_minimum(omega, curves["eta"]),
-                          "absolutely_stable": bool(np.all(curves["eta"] >= 1.0))}
+        summary["eta"] = {
+            **_minimum(omega, curves["eta"]),
+            "absolutely_stable": bool(np.all(curves["eta"] >= 1.0)),
+        }
         summary["absolute_stability_operator_damping"] = _number(np.max(p_min))
-    except ValueError as err:   # a unilateral network (h12 h21 = 0)
+    except ValueError as err:  # a unilateral network (h12 h21 = 0)
         summary["eta"] = {"undefined": str(err)}
     summary["mu_e"] = _minimum(omega, curves["mu_e"])
     summary["mu_h"] = _minimum(omega, curves["mu_h"])
     env = config.environment
     damping = float(env.damping) if env.kind in ("linear", "kelvin_voigt") else 0.0
     summary["bias"] = {"environment_damping": damping}
-    for key, search in (("max_stiffness", lambda: max_stabilizing_stiffness(tp, (damping, damping))),
-                        ("min_damping", lambda: min_bias_damping(tp))):
+    for key, search in (
+        ("max_stiffness", lambda: max_stabilizing_stiffness(tp, (damping, damping))),
+        ("min_damping", lambda: min_bias_damping(tp)),
+    ):
         try:
             bound = search()
             summary["bias"][key] = _number(bound.value)
             summary["bias"][f"{key}_omega"] = _number(bound.omega_critical)
-        except ValueError as err:   # not BIAS even at the start of the search
+        except ValueError as err:  # not BIAS even at the start of the search
             summary["bias"][key] = f"none ({err})"
     width = np.abs(curves["z_width"])
-    summary["z_width"] = {"abs_min": _number(width.min()), "abs_max": _number(width.max()),
-                          "zin_min_abs_at_omega_min": _number(abs(curves["zin_min"][0])),
-                          "zin_max_abs_at_omega_min": _number(abs(curves["zin_max"][0]))}
+    summary["z_width"] = {
+        "abs_min": _number(width.min()),
+        "abs_max": _number(width.max()),
+        "zin_min_abs_at_omega_min": _number(abs(curves["zin_min"][0])),
+        "zin_max_abs_at_omega_min": _number(abs(curves["zin_max"][0])),
+    }
     if env.kind in ("linear", "kelvin_voigt") and (env.stiffness or env.damping):
         ze = env.damping + env.stiffness / (1j * omega)
         curves["transparency"] = transparency_ratio(tp, ze)
         band = omega <= s.transparency_band
         err = np.abs(20 * np.log10(np.abs(curves["transparency"][band])))
-        summary["transparency"] = {"environment": {"stiffness": env.stiffness, "damping": damping},
-                                   "max_abs_db_error_in_band": _number(err.max()),
-                                   "band_rad_s": _number(s.transparency_band)}
+        summary["transparency"] = {
+            "environment": {"stiffness": env.stiffness, "damping": damping},
+            "max_abs_db_error_in_band": _number(err.max()),
+            "band_rad_s": _number(s.transparency_band),
+        }
     return summary, curves
 
 
@@ -321,8 +352,11 @@ def plot_analysis(curves, fig=None):
     smith_chart(ax[0, 1])
     plot_stability_circles(ax[0, 1], tp, every=max(1, tp.n_freq // 40))
     ax[0, 1].set_title("environment-side stability circles")
-    for key, label in (("zin_min", "Zin,min (free)"), ("zin_max", "Zin,max (rigid)"),
-                       ("z_width", "Z-width")):
+    for key, label in (
+        ("zin_min", "Zin,min (free)"),
+        ("zin_max", "Zin,max (rigid)"),
+        ("z_width", "Z-width"),
+    ):
         ax[1, 0].loglog(f, np.abs(curves[key]), label=label)
     ax[1, 0].set(xlabel="f (Hz)", ylabel="|Z| (N·s/m)", title="transmitted impedance")
     ax[1, 0].legend(fontsize="small")
@@ -330,8 +364,14 @@ def plot_analysis(curves, fig=None):
         ax[1, 1].semilogx(f, 20 * np.log10(np.abs(curves["transparency"])))
         ax[1, 1].set(xlabel="f (Hz)", ylabel="|Zin/Ze| (dB)", title="transparency")
     else:
-        ax[1, 1].text(0.5, 0.5, "no linear environment:\nno transparency curve",
-                      ha="center", va="center", transform=ax[1, 1].transAxes)
+        ax[1, 1].text(
+            0.5,
+            0.5,
+            "no linear environment:\nno transparency curve",
+            ha="center",
+            va="center",
+            transform=ax[1, 1].transAxes,
+        )
         ax[1, 1].set_axis_off()
     fig.tight_layout()
     return fig

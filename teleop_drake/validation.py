@@ -24,8 +24,12 @@ def check_real(name, value, *, low=None, strict=False, unit=""):
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number ({unit}); got {value!r}") from None
+        raise ValueError(
+            f"{name} must be a real number ({unit}); got {value!r}"
+        ) from None
     if not math.isfinite(v) or (low is not None and (v < low or (strict and v == low))):
-        rng = "" if low is None else (f" and > {low:g}" if strict else f" and ≥ {low:g}")
+        rng = (
+            "" if low is None else (f" and > {low:g}" if strict else f" and ≥ {low:g}")
+        )
         raise ValueError(f"{name} must be finite{rng} ({unit}); got {value!r}")
     return v

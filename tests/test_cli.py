@@ -20,7 +20,7 @@ def test_reproduce_quick_writes_ledger_and_report(tmp_path, capsys):
         assert f"`{c['id']}`" in report
     results = json.loads((tmp_path / "ch3" / "results.json").read_text())
     assert results["experiment"] == "ch3" and results["quick"] is True
-    assert "[1/1] ch3: done" in capsys.readouterr().out   # progress is shown
+    assert "[1/1] ch3: done" in capsys.readouterr().out  # progress is shown
 
 
 def test_unknown_experiment_is_rejected(capsys):
@@ -33,17 +33,21 @@ def test_unknown_experiment_is_rejected(capsys):
 def test_failing_experiment_is_reported_and_others_run(tmp_path):
     from teleop_drake.reproduce import run_experiments
 
-    registry = {"bad": "teleop_drake.no_such_module",
-                "ch3": "teleop_drake.experiments.ch3_stability_tunnel"}
+    registry = {
+        "bad": "teleop_drake.no_such_module",
+        "ch3": "teleop_drake.experiments.ch3_stability_tunnel",
+    }
     logs = []
-    claims, failures = run_experiments(registry, ["bad", "ch3"], tmp_path, quick=True,
-                                       log=logs.append)
+    claims, failures = run_experiments(
+        registry, ["bad", "ch3"], tmp_path, quick=True, log=logs.append
+    )
     assert failures == ["bad"]
     assert claims and all(c.id.startswith("ch3.") for c in claims)
     assert "Failed" in (tmp_path / "report.md").read_text()
 
 
 # --- path errors: one line on stderr, exit code 2, no traceback --------------
+
 
 def _unwritable_folder(tmp_path):
     """A folder this process cannot create files in (root ignores permissions,
@@ -63,19 +67,31 @@ def _one_line_error(capsys, command):
     return err
 
 
-MC = ["montecarlo", "teleop_drake.montecarlo_examples:HAPTIC_WALL_EIGENVALUE",
-      "--samples", "3", "--seed", "0", "--workers", "1", "--quiet"]
+MC = [
+    "montecarlo",
+    "teleop_drake.montecarlo_examples:HAPTIC_WALL_EIGENVALUE",
+    "--samples",
+    "3",
+    "--seed",
+    "0",
+    "--workers",
+    "1",
+    "--quiet",
+]
 
 
-@pytest.mark.parametrize("case", ["under a file", "deeper under a file", "unwritable folder",
-                                  "a folder"])
+@pytest.mark.parametrize(
+    "case", ["under a file", "deeper under a file", "unwritable folder", "a folder"]
+)
 def test_montecarlo_path_errors_are_one_line(tmp_path, capsys, monkeypatch, case):
-    monkeypatch.setattr(sys, "path", list(sys.path))   # montecarlo adds the cwd
+    monkeypatch.setattr(sys, "path", list(sys.path))  # montecarlo adds the cwd
     (tmp_path / "afile").write_text("")
-    out = {"under a file": tmp_path / "afile" / "r.jsonl",
-           "deeper under a file": tmp_path / "afile" / "sub" / "r.jsonl",
-           "unwritable folder": _unwritable_folder(tmp_path) / "sub" / "r.jsonl",
-           "a folder": tmp_path}[case]
+    out = {
+        "under a file": tmp_path / "afile" / "r.jsonl",
+        "deeper under a file": tmp_path / "afile" / "sub" / "r.jsonl",
+        "unwritable folder": _unwritable_folder(tmp_path) / "sub" / "r.jsonl",
+        "a folder": tmp_path,
+    }[case]
     assert main([*MC, "--out", str(out)]) == 2
     err = _one_line_error(capsys, "montecarlo")
     assert f"cannot write {out}" in err
@@ -83,19 +99,36 @@ def test_montecarlo_path_errors_are_one_line(tmp_path, capsys, monkeypatch, case
         assert f"{tmp_path / 'afile'} is a file, not a folder" in err
 
 
-@pytest.mark.parametrize("case", ["no extension", "unknown extension", "under a file",
-                                  "unwritable folder", "negative depth", "no Graphviz"])
+@pytest.mark.parametrize(
+    "case",
+    [
+        "no extension",
+        "unknown extension",
+        "under a file",
+        "unwritable folder",
+        "negative depth",
+        "no Graphviz",
+    ],
+)
 def test_graph_path_errors_are_one_line(tmp_path, capsys, monkeypatch, case):
     (tmp_path / "afile").write_text("")
     out, extra, expected = {
         "no extension": (tmp_path / "graph", [], "must end in .dot"),
         "unknown extension": (tmp_path / "graph.txt", [], "must end in .dot"),
         "under a file": (tmp_path / "afile" / "g.dot", [], "is a file, not a folder"),
-        "unwritable folder": (_unwritable_folder(tmp_path) / "g.dot", [], "cannot write"),
-        "negative depth": (tmp_path / "g.dot", ["--max-depth", "-1"], "--max-depth must be"),
+        "unwritable folder": (
+            _unwritable_folder(tmp_path) / "g.dot",
+            [],
+            "cannot write",
+        ),
+        "negative depth": (
+            tmp_path / "g.dot",
+            ["--max-depth", "-1"],
+            "--max-depth must be",
+        ),
         "no Graphviz": (tmp_path / "g.svg", [], "needs Graphviz"),
     }[case]
     if case == "no Graphviz":
-        monkeypatch.setenv("PATH", str(tmp_path))   # a PATH without `dot`
+        monkeypatch.setenv("PATH", str(tmp_path))  # a PATH without `dot`
     assert main(["graph", "teleoperation_free", "--out", str(out), *extra]) == 2
     assert expected in _one_line_error(capsys, "graph")

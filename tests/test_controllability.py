@@ -9,7 +9,6 @@ closed forms and ``FirstOrderTaylorApproximation``; the rigid needle's
 ``Ψ`` (8.13) exactly; and the §8.7.2 study.
 """
 
-
 import numpy as np
 import pytest
 from pydrake.symbolic import Variable, cos, sin

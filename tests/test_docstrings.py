@@ -99,7 +99,9 @@ def public_objects():
             yield f"{name}.{attr}", getattr(mod, attr)
 
 
-@pytest.mark.parametrize("qualname, obj", [pytest.param(q, o, id=q) for q, o in public_objects()])
+@pytest.mark.parametrize(
+    "qualname, obj", [pytest.param(q, o, id=q) for q, o in public_objects()]
+)
 def test_documented(qualname, obj):
     doc = inspect.getdoc(obj)
     assert doc and len(doc) > 20, f"{qualname} lacks a docstring"
@@ -110,6 +112,8 @@ def test_documented(qualname, obj):
         params = inspect.signature(target).parameters
     except (TypeError, ValueError):
         return
-    class_doc = doc + (inspect.getdoc(obj.__init__) or "" if inspect.isclass(obj) else "")
+    class_doc = doc + (
+        inspect.getdoc(obj.__init__) or "" if inspect.isclass(obj) else ""
+    )
     missing = [p for p in params if p not in UNIFORM and p not in class_doc]
     assert not missing, f"{qualname}: parameters {missing} are not described"

@@ -34,8 +34,14 @@ def test_page_widths_and_heights():
     assert plotting.figsize(2, height=2.0) == (7.16, 2.0)
 
 
-@pytest.mark.parametrize("kw, match", [({"columns": 3}, "columns"), ({"aspect": 0}, "aspect"),
-                                       ({"height": -1.0}, "height")])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"columns": 3}, "columns"),
+        ({"aspect": 0}, "aspect"),
+        ({"height": -1.0}, "height"),
+    ],
+)
 def test_figsize_rejects_bad_input(kw, match):
     with pytest.raises(ValueError, match=match):
         plotting.figsize(**kw)
@@ -56,7 +62,9 @@ def test_default_cycle_is_the_house_colours_and_explicit_colours_stay_solid(writ
         assert matplotlib.colors.same_color(line.get_color(), plotting.COLORS[i])
     # No dash pattern in the cycle: a line given only a colour is solid whatever
     # the call order, so an experiment's legend matches its lines.
-    assert [ax.plot([0, 1], [0, 1], color="k")[0].get_linestyle() for _ in range(3)] == ["-"] * 3
+    assert [
+        ax.plot([0, 1], [0, 1], color="k")[0].get_linestyle() for _ in range(3)
+    ] == ["-"] * 3
     plt.close(fig)
 
 
@@ -107,13 +115,16 @@ def test_writer_requires_a_caption(writer, caption):
 def test_writer_formats_start_with_png(tmp_path):
     with pytest.raises(ValueError, match="formats"):
         FigureWriter(tmp_path, formats=("pdf",))
-    assert [p.name for p in FigureWriter(tmp_path, formats=("png", "svg")).paths("a.png")] == [
-        "a.png", "a.svg"]
+    assert [
+        p.name for p in FigureWriter(tmp_path, formats=("png", "svg")).paths("a.png")
+    ] == ["a.png", "a.svg"]
 
 
 def test_direct_labels_do_not_overlap():
     fig, ax = plotting.subplots(columns=1)
-    lines = [ax.plot([0, 1], [0, 1 + 1e-3 * i], label=f"curve {i}")[0] for i in range(5)]
+    lines = [
+        ax.plot([0, 1], [0, 1 + 1e-3 * i], label=f"curve {i}")[0] for i in range(5)
+    ]
     texts = plotting.label_lines(ax, lines)
     fig.canvas.draw()
     boxes = sorted((t.get_window_extent() for t in texts), key=lambda b: b.y0)
@@ -137,12 +148,21 @@ def test_legend_outside_the_axes():
 
 
 def _calls(tree, name):
-    return [n for n in ast.walk(tree) if isinstance(n, ast.Call)
-            and isinstance(n.func, ast.Attribute) and n.func.attr == name]
+    return [
+        n
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call)
+        and isinstance(n.func, ast.Attribute)
+        and n.func.attr == name
+    ]
 
 
-@pytest.mark.parametrize("script", sorted(EXPERIMENTS.glob("*.py")), ids=lambda p: p.name)
+@pytest.mark.parametrize(
+    "script", sorted(EXPERIMENTS.glob("*.py")), ids=lambda p: p.name
+)
 def test_experiments_save_figures_only_through_figure_writer(script):
     """Every experiment figure gets the house style and both formats."""
     tree = ast.parse(script.read_text(encoding="utf-8"))
-    assert not _calls(tree, "savefig"), f"{script.name} calls savefig outside FigureWriter"
+    assert not _calls(tree, "savefig"), (
+        f"{script.name} calls savefig outside FigureWriter"
+    )

@@ -1,4 +1,6 @@
-"""The numpy analysis layers import without pydrake (issue 15: Drake may import numpy, never the reverse).
+"""The numpy analysis layers import without pydrake.
+
+Issue 15: Drake may import numpy, never the reverse.
 
 The packages are imported in a fresh interpreter whose ``sys.meta_path``
 starts with a finder that raises on ``pydrake`` and every ``pydrake.*``, so an
@@ -50,13 +52,21 @@ sys.exit(f"need pydrake: {failed}" if failed else 0)
 
 def test_blocker_rejects_pydrake():
     """The finder really blocks Drake (else the test below could not fail)."""
-    run = subprocess.run([sys.executable, "-c", BLOCKER, "teleop_drake.systems"],
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [sys.executable, "-c", BLOCKER, "teleop_drake.systems.ports"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode != 0 and "pydrake is blocked" in run.stderr
 
 
 def test_numpy_modules_import_without_pydrake():
     """One fresh interpreter imports every numpy module; each failure is named."""
-    run = subprocess.run([sys.executable, "-c", BLOCKER, *NUMPY_MODULES],
-                         capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [sys.executable, "-c", BLOCKER, *NUMPY_MODULES],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert run.returncode == 0, run.stderr[-3000:]

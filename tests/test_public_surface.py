@@ -18,11 +18,17 @@ import pytest
 import teleop_drake
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = sorted(m.name for m in pkgutil.walk_packages(teleop_drake.__path__, "teleop_drake.")
-                  if m.ispkg)
-DOCUMENTS = [ROOT / "README.md", ROOT / "experiments" / "README.md",
-             *sorted((ROOT / "teleop_drake").rglob("*.py")),
-             *sorted((ROOT / "experiments").glob("*.py"))]
+PACKAGES = sorted(
+    m.name
+    for m in pkgutil.walk_packages(teleop_drake.__path__, "teleop_drake.")
+    if m.ispkg
+)
+DOCUMENTS = [
+    ROOT / "README.md",
+    ROOT / "experiments" / "README.md",
+    *sorted((ROOT / "teleop_drake").rglob("*.py")),
+    *sorted((ROOT / "experiments").glob("*.py")),
+]
 # a dotted name starting at the package; a trailing sentence dot is not part of it
 DOTTED = re.compile(r"\bteleop_drake(?:\.[A-Za-z_]\w*)+")
 
@@ -53,8 +59,12 @@ def documented_names():
 
 def test_packages_found():
     # the walk must see the subpackages, or the parametrised tests below are vacuous
-    assert {"teleop_drake.systems", "teleop_drake.diagrams", "teleop_drake.estimation",
-            "teleop_drake.twoport"} <= set(PACKAGES)
+    assert {
+        "teleop_drake.systems",
+        "teleop_drake.diagrams",
+        "teleop_drake.estimation",
+        "teleop_drake.twoport",
+    } <= set(PACKAGES)
 
 
 @pytest.mark.parametrize("package", PACKAGES)

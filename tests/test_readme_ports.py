@@ -7,8 +7,9 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 def test_bring_your_own_blocks_example_runs(capsys):
-    (code,) = re.findall(r"```python ports\n(.*?)```", README.read_text(encoding="utf-8"),
-                         re.DOTALL)
+    (code,) = re.findall(
+        r"```python ports\n(.*?)```", README.read_text(encoding="utf-8"), re.DOTALL
+    )
     exec(compile(code, str(README), "exec"), {})  # noqa: S102 -- runs our own README
     status, touched = capsys.readouterr().out.split()
     assert status == "completed" and touched == "True"

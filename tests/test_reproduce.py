@@ -26,9 +26,13 @@ def _experiment(name, values, *, error=None, figure=True):
             path = out_dir / "fig1_02_test.png"
             path.write_bytes(b"\x89PNG fake")
             figures.append((path, f"Figure of {name}"))
-        claims = [make_claim(f"{name}.c{i}", "fig. 1.2", 1.0, v, "m", 0.1, f"note {i}")
-                  for i, v in enumerate(values)]
-        return ExperimentOutput(claims=claims, figures=figures, results={"values": values})
+        claims = [
+            make_claim(f"{name}.c{i}", "fig. 1.2", 1.0, v, "m", 0.1, f"note {i}")
+            for i, v in enumerate(values)
+        ]
+        return ExperimentOutput(
+            claims=claims, figures=figures, results={"values": values}
+        )
 
     module = types.ModuleType(f"fake_experiment_{name}")
     module.reproduce = reproduce
@@ -83,7 +87,7 @@ def test_only_merges_by_experiment_and_marks_stale(registry, tmp_path):
     run_experiments(reg, ["b"], tmp_path, log=quiet)
     ledger = read_ledger(tmp_path / "claims.json")
     assert ids(ledger) == ["a.c0", "a.c1", "b.c0"]
-    assert ledger.experiments["a"] == first.experiments["a"]   # a's record is untouched
+    assert ledger.experiments["a"] == first.experiments["a"]  # a's record is untouched
     assert ledger.stale() == ["a"] and ledger.complete
     report = (tmp_path / "report.md").read_text()
     assert "**Stale**" in report and "ok, stale" in report
@@ -96,7 +100,7 @@ def test_repeated_names_run_once(registry, tmp_path):
     assert [c.id for c in claims] == ["a.c0", "a.c1"]
     ledger = read_ledger(tmp_path / "claims.json")
     assert ids(ledger) == ["a.c0", "a.c1"] and ledger.run["requested"] == ["a"]
-    assert not ledger.complete   # b never ran
+    assert not ledger.complete  # b never ran
 
 
 def test_failed_experiment_is_recorded_with_its_reason(registry, tmp_path):
@@ -108,7 +112,10 @@ def test_failed_experiment_is_recorded_with_its_reason(registry, tmp_path):
     assert failures == ["b"] and [c.id for c in claims] == ["a.c0", "a.c1"]
     ledger = read_ledger(tmp_path / "claims.json")
     rec = ledger.experiments["b"]
-    assert rec.status == "failed" and rec.error == "RuntimeError: solver diverged at t = 3 s"
+    assert (
+        rec.status == "failed"
+        and rec.error == "RuntimeError: solver diverged at t = 3 s"
+    )
     assert "Traceback" in rec.traceback and rec.claim_ids == []
     assert ids(ledger) == ["a.c0", "a.c1"] and not ledger.complete
     for name in ("report.md", "report.html"):
@@ -122,12 +129,14 @@ def test_claim_ids_must_be_unique_and_owned(registry, tmp_path, bad):
     if bad == "duplicate":
         module = _experiment("b", [1.0])
         inner = module.reproduce
-        module.reproduce = lambda *a, **k: ExperimentOutput(claims=inner(*a, **k).claims * 2)
+        module.reproduce = lambda *a, **k: ExperimentOutput(
+            claims=inner(*a, **k).claims * 2
+        )
         __import__("sys").modules[reg["b"]] = module
         expected = "twice"
     else:
         install("b", [1.0])
-        reg["c"] = reg["a"]   # c returns the ids a.c0, a.c1 that a owns
+        reg["c"] = reg["a"]  # c returns the ids a.c0, a.c1 that a owns
         expected = "belongs to experiment 'a'"
     names = ["a", "b"] if bad == "duplicate" else ["a", "c"]
     _, failures = run_experiments(reg, names, tmp_path, log=quiet)
@@ -144,7 +153,10 @@ def test_interrupt_leaves_a_ledger_that_says_so(registry, tmp_path):
         run_experiments(reg, ["a", "b"], tmp_path, log=quiet)
     ledger = read_ledger(tmp_path / "claims.json")
     assert ledger.run["state"] == "interrupted" and not ledger.complete
-    assert ledger.experiments["a"].status == "ok" and ledger.experiments["b"].status == "interrupted"
+    assert (
+        ledger.experiments["a"].status == "ok"
+        and ledger.experiments["b"].status == "interrupted"
+    )
     assert ids(ledger) == ["a.c0", "a.c1"]
     assert "interrupted" in (tmp_path / "report.md").read_text()
 
@@ -163,7 +175,10 @@ def test_killed_run_leaves_a_running_ledger(registry, tmp_path, monkeypatch):
     run_experiments(reg, ["a", "b"], tmp_path, log=quiet)
     during = seen["ledger"]
     assert during.run["state"] == "running" and not during.complete
-    assert during.experiments["b"].status == "running" and ids(during) == ["a.c0", "a.c1"]
+    assert during.experiments["b"].status == "running" and ids(during) == [
+        "a.c0",
+        "a.c1",
+    ]
 
 
 def test_write_error_keeps_the_previous_ledger(registry, tmp_path, monkeypatch):
@@ -195,8 +210,10 @@ def test_unreadable_ledger_is_refused_before_running(registry, tmp_path):
 
 def test_concurrent_run_is_refused(registry, tmp_path):
     reg, _ = registry
-    with (atomic_io.exclusive_lock(tmp_path / ".reproduce.lock", "test"),
-          pytest.raises(BlockingIOError, match="in use by another process")):
+    with (
+        atomic_io.exclusive_lock(tmp_path / ".reproduce.lock", "test"),
+        pytest.raises(BlockingIOError, match="in use by another process"),
+    ):
         run_experiments(reg, ["a"], tmp_path, log=quiet)
 
 
@@ -204,16 +221,24 @@ def test_report_summary_first_and_html_self_contained(registry, tmp_path):
     reg, _ = registry
     run_experiments(reg, ["a", "b"], tmp_path, log=quiet)
     md = (tmp_path / "report.md").read_text()
-    assert md.index("## Summary") < md.index("## Experiment a") < md.index("## Experiment b")
+    assert (
+        md.index("## Summary")
+        < md.index("## Experiment a")
+        < md.index("## Experiment b")
+    )
     # summary row of b: 1 reproduced, 0 with correction, 1 differs
     assert "| [`b`](#experiment-b) | ok |" in md and "| 1 | 0 | 1 |" in md
     assert "| all |  |  | 3 | 0 | 1 |" in md
     # the figure comes before the claims that cite it ("fig. 1.2" ~ fig1_02_*.png)
-    assert md.index("![Figure of a](a/fig1_02_test.png)") < md.index("`a.c0`", md.index("## Experiment a"))
+    assert md.index("![Figure of a](a/fig1_02_test.png)") < md.index(
+        "`a.c0`", md.index("## Experiment a")
+    )
     assert "<details><summary>Notes on the 2 a claims</summary>" in md
     page = (tmp_path / "report.html").read_text()
-    assert "data:image/png;base64,iVBORyBmYWtl" in page   # base64 of b"\x89PNG fake"
-    assert "src='a/" not in page and "<a href='#experiment-b'><code>b</code></a>" in page
+    assert "data:image/png;base64,iVBORyBmYWtl" in page  # base64 of b"\x89PNG fake"
+    assert (
+        "src='a/" not in page and "<a href='#experiment-b'><code>b</code></a>" in page
+    )
 
 
 def test_cli_exit_codes(registry, tmp_path, monkeypatch, capsys):
@@ -228,16 +253,24 @@ def test_cli_exit_codes(registry, tmp_path, monkeypatch, capsys):
     (tmp_path / "claims.json").write_text("garbage")
     with pytest.raises(SystemExit) as e:
         cli.main(["reproduce", "--out", str(tmp_path), "--only", "a"])
-    assert e.value.code == 2 and "not a readable claims ledger" in capsys.readouterr().err
+    assert (
+        e.value.code == 2 and "not a readable claims ledger" in capsys.readouterr().err
+    )
 
 
-@pytest.mark.parametrize("source, expected", [
-    ("§3.7.1, fig. 3.10(b)", {("3", 10)}),
-    ("§5.7.2, table 5.1, figs. 5.7–5.10", {("5", 7), ("5", 8), ("5", 9), ("5", 10)}),
-    ("§5.6, figs. 5.3 vs 5.5", {("5", 3), ("5", 5)}),
-    ("app. B, Fig. B.3", {("B", 3)}),
-    ("eqs. (5.18)–(5.20)", set()),
-])
+@pytest.mark.parametrize(
+    "source, expected",
+    [
+        ("§3.7.1, fig. 3.10(b)", {("3", 10)}),
+        (
+            "§5.7.2, table 5.1, figs. 5.7–5.10",
+            {("5", 7), ("5", 8), ("5", 9), ("5", 10)},
+        ),
+        ("§5.6, figs. 5.3 vs 5.5", {("5", 3), ("5", 5)}),
+        ("app. B, Fig. B.3", {("B", 3)}),
+        ("eqs. (5.18)–(5.20)", set()),
+    ],
+)
 def test_claims_are_placed_by_the_figures_they_cite(source, expected):
     from teleop_drake.reproduce import _cited_figures, _figure_numbers
 
@@ -276,6 +309,7 @@ def test_quick_runs_write_png_only_full_runs_png_and_pdf(tmp_path, monkeypatch, 
         out = tmp_path / f"quick{quick}"
         run_experiments(reg, ["p"], out, quick=quick, log=quiet, jobs=jobs)
         written = sorted(f.name for f in (out / "p").glob("fig*"))
-        assert written == (["fig1_01_line.png"] if quick
-                           else ["fig1_01_line.pdf", "fig1_01_line.png"])
+        assert written == (
+            ["fig1_01_line.png"] if quick else ["fig1_01_line.pdf", "fig1_01_line.png"]
+        )
         assert (out / "p" / "fig1_01_line.png").stat().st_size > 1000

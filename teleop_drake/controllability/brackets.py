@@ -1,4 +1,6 @@
-"""Vector fields, Lie brackets and accessibility rank (thesis §8.5, eqs. (8.10)–(8.25)); plain numpy.
+"""Vector fields, Lie brackets and accessibility rank; plain numpy.
+
+Thesis §8.5, eqs. (8.10)–(8.25).
 
 :class:`VectorField`, :func:`lie_bracket` and :func:`iterated_bracket` build
 brackets (exact where every Jacobian is exact, central differences with a

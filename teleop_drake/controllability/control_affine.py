@@ -7,7 +7,6 @@ sets of the CNL matrix (8.23) for
 :func:`~teleop_drake.controllability.brackets.accessibility_report`.
 """
 
-
 import numpy as np
 from pydrake.autodiffutils import (
     AutoDiffXd,

@@ -171,7 +171,7 @@ def rigid_needle_symbolic_controllability():
     tissue, and ``det Ψ = a² b² > 0`` for every finite ``m > 0``.
     """
     x = [Variable(f"x{k + 1}") for k in range(4)]
-    m, L, I, Bf = (Variable(s) for s in ("m", "L", "I", "Bf"))
+    m, L, I, Bf = (Variable(s) for s in ("m", "L", "I", "Bf"))  # noqa: E741 - thesis symbols
     a, b, c = (Variable(s) for s in ("a", "b", "c"))
     definitions = {
         "a": 1 / (3 * m),

@@ -37,35 +37,82 @@ names below are re-exported here (imported on first use).
 
 from teleop_drake._exports import lazy_exports
 
-__all__, __getattr__, __dir__ = lazy_exports(__name__, {
-    "adaptive_teleoperation": (
-        "AdaptiveTeleoperationConfig", "AdaptiveTeleoperationHandles",
-        "FourChannelBenchmarkConfig", "MakeAdaptiveTeleoperationDiagram",
-        "SwitchingEnvironmentConfig", "simulate_adaptive_teleoperation"),
-    "contact_probe": (
-        "ContactEnvironmentConfig", "ContactEstimatorConfig", "ContactProbeConfig",
-        "ContactProbeHandles", "MakeContactProbeDiagram", "ProbeControllerConfig",
-        "ProbeTrajectoryConfig", "simulate_contact"),
-    "graphviz": ("WriteDiagramGraphviz",),
-    "haptic_rendering": (
-        "DeviceModel", "HapticRenderingConfig", "HapticRenderingHandles",
-        "MakeHapticRenderingDiagram", "MakeHapticSimulator", "simulate_haptic"),
-    "live": ("AddLiveSliders", "LiveHandles", "LiveOptions", "MakeLiveTeleoperationDiagram"),
-    "needle_insertion": (
-        "MakeNeedleInsertionDiagram", "NeedleInsertionConfig", "NeedleInsertionHandles",
-        "TissueBlockConfig", "simulate_insertion"),
-    "passivity": (
-        "HapticPassivityConfig", "HapticPassivityHandles", "MakeHapticPassivityDiagram",
-        "MakeTeleoperationPassivityDiagram", "TeleoperationPassivityConfig",
-        "TeleoperationPassivityHandles", "simulate_haptic_passivity",
-        "simulate_teleoperation_passivity"),
-    "registry": ("DIAGRAMS", "MakeRegisteredDiagram"),
-    "simulation": (
-        "AddDivergenceMonitor", "DivergenceMonitor", "Record", "Signal", "SimulationHandles",
-        "SimulationResult", "TeleoperatorRecord", "simulate"),
-    "teleoperation": (
-        "ARCHITECTURES", "AddLocalMeasurements", "AddTeleoperatorLoggers",
-        "ConnectTeleoperatorCommands", "EnvironmentConfig", "IntentConfig",
-        "MakeOperatorSources", "MakeTeleoperationDiagram", "TeleoperationConfig",
-        "TeleoperationHandles", "AddEnvironment"),
-})
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "adaptive_teleoperation": (
+            "AdaptiveTeleoperationConfig",
+            "AdaptiveTeleoperationHandles",
+            "FourChannelBenchmarkConfig",
+            "MakeAdaptiveTeleoperationDiagram",
+            "SwitchingEnvironmentConfig",
+            "simulate_adaptive_teleoperation",
+        ),
+        "contact_probe": (
+            "ContactEnvironmentConfig",
+            "ContactEstimatorConfig",
+            "ContactProbeConfig",
+            "ContactProbeHandles",
+            "MakeContactProbeDiagram",
+            "ProbeControllerConfig",
+            "ProbeTrajectoryConfig",
+            "simulate_contact",
+        ),
+        "graphviz": ("WriteDiagramGraphviz",),
+        "haptic_rendering": (
+            "DeviceModel",
+            "HapticRenderingConfig",
+            "HapticRenderingHandles",
+            "MakeHapticRenderingDiagram",
+            "MakeHapticSimulator",
+            "simulate_haptic",
+        ),
+        "live": (
+            "AddLiveSliders",
+            "LiveHandles",
+            "LiveOptions",
+            "MakeLiveTeleoperationDiagram",
+        ),
+        "needle_insertion": (
+            "MakeNeedleInsertionDiagram",
+            "NeedleInsertionConfig",
+            "NeedleInsertionHandles",
+            "TissueBlockConfig",
+            "simulate_insertion",
+        ),
+        "passivity": (
+            "HapticPassivityConfig",
+            "HapticPassivityHandles",
+            "MakeHapticPassivityDiagram",
+            "MakeTeleoperationPassivityDiagram",
+            "TeleoperationPassivityConfig",
+            "TeleoperationPassivityHandles",
+            "simulate_haptic_passivity",
+            "simulate_teleoperation_passivity",
+        ),
+        "registry": ("DIAGRAMS", "MakeRegisteredDiagram"),
+        "simulation": (
+            "AddDivergenceMonitor",
+            "DivergenceMonitor",
+            "Record",
+            "Signal",
+            "SimulationHandles",
+            "SimulationResult",
+            "TeleoperatorRecord",
+            "simulate",
+        ),
+        "teleoperation": (
+            "ARCHITECTURES",
+            "AddLocalMeasurements",
+            "AddTeleoperatorLoggers",
+            "ConnectTeleoperatorCommands",
+            "EnvironmentConfig",
+            "IntentConfig",
+            "MakeOperatorSources",
+            "MakeTeleoperationDiagram",
+            "TeleoperationConfig",
+            "TeleoperationHandles",
+            "AddEnvironment",
+        ),
+    },
+)

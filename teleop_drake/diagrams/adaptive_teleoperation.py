@@ -188,7 +188,7 @@ SCHEMES = ("adaptive", "fixed", "passivity", "four_channel", "wave_variable")
 """Values of :attr:`AdaptiveTeleoperationConfig.scheme` (module docstring)."""
 
 _SCHEDULED = ("adaptive", "fixed")  # the scheduled §4.6 master controller
-_TOP_KC = 25000.0 / 630.0   # §4.6: the top of the Kc range, km = ks at the nominal law
+_TOP_KC = 25000.0 / 630.0  # §4.6: the top of the Kc range, km = ks at the nominal law
 
 
 # ------------------------------------------------------------------ configuration
@@ -201,9 +201,16 @@ def _default_law():
     # its damping. The scenario search behind these values is summarised in
     # the docstring of experiments/beyond_adaptive.py.
     return ScheduledPositionPositionConfig(
-        master_mass=0.7, slave_mass=0.5, master_kd=6 * 40.0 / math.sqrt(_TOP_KC),
-        master_kp=5000.0 / _TOP_KC, slave_kd=40.0, slave_kp=5000.0,
-        filter_tau=2e-3, time_step=1e-3, discretisation="bilinear")
+        master_mass=0.7,
+        slave_mass=0.5,
+        master_kd=6 * 40.0 / math.sqrt(_TOP_KC),
+        master_kp=5000.0 / _TOP_KC,
+        slave_kd=40.0,
+        slave_kp=5000.0,
+        filter_tau=2e-3,
+        time_step=1e-3,
+        discretisation="bilinear",
+    )
 
 
 def _default_gains():
@@ -228,9 +235,12 @@ class SwitchingEnvironmentConfig:
         s, > 0: time between switches (§7.6.5: 5 s).
     """
 
-    parameter_sets: list = field(default_factory=lambda: [
-        KelvinVoigtConfig(stiffness=300.0, damping=10.0, wall_position=0.002),
-        KelvinVoigtConfig(stiffness=1.0e4, damping=5.0, wall_position=0.002)])
+    parameter_sets: list = field(
+        default_factory=lambda: [
+            KelvinVoigtConfig(stiffness=300.0, damping=10.0, wall_position=0.002),
+            KelvinVoigtConfig(stiffness=1.0e4, damping=5.0, wall_position=0.002),
+        ]
+    )
     first_switch_time: float = 7.0  # s
     switch_period: float = 5.0  # s
 
@@ -336,12 +346,22 @@ class AdaptiveTeleoperationConfig:
     scheme: str = "adaptive"
     time_step: float = 1e-3  # s
     delay: float = 0.01  # s
-    master: ManipulatorConfig = field(default_factory=lambda: ManipulatorConfig(0.7, 0.0))
-    slave: ManipulatorConfig = field(default_factory=lambda: ManipulatorConfig(0.5, 0.0))
+    master: ManipulatorConfig = field(
+        default_factory=lambda: ManipulatorConfig(0.7, 0.0)
+    )
+    slave: ManipulatorConfig = field(
+        default_factory=lambda: ManipulatorConfig(0.5, 0.0)
+    )
     operator: OperatorConfig = field(default_factory=OperatorConfig)
-    intent: IntentConfig = field(default_factory=lambda: IntentConfig(
-        amplitude=0.002, frequency_hz=1.0, operating_points=[0.0, 0.008], dwell=1.0,
-        blend=0.9))
+    intent: IntentConfig = field(
+        default_factory=lambda: IntentConfig(
+            amplitude=0.002,
+            frequency_hz=1.0,
+            operating_points=[0.0, 0.008],
+            dwell=1.0,
+            blend=0.9,
+        )
+    )
     law: ScheduledPositionPositionConfig = field(default_factory=_default_law)
     gains: list = field(default_factory=_default_gains)
     fixed_gain: float = _TOP_KC
@@ -350,27 +370,55 @@ class AdaptiveTeleoperationConfig:
     omega_max: float = 3000.0  # rad/s
     n_omega: int = 600
     operator_damping: float = 5.0  # N·s/m
-    observer: StabilityObserverConfig = field(default_factory=lambda: StabilityObserverConfig(
-        time_step=0.01, n_sigma=3.0, environment_model="kelvin_voigt"))
-    scheduler: GainSchedulerConfig = field(default_factory=lambda: GainSchedulerConfig(
-        threshold=-1e-9, hysteresis=0.0, max_rate=20.0, time_step=0.01,
-        initial_gain=0.05))
-    estimator: ContactEstimatorConfig = field(default_factory=lambda: ContactEstimatorConfig(
-        name="kv_sprls", model="kelvin_voigt", core="sprls", initial_stiffness=0.0,
-        initial_damping=0.0, forgetting_initial=0.99, forgetting_rate=5.0,
-        initial_covariance=1e8, beta=1e7, gamma=2.5,
-        reset_forgetting_on_perturbation=True, force_threshold=0.05,
-        outside_contact="hold"))
-    uncertainty: EstimateUncertaintyConfig = field(default_factory=EstimateUncertaintyConfig)
-    position_sensor: SensorConfig = field(default_factory=lambda: SensorConfig(
-        noise_std=0.0, resolution=1e-5))
-    force_sensor: SensorConfig = field(default_factory=lambda: SensorConfig(
-        noise_std=0.02, resolution=0.05))
+    observer: StabilityObserverConfig = field(
+        default_factory=lambda: StabilityObserverConfig(
+            time_step=0.01, n_sigma=3.0, environment_model="kelvin_voigt"
+        )
+    )
+    scheduler: GainSchedulerConfig = field(
+        default_factory=lambda: GainSchedulerConfig(
+            threshold=-1e-9,
+            hysteresis=0.0,
+            max_rate=20.0,
+            time_step=0.01,
+            initial_gain=0.05,
+        )
+    )
+    estimator: ContactEstimatorConfig = field(
+        default_factory=lambda: ContactEstimatorConfig(
+            name="kv_sprls",
+            model="kelvin_voigt",
+            core="sprls",
+            initial_stiffness=0.0,
+            initial_damping=0.0,
+            forgetting_initial=0.99,
+            forgetting_rate=5.0,
+            initial_covariance=1e8,
+            beta=1e7,
+            gamma=2.5,
+            reset_forgetting_on_perturbation=True,
+            force_threshold=0.05,
+            outside_contact="hold",
+        )
+    )
+    uncertainty: EstimateUncertaintyConfig = field(
+        default_factory=EstimateUncertaintyConfig
+    )
+    position_sensor: SensorConfig = field(
+        default_factory=lambda: SensorConfig(noise_std=0.0, resolution=1e-5)
+    )
+    force_sensor: SensorConfig = field(
+        default_factory=lambda: SensorConfig(noise_std=0.02, resolution=0.05)
+    )
     velocity_source: str = "filtered_difference"
     velocity_cutoff: float = 2.0 * math.pi * 50.0  # rad/s
     seed: int = 0
-    environment: SwitchingEnvironmentConfig = field(default_factory=SwitchingEnvironmentConfig)
-    four_channel: FourChannelBenchmarkConfig = field(default_factory=FourChannelBenchmarkConfig)
+    environment: SwitchingEnvironmentConfig = field(
+        default_factory=SwitchingEnvironmentConfig
+    )
+    four_channel: FourChannelBenchmarkConfig = field(
+        default_factory=FourChannelBenchmarkConfig
+    )
     wave: WaveVariableConfig = field(default_factory=WaveVariableConfig)
 
 
@@ -492,45 +540,76 @@ class AdaptiveTeleoperationHandles(TeleoperatorRecord):
         mlog = self.master_log.FindLog(ctx)
         n = min(mlog.data().shape[1] - 1, n_samples)
         t = mlog.sample_times()[:n].copy()
-        xm, xs = mlog.data()[0, :n + 1], data(self.slave_log)[0, :n + 1]
-        commands = data(self.command_log)[:, 1:n + 1].copy()
+        xm, xs = mlog.data()[0, : n + 1], data(self.slave_log)[0, : n + 1]
+        commands = data(self.command_log)[:, 1 : n + 1].copy()
         work = commands[0] * np.diff(xm) + commands[1] * np.diff(xs)
         sets = self.environment.parameter_sets()
         active = np.array([self.environment.active_set(tk) for tk in t], dtype=int)
         signals = {
-            "master": Signal.of(mlog.data()[:, :n].copy(), ("m", "m/s", "N"), ("x", "v", "Fh")),
-            "slave": Signal.of(data(self.slave_log)[:, :n].copy(), ("m", "m/s"), ("x", "v")),
-            "environment_force": Signal.of(data(self.environment_log)[0, :n].copy(), "N"),
+            "master": Signal.of(
+                mlog.data()[:, :n].copy(), ("m", "m/s", "N"), ("x", "v", "Fh")
+            ),
+            "slave": Signal.of(
+                data(self.slave_log)[:, :n].copy(), ("m", "m/s"), ("x", "v")
+            ),
+            "environment_force": Signal.of(
+                data(self.environment_log)[0, :n].copy(), "N"
+            ),
             "commands": Signal.of(commands, "N", ("um", "us")),
             "stiffness": Signal.of([sets[j].stiffness for j in active], "N/m"),
             "damping": Signal.of([sets[j].damping for j in active], "N·s/m"),
-            "network_energy": Signal.of(np.concatenate([[0.0], np.cumsum(work)])[:n], "J")}
-        extras = dict.fromkeys(("gain", "estimate", "prediction_error", "contact", "uncertainty",
-                                "observer_t", "margins", "current_margin", "passivity"))
+            "network_energy": Signal.of(
+                np.concatenate([[0.0], np.cumsum(work)])[:n], "J"
+            ),
+        }
+        extras = dict.fromkeys(
+            (
+                "gain",
+                "estimate",
+                "prediction_error",
+                "contact",
+                "uncertainty",
+                "observer_t",
+                "margins",
+                "current_margin",
+                "passivity",
+            )
+        )
         if self.gain_log is not None:
-            est = data(self.estimate_log)[:, 1:n + 1]
+            est = data(self.estimate_log)[:, 1 : n + 1]
             signals.update(
-                gain=Signal.of(data(self.gain_log)[0, 1:n + 1].copy(), "1"),
+                gain=Signal.of(data(self.gain_log)[0, 1 : n + 1].copy(), "1"),
                 estimate=Signal.of(est[:2].copy(), ("N/m", "N·s/m"), ("K", "B")),
                 prediction_error=Signal.of(est[2].copy(), "N"),
                 contact=Signal.of(est[4].copy(), "1"),
-                uncertainty=Signal.of(data(self.uncertainty_log)[:, 1:n + 1].copy(),
-                                      ("N/m", "N·s/m"), ("sigma_K", "sigma_B")))
+                uncertainty=Signal.of(
+                    data(self.uncertainty_log)[:, 1 : n + 1].copy(),
+                    ("N/m", "N·s/m"),
+                    ("sigma_K", "sigma_B"),
+                ),
+            )
             mlog_o = self.margin_log.FindLog(ctx)
-            m = mlog_o.data().T          # row j: held from update j-1
+            m = mlog_o.data().T  # row j: held from update j-1
             stride = round(self.observer_period / T)
             n_obs = min(m.shape[0] - 1, (n - 1) // stride + 1)
             extras["observer_t"] = mlog_o.sample_times()[:n_obs].copy()
-            extras["margins"] = m[1:n_obs + 1].copy()
+            extras["margins"] = m[1 : n_obs + 1].copy()
             if self.current_margin_log is not None:
-                extras["current_margin"] = data(self.current_margin_log)[0, 1:n_obs + 1].copy()
+                extras["current_margin"] = data(self.current_margin_log)[
+                    0, 1 : n_obs + 1
+                ].copy()
             else:
                 extras["current_margin"] = _margin_of(
-                    self.evaluator.gains, float(self.config.fixed_gain), extras["margins"])
+                    self.evaluator.gains,
+                    float(self.config.fixed_gain),
+                    extras["margins"],
+                )
         if self.passivity_log is not None:
-            signals["passivity"] = Signal.of(data(self.passivity_log)[:, 1:n + 1].copy(),
-                                             ("J", "N·s/m", "J", "N·s/m"),
-                                             ("W_m", "alpha_m", "W_s", "alpha_s"))
+            signals["passivity"] = Signal.of(
+                data(self.passivity_log)[:, 1 : n + 1].copy(),
+                ("J", "N·s/m", "J", "N·s/m"),
+                ("W_m", "alpha_m", "W_s", "alpha_s"),
+            )
         for name in signals:
             extras.pop(name, None)
         return Record(t, signals, extras)
@@ -562,7 +641,8 @@ def make_margin_evaluator(config):
     td = sampled_network_delay(config.delay, config.time_step)
     return BiasMarginEvaluator.from_gain_family(
         lambda k: four_channel_network(omega, law.architecture(k).with_delay(td)),
-        config.gains)
+        config.gains,
+    )
 
 
 def reaction_latency_bounds(config):
@@ -605,46 +685,71 @@ def _check_config(cfg):
         raise ValueError("environment.parameter_sets must be ≥ 2 KelvinVoigtConfig")
     walls = {float(s.wall_position) for s in sets}
     if len(walls) != 1:
-        raise ValueError(f"environment.parameter_sets must share one wall_position (the "
-                         f"tissue surface); got {sorted(walls)}")
+        raise ValueError(
+            f"environment.parameter_sets must share one wall_position (the "
+            f"tissue surface); got {sorted(walls)}"
+        )
     if cfg.scheme in ("adaptive", "fixed", "passivity"):
         law = cfg.law
-        for side, plant, mass in (("master", cfg.master, law.master_mass),
-                                  ("slave", cfg.slave, law.slave_mass)):
+        for side, plant, mass in (
+            ("master", cfg.master, law.master_mass),
+            ("slave", cfg.slave, law.slave_mass),
+        ):
             if float(plant.mass) != float(mass) or float(plant.damping) != 0.0:
                 raise ValueError(
                     f"{side} must be ManipulatorConfig({mass!r}, 0.0) to match the §4.6 "
-                    f"law's Z = m s (law.{side}_mass); got {plant!r}")
+                    f"law's Z = m s (law.{side}_mass); got {plant!r}"
+                )
     if _monitored(cfg):
         if cfg.velocity_source not in ("filtered_difference", "true"):
-            raise ValueError(f"velocity_source must be 'filtered_difference' or 'true'; "
-                             f"got {cfg.velocity_source!r}")
+            raise ValueError(
+                f"velocity_source must be 'filtered_difference' or 'true'; "
+                f"got {cfg.velocity_source!r}"
+            )
         if cfg.observer.environment_model != "kelvin_voigt":
-            raise ValueError("observer.environment_model must be 'kelvin_voigt' (the "
-                             "estimator identifies (7.16))")
+            raise ValueError(
+                "observer.environment_model must be 'kelvin_voigt' (the "
+                "estimator identifies (7.16))"
+            )
         if cfg.estimator.model != "kelvin_voigt":
-            raise ValueError(f"estimator.model must be 'kelvin_voigt'; got "
-                             f"{cfg.estimator.model!r}")
-        po = check_real("observer.time_step", cfg.observer.time_step, low=0.0,
-                        strict=True, unit="s")
+            raise ValueError(
+                f"estimator.model must be 'kelvin_voigt'; got {cfg.estimator.model!r}"
+            )
+        po = check_real(
+            "observer.time_step", cfg.observer.time_step, low=0.0, strict=True, unit="s"
+        )
         if float(cfg.scheduler.time_step) != po:
-            raise ValueError(f"scheduler.time_step must equal observer.time_step "
-                             f"({po:g} s); got {cfg.scheduler.time_step!r}")
+            raise ValueError(
+                f"scheduler.time_step must equal observer.time_step "
+                f"({po:g} s); got {cfg.scheduler.time_step!r}"
+            )
         ratio = po / T
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise ValueError(f"observer.time_step must be a whole multiple of time_step "
-                             f"({T:g} s); got {po:g} s")
+            raise ValueError(
+                f"observer.time_step must be a whole multiple of time_step "
+                f"({T:g} s); got {po:g} s"
+            )
         check_real("operator_damping", cfg.operator_damping, low=0.0, unit="N·s/m")
     if cfg.scheme in ("fixed", "passivity"):
         gain = check_real("fixed_gain", cfg.fixed_gain, low=0.0, strict=True)
         lo, hi = min(cfg.gains), max(cfg.gains)
         if cfg.scheme == "fixed" and not lo <= gain <= hi:
-            raise ValueError(f"fixed_gain must lie in the candidate range [{lo:g}, {hi:g}]; "
-                             f"got {cfg.fixed_gain!r}")
-    arch = cfg.four_channel.architecture   # a name or a FourChannel (validated when built)
-    if cfg.scheme == "four_channel" and isinstance(arch, str) and arch not in ARCHITECTURES:
-        raise ValueError(f"four_channel.architecture must be one of {sorted(ARCHITECTURES)}; "
-                         f"got {cfg.four_channel.architecture!r}")
+            raise ValueError(
+                f"fixed_gain must lie in the candidate range [{lo:g}, {hi:g}]; "
+                f"got {cfg.fixed_gain!r}"
+            )
+    arch = (
+        cfg.four_channel.architecture
+    )  # a name or a FourChannel (validated when built)
+    if (
+        cfg.scheme == "four_channel"
+        and isinstance(arch, str)
+        and arch not in ARCHITECTURES
+    ):
+        raise ValueError(
+            f"four_channel.architecture must be one of {sorted(ARCHITECTURES)}; "
+            f"got {cfg.four_channel.architecture!r}"
+        )
     if cfg.scheme == "wave_variable" and n < 1:
         raise ValueError("the wave-variable benchmark needs delay ≥ time_step")
     return T, n
@@ -691,9 +796,14 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
     b = DiagramBuilder()
     master = b.AddNamedSystem("master", MakeMasterPlant(cfg.master, cfg.operator))
     slave = b.AddNamedSystem("slave", MakeSlavePlant(cfg.slave))
-    env = b.AddNamedSystem("environment", SwitchingContactEnvironment(
-        cfg.environment.parameter_sets, cfg.environment.first_switch_time,
-        cfg.environment.switch_period))
+    env = b.AddNamedSystem(
+        "environment",
+        SwitchingContactEnvironment(
+            cfg.environment.parameter_sets,
+            cfg.environment.first_switch_time,
+            cfg.environment.switch_period,
+        ),
+    )
     env_out = env.get_force_output_port()
     b.Connect(slave.get_output_port(), env.get_state_input_port())
 
@@ -704,13 +814,17 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
     estimator = uncertainty = observer = scheduler = gain_source = None
     passivity = None
     if scheme == "wave_variable":
-        wv = AddWaveVariableController(b, replace(cfg.wave, time_step=T), cfg.delay,
-                                       name="wave")
+        wv = AddWaveVariableController(
+            b, replace(cfg.wave, time_step=T), cfg.delay, name="wave"
+        )
         mctl, sctl = wv.master, wv.slave
         b.Connect(master.get_output_port(), mctl.GetInputPort("master_state"))
         b.Connect(slave.get_output_port(), sctl.GetInputPort("slave_state"))
         b.Connect(env_out, sctl.GetInputPort("environment_force"))
-        m_force, s_force = mctl.GetOutputPort("master_force"), sctl.GetOutputPort("slave_force")
+        m_force, s_force = (
+            mctl.GetOutputPort("master_force"),
+            sctl.GetOutputPort("slave_force"),
+        )
     else:
         to_slave = AddDelayLine(b, cfg.delay, T, 2, "delay_master_to_slave")
         to_master = AddDelayLine(b, cfg.delay, T, 2, "delay_slave_to_master")
@@ -725,8 +839,12 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
         if scheme in _SCHEDULED:
             mctl = b.AddNamedSystem("master_controller", ScheduledMasterController(law))
             b.Connect(m_in.get_output_port(), mctl.get_measurements_input_port())
-            sctl = b.AddNamedSystem("slave_controller", MakeFourChannelController(
-                law.architecture(cfg.gains[0]), "slave", T, law.discretisation))
+            sctl = b.AddNamedSystem(
+                "slave_controller",
+                MakeFourChannelController(
+                    law.architecture(cfg.gains[0]), "slave", T, law.discretisation
+                ),
+            )
             b.Connect(s_in.get_output_port(), sctl.get_input_port())
             m_force, s_force = mctl.get_force_output_port(), sctl.get_output_port()
         else:
@@ -736,11 +854,20 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
                 disc = law.discretisation
             else:
                 fcp = cfg.four_channel
-                arch = four_channel_architecture(TeleoperationConfig(
-                    architecture=fcp.architecture, master=cfg.master, slave=cfg.slave,
-                    cm_gains=fcp.cm_gains, cs_gains=fcp.cs_gains, delay=cfg.delay,
-                    time_step=T, filter_tau=law.filter_tau,
-                    force_filter_tau=fcp.force_filter_tau, discretisation=law.discretisation))
+                arch = four_channel_architecture(
+                    TeleoperationConfig(
+                        architecture=fcp.architecture,
+                        master=cfg.master,
+                        slave=cfg.slave,
+                        cm_gains=fcp.cm_gains,
+                        cs_gains=fcp.cs_gains,
+                        delay=cfg.delay,
+                        time_step=T,
+                        filter_tau=law.filter_tau,
+                        force_filter_tau=fcp.force_filter_tau,
+                        discretisation=law.discretisation,
+                    )
+                )
                 make = MakeFourChannelController
                 disc = law.discretisation
             mctl = b.AddNamedSystem("master_controller", make(arch, "master", T, disc))
@@ -749,12 +876,19 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             b.Connect(s_in.get_output_port(), sctl.get_input_port())
             m_force, s_force = mctl.get_output_port(), sctl.get_output_port()
         if scheme == "passivity":
-            port = TwoPortPassivityControllerConfig(time_step=T, accounting="sampled",
-                                                    device_damping=0.0,
-                                                    max_dissipation_coefficient=math.inf)
-            passivity = AddTwoPortPassivityControl(b, port, port, cfg.delay, name="passivity")
-            for plant, controller, pc, side in ((master, mctl, passivity.master, "master"),
-                                                (slave, sctl, passivity.slave, "slave")):
+            port = TwoPortPassivityControllerConfig(
+                time_step=T,
+                accounting="sampled",
+                device_damping=0.0,
+                max_dissipation_coefficient=math.inf,
+            )
+            passivity = AddTwoPortPassivityControl(
+                b, port, port, cfg.delay, name="passivity"
+            )
+            for plant, controller, pc, side in (
+                (master, mctl, passivity.master, "master"),
+                (slave, sctl, passivity.slave, "slave"),
+            ):
                 split = b.AddNamedSystem(f"{side}_state_split", Demultiplexer(2))
                 b.Connect(plant.get_output_port(), split.get_input_port())
                 b.Connect(controller.get_output_port(), pc.get_force_input_port())
@@ -766,10 +900,13 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
         if evaluator is None:
             evaluator = make_margin_evaluator(cfg)
         elif not isinstance(evaluator, BiasMarginEvaluator):
-            raise TypeError(f"evaluator must be a BiasMarginEvaluator or None; got "
-                            f"{type(evaluator).__name__}")
-        elif evaluator.n_gain != len(cfg.gains) or np.any(evaluator.gains != np.asarray(
-                cfg.gains, dtype=float)):
+            raise TypeError(
+                f"evaluator must be a BiasMarginEvaluator or None; got "
+                f"{type(evaluator).__name__}"
+            )
+        elif evaluator.n_gain != len(cfg.gains) or np.any(
+            evaluator.gains != np.asarray(cfg.gains, dtype=float)
+        ):
             raise ValueError("evaluator.gains must equal config.gains")
         # slave side: estimator and uncertainty on the local measurements
         wall = float(cfg.environment.parameter_sets[0].wall_position)
@@ -783,27 +920,44 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
         b.Connect(surface.get_output_port(), penetration.get_input_port(1))
         n_samples = math.floor(float(duration) / T + 1e-9) + 2
         position_seed, force_seed = np.random.SeedSequence(int(cfg.seed)).spawn(2)
-        x_sensor = AddNoisyQuantizingSampler(b, cfg.position_sensor, T, n_samples,
-                                             position_seed, "penetration_sensor")
-        f_sensor = AddNoisyQuantizingSampler(b, cfg.force_sensor, T, n_samples,
-                                             force_seed, "force_sensor")
+        x_sensor = AddNoisyQuantizingSampler(
+            b, cfg.position_sensor, T, n_samples, position_seed, "penetration_sensor"
+        )
+        f_sensor = AddNoisyQuantizingSampler(
+            b, cfg.force_sensor, T, n_samples, force_seed, "force_sensor"
+        )
         b.Connect(penetration.get_output_port(), x_sensor.get_u_input_port())
         b.Connect(f_split.get_output_port(1), f_sensor.get_u_input_port())
         source = "input" if cfg.velocity_source == "true" else "filtered_difference"
-        estimator = b.AddNamedSystem(cfg.estimator.name, OnlineEstimator(
-            make_contact_estimator(cfg.estimator, T), T, velocity_source=source,
-            velocity_cutoff=cfg.velocity_cutoff))
+        estimator = b.AddNamedSystem(
+            cfg.estimator.name,
+            OnlineEstimator(
+                make_contact_estimator(cfg.estimator, T),
+                T,
+                velocity_source=source,
+                velocity_cutoff=cfg.velocity_cutoff,
+            ),
+        )
         b.Connect(x_sensor.get_y_output_port(), estimator.get_penetration_input_port())
         b.Connect(f_sensor.get_y_output_port(), estimator.get_force_input_port())
         if source == "input":
             b.Connect(s_split.get_output_port(1), estimator.get_velocity_input_port())
-        uncertainty = b.AddNamedSystem("estimate_uncertainty",
-                                       EstimateUncertainty(cfg.uncertainty, T))
-        b.Connect(estimator.get_estimate_output_port(), uncertainty.get_estimate_input_port())
-        b.Connect(estimator.get_prediction_error_output_port(),
-                  uncertainty.get_prediction_error_input_port())
-        b.Connect(x_sensor.get_y_output_port(), uncertainty.get_penetration_input_port())
-        b.Connect(estimator.get_contact_output_port(), uncertainty.get_contact_input_port())
+        uncertainty = b.AddNamedSystem(
+            "estimate_uncertainty", EstimateUncertainty(cfg.uncertainty, T)
+        )
+        b.Connect(
+            estimator.get_estimate_output_port(), uncertainty.get_estimate_input_port()
+        )
+        b.Connect(
+            estimator.get_prediction_error_output_port(),
+            uncertainty.get_prediction_error_input_port(),
+        )
+        b.Connect(
+            x_sensor.get_y_output_port(), uncertainty.get_penetration_input_port()
+        )
+        b.Connect(
+            estimator.get_contact_output_port(), uncertainty.get_contact_input_port()
+        )
         # the channel: [K̂, B̂, σK, σB] slave -> master, delay Td
         packet = b.AddNamedSystem("estimate_packet", Multiplexer([2, 2]))
         b.Connect(estimator.get_estimate_output_port(), packet.get_input_port(0))
@@ -813,36 +967,62 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
         unpack = b.AddNamedSystem("estimate_unpack", Demultiplexer([2, 2]))
         b.Connect(to_observer.get_output_port(0), unpack.get_input_port())
         # master side: observer, scheduler (or a constant gain), controller gain
-        observer = b.AddNamedSystem("stability_observer", StabilityObserver(
-            evaluator, cfg.observer))
-        b.Connect(unpack.get_output_port(0), observer.get_environment_estimate_input_port())
-        b.Connect(unpack.get_output_port(1), observer.get_estimate_uncertainty_input_port())
-        damping = b.AddNamedSystem("operator_damping",
-                                   ConstantVectorSource([float(cfg.operator_damping)]))
+        observer = b.AddNamedSystem(
+            "stability_observer", StabilityObserver(evaluator, cfg.observer)
+        )
+        b.Connect(
+            unpack.get_output_port(0), observer.get_environment_estimate_input_port()
+        )
+        b.Connect(
+            unpack.get_output_port(1), observer.get_estimate_uncertainty_input_port()
+        )
+        damping = b.AddNamedSystem(
+            "operator_damping", ConstantVectorSource([float(cfg.operator_damping)])
+        )
         b.Connect(damping.get_output_port(), observer.get_operator_damping_input_port())
         if scheme == "adaptive":
-            scheduler = b.AddNamedSystem("gain_scheduler", GainScheduler(
-                cfg.gains, cfg.scheduler))
-            b.Connect(observer.get_margin_output_port(), scheduler.get_margin_input_port())
+            scheduler = b.AddNamedSystem(
+                "gain_scheduler", GainScheduler(cfg.gains, cfg.scheduler)
+            )
+            b.Connect(
+                observer.get_margin_output_port(), scheduler.get_margin_input_port()
+            )
             gain_source = scheduler
             gain_port = scheduler.get_gain_output_port()
         else:
-            gain_source = b.AddNamedSystem("fixed_gain", ConstantVectorSource(
-                [float(cfg.fixed_gain)]))
+            gain_source = b.AddNamedSystem(
+                "fixed_gain", ConstantVectorSource([float(cfg.fixed_gain)])
+            )
             gain_port = gain_source.get_output_port()
         b.Connect(gain_port, mctl.get_gain_input_port())
     elif scheme == "fixed":
-        gain_source = b.AddNamedSystem("fixed_gain", ConstantVectorSource(
-            [float(cfg.fixed_gain)]))
+        gain_source = b.AddNamedSystem(
+            "fixed_gain", ConstantVectorSource([float(cfg.fixed_gain)])
+        )
         b.Connect(gain_source.get_output_port(), mctl.get_gain_input_port())
 
-    cmd = ConnectTeleoperatorCommands(b, meas, m_force, s_force, env_out,
-                                      intent_trajectory(cfg.intent, duration, T), 0.0)
+    cmd = ConnectTeleoperatorCommands(
+        b,
+        meas,
+        m_force,
+        s_force,
+        env_out,
+        intent_trajectory(cfg.intent, duration, T),
+        0.0,
+    )
     b.ExportOutput(cmd.get_output_port(), "commands")
-    logs = {lg.get_name(): lg for lg in AddTeleoperatorLoggers(
-        b, meas, env_out, cmd.get_output_port(), T)}
-    logs.update(gain_log=None, margin_log=None, current_margin_log=None, estimate_log=None,
-                uncertainty_log=None, passivity_log=None)
+    logs = {
+        lg.get_name(): lg
+        for lg in AddTeleoperatorLoggers(b, meas, env_out, cmd.get_output_port(), T)
+    }
+    logs.update(
+        gain_log=None,
+        margin_log=None,
+        current_margin_log=None,
+        estimate_log=None,
+        uncertainty_log=None,
+        passivity_log=None,
+    )
     po = None
     if _monitored(cfg):
         po = float(cfg.observer.time_step)
@@ -850,34 +1030,53 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
         b.ExportOutput(observer.get_margin_output_port(), "margin")
         b.ExportOutput(estimator.get_estimate_output_port(), "environment_estimate")
         logs["gain_log"] = _log(b, gain_port, T, "gain_log")
-        logs["margin_log"] = _log(b, observer.get_margin_output_port(), po, "margin_log")
+        logs["margin_log"] = _log(
+            b, observer.get_margin_output_port(), po, "margin_log"
+        )
         if scheduler is not None:
             logs["current_margin_log"] = _log(
-                b, scheduler.get_current_margin_output_port(), po, "current_margin_log")
+                b, scheduler.get_current_margin_output_port(), po, "current_margin_log"
+            )
         est = b.AddNamedSystem("estimate_record", Multiplexer([2, 1, 1, 1]))
         b.Connect(estimator.get_estimate_output_port(), est.get_input_port(0))
         b.Connect(estimator.get_prediction_error_output_port(), est.get_input_port(1))
         b.Connect(estimator.get_valid_output_port(), est.get_input_port(2))
         b.Connect(estimator.get_contact_output_port(), est.get_input_port(3))
         logs["estimate_log"] = _log(b, est.get_output_port(), T, "estimate_log")
-        logs["uncertainty_log"] = _log(b, uncertainty.get_uncertainty_output_port(), T,
-                                       "uncertainty_log")
+        logs["uncertainty_log"] = _log(
+            b, uncertainty.get_uncertainty_output_port(), T, "uncertainty_log"
+        )
     if passivity is not None:
         rec = b.AddNamedSystem("passivity_signals", Multiplexer([1, 1, 1, 1]))
         for i, pc in enumerate((passivity.master, passivity.slave)):
             b.Connect(pc.get_observed_energy_output_port(), rec.get_input_port(2 * i))
-            b.Connect(pc.get_dissipation_coefficient_output_port(),
-                      rec.get_input_port(2 * i + 1))
+            b.Connect(
+                pc.get_dissipation_coefficient_output_port(),
+                rec.get_input_port(2 * i + 1),
+            )
         logs["passivity_log"] = _log(b, rec.get_output_port(), T, "passivity_log")
     diagram = b.Build()
     diagram.set_name(f"adaptive teleoperation ({scheme}, Td = {cfg.delay:g} s)")
     handles = AdaptiveTeleoperationHandles(
-        master=master, slave=slave, environment=env, master_controller=mctl,
-        slave_controller=sctl, estimator=estimator, uncertainty=uncertainty,
-        observer=observer, scheduler=scheduler, gain_source=gain_source,
-        evaluator=evaluator if _monitored(cfg) else None, passivity=passivity,
-        **logs, delay_steps=n_delay, time_step=T, observer_period=po,
-        initialize_context=None, config=cfg)
+        master=master,
+        slave=slave,
+        environment=env,
+        master_controller=mctl,
+        slave_controller=sctl,
+        estimator=estimator,
+        uncertainty=uncertainty,
+        observer=observer,
+        scheduler=scheduler,
+        gain_source=gain_source,
+        evaluator=evaluator if _monitored(cfg) else None,
+        passivity=passivity,
+        **logs,
+        delay_steps=n_delay,
+        time_step=T,
+        observer_period=po,
+        initialize_context=None,
+        config=cfg,
+    )
     return diagram, handles
 
 
@@ -893,9 +1092,15 @@ def _margin_of(gains, gain, margins):
     return np.minimum(margins[:, i], margins[:, i + 1])
 
 
-def simulate_adaptive_teleoperation(diagram, handles, duration, *,
-                                    integration_scheme="runge_kutta3",
-                                    divergence_limit=0.5, check_every=50):
+def simulate_adaptive_teleoperation(
+    diagram,
+    handles,
+    duration,
+    *,
+    integration_scheme="runge_kutta3",
+    divergence_limit=0.5,
+    check_every=50,
+):
     """Simulate an adaptive teleoperation diagram for ``duration`` s.
 
     Parameters
@@ -921,6 +1126,11 @@ def simulate_adaptive_teleoperation(diagram, handles, duration, *,
     """
     duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
     n_samples = math.floor(duration / handles.time_step + 1e-9)
-    return simulate(diagram, handles, n_samples * handles.time_step,
-                    integration_scheme=integration_scheme,
-                    divergence_limit=divergence_limit, check_every=check_every)
+    return simulate(
+        diagram,
+        handles,
+        n_samples * handles.time_step,
+        integration_scheme=integration_scheme,
+        divergence_limit=divergence_limit,
+        check_every=check_every,
+    )

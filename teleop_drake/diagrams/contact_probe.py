@@ -68,10 +68,10 @@ from teleop_drake.estimation.contact_config import (
     make_contact_estimator,
 )
 from teleop_drake.systems.environments import (
-    HuntCrossleyEnvironment,
     HuntCrossleyConfig,
-    KelvinVoigtEnvironment,
+    HuntCrossleyEnvironment,
     KelvinVoigtConfig,
+    KelvinVoigtEnvironment,
 )
 from teleop_drake.systems.estimators import OnlineEstimator
 from teleop_drake.systems.manipulators import MakeSlavePlant, ManipulatorConfig
@@ -431,16 +431,23 @@ class ContactProbeHandles:
                 velocity=d[p + 3].copy(),
                 param_names=self.estimators[name].param_names(),
             )
-        return Record(self.probe_log.FindLog(ctx).sample_times()[:m].copy(), {
-            "reference": Signal.of(data(self.reference_log)[0, :m].copy(), "m"),
-            "penetration": Signal.of(state[0, :m].copy(), "m"),
-            "velocity": Signal.of(state[1, :m].copy(), "m/s"),
-            "measured_penetration": Signal.of(
-                data(self.measured_penetration_log)[0, :m].copy(), "m"),
-            "force": Signal.of(data(self.contact_force_log)[0, :m].copy(), "N"),
-            "measured_force": Signal.of(data(self.measured_force_log)[0, :m].copy(), "N"),
-            "command": Signal.of(data(self.command_log)[0, 1 : m + 1].copy(), "N"),
-        }, {"estimates": estimates})
+        return Record(
+            self.probe_log.FindLog(ctx).sample_times()[:m].copy(),
+            {
+                "reference": Signal.of(data(self.reference_log)[0, :m].copy(), "m"),
+                "penetration": Signal.of(state[0, :m].copy(), "m"),
+                "velocity": Signal.of(state[1, :m].copy(), "m/s"),
+                "measured_penetration": Signal.of(
+                    data(self.measured_penetration_log)[0, :m].copy(), "m"
+                ),
+                "force": Signal.of(data(self.contact_force_log)[0, :m].copy(), "N"),
+                "measured_force": Signal.of(
+                    data(self.measured_force_log)[0, :m].copy(), "N"
+                ),
+                "command": Signal.of(data(self.command_log)[0, 1 : m + 1].copy(), "N"),
+            },
+            {"estimates": estimates},
+        )
 
 
 ESTIMATOR_PORTS = (
@@ -729,5 +736,12 @@ def simulate_contact(
     )
     diagram, handles = MakeContactProbeDiagram(cfg)
     n = math.floor(float(cfg.duration) / handles.time_step + 1e-9)
-    return simulate(diagram, handles, n * handles.time_step, integration_scheme=integration_scheme,
-                    substeps=substeps, divergence_limit=divergence_limit, check_every=check_every)
+    return simulate(
+        diagram,
+        handles,
+        n * handles.time_step,
+        integration_scheme=integration_scheme,
+        substeps=substeps,
+        divergence_limit=divergence_limit,
+        check_every=check_every,
+    )

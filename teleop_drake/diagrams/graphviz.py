@@ -38,14 +38,20 @@ def hide_systems(dot, kinds):
         (e.g. a signal bundle made for a logger) is removed too.
     """
     nodes = {m.group(1): m.group(0) for m in _NODE.finditer(dot)}
-    hidden = {n for n, text in nodes.items()
-              if any(f"<B>{kind}</B>" in text for kind in kinds)}
+    hidden = {
+        n
+        for n, text in nodes.items()
+        if any(f"<B>{kind}</B>" in text for kind in kinds)
+    }
     edges = [(m.group(0), m.group(1), m.group(2)) for m in _EDGE.finditer(dot)]
     while True:
         kept = [e for e in edges if e[1] not in hidden and e[2] not in hidden]
         feeding = {e[1] for e in edges}
-        dead = {n for n in nodes if n in feeding and n not in hidden
-                and not any(e[1] == n for e in kept)}
+        dead = {
+            n
+            for n in nodes
+            if n in feeding and n not in hidden and not any(e[1] == n for e in kept)
+        }
         if not dead:
             break
         hidden |= dead
@@ -85,7 +91,9 @@ def WriteDiagramGraphviz(diagram, path, max_depth=1, hide=("VectorLogSink",)):
     path = Path(path)
     suffix = path.suffix.lower()
     if suffix != ".dot" and suffix not in _RENDERED:
-        raise ValueError(f"path must end in .dot, {', '.join(_RENDERED)}; got {path.name!r}")
+        raise ValueError(
+            f"path must end in .dot, {', '.join(_RENDERED)}; got {path.name!r}"
+        )
     path.parent.mkdir(parents=True, exist_ok=True)
     dot_path = path if suffix == ".dot" else path.with_suffix(".dot")
     full = diagram.GetGraphvizString(max_depth=max_depth)
@@ -97,17 +105,25 @@ def WriteDiagramGraphviz(diagram, path, max_depth=1, hide=("VectorLogSink",)):
     if exe is None:
         raise RuntimeError(
             f"rendering {suffix} needs Graphviz's `dot` (apt-get install graphviz); "
-            f"the source is in {dot_path}")
+            f"the source is in {dot_path}"
+        )
     # Graphviz 2.42's spline router drops some feedback edges (command -> plant)
     # of one layout or another: `newrank` (whole-graph ranking) avoids it for
     # most graphs; the first layout that renders is kept, the hidden blocks
     # shown again only if no layout without them renders
     errors = []
-    for variant in (g.replace("rankdir=LR\n", f"rankdir=LR\n{rank}", 1)
-                    for g in dict.fromkeys((dot, full)) for rank in ("newrank=true\n", "")):
+    for variant in (
+        g.replace("rankdir=LR\n", f"rankdir=LR\n{rank}", 1)
+        for g in dict.fromkeys((dot, full))
+        for rank in ("newrank=true\n", "")
+    ):
         dot_path.write_text(variant, encoding="utf-8")
-        run = subprocess.run([exe, f"-T{suffix[1:]}", str(dot_path), "-o", str(path)],
-                             check=False, capture_output=True, text=True)
+        run = subprocess.run(
+            [exe, f"-T{suffix[1:]}", str(dot_path), "-o", str(path)],
+            check=False,
+            capture_output=True,
+            text=True,
+        )
         if run.returncode == 0:
             return [dot_path, path]
         errors.append(run.stderr.strip().splitlines()[-1:])

@@ -131,8 +131,9 @@ class HapticRenderingConfig:
 
     def wall(self):
         """The :class:`~teleop_drake.haptics.wall.VirtualWallConfig` of this config."""
-        return VirtualWallConfig(self.stiffness, self.damping, self.time_step, self.sampling,
-                                 self.method)
+        return VirtualWallConfig(
+            self.stiffness, self.damping, self.time_step, self.sampling, self.method
+        )
 
 
 @dataclass
@@ -207,20 +208,34 @@ class HapticRenderingHandles:
         forces = self.force_log.FindLog(root_context).data()[0]
         lag = self.force_lag
         n = min(states.shape[1], forces.size - lag, n_samples)
-        x, v, f = states[0, :n].copy(), states[1, :n].copy(), forces[lag:lag + n].copy()
-        return Record(times[:n].copy(), {
-            "position": Signal.of(x, "m"), "velocity": Signal.of(v, "m/s"),
-            "force": Signal.of(f, "N"), "energy": Signal.of(haptic_energy(self.config, x, v, f), "J")})
+        x, v, f = (
+            states[0, :n].copy(),
+            states[1, :n].copy(),
+            forces[lag : lag + n].copy(),
+        )
+        return Record(
+            times[:n].copy(),
+            {
+                "position": Signal.of(x, "m"),
+                "velocity": Signal.of(v, "m/s"),
+                "force": Signal.of(f, "N"),
+                "energy": Signal.of(haptic_energy(self.config, x, v, f), "J"),
+            },
+        )
 
 
 def _check_config(cfg):
     check_virtual_wall(cfg.wall())
     if cfg.device_model not in DEVICE_MODELS:
-        raise ValueError(f"device_model must be one of {DEVICE_MODELS}; got {cfg.device_model!r}")
+        raise ValueError(
+            f"device_model must be one of {DEVICE_MODELS}; got {cfg.device_model!r}"
+        )
     state = np.asarray(cfg.initial_state, dtype=float)
     if state.shape != (2,) or not np.all(np.isfinite(state)):
-        raise ValueError(f"initial_state must be two finite numbers [x0 (m), v0 (m/s)]; "
-                         f"got {cfg.initial_state!r}")
+        raise ValueError(
+            f"initial_state must be two finite numbers [x0 (m), v0 (m/s)]; "
+            f"got {cfg.initial_state!r}"
+        )
     return state
 
 
@@ -253,28 +268,48 @@ def MakeHapticRenderingDiagram(config):
         n = model.A.shape[0]
         h = model.hand_force
         continuous = LinearSystem(
-            model.A, np.hstack([model.B, np.zeros((n, 2)), model.B]), np.vstack([model.C, h[:, :-1]]),
-            np.vstack([np.zeros((2, 4)), np.hstack([h[:, -1:], np.zeros((1, 2)), h[:, -1:] + 1.0])]))
+            model.A,
+            np.hstack([model.B, np.zeros((n, 2)), model.B]),
+            np.vstack([model.C, h[:, :-1]]),
+            np.vstack(
+                [
+                    np.zeros((2, 4)),
+                    np.hstack([h[:, -1:], np.zeros((1, 2)), h[:, -1:] + 1.0]),
+                ]
+            ),
+        )
         x_init = np.linalg.lstsq(model.C, x0, rcond=None)[0]
         device = DiscreteTimeApproximation(continuous, T) if discrete else continuous
         device.configure_default_state(x_init)
         device = b.AddNamedSystem("device", device)
         state = b.AddNamedSystem("device_state_selector", MatrixGain(np.eye(2, 3)))
         b.Connect(device.get_output_port(), state.get_input_port())
-        sensor = b.AddNamedSystem("hand_force_sensor", MatrixGain(np.array([[0.0, 0.0, 1.0]])))
+        sensor = b.AddNamedSystem(
+            "hand_force_sensor", MatrixGain(np.array([[0.0, 0.0, 1.0]]))
+        )
         b.Connect(device.get_output_port(), sensor.get_input_port())
         state_port = state.get_output_port()
     else:
-        master = ManipulatorConfig(float(config.device_mass), float(config.device_damping))
+        master = ManipulatorConfig(
+            float(config.device_mass), float(config.device_damping)
+        )
         continuous = MakeMasterPlant(master, operator)
         device = DiscreteTimeApproximation(continuous, T) if discrete else continuous
         device.configure_default_state(x0)
         device = b.AddNamedSystem("device", device)
-        sensor = b.AddNamedSystem("hand_force_sensor", MakeHandForceSensor(master, operator))
+        sensor = b.AddNamedSystem(
+            "hand_force_sensor", MakeHandForceSensor(master, operator)
+        )
         state_port = device.get_output_port()
-    wall = b.AddNamedSystem("virtual_wall", MakeVirtualWall(
-        config.wall(), held_output=not discrete, initial_state=x0,
-        initial_offset=config.wall_state_offset))
+    wall = b.AddNamedSystem(
+        "virtual_wall",
+        MakeVirtualWall(
+            config.wall(),
+            held_output=not discrete,
+            initial_state=x0,
+            initial_offset=config.wall_state_offset,
+        ),
+    )
     inputs = b.AddNamedSystem("device_inputs", Multiplexer([1, 3]))
     intent = b.AddNamedSystem("operator_intent", ConstantVectorSource(np.zeros(3)))
     b.Connect(wall.get_output_port(), inputs.get_input_port(0))
@@ -295,10 +330,21 @@ def MakeHapticRenderingDiagram(config):
     force_log.set_name("force_log")
     diagram = b.Build()
     held = operator is not None and getattr(operator, "holding", True)
-    diagram.set_name(f"haptic rendering ({config.sampling} sampled, {config.method}, "
-                     f"{'held' if held else 'released'}, {config.device_model} device)")
-    handles = HapticRenderingHandles(device, wall, sensor, device_log, force_log, T,
-                                     0 if discrete else 1, model, config)
+    diagram.set_name(
+        f"haptic rendering ({config.sampling} sampled, {config.method}, "
+        f"{'held' if held else 'released'}, {config.device_model} device)"
+    )
+    handles = HapticRenderingHandles(
+        device,
+        wall,
+        sensor,
+        device_log,
+        force_log,
+        T,
+        0 if discrete else 1,
+        model,
+        config,
+    )
     return diagram, handles
 
 
@@ -327,7 +373,9 @@ def haptic_energy(config, position, velocity, force):
     -------
     ndarray, shape (n,)
     """
-    model = device_state_space(config.device_mass, config.device_damping, config.operator)
+    model = device_state_space(
+        config.device_mass, config.device_damping, config.operator
+    )
     x, v, f = (np.asarray(a, dtype=float) for a in (position, velocity, force))
     K, B = float(config.stiffness), float(config.damping)
     kh = model.static_stiffness
@@ -338,7 +386,9 @@ def haptic_energy(config, position, velocity, force):
     return energy
 
 
-def MakeHapticSimulator(diagram, handles, *, integration_scheme="runge_kutta5", substeps=1):
+def MakeHapticSimulator(
+    diagram, handles, *, integration_scheme="runge_kutta5", substeps=1
+):
     """A ``Simulator`` with fixed-step integration at ``h = T / substeps``.
 
     Parameters
@@ -360,9 +410,14 @@ def MakeHapticSimulator(diagram, handles, *, integration_scheme="runge_kutta5", 
     if not isinstance(substeps, (int, np.integer)) or substeps < 1:
         raise ValueError(f"substeps must be an integer ≥ 1; got {substeps!r}")
     sim = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(
-        integration_scheme=integration_scheme, max_step_size=handles.time_step / substeps,
-        use_error_control=False), sim)
+    ApplySimulatorConfig(
+        SimulatorConfig(
+            integration_scheme=integration_scheme,
+            max_step_size=handles.time_step / substeps,
+            use_error_control=False,
+        ),
+        sim,
+    )
     sim.Initialize()
     return sim
 
@@ -374,8 +429,16 @@ def _device_state(handles, context):
     return ctx.get_continuous_state_vector().CopyToVector()
 
 
-def simulate_haptic(diagram, handles, duration, *, integration_scheme="runge_kutta5",
-                    substeps=1, divergence_limit=1.0, check_every=100):
+def simulate_haptic(
+    diagram,
+    handles,
+    duration,
+    *,
+    integration_scheme="runge_kutta5",
+    substeps=1,
+    divergence_limit=1.0,
+    check_every=100,
+):
     """Simulate a haptic rendering diagram for ``duration`` s.
 
     Parameters
@@ -399,6 +462,12 @@ def simulate_haptic(diagram, handles, duration, *, integration_scheme="runge_kut
     """
     duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
     n_samples = math.floor(duration / handles.time_step + 1e-9)
-    return simulate(diagram, handles, n_samples * handles.time_step,
-                    integration_scheme=integration_scheme, substeps=substeps,
-                    divergence_limit=divergence_limit, check_every=check_every)
+    return simulate(
+        diagram,
+        handles,
+        n_samples * handles.time_step,
+        integration_scheme=integration_scheme,
+        substeps=substeps,
+        divergence_limit=divergence_limit,
+        check_every=check_every,
+    )

@@ -150,20 +150,28 @@ def _check_options(cfg, options):
     T = float(cfg.time_step)
     max_steps = delay_samples(options.max_delay, T)
     if max_steps < max(1, delay_samples(cfg.delay, T)):
-        raise ValueError(f"max_delay must be ≥ delay = {cfg.delay!r} s and ≥ time_step; got "
-                         f"{options.max_delay!r}")
-    for name, value in (("update_period", options.update_period),
-                        ("scene.publish_period", options.scene.publish_period)):
+        raise ValueError(
+            f"max_delay must be ≥ delay = {cfg.delay!r} s and ≥ time_step; got "
+            f"{options.max_delay!r}"
+        )
+    for name, value in (
+        ("update_period", options.update_period),
+        ("scene.publish_period", options.scene.publish_period),
+    ):
         # multiples of T: the run stops and redraws only between integration steps
         try:
             ok = delay_samples(value, T) > 0
         except ValueError:
             ok = False
         if not ok:
-            raise ValueError(f"{name} must be a positive multiple of time_step = {T:g} s; "
-                             f"got {value!r}")
+            raise ValueError(
+                f"{name} must be a positive multiple of time_step = {T:g} s; "
+                f"got {value!r}"
+            )
     if not (math.isfinite(options.gain_range) and options.gain_range > 1):
-        raise ValueError(f"gain_range must be finite and > 1; got {options.gain_range!r}")
+        raise ValueError(
+            f"gain_range must be finite and > 1; got {options.gain_range!r}"
+        )
     return max_steps
 
 
@@ -173,8 +181,10 @@ def _tunable_gains(cfg):
 
 def _laws(cfg):
     arch = four_channel_architecture(cfg)
-    return {side: MakeFourChannelController(arch, side, cfg.time_step, cfg.discretisation)
-            for side in SIDES}
+    return {
+        side: MakeFourChannelController(arch, side, cfg.time_step, cfg.discretisation)
+        for side in SIDES
+    }
 
 
 def MakeLiveTeleoperationDiagram(cfg, meshcat, duration=300.0, options=None):
@@ -202,8 +212,10 @@ def MakeLiveTeleoperationDiagram(cfg, meshcat, duration=300.0, options=None):
         raise TypeError(f"cfg must be a TeleoperationConfig; got {type(cfg).__name__}")
     options = options or LiveOptions()
     if cfg.environment.kind == "port" or cfg.continuous_controller:
-        raise ValueError("the live view needs a sampled controller and an environment "
-                         "(not environment.kind = 'port' or continuous_controller)")
+        raise ValueError(
+            "the live view needs a sampled controller and an environment "
+            "(not environment.kind = 'port' or continuous_controller)"
+        )
     max_steps = _check_options(cfg, options)
     channels = {}
 
@@ -214,17 +226,27 @@ def MakeLiveTeleoperationDiagram(cfg, meshcat, duration=300.0, options=None):
 
     controllers = {}
     if _tunable_gains(cfg):
-        controllers = {side: TunableFourChannelController(law) for side, law in _laws(cfg).items()}
+        controllers = {
+            side: TunableFourChannelController(law) for side, law in _laws(cfg).items()
+        }
         for side, ctl in controllers.items():
             ctl.set_name(f"{side}_controller")
     teleop, th = MakeTeleoperationDiagram(
-        cfg, duration, master_controller=controllers.get("master"),
-        slave_controller=controllers.get("slave"), measurement_channel=channel)
+        cfg,
+        duration,
+        master_controller=controllers.get("master"),
+        slave_controller=controllers.get("slave"),
+        measurement_channel=channel,
+    )
     b = DiagramBuilder()
     b.AddNamedSystem("teleoperation", teleop)
     wall = cfg.environment.kind in _WALLS
-    scene = replace(options.scene, wall_position=cfg.environment.wall_position if wall else None)
-    vis = b.AddNamedSystem("meshcat_visualizer", TeleoperationMeshcatVisualizer(meshcat, scene))
+    scene = replace(
+        options.scene, wall_position=cfg.environment.wall_position if wall else None
+    )
+    vis = b.AddNamedSystem(
+        "meshcat_visualizer", TeleoperationMeshcatVisualizer(meshcat, scene)
+    )
     margin = b.AddNamedSystem("stability_margin", ConstantVectorSource([math.nan]))
     for port in ("master_state_and_force", "slave_state", "environment_force"):
         b.Connect(teleop.GetOutputPort(port), vis.GetInputPort(port))
@@ -258,7 +280,7 @@ def AddLiveSliders(meshcat, cfg, options=None):
     T, r = float(cfg.time_step), options.gain_range
     added = {}
 
-    for name in meshcat.GetSliderNames():   # a previous live run's
+    for name in meshcat.GetSliderNames():  # a previous live run's
         if name.startswith(tuple(SLIDERS.values())):
             meshcat.DeleteSlider(name)
 
@@ -268,8 +290,10 @@ def AddLiveSliders(meshcat, cfg, options=None):
     if not _is_wave(cfg):
         slider("delay", 0.0, options.max_delay, T, cfg.delay)
     if cfg.environment.kind in _WALLS:
-        for key, value, fallback in (("stiffness", cfg.environment.stiffness, 1000.0),
-                                     ("damping", cfg.environment.damping, 10.0)):
+        for key, value, fallback in (
+            ("stiffness", cfg.environment.stiffness, 1000.0),
+            ("damping", cfg.environment.damping, 10.0),
+        ):
             high = r * (value if value > 0 else fallback)
             slider(key, 0.0, high, high / 1000, value)
     if _tunable_gains(cfg):
@@ -289,8 +313,11 @@ def slider_label(key, cfg):
     cfg : TeleoperationConfig
     """
     if key in ("stiffness", "damping"):
-        unit = ("N/m" if cfg.environment.kind == "kelvin_voigt" else "N/m^n") if (
-            key == "stiffness") else "N·s/m"
+        unit = (
+            ("N/m" if cfg.environment.kind == "kelvin_voigt" else "N/m^n")
+            if (key == "stiffness")
+            else "N·s/m"
+        )
         return f"{SLIDERS[key]} ({unit})"
     return SLIDERS[key]
 
@@ -301,14 +328,24 @@ def _is_wave(cfg):
 
 def _config_with(cfg, settings):
     """``cfg`` with the live ``settings`` (keys of :data:`SLIDERS`)."""
-    env = replace(cfg.environment, stiffness=settings.get("stiffness", cfg.environment.stiffness),
-                  damping=settings.get("damping", cfg.environment.damping))
+    env = replace(
+        cfg.environment,
+        stiffness=settings.get("stiffness", cfg.environment.stiffness),
+        damping=settings.get("damping", cfg.environment.damping),
+    )
     new = replace(cfg, delay=settings.get("delay", cfg.delay), environment=env)
     if _tunable_gains(cfg):
-        new = replace(new, cm_gains=[settings.get("cm_kd", cfg.cm_gains[0]),
-                                     settings.get("cm_kp", cfg.cm_gains[1])],
-                      cs_gains=[settings.get("cs_kd", cfg.cs_gains[0]),
-                                settings.get("cs_kp", cfg.cs_gains[1])])
+        new = replace(
+            new,
+            cm_gains=[
+                settings.get("cm_kd", cfg.cm_gains[0]),
+                settings.get("cm_kp", cfg.cm_gains[1]),
+            ],
+            cs_gains=[
+                settings.get("cs_kd", cfg.cs_gains[0]),
+                settings.get("cs_kp", cfg.cs_gains[1]),
+            ],
+        )
     return new
 
 
@@ -335,22 +372,34 @@ def apply_settings(handles, root_context, settings):
     """
     unknown = set(settings) - set(SLIDERS)
     if unknown:
-        raise ValueError(f"settings must be keys of {sorted(SLIDERS)}; got {sorted(unknown)}")
+        raise ValueError(
+            f"settings must be keys of {sorted(SLIDERS)}; got {sorted(unknown)}"
+        )
     cfg = _config_with(handles.config, settings)
     if "delay" in settings:
         if not handles.channels:
-            raise ValueError("delay cannot be changed live for the wave-variable benchmark")
+            raise ValueError(
+                "delay cannot be changed live for the wave-variable benchmark"
+            )
         for line in handles.channels.values():
             line.set_delay(line.GetMyMutableContextFromRoot(root_context), cfg.delay)
     if {"stiffness", "damping"} & set(settings):
         if handles.environment_law is None:
-            raise ValueError("stiffness/damping need a kelvin_voigt or hunt_crossley wall")
+            raise ValueError(
+                "stiffness/damping need a kelvin_voigt or hunt_crossley wall"
+            )
         env = cfg.environment
-        params = (KelvinVoigtConfig(env.stiffness, env.damping, env.wall_position)
-                  if env.kind == "kelvin_voigt" else
-                  HuntCrossleyConfig(env.stiffness, env.damping, env.exponent, env.wall_position))
+        params = (
+            KelvinVoigtConfig(env.stiffness, env.damping, env.wall_position)
+            if env.kind == "kelvin_voigt"
+            else HuntCrossleyConfig(
+                env.stiffness, env.damping, env.exponent, env.wall_position
+            )
+        )
         law = handles.environment_law
-        SetSymbolicEnvironmentParameters(law, law.GetMyMutableContextFromRoot(root_context), params)
+        SetSymbolicEnvironmentParameters(
+            law, law.GetMyMutableContextFromRoot(root_context), params
+        )
     if {"cm_kd", "cm_kp", "cs_kd", "cs_kp"} & set(settings):
         if not handles.controllers:
             raise ValueError("gains can be changed live for a preset architecture only")
@@ -377,13 +426,17 @@ def read_settings(handles, root_context):
     """
     out = {}
     if handles.channels:
-        steps = {line.delay_steps(line.GetMyContextFromRoot(root_context))
-                 for line in handles.channels.values()}
+        steps = {
+            line.delay_steps(line.GetMyContextFromRoot(root_context))
+            for line in handles.channels.values()
+        }
         (n,) = steps
         out["delay"] = n * float(handles.config.time_step)
     if handles.environment_law is not None:
         law = handles.environment_law
-        values = law.GetMyContextFromRoot(root_context).get_numeric_parameter(0).get_value()
+        values = (
+            law.GetMyContextFromRoot(root_context).get_numeric_parameter(0).get_value()
+        )
         out["stiffness"], out["damping"] = float(values[0]), float(values[1])
     return out
 
@@ -406,7 +459,8 @@ class MarginCache:
         key = (cfg.delay, tuple(cfg.cm_gains), tuple(cfg.cs_gains))
         if key != self._key:
             self._evaluator = BiasMarginEvaluator(
-                four_channel_network(self._omega, four_channel_architecture(cfg)))
+                four_channel_network(self._omega, four_channel_architecture(cfg))
+            )
             self._key = key
         return self._evaluator
 
@@ -437,9 +491,17 @@ def stability_margin(cfg, slave_state, cache):
         return math.nan
     env = cfg.environment
     if env.kind == "hunt_crossley":
-        box = box_from_hunt_crossley(env.stiffness, env.damping, env.exponent,
-                                     slave_state[0] - env.wall_position, slave_state[1],
-                                     0.0, 0.0, 0.0, 0.0)
+        box = box_from_hunt_crossley(
+            env.stiffness,
+            env.damping,
+            env.exponent,
+            slave_state[0] - env.wall_position,
+            slave_state[1],
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        )
     elif env.kind == "none":
         box = box_from_estimate(0.0, 0.0, 0.0, 0.0, 0.0)
     else:

@@ -67,8 +67,8 @@ from teleop_drake.systems.needle_tissue import (
     InteractionConfig,
     NeedlePoseSensor,
     NeedleTissueInteraction,
-    TipTargetingController,
     TipTargetingConfig,
+    TipTargetingController,
 )
 from teleop_drake.tissue import (
     TissueMaterial,
@@ -280,10 +280,14 @@ class NeedleInsertionHandles:
 
         ``nan`` if any continuous state is not finite.
         """
-        if not np.all(np.isfinite(root_context.get_continuous_state_vector().CopyToVector())):
+        if not np.all(
+            np.isfinite(root_context.get_continuous_state_vector().CopyToVector())
+        ):
             return np.array([math.nan])
         plant_ctx = self.plant.GetMyContextFromRoot(root_context)
-        return plant_ctx.get_continuous_state_vector().CopyToVector()[:self.plant.num_positions()]
+        return plant_ctx.get_continuous_state_vector().CopyToVector()[
+            : self.plant.num_positions()
+        ]
 
     def record(self, root_context, end_time):
         """The logs in ``root_context``, every ``log_period`` up to ``end_time``.
@@ -298,14 +302,18 @@ class NeedleInsertionHandles:
         ``displacement`` (``(n_dofs, n_s)``, m) of the tissue snapshots, and
         ``path_nodes``.
         """
+
         def data(log):
             lg = log.FindLog(root_context)
             return lg.sample_times().copy(), lg.data().copy()
 
         nq = self.plant.num_positions()
         names = tuple(self.plant.GetPositionNames(add_model_instance_prefix=False))
-        units = tuple("m" if self.plant.get_joint(j).type_name() == "prismatic" else "rad"
-                      for j in self.plant.GetJointIndices() if self.plant.get_joint(j).num_positions())
+        units = tuple(
+            "m" if self.plant.get_joint(j).type_name() == "prismatic" else "rad"
+            for j in self.plant.GetJointIndices()
+            if self.plant.get_joint(j).num_positions()
+        )
         t, x = data(self.state_log)
         _, tip = data(self.tip_log)
         _, base = data(self.base_log)
@@ -320,20 +328,36 @@ class NeedleInsertionHandles:
             if hit.size:
                 cuts.append((float(t[hit[0]]), k))
         cuts.sort()
-        return Record(t, {
-            "q": Signal.of(x[:nq], units, names),
-            "v": Signal.of(x[nq:], tuple(f"{u}/s" for u in units), names),
-            "tip": Signal.of(tip, ("m", "m", "rad"), ("x", "y", "heading")),
-            "base": Signal.of(base, ("m", "m", "rad"), ("x", "y", "theta")),
-            "commands": Signal.of(cmd, ("N", "N·m"), ("F_in", "tau_in")),
-            "interaction": Signal.of(summary, tuple(_SUMMARY_UNITS.get(f, "1") for f in SUMMARY_FIELDS),
-                                     SUMMARY_FIELDS),
-        }, {"cut_sequence": cuts, "snapshot_t": ts, "displacement": disp,
-            "path_nodes": self.path_nodes})
+        return Record(
+            t,
+            {
+                "q": Signal.of(x[:nq], units, names),
+                "v": Signal.of(x[nq:], tuple(f"{u}/s" for u in units), names),
+                "tip": Signal.of(tip, ("m", "m", "rad"), ("x", "y", "heading")),
+                "base": Signal.of(base, ("m", "m", "rad"), ("x", "y", "theta")),
+                "commands": Signal.of(cmd, ("N", "N·m"), ("F_in", "tau_in")),
+                "interaction": Signal.of(
+                    summary,
+                    tuple(_SUMMARY_UNITS.get(f, "1") for f in SUMMARY_FIELDS),
+                    SUMMARY_FIELDS,
+                ),
+            },
+            {
+                "cut_sequence": cuts,
+                "snapshot_t": ts,
+                "displacement": disp,
+                "path_nodes": self.path_nodes,
+            },
+        )
 
 
-_SUMMARY_UNITS = {"insertion_resistance": "N", "friction_force": "N", "tip_axial_force": "N",
-                  "tip_lateral_force": "N", "contact_length": "m"}
+_SUMMARY_UNITS = {
+    "insertion_resistance": "N",
+    "friction_force": "N",
+    "tip_axial_force": "N",
+    "tip_lateral_force": "N",
+    "contact_length": "m",
+}
 
 
 def make_insertion_tissue(tissue):
@@ -355,19 +379,34 @@ def make_insertion_tissue(tissue):
     height = check_real("tissue.height", tissue.height, low=0.0, strict=True, unit="m")
     surface = check_real("tissue.surface", tissue.surface, unit="m")
     nx, ny = tissue.nx, tissue.ny
-    if isinstance(nx, bool) or not isinstance(nx, (int, np.integer)) or nx < 3 or nx % 2 == 0:
-        raise ValueError(f"tissue.nx must be an odd integer ≥ 3 (a node column on the "
-                         f"insertion line, in the middle); got {nx!r}")
+    if (
+        isinstance(nx, bool)
+        or not isinstance(nx, (int, np.integer))
+        or nx < 3
+        or nx % 2 == 0
+    ):
+        raise ValueError(
+            f"tissue.nx must be an odd integer ≥ 3 (a node column on the "
+            f"insertion line, in the middle); got {nx!r}"
+        )
     if isinstance(ny, bool) or not isinstance(ny, (int, np.integer)) or ny < 2:
         raise ValueError(f"tissue.ny must be an integer ≥ 2; got {ny!r}")
     sides = list(tissue.fixed_sides)
     bad = [s for s in sides if s not in _SIDES]
     if bad or not sides:
-        raise ValueError(f"tissue.fixed_sides must be a non-empty list of {_SIDES}; "
-                         f"got {tissue.fixed_sides!r}")
-    mesh = rectangular_mesh(width, height, int(nx), int(ny),
-                            origin=(-0.5 * width, surface - height),
-                            pattern=tissue.pattern, insertion_x=0.0)
+        raise ValueError(
+            f"tissue.fixed_sides must be a non-empty list of {_SIDES}; "
+            f"got {tissue.fixed_sides!r}"
+        )
+    mesh = rectangular_mesh(
+        width,
+        height,
+        int(nx),
+        int(ny),
+        origin=(-0.5 * width, surface - height),
+        pattern=tissue.pattern,
+        insertion_x=0.0,
+    )
     fixed = np.unique(np.concatenate([mesh.boundary_nodes(s) for s in sides]))
     model = assemble_tissue(mesh, tissue.material, fixed)
     line = nodes_along_line(mesh, 0.0)
@@ -379,12 +418,16 @@ def make_insertion_tissue(tissue):
 
 def _check_config(cfg):
     if not isinstance(cfg, NeedleInsertionConfig):
-        raise TypeError(f"config must be NeedleInsertionConfig; got {type(cfg).__name__}")
+        raise TypeError(
+            f"config must be NeedleInsertionConfig; got {type(cfg).__name__}"
+        )
     check_real("initial_insertion", cfg.initial_insertion, unit="m")
     check_real("log_period", cfg.log_period, low=0.0, strict=True, unit="s")
     check_real("snapshot_period", cfg.snapshot_period, low=0.0, strict=True, unit="s")
     if cfg.force_model not in FORCE_MODELS:
-        raise ValueError(f"force_model must be one of {FORCE_MODELS}; got {cfg.force_model!r}")
+        raise ValueError(
+            f"force_model must be one of {FORCE_MODELS}; got {cfg.force_model!r}"
+        )
 
 
 def MakeNeedleInsertionDiagram(config, *, meshcat=None):
@@ -418,19 +461,24 @@ def MakeNeedleInsertionDiagram(config, *, meshcat=None):
         scene_graph = b.AddNamedSystem("scene_graph", SceneGraph())
     plant, ph = MakeNeedlePlant(needle, builder=b, scene_graph=scene_graph)
     interaction = b.AddNamedSystem(
-        "interaction", NeedleTissueInteraction(needle, model, path, config.interaction))
+        "interaction", NeedleTissueInteraction(needle, model, path, config.interaction)
+    )
     controller = b.AddNamedSystem(
-        "controller", TipTargetingController(needle, config.controller,
-                                             config.initial_insertion))
+        "controller",
+        TipTargetingController(needle, config.controller, config.initial_insertion),
+    )
     sensor = b.AddNamedSystem("pose_sensor", NeedlePoseSensor(needle))
     state = plant.get_state_output_port()
     b.Connect(state, interaction.get_needle_state_input_port())
     if config.force_model == "affine":
-        AddNeedleTissueForce(b, interaction, state,
-                             plant.get_applied_generalized_force_input_port())
+        AddNeedleTissueForce(
+            b, interaction, state, plant.get_applied_generalized_force_input_port()
+        )
     else:
-        b.Connect(interaction.get_generalized_force_output_port(),
-                  plant.get_applied_generalized_force_input_port())
+        b.Connect(
+            interaction.get_generalized_force_output_port(),
+            plant.get_applied_generalized_force_input_port(),
+        )
     b.Connect(state, controller.get_needle_state_input_port())
     b.Connect(controller.get_actuation_output_port(), plant.get_actuation_input_port())
     b.Connect(state, sensor.get_needle_state_input_port())
@@ -446,15 +494,19 @@ def MakeNeedleInsertionDiagram(config, *, meshcat=None):
     for name, port in exported.items():
         b.ExportOutput(port, name)
     logs = {}
-    for name, port in (("state_log", state), ("tip_log", exported["tip_pose"]),
-                       ("base_log", exported["base_pose"]),
-                       ("command_log", exported["actuation"]),
-                       ("interaction_log", exported["interaction"]),
-                       ("cut_state_log", exported["cut_state"])):
+    for name, port in (
+        ("state_log", state),
+        ("tip_log", exported["tip_pose"]),
+        ("base_log", exported["base_pose"]),
+        ("command_log", exported["actuation"]),
+        ("interaction_log", exported["interaction"]),
+        ("cut_state_log", exported["cut_state"]),
+    ):
         logs[name] = LogVectorOutput(port, b, publish_period=config.log_period)
         logs[name].set_name(name)
     logs["displacement_log"] = LogVectorOutput(
-        exported["tissue_displacement"], b, publish_period=config.snapshot_period)
+        exported["tissue_displacement"], b, publish_period=config.snapshot_period
+    )
     logs["displacement_log"].set_name("displacement_log")
     if config.meshcat:
         from pydrake.geometry import MeshcatVisualizer, StartMeshcat
@@ -463,30 +515,53 @@ def MakeNeedleInsertionDiagram(config, *, meshcat=None):
 
         meshcat = meshcat if meshcat is not None else StartMeshcat()
         MeshcatVisualizer.AddToBuilder(b, scene_graph, meshcat)
-        drawer = b.AddNamedSystem("tissue_drawer", TissueMeshcatDrawer(
-            meshcat, model, path, MESHCAT_PERIOD))
-        b.Connect(exported["tissue_displacement"], drawer.get_tissue_displacement_input_port())
+        drawer = b.AddNamedSystem(
+            "tissue_drawer", TissueMeshcatDrawer(meshcat, model, path, MESHCAT_PERIOD)
+        )
+        b.Connect(
+            exported["tissue_displacement"], drawer.get_tissue_displacement_input_port()
+        )
         b.Connect(exported["cut_state"], drawer.get_cut_state_input_port())
     else:
         meshcat = None
     diagram = b.Build()
     tip = config.interaction.tip.kind
-    diagram.set_name(f"needle insertion ({'rigid' if needle.rigid else 'flexible'} needle, "
-                     f"{tip} tip, {config.interaction.coupling} tissue, "
-                     f"{model.mesh.n_nodes} nodes)")
+    diagram.set_name(
+        f"needle insertion ({'rigid' if needle.rigid else 'flexible'} needle, "
+        f"{tip} tip, {config.interaction.coupling} tissue, "
+        f"{model.mesh.n_nodes} nodes)"
+    )
     q0 = np.zeros(plant.num_positions())
     q0[ph.insertion_joint.position_start()] = config.initial_insertion
     plant.SetDefaultPositions(q0)
     handles = NeedleInsertionHandles(
-        plant=plant, plant_handles=ph, interaction=interaction, controller=controller,
-        pose_sensor=sensor, tissue=model, path_nodes=path, time_step=config.controller.time_step,
-        config=config, meshcat=meshcat, **logs)
+        plant=plant,
+        plant_handles=ph,
+        interaction=interaction,
+        controller=controller,
+        pose_sensor=sensor,
+        tissue=model,
+        path_nodes=path,
+        time_step=config.controller.time_step,
+        config=config,
+        meshcat=meshcat,
+        **logs,
+    )
     return diagram, handles
 
 
-def simulate_insertion(config, duration, *, accuracy=1e-3, integration_scheme="runge_kutta3",
-                       divergence_limit=1.0, check_every=50, min_step_size=1e-7,
-                       diagram=None, handles=None):
+def simulate_insertion(
+    config,
+    duration,
+    *,
+    accuracy=1e-3,
+    integration_scheme="runge_kutta3",
+    divergence_limit=1.0,
+    check_every=50,
+    min_step_size=1e-7,
+    diagram=None,
+    handles=None,
+):
     """Simulate a needle insertion for ``duration`` s.
 
     Parameters
@@ -524,7 +599,13 @@ def simulate_insertion(config, duration, *, accuracy=1e-3, integration_scheme="r
     """
     if diagram is None or handles is None:
         diagram, handles = MakeNeedleInsertionDiagram(config)
-    return simulate(diagram, handles, duration, integration_scheme=integration_scheme,
-                    accuracy=accuracy, divergence_limit=divergence_limit,
-                    check_every=check_every, min_step_size=min_step_size)
-
+    return simulate(
+        diagram,
+        handles,
+        duration,
+        integration_scheme=integration_scheme,
+        accuracy=accuracy,
+        divergence_limit=divergence_limit,
+        check_every=check_every,
+        min_step_size=min_step_size,
+    )

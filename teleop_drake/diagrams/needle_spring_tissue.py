@@ -14,7 +14,9 @@ __all__ = ["MakeNeedleSpringTissueDiagram"]
 
 
 def MakeNeedleSpringTissueDiagram(params, tissue_stiffness, anchors, nodes):
-    """Needle plant with :class:`~teleop_drake.systems.needle.NodeSpringTissue` feedback, for analysis.
+    """Needle plant with node-spring tissue feedback, for analysis.
+
+    The tissue is :class:`~teleop_drake.systems.needle.NodeSpringTissue`.
 
     Parameters
     ----------

@@ -77,7 +77,8 @@ one-interval corrections make ``W`` dip slightly below zero.
 Outcomes
 --------
 ``tests/diagrams/test_passivity.py`` asserts them (wall
-``K = 3·10⁴ N/m``, ``B = 0``, ``T = 1 ms`` on the released or held device; position–position teleoperator, ``Cm = Cs = 10 + 1000/s``,
+``K = 3·10⁴ N/m``, ``B = 0``, ``T = 1 ms`` on the released or held device;
+position–position teleoperator, ``Cm = Cs = 10 + 1000/s``,
 ``Td = 0.1 s``, Kelvin–Voigt wall): both diverge without the PC; the
 same-tick haptic PO/PC does not prevent the divergence; the ZOH-exact haptic
 PO/PC and the sampled TDPN PO/PC keep ``W ≥ 0`` and the motion bounded.
@@ -119,11 +120,11 @@ from teleop_drake.diagrams.simulation import (
 )
 from teleop_drake.diagrams.teleoperation import (
     WAVE_VARIABLE,
+    AddEnvironment,
     AddLocalMeasurements,
     AddTeleoperatorLoggers,
     ConnectTeleoperatorCommands,
     TeleoperationConfig,
-    AddEnvironment,
     four_channel_architecture,
     intent_trajectory,
 )
@@ -265,8 +266,11 @@ class HapticPassivityHandles:
     def _state(self, root_context):
         ctx = self.device.GetMyContextFromRoot(root_context)
         discrete = self.config.haptic.device_model == "discrete"
-        return (ctx.get_discrete_state_vector() if discrete
-                else ctx.get_continuous_state_vector()).CopyToVector()
+        return (
+            ctx.get_discrete_state_vector()
+            if discrete
+            else ctx.get_continuous_state_vector()
+        ).CopyToVector()
 
     def monitored_positions(self, root_context):
         """The device position ``x`` (m) in the run's ``root_context``.
@@ -303,38 +307,54 @@ class HapticPassivityHandles:
         energy = self.energy_log.FindLog(ctx).data()[0]
         lag = self.force_lag
         n = min(states.shape[1] - 1, applied.size - lag, energy.size - 1, n_samples)
-        x, v = states[0, :n + 1], states[1, :n]
-        force = applied[lag:lag + n]
+        x, v = states[0, : n + 1], states[1, :n]
+        force = applied[lag : lag + n]
         if self.coefficient_log is None:
             coefficient = np.zeros(n)
         else:
-            coefficient = self.coefficient_log.FindLog(ctx).data()[0, 1:n + 1]
+            coefficient = self.coefficient_log.FindLog(ctx).data()[0, 1 : n + 1]
         step = np.diff(x)
         exchanged = np.concatenate([[0.0], -np.cumsum(force * step)])[:n]
         credit = np.concatenate([[0.0], np.cumsum(step * step)])[:n]
-        return Record(times[:n].copy(), {
-            "position": Signal.of(x[:n].copy(), "m"), "velocity": Signal.of(v.copy(), "m/s"),
-            "wall_force": Signal.of(wall[:n].copy(), "N"), "force": Signal.of(force.copy(), "N"),
-            "observed_energy": Signal.of(energy[1:n + 1].copy(), "J"),
-            "dissipation_coefficient": Signal.of(coefficient.copy(), "N·s/m"),
-            "exchanged_energy": Signal.of(exchanged, "J"),
-            "settled_energy": Signal.of(exchanged + self.device_damping_credit * credit / T, "J"),
-            "energy": Signal.of(haptic_energy(self.config.haptic, x[:n], v, wall[:n]), "J")})
+        return Record(
+            times[:n].copy(),
+            {
+                "position": Signal.of(x[:n].copy(), "m"),
+                "velocity": Signal.of(v.copy(), "m/s"),
+                "wall_force": Signal.of(wall[:n].copy(), "N"),
+                "force": Signal.of(force.copy(), "N"),
+                "observed_energy": Signal.of(energy[1 : n + 1].copy(), "J"),
+                "dissipation_coefficient": Signal.of(coefficient.copy(), "N·s/m"),
+                "exchanged_energy": Signal.of(exchanged, "J"),
+                "settled_energy": Signal.of(
+                    exchanged + self.device_damping_credit * credit / T, "J"
+                ),
+                "energy": Signal.of(
+                    haptic_energy(self.config.haptic, x[:n], v, wall[:n]), "J"
+                ),
+            },
+        )
 
 
 def _check_haptic_config(config):
     haptic = config.haptic
     check_virtual_wall(haptic.wall())
     if haptic.device_model not in DEVICE_MODELS:
-        raise ValueError(f"haptic.device_model must be one of {DEVICE_MODELS}; "
-                         f"got {haptic.device_model!r}")
+        raise ValueError(
+            f"haptic.device_model must be one of {DEVICE_MODELS}; "
+            f"got {haptic.device_model!r}"
+        )
     if haptic.operator is not None and not isinstance(haptic.operator, OperatorConfig):
-        raise TypeError("haptic.operator must be OperatorConfig or None; got "
-                        f"{type(haptic.operator).__name__}")
+        raise TypeError(
+            "haptic.operator must be OperatorConfig or None; got "
+            f"{type(haptic.operator).__name__}"
+        )
     state = np.asarray(haptic.initial_state, dtype=float)
     if state.shape != (2,) or not np.all(np.isfinite(state)):
-        raise ValueError("haptic.initial_state must be two finite numbers "
-                         f"[x0 (m), v0 (m/s)]; got {haptic.initial_state!r}")
+        raise ValueError(
+            "haptic.initial_state must be two finite numbers "
+            f"[x0 (m), v0 (m/s)]; got {haptic.initial_state!r}"
+        )
     _check_flag("controller", config.controller)
     _check_flag("credit_device_damping", config.credit_device_damping)
     _check_accounting(config.accounting)
@@ -373,23 +393,40 @@ def MakeHapticPassivityDiagram(config):
     plant = DiscreteTimeApproximation(continuous, T) if discrete else continuous
     plant.configure_default_state(x0)
     device = b.AddNamedSystem("device", plant)
-    wall = b.AddNamedSystem("virtual_wall", MakeVirtualWall(
-        haptic.wall(), held_output=False, initial_state=x0,
-        initial_offset=haptic.wall_state_offset))
+    wall = b.AddNamedSystem(
+        "virtual_wall",
+        MakeVirtualWall(
+            haptic.wall(),
+            held_output=False,
+            initial_state=x0,
+            initial_offset=haptic.wall_state_offset,
+        ),
+    )
     split = b.AddNamedSystem("device_state_split", Demultiplexer(2))
     b.Connect(device.get_output_port(), wall.get_input_port())
     b.Connect(device.get_output_port(), split.get_input_port())
     hold = None
     if config.controller:
-        block = AddPassivityController(b, PassivityControllerConfig(
-            time_step=T, accounting=config.accounting, device_damping=credit,
-            max_dissipation_coefficient=config.max_dissipation_coefficient,
-            held_output=not discrete), name="passivity_controller")
+        block = AddPassivityController(
+            b,
+            PassivityControllerConfig(
+                time_step=T,
+                accounting=config.accounting,
+                device_damping=credit,
+                max_dissipation_coefficient=config.max_dissipation_coefficient,
+                held_output=not discrete,
+            ),
+            name="passivity_controller",
+        )
         applied = block.get_modified_output_port()
     else:
-        block = AddPassivityObserver(b, PassivityObserverConfig(
-            time_step=T, accounting=config.accounting, device_damping=credit),
-            name="passivity_observer")
+        block = AddPassivityObserver(
+            b,
+            PassivityObserverConfig(
+                time_step=T, accounting=config.accounting, device_damping=credit
+            ),
+            name="passivity_observer",
+        )
         applied = wall.get_output_port()
         if not discrete:
             hold = b.AddNamedSystem("zero_order_hold", ZeroOrderHold(T, 1))
@@ -405,8 +442,9 @@ def MakeHapticPassivityDiagram(config):
     b.Connect(intent.get_output_port(), inputs.get_input_port(1))
     b.Connect(inputs.get_output_port(), device.get_input_port())
     sensor_in = b.AddNamedSystem("hand_force_sensor_inputs", Multiplexer([2, 4]))
-    sensor = b.AddNamedSystem("hand_force_sensor", MakeHandForceSensor(
-        master, haptic.operator))
+    sensor = b.AddNamedSystem(
+        "hand_force_sensor", MakeHandForceSensor(master, haptic.operator)
+    )
     b.Connect(device.get_output_port(), sensor_in.get_input_port(0))
     b.Connect(inputs.get_output_port(), sensor_in.get_input_port(1))
     b.Connect(sensor_in.get_output_port(), sensor.get_input_port())
@@ -417,8 +455,12 @@ def MakeHapticPassivityDiagram(config):
     b.ExportOutput(energy_port, "observed_energy")
     b.ExportOutput(sensor.get_output_port(), "hand_force")
     logs = {}
-    ports = {"device_log": device.get_output_port(), "wall_force_log": wall.get_output_port(),
-             "force_log": applied, "energy_log": energy_port}
+    ports = {
+        "device_log": device.get_output_port(),
+        "wall_force_log": wall.get_output_port(),
+        "force_log": applied,
+        "energy_log": energy_port,
+    }
     if config.controller:
         coefficient = block.get_dissipation_coefficient_output_port()
         b.ExportOutput(coefficient, "dissipation_coefficient")
@@ -431,17 +473,37 @@ def MakeHapticPassivityDiagram(config):
     diagram.set_name(
         f"haptic passivity ({'PO/PC' if config.controller else 'PO'}, "
         f"{config.accounting}, {haptic.sampling} sampled, {haptic.method}, "
-        f"{'held' if held else 'released'}, {haptic.device_model} device)")
+        f"{'held' if held else 'released'}, {haptic.device_model} device)"
+    )
     handles = HapticPassivityHandles(
-        device, wall, block, hold, sensor, logs["device_log"], logs["wall_force_log"],
-        logs["force_log"], logs["energy_log"], logs.get("coefficient_log"), T,
-        0 if discrete else 1, credit, config)
+        device,
+        wall,
+        block,
+        hold,
+        sensor,
+        logs["device_log"],
+        logs["wall_force_log"],
+        logs["force_log"],
+        logs["energy_log"],
+        logs.get("coefficient_log"),
+        T,
+        0 if discrete else 1,
+        credit,
+        config,
+    )
     return diagram, handles
 
 
-def simulate_haptic_passivity(diagram, handles, duration, *,
-                              integration_scheme="runge_kutta5", substeps=1,
-                              divergence_limit=1.0, check_every=100):
+def simulate_haptic_passivity(
+    diagram,
+    handles,
+    duration,
+    *,
+    integration_scheme="runge_kutta5",
+    substeps=1,
+    divergence_limit=1.0,
+    check_every=100,
+):
     """Simulate a haptic passivity diagram for ``duration`` s.
 
     Parameters
@@ -466,9 +528,15 @@ def simulate_haptic_passivity(diagram, handles, duration, *,
     """
     duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
     n_samples = math.floor(duration / handles.time_step + 1e-9)
-    return simulate(diagram, handles, n_samples * handles.time_step,
-                    integration_scheme=integration_scheme, substeps=substeps,
-                    divergence_limit=divergence_limit, check_every=check_every)
+    return simulate(
+        diagram,
+        handles,
+        n_samples * handles.time_step,
+        integration_scheme=integration_scheme,
+        substeps=substeps,
+        divergence_limit=divergence_limit,
+        check_every=check_every,
+    )
 
 
 # -------------------------------------------------------------- teleoperation
@@ -568,27 +636,51 @@ class TeleoperationPassivityHandles(TeleoperatorRecord):
         ctx = root_context
         n_samples = math.floor(end_time / self.time_step + 1e-9)
         master = self.master_log.FindLog(ctx)
-        data = {name: getattr(self, name).FindLog(ctx).data() for name in (
-            "slave_log", "environment_log", "command_log", "controller_force_log",
-            "passivity_log")}
-        n = min(master.data().shape[1] - 1, data["passivity_log"].shape[1] - 1, n_samples)
-        xm, xs = master.data()[0, :n + 1], data["slave_log"][0, :n + 1]
-        commands = data["command_log"][:, 1:n + 1]
-        record = data["passivity_log"][:, 1:n + 1]
+        data = {
+            name: getattr(self, name).FindLog(ctx).data()
+            for name in (
+                "slave_log",
+                "environment_log",
+                "command_log",
+                "controller_force_log",
+                "passivity_log",
+            )
+        }
+        n = min(
+            master.data().shape[1] - 1, data["passivity_log"].shape[1] - 1, n_samples
+        )
+        xm, xs = master.data()[0, : n + 1], data["slave_log"][0, : n + 1]
+        commands = data["command_log"][:, 1 : n + 1]
+        record = data["passivity_log"][:, 1 : n + 1]
         work = commands[0] * np.diff(xm) + commands[1] * np.diff(xs)
         sides = ("master", "slave")
-        return Record(master.sample_times()[:n].copy(), {
-            "master": Signal.of(master.data()[:, :n].copy(), ("m", "m/s", "N"), ("x", "v", "Fh")),
-            "slave": Signal.of(data["slave_log"][:, :n].copy(), ("m", "m/s"), ("x", "v")),
-            "environment_force": Signal.of(data["environment_log"][0, :n].copy(), "N"),
-            "controller_forces": Signal.of(data["controller_force_log"][:, :n].copy(),
-                                           "N", ("F1_m", "F1_s")),
-            "commands": Signal.of(commands.copy(), "N", ("F2_m", "F2_s")),
-            "observed_energy": Signal.of(record[[0, 4]].copy(), "J", sides),
-            "dissipation_coefficient": Signal.of(record[[1, 5]].copy(), "N·s/m", sides),
-            "input_energy": Signal.of(record[[2, 6]].copy(), "J", sides),
-            "output_energy": Signal.of(record[[3, 7]].copy(), "J", sides),
-            "exchanged_energy": Signal.of(np.concatenate([[0.0], -np.cumsum(work)])[:n], "J")})
+        return Record(
+            master.sample_times()[:n].copy(),
+            {
+                "master": Signal.of(
+                    master.data()[:, :n].copy(), ("m", "m/s", "N"), ("x", "v", "Fh")
+                ),
+                "slave": Signal.of(
+                    data["slave_log"][:, :n].copy(), ("m", "m/s"), ("x", "v")
+                ),
+                "environment_force": Signal.of(
+                    data["environment_log"][0, :n].copy(), "N"
+                ),
+                "controller_forces": Signal.of(
+                    data["controller_force_log"][:, :n].copy(), "N", ("F1_m", "F1_s")
+                ),
+                "commands": Signal.of(commands.copy(), "N", ("F2_m", "F2_s")),
+                "observed_energy": Signal.of(record[[0, 4]].copy(), "J", sides),
+                "dissipation_coefficient": Signal.of(
+                    record[[1, 5]].copy(), "N·s/m", sides
+                ),
+                "input_energy": Signal.of(record[[2, 6]].copy(), "J", sides),
+                "output_energy": Signal.of(record[[3, 7]].copy(), "J", sides),
+                "exchanged_energy": Signal.of(
+                    np.concatenate([[0.0], -np.cumsum(work)])[:n], "J"
+                ),
+            },
+        )
 
 
 def feedthrough_controller(arch, side, time_step, discretisation):
@@ -628,14 +720,19 @@ def feedthrough_controller(arch, side, time_step, discretisation):
 def _check_teleoperation_config(config):
     cfg = config.teleoperation
     if cfg.architecture == WAVE_VARIABLE:
-        raise ValueError("teleoperation.architecture must be a four-channel architecture "
-                         f"(the PO/PC observes its controllers); got {WAVE_VARIABLE!r}")
+        raise ValueError(
+            "teleoperation.architecture must be a four-channel architecture "
+            f"(the PO/PC observes its controllers); got {WAVE_VARIABLE!r}"
+        )
     if cfg.environment.kind == "port":
-        raise ValueError("teleoperation.environment.kind must not be 'port' (the PO/PC "
-                         "needs a closed loop)")
+        raise ValueError(
+            "teleoperation.environment.kind must not be 'port' (the PO/PC "
+            "needs a closed loop)"
+        )
     if cfg.continuous_controller:
-        raise ValueError("teleoperation.continuous_controller must be False (the PO/PC "
-                         "is sampled)")
+        raise ValueError(
+            "teleoperation.continuous_controller must be False (the PO/PC is sampled)"
+        )
     _check_flag("controller", config.controller)
     _check_flag("credit_device_damping", config.credit_device_damping)
     _check_accounting(config.accounting)
@@ -645,8 +742,11 @@ def _port_params(config, manipulator):
     limit = config.max_dissipation_coefficient if config.controller else 0.0
     damping = float(manipulator.damping) if config.credit_device_damping else 0.0
     return TwoPortPassivityControllerConfig(
-        time_step=float(config.teleoperation.time_step), accounting=config.accounting,
-        device_damping=damping, max_dissipation_coefficient=limit)
+        time_step=float(config.teleoperation.time_step),
+        accounting=config.accounting,
+        device_damping=damping,
+        max_dissipation_coefficient=limit,
+    )
 
 
 def MakeTeleoperationPassivityDiagram(config, duration=60.0):
@@ -692,10 +792,13 @@ def MakeTeleoperationPassivityDiagram(config, duration=60.0):
     meas = AddLocalMeasurements(b, master, slave, env_out, cfg.master, cfg.operator)
     m_local, s_local = meas.master_sensors, meas.slave_sensors
 
-    mctl = b.AddNamedSystem("master_controller", feedthrough_controller(
-        arch, "master", T, cfg.discretisation))
-    sctl = b.AddNamedSystem("slave_controller", feedthrough_controller(
-        arch, "slave", T, cfg.discretisation))
+    mctl = b.AddNamedSystem(
+        "master_controller",
+        feedthrough_controller(arch, "master", T, cfg.discretisation),
+    )
+    sctl = b.AddNamedSystem(
+        "slave_controller", feedthrough_controller(arch, "slave", T, cfg.discretisation)
+    )
     to_slave = AddDelayLine(b, cfg.delay, T, 2, "delay_master_to_slave")
     to_master = AddDelayLine(b, cfg.delay, T, 2, "delay_slave_to_master")
     b.Connect(m_local.get_output_port(), to_slave.get_input_port(0))
@@ -711,10 +814,16 @@ def MakeTeleoperationPassivityDiagram(config, duration=60.0):
 
     # the TDPN PO/PC at both actuator ports, energies sent with the data
     control = AddTwoPortPassivityControl(
-        b, _port_params(config, cfg.master), _port_params(config, cfg.slave), cfg.delay,
-        name="passivity")
-    for plant, controller, port, side in ((master, mctl, control.master, "master"),
-                                          (slave, sctl, control.slave, "slave")):
+        b,
+        _port_params(config, cfg.master),
+        _port_params(config, cfg.slave),
+        cfg.delay,
+        name="passivity",
+    )
+    for plant, controller, port, side in (
+        (master, mctl, control.master, "master"),
+        (slave, sctl, control.slave, "slave"),
+    ):
         split = b.AddNamedSystem(f"{side}_state_split", Demultiplexer(2))
         b.Connect(plant.get_output_port(), split.get_input_port())
         b.Connect(controller.get_output_port(), port.get_force_input_port())
@@ -724,10 +833,14 @@ def MakeTeleoperationPassivityDiagram(config, duration=60.0):
     m_force = control.master.get_modified_force_output_port()
     s_force = control.slave.get_modified_force_output_port()
 
-    ref = (PiecewisePolynomial(np.zeros((2, 1))) if cfg.intent is None
-           else intent_trajectory(cfg.intent, duration, T))
-    cmd = ConnectTeleoperatorCommands(b, meas, m_force, s_force, env_out, ref,
-                                      cfg.external_force)
+    ref = (
+        PiecewisePolynomial(np.zeros((2, 1)))
+        if cfg.intent is None
+        else intent_trajectory(cfg.intent, duration, T)
+    )
+    cmd = ConnectTeleoperatorCommands(
+        b, meas, m_force, s_force, env_out, ref, cfg.external_force
+    )
     raw = b.AddNamedSystem("controller_forces", Multiplexer([1, 1]))
     b.Connect(mctl.get_output_port(), raw.get_input_port(0))
     b.Connect(sctl.get_output_port(), raw.get_input_port(1))
@@ -736,11 +849,15 @@ def MakeTeleoperationPassivityDiagram(config, duration=60.0):
     record = b.AddNamedSystem("passivity_signals", Multiplexer([1, 1, 2, 1, 1, 2]))
     for i, port in enumerate((control.master, control.slave)):
         b.Connect(port.get_observed_energy_output_port(), energy.get_input_port(i))
-        b.Connect(port.get_dissipation_coefficient_output_port(),
-                  coefficient.get_input_port(i))
+        b.Connect(
+            port.get_dissipation_coefficient_output_port(),
+            coefficient.get_input_port(i),
+        )
         b.Connect(port.get_observed_energy_output_port(), record.get_input_port(3 * i))
-        b.Connect(port.get_dissipation_coefficient_output_port(),
-                  record.get_input_port(3 * i + 1))
+        b.Connect(
+            port.get_dissipation_coefficient_output_port(),
+            record.get_input_port(3 * i + 1),
+        )
         b.Connect(port.get_energy_flows_output_port(), record.get_input_port(3 * i + 2))
 
     b.ExportOutput(raw.get_output_port(), "controller_forces")
@@ -748,22 +865,42 @@ def MakeTeleoperationPassivityDiagram(config, duration=60.0):
     b.ExportOutput(energy.get_output_port(), "observed_energy")
     b.ExportOutput(coefficient.get_output_port(), "dissipation_coefficient")
     logs = AddTeleoperatorLoggers(b, meas, env_out, cmd.get_output_port(), T)
-    for port, name in ((raw.get_output_port(), "controller_force_log"),
-                       (record.get_output_port(), "passivity_log")):
+    for port, name in (
+        (raw.get_output_port(), "controller_force_log"),
+        (record.get_output_port(), "passivity_log"),
+    ):
         logs.append(LogVectorOutput(port, b, publish_period=T))
         logs[-1].set_name(name)
     diagram = b.Build()
     diagram.set_name(
         f"teleoperation with TDPN {'PO/PC' if config.controller else 'PO'} "
-        f"({cfg.architecture}, Td = {cfg.delay:g} s, {config.accounting})")
+        f"({cfg.architecture}, Td = {cfg.delay:g} s, {config.accounting})"
+    )
     return diagram, TeleoperationPassivityHandles(
-        master, slave, mctl, sctl, env, control.master, control.slave, *logs, n, T,
-        initialize, config)
+        master,
+        slave,
+        mctl,
+        sctl,
+        env,
+        control.master,
+        control.slave,
+        *logs,
+        n,
+        T,
+        initialize,
+        config,
+    )
 
 
-def simulate_teleoperation_passivity(diagram, handles, duration, *,
-                                     integration_scheme="runge_kutta3",
-                                     divergence_limit=1.0, check_every=50):
+def simulate_teleoperation_passivity(
+    diagram,
+    handles,
+    duration,
+    *,
+    integration_scheme="runge_kutta3",
+    divergence_limit=1.0,
+    check_every=50,
+):
     """Simulate a teleoperation passivity diagram for ``duration`` s.
 
     Parameters
@@ -788,6 +925,11 @@ def simulate_teleoperation_passivity(diagram, handles, duration, *,
     """
     duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
     n_samples = math.floor(duration / handles.time_step + 1e-9)
-    return simulate(diagram, handles, n_samples * handles.time_step,
-                    integration_scheme=integration_scheme,
-                    divergence_limit=divergence_limit, check_every=check_every)
+    return simulate(
+        diagram,
+        handles,
+        n_samples * handles.time_step,
+        integration_scheme=integration_scheme,
+        divergence_limit=divergence_limit,
+        check_every=check_every,
+    )

@@ -47,42 +47,75 @@ def _teleop(**kw):
 DIAGRAMS = {
     "teleoperation_free": _teleop(delay=0.1),
     "teleoperation_contact": _teleop(
-        delay=0.1, environment=EnvironmentConfig(kind="kelvin_voigt", stiffness=2000.0,
-                                                 damping=5.0, wall_position=0.018)),
+        delay=0.1,
+        environment=EnvironmentConfig(
+            kind="kelvin_voigt", stiffness=2000.0, damping=5.0, wall_position=0.018
+        ),
+    ),
     "teleoperation_linear": _teleop(
-        architecture="position_position", environment=EnvironmentConfig(
-            kind="linear", stiffness=500.0, damping=2.0)),
-    "two_port_toc": _teleop(architecture="toc", environment=EnvironmentConfig(kind="port"),
-                            continuous_controller=True),
+        architecture="position_position",
+        environment=EnvironmentConfig(kind="linear", stiffness=500.0, damping=2.0),
+    ),
+    "two_port_toc": _teleop(
+        architecture="toc",
+        environment=EnvironmentConfig(kind="port"),
+        continuous_controller=True,
+    ),
     "haptic_position_backward_difference": lambda: MakeHapticRenderingDiagram(
-        HapticRenderingConfig()),
-    "haptic_velocity_tustin_held": lambda: MakeHapticRenderingDiagram(HapticRenderingConfig(
-        sampling="velocity", method="tustin", operator=OperatorConfig())),
+        HapticRenderingConfig()
+    ),
+    "haptic_velocity_tustin_held": lambda: MakeHapticRenderingDiagram(
+        HapticRenderingConfig(
+            sampling="velocity", method="tustin", operator=OperatorConfig()
+        )
+    ),
     # ch. 7: the §7.6 comparison (HC single/double stage, KV; rubber ball) and
     # the §7.6.5 palpation with the SP single stage.
     "contact_probe_rubber_ball": lambda: MakeContactProbeDiagram(ContactProbeConfig()),
-    "contact_probe_palpation": lambda: MakeContactProbeDiagram(ContactProbeConfig(
-        environment=ContactEnvironmentConfig.palpation(), duration=30.0,
-        estimators=[ContactEstimatorConfig(
-            name="hc_single_stage_sp", core="sprls",
-            reset_forgetting_on_perturbation=True)])),
+    "contact_probe_palpation": lambda: MakeContactProbeDiagram(
+        ContactProbeConfig(
+            environment=ContactEnvironmentConfig.palpation(),
+            duration=30.0,
+            estimators=[
+                ContactEstimatorConfig(
+                    name="hc_single_stage_sp",
+                    core="sprls",
+                    reset_forgetting_on_perturbation=True,
+                )
+            ],
+        )
+    ),
     # issue 8: the time-domain passivity benchmark (teleop_drake.diagrams.passivity)
-    "haptic_passivity_controller": lambda: MakeHapticPassivityDiagram(HapticPassivityConfig(
-        HapticRenderingConfig(stiffness=3.0e4, damping=0.0))),
+    "haptic_passivity_controller": lambda: MakeHapticPassivityDiagram(
+        HapticPassivityConfig(HapticRenderingConfig(stiffness=3.0e4, damping=0.0))
+    ),
     "teleoperation_passivity_controller": lambda: MakeTeleoperationPassivityDiagram(
-        TeleoperationPassivityConfig(TeleoperationConfig(
-            architecture="position_position", delay=0.1, cm_gains=(10.0, 1000.0),
-            cs_gains=(10.0, 1000.0), environment=EnvironmentConfig(
-                kind="kelvin_voigt", stiffness=2000.0, damping=5.0,
-                wall_position=0.018))), duration=10.0),
+        TeleoperationPassivityConfig(
+            TeleoperationConfig(
+                architecture="position_position",
+                delay=0.1,
+                cm_gains=(10.0, 1000.0),
+                cs_gains=(10.0, 1000.0),
+                environment=EnvironmentConfig(
+                    kind="kelvin_voigt",
+                    stiffness=2000.0,
+                    damping=5.0,
+                    wall_position=0.018,
+                ),
+            )
+        ),
+        duration=10.0,
+    ),
     # ch. 8 (issue 7): tip 1 mm above the tissue, so the generic tests' 0.3 s
     # include the puncture and the first cuts
-    "needle_insertion": lambda: MakeNeedleInsertionDiagram(NeedleInsertionConfig(
-        initial_insertion=0.004)),
+    "needle_insertion": lambda: MakeNeedleInsertionDiagram(
+        NeedleInsertionConfig(initial_insertion=0.004)
+    ),
     # issue 8 ("beyond"): online KV estimate -> BIAS margin -> scheduled §4.6 gain,
     # Td = 10 ms, soft tissue / hard inclusion (a coarse observer grid for speed)
     "adaptive_teleoperation": lambda: MakeAdaptiveTeleoperationDiagram(
-        AdaptiveTeleoperationConfig(n_omega=150), duration=10.0),
+        AdaptiveTeleoperationConfig(n_omega=150), duration=10.0
+    ),
 }
 
 

@@ -80,7 +80,7 @@ __all__ = [
 VERDICT_WINDOWS = 8
 VERDICT_FRACTION = 0.5
 VERDICT_FACTOR = 1.5
-DEFAULT_CHECK_EVERY = 50   # samples between divergence checks (50 ms at 1 kHz)
+DEFAULT_CHECK_EVERY = 50  # samples between divergence checks (50 ms at 1 kHz)
 
 
 @dataclass
@@ -116,7 +116,10 @@ class Signal:
         """The components as ``[(label, unit, values (n,))]``."""
         v = np.atleast_2d(self.values)
         names = self.components or ("",) * v.shape[0]
-        return [(name, unit, row) for name, unit, row in zip(names, self.units, v, strict=True)]
+        return [
+            (name, unit, row)
+            for name, unit, row in zip(names, self.units, v, strict=True)
+        ]
 
 
 @dataclass
@@ -166,21 +169,40 @@ class TeleoperatorRecord:
 
     def monitored_positions(self, root_context):
         """``[x_m, x_s]`` (m) in the run's ``root_context``."""
-        return np.array([p.GetMyContextFromRoot(root_context).get_continuous_state_vector()
-                         .GetAtIndex(0) for p in (self.master, self.slave)])
+        return np.array(
+            [
+                p.GetMyContextFromRoot(root_context)
+                .get_continuous_state_vector()
+                .GetAtIndex(0)
+                for p in (self.master, self.slave)
+            ]
+        )
 
     def record(self, root_context, end_time):
         """Signals ``master``, ``slave``, ``environment_force``, ``commands``.
 
         As logged in ``root_context``, all samples (``end_time`` is unused).
         """
-        logs = [lg.FindLog(root_context) for lg in (
-            self.master_log, self.slave_log, self.environment_log, self.command_log)]
-        return Record(logs[0].sample_times().copy(), {
-            "master": Signal.of(logs[0].data().copy(), ("m", "m/s", "N"), ("x", "v", "Fh")),
-            "slave": Signal.of(logs[1].data().copy(), ("m", "m/s"), ("x", "v")),
-            "environment_force": Signal.of(logs[2].data()[0].copy(), "N"),
-            "commands": Signal.of(logs[3].data().copy(), ("N", "N"), ("um", "us"))})
+        logs = [
+            lg.FindLog(root_context)
+            for lg in (
+                self.master_log,
+                self.slave_log,
+                self.environment_log,
+                self.command_log,
+            )
+        ]
+        return Record(
+            logs[0].sample_times().copy(),
+            {
+                "master": Signal.of(
+                    logs[0].data().copy(), ("m", "m/s", "N"), ("x", "v", "Fh")
+                ),
+                "slave": Signal.of(logs[1].data().copy(), ("m", "m/s"), ("x", "v")),
+                "environment_force": Signal.of(logs[2].data()[0].copy(), "N"),
+                "commands": Signal.of(logs[3].data().copy(), ("N", "N"), ("um", "us")),
+            },
+        )
 
 
 @TemplateSystem.define("DivergenceMonitor_", T_list=[float, AutoDiffXd])
@@ -218,18 +240,26 @@ def DivergenceMonitor_(T):
             LeafSystem_[T].__init__(self, converter)
             self._sizes = [int(n) for n in sizes]
             self._rows = [int(r) for r in rows]
-            self._inputs = [self.DeclareVectorInputPort(f"state_{i}", n)
-                            for i, n in enumerate(self._sizes)]
+            self._inputs = [
+                self.DeclareVectorInputPort(f"state_{i}", n)
+                for i, n in enumerate(self._sizes)
+            ]
             self._limit = self.DeclareNumericParameter(BasicVector_[T]([1.0]))
             self.check_period = float(check_period)
-            self.DeclarePeriodicPublishEvent(self.check_period, self.check_period, self.Check)
+            self.DeclarePeriodicPublishEvent(
+                self.check_period, self.check_period, self.Check
+            )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._sizes, other._rows, other.check_period, converter=converter)
+            Impl._construct(
+                self, other._sizes, other._rows, other.check_period, converter=converter
+            )
 
         def set_limit(self, context, limit):
             """Write ``limit`` (m) into this system's ``context``."""
-            context.get_mutable_numeric_parameter(self._limit).SetAtIndex(0, float(limit))
+            context.get_mutable_numeric_parameter(self._limit).SetAtIndex(
+                0, float(limit)
+            )
 
         def Check(self, context):
             """The periodic check (class docstring)."""
@@ -265,8 +295,12 @@ def AddDivergenceMonitor(builder, states, check_period):
     -------
     DivergenceMonitor
     """
-    monitor = builder.AddNamedSystem("divergence_monitor", DivergenceMonitor(
-        [p.size() for p, _ in states], [r for _, r in states], check_period))
+    monitor = builder.AddNamedSystem(
+        "divergence_monitor",
+        DivergenceMonitor(
+            [p.size() for p, _ in states], [r for _, r in states], check_period
+        ),
+    )
     for i, (port, _) in enumerate(states):
         builder.Connect(port, monitor.get_input_port(i))
     return monitor
@@ -331,7 +365,9 @@ class SimulationResult:
         cols = [("t [s]", self.time)]
         for name, sig in self.signals.items():
             for comp, unit, row in sig.rows():
-                cols.append((f"{name}.{comp} [{unit}]" if comp else f"{name} [{unit}]", row))
+                cols.append(
+                    (f"{name}.{comp} [{unit}]" if comp else f"{name} [{unit}]", row)
+                )
         return cols
 
     def to_csv(self, path):
@@ -342,7 +378,12 @@ class SimulationResult:
             w = csv.writer(f)
             w.writerow([f"# status: {self.status}; {self.verdict or self.message}"])
             w.writerow([h for h, _ in cols])
-            w.writerows(zip(*(np.broadcast_to(v, self.time.shape).tolist() for _, v in cols), strict=True))
+            w.writerows(
+                zip(
+                    *(np.broadcast_to(v, self.time.shape).tolist() for _, v in cols),
+                    strict=True,
+                )
+            )
         return path
 
     def plot(self, signals=None, fig=None):
@@ -364,21 +405,28 @@ class SimulationResult:
         names = list(signals) if signals is not None else list(self.signals)[:4]
         unknown = [n for n in names if n not in self.signals]
         if unknown or not names:
-            raise ValueError(f"signals must be names of {sorted(self.signals)}; got {names!r}")
+            raise ValueError(
+                f"signals must be names of {sorted(self.signals)}; got {names!r}"
+            )
         fig = fig or plt.figure(figsize=(7.0, 1.9 * len(names) + 0.6))
         axes = fig.subplots(len(names), 1, sharex=True, squeeze=False)[:, 0]
         for ax, name in zip(axes, names, strict=True):
             rows = self.signals[name].rows()
             for comp, unit, row in rows:
-                ax.plot(self.time, np.broadcast_to(row, self.time.shape),
-                        label=f"{comp} ({unit})" if comp else unit)
+                ax.plot(
+                    self.time,
+                    np.broadcast_to(row, self.time.shape),
+                    label=f"{comp} ({unit})" if comp else unit,
+                )
             units = sorted({u for _, u, _ in rows})
             ax.set_ylabel(f"{name}\n({', '.join(units)})")
             if len(rows) > 1:
                 ax.legend(loc="upper right", fontsize="small")
             ax.grid(True, alpha=0.3)
         axes[-1].set_xlabel("t (s)")
-        axes[0].set_title(f"{self.status}: {self.verdict or self.message}", fontsize="small")
+        axes[0].set_title(
+            f"{self.status}: {self.verdict or self.message}", fontsize="small"
+        )
         fig.tight_layout()
         return fig
 
@@ -412,25 +460,35 @@ def growth_verdict(t, positions):
     n = (t.size - start) // VERDICT_WINDOWS
     if n < 2:
         return f"too short to judge growth ({t.size} samples)", math.nan
-    tail = x[:, start:start + n * VERDICT_WINDOWS]
+    tail = x[:, start : start + n * VERDICT_WINDOWS]
     dev = np.abs(tail - tail.mean(axis=1, keepdims=True)).max(axis=0)
     env = dev.reshape(VERDICT_WINDOWS, n).max(axis=1)
     if not np.all(np.isfinite(env)):
         return "not finite", math.nan
     if env.max() <= 1e-12 * max(1.0, float(np.abs(tail).max())):
         return "at rest over the last part of the record", 0.0
-    centres = t[start:start + n * VERDICT_WINDOWS].reshape(VERDICT_WINDOWS, n).mean(axis=1)
+    centres = (
+        t[start : start + n * VERDICT_WINDOWS].reshape(VERDICT_WINDOWS, n).mean(axis=1)
+    )
     rate = float(np.polyfit(centres, np.log(np.maximum(env, env.max() * 1e-300)), 1)[0])
     span = float(centres[-1] - centres[0])
     factor = math.exp(rate * span)
     where = f"over the last {t[-1] - t[start]:.3g} s"
     if factor > VERDICT_FACTOR:
         doubling = math.log(2.0) / rate
-        return (f"growing: the position envelope grows x{factor:.3g} {where} "
-                f"(σ = {rate:.3g} 1/s, doubling every {doubling:.3g} s)"), rate
+        return (
+            f"growing: the position envelope grows x{factor:.3g} {where} "
+            f"(σ = {rate:.3g} 1/s, doubling every {doubling:.3g} s)"
+        ), rate
     if factor < 1.0 / VERDICT_FACTOR:
-        return f"decaying: the position envelope shrinks x{factor:.3g} {where} (σ = {rate:.3g} 1/s)", rate
-    return f"bounded: the position envelope changes x{factor:.3g} {where} (σ = {rate:.3g} 1/s)", rate
+        return (
+            f"decaying: the position envelope shrinks x{factor:.3g} {where} (σ = {rate:.3g} 1/s)",
+            rate,
+        )
+    return (
+        f"bounded: the position envelope changes x{factor:.3g} {where} (σ = {rate:.3g} 1/s)",
+        rate,
+    )
 
 
 def _count(name, value):
@@ -439,9 +497,19 @@ def _count(name, value):
     return int(value)
 
 
-def simulate(diagram, handles, duration, *, integration_scheme="runge_kutta3", accuracy=None,
-             substeps=1, divergence_limit=1.0, initial_state=None, check_every=None,
-             min_step_size=None):
+def simulate(
+    diagram,
+    handles,
+    duration,
+    *,
+    integration_scheme="runge_kutta3",
+    accuracy=None,
+    substeps=1,
+    divergence_limit=1.0,
+    initial_state=None,
+    check_every=None,
+    min_step_size=None,
+):
     """Simulate any diagram of this package for ``duration`` s.
 
     Parameters
@@ -486,23 +554,44 @@ def simulate(diagram, handles, duration, *, integration_scheme="runge_kutta3", a
     """
     duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
     if accuracy is not None:
-        accuracy = check_real("accuracy", accuracy, low=0.0, strict=True, unit="relative")
-    limit = check_real("divergence_limit", divergence_limit, low=0.0, strict=True, unit="m")
-    min_step = None if min_step_size is None else check_real(
-        "min_step_size", min_step_size, low=0.0, strict=True, unit="s")
+        accuracy = check_real(
+            "accuracy", accuracy, low=0.0, strict=True, unit="relative"
+        )
+    limit = check_real(
+        "divergence_limit", divergence_limit, low=0.0, strict=True, unit="m"
+    )
+    min_step = (
+        None
+        if min_step_size is None
+        else check_real("min_step_size", min_step_size, low=0.0, strict=True, unit="s")
+    )
     T = float(handles.time_step)
     built_in = getattr(handles, "divergence_monitor", None)
     if check_every is None:
-        check_every = DEFAULT_CHECK_EVERY if built_in is None else round(built_in.check_period / T)
-    substeps, check_every = _count("substeps", substeps), _count("check_every", check_every)
+        check_every = (
+            DEFAULT_CHECK_EVERY
+            if built_in is None
+            else round(built_in.check_period / T)
+        )
+    substeps, check_every = (
+        _count("substeps", substeps),
+        _count("check_every", check_every),
+    )
     if integration_scheme not in GetIntegrationSchemes():
-        raise ValueError(f"integration_scheme must be one of {GetIntegrationSchemes()}; "
-                         f"got {integration_scheme!r}")
+        raise ValueError(
+            f"integration_scheme must be one of {GetIntegrationSchemes()}; "
+            f"got {integration_scheme!r}"
+        )
     sim = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(
-        integration_scheme=integration_scheme, max_step_size=T / substeps,
-        use_error_control=accuracy is not None,
-        accuracy=accuracy if accuracy is not None else 1e-4), sim)
+    ApplySimulatorConfig(
+        SimulatorConfig(
+            integration_scheme=integration_scheme,
+            max_step_size=T / substeps,
+            use_error_control=accuracy is not None,
+            accuracy=accuracy if accuracy is not None else 1e-4,
+        ),
+        sim,
+    )
     if min_step is not None:
         integrator = sim.get_mutable_integrator()
         integrator.set_requested_minimum_step_size(min_step)
@@ -510,23 +599,36 @@ def simulate(diagram, handles, duration, *, integration_scheme="runge_kutta3", a
     ctx = sim.get_mutable_context()
     if handles.initialize_context is not None:
         handles.initialize_context(ctx)
-    use_built_in = built_in is not None and abs(built_in.check_period - check_every * T) <= 1e-9 * T
-    if built_in is not None:   # disabled (limit ∞) when the Simulator monitor checks instead
-        built_in.set_limit(built_in.GetMyMutableContextFromRoot(ctx),
-                           limit if use_built_in else math.inf)
+    use_built_in = (
+        built_in is not None
+        and abs(built_in.check_period - check_every * T) <= 1e-9 * T
+    )
+    if (
+        built_in is not None
+    ):  # disabled (limit ∞) when the Simulator monitor checks instead
+        built_in.set_limit(
+            built_in.GetMyMutableContextFromRoot(ctx),
+            limit if use_built_in else math.inf,
+        )
     for name, value in (initial_state or {}).items():
         sub = getattr(handles, name, None)
         if sub is None or not hasattr(sub, "GetMyMutableContextFromRoot"):
-            raise ValueError(f"initial_state[{name!r}]: the handles have no system {name!r}")
+            raise ValueError(
+                f"initial_state[{name!r}]: the handles have no system {name!r}"
+            )
         sub_ctx = sub.GetMyMutableContextFromRoot(ctx)
         n = sub_ctx.num_continuous_states()
         try:
             x0 = np.asarray(value, dtype=float).reshape(-1)
         except (TypeError, ValueError):
-            raise ValueError(f"initial_state[{name!r}] must be {n} real numbers; got {value!r}") from None
+            raise ValueError(
+                f"initial_state[{name!r}] must be {n} real numbers; got {value!r}"
+            ) from None
         if x0.size != n or not np.all(np.isfinite(x0)):
-            raise ValueError(f"initial_state[{name!r}] must be {n} finite numbers "
-                             f"(the continuous state of {name!r}); got {value!r}")
+            raise ValueError(
+                f"initial_state[{name!r}] must be {n} finite numbers "
+                f"(the continuous state of {name!r}); got {value!r}"
+            )
         sub_ctx.SetContinuousState(x0)
 
     def diverged(root):
@@ -562,10 +664,15 @@ def simulate(diagram, handles, duration, *, integration_scheme="runge_kutta3", a
     with np.errstate(all="ignore"):
         sim.Initialize()
         if not use_built_in:
-            sim.set_monitor(monitor)   # after Initialize: count the steps of the run only
+            sim.set_monitor(
+                monitor
+            )  # after Initialize: count the steps of the run only
         try:
             status = sim.AdvanceTo(duration)
-            if use_built_in and status.reason() == status.ReturnReason.kReachedTerminationCondition:
+            if (
+                use_built_in
+                and status.reason() == status.ReturnReason.kReachedTerminationCondition
+            ):
                 checks["at"] = ctx.get_time()
             if checks["at"] is None and diverged(ctx):
                 checks["at"] = ctx.get_time()
@@ -588,14 +695,26 @@ def simulate(diagram, handles, duration, *, integration_scheme="runge_kutta3", a
         verdict, rate = message, math.nan
     else:
         with np.errstate(all="ignore"):
-            pos = [np.atleast_2d(rec.signals[name].values)[row]
-                   for name, row in handles.monitored_signals]
-            verdict, rate = growth_verdict(rec.time[:min(p.size for p in pos)],
-                                           [p[:min(q.size for q in pos)] for p in pos])
+            pos = [
+                np.atleast_2d(rec.signals[name].values)[row]
+                for name, row in handles.monitored_signals
+            ]
+            verdict, rate = growth_verdict(
+                rec.time[: min(p.size for p in pos)],
+                [p[: min(q.size for q in pos)] for p in pos],
+            )
     integ = sim.get_integrator()
     return SimulationResult(
-        status=status, message=message, time=rec.time, signals=rec.signals, verdict=verdict,
-        growth_rate=rate, extras=rec.extras,
+        status=status,
+        message=message,
+        time=rec.time,
+        signals=rec.signals,
+        verdict=verdict,
+        growth_rate=rate,
+        extras=rec.extras,
         divergence_time=math.nan if checks["at"] is None else float(checks["at"]),
-        wall_time=wall, cpu_time=cpu, steps=int(integ.get_num_steps_taken()),
-        derivative_evaluations=int(integ.get_num_derivative_evaluations()))
+        wall_time=wall,
+        cpu_time=cpu,
+        steps=int(integ.get_num_steps_taken()),
+        derivative_evaluations=int(integ.get_num_derivative_evaluations()),
+    )

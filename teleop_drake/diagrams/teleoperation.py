@@ -13,7 +13,8 @@ between named ports (:mod:`teleop_drake.systems.ports`)::
     operator ─[intent = (x_ref, v_ref), external_force]─► master
     master ─[position, hand_force]─► delay_master_to_slave_{position, force} ─► slave_controller
     slave_controller ─command─► slave ─[position, velocity]─► environment ─force─► slave
-    slave ─[position, contact_force = -f_env]─► delay_slave_to_master_{position, force} ─► master_controller
+    slave ─[position, contact_force = -f_env]─► delay_slave_to_master_{position, force}
+          ─► master_controller
     master_controller ─command─► master      (each controller also reads its own side)
 
 :func:`MakeTeleoperationDiagram` takes a user's controllers, environment or
@@ -50,10 +51,10 @@ from teleop_drake.systems.controllers import (
     filtered_architecture,
 )
 from teleop_drake.systems.environments import (
-    HuntCrossleyEnvironment,
     HuntCrossleyConfig,
-    KelvinVoigtEnvironment,
+    HuntCrossleyEnvironment,
     KelvinVoigtConfig,
+    KelvinVoigtEnvironment,
     MakeSymbolicHuntCrossleyEnvironment,
     MakeSymbolicKelvinVoigtEnvironment,
     SetSymbolicEnvironmentParameters,
@@ -96,9 +97,12 @@ __all__ = [
 
 WAVE_VARIABLE = "wave_variable"
 ARCHITECTURES = {
-    "toc": lambda zm, zs, cm, cs: fc.transparency_optimized(zm, zs, cm, cs, acceleration=True),
+    "toc": lambda zm, zs, cm, cs: fc.transparency_optimized(
+        zm, zs, cm, cs, acceleration=True
+    ),
     "toc_no_acceleration": lambda zm, zs, cm, cs: fc.transparency_optimized(
-        zm, zs, cm, cs, acceleration=False),
+        zm, zs, cm, cs, acceleration=False
+    ),
     "force_position": fc.force_position,
     "position_position": fc.position_position,
     "delay_robust_toc": fc.delay_robust_toc,
@@ -225,8 +229,12 @@ class TeleoperationConfig:
 
     # typing.Union, not `|`: the form pydrake.common.yaml reads
     architecture: typing.Union[str, FourChannel] = "delay_robust_toc_nonideal"  # noqa: UP007
-    master: ManipulatorConfig = field(default_factory=lambda: ManipulatorConfig(0.28, 0.27))
-    slave: ManipulatorConfig = field(default_factory=lambda: ManipulatorConfig(0.29, 0.38))
+    master: ManipulatorConfig = field(
+        default_factory=lambda: ManipulatorConfig(0.28, 0.27)
+    )
+    slave: ManipulatorConfig = field(
+        default_factory=lambda: ManipulatorConfig(0.29, 0.38)
+    )
     cm_gains: list[float] = field(default_factory=lambda: [3.65, 28.1])
     cs_gains: list[float] = field(default_factory=lambda: [3.72, 29.3])
     delay: float = 0.0
@@ -291,7 +299,7 @@ class TeleoperationHandles(TeleoperatorRecord):
     divergence_monitor: object = None
 
 
-_CHECK_S = 1j * np.logspace(-2, 4, 7)   # rad/s: where a custom zm/zs is compared
+_CHECK_S = 1j * np.logspace(-2, 4, 7)  # rad/s: where a custom zm/zs is compared
 
 
 def _same_impedance(tf, reference):
@@ -327,27 +335,41 @@ def four_channel_architecture(cfg):
     zs = T.mass_damper(cfg.slave.mass, cfg.slave.damping)
     if isinstance(cfg.architecture, FourChannel):
         arch = cfg.architecture
-        for label, tf, ref, params in (("zm", arch.zm, zm, "master"), ("zs", arch.zs, zs, "slave")):
+        for label, tf, ref, params in (
+            ("zm", arch.zm, zm, "master"),
+            ("zs", arch.zs, zs, "slave"),
+        ):
             if not _same_impedance(tf, ref):
                 raise ValueError(
                     f"architecture.{label} = {tf!r} is not the impedance of {params} "
                     f"(mass {getattr(cfg, params).mass!r} kg, damping "
-                    f"{getattr(cfg, params).damping!r} N·s/m): set {params} to match")
+                    f"{getattr(cfg, params).damping!r} N·s/m): set {params} to match"
+                )
         if arch.delay not in (0.0, cfg.delay):
-            raise ValueError(f"architecture.delay = {arch.delay!r} s differs from delay = "
-                             f"{cfg.delay!r} s (give it as 0 or equal)")
+            raise ValueError(
+                f"architecture.delay = {arch.delay!r} s differs from delay = "
+                f"{cfg.delay!r} s (give it as 0 or equal)"
+            )
     elif isinstance(cfg.architecture, str) and cfg.architecture in ARCHITECTURES:
         gains = {}
         for name in ("cm_gains", "cs_gains"):
             value = tuple(getattr(cfg, name))
             if len(value) != 2 or not all(math.isfinite(float(g)) for g in value):
-                raise ValueError(f"{name} must be two finite gains (kd N·s/m, kp N/m); got {value!r}")
+                raise ValueError(
+                    f"{name} must be two finite gains (kd N·s/m, kp N/m); got {value!r}"
+                )
             gains[name] = T.pd(*value)
-        arch = ARCHITECTURES[cfg.architecture](zm, zs, gains["cm_gains"], gains["cs_gains"])
+        arch = ARCHITECTURES[cfg.architecture](
+            zm, zs, gains["cm_gains"], gains["cs_gains"]
+        )
     else:
-        raise ValueError(f"architecture must be one of {sorted(ARCHITECTURES)}, "
-                         f"{WAVE_VARIABLE!r} or a FourChannel; got {cfg.architecture!r}")
-    return filtered_architecture(arch.with_delay(cfg.delay), cfg.filter_tau, cfg.force_filter_tau)
+        raise ValueError(
+            f"architecture must be one of {sorted(ARCHITECTURES)}, "
+            f"{WAVE_VARIABLE!r} or a FourChannel; got {cfg.architecture!r}"
+        )
+    return filtered_architecture(
+        arch.with_delay(cfg.delay), cfg.filter_tau, cfg.force_filter_tau
+    )
 
 
 def intent_trajectory(intent, duration, time_step):
@@ -360,16 +382,21 @@ def intent_trajectory(intent, duration, time_step):
     """
     for name in ("amplitude", "frequency_hz", "dwell", "blend"):
         value = getattr(intent, name)
-        if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)
-                and value >= 0):
+        if not (
+            isinstance(value, (int, float, np.floating, np.integer))
+            and math.isfinite(value)
+            and value >= 0
+        ):
             raise ValueError(f"intent.{name} must be finite and ≥ 0; got {value!r}")
     if intent.dwell <= 0 or not 0 <= intent.blend < intent.dwell:
         raise ValueError("intent needs dwell > 0 and 0 ≤ blend < dwell (s)")
     t = np.arange(0.0, float(duration) + 2 * time_step, time_step)
     pts = np.asarray(intent.operating_points, dtype=float)
     if pts.ndim != 1 or pts.size == 0 or not np.all(np.isfinite(pts)):
-        raise ValueError("intent.operating_points must be a non-empty list of finite "
-                         f"positions (m); got {intent.operating_points!r}")
+        raise ValueError(
+            "intent.operating_points must be a non-empty list of finite "
+            f"positions (m); got {intent.operating_points!r}"
+        )
     idx = np.minimum((t // intent.dwell).astype(int), pts.size - 1)
     centre = pts[idx].copy()
     dcentre = np.zeros_like(t)
@@ -380,7 +407,11 @@ def intent_trajectory(intent, duration, time_step):
         u = np.where(blending, tau / intent.blend, 1.0)
         w = 0.5 - 0.5 * np.cos(np.pi * u)
         centre = np.where(blending, prev + (centre - prev) * w, centre)
-        dcentre = np.where(blending, (pts[idx] - prev) * 0.5 * np.pi * np.sin(np.pi * u) / intent.blend, 0.0)
+        dcentre = np.where(
+            blending,
+            (pts[idx] - prev) * 0.5 * np.pi * np.sin(np.pi * u) / intent.blend,
+            0.0,
+        )
     om = 2 * np.pi * intent.frequency_hz
     x = centre + intent.amplitude * np.sin(om * t)
     v = dcentre + intent.amplitude * om * np.cos(om * t)
@@ -417,7 +448,9 @@ def AddEnvironment(builder, cfg):
     """
     env = cfg.environment
     if env.kind not in ENVIRONMENTS:
-        raise ValueError(f"environment.kind must be one of {ENVIRONMENTS}; got {env.kind!r}")
+        raise ValueError(
+            f"environment.kind must be one of {ENVIRONMENTS}; got {env.kind!r}"
+        )
     if env.kind == "port":
         return None, None
     initialize = None
@@ -425,33 +458,49 @@ def AddEnvironment(builder, cfg):
         for name in ("stiffness", "damping"):
             value = getattr(env, name)
             if env.kind == "linear" and not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"environment.{name} must be finite and ≥ 0; got {value!r}")
-        gain = np.zeros((1, 2)) if env.kind == "none" else np.array([[-env.stiffness, -env.damping]])
+                raise ValueError(
+                    f"environment.{name} must be finite and ≥ 0; got {value!r}"
+                )
+        gain = (
+            np.zeros((1, 2))
+            if env.kind == "none"
+            else np.array([[-env.stiffness, -env.damping]])
+        )
         law = MatrixGain(gain)
     else:
         if env.kind == "kelvin_voigt":
             params = KelvinVoigtConfig(env.stiffness, env.damping, env.wall_position)
             python, cpp = KelvinVoigtEnvironment, MakeSymbolicKelvinVoigtEnvironment
         else:
-            params = HuntCrossleyConfig(env.stiffness, env.damping, env.exponent, env.wall_position)
+            params = HuntCrossleyConfig(
+                env.stiffness, env.damping, env.exponent, env.wall_position
+            )
             python, cpp = HuntCrossleyEnvironment, MakeSymbolicHuntCrossleyEnvironment
         if env.implementation not in ("cpp", "python"):
-            raise ValueError("environment.implementation must be 'cpp' or 'python'; "
-                             f"got {env.implementation!r}")
+            raise ValueError(
+                "environment.implementation must be 'cpp' or 'python'; "
+                f"got {env.implementation!r}"
+            )
         try:
             if env.implementation == "python":
                 law = python(params, no_pulling=env.no_pulling)
             else:
                 law = cpp(no_pulling=env.no_pulling)
-                SetSymbolicEnvironmentParameters(law, law.CreateDefaultContext(), params)
+                SetSymbolicEnvironmentParameters(
+                    law, law.CreateDefaultContext(), params
+                )
         except ValueError as error:
             raise ValueError(f"environment.{error}") from error
         if env.implementation == "cpp":
 
             def initialize(root):
-                SetSymbolicEnvironmentParameters(law, law.GetMyMutableContextFromRoot(root), params)
-    system = builder.AddSystem(MakeNamedPortDiagram(law, _STATE_PORTS, [("force", 1)],
-                                                    "environment", "law"))
+                SetSymbolicEnvironmentParameters(
+                    law, law.GetMyMutableContextFromRoot(root), params
+                )
+
+    system = builder.AddSystem(
+        MakeNamedPortDiagram(law, _STATE_PORTS, [("force", 1)], "environment", "law")
+    )
     return system, initialize
 
 
@@ -479,7 +528,9 @@ def MakeOperatorSources(intent, external_force, with_intent=True):
     if with_intent:
         source = b.AddNamedSystem("intent", TrajectorySource(intent))
         b.ExportOutput(source.get_output_port(), "intent")
-    force = b.AddNamedSystem("external_force", ConstantVectorSource([float(external_force)]))
+    force = b.AddNamedSystem(
+        "external_force", ConstantVectorSource([float(external_force)])
+    )
     b.ExportOutput(force.get_output_port(), "external_force")
     diagram = b.Build()
     diagram.set_name("operator")
@@ -516,8 +567,9 @@ class TeleoperatorMeasurements:
     slave_sensors: object
 
 
-def AddLocalMeasurements(builder, master, slave, environment_force, master_params, operator,
-                          hand_force=None):
+def AddLocalMeasurements(
+    builder, master, slave, environment_force, master_params, operator, hand_force=None
+):
     """Wire the local measurements of master and slave around the added plants.
 
     Adds ``"master_inputs"``, ``"master_measurement_mux"``, (unless
@@ -560,21 +612,36 @@ def AddLocalMeasurements(builder, master, slave, environment_force, master_param
         hand_in = b.AddNamedSystem("hand_force_sensor_inputs", Multiplexer([2, 4]))
         b.Connect(master.get_output_port(), hand_in.get_input_port(0))
         b.Connect(m_mux.get_output_port(), hand_in.get_input_port(1))
-        hand = b.AddNamedSystem("hand_force_sensor", MakeHandForceSensor(master_params, operator))
+        hand = b.AddNamedSystem(
+            "hand_force_sensor", MakeHandForceSensor(master_params, operator)
+        )
         b.Connect(hand_in.get_output_port(), hand.get_input_port())
         b.Connect(hand.get_output_port(), m_meas.get_input_port(1))
-    m_local = b.AddNamedSystem("master_sensors", MatrixGain(np.array([[1.0, 0, 0], [0, 0, 1.0]])))
+    m_local = b.AddNamedSystem(
+        "master_sensors", MatrixGain(np.array([[1.0, 0, 0], [0, 0, 1.0]]))
+    )
     b.Connect(m_meas.get_output_port(), m_local.get_input_port())
     s_mux = b.AddNamedSystem("slave_sensor_mux", Multiplexer([2, 1]))
     b.Connect(slave.get_output_port(), s_mux.get_input_port(0))
     b.Connect(environment_force, s_mux.get_input_port(1))
-    s_local = b.AddNamedSystem("slave_sensors", MatrixGain(np.array([[1.0, 0, 0], [0, 0, -1.0]])))
+    s_local = b.AddNamedSystem(
+        "slave_sensors", MatrixGain(np.array([[1.0, 0, 0], [0, 0, -1.0]]))
+    )
     b.Connect(s_mux.get_output_port(), s_local.get_input_port())
-    return TeleoperatorMeasurements(master, slave, m_mux, m_meas, hand, m_local, s_local)
+    return TeleoperatorMeasurements(
+        master, slave, m_mux, m_meas, hand, m_local, s_local
+    )
 
 
-def ConnectTeleoperatorCommands(builder, measurements, master_force, slave_force,
-                                environment_force, intent, external_force):
+def ConnectTeleoperatorCommands(
+    builder,
+    measurements,
+    master_force,
+    slave_force,
+    environment_force,
+    intent,
+    external_force,
+):
     """Close the loop: operator sources and commands into the plants; export the outputs.
 
     Adds ``"operator_intent"``, (for a constant ``external_force``)
@@ -611,8 +678,9 @@ def ConnectTeleoperatorCommands(builder, measurements, master_force, slave_force
     if isinstance(external_force, OutputPort):
         b.Connect(external_force, m_mux.get_input_port(2))
     else:
-        f_ext = b.AddNamedSystem("operator_external_force",
-                                 ConstantVectorSource([float(external_force)]))
+        f_ext = b.AddNamedSystem(
+            "operator_external_force", ConstantVectorSource([float(external_force)])
+        )
         b.Connect(f_ext.get_output_port(), m_mux.get_input_port(2))
     sl_mux = b.AddNamedSystem("slave_inputs", Multiplexer([1, 1]))
     b.Connect(slave_force, sl_mux.get_input_port(0))
@@ -628,7 +696,9 @@ def ConnectTeleoperatorCommands(builder, measurements, master_force, slave_force
     return cmd
 
 
-def AddTeleoperatorLoggers(builder, measurements, environment_force, commands, time_step):
+def AddTeleoperatorLoggers(
+    builder, measurements, environment_force, commands, time_step
+):
     """Log the four standard teleoperation signals every ``time_step``.
 
     Parameters
@@ -650,10 +720,18 @@ def AddTeleoperatorLoggers(builder, measurements, environment_force, commands, t
         ``"master_log"`` ``[x, v, Fh]``, ``"slave_log"`` ``[x, v]``,
         ``"environment_log"`` and ``"command_log"``, in that order.
     """
-    logs = [LogVectorOutput(p, builder, publish_period=time_step) for p in (
-        measurements.master_measurement.get_output_port(),
-        measurements.slave.get_output_port(), environment_force, commands)]
-    for lg, name in zip(logs, ("master_log", "slave_log", "environment_log", "command_log"), strict=True):
+    logs = [
+        LogVectorOutput(p, builder, publish_period=time_step)
+        for p in (
+            measurements.master_measurement.get_output_port(),
+            measurements.slave.get_output_port(),
+            environment_force,
+            commands,
+        )
+    ]
+    for lg, name in zip(
+        logs, ("master_log", "slave_log", "environment_log", "command_log"), strict=True
+    ):
         lg.set_name(name)
     return logs
 
@@ -661,12 +739,18 @@ def AddTeleoperatorLoggers(builder, measurements, environment_force, commands, t
 def _check_config(cfg, duration):
     if not isinstance(cfg, TeleoperationConfig):
         raise TypeError(f"cfg must be a TeleoperationConfig; got {type(cfg).__name__}")
-    if not (isinstance(duration, (int, float, np.floating, np.integer))
-            and math.isfinite(duration) and duration > 0):
+    if not (
+        isinstance(duration, (int, float, np.floating, np.integer))
+        and math.isfinite(duration)
+        and duration > 0
+    ):
         raise ValueError(f"duration must be finite and > 0 s; got {duration!r}")
     for name in ("external_force", "time_step"):
         value = getattr(cfg, name)
-        if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value)):
+        if not (
+            isinstance(value, (int, float, np.floating, np.integer))
+            and math.isfinite(value)
+        ):
             raise ValueError(f"{name} must be a finite real number; got {value!r}")
 
 
@@ -675,15 +759,24 @@ def _add_user_system(builder, system, role):
     builder.AddNamedSystem(role, system)
     output = "command" if role.endswith("controller") else "force"
     if not system.HasOutputPort(output):
-        raise ValueError(f"{role} must have an output port {output!r} (see "
-                         "teleop_drake.systems.ports); its outputs are "
-                         f"{[system.get_output_port(i).get_name() for i in range(system.num_output_ports())]}")
+        raise ValueError(
+            f"{role} must have an output port {output!r} (see "
+            "teleop_drake.systems.ports); its outputs are "
+            f"{[system.get_output_port(i).get_name() for i in range(system.num_output_ports())]}"
+        )
     return system
 
 
-def MakeTeleoperationDiagram(cfg, duration=60.0, *, master_controller=None,
-                             slave_controller=None, environment=None, operator=None,
-                             measurement_channel=AddMeasurementChannel):
+def MakeTeleoperationDiagram(
+    cfg,
+    duration=60.0,
+    *,
+    master_controller=None,
+    slave_controller=None,
+    environment=None,
+    operator=None,
+    measurement_channel=AddMeasurementChannel,
+):
     """Build the teleoperation diagram of ``cfg``, every block wired by port name.
 
     Parameters
@@ -735,10 +828,14 @@ def MakeTeleoperationDiagram(cfg, duration=60.0, *, master_controller=None,
     wave = isinstance(cfg.architecture, str) and cfg.architecture == WAVE_VARIABLE
     two_port = cfg.environment.kind == "port"
     if wave and (cfg.continuous_controller or two_port):
-        raise ValueError("the wave-variable benchmark is a sampled controller: no continuous/port mode")
+        raise ValueError(
+            "the wave-variable benchmark is a sampled controller: no continuous/port mode"
+        )
     if two_port and (environment is not None or operator is not None):
-        raise ValueError("the two-port mode (environment.kind = 'port') takes no user "
-                         "environment or operator")
+        raise ValueError(
+            "the two-port mode (environment.kind = 'port') takes no user "
+            "environment or operator"
+        )
     arch = None if wave or custom else four_channel_architecture(cfg)
     b = DiagramBuilder()
     bare = two_port or operator is not None
@@ -748,11 +845,19 @@ def MakeTeleoperationDiagram(cfg, duration=60.0, *, master_controller=None,
     initialize = None
     if two_port:
         # [Fh, Fe] in; the environment's force on the slave is f_env = -Fe
-        env = b.AddSystem(MakeNamedPortDiagram(
-            MatrixGain(np.diag([1.0, -1.0])), [("forces", 2)],
-            [("hand_force", 1), ("environment_force", 1)], "port_forces", "signs"))
+        env = b.AddSystem(
+            MakeNamedPortDiagram(
+                MatrixGain(np.diag([1.0, -1.0])),
+                [("forces", 2)],
+                [("hand_force", 1), ("environment_force", 1)],
+                "port_forces",
+                "signs",
+            )
+        )
         b.ExportInput(env.GetInputPort("forces"), "port_forces")
-        b.Connect(env.GetOutputPort("hand_force"), master.GetInputPort("external_force"))
+        b.Connect(
+            env.GetOutputPort("hand_force"), master.GetInputPort("external_force")
+        )
         env_out = env.GetOutputPort("environment_force")
         op = None
     else:
@@ -760,59 +865,105 @@ def MakeTeleoperationDiagram(cfg, duration=60.0, *, master_controller=None,
             env, initialize = AddEnvironment(b, cfg)
         else:
             env = _add_user_system(b, environment, "environment")
-        slave_motion = {"position": slave.GetOutputPort("position"),
-                        "velocity": slave.GetOutputPort("velocity")}
+        slave_motion = {
+            "position": slave.GetOutputPort("position"),
+            "velocity": slave.GetOutputPort("velocity"),
+        }
         ConnectInputsByName(b, env, slave_motion, "environment")
         env_out = env.GetOutputPort("force")
         if operator is None:
-            ref = (PiecewisePolynomial(np.zeros((2, 1))) if cfg.intent is None
-                   else intent_trajectory(cfg.intent, duration, T))
-            op = b.AddSystem(MakeOperatorSources(
-                ref, cfg.external_force, master.HasInputPort("intent")))
+            ref = (
+                PiecewisePolynomial(np.zeros((2, 1)))
+                if cfg.intent is None
+                else intent_trajectory(cfg.intent, duration, T)
+            )
+            op = b.AddSystem(
+                MakeOperatorSources(
+                    ref, cfg.external_force, master.HasInputPort("intent")
+                )
+            )
             for i in range(op.num_output_ports()):
                 port = op.get_output_port(i)
                 b.Connect(port, master.GetInputPort(port.get_name()))
         else:
             op = _add_user_system(b, operator, "operator")
-            ConnectInputsByName(b, op, {"position": master.GetOutputPort("position"),
-                                        "velocity": master.GetOutputPort("velocity")}, "operator")
+            ConnectInputsByName(
+                b,
+                op,
+                {
+                    "position": master.GetOutputPort("position"),
+                    "velocity": master.GetOutputPort("velocity"),
+                },
+                "operator",
+            )
             b.Connect(op.GetOutputPort("force"), master.GetInputPort("external_force"))
     b.Connect(env_out, slave.GetInputPort("environment_force"))
 
     if wave:
-        wv = AddWaveVariableController(b, replace(cfg.wave, time_step=T), cfg.delay, name="wave")
+        wv = AddWaveVariableController(
+            b, replace(cfg.wave, time_step=T), cfg.delay, name="wave"
+        )
         mctl, sctl = wv.master, wv.slave
         b.Connect(master.GetOutputPort("state"), mctl.GetInputPort("master_state"))
         b.Connect(slave.GetOutputPort("state"), sctl.GetInputPort("slave_state"))
         b.Connect(env_out, sctl.GetInputPort("environment_force"))
-        m_force, s_force = mctl.GetOutputPort("master_force"), sctl.GetOutputPort("slave_force")
+        m_force, s_force = (
+            mctl.GetOutputPort("master_force"),
+            sctl.GetOutputPort("slave_force"),
+        )
     else:
         if custom:
             mctl = _add_user_system(b, master_controller, "master_controller")
             sctl = _add_user_system(b, slave_controller, "slave_controller")
         else:
             step = None if cfg.continuous_controller else T
-            if step is None and not bare and cfg.operator is not None and cfg.operator.holding:
+            if (
+                step is None
+                and not bare
+                and cfg.operator is not None
+                and cfg.operator.holding
+            ):
                 _check_continuous_hand_loop(arch)
-            mctl, sctl = (AddFourChannelController(b, arch, side, step, cfg.discretisation,
-                                                   f"{side}_controller") for side in SIDES)
-        sensed = {"master": (master, master.GetOutputPort("hand_force")),
-                  "slave": (slave, slave.GetOutputPort("contact_force"))}
+            mctl, sctl = (
+                AddFourChannelController(
+                    b, arch, side, step, cfg.discretisation, f"{side}_controller"
+                )
+                for side in SIDES
+            )
+        sensed = {
+            "master": (master, master.GetOutputPort("hand_force")),
+            "slave": (slave, slave.GetOutputPort("contact_force")),
+        }
         channel = {}
         for side, other in (("master", "slave"), ("slave", "master")):
-            channel[side] = measurement_channel(b, cfg.delay, T, f"delay_{side}_to_{other}")
-            b.Connect(sensed[side][0].GetOutputPort("position"), channel[side].GetInputPort("position"))
+            channel[side] = measurement_channel(
+                b, cfg.delay, T, f"delay_{side}_to_{other}"
+            )
+            b.Connect(
+                sensed[side][0].GetOutputPort("position"),
+                channel[side].GetInputPort("position"),
+            )
             b.Connect(sensed[side][1], channel[side].GetInputPort("force"))
         for side, other, ctl in (("master", "slave", mctl), ("slave", "master", sctl)):
-            ConnectInputsByName(b, ctl, {
-                "position": sensed[side][0].GetOutputPort("position"), "force": sensed[side][1],
-                "remote_position": channel[other].GetOutputPort("position"),
-                "remote_force": channel[other].GetOutputPort("force")}, f"{side}_controller")
+            ConnectInputsByName(
+                b,
+                ctl,
+                {
+                    "position": sensed[side][0].GetOutputPort("position"),
+                    "force": sensed[side][1],
+                    "remote_position": channel[other].GetOutputPort("position"),
+                    "remote_force": channel[other].GetOutputPort("force"),
+                },
+                f"{side}_controller",
+            )
         m_force, s_force = mctl.GetOutputPort("command"), sctl.GetOutputPort("command")
     b.Connect(m_force, master.GetInputPort("command"))
     b.Connect(s_force, slave.GetInputPort("command"))
-    cmd = b.AddSystem(MakeSignalBundle([("master_command", 1), ("slave_command", 1)],
-                                       "commands", "commands"))
+    cmd = b.AddSystem(
+        MakeSignalBundle(
+            [("master_command", 1), ("slave_command", 1)], "commands", "commands"
+        )
+    )
     b.Connect(m_force, cmd.GetInputPort("master_command"))
     b.Connect(s_force, cmd.GetInputPort("slave_command"))
 
@@ -820,27 +971,44 @@ def MakeTeleoperationDiagram(cfg, duration=60.0, *, master_controller=None,
     b.ExportOutput(slave.GetOutputPort("state"), "slave_state")
     b.ExportOutput(env_out, "environment_force")
     if two_port:
-        vel = b.AddSystem(MakeSignalBundle([("hand_velocity", 1), ("environment_velocity", 1)],
-                                           "velocities", "port_velocities"))
+        vel = b.AddSystem(
+            MakeSignalBundle(
+                [("hand_velocity", 1), ("environment_velocity", 1)],
+                "velocities",
+                "port_velocities",
+            )
+        )
         b.Connect(master.GetOutputPort("velocity"), vel.GetInputPort("hand_velocity"))
-        b.Connect(slave.GetOutputPort("velocity"), vel.GetInputPort("environment_velocity"))
+        b.Connect(
+            slave.GetOutputPort("velocity"), vel.GetInputPort("environment_velocity")
+        )
         b.ExportOutput(vel.GetOutputPort("velocities"), "port_velocities")
     logs = []
-    for port, name in ((master.GetOutputPort("state_and_force"), "master_log"),
-                       (slave.GetOutputPort("state"), "slave_log"),
-                       (env_out, "environment_log"), (cmd.GetOutputPort("commands"), "command_log")):
+    for port, name in (
+        (master.GetOutputPort("state_and_force"), "master_log"),
+        (slave.GetOutputPort("state"), "slave_log"),
+        (env_out, "environment_log"),
+        (cmd.GetOutputPort("commands"), "command_log"),
+    ):
         logs.append(LogVectorOutput(port, b, publish_period=T))
         logs[-1].set_name(name)
-    monitor = AddDivergenceMonitor(b, [(master.GetOutputPort("position"), 0),
-                                       (slave.GetOutputPort("position"), 0)],
-                                   DEFAULT_CHECK_EVERY * T)
+    monitor = AddDivergenceMonitor(
+        b,
+        [(master.GetOutputPort("position"), 0), (slave.GetOutputPort("position"), 0)],
+        DEFAULT_CHECK_EVERY * T,
+    )
     diagram = b.Build()
-    label = cfg.architecture.name if isinstance(cfg.architecture, FourChannel) else cfg.architecture
+    label = (
+        cfg.architecture.name
+        if isinstance(cfg.architecture, FourChannel)
+        else cfg.architecture
+    )
     if custom:
         label = "user controllers"
     diagram.set_name(f"teleoperation ({label}, Td = {cfg.delay:g} s)")
-    return diagram, TeleoperationHandles(master, slave, mctl, sctl, env, *logs, arch, n, T,
-                                         initialize, op, monitor)
+    return diagram, TeleoperationHandles(
+        master, slave, mctl, sctl, env, *logs, arch, n, T, initialize, op, monitor
+    )
 
 
 def _check_continuous_hand_loop(arch):
@@ -851,4 +1019,5 @@ def _check_continuous_hand_loop(arch):
             "continuous_controller with a holding hand needs a strictly proper C6: the hand "
             "makes Fh respond to um at once (∂Fh/∂um = -mh/(mm + mh)), so C6(∞) ≠ 0 is an "
             "algebraic loop; set force_filter_tau > 0 (the sampled controller breaks it "
-            "with its sampled output)")
+            "with its sampled output)"
+        )

@@ -153,7 +153,9 @@ class LinearEstimator:
 
     def __init__(self, n_params, initial_theta):
         self._n_params = check_count("n_params", n_params, 1)
-        self._initial_theta = check_vector("initial_theta", initial_theta, self._n_params)
+        self._initial_theta = check_vector(
+            "initial_theta", initial_theta, self._n_params
+        )
         self._theta = self._initial_theta.copy()
         self._last_error = math.nan
 
@@ -190,7 +192,9 @@ class LinearEstimator:
         try:
             phi = np.asarray(phi, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(f"phi must be a real array of shape ({self._n_params},)") from None
+            raise ValueError(
+                f"phi must be a real array of shape ({self._n_params},)"
+            ) from None
         if phi.shape != (self._n_params,):
             raise ValueError(
                 f"phi must have shape ({self._n_params},); got shape {phi.shape}"
@@ -232,7 +236,9 @@ class LinearEstimator:
                 f"Phi must have shape (N, {self._n_params}); got shape {Phi.shape}"
             )
         if Y.shape != (Phi.shape[0],):
-            raise ValueError(f"Y must have shape ({Phi.shape[0]},); got shape {Y.shape}")
+            raise ValueError(
+                f"Y must have shape ({Phi.shape[0]},); got shape {Y.shape}"
+            )
         if not (np.isfinite(Phi).all() and np.isfinite(Y).all()):
             raise ValueError("Phi and Y must be finite (no NaN or inf)")
         Theta = np.empty(Phi.shape)

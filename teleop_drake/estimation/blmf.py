@@ -199,40 +199,40 @@ def _gain(a, e):
 def blmf_gain(a, e):
     """Optimal BLMF correcting gain ``λ_g``: the minimiser of ``¼ Σ (e_j − λ a_j)⁴``.
 
-    Parameters
-    ----------
-    a : array_like, shape (n,)
-        Step directions ``a_j = φ_jᵀ u`` of the window's samples along the unit
-        search direction ``u`` (units of ``y`` per unit of ``θ``); finite, not
-        all zero.
-    e : array_like, shape (n,)
-        Prediction errors ``e_j = y_j − φ_jᵀ θ`` (units of ``y``); finite.
+        Parameters
+        ----------
+        a : array_like, shape (n,)
+            Step directions ``a_j = φ_jᵀ u`` of the window's samples along the unit
+            search direction ``u`` (units of ``y`` per unit of ``θ``); finite, not
+            all zero.
+        e : array_like, shape (n,)
+            Prediction errors ``e_j = y_j − φ_jᵀ θ`` (units of ``y``); finite.
 
-    Returns
-    -------
-    float
-        ``λ_g``, the unique real root of the cubic (7.12) (Theorem 8).
-        Positive when ``u`` is a descent direction (``Σ a_j e_j³ > 0``).
+        Returns
+        -------
+        float
+            ``λ_g``, the unique real root of the cubic (7.12) (Theorem 8).
+            Positive when ``u`` is a descent direction (``Σ a_j e_j³ > 0``).
 
-    Notes
-    -----
-    The coefficients of (7.12) are summed from the data and the cubic is
-    solved by :func:`cubic_real_root`'s robust Cardano. That is accurate to
-    ``ε κ`` in the coefficients, but close to a triple root, which occurs
-    whenever the ratios ``e_j / a_j`` are nearly equal (always for a single
-    sample, the first step after a contact, and often when the error is
-    nearly along the search direction), the coefficients determine the root
-    only to ``~ε^{1/3}``, while the data still determine it to a few ε. So
-    the cubic is then re-expanded about the current root ``λ₀`` from the
-    data, ``G(λ₀ + τ) = −Σ a_j (r_j − τ a_j)³`` with ``r_j = e_j − λ₀ a_j``
-    (the same coefficient formulas with ``e`` replaced by ``r``), and solved
-    again for the correction ``τ``. After a correction the error left is
-    ``≲ ε^{1/3} |τ|`` even at a triple root, so the re-expansions stop once
-    ``|τ| ≤ ε^{2/3} |λ|``: one (O(n)) in the usual case, at most
-    ``TRIPLE_SPLIT = 3.0 * (64.0 * EPS) ** (2 / 3)  # −p up to which 3 real roots are 1
-REFINEMENTS = 3`` (three gain ``ε^{1/3}`` each at a triple root). The
-    result is accurate to the conditioning of the minimiser in the data,
-    ``~n ε Σ|a_j| r_j² (|e_j| + |λ a_j|) / (3 Σ a_j² r_j²)``.
+        Notes
+        -----
+        The coefficients of (7.12) are summed from the data and the cubic is
+        solved by :func:`cubic_real_root`'s robust Cardano. That is accurate to
+        ``ε κ`` in the coefficients, but close to a triple root, which occurs
+        whenever the ratios ``e_j / a_j`` are nearly equal (always for a single
+        sample, the first step after a contact, and often when the error is
+        nearly along the search direction), the coefficients determine the root
+        only to ``~ε^{1/3}``, while the data still determine it to a few ε. So
+        the cubic is then re-expanded about the current root ``λ₀`` from the
+        data, ``G(λ₀ + τ) = −Σ a_j (r_j − τ a_j)³`` with ``r_j = e_j − λ₀ a_j``
+        (the same coefficient formulas with ``e`` replaced by ``r``), and solved
+        again for the correction ``τ``. After a correction the error left is
+        ``≲ ε^{1/3} |τ|`` even at a triple root, so the re-expansions stop once
+        ``|τ| ≤ ε^{2/3} |λ|``: one (O(n)) in the usual case, at most
+        ``TRIPLE_SPLIT = 3.0 * (64.0 * EPS) ** (2 / 3)  # −p up to which 3 real roots are 1
+    REFINEMENTS = 3`` (three gain ``ε^{1/3}`` each at a triple root). The
+        result is accurate to the conditioning of the minimiser in the data,
+        ``~n ε Σ|a_j| r_j² (|e_j| + |λ a_j|) / (3 Σ a_j² r_j²)``.
     """
     a = np.asarray(a, dtype=float)
     e = np.asarray(e, dtype=float)

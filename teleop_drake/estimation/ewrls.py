@@ -114,7 +114,11 @@ def check_forgetting(forgetting_factor):
                 low_open=True,
             ),
             rate=check_interval(
-                "forgetting_factor.rate", forgetting_factor.rate, 0.0, math.inf, unit="1/s"
+                "forgetting_factor.rate",
+                forgetting_factor.rate,
+                0.0,
+                math.inf,
+                unit="1/s",
             ),
             time_step=check_interval(
                 "forgetting_factor.time_step",
@@ -125,7 +129,9 @@ def check_forgetting(forgetting_factor):
                 unit="s",
             ),
         )
-    return check_interval("forgetting_factor", forgetting_factor, 0.0, 1.0, low_open=True)
+    return check_interval(
+        "forgetting_factor", forgetting_factor, 0.0, 1.0, low_open=True
+    )
 
 
 def check_covariance(initial_covariance, n_params):
@@ -148,7 +154,9 @@ def check_covariance(initial_covariance, n_params):
     try:
         p = np.array(initial_covariance, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError("initial_covariance must be a scalar or a real (m, m) array") from None
+        raise ValueError(
+            "initial_covariance must be a scalar or a real (m, m) array"
+        ) from None
     if p.shape != (n_params, n_params):
         raise ValueError(
             f"initial_covariance must be a positive scalar or have shape "
@@ -226,7 +234,11 @@ class EWRLS(LinearEstimator):
     """
 
     def __init__(
-        self, n_params, forgetting_factor, initial_covariance, initial_theta,
+        self,
+        n_params,
+        forgetting_factor,
+        initial_covariance,
+        initial_theta,
         max_covariance=None,
     ):
         super().__init__(n_params, initial_theta)

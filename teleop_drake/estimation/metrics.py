@@ -55,7 +55,7 @@ def contact_episodes(in_contact):
     """
     c = np.asarray(in_contact, dtype=int)
     edges = np.flatnonzero(np.diff(np.r_[0, c, 0]))
-    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=False)]
 
 
 def convergence_time(estimate, reference, time_step, band):
@@ -214,7 +214,7 @@ def convergence_iterations(estimate, truth, start, end, criterion, old_value):
         of new-segment samples used (0 if inside the band throughout, for
         the ``stay`` criteria); NaN if the criterion is not met by ``end``.
     """
-    seg = np.asarray(estimate[start:end + 1], dtype=float)
+    seg = np.asarray(estimate[start : end + 1], dtype=float)
     jump = abs(truth - old_value)
     if criterion in ("stay10", "stay5", "first10"):
         band = (0.05 if criterion == "stay5" else 0.10) * jump

@@ -116,7 +116,11 @@ class SPRLS(EWRLS):
         max_covariance=None,
     ):
         super().__init__(
-            n_params, forgetting_factor, initial_covariance, initial_theta, max_covariance
+            n_params,
+            forgetting_factor,
+            initial_covariance,
+            initial_theta,
+            max_covariance,
         )
         self._beta = check_interval("beta", beta, 0.0, math.inf)
         self._gamma = check_interval("gamma", gamma, 0.0, math.inf)

@@ -16,9 +16,13 @@ def check_period(time_step):
     try:
         t = float(time_step)
     except (TypeError, ValueError):
-        raise ValueError(f"time_step must be a finite sampling period > 0 s; got {time_step!r}") from None
+        raise ValueError(
+            f"time_step must be a finite sampling period > 0 s; got {time_step!r}"
+        ) from None
     if not np.isfinite(t) or t <= 0.0:
-        raise ValueError(f"time_step must be a finite sampling period > 0 s; got {time_step!r}")
+        raise ValueError(
+            f"time_step must be a finite sampling period > 0 s; got {time_step!r}"
+        )
     return t
 
 

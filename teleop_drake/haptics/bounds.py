@@ -185,7 +185,13 @@ def _check_z(z):
 
 
 def virtual_wall_transfer_function(
-    z, stiffness, damping, time_step, *, sampling="position", method="backward_difference"
+    z,
+    stiffness,
+    damping,
+    time_step,
+    *,
+    sampling="position",
+    method="backward_difference",
 ):
     r"""Discrete damper–spring wall ``H(z)`` (position) or ``Hv(z)`` (velocity), §6.3.
 
@@ -249,7 +255,13 @@ def virtual_wall_transfer_function(
 
 
 def virtual_wall_frequency_response(
-    omega, stiffness, damping, time_step, *, sampling="position", method="backward_difference"
+    omega,
+    stiffness,
+    damping,
+    time_step,
+    *,
+    sampling="position",
+    method="backward_difference",
 ):
     r"""Wall response ``H(e^{jωT})`` or ``Hv(e^{jωT})`` on ω ∈ (0, π/T].
 
@@ -346,7 +358,9 @@ def aliasing_sum(omega, time_step, power):
     t = check_period(time_step)
     w = check_omega(omega, t)
     if power not in (1, 2):
-        raise ValueError(f"power must be 1 (velocity sampling) or 2 (position sampling); got {power!r}")
+        raise ValueError(
+            f"power must be 1 (velocity sampling) or 2 (position sampling); got {power!r}"
+        )
     half = sample_angle(w, t) / 2
     if power == 2:
         return (0.5 * t) ** 2 / np.sin(half) ** 2
@@ -402,7 +416,9 @@ def rotation_scaling_factor(omega, time_step, *, sampling="position", model="acc
     return (-q if sampling == "position" else -1j * q) * s / t
 
 
-def general_condition(omega, wall_response, time_step, *, sampling="position", model="accurate"):
+def general_condition(
+    omega, wall_response, time_step, *, sampling="position", model="accurate"
+):
     r"""Minimum ``b`` from the general condition, ``b > −Re{r(jω) H(e^{jωT})}``.
 
     Use it for any wall response. For the damper–spring walls of ch. 6 use
@@ -465,7 +481,9 @@ def eq_6_4(omega, wall_response, time_step):
     ndarray of float
         ``T/(2(1 − cos ωT)) Re{(1 − e^{−jωT}) H}`` in N·s/m.
     """
-    return general_condition(omega, wall_response, time_step, sampling="position", model="accurate")
+    return general_condition(
+        omega, wall_response, time_step, sampling="position", model="accurate"
+    )
 
 
 def eq_6_9(omega, wall_response, time_step):
@@ -485,7 +503,9 @@ def eq_6_9(omega, wall_response, time_step):
     ndarray of float
         ``Re{(1 − e^{−jωT}) H} / (T ω²)`` in N·s/m.
     """
-    return general_condition(omega, wall_response, time_step, sampling="position", model="approximate")
+    return general_condition(
+        omega, wall_response, time_step, sampling="position", model="approximate"
+    )
 
 
 def eq_6_13(omega, wall_response, time_step):
@@ -505,7 +525,9 @@ def eq_6_13(omega, wall_response, time_step):
     ndarray of float
         ``½ cot(ωT/2) Re{j (1 − e^{−jωT}) Hv}`` in N·s/m.
     """
-    return general_condition(omega, wall_response, time_step, sampling="velocity", model="accurate")
+    return general_condition(
+        omega, wall_response, time_step, sampling="velocity", model="accurate"
+    )
 
 
 def eq_6_19(omega, wall_response, time_step):
@@ -525,11 +547,18 @@ def eq_6_19(omega, wall_response, time_step):
     ndarray of float
         ``Re{j (1 − e^{−jωT}) Hv} / (T ω)`` in N·s/m.
     """
-    return general_condition(omega, wall_response, time_step, sampling="velocity", model="approximate")
+    return general_condition(
+        omega, wall_response, time_step, sampling="velocity", model="approximate"
+    )
 
 
 def minimum_device_damping(
-    omega, stiffness, damping, time_step, sampling="position", method="backward_difference",
+    omega,
+    stiffness,
+    damping,
+    time_step,
+    sampling="position",
+    method="backward_difference",
     model="accurate",
 ):
     r"""Minimum device damping ``b(ω)`` for stability against all passive operators.
@@ -590,8 +619,14 @@ def minimum_device_damping(
 
 
 def small_gain_satisfied(
-    device_damping, omega, stiffness, damping, time_step, sampling="position",
-    method="backward_difference", model="accurate",
+    device_damping,
+    omega,
+    stiffness,
+    damping,
+    time_step,
+    sampling="position",
+    method="backward_difference",
+    model="accurate",
 ):
     r"""Evaluate the small-gain test ``|r H / (2b + r H)| < 1`` literally, (C.10).
 
@@ -625,7 +660,9 @@ def small_gain_satisfied(
     """
     bd = float(device_damping)
     if not np.isfinite(bd) or bd <= 0.0:
-        raise ValueError(f"device_damping must be finite and > 0 N·s/m; got {device_damping!r}")
+        raise ValueError(
+            f"device_damping must be finite and > 0 N·s/m; got {device_damping!r}"
+        )
     h = virtual_wall_frequency_response(
         omega, stiffness, damping, time_step, sampling=sampling, method=method
     )
@@ -673,7 +710,9 @@ def _sign_split(c, t, positive_expr, nonpositive_value, nonpositive_expr):
         return WorstCaseDamping(c, 0.0, "zero_limit", False, True, positive_expr)
     if c == 0:
         return WorstCaseDamping(0.0, nyq, "all", True, True, "0 (KT/2 = B)")
-    return WorstCaseDamping(nonpositive_value, nyq, "nyquist", True, True, nonpositive_expr)
+    return WorstCaseDamping(
+        nonpositive_value, nyq, "nyquist", True, True, nonpositive_expr
+    )
 
 
 def _position_bd_approximate_sup(k, b, t):
@@ -691,20 +730,37 @@ def _position_bd_approximate_sup(k, b, t):
     theta = np.pi * np.arange(1, _SUP_GRID + 1) / _SUP_GRID
     vals = f(theta)
     i = int(np.argmax(vals))
-    candidates = [(a - b, 0.0, "zero_limit", False, "KT/2 − B (ω → 0 limit)"),
-                  (float(f(np.pi)), nyq, "nyquist", True, "(4/π²)(KT/2 + B) at ω = π/T")]
+    candidates = [
+        (a - b, 0.0, "zero_limit", False, "KT/2 − B (ω → 0 limit)"),
+        (float(f(np.pi)), nyq, "nyquist", True, "(4/π²)(KT/2 + B) at ω = π/T"),
+    ]
     if i < _SUP_GRID - 1:
         lo = theta[i - 1] if i > 0 else 0.5 * theta[0]
-        res = minimize_scalar(lambda x: -f(x), bounds=(lo, theta[i + 1]), method="bounded",
-                              options={"xatol": 1e-13})
-        candidates.append((float(-res.fun), float(res.x) / t, "interior", True,
-                           "max of sinc²(θ/2)(KT/2 − B cos θ), Brent on a 4096-point bracket"))
+        res = minimize_scalar(
+            lambda x: -f(x),
+            bounds=(lo, theta[i + 1]),
+            method="bounded",
+            options={"xatol": 1e-13},
+        )
+        candidates.append(
+            (
+                float(-res.fun),
+                float(res.x) / t,
+                "interior",
+                True,
+                "max of sinc²(θ/2)(KT/2 − B cos θ), Brent on a 4096-point bracket",
+            )
+        )
     value, omega, location, attained, expr = max(candidates, key=lambda c: c[0])
     return WorstCaseDamping(value, omega, location, attained, True, expr)
 
 
 def worst_case_device_damping(
-    stiffness, damping, time_step, sampling="position", method="backward_difference",
+    stiffness,
+    damping,
+    time_step,
+    sampling="position",
+    method="backward_difference",
     model="accurate",
 ):
     r"""Frequency-independent bound: ``sup`` of :func:`minimum_device_damping` on (0, π/T].
@@ -767,12 +823,19 @@ def worst_case_device_damping(
     if sampling == "position":
         if model == "accurate":
             return WorstCaseDamping(c, nyq, "all", True, True, "KT/2 − B, (6.7)")
-        return _sign_split(c, t, "KT/2 − B (ω → 0 limit)", 4.0 * c / np.pi**2,
-                           "(4/π²)(KT/2 − B) at ω = π/T")
+        return _sign_split(
+            c,
+            t,
+            "KT/2 − B (ω → 0 limit)",
+            4.0 * c / np.pi**2,
+            "(4/π²)(KT/2 − B) at ω = π/T",
+        )
     if method == "backward_difference":
         if b == 0.0:
             return WorstCaseDamping(0.0, nyq, "all", True, True, "0 (B = 0)")
-        return WorstCaseDamping(0.0, nyq, "nyquist", True, True, "0 at ω = π/T: any b > 0")
+        return WorstCaseDamping(
+            0.0, nyq, "nyquist", True, True, "0 at ω = π/T: any b > 0"
+        )
     return _sign_split(c, t, "KT/2 − B (ω → 0 limit)", 0.0, "0 at ω = π/T: any b > 0")
 
 

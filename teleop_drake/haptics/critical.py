@@ -144,24 +144,26 @@ __all__ = [
     "worst_passive_operator",
 ]
 
-STABILITY_MARGIN = 1e-12   # stable ⇔ ρ < 1 − STABILITY_MARGIN (module docstring)
+STABILITY_MARGIN = 1e-12  # stable ⇔ ρ < 1 − STABILITY_MARGIN (module docstring)
 
 
 class StabilityIntervalWarning(RuntimeWarning):
     """The set of stabilising ``b`` on the scanned range is not one interval."""
 
 
-
-
-def _increments(b, device_mass, stiffness, damping, time_step, sampling, method, operator):
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method,
-                                 operator)
+def _increments(
+    b, device_mass, stiffness, damping, time_step, sampling, method, operator
+):
+    m, wall = check_sampled_loop(
+        device_mass, stiffness, damping, time_step, sampling, method, operator
+    )
     b = check_real("b", b, low=0.0, unit="N·s/m")
     return np.linalg.eigvals(loop_increment(b, m, wall, operator))
 
 
-def closed_loop_eigenvalues(b, device_mass, stiffness, damping, time_step, sampling, method,
-                            operator=None):
+def closed_loop_eigenvalues(
+    b, device_mass, stiffness, damping, time_step, sampling, method, operator=None
+):
     """Eigenvalues of the exact ZOH-discretised loop, structural ``z = 1`` modes removed.
 
     Parameters
@@ -185,12 +187,14 @@ def closed_loop_eigenvalues(b, device_mass, stiffness, damping, time_step, sampl
         ``n`` = device states + wall state (if it reaches the force) − deflated
         drift modes (module docstring).
     """
-    return 1.0 + _increments(b, device_mass, stiffness, damping, time_step, sampling, method,
-                             operator)
+    return 1.0 + _increments(
+        b, device_mass, stiffness, damping, time_step, sampling, method, operator
+    )
 
 
-def closed_loop_spectral_radius(b, device_mass, stiffness, damping, time_step, sampling, method,
-                                operator=None):
+def closed_loop_spectral_radius(
+    b, device_mass, stiffness, damping, time_step, sampling, method, operator=None
+):
     """Spectral radius of the exact ZOH-discretised loop (module docstring).
 
     Parameters
@@ -207,7 +211,9 @@ def closed_loop_spectral_radius(b, device_mass, stiffness, damping, time_step, s
         equilibrium family of velocity-sampled walls) if and only if
         ``ρ < 1``.
     """
-    mu = _increments(b, device_mass, stiffness, damping, time_step, sampling, method, operator)
+    mu = _increments(
+        b, device_mass, stiffness, damping, time_step, sampling, method, operator
+    )
     return 1.0 + radius_minus_one(mu)
 
 
@@ -290,9 +296,22 @@ def _runs(grid, stable):
     return runs
 
 
-def critical_damping_scan(rate, grid, *, solver, resolution, rtol, check_interval, b_max,
-                          margin=0.0, verdicts=None, start=None):
-    """Smallest ``b`` with ``rate(b) < 0``: the scan and root search of :func:`critical_device_damping`.
+def critical_damping_scan(
+    rate,
+    grid,
+    *,
+    solver,
+    resolution,
+    rtol,
+    check_interval,
+    b_max,
+    margin=0.0,
+    verdicts=None,
+    start=None,
+):
+    """Smallest ``b`` with ``rate(b) < 0``.
+
+    The scan and root search of :func:`critical_device_damping`.
 
     Parameters
     ----------
@@ -340,8 +359,17 @@ def critical_damping_scan(rate, grid, *, solver, resolution, rtol, check_interva
     def result(b_star, bracket, runs, interval):
         if 0 < b_star <= resolution:
             b_star = 0.0
-        return CriticalDamping(b_star, solver, resolution, bracket, runs, interval, evaluations,
-                               verdicts, time.perf_counter() - start)
+        return CriticalDamping(
+            b_star,
+            solver,
+            resolution,
+            bracket,
+            runs,
+            interval,
+            evaluations,
+            verdicts,
+            time.perf_counter() - start,
+        )
 
     at_zero = value(0.0)
     if at_zero < 0:
@@ -376,8 +404,15 @@ def critical_damping_scan(rate, grid, *, solver, resolution, rtol, check_interva
             # the boundary itself, ρ = 1 (the margin only guards the verdicts)
             def target(b):
                 return value(b) - margin
-        b_star = brentq(target, lo, hi, xtol=1e-300, rtol=max(rtol, 4 * np.finfo(float).eps),
-                        maxiter=200)
+
+        b_star = brentq(
+            target,
+            lo,
+            hi,
+            xtol=1e-300,
+            rtol=max(rtol, 4 * np.finfo(float).eps),
+            maxiter=200,
+        )
     else:
         b_star = 0.5 * (lo + hi)
     runs, interval = [], None
@@ -390,13 +425,26 @@ def critical_damping_scan(rate, grid, *, solver, resolution, rtol, check_interva
             warnings.warn(
                 f"the stabilising set of b is not an interval on [0, {b_max:.4g}] N·s/m: "
                 f"stable grid runs {[(round(a, 6), round(c, 6)) for a, c in runs]}",
-                StabilityIntervalWarning, stacklevel=3)
+                StabilityIntervalWarning,
+                stacklevel=3,
+            )
     return result(float(b_star), (float(lo), float(hi)), runs, interval)
 
 
-def critical_device_damping(device_mass, stiffness, damping, time_step, sampling, method,
-                            operator=None, *, rtol=1e-10, b_max=None, check_interval=True,
-                            full_output=False):
+def critical_device_damping(
+    device_mass,
+    stiffness,
+    damping,
+    time_step,
+    sampling,
+    method,
+    operator=None,
+    *,
+    rtol=1e-10,
+    b_max=None,
+    check_interval=True,
+    full_output=False,
+):
     """Smallest device damping ``b ≥ 0`` for which the exact sampled loop is asymptotically stable.
 
     Parameters
@@ -449,23 +497,42 @@ def critical_device_damping(device_mass, stiffness, damping, time_step, sampling
     :class:`StabilityIntervalWarning` is issued.
     """
     start = time.perf_counter()
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method,
-                                 operator)
+    m, wall = check_sampled_loop(
+        device_mass, stiffness, damping, time_step, sampling, method, operator
+    )
     scale = damping_scale(wall.stiffness, wall.damping, wall.time_step, m)
-    b_max = 1e4 * scale if b_max is None else check_real("b_max", b_max, low=0.0, strict=True,
-                                                    unit="N·s/m")
+    b_max = (
+        1e4 * scale
+        if b_max is None
+        else check_real("b_max", b_max, low=0.0, strict=True, unit="N·s/m")
+    )
     rtol = check_real("rtol", rtol, low=0.0, strict=True)
 
     def rate(b):
-        mu = _increments(b, m, wall.stiffness, wall.damping, wall.time_step, sampling, method,
-                         operator)
+        mu = _increments(
+            b,
+            m,
+            wall.stiffness,
+            wall.damping,
+            wall.time_step,
+            sampling,
+            method,
+            operator,
+        )
         return radius_minus_one(mu) + STABILITY_MARGIN
 
     moving = device_state_space(m, 0.0, operator).moving_mass
     out = critical_damping_scan(
-        rate, scale * 2.0 ** (np.arange(-160, 1000) / 8.0), solver="eigenvalue",
-        resolution=10 * STABILITY_MARGIN * 2 * moving / float(wall.time_step), rtol=rtol,
-        check_interval=bool(check_interval), b_max=b_max, margin=STABILITY_MARGIN, start=start)
+        rate,
+        scale * 2.0 ** (np.arange(-160, 1000) / 8.0),
+        solver="eigenvalue",
+        resolution=10 * STABILITY_MARGIN * 2 * moving / float(wall.time_step),
+        rtol=rtol,
+        check_interval=bool(check_interval),
+        b_max=b_max,
+        margin=STABILITY_MARGIN,
+        start=start,
+    )
     return out if full_output else out.damping
 
 
@@ -489,14 +556,21 @@ def released_position_bd_threshold(device_mass, stiffness, damping, time_step):
         boundary ``a₃² − a₀² = a₃ a₁ − a₀ a₂``, a complex pair is on the unit
         circle. Returns 0 if ``b → 0⁺`` is already stable.
     """
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, "position",
-                             "backward_difference", None)
+    m, wall = check_sampled_loop(
+        device_mass,
+        stiffness,
+        damping,
+        time_step,
+        "position",
+        "backward_difference",
+        None,
+    )
     K, B, T = float(wall.stiffness), float(wall.damping), float(wall.time_step)
 
     def margins(b):
         delta = b * T / m
         a = math.exp(-delta)
-        c = T * (-math.expm1(-delta)) / delta     # (m/b)(1 − a), accurate for small δ
+        c = T * (-math.expm1(-delta)) / delta  # (m/b)(1 − a), accurate for small δ
         g1, g0 = T - c, c - a * T
         a3 = T * b
         a2 = (K * T + B) * g1 - T * b * (1 + a)
@@ -543,7 +617,9 @@ def released_velocity_threshold(device_mass, stiffness, damping, time_step, meth
         else 0 (N·s/m). A result of 0 means ``b → 0⁺`` is stable. The loop is
         marginal at ``b = 0`` itself when ``B = 0``.
     """
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, "velocity", method, None)
+    m, wall = check_sampled_loop(
+        device_mass, stiffness, damping, time_step, "velocity", method, None
+    )
     K, B, T = float(wall.stiffness), float(wall.damping), float(wall.time_step)
     if B < 0:
         raise ValueError(f"damping must be ≥ 0 for the closed form; got {B!r}")
@@ -552,17 +628,35 @@ def released_velocity_threshold(device_mass, stiffness, damping, time_step, meth
         # positive root of b = gain·tanh(bT/2m); exists iff gain·T/(2m) > 1
         if gain * T <= 2 * m:
             return 0.0
-        return brentq(lambda b: b - gain * math.tanh(b * T / (2 * m)), 1e-300, gain,
-                      xtol=1e-300, rtol=1e-15)
+        return brentq(
+            lambda b: b - gain * math.tanh(b * T / (2 * m)),
+            1e-300,
+            gain,
+            xtol=1e-300,
+            rtol=1e-15,
+        )
 
     if method == "backward_difference":
         return fixed_point(K * T / 2 + B)
     return max(K * T / 2 - B, fixed_point(B))
 
 
-def worst_passive_operator(b, device_mass, stiffness, damping, time_step, sampling, method, *,
-                           seed=0, harmonics=4, n_random=8, max_hand_mass=2.0,
-                           min_hand_damping=1e-4, maxiter=800):
+def worst_passive_operator(
+    b,
+    device_mass,
+    stiffness,
+    damping,
+    time_step,
+    sampling,
+    method,
+    *,
+    seed=0,
+    harmonics=4,
+    n_random=8,
+    max_hand_mass=2.0,
+    min_hand_damping=1e-4,
+    maxiter=800,
+):
     """Search for the passive hand ``Zh = mh s + bh + kh/s`` that maximises ``ρ`` at ``b``.
 
     Parameters
@@ -607,18 +701,28 @@ def worst_passive_operator(b, device_mass, stiffness, damping, time_step, sampli
     A radius above 1 proves that the bound tested is not robust; a radius
     below 1 is evidence, not proof, that it is.
     """
-    m, wall = check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method, None)
+    m, wall = check_sampled_loop(
+        device_mass, stiffness, damping, time_step, sampling, method, None
+    )
     b = check_real("b", b, low=0.0, unit="N·s/m")
-    mh_max = check_real("max_hand_mass", max_hand_mass, low=1e-4, strict=True, unit="kg")
-    bh_min = check_real("min_hand_damping", min_hand_damping, low=0.0, strict=True, unit="N·s/m")
+    mh_max = check_real(
+        "max_hand_mass", max_hand_mass, low=1e-4, strict=True, unit="kg"
+    )
+    bh_min = check_real(
+        "min_hand_damping", min_hand_damping, low=0.0, strict=True, unit="N·s/m"
+    )
     harmonics, n_random, maxiter = int(harmonics), int(n_random), int(maxiter)
     if harmonics < 1 or n_random < 0 or maxiter < 1:
         raise ValueError("need harmonics ≥ 1, n_random ≥ 0, maxiter ≥ 1")
     wn = math.pi / float(wall.time_step)
     lo = np.array([-4.0, math.log10(bh_min), -2.0])
-    hi = np.array([math.log10(mh_max), 3.0, math.log10((m + mh_max) * (2 * harmonics * wn) ** 2)])
+    hi = np.array(
+        [math.log10(mh_max), 3.0, math.log10((m + mh_max) * (2 * harmonics * wn) ** 2)]
+    )
     if np.any(hi <= lo):
-        raise ValueError("empty search box: raise max_hand_mass or lower min_hand_damping")
+        raise ValueError(
+            "empty search box: raise max_hand_mass or lower min_hand_damping"
+        )
     args = (m, wall.stiffness, wall.damping, wall.time_step, sampling, method)
 
     def radius(p):
@@ -635,8 +739,13 @@ def worst_passive_operator(b, device_mass, stiffness, damping, time_step, sampli
     starts += list(rng.uniform(lo, hi, size=(n_random, 3)))
     best_op, best = None, closed_loop_spectral_radius(b, *args, None)
     for x0 in starts:
-        r = minimize(lambda p: -radius(p), x0, method="Nelder-Mead", bounds=list(zip(lo, hi, strict=True)),
-                     options={"maxiter": maxiter, "xatol": 1e-4, "fatol": 1e-12})
+        r = minimize(
+            lambda p: -radius(p),
+            x0,
+            method="Nelder-Mead",
+            bounds=list(zip(lo, hi, strict=True)),
+            options={"maxiter": maxiter, "xatol": 1e-4, "fatol": 1e-12},
+        )
         if -r.fun > best:
             best = float(-r.fun)
             mh, bh, kh = 10.0 ** np.clip(r.x, lo, hi)

@@ -56,7 +56,9 @@ class DeviceModel:
 def _check_positive(name, value, *, strict):
     v = float(value)
     if not math.isfinite(v) or v < 0 or (strict and v == 0):
-        raise ValueError(f"{name} must be finite and {'> 0' if strict else '≥ 0'}; got {value!r}")
+        raise ValueError(
+            f"{name} must be finite and {'> 0' if strict else '≥ 0'}; got {value!r}"
+        )
     return v
 
 
@@ -66,18 +68,26 @@ def _passive_impedance(zh):
     num = np.trim_zeros(num, "f") if np.any(num) else np.zeros(1)
     den = np.trim_zeros(den, "f")
     if num.size - den.size > 1:
-        raise ValueError("operator Zh(s) may be improper by at most one degree (a mass term)")
+        raise ValueError(
+            "operator Zh(s) may be improper by at most one degree (a mass term)"
+        )
     poles = np.roots(den) if den.size > 1 else np.zeros(0)
     scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
     if np.any(poles.real > 1e-9 * scale):
-        raise ValueError(f"operator Zh(s) must have no poles with Re > 0 (passive); got {poles}")
+        raise ValueError(
+            f"operator Zh(s) must have no poles with Re > 0 (passive); got {poles}"
+        )
     if np.sum(np.abs(poles) <= 1e-12 * scale) > 1:
-        raise ValueError("operator Zh(s) may have at most a simple pole at s = 0 (passive)")
+        raise ValueError(
+            "operator Zh(s) may have at most a simple pole at s = 0 (passive)"
+        )
     omega = np.logspace(-3, 7, 401)
     values = np.polyval(num, 1j * omega) / np.polyval(den, 1j * omega)
     finite = np.isfinite(values)
     if np.any(values[finite].real < -1e-9 * np.maximum(1.0, np.abs(values[finite]))):
-        raise ValueError("operator Zh(jω) must have Re ≥ 0 at all ω (passive); it is not")
+        raise ValueError(
+            "operator Zh(jω) must have Re ≥ 0 at all ω (passive); it is not"
+        )
     if num.size == den.size + 1 and num[0] / den[0] < 0:
         raise ValueError("operator Zh(s) must have a non-negative mass term (passive)")
     return num, den
@@ -122,11 +132,20 @@ def device_state_space(device_mass, device_damping, operator=None):
         holding = operator is not None and operator.holding
         mh = float(operator.mass) if holding else 0.0
         kh = float(operator.stiffness) if holding else 0.0
-        return DeviceModel(A, B[:, :1].copy(), np.eye(2), hand_force[:3].reshape(1, 3),
-                           m + mh, kh, kh > 0)
+        return DeviceModel(
+            A,
+            B[:, :1].copy(),
+            np.eye(2),
+            hand_force[:3].reshape(1, 3),
+            m + mh,
+            kh,
+            kh > 0,
+        )
     if not isinstance(operator, TransferFunction):
-        raise TypeError("operator must be OperatorConfig, a TransferFunction impedance or None; "
-                        f"got {type(operator).__name__}")
+        raise TypeError(
+            "operator must be OperatorConfig, a TransferFunction impedance or None; "
+            f"got {type(operator).__name__}"
+        )
     num, den = _passive_impedance(operator)
     mh = num[0] / den[0] if num.size == den.size + 1 else 0.0
     P = np.polyadd(np.polymul(den, [m, b]), num)
@@ -141,7 +160,9 @@ def device_state_space(device_mass, device_damping, operator=None):
     nv = np.polymul(nx, [1.0, 0.0])
     n = px.size - 1
     if nv.size > n:
-        raise ValueError("device admittance must be strictly proper (a positive moving mass)")
+        raise ValueError(
+            "device admittance must be strictly proper (a positive moving mass)"
+        )
     # controllable canonical form of 1/px: z = [q, q', …, q^(n−1)], px(s) q = F
     A = np.zeros((n, n))
     A[:-1, 1:] = np.eye(n - 1)
@@ -149,8 +170,8 @@ def device_state_space(device_mass, device_damping, operator=None):
     B = np.zeros((n, 1))
     B[-1, 0] = 1.0 / px[0]
     C = np.zeros((2, n))
-    C[0, :nx.size] = nx[::-1]
-    C[1, :nv.size] = nv[::-1]
+    C[0, : nx.size] = nx[::-1]
+    C[1, : nv.size] = nv[::-1]
     cv = C[1:2]
     hand = np.hstack([m * cv @ A + b * cv, m * cv @ B - 1.0])
     return DeviceModel(A, B, C, hand, m + mh, kh, bool(spring))

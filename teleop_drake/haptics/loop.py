@@ -55,7 +55,9 @@ __all__ = [
 ]
 
 
-def check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, method, operator):
+def check_sampled_loop(
+    device_mass, stiffness, damping, time_step, sampling, method, operator
+):
     """Validate one loop's parameters; return ``(m, VirtualWallConfig)``.
 
     Parameters
@@ -78,10 +80,14 @@ def check_sampled_loop(device_mass, stiffness, damping, time_step, sampling, met
     """
     m = check_real("device_mass", device_mass, low=0.0, strict=True, unit="kg")
     wall = VirtualWallConfig(stiffness, damping, time_step, sampling, method)
-    wall_difference_equation(wall)   # validates K, B, T, sampling, method
-    if operator is not None and not isinstance(operator, (OperatorConfig, TransferFunction)):
-        raise TypeError("operator must be None, OperatorConfig or a TransferFunction impedance; "
-                        f"got {type(operator).__name__}")
+    wall_difference_equation(wall)  # validates K, B, T, sampling, method
+    if operator is not None and not isinstance(
+        operator, (OperatorConfig, TransferFunction)
+    ):
+        raise TypeError(
+            "operator must be None, OperatorConfig or a TransferFunction impedance; "
+            f"got {type(operator).__name__}"
+        )
     return m, wall
 
 
@@ -123,7 +129,7 @@ def _phi(x):
         phi1 = np.where(x == 0.0, 1.0, np.expm1(x) / x)
         phi2 = (np.expm1(x) - x) / (x * x)
     series = np.zeros_like(x)
-    for k in range(17, -1, -1):   # Horner: 1/(k+2)! + x (…)
+    for k in range(17, -1, -1):  # Horner: 1/(k+2)! + x (…)
         series = series * x + 1.0 / math.factorial(k + 2)
     return phi1, np.where(small, series, phi2)
 
@@ -149,7 +155,9 @@ def released_zoh_increment(mass, damping, time_step, *, increment=True):
         ``Φ − I = [[0, T φ1], [0, x φ1]]`` and ``Γ = [T² φ2, T φ1]ᵀ / m``
         (the ``expm`` of the augmented matrix, by hand).
     """
-    m, b, t = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (mass, damping, time_step)))
+    m, b, t = np.broadcast_arrays(
+        *(np.asarray(v, dtype=float) for v in (mass, damping, time_step))
+    )
     x = -b * t / m
     phi1, phi2 = _phi(x)
     dphi = np.zeros(m.shape + (2, 2))
@@ -193,8 +201,9 @@ def closed_loop_increment(dphi, gamma, c_y, coefficients, *, increment=True):
         ``[[Φ − I + Γ d C_y, Γ c], [b_w C_y, a − 1]]`` for the state
         ``[s; w]`` (``M`` if not ``increment``).
     """
-    a, bw, c, d = (np.asarray(v, dtype=float)[..., np.newaxis, np.newaxis]
-                   for v in coefficients)
+    a, bw, c, d = (
+        np.asarray(v, dtype=float)[..., np.newaxis, np.newaxis] for v in coefficients
+    )
     n = dphi.shape[-1]
     batch = np.broadcast_shapes(dphi.shape[:-2], a.shape[:-2], c_y.shape[:-2])
     out = np.empty(batch + (n + 1, n + 1))
@@ -230,8 +239,13 @@ def loop_increment(b, m, wall, operator):
     """
     model = device_state_space(m, b, operator)
     dphi, gamma = zoh_increment(model.A, model.B, wall.time_step)
-    coefficients = wall_coefficients(float(wall.stiffness), float(wall.damping),
-                                     float(wall.time_step), wall.sampling, wall.method)
+    coefficients = wall_coefficients(
+        float(wall.stiffness),
+        float(wall.damping),
+        float(wall.time_step),
+        wall.sampling,
+        wall.method,
+    )
     c_y = model.C[0:1] if wall.sampling == "position" else model.C[1:2]
     D = closed_loop_increment(dphi, gamma, c_y, coefficients)
     if coefficients[2] == 0.0:
@@ -245,9 +259,11 @@ def loop_increment(b, m, wall, operator):
     if n_drift:
         _, sv, vt = svd(D)
         if sv[-1] > 1e-9 * (1.0 + np.linalg.norm(D)):
-            raise RuntimeError(f"expected an eigenvalue at z = 1 (drift mode); smallest "
-                               f"singular value of M − I is {sv[-1]:.3g}")
-        Q = vt[:-n_drift].T       # orthonormal complement of the drift eigenvector
+            raise RuntimeError(
+                f"expected an eigenvalue at z = 1 (drift mode); smallest "
+                f"singular value of M − I is {sv[-1]:.3g}"
+            )
+        Q = vt[:-n_drift].T  # orthonormal complement of the drift eigenvector
         D = Q.T @ D @ Q
     return D
 

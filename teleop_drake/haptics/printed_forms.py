@@ -440,23 +440,59 @@ class PrintedForm:
     correction: str = ""
 
 
-_GROUPING = ("the factor multiplies KT/2 alone; the general condition gives it on the whole "
-             "bracket")
+_GROUPING = (
+    "the factor multiplies KT/2 alone; the general condition gives it on the whole "
+    "bracket"
+)
 PRINTED_FORMS = (
     PrintedForm("6.5", "position", "backward_difference", "accurate", "(6.4)", eq_6_5),
     PrintedForm("6.7", "position", "tustin", "accurate", "(6.4)", eq_6_7),
-    PrintedForm("6.10", "position", "backward_difference", "approximate", "(6.9)", eq_6_10,
-                eq_6_10_corrected,
-                f"{_GROUPING}: [sin(ωT/2)/(ωT/2)]² (KT/2 − B cos ωT)"),
-    PrintedForm("6.12", "position", "tustin", "approximate", "(6.9)/(6.11)", eq_6_12,
-                eq_6_12_corrected,
-                f"{_GROUPING}: [sin(ωT/2)/(ωT/2)]² (KT/2 − B)"),
-    PrintedForm("6.15", "velocity", "backward_difference", "accurate", "(6.13)/(6.14)", eq_6_15),
-    PrintedForm("6.17", "velocity", "tustin", "accurate", "(6.13)/(6.16)", eq_6_17,
-                eq_6_17_corrected, f"{_GROUPING}: cos²(ωT/2) (KT/2 − B)"),
-    PrintedForm("6.20", "velocity", "backward_difference", "approximate", "(6.19)", eq_6_20),
-    PrintedForm("6.22", "velocity", "tustin", "approximate", "(6.19)/(6.21)", eq_6_22,
-                eq_6_22_corrected, f"{_GROUPING}: sin(ωT)/(ωT) (KT/2 − B)"),
+    PrintedForm(
+        "6.10",
+        "position",
+        "backward_difference",
+        "approximate",
+        "(6.9)",
+        eq_6_10,
+        eq_6_10_corrected,
+        f"{_GROUPING}: [sin(ωT/2)/(ωT/2)]² (KT/2 − B cos ωT)",
+    ),
+    PrintedForm(
+        "6.12",
+        "position",
+        "tustin",
+        "approximate",
+        "(6.9)/(6.11)",
+        eq_6_12,
+        eq_6_12_corrected,
+        f"{_GROUPING}: [sin(ωT/2)/(ωT/2)]² (KT/2 − B)",
+    ),
+    PrintedForm(
+        "6.15", "velocity", "backward_difference", "accurate", "(6.13)/(6.14)", eq_6_15
+    ),
+    PrintedForm(
+        "6.17",
+        "velocity",
+        "tustin",
+        "accurate",
+        "(6.13)/(6.16)",
+        eq_6_17,
+        eq_6_17_corrected,
+        f"{_GROUPING}: cos²(ωT/2) (KT/2 − B)",
+    ),
+    PrintedForm(
+        "6.20", "velocity", "backward_difference", "approximate", "(6.19)", eq_6_20
+    ),
+    PrintedForm(
+        "6.22",
+        "velocity",
+        "tustin",
+        "approximate",
+        "(6.19)/(6.21)",
+        eq_6_22,
+        eq_6_22_corrected,
+        f"{_GROUPING}: sin(ωT)/(ωT) (KT/2 − B)",
+    ),
 )
 """The eight printed frequency-dependent forms of §6.3, in thesis order."""
 
@@ -565,27 +601,36 @@ def closed_form_checks(parameter_sets=None, *, n_grid=2048):
         worst_corrected = 0.0
         for k, b, t, scale in checked:
             w = theta / t
-            general = minimum_device_damping(w, k, b, t, form.sampling, form.method, form.model)
+            general = minimum_device_damping(
+                w, k, b, t, form.sampling, form.method, form.model
+            )
             dev = np.abs(form.printed(w, k, b, t) - general)
             i = int(np.argmax(dev))
             worst_abs = max(worst_abs, float(dev[i]))
             if dev[i] / scale > worst_rel:
-                worst_rel, worst_theta, worst_params = float(dev[i] / scale), theta[i], (k, b, t)
+                worst_rel, worst_theta, worst_params = (
+                    float(dev[i] / scale),
+                    theta[i],
+                    (k, b, t),
+                )
             if form.corrected is not None:
                 cdev = np.max(np.abs(form.corrected(w, k, b, t) - general)) / scale
                 worst_corrected = max(worst_corrected, float(cdev))
-        out.append(ClosedFormCheck(
-            equation=form.equation,
-            case=(form.sampling, form.method, form.model),
-            max_deviation=worst_abs,
-            max_relative_deviation=worst_rel,
-            at_omega_t=float(worst_theta),
-            at_parameters=worst_params,
-            follows=worst_rel <= _FOLLOWS_TOLERANCE,
-            corrected_max_relative_deviation=(worst_corrected if form.corrected is not None
-                                              else None),
-            correction=form.correction,
-        ))
+        out.append(
+            ClosedFormCheck(
+                equation=form.equation,
+                case=(form.sampling, form.method, form.model),
+                max_deviation=worst_abs,
+                max_relative_deviation=worst_rel,
+                at_omega_t=float(worst_theta),
+                at_parameters=worst_params,
+                follows=worst_rel <= _FOLLOWS_TOLERANCE,
+                corrected_max_relative_deviation=(
+                    worst_corrected if form.corrected is not None else None
+                ),
+                correction=form.correction,
+            )
+        )
     return tuple(out)
 
 
@@ -627,32 +672,94 @@ class FigureSpec:
 
 _BD, _TU = "backward_difference", "tustin"
 FIGURES = {
-    "6.2a": FigureSpec("6.2a", "position", "stiffness", (0.0, 5e4), 0.005, 20.0,
-                       (("accurate_worst_case", _BD, "accurate"), ("accurate", _BD, "accurate"),
-                        ("approximate", _BD, "approximate")),
-                       "position, BD, B = 20 N·s/m: (6.6), (6.5), (6.10)"),
-    "6.2b": FigureSpec("6.2b", "position", "stiffness", (0.0, 5e4), 0.005, 200.0,
-                       (("accurate_worst_case", _BD, "accurate"), ("accurate", _BD, "accurate"),
-                        ("approximate", _BD, "approximate")),
-                       "position, BD, B = 200 N·s/m: (6.6), (6.5), (6.10)"),
-    "6.3a": FigureSpec("6.3a", "position", "stiffness", (0.0, 5e4), 0.005, 20.0,
-                       (("accurate", _TU, "accurate"), ("approximate", _TU, "approximate")),
-                       "position, Tustin, B = 20 N·s/m: (6.7), (6.12)"),
-    "6.3b": FigureSpec("6.3b", "position", "stiffness", (0.0, 5e4), 0.005, 200.0,
-                       (("accurate", _TU, "accurate"), ("approximate", _TU, "approximate")),
-                       "position, Tustin, B = 200 N·s/m: (6.7), (6.12)"),
-    "6.5a": FigureSpec("6.5a", "velocity", "stiffness", (0.0, 5e4), 0.005, 20.0,
-                       (("accurate", _TU, "accurate"), ("approximate", _TU, "approximate")),
-                       "velocity, Tustin, B = 20 N·s/m: (6.17), (6.22)"),
-    "6.5b": FigureSpec("6.5b", "velocity", "stiffness", (0.0, 5e4), 0.005, 200.0,
-                       (("accurate", _TU, "accurate"), ("approximate", _TU, "approximate")),
-                       "velocity, Tustin, B = 200 N·s/m: (6.17), (6.22)"),
-    "6.6a": FigureSpec("6.6a", "position", "damping", (0.0, 200.0), 0.005, 1e4,
-                       (("backward_difference", _BD, "accurate"), ("tustin", _TU, "accurate")),
-                       "position, accurate, K = 1e4 N/m: (6.5), (6.7)"),
-    "6.6b": FigureSpec("6.6b", "velocity", "damping", (0.0, 200.0), 0.005, 1e4,
-                       (("backward_difference", _BD, "accurate"), ("tustin", _TU, "accurate")),
-                       "velocity, accurate, K = 1e4 N/m: (6.15), (6.17)"),
+    "6.2a": FigureSpec(
+        "6.2a",
+        "position",
+        "stiffness",
+        (0.0, 5e4),
+        0.005,
+        20.0,
+        (
+            ("accurate_worst_case", _BD, "accurate"),
+            ("accurate", _BD, "accurate"),
+            ("approximate", _BD, "approximate"),
+        ),
+        "position, BD, B = 20 N·s/m: (6.6), (6.5), (6.10)",
+    ),
+    "6.2b": FigureSpec(
+        "6.2b",
+        "position",
+        "stiffness",
+        (0.0, 5e4),
+        0.005,
+        200.0,
+        (
+            ("accurate_worst_case", _BD, "accurate"),
+            ("accurate", _BD, "accurate"),
+            ("approximate", _BD, "approximate"),
+        ),
+        "position, BD, B = 200 N·s/m: (6.6), (6.5), (6.10)",
+    ),
+    "6.3a": FigureSpec(
+        "6.3a",
+        "position",
+        "stiffness",
+        (0.0, 5e4),
+        0.005,
+        20.0,
+        (("accurate", _TU, "accurate"), ("approximate", _TU, "approximate")),
+        "position, Tustin, B = 20 N·s/m: (6.7), (6.12)",
+    ),
+    "6.3b": FigureSpec(
+        "6.3b",
+        "position",
+        "stiffness",
+        (0.0, 5e4),
+        0.005,
+        200.0,
+        (("accurate", _TU, "accurate"), ("approximate", _TU, "approximate")),
+        "position, Tustin, B = 200 N·s/m: (6.7), (6.12)",
+    ),
+    "6.5a": FigureSpec(
+        "6.5a",
+        "velocity",
+        "stiffness",
+        (0.0, 5e4),
+        0.005,
+        20.0,
+        (("accurate", _TU, "accurate"), ("approximate", _TU, "approximate")),
+        "velocity, Tustin, B = 20 N·s/m: (6.17), (6.22)",
+    ),
+    "6.5b": FigureSpec(
+        "6.5b",
+        "velocity",
+        "stiffness",
+        (0.0, 5e4),
+        0.005,
+        200.0,
+        (("accurate", _TU, "accurate"), ("approximate", _TU, "approximate")),
+        "velocity, Tustin, B = 200 N·s/m: (6.17), (6.22)",
+    ),
+    "6.6a": FigureSpec(
+        "6.6a",
+        "position",
+        "damping",
+        (0.0, 200.0),
+        0.005,
+        1e4,
+        (("backward_difference", _BD, "accurate"), ("tustin", _TU, "accurate")),
+        "position, accurate, K = 1e4 N/m: (6.5), (6.7)",
+    ),
+    "6.6b": FigureSpec(
+        "6.6b",
+        "velocity",
+        "damping",
+        (0.0, 200.0),
+        0.005,
+        1e4,
+        (("backward_difference", _BD, "accurate"), ("tustin", _TU, "accurate")),
+        "velocity, accurate, K = 1e4 N/m: (6.15), (6.17)",
+    ),
 }
 """Specifications of figs. 6.2, 6.3, 6.5 and 6.6 (T = 0.005 s throughout)."""
 
@@ -718,13 +825,19 @@ def figure_surfaces(figure, omega_t=None, swept_values=None):
         raise ValueError(f"figure must be one of {tuple(FIGURES)}; got {figure!r}")
     spec = FIGURES[figure]
     t = spec.time_step
-    th = (np.pi * np.arange(1, 65) / 64 if omega_t is None
-          else np.atleast_1d(np.asarray(omega_t, dtype=float)))
+    th = (
+        np.pi * np.arange(1, 65) / 64
+        if omega_t is None
+        else np.atleast_1d(np.asarray(omega_t, dtype=float))
+    )
     if th.ndim != 1:
         raise ValueError(f"omega_t must be 1-D (rad); got shape {th.shape}")
     w = check_omega(th / t, t)
-    sv = (np.linspace(*spec.swept_range, 21) if swept_values is None
-          else np.atleast_1d(np.asarray(swept_values, dtype=float)))
+    sv = (
+        np.linspace(*spec.swept_range, 21)
+        if swept_values is None
+        else np.atleast_1d(np.asarray(swept_values, dtype=float))
+    )
     if sv.ndim != 1:
         raise ValueError(f"swept_values must be 1-D; got shape {sv.shape}")
     unit = "N/m" if spec.swept == "stiffness" else "N·s/m"
@@ -740,13 +853,21 @@ def figure_surfaces(figure, omega_t=None, swept_values=None):
         if label == "accurate_worst_case":
             ks = np.broadcast_to(k, (1, sv.size))[0]
             bs = np.broadcast_to(b, (1, sv.size))[0]
-            sup = np.array([worst_case_device_damping(ki, bi, t, spec.sampling, method, model).value
-                            for ki, bi in zip(ks, bs)])
+            sup = np.array(
+                [
+                    worst_case_device_damping(
+                        ki, bi, t, spec.sampling, method, model
+                    ).value
+                    for ki, bi in zip(ks, bs, strict=False)
+                ]
+            )
             curves[label] = np.broadcast_to(sup, shape).copy()
             printed[label] = np.broadcast_to(eq_6_6(wc, k, b, t), shape).copy()
             continue
         curves[label] = np.broadcast_to(
-            minimum_device_damping(wc, k, b, t, spec.sampling, method, model), shape).copy()
+            minimum_device_damping(wc, k, b, t, spec.sampling, method, model), shape
+        ).copy()
         printed[label] = np.broadcast_to(
-            _PRINTED_BY_CASE[(spec.sampling, method, model)].printed(wc, k, b, t), shape).copy()
+            _PRINTED_BY_CASE[(spec.sampling, method, model)].printed(wc, k, b, t), shape
+        ).copy()
     return FigureSurfaces(spec, th, w, sv, curves, printed)

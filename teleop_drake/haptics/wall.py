@@ -7,16 +7,16 @@ zero-order hold (ZOH) applies the force until the next sample. With the
 sampled signal ``y_k`` (position ``x_k`` or velocity ``v_k``) the wall force
 on the device is ``F = −H(z) y``:
 
-=========  =========  ==================================  =======  ====  ==========  ================
+=========  =========  ==================================  =======  ====  ==========  ===============
 sampling   method     ``H(z)`` (thesis eq.)               ``a``    ``b``  ``c``       ``d``
-=========  =========  ==================================  =======  ====  ==========  ================
-position   BD         ``K + B (1 − z⁻¹)/T``        (6.5)  0        1     ``B/T``     ``−(K + B/T)``
-position   Tustin     ``K + (2B/T)(1 − z⁻¹)/(1 + z⁻¹)``    −1       1     ``4B/T``    ``−(K + 2B/T)``
+=========  =========  ==================================  =======  ====  ==========  ===============
+position   BD         ``K + B (1 − z⁻¹)/T``        (6.5)  0        1     ``B/T``     ``−(K+B/T)``
+position   Tustin     ``K + (2B/T)(1 − z⁻¹)/(1 + z⁻¹)``    −1       1     ``4B/T``    ``−(K+2B/T)``
                       (6.7)
-velocity   BD         ``K T/(1 − z⁻¹) + B``       (6.14)  1        T     ``−K``      ``−(K T + B)``
-velocity   Tustin     ``(T/2) K (1 + z⁻¹)/(1 − z⁻¹) + B``  1        T     ``−K``      ``−(K T/2 + B)``
+velocity   BD         ``K T/(1 − z⁻¹) + B``       (6.14)  1        T     ``−K``      ``−(KT+B)``
+velocity   Tustin     ``(T/2) K (1 + z⁻¹)/(1 − z⁻¹) + B``  1        T     ``−K``      ``−(KT/2+B)``
                       (6.16)
-=========  =========  ==================================  =======  ====  ==========  ================
+=========  =========  ==================================  =======  ====  ==========  ===============
 
 Each row is the minimal (first-order) realisation ``w_{k+1} = a w_k + b y_k``,
 ``F_k = c w_k + d y_k`` of ``−H(z)`` (:func:`wall_difference_equation`). What
@@ -113,7 +113,9 @@ def check_virtual_wall(params):
     B = check_real("damping", params.damping, unit="N·s/m")
     T = check_real("time_step", params.time_step, low=0.0, strict=True, unit="s")
     if params.sampling not in SAMPLINGS:
-        raise ValueError(f"sampling must be one of {SAMPLINGS}; got {params.sampling!r}")
+        raise ValueError(
+            f"sampling must be one of {SAMPLINGS}; got {params.sampling!r}"
+        )
     if params.method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}; got {params.method!r}")
     return K, B, T, params.sampling, params.method

@@ -77,52 +77,119 @@ modules' ``__all__``.
 
 from teleop_drake._exports import lazy_exports
 
-__all__, __getattr__, __dir__ = lazy_exports(__name__, {
-    "communication": (
-        "AddDelayLine", "AddJitteryDelayLine", "AddMeasurementChannel", "DelaySchedule",
-        "JitteryDelayLine", "JitteryDelayConfig", "VariableDelayLine"),
-    "controllers": (
-        "AddFourChannelController", "MakeFourChannelController",
-        "TunableFourChannelController"),
-    "environments": (
-        "HuntCrossleyEnvironment", "HuntCrossleyEnvironment_", "HuntCrossleyConfig",
-        "KelvinVoigtEnvironment", "KelvinVoigtEnvironment_", "KelvinVoigtConfig",
-        "MakeSymbolicHuntCrossleyEnvironment", "MakeSymbolicKelvinVoigtEnvironment",
-        "SetSymbolicEnvironmentParameters"),
-    "estimate_uncertainty": ("EstimateUncertainty", "EstimateUncertaintyConfig"),
-    "estimators": ("OnlineEstimator",),
-    "manipulators": (
-        "MakeHandForceSensor", "MakeMasterManipulator", "MakeMasterPlant",
-        "MakeSlaveManipulator", "MakeSlavePlant", "ManipulatorConfig", "OperatorConfig"),
-    "needle": (
-        "AddNeedlePlant", "MakeNeedlePlant", "NeedleConfig", "NeedlePlantHandles",
-        "NodeSpringTissue", "NodeSpringTissue_"),
-    "needle_control": ("NeedlePoseSensor", "TipTargetingController", "TipTargetingConfig"),
-    "needle_forces": ("BevelTipConfig", "ShaftFrictionConfig"),
-    "needle_meshcat": ("TissueMeshcatDrawer",),
-    "needle_tissue": ("AddNeedleTissueForce", "InteractionConfig", "NeedleTissueInteraction"),
-    "operator_damping": ("OperatorDampingEstimator", "OperatorDampingEstimatorConfig"),
-    "passivity": (
-        "AddPassivityController", "AddPassivityObserver", "AddTwoPortPassivityControl",
-        "PassivityController", "PassivityControllerConfig", "PassivityObserver",
-        "PassivityObserverConfig", "TwoPortPassivityControl", "TwoPortPassivityController",
-        "TwoPortPassivityControllerConfig"),
-    "ports": (
-        "ConnectInputsByName", "ConnectState", "MakeNamedPortDiagram", "MakeSignalBundle",
-        "MakeSignalRouter"),
-    "probe": ("ProbeControllerConfig", "ProbeReference", "ProbeTrajectoryConfig"),
-    "sampling": ("MakeVirtualWall",),
-    "sensors": ("AddNoisyQuantizingSampler", "NoisyQuantizingSampler", "SensorConfig"),
-    "stability_observer": (
-        "GainScheduler", "GainSchedulerConfig", "ScheduledForcePositionConfig",
-        "ScheduledMasterController", "ScheduledPositionPositionConfig", "StabilityObserver",
-        "StabilityObserverConfig"),
-    "varying_environments": (
-        "DeflatingKelvinVoigtEnvironment", "SwitchingContactEnvironment"),
-    "visualization": ("MeshcatSceneConfig", "TeleoperationMeshcatVisualizer"),
-    "wave_variable": (
-        "AddWaveVariableController", "MakeWaveVariableMasterDiagram",
-        "MakeWaveVariableSlaveDiagram", "WaveVariableController", "WaveVariableMaster",
-        "WaveVariableMaster_", "WaveVariableConfig", "WaveVariableSlave",
-        "WaveVariableSlave_"),
-})
+__all__, __getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "communication": (
+            "AddDelayLine",
+            "AddJitteryDelayLine",
+            "AddMeasurementChannel",
+            "DelaySchedule",
+            "JitteryDelayLine",
+            "JitteryDelayConfig",
+            "VariableDelayLine",
+        ),
+        "controllers": (
+            "AddFourChannelController",
+            "MakeFourChannelController",
+            "TunableFourChannelController",
+        ),
+        "environments": (
+            "HuntCrossleyEnvironment",
+            "HuntCrossleyEnvironment_",
+            "HuntCrossleyConfig",
+            "KelvinVoigtEnvironment",
+            "KelvinVoigtEnvironment_",
+            "KelvinVoigtConfig",
+            "MakeSymbolicHuntCrossleyEnvironment",
+            "MakeSymbolicKelvinVoigtEnvironment",
+            "SetSymbolicEnvironmentParameters",
+        ),
+        "estimate_uncertainty": ("EstimateUncertainty", "EstimateUncertaintyConfig"),
+        "estimators": ("OnlineEstimator",),
+        "manipulators": (
+            "MakeHandForceSensor",
+            "MakeMasterManipulator",
+            "MakeMasterPlant",
+            "MakeSlaveManipulator",
+            "MakeSlavePlant",
+            "ManipulatorConfig",
+            "OperatorConfig",
+        ),
+        "needle": (
+            "AddNeedlePlant",
+            "MakeNeedlePlant",
+            "NeedleConfig",
+            "NeedlePlantHandles",
+            "NodeSpringTissue",
+            "NodeSpringTissue_",
+        ),
+        "needle_control": (
+            "NeedlePoseSensor",
+            "TipTargetingController",
+            "TipTargetingConfig",
+        ),
+        "needle_forces": ("BevelTipConfig", "ShaftFrictionConfig"),
+        "needle_meshcat": ("TissueMeshcatDrawer",),
+        "needle_tissue": (
+            "AddNeedleTissueForce",
+            "InteractionConfig",
+            "NeedleTissueInteraction",
+        ),
+        "operator_damping": (
+            "OperatorDampingEstimator",
+            "OperatorDampingEstimatorConfig",
+        ),
+        "passivity": (
+            "AddPassivityController",
+            "AddPassivityObserver",
+            "AddTwoPortPassivityControl",
+            "PassivityController",
+            "PassivityControllerConfig",
+            "PassivityObserver",
+            "PassivityObserverConfig",
+            "TwoPortPassivityControl",
+            "TwoPortPassivityController",
+            "TwoPortPassivityControllerConfig",
+        ),
+        "ports": (
+            "ConnectInputsByName",
+            "ConnectState",
+            "MakeNamedPortDiagram",
+            "MakeSignalBundle",
+            "MakeSignalRouter",
+        ),
+        "probe": ("ProbeControllerConfig", "ProbeReference", "ProbeTrajectoryConfig"),
+        "sampling": ("MakeVirtualWall",),
+        "sensors": (
+            "AddNoisyQuantizingSampler",
+            "NoisyQuantizingSampler",
+            "SensorConfig",
+        ),
+        "stability_observer": (
+            "GainScheduler",
+            "GainSchedulerConfig",
+            "ScheduledForcePositionConfig",
+            "ScheduledMasterController",
+            "ScheduledPositionPositionConfig",
+            "StabilityObserver",
+            "StabilityObserverConfig",
+        ),
+        "varying_environments": (
+            "DeflatingKelvinVoigtEnvironment",
+            "SwitchingContactEnvironment",
+        ),
+        "visualization": ("MeshcatSceneConfig", "TeleoperationMeshcatVisualizer"),
+        "wave_variable": (
+            "AddWaveVariableController",
+            "MakeWaveVariableMasterDiagram",
+            "MakeWaveVariableSlaveDiagram",
+            "WaveVariableController",
+            "WaveVariableMaster",
+            "WaveVariableMaster_",
+            "WaveVariableConfig",
+            "WaveVariableSlave",
+            "WaveVariableSlave_",
+        ),
+    },
+)

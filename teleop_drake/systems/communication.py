@@ -150,8 +150,9 @@ def _delay_block(delay_sec, time_step, size):
     size = _check_size(size)
     if n == 0:
         return PassThrough(size)
-    return DiscreteTimeDelay(update_sec=time_step, delay_time_steps=n - 1, vector_size=size)
-
+    return DiscreteTimeDelay(
+        update_sec=time_step, delay_time_steps=n - 1, vector_size=size
+    )
 
 
 @dataclass(frozen=True)
@@ -184,13 +185,16 @@ class MeasurementChannel:
 
     def _block(self, signal):
         if signal not in self.blocks:
-            raise ValueError(f"channel {self.name!r} carries {sorted(self.blocks)}; "
-                             f"no signal {signal!r}")
+            raise ValueError(
+                f"channel {self.name!r} carries {sorted(self.blocks)}; "
+                f"no signal {signal!r}"
+            )
         return self.blocks[signal]
 
 
-def AddMeasurementChannel(builder, delay_sec, time_step, name,
-                          signals=("position", "force")):
+def AddMeasurementChannel(
+    builder, delay_sec, time_step, name, signals=("position", "force")
+):
     """Add a delay line of :func:`AddDelayLine` for each of the named scalar signals.
 
     Parameters
@@ -213,9 +217,13 @@ def AddMeasurementChannel(builder, delay_sec, time_step, name,
         The ports by signal name (``GetInputPort``/``GetOutputPort``, as a
         system's).
     """
-    return MeasurementChannel(name, {
-        signal: AddDelayLine(builder, delay_sec, time_step, 1, f"{name}_{signal}")
-        for signal in signals})
+    return MeasurementChannel(
+        name,
+        {
+            signal: AddDelayLine(builder, delay_sec, time_step, 1, f"{name}_{signal}")
+            for signal in signals
+        },
+    )
 
 
 class VariableDelayLine(LeafSystem):
@@ -260,28 +268,44 @@ class VariableDelayLine(LeafSystem):
     ``N T`` that has been running since ``t = 0``.
     """
 
-    def __init__(self, time_step, max_delay_steps, delay_steps=0,
-                 signals=("position", "force")):
+    def __init__(
+        self, time_step, max_delay_steps, delay_steps=0, signals=("position", "force")
+    ):
         super().__init__()
         self._time_step = float(time_step)
-        delay_samples(0.0, self._time_step)   # validates time_step
-        if isinstance(max_delay_steps, bool) or not isinstance(
-                max_delay_steps, (int, np.integer)) or max_delay_steps < 1:
-            raise ValueError(f"max_delay_steps must be an integer ≥ 1; got {max_delay_steps!r}")
+        delay_samples(0.0, self._time_step)  # validates time_step
+        if (
+            isinstance(max_delay_steps, bool)
+            or not isinstance(max_delay_steps, (int, np.integer))
+            or max_delay_steps < 1
+        ):
+            raise ValueError(
+                f"max_delay_steps must be an integer ≥ 1; got {max_delay_steps!r}"
+            )
         self._max = int(max_delay_steps)
         self._size = len(signals)
         self._inputs = [self.DeclareVectorInputPort(name, 1) for name in signals]
         self._buffer = self.DeclareDiscreteState(self._max * self._size)
-        self._steps = self.DeclareNumericParameter(BasicVector([float(self._check(delay_steps))]))
+        self._steps = self.DeclareNumericParameter(
+            BasicVector([float(self._check(delay_steps))])
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._time_step, offset_sec=0.0, update=self.Update)
+            period_sec=self._time_step, offset_sec=0.0, update=self.Update
+        )
         for i, name in enumerate(signals):
-            self.DeclareVectorOutputPort(name, 1, lambda c, out, i=i: self.CalcSignal(c, out, i))
+            self.DeclareVectorOutputPort(
+                name, 1, lambda c, out, i=i: self.CalcSignal(c, out, i)
+            )
 
     def _check(self, steps):
-        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or not (
-                0 <= steps <= self._max):
-            raise ValueError(f"delay_steps must be an integer in [0, {self._max}]; got {steps!r}")
+        if (
+            isinstance(steps, bool)
+            or not isinstance(steps, (int, np.integer))
+            or not (0 <= steps <= self._max)
+        ):
+            raise ValueError(
+                f"delay_steps must be an integer in [0, {self._max}]; got {steps!r}"
+            )
         return int(steps)
 
     @property
@@ -309,8 +333,10 @@ class VariableDelayLine(LeafSystem):
         """
         n = delay_samples(delay_sec, self._time_step)
         if n > self._max:
-            raise ValueError(f"delay_sec must be ≤ {self._max * self._time_step:g} s (the "
-                             f"buffer of {self._max} samples); got {delay_sec!r}")
+            raise ValueError(
+                f"delay_sec must be ≤ {self._max * self._time_step:g} s (the "
+                f"buffer of {self._max} samples); got {delay_sec!r}"
+            )
         context.get_mutable_numeric_parameter(self._steps).SetAtIndex(0, float(n))
         return n
 
@@ -318,8 +344,8 @@ class VariableDelayLine(LeafSystem):
         """Shift the inputs sampled at ``t_k`` into the buffer."""
         old = context.get_discrete_state(self._buffer).get_value()
         new = np.empty_like(old)
-        new[:self._size] = [port.Eval(context)[0] for port in self._inputs]
-        new[self._size:] = old[:-self._size]
+        new[: self._size] = [port.Eval(context)[0] for port in self._inputs]
+        new[self._size :] = old[: -self._size]
         discrete_state.get_mutable_vector(self._buffer).SetFromVector(new)
 
     def CalcSignal(self, context, output, i):
@@ -328,8 +354,12 @@ class VariableDelayLine(LeafSystem):
         if n == 0:
             output.SetAtIndex(0, self._inputs[i].Eval(context)[0])
         else:
-            output.SetAtIndex(0, context.get_discrete_state(self._buffer).GetAtIndex(
-                (n - 1) * self._size + i))
+            output.SetAtIndex(
+                0,
+                context.get_discrete_state(self._buffer).GetAtIndex(
+                    (n - 1) * self._size + i
+                ),
+            )
 
 
 @dataclass

@@ -98,7 +98,9 @@ def filtered_architecture(arch, tau, force_tau=0.0):
         raise ValueError(f"tau must be a finite time constant > 0 s; got {tau!r}")
     force_tau = float(force_tau)
     if not np.isfinite(force_tau) or force_tau < 0:
-        raise ValueError(f"force_tau must be a finite time constant ≥ 0 s; got {force_tau!r}")
+        raise ValueError(
+            f"force_tau must be a finite time constant ≥ 0 s; got {force_tau!r}"
+        )
     lag = TransferFunction([1.0], [tau, 1.0])
     changes = {}
     for name in _VELOCITY_CHANNELS + _FORCE_CHANNELS:
@@ -120,7 +122,7 @@ def _siso(tf):
     return np.atleast_2d(a), np.atleast_2d(b), np.atleast_2d(c), np.atleast_2d(d)
 
 
-_CHANNELS = {   # (block, sign, acts on a position) per input, module docstring order
+_CHANNELS = {  # (block, sign, acts on a position) per input, module docstring order
     "master": (("cm", -1, True), ("c6", 1, False), ("c4", -1, True), ("c2", -1, False)),
     "slave": (("cs", -1, True), ("c5", -1, False), ("c1", 1, True), ("c3", 1, False)),
 }
@@ -138,7 +140,8 @@ def _channel_blocks(arch, side):
         if _excess(g):
             raise ValueError(
                 f"block {name} is improper on its measured signal; filter it first "
-                "(filtered_architecture)")
+                "(filtered_architecture)"
+            )
         blocks.append(_siso(g * sign) if np.any(g.num) else None)
     return blocks
 
@@ -169,9 +172,9 @@ def controller_state_space(arch, side):
             continue
         a, b, c, d = blk
         m = a.shape[0]
-        A[i:i + m, i:i + m] = a
-        B[i:i + m, j:j + 1] = b
-        C[:, i:i + m] = c
+        A[i : i + m, i : i + m] = a
+        B[i : i + m, j : j + 1] = b
+        C[:, i : i + m] = c
         D[0, j] = d[0, 0]
         i += m
     return A, B, C, D
@@ -208,9 +211,13 @@ def MakeFourChannelController(arch, side, time_step=None, discretisation="biline
         return LinearSystem(A, B, C, D)
     T = float(time_step)
     if not np.isfinite(T) or T <= 0:
-        raise ValueError(f"time_step must be a finite period > 0 s (or None); got {time_step!r}")
+        raise ValueError(
+            f"time_step must be a finite period > 0 s (or None); got {time_step!r}"
+        )
     if discretisation not in _DISCRETISATIONS:
-        raise ValueError(f"discretisation must be one of {_DISCRETISATIONS}; got {discretisation!r}")
+        raise ValueError(
+            f"discretisation must be one of {_DISCRETISATIONS}; got {discretisation!r}"
+        )
     n = A.shape[0]
     if n:
         ad, bd, cd, dd, _ = cont2discrete((A, B, C, D), T, method=discretisation)
@@ -227,7 +234,9 @@ def _continuous_channels(arch, side, name):
     b = DiagramBuilder()
     total = b.AddNamedSystem("sum", Adder(len(CONTROLLER_INPUTS), 1))
     zero = (np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1)))
-    for k, (port, blk) in enumerate(zip(CONTROLLER_INPUTS, _channel_blocks(arch, side), strict=True)):
+    for k, (port, blk) in enumerate(
+        zip(CONTROLLER_INPUTS, _channel_blocks(arch, side), strict=True)
+    ):
         channel = b.AddNamedSystem(port, LinearSystem(*(zero if blk is None else blk)))
         b.ExportInput(channel.get_input_port(), port)
         b.Connect(channel.get_output_port(), total.get_input_port(k))
@@ -270,7 +279,11 @@ def AddFourChannelController(builder, arch, side, time_step, discretisation, nam
     else:
         system = MakeNamedPortDiagram(
             MakeFourChannelController(arch, side, time_step, discretisation),
-            [(port, 1) for port in CONTROLLER_INPUTS], [("command", 1)], name, "law")
+            [(port, 1) for port in CONTROLLER_INPUTS],
+            [("command", 1)],
+            name,
+            "law",
+        )
     return builder.AddSystem(system)
 
 
@@ -310,16 +323,22 @@ class TunableFourChannelController(LeafSystem):
         self._law = self.DeclareNumericParameter(BasicVector(self._pack(law)))
         self._state = self.DeclareDiscreteState(self._shape[0])
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self.Update)
-        self.DeclareVectorOutputPort("command", 1, self.CalcCommand,
-                                     prerequisites_of_calc={self.xd_ticket()})
+            period_sec=self._period, offset_sec=0.0, update=self.Update
+        )
+        self.DeclareVectorOutputPort(
+            "command", 1, self.CalcCommand, prerequisites_of_calc={self.xd_ticket()}
+        )
 
     def _pack(self, law):
-        if _sampled_period(law) != self._period or (law.A().shape[0], law.B().shape[1]) != self._shape:
+        if (
+            _sampled_period(law) != self._period
+            or (law.A().shape[0], law.B().shape[1]) != self._shape
+        ):
             raise ValueError(
                 f"law must be sampled at {self._period:g} s with {self._shape[0]} states and "
                 f"{self._shape[1]} inputs (the controller's order is fixed); got period "
-                f"{law.time_period():g} s, A {law.A().shape}, B {law.B().shape}")
+                f"{law.time_period():g} s, A {law.A().shape}, B {law.B().shape}"
+            )
         return np.hstack([law.A(), law.B()]).ravel()
 
     def set_law(self, context, law):
@@ -338,17 +357,27 @@ class TunableFourChannelController(LeafSystem):
         ab = context.get_numeric_parameter(self._law).get_value().reshape(n, n + m)
         u = np.array([port.Eval(context)[0] for port in self._inputs])
         z = context.get_discrete_state(self._state).get_value()
-        discrete_state.get_mutable_vector(self._state).SetFromVector(ab[:, :n] @ z + ab[:, n:] @ u)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            ab[:, :n] @ z + ab[:, n:] @ u
+        )
 
     def CalcCommand(self, context, output):
         """The held command ``y`` (N), the last state."""
-        output.SetAtIndex(0, context.get_discrete_state(self._state).GetAtIndex(self._shape[0] - 1))
+        output.SetAtIndex(
+            0, context.get_discrete_state(self._state).GetAtIndex(self._shape[0] - 1)
+        )
 
 
 def _sampled_period(law):
-    if not isinstance(law, LinearSystem) or law.time_period() <= 0 or law.C().shape[0] != 1:
+    if (
+        not isinstance(law, LinearSystem)
+        or law.time_period() <= 0
+        or law.C().shape[0] != 1
+    ):
         raise ValueError("law must be a sampled MakeFourChannelController LinearSystem")
     c, d = law.C(), law.D()
     if np.any(c[0, :-1]) or c[0, -1] != 1 or np.any(d):
-        raise ValueError("law must output its last state (MakeFourChannelController, sampled)")
+        raise ValueError(
+            "law must output its last state (MakeFourChannelController, sampled)"
+        )
     return law.time_period()

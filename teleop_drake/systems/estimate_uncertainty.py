@@ -113,17 +113,29 @@ class EstimateUncertainty(LeafSystem):
 
     def __init__(self, params, time_step):
         super().__init__()
-        self._rho_k = check_real("relative_stiffness", params.relative_stiffness, low=0.0)
+        self._rho_k = check_real(
+            "relative_stiffness", params.relative_stiffness, low=0.0
+        )
         self._rho_b = check_real("relative_damping", params.relative_damping, low=0.0)
-        self._floor_k = check_real("stiffness_floor", params.stiffness_floor, low=0.0,
-                                   unit="N/m")
-        self._floor_b = check_real("damping_floor", params.damping_floor, low=0.0,
-                                   unit="N·s/m")
-        tau = check_real("innovation_time_constant", params.innovation_time_constant,
-                         low=0.0, strict=True, unit="s")
-        self._x0 = check_real("min_penetration", params.min_penetration, low=0.0,
-                              strict=True, unit="m")
-        self._period = check_real("time_step", time_step, low=0.0, strict=True, unit="s")
+        self._floor_k = check_real(
+            "stiffness_floor", params.stiffness_floor, low=0.0, unit="N/m"
+        )
+        self._floor_b = check_real(
+            "damping_floor", params.damping_floor, low=0.0, unit="N·s/m"
+        )
+        tau = check_real(
+            "innovation_time_constant",
+            params.innovation_time_constant,
+            low=0.0,
+            strict=True,
+            unit="s",
+        )
+        self._x0 = check_real(
+            "min_penetration", params.min_penetration, low=0.0, strict=True, unit="m"
+        )
+        self._period = check_real(
+            "time_step", time_step, low=0.0, strict=True, unit="s"
+        )
         self._decay = math.exp(-self._period / tau)
         self._estimate = self.DeclareVectorInputPort("estimate", 2)
         self._error = self.DeclareVectorInputPort("prediction_error", 1)
@@ -131,9 +143,11 @@ class EstimateUncertainty(LeafSystem):
         self._contact = self.DeclareVectorInputPort("contact", 1)
         self._peak_index = self.DeclareDiscreteState(1)
         self._sigma_index = self.DeclareDiscreteState(
-            BasicVector([self._floor_k, self._floor_b]))
+            BasicVector([self._floor_k, self._floor_b])
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self.Update)
+            period_sec=self._period, offset_sec=0.0, update=self.Update
+        )
         self._sigma = self.DeclareStateOutputPort("uncertainty", self._sigma_index)
 
     def get_estimate_input_port(self):
@@ -162,17 +176,27 @@ class EstimateUncertainty(LeafSystem):
         error = self._error.Eval(context)[0]
         x = self._penetration.Eval(context)[0]
         contact = self._contact.Eval(context)[0]
-        for name, value in (("estimate", k_hat), ("estimate", b_hat),
-                            ("penetration", x), ("contact", contact)):
+        for name, value in (
+            ("estimate", k_hat),
+            ("estimate", b_hat),
+            ("penetration", x),
+            ("contact", contact),
+        ):
             if not math.isfinite(value):
-                raise ValueError(f"{self.get_name()}: {name} must be finite; got {value!r}")
+                raise ValueError(
+                    f"{self.get_name()}: {name} must be finite; got {value!r}"
+                )
         peak = self._decay * context.get_discrete_state(self._peak_index).GetAtIndex(0)
         if contact > 0.5:
             if not math.isfinite(error):
                 raise ValueError(
-                    f"{self.get_name()}: prediction_error must be finite; got {error!r}")
+                    f"{self.get_name()}: prediction_error must be finite; got {error!r}"
+                )
             peak = max(peak, abs(error) / max(x, self._x0))
         discrete_state.get_mutable_vector(self._peak_index).SetAtIndex(0, peak)
-        discrete_state.get_mutable_vector(self._sigma_index).SetFromVector([
-            self._rho_k * abs(k_hat) + self._floor_k + peak,
-            self._rho_b * abs(b_hat) + self._floor_b])
+        discrete_state.get_mutable_vector(self._sigma_index).SetFromVector(
+            [
+                self._rho_k * abs(k_hat) + self._floor_k + peak,
+                self._rho_b * abs(b_hat) + self._floor_b,
+            ]
+        )

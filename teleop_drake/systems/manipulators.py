@@ -102,11 +102,19 @@ def _add_router(builder, plant, inputs, extra_inputs=(), extra_outputs=()):
     are the caller's). One leaf instead of a Mux/Demux chain: a context less
     per block in every simulation step. Returns the router.
     """
-    router = builder.AddNamedSystem("signals", MakeSignalRouter(
-        list(inputs) + [("state", 2)] + list(extra_inputs),
-        [("plant_input", [port for port, _ in inputs]),
-         ("position", [("state", 0)]), ("velocity", [("state", 1)])] + list(extra_outputs),
-        "signals"))
+    router = builder.AddNamedSystem(
+        "signals",
+        MakeSignalRouter(
+            list(inputs) + [("state", 2)] + list(extra_inputs),
+            [
+                ("plant_input", [port for port, _ in inputs]),
+                ("position", [("state", 0)]),
+                ("velocity", [("state", 1)]),
+            ]
+            + list(extra_outputs),
+            "signals",
+        ),
+    )
     for port, _ in inputs:
         builder.ExportInput(router.GetInputPort(port), port)
     builder.Connect(router.GetOutputPort("plant_input"), plant.get_input_port())
@@ -118,13 +126,19 @@ def _add_router(builder, plant, inputs, extra_inputs=(), extra_outputs=()):
 
 
 def _holds_intent(operator):
-    return (operator is not None and operator.holding
-            and (operator.damping != 0 or operator.stiffness != 0))
+    return (
+        operator is not None
+        and operator.holding
+        and (operator.damping != 0 or operator.stiffness != 0)
+    )
 
 
 def _massless_hand(operator):
-    return (operator is not None and operator.holding
-            and operator.mass == operator.damping == operator.stiffness == 0)
+    return (
+        operator is not None
+        and operator.holding
+        and operator.mass == operator.damping == operator.stiffness == 0
+    )
 
 
 def MakeMasterManipulator(master, operator=None, name="master"):
@@ -155,25 +169,36 @@ def MakeMasterManipulator(master, operator=None, name="master"):
     A, B, row = master_coefficients(master, operator)
     # input columns of the plant: [um, x_ref, v_ref, F_ext]
     if _holds_intent(operator):
-        columns, ports = [0, 1, 2, 3], [("command", 1), ("intent", 2), ("external_force", 1)]
+        columns, ports = (
+            [0, 1, 2, 3],
+            [("command", 1), ("intent", 2), ("external_force", 1)],
+        )
     else:
         columns, ports = [0, 3], [("command", 1), ("external_force", 1)]
     b = DiagramBuilder()
-    plant = b.AddNamedSystem("plant", LinearSystem(A, B[:, columns], np.eye(2),
-                                                   np.zeros((2, len(columns)))))
+    plant = b.AddNamedSystem(
+        "plant", LinearSystem(A, B[:, columns], np.eye(2), np.zeros((2, len(columns))))
+    )
     massless = _massless_hand(operator)
     # one router re-packs every signal: plant input, sensor input, state split
-    router = _add_router(b, plant, ports, [("hand_force", 1)],
-                         [("state_and_force", ["state", "hand_force"])]
-                         + ([] if massless else [("sensor_input", ["state"] + [p for p, _ in ports])]))
+    router = _add_router(
+        b,
+        plant,
+        ports,
+        [("hand_force", 1)],
+        [("state_and_force", ["state", "hand_force"])]
+        + ([] if massless else [("sensor_input", ["state"] + [p for p, _ in ports])]),
+    )
     if massless:
         # the sensor reads the applied force exactly (and has no feedthrough
         # from ``command``)
         sensor = b.AddNamedSystem("hand_force_sensor", PassThrough(1))
         b.ConnectInput("external_force", sensor.get_input_port())
     else:
-        sensor = b.AddNamedSystem("hand_force_sensor", MatrixGain(
-            np.concatenate([row[:2], row[2:][columns]]).reshape(1, -1)))
+        sensor = b.AddNamedSystem(
+            "hand_force_sensor",
+            MatrixGain(np.concatenate([row[:2], row[2:][columns]]).reshape(1, -1)),
+        )
         b.Connect(router.GetOutputPort("sensor_input"), sensor.get_input_port())
     b.Connect(sensor.get_output_port(), router.GetInputPort("hand_force"))
     b.ExportOutput(sensor.get_output_port(), "hand_force")

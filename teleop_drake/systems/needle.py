@@ -237,8 +237,12 @@ def _validate(params):
         value = getattr(params, name)
         if not np.isfinite(value) or value <= 0.0:
             raise ValueError(f"{name} must be finite and > 0, got {value}")
-    for name in ("pseudo_joint_damping", "insertion_damping", "rotation_damping",
-                 "hub_inertia"):
+    for name in (
+        "pseudo_joint_damping",
+        "insertion_damping",
+        "rotation_damping",
+        "hub_inertia",
+    ):
         value = getattr(params, name)
         if not np.isfinite(value) or value < 0.0:
             raise ValueError(f"{name} must be finite and >= 0, got {value}")
@@ -313,10 +317,13 @@ def MakeNeedlePlant(params, *, builder=None, time_step=0.0, scene_graph=None):
     plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
     plant.Finalize()
     if scene_graph is not None:
-        builder.Connect(plant.get_geometry_pose_output_port(),
-                        scene_graph.get_source_pose_port(plant.get_source_id()))
-        builder.Connect(scene_graph.get_query_output_port(),
-                        plant.get_geometry_query_input_port())
+        builder.Connect(
+            plant.get_geometry_pose_output_port(),
+            scene_graph.get_source_pose_port(plant.get_source_id()),
+        )
+        builder.Connect(
+            scene_graph.get_query_output_port(), plant.get_geometry_query_input_port()
+        )
     return plant, handles
 
 
@@ -328,14 +335,21 @@ def _register_visuals(plant, handles, params):
     """Visual geometry of :func:`MakeNeedlePlant` (no collision geometry)."""
     L = float(params.link_length)
     # a Cylinder lies along its z axis: turn it onto the link's −y axis
-    along = RigidTransform(RotationMatrix.MakeXRotation(0.5 * np.pi), [0.0, -0.5 * L, 0.0])
+    along = RigidTransform(
+        RotationMatrix.MakeXRotation(0.5 * np.pi), [0.0, -0.5 * L, 0.0]
+    )
     steel = np.array([0.6, 0.6, 0.65, 1.0])
     for k, body in enumerate(handles.link_bodies):
-        plant.RegisterVisualGeometry(body, along, Cylinder(VISUAL_RADIUS, L),
-                                     f"link{k + 1}_visual", steel)
-    plant.RegisterVisualGeometry(handles.carriage_body, RigidTransform([0.0, 0.01, 0.0]),
-                                 Box(0.02, 0.02, 0.02), "carriage_visual",
-                                 np.array([0.3, 0.3, 0.35, 1.0]))
+        plant.RegisterVisualGeometry(
+            body, along, Cylinder(VISUAL_RADIUS, L), f"link{k + 1}_visual", steel
+        )
+    plant.RegisterVisualGeometry(
+        handles.carriage_body,
+        RigidTransform([0.0, 0.01, 0.0]),
+        Box(0.02, 0.02, 0.02),
+        "carriage_visual",
+        np.array([0.3, 0.3, 0.35, 1.0]),
+    )
 
 
 def AddNeedlePlant(builder, params, *, time_step=0.0):
@@ -436,14 +450,26 @@ def refine_needle(params, n_links):
     n_links = int(n_links)
     length = params.n_links * params.link_length / n_links
     ratio = length / params.link_length
-    return replace(params, n_links=n_links, link_length=length,
-                   link_mass=params.link_mass * ratio,
-                   link_inertia=params.link_inertia * ratio,
-                   bending_stiffness=flexural_rigidity(params) / length)
+    return replace(
+        params,
+        n_links=n_links,
+        link_length=length,
+        link_mass=params.link_mass * ratio,
+        link_inertia=params.link_inertia * ratio,
+        bending_stiffness=flexural_rigidity(params) / length,
+    )
 
 
-def tube_needle(outer_diameter, inner_diameter, needle_length, n_links, *,
-                youngs_modulus=STEEL_YOUNGS_MODULUS, density=STEEL_DENSITY, **fields):
+def tube_needle(
+    outer_diameter,
+    inner_diameter,
+    needle_length,
+    n_links,
+    *,
+    youngs_modulus=STEEL_YOUNGS_MODULUS,
+    density=STEEL_DENSITY,
+    **fields,
+):
     """Physical preset: a hollow round needle of stated gauge in ``n_links`` links.
 
     Parameters
@@ -472,12 +498,19 @@ def tube_needle(outer_diameter, inner_diameter, needle_length, n_links, *,
     D = float(outer_diameter)
     d = float(inner_diameter)
     if not np.isfinite(D) or D <= 0.0:
-        raise ValueError(f"outer_diameter must be finite and > 0 (m); got {outer_diameter!r}")
+        raise ValueError(
+            f"outer_diameter must be finite and > 0 (m); got {outer_diameter!r}"
+        )
     if not np.isfinite(d) or not 0.0 <= d < D:
-        raise ValueError(f"inner_diameter must lie in [0, outer_diameter) (m); "
-                         f"got {inner_diameter!r}")
-    for name, value in (("needle_length", needle_length), ("youngs_modulus", youngs_modulus),
-                        ("density", density)):
+        raise ValueError(
+            f"inner_diameter must lie in [0, outer_diameter) (m); "
+            f"got {inner_diameter!r}"
+        )
+    for name, value in (
+        ("needle_length", needle_length),
+        ("youngs_modulus", youngs_modulus),
+        ("density", density),
+    ):
         if not np.isfinite(value) or value <= 0.0:
             raise ValueError(f"{name} must be finite and > 0; got {value!r}")
     if isinstance(n_links, bool) or int(n_links) != n_links or n_links < 1:
@@ -485,9 +518,14 @@ def tube_needle(outer_diameter, inner_diameter, needle_length, n_links, *,
     L = float(needle_length) / int(n_links)
     area_moment = np.pi * (D**4 - d**4) / 64.0
     mass = density * np.pi * (D * D - d * d) / 4.0 * L
-    params = NeedleConfig(n_links=int(n_links), link_length=L, link_mass=mass,
-                          link_inertia=mass * (D * D + d * d) / 8.0,
-                          bending_stiffness=youngs_modulus * area_moment / L, **fields)
+    params = NeedleConfig(
+        n_links=int(n_links),
+        link_length=L,
+        link_mass=mass,
+        link_inertia=mass * (D * D + d * d) / 8.0,
+        bending_stiffness=youngs_modulus * area_moment / L,
+        **fields,
+    )
     _validate(params)
     return params
 
@@ -509,9 +547,12 @@ def _populate(plant, params):
     first_inertia = _point_mass_body_inertia(
         params.link_mass, params.link_inertia + params.hub_inertia, L * axis_down
     )
-    links = [plant.AddRigidBody(f"link{k + 1}", inst,
-                                first_inertia if k == 0 else link_inertia)
-             for k in range(n)]
+    links = [
+        plant.AddRigidBody(
+            f"link{k + 1}", inst, first_inertia if k == 0 else link_inertia
+        )
+        for k in range(n)
+    ]
     pivot = None
     if params.base_order == "PR":
         insertion = plant.AddJoint(
@@ -687,10 +728,12 @@ class NeedleKinematics:
         self._rigid = self.nq == 2
         n = self.n
         # angle a (0: θ, m ≥ 1: γ_m) and its column of q
-        self._angle_cols = np.array([self.i_theta] + list(range(2, self.nq)), dtype=np.intp)
+        self._angle_cols = np.array(
+            [self.i_theta] + list(range(2, self.nq)), dtype=np.intp
+        )
         n_angles = self._angle_cols.size
         k, a = np.meshgrid(np.arange(n + 1), np.arange(n_angles), indexing="ij")
-        self._below = (a < k).astype(float)                  # (n + 1, n_angles)
+        self._below = (a < k).astype(float)  # (n + 1, n_angles)
 
     def _q(self, q):
         q = np.asarray(q)
@@ -751,8 +794,9 @@ class NeedleKinematics:
         na = self._angle_cols.size
         J = np.zeros((n + 1, 2, nq), dtype=q.dtype)
         # angle columns: S_k − S_a below the diagonal
-        J[:, :, self._angle_cols] = ((S[:, :, None] - S[:na].T[None, :, :])
-                                     * self._below[:, None, :])
+        J[:, :, self._angle_cols] = (
+            S[:, :, None] - S[:na].T[None, :, :]
+        ) * self._below[:, None, :]
         ia, it = self.i_alpha, self.i_theta
         if self._pr:
             J[:, 1, ia] = -1.0

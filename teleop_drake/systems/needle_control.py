@@ -56,14 +56,18 @@ class NeedlePoseSensor(LeafSystem):
         # both poses from one kinematics evaluation per input value
         self._poses = self.DeclareCacheEntry(
             description="tip and base poses",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(object()),
-                                         calc=self._CalcPoses),
-            prerequisites_of_calc={self.input_port_ticket(self._input.get_index())})
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(object()), calc=self._CalcPoses
+            ),
+            prerequisites_of_calc={self.input_port_ticket(self._input.get_index())},
+        )
         tickets = {self._poses.ticket()}
-        self._tip = self.DeclareVectorOutputPort("tip_pose", 3, self.CalcTipPose,
-                                                 prerequisites_of_calc=tickets)
-        self._base = self.DeclareVectorOutputPort("base_pose", 3, self.CalcBasePose,
-                                                  prerequisites_of_calc=tickets)
+        self._tip = self.DeclareVectorOutputPort(
+            "tip_pose", 3, self.CalcTipPose, prerequisites_of_calc=tickets
+        )
+        self._base = self.DeclareVectorOutputPort(
+            "base_pose", 3, self.CalcBasePose, prerequisites_of_calc=tickets
+        )
 
     def get_needle_state_input_port(self):
         """Return the ``needle_state`` input port."""
@@ -78,10 +82,14 @@ class NeedlePoseSensor(LeafSystem):
         return self._base
 
     def _CalcPoses(self, context, value):
-        q = self._input.Eval(context)[:self._kin.nq]
+        q = self._input.Eval(context)[: self._kin.nq]
         tip, d, base = self._kin.tip_and_base(q)
-        value.set_value((np.array([tip[0], tip[1], math.atan2(d[0], -d[1])]),
-                         np.array([base[0], base[1], q[self._kin.i_theta]])))
+        value.set_value(
+            (
+                np.array([tip[0], tip[1], math.atan2(d[0], -d[1])]),
+                np.array([base[0], base[1], q[self._kin.i_theta]]),
+            )
+        )
 
     def CalcTipPose(self, context, output):
         """Output ``[x, y, φ_n]`` of the tip."""
@@ -157,17 +165,26 @@ class TipTargetingConfig:
 def _check_controller(p):
     time_step = check_real("time_step", p.time_step, low=0.0, strict=True, unit="s")
     out = {"time_step": time_step}
-    for name, unit in (("insertion_speed", "m/s"), ("insertion_depth", "m"),
-                       ("withdrawal_depth", "m"),
-                       ("position_gain", "N/m"), ("velocity_gain", "N·s/m"),
-                       ("angle_gain", "N·m/rad"), ("angle_damping", "N·m·s/rad"),
-                       ("max_steering_angle", "rad")):
+    for name, unit in (
+        ("insertion_speed", "m/s"),
+        ("insertion_depth", "m"),
+        ("withdrawal_depth", "m"),
+        ("position_gain", "N/m"),
+        ("velocity_gain", "N·s/m"),
+        ("angle_gain", "N·m/rad"),
+        ("angle_damping", "N·m·s/rad"),
+        ("max_steering_angle", "rad"),
+    ):
         out[name] = check_real(name, getattr(p, name), low=0.0, unit=unit)
     out["steering_gain"] = check_real("steering_gain", p.steering_gain, unit="rad/rad")
-    out["max_force"] = check_real("max_force", p.max_force, low=0.0, strict=True, unit="N")
+    out["max_force"] = check_real(
+        "max_force", p.max_force, low=0.0, strict=True, unit="N"
+    )
     target = np.asarray(p.target, dtype=float)
     if target.shape != (2,) or not np.all(np.isfinite(target)):
-        raise ValueError(f"target must be two finite numbers [x, y] (m); got {p.target!r}")
+        raise ValueError(
+            f"target must be two finite numbers [x, y] (m); got {p.target!r}"
+        )
     out["target"] = target
     return out
 
@@ -234,7 +251,8 @@ class TipTargetingController(LeafSystem):
         self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
         self._u = self.DeclareDiscreteState(2)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._p["time_step"], offset_sec=0.0, update=self.Update)
+            period_sec=self._p["time_step"], offset_sec=0.0, update=self.Update
+        )
         self._output = self.DeclareStateOutputPort("actuation", self._u)
 
     def get_needle_state_input_port(self):
@@ -262,7 +280,7 @@ class TipTargetingController(LeafSystem):
         """
         p, kin = self._p, self._kin
         x = np.asarray(x, dtype=float)
-        q, v = x[:kin.nq], x[kin.nq:]
+        q, v = x[: kin.nq], x[kin.nq :]
         ramp = p["insertion_speed"] * t
         depth, back = p["insertion_depth"], p["withdrawal_depth"]
         if ramp < depth:
@@ -271,8 +289,9 @@ class TipTargetingController(LeafSystem):
             alpha_ref, v_ref = self._alpha0 + 2.0 * depth - ramp, -p["insertion_speed"]
         else:
             alpha_ref, v_ref = self._alpha0 + depth - back, 0.0
-        f_in = p["position_gain"] * (alpha_ref - q[kin.i_alpha]) + p["velocity_gain"] * (
-            v_ref - v[kin.i_alpha])
+        f_in = p["position_gain"] * (alpha_ref - q[kin.i_alpha]) + p[
+            "velocity_gain"
+        ] * (v_ref - v[kin.i_alpha])
         f_in = min(p["max_force"], max(-p["max_force"], f_in))
         tip, d, base = kin.tip_and_base(q)
         aim = p["target"] - base
@@ -285,10 +304,14 @@ class TipTargetingController(LeafSystem):
                 theta_ref += p["steering_gain"] * err
         lim = p["max_steering_angle"]
         theta_ref = min(lim, max(-lim, theta_ref))
-        tau = p["angle_gain"] * (theta_ref - q[kin.i_theta]) - p["angle_damping"] * v[kin.i_theta]
+        tau = (
+            p["angle_gain"] * (theta_ref - q[kin.i_theta])
+            - p["angle_damping"] * v[kin.i_theta]
+        )
         return np.array([f_in, tau])
 
     def Update(self, context, discrete_state):
         """The tick at ``t_k``: sample, compute :meth:`command`, hold."""
         discrete_state.get_mutable_vector(self._u).SetFromVector(
-            self.command(context.get_time(), self._input.Eval(context)))
+            self.command(context.get_time(), self._input.Eval(context))
+        )

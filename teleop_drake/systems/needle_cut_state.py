@@ -73,7 +73,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["NODE_STATUS", "PER_NODE", "CutStructure", "advance_cut_state", "cut_structure"]
+__all__ = [
+    "NODE_STATUS",
+    "PER_NODE",
+    "CutStructure",
+    "advance_cut_state",
+    "cut_structure",
+]
 
 NODE_STATUS = {"intact": 0, "stick": 1, "cut": 2, "released": 3}
 """Codes of the per-node status in the discrete state."""
@@ -93,25 +99,25 @@ class CutStructure:
     :mod:`teleop_drake.systems.needle_tissue`).
     """
 
-    stick: int                # stick node (path index), −1 if none
-    n_stick: int              # 2 constraint rows if a node sticks to the tip, else 0
-    stick_offset: object      # (2,) a_j − X_j of the stick node, or None
-    cut: np.ndarray           # (m_c,) path indices of the cut (shaft) nodes
-    dc: np.ndarray            # (m_c, 2) channel axes
-    nc: np.ndarray            # (m_c, 2) channel normals
-    s: np.ndarray             # (m_c,) channel stations (m)
-    lat0: np.ndarray          # (m_c,) lateral offsets minus n·X (m)
-    rows_node: np.ndarray     # (m,) path node of each constraint row
-    rows_dir: np.ndarray      # (m, 2) direction of each constraint row
-    n_cut: int                # nodes cut so far (cut or released)
-    rng: np.ndarray           # arange(m_c)
-    T: np.ndarray             # (m, 2 N_p) constraint rows on the path DOFs
-    A: object = None          # T G_h' Tᵀ (m, m), None without rows
-    S: object = None          # its inverse (m, m)
-    X: object = None          # dynamic: T G_h Tᵀ with the rows' inertia (m, m)
-    Y: object = None          # dynamic: (D⁻¹ − X)⁻¹ (m, m)
-    d_row: object = None      # dynamic: M/(β h²) + γ C/(β h) of each row's DOF
-    c_row: object = None      # dynamic: C of each row's DOF
+    stick: int  # stick node (path index), −1 if none
+    n_stick: int  # 2 constraint rows if a node sticks to the tip, else 0
+    stick_offset: object  # (2,) a_j − X_j of the stick node, or None
+    cut: np.ndarray  # (m_c,) path indices of the cut (shaft) nodes
+    dc: np.ndarray  # (m_c, 2) channel axes
+    nc: np.ndarray  # (m_c, 2) channel normals
+    s: np.ndarray  # (m_c,) channel stations (m)
+    lat0: np.ndarray  # (m_c,) lateral offsets minus n·X (m)
+    rows_node: np.ndarray  # (m,) path node of each constraint row
+    rows_dir: np.ndarray  # (m, 2) direction of each constraint row
+    n_cut: int  # nodes cut so far (cut or released)
+    rng: np.ndarray  # arange(m_c)
+    T: np.ndarray  # (m, 2 N_p) constraint rows on the path DOFs
+    A: object = None  # T G_h' Tᵀ (m, m), None without rows
+    S: object = None  # its inverse (m, m)
+    X: object = None  # dynamic: T G_h Tᵀ with the rows' inertia (m, m)
+    Y: object = None  # dynamic: (D⁻¹ − X)⁻¹ (m, m)
+    d_row: object = None  # dynamic: M/(β h²) + γ C/(β h) of each row's DOF
+    c_row: object = None  # dynamic: C of each row's DOF
 
 
 def cut_structure(nodes_state, reference):
@@ -137,24 +143,45 @@ def cut_structure(nodes_state, reference):
     cut = np.flatnonzero(status == _CUT)
     dc = nodes[cut, 3:5].copy()
     nc = np.column_stack([-dc[:, 1], dc[:, 0]])
-    rows_node = np.concatenate([[stick, stick] if stick >= 0 else [], cut]).astype(np.intp)
+    rows_node = np.concatenate([[stick, stick] if stick >= 0 else [], cut]).astype(
+        np.intp
+    )
     n_stick = 2 if stick >= 0 else 0
-    rows_dir = np.vstack([np.eye(2)[:n_stick], nc]) if rows_node.size else np.zeros((0, 2))
+    rows_dir = (
+        np.vstack([np.eye(2)[:n_stick], nc]) if rows_node.size else np.zeros((0, 2))
+    )
     m = rows_node.size
     T = np.zeros((m, 2 * n_path))
     T[np.arange(m)[:, None], 2 * rows_node[:, None] + np.arange(2)] = rows_dir
     return CutStructure(
-        stick=stick, n_stick=n_stick,
+        stick=stick,
+        n_stick=n_stick,
         stick_offset=(nodes[stick, 1:3] - reference[stick]) if stick >= 0 else None,
-        cut=cut, dc=dc, nc=nc, s=nodes[cut, 5].copy(),
+        cut=cut,
+        dc=dc,
+        nc=nc,
+        s=nodes[cut, 5].copy(),
         lat0=nodes[cut, 6] - np.sum(nc * reference[cut], axis=1),
-        rows_node=rows_node, rows_dir=rows_dir,
+        rows_node=rows_node,
+        rows_dir=rows_dir,
         n_cut=int(np.sum((status == _CUT) | (status == _RELEASED))),
-        rng=np.arange(cut.size), T=T)
+        rng=np.arange(cut.size),
+        T=T,
+    )
 
 
-def advance_cut_state(v, front, nodes_state, ev, position, evaluate, *, final,
-                      cutting_force, needle_length):
+def advance_cut_state(
+    v,
+    front,
+    nodes_state,
+    ev,
+    position,
+    evaluate,
+    *,
+    final,
+    cutting_force,
+    needle_length,
+):
     """The engage/cut/release rules (module docstring) at one event.
 
     Parameters
@@ -192,8 +219,8 @@ def advance_cut_state(v, front, nodes_state, ev, position, evaluate, *, final,
         The evaluation at the new state.
     """
     xd = nodes_state.copy()
-    nodes = xd[1:].reshape(-1, PER_NODE)                # a view
-    front = max(front, ev.depth)                        # the cut front
+    nodes = xd[1:].reshape(-1, PER_NODE)  # a view
+    front = max(front, ev.depth)  # the cut front
     fresh = final
     for _ in range(2 * nodes.shape[0] + 2):
         changed = False
@@ -208,7 +235,7 @@ def advance_cut_state(v, front, nodes_state, ev, position, evaluate, *, final,
             nodes[beyond, 0] = _RELEASED
             changed = True
         if stick >= 0:
-            force = ev.lam[:2]                  # stick rows: e_x, e_y (on the tissue)
+            force = ev.lam[:2]  # stick rows: e_x, e_y (on the tissue)
             tip_speed = d_tip @ (ev.tip_jacobian @ v)
             if force @ d_tip < 0.0 and tip_speed < 0.0:
                 # the retracting tip pulls on the uncut node: it lets go

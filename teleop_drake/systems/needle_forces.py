@@ -110,15 +110,21 @@ def bevel_tip_forces(KT, a, b, bevel_angle, beta):
     beta = check_real("beta", beta, low=0.0, unit="rad")
     if beta > lam:
         raise ValueError(
-            f"beta must lie in [0, bevel_angle] = [0, {lam!r}] rad; got {beta!r}")
+            f"beta must lie in [0, bevel_angle] = [0, {lam!r}] rad; got {beta!r}"
+        )
     face = 0.5 * KT * b * b * math.tan(lam - beta)
     P = face * math.sin(lam)
     Q = face * math.cos(lam) - 0.5 * KT * a * a * math.tan(beta)
     return P, Q
 
 
-def shaft_friction_force(insertion_speed, contact_length, static_coefficient,
-                         viscous_coefficient, stick_velocity):
+def shaft_friction_force(
+    insertion_speed,
+    contact_length,
+    static_coefficient,
+    viscous_coefficient,
+    stick_velocity,
+):
     """Shaft friction magnitude along the needle, eq. (8.15) with a smoothed stick band.
 
     .. math::
@@ -259,8 +265,9 @@ def tip_forces(tip):
         raise ValueError(f"tip.kind must be one of {TIP_KINDS}; got {tip.kind!r}")
     if tip.side not in (1, -1):
         raise ValueError(f"tip.side must be +1 or -1; got {tip.side!r}")
-    P, Q = bevel_tip_forces(tip.tip_stiffness, tip.edge_a, tip.edge_b, tip.bevel_angle,
-                            tip.acting_angle)
+    P, Q = bevel_tip_forces(
+        tip.tip_stiffness, tip.edge_a, tip.edge_b, tip.bevel_angle, tip.acting_angle
+    )
     return P, (Q if tip.kind == "bevel" else 0.0)
 
 

@@ -55,10 +55,14 @@ class TissueMeshcatDrawer(LeafSystem):
     def __init__(self, meshcat, tissue, path_nodes, publish_period):
         super().__init__()
         if not np.isfinite(publish_period) or publish_period <= 0.0:
-            raise ValueError(f"publish_period must be finite and > 0 s; got {publish_period!r}")
+            raise ValueError(
+                f"publish_period must be finite and > 0 s; got {publish_period!r}"
+            )
         self._meshcat = meshcat
         self._nodes = np.asarray(tissue.mesh.nodes, dtype=float)
-        self._faces = np.asfortranarray(np.asarray(tissue.mesh.triangles, dtype=np.int32).T)
+        self._faces = np.asfortranarray(
+            np.asarray(tissue.mesh.triangles, dtype=np.int32).T
+        )
         self._path = np.asarray(path_nodes, dtype=np.intp)
         self._u = self.DeclareVectorInputPort("tissue_displacement", tissue.n_dofs)
         self._cut = self.DeclareVectorInputPort("cut_state", 2 + 7 * self._path.size)
@@ -79,8 +83,9 @@ class TissueMeshcatDrawer(LeafSystem):
         nodes = self._nodes + self._u.Eval(context).reshape(-1, 2)
         xyz = np.zeros((3, nodes.shape[0]))
         xyz[:2] = nodes.T
-        self._meshcat.SetTriangleMesh("tissue/mesh", xyz, self._faces, _TISSUE_RGBA,
-                                      wireframe=True)
+        self._meshcat.SetTriangleMesh(
+            "tissue/mesh", xyz, self._faces, _TISSUE_RGBA, wireframe=True
+        )
         cut = self._cut.Eval(context)
         status = cut[2::7]
         done = self._path[status >= 2]
@@ -92,4 +97,6 @@ class TissueMeshcatDrawer(LeafSystem):
         self._meshcat.SetProperty("tissue/stick_node", "visible", stick >= 0)
         if stick >= 0:
             p = nodes[self._path[stick]]
-            self._meshcat.SetTransform("tissue/stick_node", RigidTransform([p[0], p[1], 0.0]))
+            self._meshcat.SetTransform(
+                "tissue/stick_node", RigidTransform([p[0], p[1], 0.0])
+            )

@@ -152,14 +152,14 @@ from pydrake.systems.primitives import (
 )
 
 from teleop_drake.systems.needle import (
-    NeedleKinematics,
     NeedleConfig,
+    NeedleKinematics,
     needle_kinematics,
 )
 from teleop_drake.systems.needle_control import (
     NeedlePoseSensor,
-    TipTargetingController,
     TipTargetingConfig,
+    TipTargetingController,
 )
 from teleop_drake.systems.needle_cut_state import (
     NODE_STATUS,
@@ -222,6 +222,7 @@ SUMMARY_FIELDS = (
 )
 """Entries of the ``interaction`` output port, in order (see the class docstring)."""
 
+
 @dataclass
 class InteractionConfig:
     """Parameters of :class:`NeedleTissueInteraction`.
@@ -282,6 +283,7 @@ class _Evaluation:
     def __init__(self, **values):
         for name, value in values.items():
             setattr(self, name, value)
+
     # tau (nq,) generalized force on the plant; tau_rest (nq,) its tip and
     # friction part; c (m,) prescribed components and Gq (m, nq) = ∂c/∂q;
     # lam (m,) force on the tissue along each row (N); f_path (2 N_p,) the
@@ -295,26 +297,38 @@ class _Evaluation:
 class _Coupling:
     """How the dynamic rows' anchor enters an evaluation (module docstring)."""
 
-    step: NewmarkStep         # the step's predictors
-    s: float                  # (t − t_k) / h, the fraction of the step
-    anchor: object            # (m,) r_k, the rows' anchor at the step's start, or None
-    lam0: object              # (m,) the force carried into a step that starts now, or None
+    step: NewmarkStep  # the step's predictors
+    s: float  # (t − t_k) / h, the fraction of the step
+    anchor: object  # (m,) r_k, the rows' anchor at the step's start, or None
+    lam0: object  # (m,) the force carried into a step that starts now, or None
 
 
 def _check_params(params):
     if not isinstance(params, InteractionConfig):
-        raise TypeError(f"params must be InteractionConfig; got {type(params).__name__}")
+        raise TypeError(
+            f"params must be InteractionConfig; got {type(params).__name__}"
+        )
     P, Q = tip_forces(params.tip)
     fr = params.friction
-    cn = check_real("friction.static_coefficient", fr.static_coefficient, low=0.0, unit="N/m")
-    bn = check_real("friction.viscous_coefficient", fr.viscous_coefficient, low=0.0,
-                    unit="N·s/m²")
-    vs = check_real("friction.stick_velocity", fr.stick_velocity, low=0.0, strict=True,
-                    unit="m/s")
-    fcut = check_real("cutting_force", params.cutting_force, low=0.0, strict=True, unit="N")
+    cn = check_real(
+        "friction.static_coefficient", fr.static_coefficient, low=0.0, unit="N/m"
+    )
+    bn = check_real(
+        "friction.viscous_coefficient", fr.viscous_coefficient, low=0.0, unit="N·s/m²"
+    )
+    vs = check_real(
+        "friction.stick_velocity", fr.stick_velocity, low=0.0, strict=True, unit="m/s"
+    )
+    fcut = check_real(
+        "cutting_force", params.cutting_force, low=0.0, strict=True, unit="N"
+    )
     if params.coupling not in COUPLING_MODES:
-        raise ValueError(f"coupling must be one of {COUPLING_MODES}; got {params.coupling!r}")
-    time_step = check_real("time_step", params.time_step, low=0.0, strict=True, unit="s")
+        raise ValueError(
+            f"coupling must be one of {COUPLING_MODES}; got {params.coupling!r}"
+        )
+    time_step = check_real(
+        "time_step", params.time_step, low=0.0, strict=True, unit="s"
+    )
     return P, Q, cn, bn, vs, fcut, time_step
 
 
@@ -417,11 +431,14 @@ class NeedleTissueInteraction(LeafSystem):
         super().__init__()
         if not isinstance(needle, NeedleConfig):
             raise TypeError(f"needle must be NeedleConfig; got {type(needle).__name__}")
-        self._P, self._Q, self._cn, self._bn, self._vs, self._fcut, time_step = _check_params(
-            params)
+        self._P, self._Q, self._cn, self._bn, self._vs, self._fcut, time_step = (
+            _check_params(params)
+        )
         self._side = float(params.tip.side)
         self._kin = NeedleKinematics(needle)
-        self._link_starts = np.arange(self._kin.n) * self._kin.L  # m, σ of each link's start
+        self._link_starts = (
+            np.arange(self._kin.n) * self._kin.L
+        )  # m, σ of each link's start
         self._params = params
         nq = self._kin.nq
         self._nq = nq
@@ -430,21 +447,24 @@ class NeedleTissueInteraction(LeafSystem):
         self._fe = fe
         self._path = np.asarray(path_nodes).astype(np.intp)
         self._np = self._path.size
-        self._X = tissue.mesh.nodes[self._path].copy()    # (N_p, 2) reference positions
+        self._X = tissue.mesh.nodes[self._path].copy()  # (N_p, 2) reference positions
         self._path_dofs = fe.path_dofs
         self._n_dofs = tissue.n_dofs
         self._free = fe.free
         self._nf = fe.n_free
-        self._path_free = fe.path_free                    # (N_p, 2) positions in free vector
+        self._path_free = fe.path_free  # (N_p, 2) positions in free vector
 
         # angle columns of q and, for a pair of them, the later joint (the
         # geometric stiffness of a point force, _geometric_stiffness)
-        self._angle_cols = np.array([self._kin.i_theta] + list(range(2, nq)), dtype=np.intp)
+        self._angle_cols = np.array(
+            [self._kin.i_theta] + list(range(2, nq)), dtype=np.intp
+        )
         na = self._angle_cols.size
         self._later_joint = np.maximum.outer(np.arange(na), np.arange(na))
         # (n, na): 1 where angle a turns link i (a ≤ i; θ turns every link)
-        self._link_angles = (np.arange(na)[None, :] <= np.arange(self._kin.n)[:, None]
-                             ).astype(float)
+        self._link_angles = (
+            np.arange(na)[None, :] <= np.arange(self._kin.n)[:, None]
+        ).astype(float)
         self._empty = np.zeros(0)
         self._zero_path = np.zeros(2 * self._np)
         self._sideQ = self._side * self._Q
@@ -468,7 +488,8 @@ class NeedleTissueInteraction(LeafSystem):
         self._m_max = 2 + self._np
         self._n_row_matrices = 4 if self._dynamic else 2
         self._rows_index = self.DeclareDiscreteState(
-            self._n_row_matrices * self._m_max * self._m_max)
+            self._n_row_matrices * self._m_max * self._m_max
+        )
         self._state_input = self.DeclareVectorInputPort("needle_state", 2 * nq)
         if self._dynamic:
             # [u, v, a] at the last event and u_b of the step from it
@@ -476,48 +497,87 @@ class NeedleTissueInteraction(LeafSystem):
             # [t_k, r_k (one per constraint row, at most 2 + N_p)]: the step's start
             self._start_index = self.DeclareDiscreteState(3 + self._np)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=time_step, offset_sec=0.0, update=self.Update)
+            period_sec=time_step, offset_sec=0.0, update=self.Update
+        )
         ticket = self.discrete_state_ticket
         self._structure_cache = self.DeclareCacheEntry(
             description="cut structure of the nodes state",
             value_producer=ValueProducer(
                 allocate=lambda: AbstractValue.Make(object()),
-                calc=lambda context, value: value.set_value(self._structure(
-                    context.get_discrete_state(self._nodes_index).get_value(),
-                    context.get_discrete_state(self._rows_index).get_value()))),
-            prerequisites_of_calc={ticket(self._nodes_index), ticket(self._rows_index)})
-        eval_deps = {self.input_port_ticket(self._state_input.get_index()),
-                     ticket(self._front_index), ticket(self._nodes_index)}
+                calc=lambda context, value: value.set_value(
+                    self._structure(
+                        context.get_discrete_state(self._nodes_index).get_value(),
+                        context.get_discrete_state(self._rows_index).get_value(),
+                    )
+                ),
+            ),
+            prerequisites_of_calc={ticket(self._nodes_index), ticket(self._rows_index)},
+        )
+        eval_deps = {
+            self.input_port_ticket(self._state_input.get_index()),
+            ticket(self._front_index),
+            ticket(self._nodes_index),
+        }
         if self._dynamic:
             self._step_cache = self.DeclareCacheEntry(
                 description="Newmark predictors of the tissue state",
                 value_producer=ValueProducer(
                     allocate=lambda: AbstractValue.Make(object()),
-                    calc=lambda context, value: value.set_value(self._fe.predict(
-                        context.get_discrete_state(self._tissue_index).get_value(),
-                        solve=False))),
-                prerequisites_of_calc={ticket(self._tissue_index)})
-            eval_deps |= {ticket(self._tissue_index), ticket(self._start_index),
-                          self.time_ticket()}
+                    calc=lambda context, value: value.set_value(
+                        self._fe.predict(
+                            context.get_discrete_state(self._tissue_index).get_value(),
+                            solve=False,
+                        )
+                    ),
+                ),
+                prerequisites_of_calc={ticket(self._tissue_index)},
+            )
+            eval_deps |= {
+                ticket(self._tissue_index),
+                ticket(self._start_index),
+                self.time_ticket(),
+            }
         self._cache = self.DeclareCacheEntry(
             description="needle-tissue evaluation",
-            value_producer=ValueProducer(allocate=lambda: AbstractValue.Make(object()),
-                                         calc=self._CalcEvaluation),
-            prerequisites_of_calc=eval_deps)
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(object()), calc=self._CalcEvaluation
+            ),
+            prerequisites_of_calc=eval_deps,
+        )
         deps = {self._cache.ticket()}
-        self._matrix_output = self.DeclareStateOutputPort("force_matrix", self._matrix_index)
-        self._offset_output = self.DeclareStateOutputPort("force_offset", self._offset_index)
+        self._matrix_output = self.DeclareStateOutputPort(
+            "force_matrix", self._matrix_index
+        )
+        self._offset_output = self.DeclareStateOutputPort(
+            "force_offset", self._offset_index
+        )
         self._force_output = self.DeclareVectorOutputPort(
-            "generalized_force", nq, self.CalcGeneralizedForce, prerequisites_of_calc=deps)
+            "generalized_force",
+            nq,
+            self.CalcGeneralizedForce,
+            prerequisites_of_calc=deps,
+        )
         self._displacement_output = self.DeclareVectorOutputPort(
-            "tissue_displacement", tissue.n_dofs, self.CalcTissueDisplacement,
-            prerequisites_of_calc=deps)
+            "tissue_displacement",
+            tissue.n_dofs,
+            self.CalcTissueDisplacement,
+            prerequisites_of_calc=deps,
+        )
         self._summary_output = self.DeclareVectorOutputPort(
-            "interaction", len(SUMMARY_FIELDS), self.CalcInteraction,
-            prerequisites_of_calc=deps)
+            "interaction",
+            len(SUMMARY_FIELDS),
+            self.CalcInteraction,
+            prerequisites_of_calc=deps,
+        )
         self._cut_state_output = self.DeclareVectorOutputPort(
-            "cut_state", 2 + PER_NODE * self._np, self.CalcCutState,
-            prerequisites_of_calc={ticket(self._front_index), ticket(self._nodes_index)})
+            "cut_state",
+            2 + PER_NODE * self._np,
+            self.CalcCutState,
+            prerequisites_of_calc={
+                ticket(self._front_index),
+                ticket(self._nodes_index),
+            },
+        )
 
     # ---- accessors ------------------------------------------------------
     def get_needle_state_input_port(self):
@@ -579,11 +639,14 @@ class NeedleTissueInteraction(LeafSystem):
         """
         x = np.asarray(cut_state, dtype=float)
         if x.shape != (2 + PER_NODE * self._np,):
-            raise ValueError(f"cut_state must have shape ({2 + PER_NODE * self._np},); "
-                             f"got {x.shape}")
+            raise ValueError(
+                f"cut_state must have shape ({2 + PER_NODE * self._np},); got {x.shape}"
+            )
         context.SetDiscreteState(self._front_index, x[:1])
         context.SetDiscreteState(self._nodes_index, x[1:])
-        context.SetDiscreteState(self._rows_index, self._row_matrices(self._structure(x[1:])))
+        context.SetDiscreteState(
+            self._rows_index, self._row_matrices(self._structure(x[1:]))
+        )
 
     def set_tissue_state(self, context, displacement, velocity, acceleration):
         """Set the dynamic tissue state ``[u, v, a]`` (free DOFs) of ``context``.
@@ -597,18 +660,26 @@ class NeedleTissueInteraction(LeafSystem):
         """
         if not self._dynamic:
             raise ValueError("set_tissue_state needs coupling='dynamic'")
-        x = np.concatenate([np.asarray(a, dtype=float).ravel()
-                            for a in (displacement, velocity, acceleration)])
+        x = np.concatenate(
+            [
+                np.asarray(a, dtype=float).ravel()
+                for a in (displacement, velocity, acceleration)
+            ]
+        )
         if x.shape != (3 * self._nf,):
-            raise ValueError(f"displacement, velocity, acceleration must each have shape "
-                             f"({self._nf},)")
-        context.SetDiscreteState(self._tissue_index, np.concatenate([x, self._fe.predict(x).u_b]))
+            raise ValueError(
+                f"displacement, velocity, acceleration must each have shape "
+                f"({self._nf},)"
+            )
+        context.SetDiscreteState(
+            self._tissue_index, np.concatenate([x, self._fe.predict(x).u_b])
+        )
 
     def tissue_state(self, values):
         """``(u, v, a)`` (free DOFs) of a context's or an update's discrete values."""
         x = values.get_vector(self._tissue_index).CopyToVector()
         nf = self._nf
-        return x[:nf], x[nf:2 * nf], x[2 * nf:3 * nf]
+        return x[:nf], x[nf : 2 * nf], x[2 * nf : 3 * nf]
 
     # ---- the evaluation -------------------------------------------------
     def _CalcEvaluation(self, context, value):
@@ -619,8 +690,12 @@ class NeedleTissueInteraction(LeafSystem):
         if self._dynamic:
             start = context.get_discrete_state(self._start_index).get_value()
             s = (context.get_time() - start[0]) / self._fe.h
-            coupling = _Coupling(self._step_cache.Eval(context), s,
-                                 start[1:1 + st.rows_node.size], None)
+            coupling = _Coupling(
+                self._step_cache.Eval(context),
+                s,
+                start[1 : 1 + st.rows_node.size],
+                None,
+            )
         value.set_value(self._evaluate(x, front, st, coupling))
 
     def _structure(self, nodes_state, stored=None):
@@ -635,9 +710,12 @@ class NeedleTissueInteraction(LeafSystem):
             return st
         if stored is None:
             st.A, st.S, st.X, st.Y, st.d_row, st.c_row = self._fe.row_matrices(
-                st.rows_node, st.T)
+                st.rows_node, st.T
+            )
             return st
-        blocks = stored.reshape(self._n_row_matrices, self._m_max, self._m_max)[:, :m, :m]
+        blocks = stored.reshape(self._n_row_matrices, self._m_max, self._m_max)[
+            :, :m, :m
+        ]
         st.A, st.S = blocks[0], blocks[1]
         if self._dynamic:
             st.X, st.Y = blocks[2], blocks[3]
@@ -691,16 +769,16 @@ class NeedleTissueInteraction(LeafSystem):
             Gq[:2] = J_tip
         if cut.size:
             dc, nc, s = st.dc, st.nc, st.s
-            proj = dc @ pts.T                                   # (m_c, n + 1)
-            link = (proj[:, 1:n] < s[:, None]).sum(axis=1)      # 0-based link index
+            proj = dc @ pts.T  # (m_c, n + 1)
+            link = (proj[:, 1:n] < s[:, None]).sum(axis=1)  # 0-based link index
             d_link = dirs[link]
             dd = (dc * d_link).sum(axis=1)
             nd = (nc * d_link).sum(axis=1)
             ell = (s - proj[st.rng, link]) / dd
             sigma = link * L + ell
-            w = nc - (nd / dd)[:, None] * dc                   # ⟂ to the link
+            w = nc - (nd / dd)[:, None] * dc  # ⟂ to the link
             # J_c = (1 − r) J_l + r J_{l+1}: the material point of link l at ell
-            J0 = jac[link]                                      # (m_c, 2, nq)
+            J0 = jac[link]  # (m_c, 2, nq)
             Jc = J0 + (ell / L)[:, None, None] * (jac[link + 1] - J0)
             Gq[n_stick:] = (w[:, :, None] * Jc).sum(axis=1)
             c[n_stick:] = (nc * pts[link]).sum(axis=1) + ell * nd + st.lat0
@@ -715,14 +793,23 @@ class NeedleTissueInteraction(LeafSystem):
                 # the unconstrained step with the rows' inertia removed,
                 # u_b' = u_b + H Tᵀ w_b, and its rows T u_b' = T u_b + X w_b
                 ub_rows, wb = PathCoupling.unconstrained_rows(
-                    coupling.step, st.rows_node, rows_dir, st.d_row, st.c_row, st.X, st.Y)
+                    coupling.step,
+                    st.rows_node,
+                    rows_dir,
+                    st.d_row,
+                    st.c_row,
+                    st.X,
+                    st.Y,
+                )
                 # the row anchor r(t) runs from r_k to T u_b' over the step
-                if coupling.lam0 is not None:           # the step starts here
+                if coupling.lam0 is not None:  # the step starts here
                     lam = coupling.lam0
                     anchor = c - st.A @ lam
                 else:
                     anchor = coupling.anchor
-                    lam = st.S @ (c - ((1.0 - coupling.s) * anchor + coupling.s * ub_rows))
+                    lam = st.S @ (
+                        c - ((1.0 - coupling.s) * anchor + coupling.s * ub_rows)
+                    )
                 rate = (ub_rows - anchor) * (1.0 / self._fe.h)
                 # the tissue's displacement u_b + H f_tissue (f_tissue: path DOFs)
                 f_tissue = (wb + lam + st.Y @ (st.X @ lam)) @ st.T
@@ -783,19 +870,21 @@ class NeedleTissueInteraction(LeafSystem):
             points.append(tip[None, :])
             forces.append(np.array([[bx, by]]))
             links.append([n - 1])
-            turn = -face_share * (self._sideQ * d_tip + (self._P * n_tip if n_stick else 0.0))
+            turn = -face_share * (
+                self._sideQ * d_tip + (self._P * n_tip if n_stick else 0.0)
+            )
             stiffness[:, self._angle_cols] += (J_tip.T @ turn)[:, None]
             if embedded < self._face_length:
                 # the face load grows with the depth, ∂ℓ/∂s = 1 inside the clip
                 unit = self._sideQ * n_tip - (self._P * d_tip if n_stick else 0.0)
-                slope = 2.0 * embedded / self._face_length ** 2
+                slope = 2.0 * embedded / self._face_length**2
                 stiffness += np.outer(J_tip.T @ unit, slope * (self._axis @ J_tip))
         if cut.size:
             points.append(pts[1:])
             forces.append(-(per_length * share)[:, None] * dirs)
             links.append(np.arange(n))
-            turn = -(per_length * share)[:, None] * frames[:, 2:]           # ∂F_i/∂φ_i
-            per_link = np.einsum("ikq,ik->iq", jac[1:], turn)              # (n, nq)
+            turn = -(per_length * share)[:, None] * frames[:, 2:]  # ∂F_i/∂φ_i
+            per_link = np.einsum("ikq,ik->iq", jac[1:], turn)  # (n, nq)
             # φ_i depends on the angles a ≤ i with unit slope
             stiffness[:, self._angle_cols] += per_link.T @ self._link_angles
             # the contact length grows as the entry crossing σ_r* moves up
@@ -809,16 +898,41 @@ class NeedleTissueInteraction(LeafSystem):
                 stiffness += per_length * np.outer(h_i, dsigma)
         if points:
             stiffness += self._geometric_stiffness(
-                pts, np.vstack(points), np.vstack(forces), np.concatenate(links))
-        summary = np.array([-tau[ia], friction, -(fx * d_tip[0] + fy * d_tip[1]),
-                            fx * n_tip[0] + fy * n_tip[1], contact, st.n_cut,
-                            st.stick, embedded])
-        return _Evaluation(tau=tau, tau_rest=tau_rest, c=c, Gq=Gq, summary=summary,
-                           structure=st, lam=lam, sigma=sigma, tip=tip, heading=d_tip,
-                           f_path=f_path, u_b=None if coupling is None else coupling.step.u_b,
-                           anchor=anchor, anchor_rate=rate, f_tissue=f_tissue,
-                           depth=depth, tip_jacobian=J_tip, force_gradient=gradient,
-                           stiffness=stiffness)
+                pts, np.vstack(points), np.vstack(forces), np.concatenate(links)
+            )
+        summary = np.array(
+            [
+                -tau[ia],
+                friction,
+                -(fx * d_tip[0] + fy * d_tip[1]),
+                fx * n_tip[0] + fy * n_tip[1],
+                contact,
+                st.n_cut,
+                st.stick,
+                embedded,
+            ]
+        )
+        return _Evaluation(
+            tau=tau,
+            tau_rest=tau_rest,
+            c=c,
+            Gq=Gq,
+            summary=summary,
+            structure=st,
+            lam=lam,
+            sigma=sigma,
+            tip=tip,
+            heading=d_tip,
+            f_path=f_path,
+            u_b=None if coupling is None else coupling.step.u_b,
+            anchor=anchor,
+            anchor_rate=rate,
+            f_tissue=f_tissue,
+            depth=depth,
+            tip_jacobian=J_tip,
+            force_gradient=gradient,
+            stiffness=stiffness,
+        )
 
     def _geometric_stiffness(self, pts, points, forces, links):
         """``∂(J_pᵀ F)/∂q`` at fixed world forces ``F`` on material points.
@@ -828,10 +942,10 @@ class NeedleTissueInteraction(LeafSystem):
         ``p_0`` and the nodes ``p_m``), 0 otherwise and for ``α`` (``"PR"``).
         """
         nq, n = self._nq, self._kin.n
-        fp = (forces * points).sum(axis=1)                   # (r,)
-        fj = forces @ pts[:n].T                               # (r, n): F·p_j at joint j
+        fp = (forces * points).sum(axis=1)  # (r,)
+        fj = forces @ pts[:n].T  # (r, n): F·p_j at joint j
         below = np.arange(n)[None, :] <= np.asarray(links)[:, None]
-        e = ((fp[:, None] - fj) * below).sum(axis=0)          # (n,)
+        e = ((fp[:, None] - fj) * below).sum(axis=0)  # (n,)
         K = np.zeros((nq, nq))
         K[np.ix_(self._angle_cols, self._angle_cols)] = -e[self._later_joint]
         return K
@@ -847,9 +961,14 @@ class NeedleTissueInteraction(LeafSystem):
 
     def CalcCutState(self, context, output):
         """Output ``[front, stick_node, per node …]``."""
-        output.SetFromVector(np.concatenate([
-            context.get_discrete_state(self._front_index).get_value(),
-            context.get_discrete_state(self._nodes_index).get_value()]))
+        output.SetFromVector(
+            np.concatenate(
+                [
+                    context.get_discrete_state(self._front_index).get_value(),
+                    context.get_discrete_state(self._nodes_index).get_value(),
+                ]
+            )
+        )
 
     def _free_displacement(self, ev):
         """Free-DOF displacements (m) at ``ev``: ``u_b + H f_path`` (``u_b = 0`` static)."""
@@ -873,7 +992,9 @@ class NeedleTissueInteraction(LeafSystem):
         x = self._state_input.Eval(context)
         t = context.get_time()
         front = context.get_discrete_state(self._front_index).get_value()[0]
-        nodes_state = old_nodes = context.get_discrete_state(self._nodes_index).get_value()
+        nodes_state = old_nodes = context.get_discrete_state(
+            self._nodes_index
+        ).get_value()
         ev = self._cache.Eval(context)
         if self._dynamic:
             # complete the Newmark step with the configuration at this instant
@@ -881,11 +1002,12 @@ class NeedleTissueInteraction(LeafSystem):
             u = self._free_displacement(ev)
             a, v = self._fe.complete(old, u)
             tissue = np.concatenate([u, v, a])
-            path_u = u[self._path_free]                      # (N_p, 2), the tissue now
+            path_u = u[self._path_free]  # (N_p, 2), the tissue now
             step = self._fe.predict(tissue)
             discrete_state.get_mutable_vector(self._tissue_index).SetFromVector(
-                np.concatenate([tissue, step.u_b]))
-            forces = ev.f_path.reshape(-1, 2)                # carried into the next step
+                np.concatenate([tissue, step.u_b])
+            )
+            forces = ev.f_path.reshape(-1, 2)  # carried into the next step
 
             def position(_, k):
                 return self._X[k] + path_u[k]
@@ -894,22 +1016,37 @@ class NeedleTissueInteraction(LeafSystem):
                 lam0 = (st.rows_dir * forces[st.rows_node]).sum(axis=1)
                 return self._evaluate(x, front_, st, _Coupling(step, 0.0, None, lam0))
         else:
+
             def position(e, k):
-                return self._X[k] + self._fe.H[self._path_dofs[2 * k:2 * k + 2]] @ e.f_path
+                return (
+                    self._X[k]
+                    + self._fe.H[self._path_dofs[2 * k : 2 * k + 2]] @ e.f_path
+                )
 
             def evaluate(front_, st):
                 return self._evaluate(x, front_, st)
+
         front, nodes_state, ev = advance_cut_state(
-            x[self._nq:], front, nodes_state, ev, position,
+            x[self._nq :],
+            front,
+            nodes_state,
+            ev,
+            position,
             lambda front_, xd: evaluate(
-                front_, ev.structure if xd is None else self._structure(xd)),
-            final=not self._dynamic, cutting_force=self._fcut,
-            needle_length=self._kin.n * self._kin.L)
+                front_, ev.structure if xd is None else self._structure(xd)
+            ),
+            final=not self._dynamic,
+            cutting_force=self._fcut,
+            needle_length=self._kin.n * self._kin.L,
+        )
         discrete_state.get_mutable_vector(self._front_index).SetFromVector([front])
         if not np.array_equal(nodes_state, old_nodes):
-            discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(nodes_state)
+            discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(
+                nodes_state
+            )
             discrete_state.get_mutable_vector(self._rows_index).SetFromVector(
-                self._row_matrices(ev.structure))
+                self._row_matrices(ev.structure)
+            )
         # the affine force model about (q_k, v_k[, t_k])
         nq = self._nq
         F = np.zeros((nq, self._model_inputs))
@@ -920,12 +1057,16 @@ class NeedleTissueInteraction(LeafSystem):
             start = np.zeros(3 + self._np)
             start[0] = t
             if ev.anchor is not None:
-                start[1:1 + ev.anchor.size] = ev.anchor
+                start[1 : 1 + ev.anchor.size] = ev.anchor
                 F[:, -1] = ev.Gq.T @ (ev.structure.S @ ev.anchor_rate)
             discrete_state.get_mutable_vector(self._start_index).SetFromVector(start)
             w = np.append(x, t)
-        discrete_state.get_mutable_vector(self._matrix_index).SetFromVector(F.ravel(order="F"))
-        discrete_state.get_mutable_vector(self._offset_index).SetFromVector(ev.tau - F @ w)
+        discrete_state.get_mutable_vector(self._matrix_index).SetFromVector(
+            F.ravel(order="F")
+        )
+        discrete_state.get_mutable_vector(self._offset_index).SetFromVector(
+            ev.tau - F @ w
+        )
 
 
 def AddNeedleTissueForce(builder, interaction, needle_state, generalized_force_input):
@@ -959,8 +1100,9 @@ def AddNeedleTissueForce(builder, interaction, needle_state, generalized_force_i
     """
     nq = interaction.get_force_offset_output_port().size()
     n_in = interaction.get_force_matrix_output_port().size() // nq
-    force = builder.AddNamedSystem("tissue_force", LinearTransformDensity(
-        RandomDistribution.kGaussian, n_in, nq))
+    force = builder.AddNamedSystem(
+        "tissue_force", LinearTransformDensity(RandomDistribution.kGaussian, n_in, nq)
+    )
     if n_in == 2 * nq:
         builder.Connect(needle_state, force.get_input_port_w_in())
     else:
@@ -971,7 +1113,11 @@ def AddNeedleTissueForce(builder, interaction, needle_state, generalized_force_i
         builder.Connect(needle_state, mux.get_input_port(0))
         builder.Connect(clock.get_output_port(), mux.get_input_port(1))
         builder.Connect(mux.get_output_port(), force.get_input_port_w_in())
-    builder.Connect(interaction.get_force_matrix_output_port(), force.get_input_port_A())
-    builder.Connect(interaction.get_force_offset_output_port(), force.get_input_port_b())
+    builder.Connect(
+        interaction.get_force_matrix_output_port(), force.get_input_port_A()
+    )
+    builder.Connect(
+        interaction.get_force_offset_output_port(), force.get_input_port_b()
+    )
     builder.Connect(force.get_output_port_w_out(), generalized_force_input)
     return force

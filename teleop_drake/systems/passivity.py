@@ -299,8 +299,7 @@ def _check_observer_params(params):
     """Validate the fields every block has; return ``(T, accounting, b)``."""
     T = check_real("time_step", params.time_step, low=0.0, strict=True, unit="s")
     accounting = _check_choice("accounting", params.accounting, ACCOUNTINGS)
-    damping = check_real("device_damping", params.device_damping, low=0.0,
-                         unit="N·s/m")
+    damping = check_real("device_damping", params.device_damping, low=0.0, unit="N·s/m")
     return T, accounting, damping
 
 
@@ -360,8 +359,9 @@ def _one_port_step(time_step, damping, limit, settled, signal, output):
     )
 
 
-def _two_port_step(time_step, damping, limit, settled_in, settled_out, remote,
-                   velocity, force):
+def _two_port_step(
+    time_step, damping, limit, settled_in, settled_out, remote, velocity, force
+):
     """One TDPN port at one tick: ``(E_in, E_out, W, α, F2)`` of tick ``n``."""
     denominator = time_step * velocity * velocity
     power = -time_step * force * velocity + damping * denominator
@@ -381,8 +381,9 @@ def _two_port_step(time_step, damping, limit, settled_in, settled_out, remote,
     )
 
 
-def _settle_two_port(accounting, time_step, damping, flows, settled, modified,
-                     position_prev, position):
+def _settle_two_port(
+    accounting, time_step, damping, flows, settled, modified, position_prev, position
+):
     """``(S_in(n), S_out(n))`` from tick ``n−1``'s flows, settled sums and output."""
     if accounting == "sampled":
         return flows
@@ -415,8 +416,9 @@ class _PassivityBlock(LeafSystem):
         """``(F(n), v(n), x(n))`` at the current tick (``x = 0`` if unused)."""
         force = float(self._force.Eval(context)[0])
         velocity = float(self._velocity.Eval(context)[0])
-        position = 0.0 if self._position is None else float(
-            self._position.Eval(context)[0])
+        position = (
+            0.0 if self._position is None else float(self._position.Eval(context)[0])
+        )
         _finite(self.get_name(), force, velocity, position)
         return force, velocity, position
 
@@ -431,7 +433,9 @@ class _PassivityBlock(LeafSystem):
     def get_position_input_port(self):
         """Input port ``position`` (m); ``ValueError`` unless ``zoh_exact``."""
         if self._position is None:
-            raise ValueError("the position input exists only for accounting='zoh_exact'")
+            raise ValueError(
+                "the position input exists only for accounting='zoh_exact'"
+            )
         return self._position
 
 
@@ -491,7 +495,8 @@ class PassivityObserver(_PassivityBlock):
     def __init__(self, params):
         super().__init__()
         self._time_step, self._accounting, self._damping = _check_observer_params(
-            params)
+            params
+        )
         self._declare_inputs(self._accounting)
         self._energy_index = self.DeclareDiscreteState(1)
         # memory = [S(n), x(n), F(n)]
@@ -511,17 +516,21 @@ class PassivityObserver(_PassivityBlock):
         """Periodic update at ``t_n``: sample the inputs, advance ``E``."""
         force, velocity, position = self._sample(context)
         settled, position_prev, force_prev = context.get_discrete_state(
-            self._memory_index).CopyToVector()
+            self._memory_index
+        ).CopyToVector()
         if self._accounting == "sampled":
             settled = context.get_discrete_state(self._energy_index).GetAtIndex(0)
         else:
             settled += _interval_energy(
-                self._time_step, self._damping, force_prev, position - position_prev)
+                self._time_step, self._damping, force_prev, position - position_prev
+            )
         energy, _, _ = _one_port_step(
-            self._time_step, self._damping, 0.0, settled, velocity, force)
+            self._time_step, self._damping, 0.0, settled, velocity, force
+        )
         discrete_state.get_mutable_vector(self._energy_index).SetAtIndex(0, energy)
         discrete_state.get_mutable_vector(self._memory_index).SetFromVector(
-            [settled, position, force])
+            [settled, position, force]
+        )
 
 
 class PassivityController(_PassivityBlock):
@@ -592,8 +601,14 @@ class PassivityController(_PassivityBlock):
 
     def __init__(self, params):
         super().__init__()
-        (self._time_step, self._causality, self._accounting, self._damping,
-         self._limit, held) = _check_controller_params(params)
+        (
+            self._time_step,
+            self._causality,
+            self._accounting,
+            self._damping,
+            self._limit,
+            held,
+        ) = _check_controller_params(params)
         self._declare_inputs(self._accounting)
         self._modified_index = self.DeclareDiscreteState(1)
         self._energy_index = self.DeclareDiscreteState(1)
@@ -603,14 +618,21 @@ class PassivityController(_PassivityBlock):
         self.DeclarePeriodicDiscreteUpdateEvent(
             period_sec=self._time_step, offset_sec=0.0, update=self.Update
         )
-        name = "modified_force" if self._causality == "impedance" else "modified_velocity"
+        name = (
+            "modified_force" if self._causality == "impedance" else "modified_velocity"
+        )
         if held:
             self._modified = self.DeclareStateOutputPort(name, self._modified_index)
         else:
             self._modified = self.DeclareVectorOutputPort(
-                name, 1, self.CalcModified,
-                prerequisites_of_calc={self.xd_ticket()} | self._local_input_tickets())
-        self._energy = self.DeclareStateOutputPort("observed_energy", self._energy_index)
+                name,
+                1,
+                self.CalcModified,
+                prerequisites_of_calc={self.xd_ticket()} | self._local_input_tickets(),
+            )
+        self._energy = self.DeclareStateOutputPort(
+            "observed_energy", self._energy_index
+        )
         self._coefficient = self.DeclareStateOutputPort(
             "dissipation_coefficient", self._coefficient_index
         )
@@ -634,17 +656,21 @@ class PassivityController(_PassivityBlock):
             settled = context.get_discrete_state(self._energy_index).GetAtIndex(0)
         else:
             settled, position_prev = context.get_discrete_state(
-                self._memory_index).CopyToVector()
+                self._memory_index
+            ).CopyToVector()
             settled += _interval_energy(
-                self._time_step, self._damping,
+                self._time_step,
+                self._damping,
                 context.get_discrete_state(self._modified_index).GetAtIndex(0),
-                position - position_prev)
+                position - position_prev,
+            )
         if self._causality == "impedance":
             signal, output = velocity, force
         else:
             signal, output = force, velocity
         energy, coefficient, modified = _one_port_step(
-            self._time_step, self._damping, self._limit, settled, signal, output)
+            self._time_step, self._damping, self._limit, settled, signal, output
+        )
         return settled, position, energy, coefficient, modified
 
     def CalcModified(self, context, output):
@@ -657,9 +683,11 @@ class PassivityController(_PassivityBlock):
         discrete_state.get_mutable_vector(self._modified_index).SetAtIndex(0, modified)
         discrete_state.get_mutable_vector(self._energy_index).SetAtIndex(0, energy)
         discrete_state.get_mutable_vector(self._coefficient_index).SetAtIndex(
-            0, coefficient)
+            0, coefficient
+        )
         discrete_state.get_mutable_vector(self._memory_index).SetFromVector(
-            [settled, position])
+            [settled, position]
+        )
 
 
 class TwoPortPassivityController(_PassivityBlock):
@@ -762,8 +790,9 @@ class TwoPortPassivityController(_PassivityBlock):
 
     def __init__(self, params):
         super().__init__()
-        (self._time_step, self._accounting, self._damping,
-         self._limit) = _check_two_port_params(params)
+        (self._time_step, self._accounting, self._damping, self._limit) = (
+            _check_two_port_params(params)
+        )
         self._declare_inputs(self._accounting)
         self._remote = self.DeclareVectorInputPort("remote_input_energy", 1)
         self._modified_index = self.DeclareDiscreteState(1)
@@ -776,14 +805,21 @@ class TwoPortPassivityController(_PassivityBlock):
             period_sec=self._time_step, offset_sec=0.0, update=self.Update
         )
         self._modified = self.DeclareStateOutputPort(
-            "modified_force", self._modified_index)
+            "modified_force", self._modified_index
+        )
         self._input_energy = self.DeclareVectorOutputPort(
-            "input_energy", 1, self.CalcInputEnergy,
-            prerequisites_of_calc={self.xd_ticket()} | self._local_input_tickets())
+            "input_energy",
+            1,
+            self.CalcInputEnergy,
+            prerequisites_of_calc={self.xd_ticket()} | self._local_input_tickets(),
+        )
         self._flows = self.DeclareStateOutputPort("energy_flows", self._flows_index)
-        self._energy = self.DeclareStateOutputPort("observed_energy", self._energy_index)
+        self._energy = self.DeclareStateOutputPort(
+            "observed_energy", self._energy_index
+        )
         self._coefficient = self.DeclareStateOutputPort(
-            "dissipation_coefficient", self._coefficient_index)
+            "dissipation_coefficient", self._coefficient_index
+        )
 
     def get_remote_input_energy_input_port(self):
         """Input port ``remote_input_energy`` (J), the other port's delayed ``E_in``."""
@@ -814,11 +850,15 @@ class TwoPortPassivityController(_PassivityBlock):
         force, velocity, position = self._sample(context)
         memory = context.get_discrete_state(self._memory_index).CopyToVector()
         settled_in, settled_out = _settle_two_port(
-            self._accounting, self._time_step, self._damping,
+            self._accounting,
+            self._time_step,
+            self._damping,
             context.get_discrete_state(self._flows_index).CopyToVector(),
             memory[:2],
             context.get_discrete_state(self._modified_index).GetAtIndex(0),
-            memory[2], position)
+            memory[2],
+            position,
+        )
         return settled_in, settled_out, position, force, velocity
 
     def CalcInputEnergy(self, context, output):
@@ -834,16 +874,26 @@ class TwoPortPassivityController(_PassivityBlock):
         remote = float(self._remote.Eval(context)[0])
         _finite(self.get_name(), remote)
         energy_in, energy_out, energy, coefficient, modified = _two_port_step(
-            self._time_step, self._damping, self._limit, settled_in, settled_out,
-            remote, velocity, force)
+            self._time_step,
+            self._damping,
+            self._limit,
+            settled_in,
+            settled_out,
+            remote,
+            velocity,
+            force,
+        )
         discrete_state.get_mutable_vector(self._modified_index).SetAtIndex(0, modified)
         discrete_state.get_mutable_vector(self._flows_index).SetFromVector(
-            [energy_in, energy_out])
+            [energy_in, energy_out]
+        )
         discrete_state.get_mutable_vector(self._energy_index).SetAtIndex(0, energy)
         discrete_state.get_mutable_vector(self._coefficient_index).SetAtIndex(
-            0, coefficient)
+            0, coefficient
+        )
         discrete_state.get_mutable_vector(self._memory_index).SetFromVector(
-            [settled_in, settled_out, position])
+            [settled_in, settled_out, position]
+        )
 
 
 @dataclass
@@ -918,11 +968,17 @@ def _run_one_port(T, causality, accounting, damping, limit, force, velocity, pos
         if accounting == "sampled":
             settled = energy
         else:
-            settled += _interval_energy(T, damping, modified, position[k] - position_prev)
-        signal, output = ((velocity[k], force[k]) if causality == "impedance"
-                          else (force[k], velocity[k]))
+            settled += _interval_energy(
+                T, damping, modified, position[k] - position_prev
+            )
+        signal, output = (
+            (velocity[k], force[k])
+            if causality == "impedance"
+            else (force[k], velocity[k])
+        )
         energy, coefficient, modified = _one_port_step(
-            T, damping, limit, settled, signal, output)
+            T, damping, limit, settled, signal, output
+        )
         position_prev = position[k]
         for a, value in zip(out, (energy, coefficient, modified, settled), strict=True):
             a[k] = value
@@ -949,9 +1005,11 @@ def run_passivity_observer(params, force, velocity, position=None):
     """
     T, accounting, damping = _check_observer_params(params)
     (force, velocity), position = _sequences(
-        ("force", "velocity"), (force, velocity), position, accounting)
-    return _run_one_port(T, "impedance", accounting, damping, 0.0, force, velocity,
-                         position)
+        ("force", "velocity"), (force, velocity), position, accounting
+    )
+    return _run_one_port(
+        T, "impedance", accounting, damping, 0.0, force, velocity, position
+    )
 
 
 def run_passivity_controller(params, force, velocity, position=None):
@@ -977,13 +1035,16 @@ def run_passivity_controller(params, force, velocity, position=None):
     """
     T, causality, accounting, damping, limit, _ = _check_controller_params(params)
     (force, velocity), position = _sequences(
-        ("force", "velocity"), (force, velocity), position, accounting)
-    return _run_one_port(T, causality, accounting, damping, limit, force, velocity,
-                         position)
+        ("force", "velocity"), (force, velocity), position, accounting
+    )
+    return _run_one_port(
+        T, causality, accounting, damping, limit, force, velocity, position
+    )
 
 
 def run_two_port_passivity_controller(
-        params, force, velocity, remote_input_energy, position=None):
+    params, force, velocity, remote_input_energy, position=None
+):
     """The :class:`TwoPortPassivityController` recursion over recorded samples.
 
     Parameters
@@ -1005,16 +1066,20 @@ def run_two_port_passivity_controller(
     T, accounting, damping, limit = _check_two_port_params(params)
     (force, velocity, remote), position = _sequences(
         ("force", "velocity", "remote_input_energy"),
-        (force, velocity, remote_input_energy), position, accounting)
+        (force, velocity, remote_input_energy),
+        position,
+        accounting,
+    )
     out = [np.zeros(force.size) for _ in range(5)]
     flows = settled = (0.0, 0.0)
     position_prev = modified = 0.0
     for k in range(force.size):
-        settled = _settle_two_port(accounting, T, damping, flows, settled, modified,
-                                   position_prev, position[k])
+        settled = _settle_two_port(
+            accounting, T, damping, flows, settled, modified, position_prev, position[k]
+        )
         e_in, e_out, w, c, modified = _two_port_step(
-            T, damping, limit, settled[0], settled[1], remote[k], velocity[k],
-            force[k])
+            T, damping, limit, settled[0], settled[1], remote[k], velocity[k], force[k]
+        )
         flows, position_prev = (e_in, e_out), position[k]
         for a, value in zip(out, (e_in, e_out, w, c, modified), strict=True):
             a[k] = value
@@ -1084,8 +1149,9 @@ class TwoPortPassivityControl:
     delay_steps: int
 
 
-def AddTwoPortPassivityControl(builder, master_params, slave_params, delay_sec,
-                               name="passivity"):
+def AddTwoPortPassivityControl(
+    builder, master_params, slave_params, delay_sec, name="passivity"
+):
     """Add the two TDPN ports and the energy channels between them.
 
     Parameters
@@ -1126,17 +1192,24 @@ def AddTwoPortPassivityControl(builder, master_params, slave_params, delay_sec,
     if _check_two_port_params(slave_params)[0] != T:
         raise ValueError(
             "master_params.time_step and slave_params.time_step must be equal; got "
-            f"{master_params.time_step!r} and {slave_params.time_step!r}")
+            f"{master_params.time_step!r} and {slave_params.time_step!r}"
+        )
     steps = delay_samples(delay_sec, T)
     master = builder.AddNamedSystem(
-        f"{name}_master", TwoPortPassivityController(master_params))
+        f"{name}_master", TwoPortPassivityController(master_params)
+    )
     slave = builder.AddNamedSystem(
-        f"{name}_slave", TwoPortPassivityController(slave_params))
+        f"{name}_slave", TwoPortPassivityController(slave_params)
+    )
     channels = []
-    for source, sink, label in ((master, slave, "master_to_slave"),
-                                (slave, master, "slave_to_master")):
+    for source, sink, label in (
+        (master, slave, "master_to_slave"),
+        (slave, master, "slave_to_master"),
+    ):
         line = AddDelayLine(builder, delay_sec, T, 1, f"{name}_energy_{label}")
         builder.Connect(source.get_input_energy_output_port(), line.get_input_port(0))
-        builder.Connect(line.get_output_port(0), sink.get_remote_input_energy_input_port())
+        builder.Connect(
+            line.get_output_port(0), sink.get_remote_input_energy_input_port()
+        )
         channels.append(line)
     return TwoPortPassivityControl(master, slave, *channels, steps)

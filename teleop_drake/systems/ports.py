@@ -109,13 +109,16 @@ def MakeNamedPortDiagram(system, inputs, outputs, name, core_name="core"):
     b = DiagramBuilder()
     core = b.AddNamedSystem(core_name, system)
     for ports, count, get, label in (
-            (inputs, system.num_input_ports(), system.get_input_port, "inputs"),
-            (outputs, system.num_output_ports(), system.get_output_port, "outputs")):
+        (inputs, system.num_input_ports(), system.get_input_port, "inputs"),
+        (outputs, system.num_output_ports(), system.get_output_port, "outputs"),
+    ):
         total = sum(size for _, size in ports)
         actual = get().size() if count else 0
         if count > 1 or total != actual:
-            raise ValueError(f"{label} of {name!r} must add up to the size {actual} of the "
-                             f"system's single port; got {ports}")
+            raise ValueError(
+                f"{label} of {name!r} must add up to the size {actual} of the "
+                f"system's single port; got {ports}"
+            )
     if len(inputs) == 1:
         b.ExportInput(core.get_input_port(), inputs[0][0])
     elif inputs:
@@ -126,7 +129,9 @@ def MakeNamedPortDiagram(system, inputs, outputs, name, core_name="core"):
     if len(outputs) == 1:
         b.ExportOutput(core.get_output_port(), outputs[0][0])
     else:
-        split = b.AddNamedSystem("outputs", Demultiplexer([size for _, size in outputs]))
+        split = b.AddNamedSystem(
+            "outputs", Demultiplexer([size for _, size in outputs])
+        )
         b.Connect(core.get_output_port(), split.get_input_port())
         for i, (port_name, _) in enumerate(outputs):
             b.ExportOutput(split.get_output_port(i), port_name)
@@ -172,19 +177,27 @@ def MakeSignalRouter(inputs, outputs, name):
         for item in items:
             port, k = (item, None) if isinstance(item, str) else item
             if port not in index:
-                raise ValueError(f"{name!r}: output item {item!r} names no input; "
-                                 f"inputs are {sorted(index)}")
+                raise ValueError(
+                    f"{name!r}: output item {item!r} names no input; "
+                    f"inputs are {sorted(index)}"
+                )
             i, size = index[port]
             if k is not None and not 0 <= k < size:
-                raise ValueError(f"{name!r}: index {k} of input {port!r} must be in "
-                                 f"[0, {size - 1}]")
-            for j in (range(size) if k is None else (k,)):
+                raise ValueError(
+                    f"{name!r}: index {k} of input {port!r} must be in [0, {size - 1}]"
+                )
+            for j in range(size) if k is None else (k,):
                 yield P.OutputSelection(input_port_index=i, input_offset=j)
 
-    router = Selector(P(
-        inputs=[P.InputPortParams(name=port, size=size) for port, size in inputs],
-        outputs=[P.OutputPortParams(name=port, selections=list(selections(items)))
-                 for port, items in outputs]))
+    router = Selector(
+        P(
+            inputs=[P.InputPortParams(name=port, size=size) for port, size in inputs],
+            outputs=[
+                P.OutputPortParams(name=port, selections=list(selections(items)))
+                for port, items in outputs
+            ],
+        )
+    )
     router.set_name(name)
     return router
 
@@ -231,8 +244,10 @@ def ConnectInputsByName(builder, system, sources, role):
     for i in range(system.num_input_ports()):
         port = system.get_input_port(i)
         if port.get_name() not in sources:
-            raise ValueError(f"{role} {system.get_name()!r} has an input {port.get_name()!r}; "
-                             f"a {role} may have the inputs {sorted(sources)}")
+            raise ValueError(
+                f"{role} {system.get_name()!r} has an input {port.get_name()!r}; "
+                f"a {role} may have the inputs {sorted(sources)}"
+            )
         builder.Connect(sources[port.get_name()], port)
 
 
@@ -271,11 +286,12 @@ def unnamed_ports(system):
         ``"input u0"``-style labels (empty when every port is named).
     """
     found = []
-    for kind, count, get in (("input", system.num_input_ports(), system.get_input_port),
-                             ("output", system.num_output_ports(), system.get_output_port)):
+    for kind, count, get in (
+        ("input", system.num_input_ports(), system.get_input_port),
+        ("output", system.num_output_ports(), system.get_output_port),
+    ):
         for i in range(count):
             label = get(i).get_name()
             if label[:1] in "uy" and label[1:].isdigit():
                 found.append(f"{kind} {label}")
     return found
-

@@ -168,7 +168,11 @@ def check_trajectory(p):
         )
         duty = check_real("trajectory.pulse_duty", p.pulse_duty, low=0.0, strict=True)
         edge = check_real("trajectory.pulse_edge", p.pulse_edge, low=0.0, unit="s")
-        if duty > 1 or edge > duty * pulse_period or duty * pulse_period + edge > pulse_period + 1e-12:
+        if (
+            duty > 1
+            or edge > duty * pulse_period
+            or duty * pulse_period + edge > pulse_period + 1e-12
+        ):
             raise ValueError(
                 "trajectory.pulse_duty must be in (0, 1] and trajectory."
                 "pulse_edge (s) must satisfy edge <= duty·period and "

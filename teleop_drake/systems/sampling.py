@@ -28,7 +28,9 @@ from teleop_drake.validation import check_real
 __all__ = ["MakeVirtualWall"]
 
 
-def MakeVirtualWall(params, *, held_output=True, initial_state=None, initial_offset=0.0):
+def MakeVirtualWall(
+    params, *, held_output=True, initial_state=None, initial_offset=0.0
+):
     """The virtual wall as a discrete Drake ``LinearSystem`` of period ``T``.
 
     Parameters
@@ -66,7 +68,11 @@ def MakeVirtualWall(params, *, held_output=True, initial_state=None, initial_off
     """
     a, b, c, d = wall_difference_equation(params)
     T = float(params.time_step)
-    select = np.array([[1.0, 0.0]]) if params.sampling == "position" else np.array([[0.0, 1.0]])
+    select = (
+        np.array([[1.0, 0.0]])
+        if params.sampling == "position"
+        else np.array([[0.0, 1.0]])
+    )
     w0 = check_real("initial_offset", initial_offset, unit="m")
     f0 = c * w0
     if initial_state is not None:
@@ -75,11 +81,20 @@ def MakeVirtualWall(params, *, held_output=True, initial_state=None, initial_off
         f0 = c * w0 + d * (x0 if params.sampling == "position" else v0)
     if held_output:
         system = LinearSystem(
-            A=np.array([[a, 0.0], [c, 0.0]]), B=np.vstack([b * select, d * select]),
-            C=np.array([[0.0, 1.0]]), D=np.zeros((1, 2)), time_period=T)
+            A=np.array([[a, 0.0], [c, 0.0]]),
+            B=np.vstack([b * select, d * select]),
+            C=np.array([[0.0, 1.0]]),
+            D=np.zeros((1, 2)),
+            time_period=T,
+        )
         system.configure_default_state(np.array([w0, f0]))
     else:
-        system = LinearSystem(A=np.array([[a]]), B=b * select, C=np.array([[c]]),
-                              D=d * select, time_period=T)
+        system = LinearSystem(
+            A=np.array([[a]]),
+            B=b * select,
+            C=np.array([[c]]),
+            D=d * select,
+            time_period=T,
+        )
         system.configure_default_state(np.array([w0]))
     return system

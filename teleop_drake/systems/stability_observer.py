@@ -184,18 +184,22 @@ class StabilityObserver(LeafSystem):
     def __init__(self, evaluator, params):
         super().__init__()
         if not isinstance(evaluator, BiasMarginEvaluator):
-            raise TypeError(f"evaluator must be a BiasMarginEvaluator; got "
-                            f"{type(evaluator).__name__}")
+            raise TypeError(
+                f"evaluator must be a BiasMarginEvaluator; got "
+                f"{type(evaluator).__name__}"
+            )
         if params.environment_model not in ENVIRONMENT_MODELS:
-            raise ValueError(f"environment_model must be one of {ENVIRONMENT_MODELS}; "
-                             f"got {params.environment_model!r}")
+            raise ValueError(
+                f"environment_model must be one of {ENVIRONMENT_MODELS}; "
+                f"got {params.environment_model!r}"
+            )
         self._period = _check_period("time_step", params.time_step)
         n_sigma = float(params.n_sigma)
         if not (np.isfinite(n_sigma) and n_sigma >= 0):
             raise ValueError(f"n_sigma must be finite and ≥ 0; got {params.n_sigma!r}")
         self._evaluator = evaluator
         self._n_sigma = n_sigma
-        self._mass = ImpedanceBox(mass=params.mass).mass   # validated (kg)
+        self._mass = ImpedanceBox(mass=params.mass).mass  # validated (kg)
         self._model = params.environment_model
         size = _ESTIMATE_SIZE[self._model]
         self._size = size
@@ -208,9 +212,11 @@ class StabilityObserver(LeafSystem):
             self._penetration = self._velocity = None
         self._operator_damping = self.DeclareVectorInputPort("operator_damping", 1)
         self._margin_index = self.DeclareDiscreteState(
-            BasicVector(np.full(evaluator.n_gain, -np.inf)))
+            BasicVector(np.full(evaluator.n_gain, -np.inf))
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self.Update)
+            period_sec=self._period, offset_sec=0.0, update=self.Update
+        )
         self.DeclareInitializationDiscreteUpdateEvent(update=self.Update)
         self._margin = self.DeclareStateOutputPort("margin", self._margin_index)
 
@@ -225,15 +231,17 @@ class StabilityObserver(LeafSystem):
     def get_penetration_input_port(self):
         """Input ``penetration`` (m); Hunt–Crossley model only."""
         if self._penetration is None:
-            raise RuntimeError("the penetration port exists for environment_model "
-                               "'hunt_crossley' only")
+            raise RuntimeError(
+                "the penetration port exists for environment_model 'hunt_crossley' only"
+            )
         return self._penetration
 
     def get_velocity_input_port(self):
         """Input ``velocity`` (m/s); Hunt–Crossley model only."""
         if self._velocity is None:
-            raise RuntimeError("the velocity port exists for environment_model "
-                               "'hunt_crossley' only")
+            raise RuntimeError(
+                "the velocity port exists for environment_model 'hunt_crossley' only"
+            )
         return self._velocity
 
     def get_operator_damping_input_port(self):
@@ -263,12 +271,21 @@ class StabilityObserver(LeafSystem):
         est = self._estimate.Eval(context)
         sig = _optional(self._uncertainty, context, self._size)
         if self._model == "kelvin_voigt":
-            return box_from_estimate(est[0], est[1], sig[0], sig[1], self._n_sigma,
-                                     self._mass)
+            return box_from_estimate(
+                est[0], est[1], sig[0], sig[1], self._n_sigma, self._mass
+            )
         return box_from_hunt_crossley(
-            est[0], est[1], est[2], self._penetration.Eval(context)[0],
-            self._velocity.Eval(context)[0], sig[0], sig[1], sig[2], self._n_sigma,
-            self._mass)
+            est[0],
+            est[1],
+            est[2],
+            self._penetration.Eval(context)[0],
+            self._velocity.Eval(context)[0],
+            sig[0],
+            sig[1],
+            sig[2],
+            self._n_sigma,
+            self._mass,
+        )
 
     def Update(self, context, discrete_state):
         """Sample the inputs, set the margins (Notes of the class)."""
@@ -351,22 +368,31 @@ class GainScheduler(LeafSystem):
 
     def __init__(self, gains, params):
         super().__init__()
-        self._core = GainSchedule(gains, params.threshold, params.hysteresis,
-                                  params.max_rate, params.time_step)
+        self._core = GainSchedule(
+            gains,
+            params.threshold,
+            params.hysteresis,
+            params.max_rate,
+            params.time_step,
+        )
         g0 = float(params.initial_gain)
         lo, hi = self._core.gains[0], self._core.gains[-1]
         if not lo <= g0 <= hi:
-            raise ValueError(f"initial_gain must lie in the candidate range "
-                             f"[{lo:g}, {hi:g}]; got {params.initial_gain!r}")
+            raise ValueError(
+                f"initial_gain must lie in the candidate range "
+                f"[{lo:g}, {hi:g}]; got {params.initial_gain!r}"
+            )
         n = self._core.gains.size
         self._margin_in = self.DeclareVectorInputPort("margin", n)
         self._gain_index = self.DeclareDiscreteState(BasicVector([g0]))
         self._current_index = self.DeclareDiscreteState(BasicVector([-np.inf]))
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=float(params.time_step), offset_sec=0.0, update=self.Update)
+            period_sec=float(params.time_step), offset_sec=0.0, update=self.Update
+        )
         self._gain_out = self.DeclareStateOutputPort("gain", self._gain_index)
-        self._current_out = self.DeclareStateOutputPort("current_margin",
-                                                        self._current_index)
+        self._current_out = self.DeclareStateOutputPort(
+            "current_margin", self._current_index
+        )
 
     def get_margin_input_port(self):
         """Input ``margin``, one per candidate gain."""
@@ -391,19 +417,23 @@ class GainScheduler(LeafSystem):
         new = self._core.step(gain, margins)
         discrete_state.get_mutable_vector(self._gain_index).SetAtIndex(0, new)
         discrete_state.get_mutable_vector(self._current_index).SetAtIndex(
-            0, self._core.margin_at(new, margins))
+            0, self._core.margin_at(new, margins)
+        )
 
 
 def _check_law(law):
     """Validate the settings every scheduled law shares; return ``(τ, T)``."""
     tau = float(law.filter_tau)
     if not (np.isfinite(tau) and tau > 0):
-        raise ValueError(f"filter_tau must be a finite time constant > 0 s; "
-                         f"got {law.filter_tau!r}")
+        raise ValueError(
+            f"filter_tau must be a finite time constant > 0 s; got {law.filter_tau!r}"
+        )
     time_step = _check_period("time_step", law.time_step)
     if law.discretisation not in _DISCRETISATIONS:
-        raise ValueError(f"discretisation must be one of {_DISCRETISATIONS}; "
-                         f"got {law.discretisation!r}")
+        raise ValueError(
+            f"discretisation must be one of {_DISCRETISATIONS}; "
+            f"got {law.discretisation!r}"
+        )
     return tau, time_step
 
 
@@ -462,9 +492,12 @@ class ScheduledPositionPositionConfig:
 
     def _base(self, cm):
         T = TransferFunction
-        return position_position(T.mass_damper(self.master_mass),
-                                 T.mass_damper(self.slave_mass), cm,
-                                 T.pd(self.slave_kd, self.slave_kp))
+        return position_position(
+            T.mass_damper(self.master_mass),
+            T.mass_damper(self.slave_mass),
+            cm,
+            T.pd(self.slave_kd, self.slave_kp),
+        )
 
     def architecture(self, gain):
         """The filtered law at gain ``Kc`` (> 0): both domains' description.
@@ -486,8 +519,9 @@ class ScheduledPositionPositionConfig:
         FourChannel
         """
         k = _check_gain(gain, "Kc of §4.6")
-        arch = self._base(TransferFunction.pd(self.master_kd * np.sqrt(k),
-                                              self.master_kp * k))
+        arch = self._base(
+            TransferFunction.pd(self.master_kd * np.sqrt(k), self.master_kp * k)
+        )
         return filtered_architecture(arch, self.filter_tau)
 
     def master_parts(self):
@@ -504,8 +538,10 @@ class ScheduledPositionPositionConfig:
         _check_law(self)
         _check_nonnegative(self, ("master_kd", "master_kp"))
         lag = TransferFunction([1.0], [self.filter_tau, 1.0])
-        return [(self._base(TransferFunction.constant(self.master_kd) * lag), 0.5),
-                (self._base(TransferFunction([self.master_kp], [1.0, 0.0]) * lag), 1.0)]
+        return [
+            (self._base(TransferFunction.constant(self.master_kd) * lag), 0.5),
+            (self._base(TransferFunction([self.master_kp], [1.0, 0.0]) * lag), 1.0),
+        ]
 
 
 @dataclass
@@ -554,13 +590,16 @@ class ScheduledForcePositionConfig:
 
     def _full(self):
         _check_law(self)
-        _check_nonnegative(self, ("master_kd", "master_kp", "slave_kd", "slave_kp",
-                                  "force_filter_tau"))
+        _check_nonnegative(
+            self, ("master_kd", "master_kp", "slave_kd", "slave_kp", "force_filter_tau")
+        )
         T = TransferFunction
-        arch = force_position(T.mass_damper(self.master_mass),
-                              T.mass_damper(self.slave_mass),
-                              T.pd(self.master_kd, self.master_kp),
-                              T.pd(self.slave_kd, self.slave_kp))
+        arch = force_position(
+            T.mass_damper(self.master_mass),
+            T.mass_damper(self.slave_mass),
+            T.pd(self.master_kd, self.master_kp),
+            T.pd(self.slave_kd, self.slave_kp),
+        )
         return filtered_architecture(arch, self.filter_tau, self.force_filter_tau)
 
     def architecture(self, gain):
@@ -588,8 +627,7 @@ class ScheduledForcePositionConfig:
             The local PD (exponent 0) and the reflected force (exponent 1).
         """
         arch = self._full()
-        return [(replace(arch, c2=_ZERO_TF), 0.0),
-                (replace(arch, cm=_ZERO_TF), 1.0)]
+        return [(replace(arch, c2=_ZERO_TF), 0.0), (replace(arch, cm=_ZERO_TF), 1.0)]
 
 
 _ZERO_TF = TransferFunction.constant(0.0)
@@ -652,18 +690,23 @@ class ScheduledMasterController(LeafSystem):
         parts = law.master_parts()
         self._period = _check_period("time_step", law.time_step)
         if law.discretisation not in _DISCRETISATIONS:
-            raise ValueError(f"discretisation must be one of {_DISCRETISATIONS}; "
-                             f"got {law.discretisation!r}")
+            raise ValueError(
+                f"discretisation must be one of {_DISCRETISATIONS}; "
+                f"got {law.discretisation!r}"
+            )
         self._gain_label = f"{law.gain_name}"
         self._parts = []
         for arch, exponent in parts:
             p = float(exponent)
             if not (np.isfinite(p) and p >= 0):
-                raise ValueError(f"part exponents must be finite and ≥ 0; got {exponent!r}")
+                raise ValueError(
+                    f"part exponents must be finite and ≥ 0; got {exponent!r}"
+                )
             a, b, c, d = controller_state_space(arch, "master")
             if a.shape[0]:
-                a, b, c, d, _ = cont2discrete((a, b, c, d), self._period,
-                                              method=law.discretisation)
+                a, b, c, d, _ = cont2discrete(
+                    (a, b, c, d), self._period, method=law.discretisation
+                )
             self._parts.append((a, b, c[0], d[0], p))
         n = sum(part[0].shape[0] for part in self._parts)
         self._measurements = self.DeclareVectorInputPort("measurements", 4)
@@ -671,7 +714,8 @@ class ScheduledMasterController(LeafSystem):
         self._filter_index = self.DeclareDiscreteState(max(n, 1))
         self._force_index = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._period, offset_sec=0.0, update=self.Update)
+            period_sec=self._period, offset_sec=0.0, update=self.Update
+        )
         self._force = self.DeclareStateOutputPort("force", self._force_index)
 
     def get_measurements_input_port(self):
@@ -695,9 +739,9 @@ class ScheduledMasterController(LeafSystem):
         u, i = 0.0, 0
         for a, b, c, d, p in self._parts:
             m = a.shape[0]
-            xi = x[i:i + m]
+            xi = x[i : i + m]
             u += g**p * (c @ xi + d @ y)
-            x_next[i:i + m] = a @ xi + b @ y
+            x_next[i : i + m] = a @ xi + b @ y
             i += m
         discrete_state.get_mutable_vector(self._filter_index).SetFromVector(x_next)
         discrete_state.get_mutable_vector(self._force_index).SetAtIndex(0, u)

@@ -32,16 +32,24 @@ __all__ = [
     "margin_colour",
 ]
 
-SCENE_PATHS = ("/teleop/master", "/teleop/slave", "/teleop/wall", "/teleop/hand_force",
-               "/teleop/traces")
+SCENE_PATHS = (
+    "/teleop/master",
+    "/teleop/slave",
+    "/teleop/wall",
+    "/teleop/hand_force",
+    "/teleop/traces",
+)
 """The named objects of the scene (each a Meshcat path)."""
 
-STABLE, AT_RISK, UNKNOWN = Rgba(0.2, 0.75, 0.3, 1.0), Rgba(0.85, 0.15, 0.1, 1.0), Rgba(
-    0.6, 0.6, 0.6, 1.0)
-_MARGIN_TOLERANCE = 1e-9   # the round-off tolerance of twoport.bias.is_bias
-_MASTER_Z, _SLAVE_Z = 0.12, 0.0            # rail heights in the scene (m)
+STABLE, AT_RISK, UNKNOWN = (
+    Rgba(0.2, 0.75, 0.3, 1.0),
+    Rgba(0.85, 0.15, 0.1, 1.0),
+    Rgba(0.6, 0.6, 0.6, 1.0),
+)
+_MARGIN_TOLERANCE = 1e-9  # the round-off tolerance of twoport.bias.is_bias
+_MASTER_Z, _SLAVE_Z = 0.12, 0.0  # rail heights in the scene (m)
 _PANELS = {"position": 0.25, "force": 0.50}  # lower edge of each trace panel (m)
-_PANEL_HEIGHT, _PANEL_WIDTH = 0.2, 0.6      # m
+_PANEL_HEIGHT, _PANEL_WIDTH = 0.2, 0.6  # m
 _ARROW = Rgba(0.1, 0.6, 0.2, 1.0)
 _COLOURS = {"master": Rgba(0.15, 0.35, 0.8, 1.0), "slave": Rgba(0.9, 0.5, 0.1, 1.0)}
 
@@ -132,13 +140,19 @@ class TeleoperationMeshcatVisualizer(LeafSystem):
     def __init__(self, meshcat, params):
         super().__init__()
         self._period = _positive("publish_period", params.publish_period, "s")
-        for name, unit in (("position_scale", ""), ("force_scale", "m/N"),
-                           ("trace_window", "s"), ("position_range", "m"),
-                           ("force_range", "N")):
+        for name, unit in (
+            ("position_scale", ""),
+            ("force_scale", "m/N"),
+            ("trace_window", "s"),
+            ("position_range", "m"),
+            ("force_range", "N"),
+        ):
             _positive(name, getattr(params, name), unit)
         if params.wall_position is not None and not math.isfinite(params.wall_position):
-            raise ValueError(f"wall_position must be finite (m) or None; got "
-                             f"{params.wall_position!r}")
+            raise ValueError(
+                f"wall_position must be finite (m) or None; got "
+                f"{params.wall_position!r}"
+            )
         self._meshcat, self._params = meshcat, params
         self._master = self.DeclareVectorInputPort("master_state_and_force", 3)
         self._slave = self.DeclareVectorInputPort("slave_state", 2)
@@ -158,20 +172,37 @@ class TeleoperationMeshcatVisualizer(LeafSystem):
         m.SetObject("/teleop/master", Box(0.04, 0.04, 0.04), _COLOURS["master"])
         m.SetObject("/teleop/slave", Box(0.04, 0.04, 0.04), _COLOURS["slave"])
         for side, z in (("master", _MASTER_Z), ("slave", _SLAVE_Z)):
-            m.SetLine(f"/teleop/rails/{side}", np.array([[-half, 0, z - 0.02],
-                                                          [half, 0, z - 0.02]]).T, 2.0,
-                      Rgba(0.3, 0.3, 0.3, 1.0))
+            m.SetLine(
+                f"/teleop/rails/{side}",
+                np.array([[-half, 0, z - 0.02], [half, 0, z - 0.02]]).T,
+                2.0,
+                Rgba(0.3, 0.3, 0.3, 1.0),
+            )
         if p.wall_position is not None:
             self._set_wall(UNKNOWN)
-            m.SetTransform("/teleop/wall", RigidTransform(
-                [p.wall_position * p.position_scale + 0.02 + 0.005, 0, _SLAVE_Z]))
+            m.SetTransform(
+                "/teleop/wall",
+                RigidTransform(
+                    [p.wall_position * p.position_scale + 0.02 + 0.005, 0, _SLAVE_Z]
+                ),
+            )
         self._draw_arrow(0.0, 0.0)
         for panel, z0 in _PANELS.items():
             w, h = _PANEL_WIDTH, _PANEL_HEIGHT
-            frame = np.array([[-w / 2, 0, z0], [w / 2, 0, z0], [w / 2, 0, z0 + h],
-                              [-w / 2, 0, z0 + h], [-w / 2, 0, z0], [-w / 2, 0, z0 + h / 2],
-                              [w / 2, 0, z0 + h / 2]]).T
-            m.SetLine(f"/teleop/traces/{panel}/frame", frame, 1.0, Rgba(0.5, 0.5, 0.5, 1))
+            frame = np.array(
+                [
+                    [-w / 2, 0, z0],
+                    [w / 2, 0, z0],
+                    [w / 2, 0, z0 + h],
+                    [-w / 2, 0, z0 + h],
+                    [-w / 2, 0, z0],
+                    [-w / 2, 0, z0 + h / 2],
+                    [w / 2, 0, z0 + h / 2],
+                ]
+            ).T
+            m.SetLine(
+                f"/teleop/traces/{panel}/frame", frame, 1.0, Rgba(0.5, 0.5, 0.5, 1)
+            )
         m.SetProperty("/Grid", "visible", False)
         m.SetProperty("/Axes", "visible", False)
         m.SetCameraPose([0.0, -0.95, 0.35], [0.0, 0.0, 0.33])
@@ -191,8 +222,12 @@ class TeleoperationMeshcatVisualizer(LeafSystem):
         sample = np.array([context.get_time(), xm, xs, fh, fe])
         if not np.all(np.isfinite(sample[1:])):
             return
-        m.SetTransform("/teleop/master", RigidTransform([xm * p.position_scale, 0, _MASTER_Z]))
-        m.SetTransform("/teleop/slave", RigidTransform([xs * p.position_scale, 0, _SLAVE_Z]))
+        m.SetTransform(
+            "/teleop/master", RigidTransform([xm * p.position_scale, 0, _MASTER_Z])
+        )
+        m.SetTransform(
+            "/teleop/slave", RigidTransform([xs * p.position_scale, 0, _SLAVE_Z])
+        )
         if p.wall_position is not None:
             self._set_wall(margin_colour(margin))
         self._draw_arrow(xm * p.position_scale, fh * p.force_scale)
@@ -212,10 +247,16 @@ class TeleoperationMeshcatVisualizer(LeafSystem):
         data = np.array(self._history)
         t = data[:, 0]
         x = (t - t[-1]) / p.trace_window * _PANEL_WIDTH + _PANEL_WIDTH / 2
-        for panel, rows, full in (("position", (1, 2), p.position_range),
-                                  ("force", (3, 4), p.force_range)):
+        for panel, rows, full in (
+            ("position", (1, 2), p.position_range),
+            ("force", (3, 4), p.force_range),
+        ):
             z0 = _PANELS[panel] + _PANEL_HEIGHT / 2
             for side, row in zip(("master", "slave"), rows, strict=True):
                 z = z0 + np.clip(data[:, row] / full, -1, 1) * _PANEL_HEIGHT / 2
-                m.SetLine(f"/teleop/traces/{panel}/{side}",
-                          np.vstack([x, np.zeros_like(x), z]), 2.0, _COLOURS[side])
+                m.SetLine(
+                    f"/teleop/traces/{panel}/{side}",
+                    np.vstack([x, np.zeros_like(x), z]),
+                    2.0,
+                    _COLOURS[side],
+                )

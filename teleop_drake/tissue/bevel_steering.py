@@ -42,8 +42,10 @@ def _path(depth, lateral):
     s = np.asarray(depth, dtype=float)
     x = np.asarray(lateral, dtype=float)
     if s.ndim != 1 or s.shape != x.shape or s.size < 3:
-        raise ValueError(f"depth and lateral must be 1-D arrays of one length ≥ 3; got "
-                         f"shapes {s.shape} and {x.shape}")
+        raise ValueError(
+            f"depth and lateral must be 1-D arrays of one length ≥ 3; got "
+            f"shapes {s.shape} and {x.shape}"
+        )
     if not (np.all(np.isfinite(s)) and np.all(np.isfinite(x))):
         raise ValueError("depth and lateral must be finite")
     return s, x
@@ -99,14 +101,20 @@ def fit_path_curvature(depth, lateral, start, stop=None):
     stop = s.max() if stop is None else float(stop)
     keep = (s >= start) & (s <= stop)
     if keep.sum() < 3:
-        raise ValueError(f"the window [{start!r}, {stop!r}] m holds fewer than 3 samples")
+        raise ValueError(
+            f"the window [{start!r}, {stop!r}] m holds fewer than 3 samples"
+        )
     sw, xw = s[keep], x[keep]
     A = np.column_stack([np.ones_like(sw), sw, 0.5 * sw * sw])
     coef, *_ = np.linalg.lstsq(A, xw, rcond=None)
     res = xw - A @ coef
-    return CurvatureFit(curvature=float(coef[2]), offset=float(coef[0]),
-                        slope=float(coef[1]), rms_residual=float(np.sqrt(np.mean(res**2))),
-                        window=(float(sw.min()), float(sw.max())))
+    return CurvatureFit(
+        curvature=float(coef[2]),
+        offset=float(coef[0]),
+        slope=float(coef[1]),
+        rms_residual=float(np.sqrt(np.mean(res**2))),
+        window=(float(sw.min()), float(sw.max())),
+    )
 
 
 def arc_lateral_position(depth, curvature):
@@ -184,12 +192,20 @@ def fit_kinematic_bevel_model(depth, lateral, stop=None):
     k0 = float(2.0 * np.sum(xw * sw**2) / max(np.sum(sw**4), 1e-300))
     limit = 0.999 / max(sw.max(), 1e-300)
     k0 = float(np.clip(k0, -limit, limit))
-    fit = least_squares(lambda k: arc_lateral_position(sw, k[0]) - xw, [k0],
-                        bounds=([-limit], [limit]), xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    fit = least_squares(
+        lambda k: arc_lateral_position(sw, k[0]) - xw,
+        [k0],
+        bounds=([-limit], [limit]),
+        xtol=1e-14,
+        ftol=1e-14,
+        gtol=1e-14,
+    )
     res = arc_lateral_position(sw, fit.x[0]) - xw
-    return KinematicFit(curvature=float(fit.x[0]),
-                        rms_residual=float(np.sqrt(np.mean(res**2))),
-                        max_residual=float(np.abs(res).max()))
+    return KinematicFit(
+        curvature=float(fit.x[0]),
+        rms_residual=float(np.sqrt(np.mean(res**2))),
+        max_residual=float(np.abs(res).max()),
+    )
 
 
 def deflection_share(depth, lateral, at):
@@ -213,8 +229,9 @@ def deflection_share(depth, lateral, at):
     if np.any(np.diff(s) < 0.0):
         raise ValueError("depth must be non-decreasing (the insertion part of a run)")
     if not s[0] <= at <= s[-1]:
-        raise ValueError(f"at must lie in [{float(s[0])!r}, {float(s[-1])!r}] m; "
-                         f"got {at!r}")
+        raise ValueError(
+            f"at must lie in [{float(s[0])!r}, {float(s[-1])!r}] m; got {at!r}"
+        )
     if x[-1] == 0.0:
         raise ValueError("the final deflection is zero: no share to compute")
     return float(np.interp(at, s, x) / x[-1])

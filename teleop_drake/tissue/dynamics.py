@@ -59,7 +59,9 @@ def _nonnegative(name, value, unit):
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number >= 0 {unit}; got {value!r}") from None
+        raise ValueError(
+            f"{name} must be a finite number >= 0 {unit}; got {value!r}"
+        ) from None
     if not np.isfinite(v) or v < 0.0:
         raise ValueError(f"{name} must be a finite number >= 0 {unit}; got {value!r}")
     return v
@@ -142,7 +144,9 @@ def critical_time_step(omega, damping_coefficient, method="rk3"):
     else:
         root = np.sqrt(discriminant)
         eigenvalues = [-0.5 * (c + root), -0.5 * (c - root)]
-    limits = [_rk_limit(_RK_POLYNOMIALS[method], lam) for lam in eigenvalues if lam != 0]
+    limits = [
+        _rk_limit(_RK_POLYNOMIALS[method], lam) for lam in eigenvalues if lam != 0
+    ]
     return min(limits, default=np.inf)
 
 
@@ -196,9 +200,13 @@ class ImplicitTissueStepper:
         except (TypeError, ValueError):
             h = np.nan
         if not np.isfinite(h) or h <= 0.0:
-            raise ValueError(f"time_step must be a finite step > 0 s; got {time_step!r}")
+            raise ValueError(
+                f"time_step must be a finite step > 0 s; got {time_step!r}"
+            )
         if method not in IMPLICIT_METHODS:
-            raise ValueError(f"method must be one of {IMPLICIT_METHODS}; got {method!r}")
+            raise ValueError(
+                f"method must be one of {IMPLICIT_METHODS}; got {method!r}"
+            )
         self._model = model
         self._blocks = model.dynamic_matrices(working_dofs)
         self._h = h
@@ -206,8 +214,7 @@ class ImplicitTissueStepper:
         self._beta, self._gamma = (0.25, 0.5) if method == "newmark" else (1.0, 1.0)
         b = self._blocks
         effective = (
-            sp.diags(b.Mnw2 + self._gamma * h * b.Cnw2)
-            + (self._beta * h * h) * b.Knw2
+            sp.diags(b.Mnw2 + self._gamma * h * b.Cnw2) + (self._beta * h * h) * b.Knw2
         )
         n = b.nonworking_dofs.size
         self._lu = factor_spd(effective) if n else None
@@ -459,7 +466,10 @@ class ImplicitTissueStepper:
         """
         n_dofs = self._model.mesh.n_dofs
         fields = []
-        for name, value in (("displacements", displacements), ("velocities", velocities)):
+        for name, value in (
+            ("displacements", displacements),
+            ("velocities", velocities),
+        ):
             v = np.zeros(n_dofs) if value is None else np.asarray(value, dtype=float)
             if v.shape != (n_dofs,) or not np.all(np.isfinite(v)):
                 raise ValueError(

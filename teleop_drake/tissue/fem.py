@@ -81,8 +81,9 @@ def _number(name, value, unit, *, low=None, high=None, low_open=True, high_open=
         if high is not None:
             parts.append(f"{'<' if high_open else '<='} {high:g}")
         rng = " and ".join(parts)
-        raise ValueError(f"{name} must be finite{' and ' + rng if rng else ''} {unit}; "
-                         f"got {value!r}")
+        raise ValueError(
+            f"{name} must be finite{' and ' + rng if rng else ''} {unit}; got {value!r}"
+        )
     return v
 
 
@@ -92,19 +93,29 @@ def _elastic(E, nu, plane, names=("E", "nu", "plane")):
     e = _number(names[0], E, "Pa", low=0.0)
     # Plane strain has 1/(1 - 2 nu): nu < 0.5 strictly. Plane stress stays
     # finite and positive definite up to the incompressible nu = 0.5.
-    n = _number(names[1], nu, f"(plane {plane})", low=-1.0, high=0.5,
-                high_open=plane == "strain")
+    n = _number(
+        names[1],
+        nu,
+        f"(plane {plane})",
+        low=-1.0,
+        high=0.5,
+        high_open=plane == "strain",
+    )
     return e, n
 
 
 def _dof_array(name, dofs, n_dofs):
     d = np.atleast_1d(np.asarray(dofs))
     if d.ndim != 1 or (d.size and not np.issubdtype(d.dtype, np.integer)):
-        raise ValueError(f"{name} must be a 1-D array of integer DOF indices; got {dofs!r}")
+        raise ValueError(
+            f"{name} must be a 1-D array of integer DOF indices; got {dofs!r}"
+        )
     d = d.astype(np.intp)
     if d.size and (d.min() < 0 or d.max() >= n_dofs):
-        raise ValueError(f"{name} must be DOF indices in [0, {n_dofs - 1}]; "
-                         f"got [{d.min()}, {d.max()}]")
+        raise ValueError(
+            f"{name} must be DOF indices in [0, {n_dofs - 1}]; "
+            f"got [{d.min()}, {d.max()}]"
+        )
     if np.unique(d).size != d.size:
         raise ValueError(f"{name} must not repeat a DOF")
     return d
@@ -149,11 +160,15 @@ def material_matrix(E, nu, plane="stress"):
     """
     e, n = _elastic(E, nu, plane)
     if plane == "stress":
-        return e / (1.0 - n * n) * np.array(
-            [[1.0, n, 0.0], [n, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - n)]]
+        return (
+            e
+            / (1.0 - n * n)
+            * np.array([[1.0, n, 0.0], [n, 1.0, 0.0], [0.0, 0.0, 0.5 * (1.0 - n)]])
         )
-    return e / ((1.0 + n) * (1.0 - 2.0 * n)) * np.array(
-        [[1.0 - n, n, 0.0], [n, 1.0 - n, 0.0], [0.0, 0.0, 0.5 - n]]
+    return (
+        e
+        / ((1.0 + n) * (1.0 - 2.0 * n))
+        * np.array([[1.0 - n, n, 0.0], [n, 1.0 - n, 0.0], [0.0, 0.0, 0.5 - n]])
     )
 
 
@@ -187,12 +202,18 @@ def cst_strain_displacement(xy):
     """
     p = np.asarray(xy, dtype=float)
     if p.ndim not in (2, 3) or p.shape[-2:] != (3, 2):
-        raise ValueError(f"xy must have shape (3, 2) or (n_elements, 3, 2); got {p.shape}")
+        raise ValueError(
+            f"xy must have shape (3, 2) or (n_elements, 3, 2); got {p.shape}"
+        )
     if not np.all(np.isfinite(p)):
         raise ValueError("xy must be finite coordinates (m)")
     x, y = p[..., 0], p[..., 1]
-    b = np.stack([y[..., 1] - y[..., 2], y[..., 2] - y[..., 0], y[..., 0] - y[..., 1]], -1)
-    c = np.stack([x[..., 2] - x[..., 1], x[..., 0] - x[..., 2], x[..., 1] - x[..., 0]], -1)
+    b = np.stack(
+        [y[..., 1] - y[..., 2], y[..., 2] - y[..., 0], y[..., 0] - y[..., 1]], -1
+    )
+    c = np.stack(
+        [x[..., 2] - x[..., 1], x[..., 0] - x[..., 2], x[..., 1] - x[..., 0]], -1
+    )
     two_area = (x[..., 1] - x[..., 0]) * (y[..., 2] - y[..., 0]) - (
         x[..., 2] - x[..., 0]
     ) * (y[..., 1] - y[..., 0])
@@ -270,7 +291,9 @@ def edge_traction_forces(mesh, side, traction, thickness):
         raise ValueError(f"side must be one of {SIDES}; got {side!r}")
     tr = np.asarray(traction, dtype=float)
     if tr.shape != (2,) or not np.all(np.isfinite(tr)):
-        raise ValueError(f"traction must be a finite pair (τ_x, τ_y) in Pa; got {traction!r}")
+        raise ValueError(
+            f"traction must be a finite pair (τ_x, τ_y) in Pa; got {traction!r}"
+        )
     t = _number("thickness", thickness, "m", low=0.0)
     nodes = mesh.boundary_nodes(side)
     a, b = nodes[:-1], nodes[1:]
@@ -278,7 +301,9 @@ def edge_traction_forces(mesh, side, traction, thickness):
     edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), 1)
     keys = set((edges[:, 0] * mesh.n_nodes + edges[:, 1]).tolist())
     seg = np.sort(np.column_stack([a, b]), 1)
-    missing = [i for i, k in enumerate(seg[:, 0] * mesh.n_nodes + seg[:, 1]) if k not in keys]
+    missing = [
+        i for i, k in enumerate(seg[:, 0] * mesh.n_nodes + seg[:, 1]) if k not in keys
+    ]
     if missing:
         i = missing[0]
         raise ValueError(
@@ -338,12 +363,21 @@ class TissueMaterial:
         TissueMaterial
             ``self``, for chaining.
         """
-        _elastic(self.youngs_modulus, self.poisson_ratio, self.plane,
-                 names=("youngs_modulus", "poisson_ratio", "plane"))
+        _elastic(
+            self.youngs_modulus,
+            self.poisson_ratio,
+            self.plane,
+            names=("youngs_modulus", "poisson_ratio", "plane"),
+        )
         _number("density", self.density, "kg/m³", low=0.0)
         _number("thickness", self.thickness, "m", low=0.0)
-        _number("damping_coefficient", self.damping_coefficient, "1/s", low=0.0,
-                low_open=False)
+        _number(
+            "damping_coefficient",
+            self.damping_coefficient,
+            "1/s",
+            low=0.0,
+            low_open=False,
+        )
         return self
 
     def material_matrix(self):
@@ -493,7 +527,10 @@ class DynamicBlocks:
         n, w = self.nonworking_dofs.size, self.working_dofs.size
         inv_m = sp.diags(1.0 / self.Mnw2)
         A = sp.bmat(
-            [[None, sp.identity(n)], [-inv_m @ self.Knw2, sp.diags(-self.Cnw2 / self.Mnw2)]],
+            [
+                [None, sp.identity(n)],
+                [-inv_m @ self.Knw2, sp.diags(-self.Cnw2 / self.Mnw2)],
+            ],
             format="csr",
         )
         B = sp.vstack([sp.csr_matrix((n, w)), -inv_m @ self.Knw1], format="csr")
@@ -564,7 +601,9 @@ class TissueModel:
         if self._rigid_parts is None:
             tri = self.mesh.triangles
             n_el = tri.shape[0]
-            edges = np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), 1)
+            edges = np.sort(
+                np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), 1
+            )
             keys = edges[:, 0] * self.mesh.n_nodes + edges[:, 1]
             owner = np.tile(np.arange(n_el), 3)
             order = np.argsort(keys, kind="stable")
@@ -650,8 +689,10 @@ class TissueModel:
         ok = u.shape == (n_w,) or (allow_matrix and u.ndim == 2 and u.shape[0] == n_w)
         if not ok or not np.all(np.isfinite(u)):
             shape = "(n_working,) or (n_working, k)" if allow_matrix else "(n_working,)"
-            raise ValueError(f"{name} must be finite with shape {shape}, n_working = "
-                             f"{n_w}; got shape {u.shape}")
+            raise ValueError(
+                f"{name} must be finite with shape {shape}, n_working = "
+                f"{n_w}; got shape {u.shape}"
+            )
         return u
 
     # ------------------------------------------------------------- public
@@ -700,7 +741,9 @@ class TissueModel:
         """
         p = self._free_subset("prescribed_dofs", prescribed_dofs)
         try:
-            values = np.broadcast_to(np.asarray(prescribed_values, dtype=float), p.shape)
+            values = np.broadcast_to(
+                np.asarray(prescribed_values, dtype=float), p.shape
+            )
         except ValueError:
             raise ValueError(
                 f"prescribed_values must have shape (n_prescribed,) = ({p.size},) or be "
@@ -764,7 +807,9 @@ class TissueModel:
             needle feels ``-F_w``), eq. (8.5).
         """
         w, cond = self._condensation(working_dofs)
-        return cond.stiffness @ self._working_vector("u_w", u_w, w.size, allow_matrix=True)
+        return cond.stiffness @ self._working_vector(
+            "u_w", u_w, w.size, allow_matrix=True
+        )
 
     def condensed_displacements(self, working_dofs, u_w):
         """Static displacement field for given working displacements (eq. (8.5)).
@@ -839,8 +884,9 @@ class TissueModel:
         if working_dofs is None:
             dofs = self.free_dofs
         else:
-            dofs = np.setdiff1d(self.free_dofs, self._free_subset("working_dofs",
-                                                                   working_dofs))
+            dofs = np.setdiff1d(
+                self.free_dofs, self._free_subset("working_dofs", working_dofs)
+            )
         if dofs.size == 0:
             return 0.0
         scale = sp.diags(1.0 / np.sqrt(self.M[dofs]))
@@ -849,8 +895,9 @@ class TissueModel:
             lam = sla.eigvalsh(A.toarray())[-1]
         else:
             start = np.random.default_rng(0).standard_normal(dofs.size)
-            lam = spla.eigsh(A, k=1, which="LA", v0=start, tol=0.0,
-                             return_eigenvectors=False)[0]
+            lam = spla.eigsh(
+                A, k=1, which="LA", v0=start, tol=0.0, return_eigenvectors=False
+            )[0]
         return float(np.sqrt(max(lam, 0.0)))
 
     def stable_time_step(self, method="rk3", working_dofs=None):
@@ -871,7 +918,9 @@ class TissueModel:
             step just above it diverges. Leave a margin.
         """
         if method not in EXPLICIT_METHODS:
-            raise ValueError(f"method must be one of {EXPLICIT_METHODS}; got {method!r}")
+            raise ValueError(
+                f"method must be one of {EXPLICIT_METHODS}; got {method!r}"
+            )
         return critical_time_step(
             self.max_frequency(working_dofs), self.material.damping_coefficient, method
         )
@@ -891,7 +940,9 @@ class TissueModel:
         """
         d = np.asarray(u, dtype=float)
         if d.shape != (self.n_dofs,):
-            raise ValueError(f"u must have shape (n_dofs,) = ({self.n_dofs},); got {d.shape}")
+            raise ValueError(
+                f"u must have shape (n_dofs,) = ({self.n_dofs},); got {d.shape}"
+            )
         B, _ = cst_strain_displacement(self.mesh.element_coordinates())
         tri = self.mesh.triangles
         ue = d.reshape(-1, 2)[tri].reshape(-1, 6)
@@ -940,7 +991,9 @@ def assemble_tissue(mesh, material, fixed_nodes, *, fixed_dofs=None):
     if not isinstance(mesh, TriangleMesh):
         raise TypeError(f"mesh must be a TriangleMesh; got {type(mesh).__name__}")
     if not isinstance(material, TissueMaterial):
-        raise TypeError(f"material must be a TissueMaterial; got {type(material).__name__}")
+        raise TypeError(
+            f"material must be a TissueMaterial; got {type(material).__name__}"
+        )
     material.validate()
     try:
         held = mesh.dofs(fixed_nodes)
@@ -948,7 +1001,9 @@ def assemble_tissue(mesh, material, fixed_nodes, *, fixed_dofs=None):
         raise ValueError(f"fixed_nodes: {err}") from None
     if fixed_dofs is not None:
         extra = np.atleast_1d(np.asarray(fixed_dofs))
-        held = np.concatenate([held, _dof_array("fixed_dofs", np.unique(extra), mesh.n_dofs)])
+        held = np.concatenate(
+            [held, _dof_array("fixed_dofs", np.unique(extra), mesh.n_dofs)]
+        )
     fixed = np.unique(held).astype(np.intp)
     free = np.setdiff1d(np.arange(mesh.n_dofs), fixed)
 
@@ -972,7 +1027,9 @@ def assemble_tissue(mesh, material, fixed_nodes, *, fixed_dofs=None):
     K.sum_duplicates()
 
     lumped = material.density * material.thickness * mesh.element_areas() / 3.0
-    node_mass = np.bincount(tri.ravel(), weights=np.repeat(lumped, 3), minlength=mesh.n_nodes)
+    node_mass = np.bincount(
+        tri.ravel(), weights=np.repeat(lumped, 3), minlength=mesh.n_nodes
+    )
     M = np.repeat(node_mass, 2)
     C = material.damping_coefficient * M
     return TissueModel(

@@ -82,7 +82,9 @@ class TriangleMesh:
                 f"got {tri.shape}"
             )
         if not np.issubdtype(tri.dtype, np.integer):
-            raise ValueError(f"triangles must hold integer node indices; got {tri.dtype}")
+            raise ValueError(
+                f"triangles must hold integer node indices; got {tri.dtype}"
+            )
         tri = tri.astype(np.intp)
         if tri.min() < 0 or tri.max() >= nodes.shape[0]:
             raise ValueError(
@@ -227,7 +229,9 @@ def _positive(name, value, unit):
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number > 0 {unit}; got {value!r}") from None
+        raise ValueError(
+            f"{name} must be a finite number > 0 {unit}; got {value!r}"
+        ) from None
     if not np.isfinite(v) or v <= 0.0:
         raise ValueError(f"{name} must be a finite number > 0 {unit}; got {value!r}")
     return v
@@ -256,12 +260,16 @@ def _columns(x0, width, nx, insertion_x, refine_line):
     x1 = x0 + width
     if insertion_x is None:
         if refine_line is not None:
-            raise ValueError("refine_line requires insertion_x (the line to refine towards)")
+            raise ValueError(
+                "refine_line requires insertion_x (the line to refine towards)"
+            )
         return np.linspace(x0, x1, nx)
     try:
         xl = float(insertion_x)
     except (TypeError, ValueError):
-        raise ValueError(f"insertion_x must be a finite x (m); got {insertion_x!r}") from None
+        raise ValueError(
+            f"insertion_x must be a finite x (m); got {insertion_x!r}"
+        ) from None
     if not (np.isfinite(xl) and x0 <= xl <= x1):
         raise ValueError(
             f"insertion_x must lie in [x0, x0 + width] = [{x0!r}, {x1!r}] m; "

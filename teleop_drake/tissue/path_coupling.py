@@ -38,12 +38,12 @@ NEWMARK_GAMMA = 0.5
 class NewmarkStep:
     """The Newmark predictors of a step from a tissue state (free DOFs)."""
 
-    u_pred: np.ndarray        # (n_free,) ũ = u + h v + (½ − β) h² a (m)
-    v_pred: np.ndarray        # (n_free,) ṽ = v + (1 − γ) h a (m/s)
-    u_b: np.ndarray           # (n_free,) A_h⁻¹ b, the step without constraint force (m)
-    u_b_path: np.ndarray      # (N_p, 2) u_b at the path DOFs (m)
-    u_pred_path: np.ndarray   # (N_p, 2) ũ at the path DOFs (m)
-    v_pred_path: np.ndarray   # (N_p, 2) ṽ at the path DOFs (m/s)
+    u_pred: np.ndarray  # (n_free,) ũ = u + h v + (½ − β) h² a (m)
+    v_pred: np.ndarray  # (n_free,) ṽ = v + (1 − γ) h a (m/s)
+    u_b: np.ndarray  # (n_free,) A_h⁻¹ b, the step without constraint force (m)
+    u_b_path: np.ndarray  # (N_p, 2) u_b at the path DOFs (m)
+    u_pred_path: np.ndarray  # (N_p, 2) ũ at the path DOFs (m)
+    v_pred_path: np.ndarray  # (N_p, 2) ṽ at the path DOFs (m/s)
 
 
 class PathCoupling:
@@ -75,16 +75,26 @@ class PathCoupling:
         mesh = tissue.mesh
         path = np.asarray(path_nodes)
         if path.ndim != 1 or path.size < 1 or not np.issubdtype(path.dtype, np.integer):
-            raise ValueError(f"path_nodes must be a non-empty 1-D array of node indices; "
-                             f"got {path_nodes!r}")
-        if path.min() < 0 or path.max() >= mesh.n_nodes or np.unique(path).size != path.size:
-            raise ValueError(f"path_nodes must be distinct node indices in [0, "
-                             f"{mesh.n_nodes - 1}]; got {path_nodes!r}")
+            raise ValueError(
+                f"path_nodes must be a non-empty 1-D array of node indices; "
+                f"got {path_nodes!r}"
+            )
+        if (
+            path.min() < 0
+            or path.max() >= mesh.n_nodes
+            or np.unique(path).size != path.size
+        ):
+            raise ValueError(
+                f"path_nodes must be distinct node indices in [0, "
+                f"{mesh.n_nodes - 1}]; got {path_nodes!r}"
+            )
         path_dofs = mesh.dofs(path)
         fixed = np.intersect1d(path_dofs, tissue.fixed_dofs)
         if fixed.size:
-            raise ValueError(f"path_nodes must be free nodes; node {int(fixed[0]) // 2} is "
-                             "fixed (drop the supported end of the line)")
+            raise ValueError(
+                f"path_nodes must be free nodes; node {int(fixed[0]) // 2} is "
+                "fixed (drop the supported end of the line)"
+            )
         self.path_dofs = path_dofs
         self.n_dofs = tissue.n_dofs
         free = tissue.free_dofs
@@ -98,13 +108,15 @@ class PathCoupling:
         if self.dynamic:
             M_ff, C_ff = tissue.M[free].copy(), tissue.C[free].copy()
             if np.any(M_ff <= 0.0):
-                raise ValueError("tissue: dynamic coupling needs a positive lumped mass at "
-                                 "every free DOF")
+                raise ValueError(
+                    "tissue: dynamic coupling needs a positive lumped mass at "
+                    "every free DOF"
+                )
             h, beta, gamma = float(time_step), NEWMARK_BETA, NEWMARK_GAMMA
             self.h = h
-            self._M_over = M_ff / (beta * h * h)          # M / (β h²)
+            self._M_over = M_ff / (beta * h * h)  # M / (β h²)
             self._C = C_ff
-            self._C_over = C_ff * (gamma / (beta * h))   # γ C / (β h)
+            self._C_over = C_ff * (gamma / (beta * h))  # γ C / (β h)
             A_h = (A_h + sp.diags(self._M_over + self._C_over)).tocsc()
         self._lu = spla.splu(A_h)
         E = np.zeros((free.size, path_dofs.size))
@@ -125,14 +137,14 @@ class PathCoupling:
         ``b = M ũ/(β h²) + C (γ ũ/(β h) − ṽ)``.
         """
         nf, h = self.n_free, self.h
-        u, v, a = state[:nf], state[nf:2 * nf], state[2 * nf:3 * nf]
+        u, v, a = state[:nf], state[nf : 2 * nf], state[2 * nf : 3 * nf]
         u_pred = u + h * v + ((0.5 - NEWMARK_BETA) * h * h) * a
         v_pred = v + ((1.0 - NEWMARK_GAMMA) * h) * a
         if solve:
             b = self._M_over * u_pred + self._C_over * u_pred - self._C * v_pred
             u_b = self._lu.solve(b)
         else:
-            u_b = state[3 * nf:]
+            u_b = state[3 * nf :]
         pf = self.path_free
         return NewmarkStep(u_pred, v_pred, u_b, u_b[pf], u_pred[pf], v_pred[pf])
 
@@ -182,8 +194,9 @@ class PathCoupling:
         removed from ``b``); on the rows, ``T u_b' = T u_b + X w_b``.
         """
         ub = (rows_dir * step.u_b_path[rows_node]).sum(axis=1)
-        z = (d_row * (rows_dir * step.u_pred_path[rows_node]).sum(axis=1)
-             - c_row * (rows_dir * step.v_pred_path[rows_node]).sum(axis=1))
+        z = d_row * (rows_dir * step.u_pred_path[rows_node]).sum(axis=1) - c_row * (
+            rows_dir * step.v_pred_path[rows_node]
+        ).sum(axis=1)
         wb = Y @ ub - z - Y @ (X @ z)
         return ub + X @ wb, wb
 

@@ -87,7 +87,7 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
     the forms free of cancellation.
     """
     cr, ci, sign = circ.cr, circ.ci, circ.sign
-    best = np.full(cr.shape, np.inf)   # min over candidates of σ|Γ - c|²
+    best = np.full(cr.shape, np.inf)  # min over candidates of σ|Γ - c|²
 
     def offer(d2, ok=True):
         np.minimum(best, sign * d2, out=best, where=ok)
@@ -123,8 +123,12 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
                 # q = |u|(1 + sign(x) Im e); (mag + sui)(mag - sui) = ur²
                 q = np.where(sui >= 0, mag + sui, ur**2 / (mag - sui))
                 axur = ax * ur
-                ok = arc & (q > 0) & ((r_lo + 1) * q + axur <= 0) & (
-                    (r_hi + 1) * q + axur >= 0)
+                ok = (
+                    arc
+                    & (q > 0)
+                    & ((r_lo + 1) * q + axur <= 0)
+                    & ((r_hi + 1) * q + axur >= 0)
+                )
                 # nearest: |u| - ρ = (|u|² - ρ²)/(|u| + ρ), with
                 # |u|² - ρ² = |c - 1|² - 2 Im c / x (no cancellation for large ρ)
                 power = ur0**2 + ci**2 - 2 * ci / xs

@@ -56,7 +56,9 @@ def reactance_circle(reactance, wave_impedance=1.0):
     b = check_wave_impedance(wave_impedance)
     xn = np.asarray(reactance, dtype=float) / b
     if np.any(xn == 0) or not np.all(np.isfinite(xn)):
-        raise ValueError("reactance must be finite and non-zero (X = 0 maps to the real axis)")
+        raise ValueError(
+            "reactance must be finite and non-zero (X = 0 maps to the real axis)"
+        )
     return 1 + 1j / xn, 1 / np.abs(xn)
 
 
@@ -67,7 +69,9 @@ def impedance_route(omega, mass=0.0, damping=0.0, stiffness=0.0, wave_impedance=
     ``stiffness`` (N/m) as in :func:`~teleop_drake.twoport.mass_damper_spring`;
     ``wave_impedance`` is ``b`` (N·s/m).
     """
-    return reflection(mass_damper_spring(omega, mass, damping, stiffness), wave_impedance)
+    return reflection(
+        mass_damper_spring(omega, mass, damping, stiffness), wave_impedance
+    )
 
 
 def _check_range(name, rng):
@@ -139,7 +143,9 @@ def region_robust_stability_parameter(tp, box):
     r_lo, r_hi, x_lo, x_hi = box.rectangle(tp.omega)
     c_coef, d, k12, _ = circle_coefficients(tp, "environment")
     if np.any(d == 0):
-        raise ValueError("γe is undefined where De = 0 (the stability circle is a line)")
+        raise ValueError(
+            "γe is undefined where De = 0 (the stability circle is a line)"
+        )
     circ = Circles(np.conj(c_coef) / d, k12 / np.abs(d), d)
     return region_gamma(circ, r_lo / b, r_hi / b, x_lo / b, x_hi / b)
 
@@ -190,7 +196,9 @@ def is_bias(tp, box, atol=1e-9):
     construction (e.g. ``Ze → ∞`` for TOC without acceleration, where
     ``|Γin| = 1`` exactly).
     """
-    return bool(np.all(region_robust_stability_parameter(_normalised(tp), box) >= -atol))
+    return bool(
+        np.all(region_robust_stability_parameter(_normalised(tp), box) >= -atol)
+    )
 
 
 @dataclass(frozen=True)
@@ -243,7 +251,9 @@ def bias_parameter_bound(tp, make_box, *, grows, start, limit, rtol=1e-10, atol=
     tp_n = _normalised(tp)
 
     def ok(v):
-        return bool(np.all(region_robust_stability_parameter(tp_n, make_box(v)) >= -atol))
+        return bool(
+            np.all(region_robust_stability_parameter(tp_n, make_box(v)) >= -atol)
+        )
 
     def bound(v, at):
         g = region_robust_stability_parameter(tp, make_box(at))
@@ -252,7 +262,9 @@ def bias_parameter_bound(tp, make_box, *, grows, start, limit, rtol=1e-10, atol=
 
     first = ok(start)
     if grows and not first:
-        raise ValueError(f"the box at the start value {start} is not BIAS; no bound exists")
+        raise ValueError(
+            f"the box at the start value {start} is not BIAS; no bound exists"
+        )
     if not grows and first:
         return bound(start, start)
     lo, step = start, max(abs(start), 1.0)
@@ -300,12 +312,18 @@ def max_stabilizing_stiffness(tp, damping, mass=(0.0, 0.0), *, limit=1e9, atol=1
         ``value`` in N/m and the tangent frequency ``omega_critical``.
     """
     return bias_parameter_bound(
-        tp, lambda k: ImpedanceBox(damping, (0.0, k), mass),
-        grows=True, start=0.0, limit=limit, atol=atol,
+        tp,
+        lambda k: ImpedanceBox(damping, (0.0, k), mass),
+        grows=True,
+        start=0.0,
+        limit=limit,
+        atol=atol,
     )
 
 
-def min_bias_damping(tp, stiffness=(0.0, np.inf), mass=(0.0, 0.0), *, limit=1e6, atol=1e-9):
+def min_bias_damping(
+    tp, stiffness=(0.0, np.inf), mass=(0.0, 0.0), *, limit=1e6, atol=1e-9
+):
     """Smallest ``B_min`` such that ``[B_min, ∞) × stiffness × mass`` is BIAS (§3.7.1).
 
     With the default ranges this is the damper–spring family ``Be + Ke/s``
@@ -320,6 +338,10 @@ def min_bias_damping(tp, stiffness=(0.0, np.inf), mass=(0.0, 0.0), *, limit=1e6,
         ``value`` in N·s/m.
     """
     return bias_parameter_bound(
-        tp, lambda bmin: ImpedanceBox((bmin, np.inf), stiffness, mass),
-        grows=False, start=0.0, limit=limit, atol=atol,
+        tp,
+        lambda bmin: ImpedanceBox((bmin, np.inf), stiffness, mass),
+        grows=False,
+        start=0.0,
+        limit=limit,
+        atol=atol,
     )

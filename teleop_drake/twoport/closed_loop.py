@@ -72,9 +72,13 @@ def _position_form(tf):
 
 def _blocks(arch, operator, environment):
     if not isinstance(arch, FourChannel):
-        raise TypeError(f"architecture must be a FourChannel; got {type(arch).__name__}")
-    blocks = {k: as_transfer_function(k, getattr(arch, k)) for k in (
-        "zm", "zs", "cm", "cs", "c1", "c2", "c3", "c4", "c5", "c6")}
+        raise TypeError(
+            f"architecture must be a FourChannel; got {type(arch).__name__}"
+        )
+    blocks = {
+        k: as_transfer_function(k, getattr(arch, k))
+        for k in ("zm", "zs", "cm", "cs", "c1", "c2", "c3", "c4", "c5", "c6")
+    }
     blocks["zh"] = as_transfer_function("operator", operator)
     blocks["ze"] = as_transfer_function("environment", environment)
     for k in _VELOCITY_CHANNELS + ("zm", "zs", "zh", "ze"):
@@ -123,7 +127,9 @@ def characteristic_quasi_polynomial(architecture, operator, environment):
 
     a, b = np.trim_zeros(expand(n11, n22), "f"), np.trim_zeros(expand(p, q), "f")
     if a.size == 0:
-        raise ValueError("the closed loop is degenerate: a(s) = 0 (no delay-free dynamics)")
+        raise ValueError(
+            "the closed loop is degenerate: a(s) = 0 (no delay-free dynamics)"
+        )
     lead = a[0]
     return a / lead, (b / lead if b.size else np.zeros(1))
 
@@ -138,7 +144,11 @@ def _split_zero_roots(a, b):
     ``C1``–``C4`` against a spring wall), since ``e^{0} = 1`` for every delay.
     """
     k = 0
-    while a.size > 1 and a[-1] == 0 and (b.size == 1 and b[0] == 0 or b.size > 1 and b[-1] == 0):
+    while (
+        a.size > 1
+        and a[-1] == 0
+        and (b.size == 1 and b[0] == 0 or b.size > 1 and b[-1] == 0)
+    ):
         a = a[:-1]
         b = b[:-1] if b.size > 1 else b
         k += 1
@@ -155,7 +165,11 @@ class _QuasiPolynomial:
     """``f(s) = a(s) + b(s) e^{-τ s}`` with its derivative and root counts."""
 
     def __init__(self, a, b, tau):
-        self.a, self.b, self.tau = np.asarray(a, float), np.asarray(b, float), float(tau)
+        self.a, self.b, self.tau = (
+            np.asarray(a, float),
+            np.asarray(b, float),
+            float(tau),
+        )
         self.da, self.db = np.polyder(self.a), np.polyder(self.b)
         na, nb = self.a.size - 1, np.trim_zeros(self.b, "f").size - 1
         if self.tau > 0 and nb > na:
@@ -165,7 +179,8 @@ class _QuasiPolynomial:
         if self.neutral_ratio >= 1:
             raise ValueError(
                 "the loop is a neutral system with |b_n / a_n| ≥ 1: infinitely many roots "
-                "at or right of the imaginary axis (no stability margin against delay)")
+                "at or right of the imaginary axis (no stability margin against delay)"
+            )
 
     def __call__(self, s):
         s = np.asarray(s, complex)
@@ -180,7 +195,10 @@ class _QuasiPolynomial:
         with np.errstate(all="ignore"):
             e = np.exp(-self.tau * s)
             f = np.polyval(self.a, s) + np.polyval(self.b, s) * e
-            df = np.polyval(self.da, s) + (np.polyval(self.db, s) - self.tau * np.polyval(self.b, s)) * e
+            df = (
+                np.polyval(self.da, s)
+                + (np.polyval(self.db, s) - self.tau * np.polyval(self.b, s)) * e
+            )
             if m:
                 df = df - m * f / s
             return -f / df
@@ -192,7 +210,9 @@ class _QuasiPolynomial:
         def sh(c):
             return (np.polynomial.Polynomial(c[::-1])(shift)).coef[::-1]
 
-        return _QuasiPolynomial(sh(self.a), sh(self.b) * math.exp(-self.tau * sigma), self.tau)
+        return _QuasiPolynomial(
+            sh(self.a), sh(self.b) * math.exp(-self.tau * sigma), self.tau
+        )
 
     def radius(self):
         """``R`` with ``|b(s)| ≤ q |a(s)|`` for ``|s| ≥ R`` (``q < 1``).
@@ -227,13 +247,16 @@ class _QuasiPolynomial:
         for _ in range(40):
             fv = self(1j * om)
             if np.any(np.abs(fv) == 0):
-                raise ValueError("a closed-loop root lies on the imaginary axis (marginal case)")
+                raise ValueError(
+                    "a closed-loop root lies on the imaginary axis (marginal case)"
+                )
             # d arg f / dω = Re(f'/f) at s = jω; refine where phase or rate·step > π/4
             with np.errstate(all="ignore"):
                 rate = np.abs((1.0 / self.newton_step(1j * om)).real)
             rate = np.where(np.isfinite(rate), rate, np.inf)
             jump = (np.abs(np.angle(fv[1:] / fv[:-1])) > np.pi / 4) | (
-                np.maximum(rate[1:], rate[:-1]) * np.diff(om) > np.pi / 4)
+                np.maximum(rate[1:], rate[:-1]) * np.diff(om) > np.pi / 4
+            )
             if not jump.any():
                 break
             om = np.sort(np.concatenate([om, 0.5 * (om[:-1] + om[1:])[jump]]))
@@ -256,19 +279,33 @@ class _QuasiPolynomial:
         s = -2j * np.pi * k / self.tau + max(sigma, 0.0)
         with np.errstate(all="ignore"):
             for _ in range(iterations):
-                s = -(np.log(-np.polyval(self.a, s) / np.polyval(self.b, s))
-                      + 2j * np.pi * k) / self.tau
+                s = (
+                    -(
+                        np.log(-np.polyval(self.a, s) / np.polyval(self.b, s))
+                        + 2j * np.pi * k
+                    )
+                    / self.tau
+                )
         return s[np.isfinite(s)]
 
     def pade_seeds(self, order):
         """Roots of ``a Q + b P`` with ``P/Q`` the ``order``-th Padé approximant of ``e^{-τ s}``."""
         # c_k = C(m, k) (2m - k)! / (2m)! τ^k ; Q(s) = Σ c_k s^k, P(s) = Σ (-1)^k c_k s^k
         k = np.arange(order + 1)
-        c = np.array([math.comb(order, int(i)) * math.factorial(2 * order - int(i))
-                      / math.factorial(2 * order) * self.tau ** int(i) for i in k])
+        c = np.array(
+            [
+                math.comb(order, int(i))
+                * math.factorial(2 * order - int(i))
+                / math.factorial(2 * order)
+                * self.tau ** int(i)
+                for i in k
+            ]
+        )
         qpoly = c[::-1]
         ppoly = (c * (-1.0) ** k)[::-1]
-        return np.roots(np.polyadd(np.polymul(self.a, qpoly), np.polymul(self.b, ppoly)))
+        return np.roots(
+            np.polyadd(np.polymul(self.a, qpoly), np.polymul(self.b, ppoly))
+        )
 
 
 _START = 0.9377
@@ -324,7 +361,9 @@ def _refine(step, seeds, accept, iterations=60, wrap=None):
             # Newton stalls at the round-off floor of f (clustered filter poles):
             # accept a final step below 1e-7 relative, the accuracy then reached.
             ds = step(s[active])
-            done[active[np.isfinite(ds) & (np.abs(ds) <= 1e-7 * (1 + np.abs(s[active])))]] = True
+            done[
+                active[np.isfinite(ds) & (np.abs(ds) <= 1e-7 * (1 + np.abs(s[active])))]
+            ] = True
     s = s[done & np.isfinite(s)]
     if wrap is not None:
         s = wrap(s)
@@ -421,20 +460,34 @@ def _check_delay(delay):
 
 
 def _check_n_roots(n_roots):
-    if isinstance(n_roots, bool) or not isinstance(n_roots, (int, np.integer)) or n_roots < 1:
+    if (
+        isinstance(n_roots, bool)
+        or not isinstance(n_roots, (int, np.integer))
+        or n_roots < 1
+    ):
         raise ValueError(f"n_roots must be an integer ≥ 1; got {n_roots!r}")
     return int(n_roots)
 
 
 def _continuous_roots(qp, n_roots, m=0):
     """``(roots, unstable, σ)``; ``m`` roots at ``s = 0`` (``_split_zero_roots``) divided out."""
-    scale = 1.0 + float(np.max(np.abs(np.roots(qp.a)), initial=0.0)) if qp.a.size > 1 else 1.0
+    scale = (
+        1.0 + float(np.max(np.abs(np.roots(qp.a)), initial=0.0))
+        if qp.a.size > 1
+        else 1.0
+    )
     if qp.tau == 0 or not np.any(qp.b):
         roots = np.roots(np.polyadd(qp.a, qp.b))
         roots = np.delete(roots, np.argsort(np.abs(roots))[:m])
         roots = np.array(sorted(roots, key=lambda v: (-v.real, -v.imag)), complex)
-        return roots, int(np.sum(roots.real > 0)), float(roots[-1].real - 1.0) if roots.size else 0.0
-    sigma, count = _abscissa(lambda x: qp.shifted(x).count_rhp(), -_START / qp.tau, n_roots + m)
+        return (
+            roots,
+            int(np.sum(roots.real > 0)),
+            float(roots[-1].real - 1.0) if roots.size else 0.0,
+        )
+    sigma, count = _abscissa(
+        lambda x: qp.shifted(x).count_rhp(), -_START / qp.tau, n_roots + m
+    )
     count -= m
 
     def step(s):
@@ -443,13 +496,16 @@ def _continuous_roots(qp, n_roots, m=0):
     seeds = [qp.branch_seeds(sigma)]
     for order in (4, 8, 16, 24):
         seeds.append(qp.pade_seeds(order))
-        found = _unique(_refine(step, np.concatenate(seeds), lambda s: s.real > sigma), scale)
+        found = _unique(
+            _refine(step, np.concatenate(seeds), lambda s: s.real > sigma), scale
+        )
         if _n_counted(found) == count:
             roots = _with_conjugates(found)
             return roots, int(np.sum(roots.real > 0)), sigma
     raise RuntimeError(
         f"found {_n_counted(found)} roots right of Re s = {sigma:g} but the argument "
-        f"principle counts {count}")
+        f"principle counts {count}"
+    )
 
 
 # ----------------------------------------------------------------------------
@@ -463,7 +519,8 @@ def _termination(name, tf):
     if p.den.size != 1 or p.num.size > 3:
         raise ValueError(
             f"{name} must be a mass–damper–spring m s + b + k/s for the sampled-data loop "
-            f"(it is realised inside the continuous plant); got {tf!r}")
+            f"(it is realised inside the continuous plant); got {tf!r}"
+        )
     num = np.concatenate([np.zeros(3 - p.num.size), p.num]) / p.den[0]
     return tuple(float(v) for v in num)
 
@@ -477,7 +534,8 @@ def _side_controller(arch, channels, time_step, discretisation):
         if np.any(g.num) and np.trim_zeros(g.num, "f").size > g.den.size:
             raise ValueError(
                 f"block {name} is improper on its measured signal: filter it first "
-                "(teleop_drake.systems.controllers.filtered_architecture)")
+                "(teleop_drake.systems.controllers.filtered_architecture)"
+            )
         blocks.append(tf2ss(sign * g.num, g.den) if np.any(g.num) else None)
     n = sum(0 if b is None else np.atleast_2d(b[0]).shape[0] for b in blocks)
     a, bm, c, d = np.zeros((n, n)), np.zeros((n, 4)), np.zeros((1, n)), np.zeros((1, 4))
@@ -487,7 +545,7 @@ def _side_controller(arch, channels, time_step, discretisation):
             continue
         ai, bi, ci, di = (np.atleast_2d(v) for v in blk)
         m = ai.shape[0]
-        a[i:i + m, i:i + m], bm[i:i + m, j:j + 1], c[:, i:i + m] = ai, bi, ci
+        a[i : i + m, i : i + m], bm[i : i + m, j : j + 1], c[:, i : i + m] = ai, bi, ci
         d[0, j] = di[0, 0]
         i += m
     if n:
@@ -502,33 +560,49 @@ def _lifted_map(arch, operator, environment, time_step, discretisation):
     ``d = [xh, Fh, xe, Fe]`` as sampled at ``t_k`` (before the update).
     """
     mh, bh, kh = _termination("operator", as_transfer_function("operator", operator))
-    me, be, ke = _termination("environment", as_transfer_function("environment", environment))
-    (mm, bm), (ms, bs) = (_termination(k, as_transfer_function(k, getattr(arch, k)))[:2] for k in ("zm", "zs"))
+    me, be, ke = _termination(
+        "environment", as_transfer_function("environment", environment)
+    )
+    (mm, bm), (ms, bs) = (
+        _termination(k, as_transfer_function(k, getattr(arch, k)))[:2]
+        for k in ("zm", "zs")
+    )
     T = time_step
     # Continuous plant: side i with M a = u - (b + bt) v - kt x.
     ac, bc = np.zeros((4, 4)), np.zeros((4, 2))
-    for i, (m, b, mt, bt, kt) in enumerate(((mm, bm, mh, bh, kh), (ms, bs, me, be, ke))):
+    for i, (m, b, mt, bt, kt) in enumerate(
+        ((mm, bm, mh, bh, kh), (ms, bs, me, be, ke))
+    ):
         tot = m + mt
         ac[2 * i, 2 * i + 1] = 1.0
-        ac[2 * i + 1, 2 * i:2 * i + 2] = [-kt / tot, -(b + bt) / tot]
+        ac[2 * i + 1, 2 * i : 2 * i + 2] = [-kt / tot, -(b + bt) / tot]
         bc[2 * i + 1, i] = 1.0 / tot
     big = expm(np.block([[ac, bc], [np.zeros((2, 6))]]) * T)
     phi, gam = big[:4, :4], big[:4, 4:]
-    master = _side_controller(arch, (("cm", -1, True), ("c6", 1, False), ("c4", -1, True),
-                                     ("c2", -1, False)), T, discretisation)
-    slave = _side_controller(arch, (("cs", -1, True), ("c5", -1, False), ("c1", 1, True),
-                                    ("c3", 1, False)), T, discretisation)
+    master = _side_controller(
+        arch,
+        (("cm", -1, True), ("c6", 1, False), ("c4", -1, True), ("c2", -1, False)),
+        T,
+        discretisation,
+    )
+    slave = _side_controller(
+        arch,
+        (("cs", -1, True), ("c5", -1, False), ("c1", 1, True), ("c3", 1, False)),
+        T,
+        discretisation,
+    )
     nm, ns = master[0].shape[0], slave[0].shape[0]
     iu, ius = 4 + nm, 5 + nm + ns
     n = ius + 1
     # Measurements before the update: Fh = -(mh a + bh v + kh x), Fe = me a + be v + ke x,
     # with a from the held command (the state um, us).
     meas = np.zeros((4, n))
-    for row, (i, sign, mt, bt, kt, iu_) in enumerate(((0, -1, mh, bh, kh, iu),
-                                                      (1, 1, me, be, ke, ius))):
+    for row, (i, sign, mt, bt, kt, iu_) in enumerate(
+        ((0, -1, mh, bh, kh, iu), (1, 1, me, be, ke, ius))
+    ):
         meas[2 * row, 2 * i] = 1.0
         acc = np.zeros(n)
-        acc[2 * i:2 * i + 2] = ac[2 * i + 1, 2 * i:2 * i + 2]
+        acc[2 * i : 2 * i + 2] = ac[2 * i + 1, 2 * i : 2 * i + 2]
         acc[iu_] = bc[2 * i + 1, i]
         force = mt * acc
         force[2 * i] += kt
@@ -536,8 +610,10 @@ def _lifted_map(arch, operator, environment, time_step, discretisation):
         meas[2 * row + 1] = sign * force
     local_m, local_s = meas[:2], meas[2:]
     p, q = np.zeros((n, n)), np.zeros((n, 4))
-    for (ad, bd, cd, dd), local, remote, xs, iy in ((master, local_m, slice(2, 4), slice(4, 4 + nm), iu),
-                                                   (slave, local_s, slice(0, 2), slice(iu + 1, iu + 1 + ns), ius)):
+    for (ad, bd, cd, dd), local, remote, xs, iy in (
+        (master, local_m, slice(2, 4), slice(4, 4 + nm), iu),
+        (slave, local_s, slice(0, 2), slice(iu + 1, iu + 1 + ns), ius),
+    ):
         # controller input [local (current), remote (delayed)]
         p[xs, xs] = ad
         p[xs] += bd[:, :2] @ local
@@ -547,12 +623,12 @@ def _lifted_map(arch, operator, environment, time_step, discretisation):
         q[iy, remote] = dd[0, 2:]
     # plants: held commands are the updated um, us
     p[:4, :4] = phi
-    p[:4] += gam[:, :1] @ p[iu:iu + 1] + gam[:, 1:] @ p[ius:ius + 1]
-    q[:4] = gam[:, :1] @ q[iu:iu + 1] + gam[:, 1:] @ q[ius:ius + 1]
+    p[:4] += gam[:, :1] @ p[iu : iu + 1] + gam[:, 1:] @ p[ius : ius + 1]
+    q[:4] = gam[:, :1] @ q[iu : iu + 1] + gam[:, 1:] @ q[ius : ius + 1]
     return p, q, meas
 
 
-_CHUNK = 2048   # frequencies per batched determinant/solve
+_CHUNK = 2048  # frequencies per batched determinant/solve
 
 
 class _SampledCharacteristic:
@@ -572,8 +648,9 @@ class _SampledCharacteristic:
 
     def newton_step(self, s):
         if s.size > _CHUNK:
-            return np.concatenate([self.newton_step(s[i:i + _CHUNK])
-                                   for i in range(0, s.size, _CHUNK)])
+            return np.concatenate(
+                [self.newton_step(s[i : i + _CHUNK]) for i in range(0, s.size, _CHUNK)]
+            )
         z = np.exp(s * self.T)
         tm = self.matrix(z)
         out = np.full(s.shape, np.nan + 0j)
@@ -585,8 +662,13 @@ class _SampledCharacteristic:
             dt = np.eye(self.n) + self.N * z[..., None, None] ** (-self.N - 1) * self.e
             try:
                 tr = np.trace(np.linalg.solve(tm, dt), axis1=-2, axis2=-1)
-            except np.linalg.LinAlgError:   # a seed exactly on a root: solve one by one
-                tr = np.array([np.trace(np.linalg.lstsq(a, d, rcond=None)[0]) for a, d in zip(tm, dt, strict=True)])
+            except np.linalg.LinAlgError:  # a seed exactly on a root: solve one by one
+                tr = np.array(
+                    [
+                        np.trace(np.linalg.lstsq(a, d, rcond=None)[0])
+                        for a, d in zip(tm, dt, strict=True)
+                    ]
+                )
             out[ok] = -1.0 / ((tr - self.k / (z - 1)) * z * self.T)
         return out
 
@@ -601,25 +683,31 @@ class _SampledCharacteristic:
         theta = np.linspace(0.0, np.pi, 4 * (self.n + 4 * self.N) + 1)
         for _ in range(40):
             ph, rate = np.empty(theta.size), np.empty(theta.size)
-            for i in range(0, theta.size, _CHUNK):   # bounded memory for long delays
-                z = rho * np.exp(1j * theta[i:i + _CHUNK])
+            for i in range(0, theta.size, _CHUNK):  # bounded memory for long delays
+                z = rho * np.exp(1j * theta[i : i + _CHUNK])
                 tm = self.matrix(z)
                 sign, _ = np.linalg.slogdet(tm)
-                ph[i:i + _CHUNK] = np.angle(sign)
-                dt = np.eye(self.n) + self.N * z[:, None, None] ** (-self.N - 1) * self.e
-                rate[i:i + _CHUNK] = np.abs(
-                    (z * np.trace(np.linalg.solve(tm, dt), axis1=-2, axis2=-1)).real)
+                ph[i : i + _CHUNK] = np.angle(sign)
+                dt = (
+                    np.eye(self.n) + self.N * z[:, None, None] ** (-self.N - 1) * self.e
+                )
+                rate[i : i + _CHUNK] = np.abs(
+                    (z * np.trace(np.linalg.solve(tm, dt), axis1=-2, axis2=-1)).real
+                )
             h = np.diff(theta)
             jump = (np.abs(np.angle(np.exp(1j * np.diff(ph)))) > np.pi / 4) | (
-                np.maximum(rate[1:], rate[:-1]) * h > np.pi / 4)
+                np.maximum(rate[1:], rate[:-1]) * h > np.pi / 4
+            )
             if not jump.any():
                 break
-            theta = np.sort(np.concatenate([theta, 0.5 * (theta[:-1] + theta[1:])[jump]]))
+            theta = np.sort(
+                np.concatenate([theta, 0.5 * (theta[:-1] + theta[1:])[jump]])
+            )
         winding = 2 * (np.unwrap(ph)[-1] - ph[0]) / (2 * np.pi)
         return self.n - self.k - round(winding)
 
 
-_DENSE_LIMIT = 2500   # lifted-matrix size up to which a dense eigensolve is the fallback
+_DENSE_LIMIT = 2500  # lifted-matrix size up to which a dense eigensolve is the fallback
 
 
 def _dense_lifted(p, q, meas, n_delay):
@@ -627,37 +715,55 @@ def _dense_lifted(p, q, meas, n_delay):
     n, m = p.shape[0], meas.shape[0]
     lifted = np.zeros((n + m * n_delay, n + m * n_delay))
     lifted[:n, :n] = p
-    lifted[:n, n + m * (n_delay - 1):] = q
-    lifted[n:n + m, :n] = meas
+    lifted[:n, n + m * (n_delay - 1) :] = q
+    lifted[n : n + m, :n] = meas
     for i in range(1, n_delay):
-        lifted[n + m * i:n + m * (i + 1), n + m * (i - 1):n + m * i] = np.eye(m)
+        lifted[n + m * i : n + m * (i + 1), n + m * (i - 1) : n + m * i] = np.eye(m)
     return lifted
 
 
-def _sampled_roots(arch, operator, environment, delay, time_step, discretisation, n_roots):
+def _sampled_roots(
+    arch, operator, environment, delay, time_step, discretisation, n_roots
+):
     T = float(time_step)
     if not np.isfinite(T) or T <= 0:
-        raise ValueError(f"time_step must be a finite period > 0 s (or None); got {time_step!r}")
+        raise ValueError(
+            f"time_step must be a finite period > 0 s (or None); got {time_step!r}"
+        )
     if discretisation not in _DISCRETISATIONS:
-        raise ValueError(f"discretisation must be one of {_DISCRETISATIONS}; got {discretisation!r}")
+        raise ValueError(
+            f"discretisation must be one of {_DISCRETISATIONS}; got {discretisation!r}"
+        )
     n_delay = round(delay / T)
     if abs(delay - n_delay * T) > 1e-9:
-        raise ValueError(f"delay must be an integer multiple of time_step = {T:g} s; got {delay!r}")
-    a, b, k, m = _split_zero_roots(*characteristic_quasi_polynomial(arch, operator, environment))
+        raise ValueError(
+            f"delay must be an integer multiple of time_step = {T:g} s; got {delay!r}"
+        )
+    a, b, k, m = _split_zero_roots(
+        *characteristic_quasi_polynomial(arch, operator, environment)
+    )
     k += m
     p, q, meas = _lifted_map(arch, operator, environment, T, discretisation)
     e = q @ meas
     if n_delay == 0:
         z = np.linalg.eigvals(p + e).astype(complex)
-        z = np.delete(z, np.argsort(np.abs(z - 1))[:k])   # the integrator modes, z = 1
+        z = np.delete(z, np.argsort(np.abs(z - 1))[:k])  # the integrator modes, z = 1
         s = np.log(z) / T
         order = np.lexsort((-s.imag, -s.real))
-        return ClosedLoopRoots(s[order], int(np.sum(np.abs(z) > 1)), float(s.real.min()),
-                               delay, T, z[order], zero_roots=k)
+        return ClosedLoopRoots(
+            s[order],
+            int(np.sum(np.abs(z) > 1)),
+            float(s.real.min()),
+            delay,
+            T,
+            z[order],
+            zero_roots=k,
+        )
     g = _SampledCharacteristic(p, e, n_delay, T, k)
     # Count right of Re s = σ < 0 (a circle inside the unit circle, clear of z = 1).
-    sigma, count = _abscissa(lambda x: g.count_outside(math.exp(x * T)), -_START / (2 * delay),
-                             n_roots)
+    sigma, count = _abscissa(
+        lambda x: g.count_outside(math.exp(x * T)), -_START / (2 * delay), n_roots
+    )
     # Seeds: the continuous loop of the same blocks with the delay plus the
     # sampling latency (held output + ZOH ≈ 1.5 T), then a polar grid.
     qp = _QuasiPolynomial(a, b, 2 * delay + 1.5 * T)
@@ -666,50 +772,80 @@ def _sampled_roots(arch, operator, environment, delay, time_step, discretisation
     def accept(s):
         return s.real > sigma
 
-    def wrap(s):   # the principal branch, |Im s| ≤ π/T
+    def wrap(s):  # the principal branch, |Im s| ≤ π/T
         return np.log(np.exp(s * T)) / T
 
     scale, edge = 1.0 / T, np.pi / T
-    found = _unique(_refine(g.newton_step, np.concatenate(seeds), accept, wrap=wrap), scale, edge)
+    found = _unique(
+        _refine(g.newton_step, np.concatenate(seeds), accept, wrap=wrap), scale, edge
+    )
     if _n_counted(found, edge) != count:
         # A root z solves z ∈ eig(P + w E) with w = z^{-N}: seed from the
         # eigenvalues on a grid of w (|w| up to ρ^{-N} = e^{-σ Td}, all phases).
-        mags = np.concatenate([[0.0], np.exp(np.linspace(math.log(1e-8), -sigma * delay, 24))])
+        mags = np.concatenate(
+            [[0.0], np.exp(np.linspace(math.log(1e-8), -sigma * delay, 24))]
+        )
         w = (mags[:, None] * np.exp(2j * np.pi * np.arange(64) / 64)[None, :]).ravel()
         z = np.linalg.eigvals(p[None] + w[:, None, None] * e[None])
         with np.errstate(divide="ignore"):
             # keep eigenvalues whose |z^{-N}| is consistent with |w| (a factor e)
             lz = -n_delay * np.log(np.abs(z))
-            consistent = np.where((w == 0)[:, None], lz <= math.log(1e-8),
-                                  np.abs(lz - np.log(np.maximum(np.abs(w), 1e-8))[:, None]) < 1.0)
+            consistent = np.where(
+                (w == 0)[:, None],
+                lz <= math.log(1e-8),
+                np.abs(lz - np.log(np.maximum(np.abs(w), 1e-8))[:, None]) < 1.0,
+            )
         z = z[consistent & (np.abs(z) > math.exp(sigma * T)) & (np.abs(z - 1) > 1e-6)]
         seeds.append(np.log(z) / T)
-        found = _unique(_refine(g.newton_step, np.concatenate(seeds), accept, wrap=wrap), scale, edge)
+        found = _unique(
+            _refine(g.newton_step, np.concatenate(seeds), accept, wrap=wrap),
+            scale,
+            edge,
+        )
     if _n_counted(found, edge) != count:
         if p.shape[0] + meas.shape[0] * n_delay > _DENSE_LIMIT:
             raise RuntimeError(
                 f"found {_n_counted(found, edge)} sampled-data roots right of Re s = {sigma:g} "
-                f"but the argument principle counts {count}")
+                f"but the argument principle counts {count}"
+            )
         # Newton missed a root (e.g. a real negative z, Im s = π/T, where the
         # branches meet): the eigenvalues of the whole lifted matrix, exactly.
         z = np.linalg.eigvals(_dense_lifted(p, q, meas, n_delay)).astype(complex)
-        z = np.delete(z, np.argsort(np.abs(z - 1))[:k])   # the integrator modes, z = 1
+        z = np.delete(z, np.argsort(np.abs(z - 1))[:k])  # the integrator modes, z = 1
         z = z[np.abs(z) > math.exp(sigma * T)]
         if z.size != count:
             raise RuntimeError(
                 f"the lifted map has {z.size} eigenvalues right of Re s = {sigma:g} but the "
-                f"argument principle counts {count}")
+                f"argument principle counts {count}"
+            )
         roots = np.log(z) / T
         order = np.lexsort((-roots.imag, -roots.real))
-        return ClosedLoopRoots(roots[order], int(np.sum(np.abs(z) > 1)), sigma, delay, T,
-                               z[order], zero_roots=k)
+        return ClosedLoopRoots(
+            roots[order],
+            int(np.sum(np.abs(z) > 1)),
+            sigma,
+            delay,
+            T,
+            z[order],
+            zero_roots=k,
+        )
     roots = _with_conjugates(found, edge)
     unstable = int(np.sum(roots.real > 0))
-    return ClosedLoopRoots(roots, unstable, sigma, delay, T, np.exp(roots * T), zero_roots=k)
+    return ClosedLoopRoots(
+        roots, unstable, sigma, delay, T, np.exp(roots * T), zero_roots=k
+    )
 
 
-def closed_loop_roots(architecture, operator, environment, delay, *, time_step=None,
-                      discretisation="bilinear", n_roots=6):
+def closed_loop_roots(
+    architecture,
+    operator,
+    environment,
+    delay,
+    *,
+    time_step=None,
+    discretisation="bilinear",
+    n_roots=6,
+):
     """Rightmost closed-loop roots of architecture + operator + environment at delay ``Td``.
 
     Parameters
@@ -752,11 +888,15 @@ def closed_loop_roots(architecture, operator, environment, delay, *, time_step=N
     td = _check_delay(delay)
     n_roots = _check_n_roots(n_roots)
     if time_step is not None:
-        return _sampled_roots(architecture, operator, environment, td, time_step,
-                              discretisation, n_roots)
-    a, b, k, m = _split_zero_roots(*characteristic_quasi_polynomial(architecture, operator,
-                                                                   environment))
-    roots, unstable, sigma = _continuous_roots(_QuasiPolynomial(a, b, 2 * td), n_roots, m)
+        return _sampled_roots(
+            architecture, operator, environment, td, time_step, discretisation, n_roots
+        )
+    a, b, k, m = _split_zero_roots(
+        *characteristic_quasi_polynomial(architecture, operator, environment)
+    )
+    roots, unstable, sigma = _continuous_roots(
+        _QuasiPolynomial(a, b, 2 * td), n_roots, m
+    )
     return ClosedLoopRoots(roots, unstable, sigma, td, None, zero_roots=k + m)
 
 
@@ -801,33 +941,42 @@ def critical_delay(architecture, operator, environment):
     ``Td = (arg(-b/a) + 2πk)/(2ω)`` with the least ``k`` making it ≥ 0
     (``e^{-2jωTd} = -a/b``).
     """
-    a, b, _, _m = _split_zero_roots(*characteristic_quasi_polynomial(architecture, operator,
-                                                                   environment))
+    a, b, _, _m = _split_zero_roots(
+        *characteristic_quasi_polynomial(architecture, operator, environment)
+    )
     r0 = closed_loop_roots(architecture, operator, environment, 0.0)
     if r0.unstable:
-        return CriticalDelay(0.0, float("nan"), f"the delay-free loop has {r0.unstable} unstable roots")
+        return CriticalDelay(
+            0.0, float("nan"), f"the delay-free loop has {r0.unstable} unstable roots"
+        )
 
     def on_axis(c):
         k = np.arange(c.size - 1, -1, -1)
-        return c * (1j) ** k   # coefficients of c(jω) in ω
+        return c * (1j) ** k  # coefficients of c(jω) in ω
 
     aj, bj = on_axis(a), on_axis(b)
     diff = np.polysub(np.polymul(aj, np.conj(aj)), np.polymul(bj, np.conj(bj))).real
     diff = np.trim_zeros(diff, "f")
     if diff.size < 2:
-        return CriticalDelay(float("inf"), float("nan"), "|a(jω)| ≠ |b(jω)| for every ω > 0")
+        return CriticalDelay(
+            float("inf"), float("nan"), "|a(jω)| ≠ |b(jω)| for every ω > 0"
+        )
     cand = np.roots(diff)
     cand = cand[(np.abs(cand.imag) <= 1e-9 * np.abs(cand)) & (cand.real > 0)].real
     best = (float("inf"), float("nan"))
     for w in np.unique(cand):
         ratio = -np.polyval(a, 1j * w) / np.polyval(b, 1j * w)
-        theta = -np.angle(ratio)   # 2 ω Td ≡ -arg(-a/b) (mod 2π)
+        theta = -np.angle(ratio)  # 2 ω Td ≡ -arg(-a/b) (mod 2π)
         td = (theta % (2 * np.pi)) / (2 * w)
         if td < best[0]:
             best = (float(td), float(w))
     if not np.isfinite(best[0]):
-        return CriticalDelay(float("inf"), float("nan"), "|a(jω)| ≠ |b(jω)| for every ω > 0")
-    return CriticalDelay(best[0], best[1], "first crossing of the imaginary axis as Td grows")
+        return CriticalDelay(
+            float("inf"), float("nan"), "|a(jω)| ≠ |b(jω)| for every ω > 0"
+        )
+    return CriticalDelay(
+        best[0], best[1], "first crossing of the imaginary axis as Td grows"
+    )
 
 
 def dominant_mode(t, signals, *, order=8):
@@ -854,12 +1003,16 @@ def dominant_mode(t, signals, *, order=8):
     t = np.asarray(t, float)
     y = np.atleast_2d(np.asarray(signals, float))
     if t.ndim != 1 or t.size < 4 * order or y.shape[1] != t.size:
-        raise ValueError(f"t must be 1-D with ≥ 4·order samples matching signals; got {t.shape}, {y.shape}")
+        raise ValueError(
+            f"t must be 1-D with ≥ 4·order samples matching signals; got {t.shape}, {y.shape}"
+        )
     dt = float(np.mean(np.diff(t)))
     if not np.allclose(np.diff(t), dt, rtol=1e-6, atol=0):
         raise ValueError("t must be uniformly sampled")
     y = y / np.max(np.abs(y), axis=1, keepdims=True)
-    rows = [np.column_stack([yi[k:yi.size - order + k] for k in range(order)]) for yi in y]
+    rows = [
+        np.column_stack([yi[k : yi.size - order + k] for k in range(order)]) for yi in y
+    ]
     lhs = np.vstack(rows)
     rhs = np.concatenate([yi[order:] for yi in y])
     coef, *_ = np.linalg.lstsq(lhs, rhs, rcond=None)

@@ -86,8 +86,9 @@ class TransferFunction:
         if not isinstance(other, TransferFunction):
             return NotImplemented
         a, b = self.den[0], other.den[0]
-        return (np.array_equal(self.num / a, other.num / b)
-                and np.array_equal(self.den / a, other.den / b))
+        return np.array_equal(self.num / a, other.num / b) and np.array_equal(
+            self.den / a, other.den / b
+        )
 
     __hash__ = None
 
@@ -150,7 +151,9 @@ class TransferFunction:
         o = self._lift(other)
         if o is NotImplemented:
             return o
-        return TransferFunction(np.polymul(self.num, o.num), np.polymul(self.den, o.den))
+        return TransferFunction(
+            np.polymul(self.num, o.num), np.polymul(self.den, o.den)
+        )
 
     __rmul__ = __mul__
 
@@ -160,7 +163,9 @@ class TransferFunction:
             return o
         if not np.any(o.num):
             raise ZeroDivisionError("division by the zero transfer function")
-        return TransferFunction(np.polymul(self.num, o.den), np.polymul(self.den, o.num))
+        return TransferFunction(
+            np.polymul(self.num, o.den), np.polymul(self.den, o.num)
+        )
 
     def poles(self):
         """Roots of ``den`` (rad/s), as :func:`numpy.roots`."""
@@ -184,10 +189,16 @@ class TransferFunction:
         """From a SISO continuous-time python-control ``TransferFunction`` (``sys.dt`` 0)."""
         import control
 
-        if not isinstance(sys, control.TransferFunction) or sys.ninputs != 1 or sys.noutputs != 1:
+        if (
+            not isinstance(sys, control.TransferFunction)
+            or sys.ninputs != 1
+            or sys.noutputs != 1
+        ):
             raise TypeError(f"sys must be a SISO control.TransferFunction; got {sys!r}")
         if sys.dt not in (0, None):
-            raise ValueError(f"sys must be continuous-time (dt = 0); got dt = {sys.dt!r}")
+            raise ValueError(
+                f"sys must be continuous-time (dt = 0); got dt = {sys.dt!r}"
+            )
         return cls(np.asarray(sys.num[0][0], float), np.asarray(sys.den[0][0], float))
 
     def __repr__(self):
@@ -203,7 +214,9 @@ def as_transfer_function(name, value):
         return value
     if isinstance(value, numbers.Real) and np.isfinite(value):
         return TransferFunction.constant(float(value))
-    raise TypeError(f"{name} must be a TransferFunction or a finite number; got {value!r}")
+    raise TypeError(
+        f"{name} must be a TransferFunction or a finite number; got {value!r}"
+    )
 
 
 _ZERO = TransferFunction.constant(0.0)
@@ -270,13 +283,16 @@ class FourChannel:
         if not isinstance(other, FourChannel):
             return NotImplemented
         return self.delay == other.delay and all(
-            getattr(self, k) == getattr(other, k) for k in BLOCKS)
+            getattr(self, k) == getattr(other, k) for k in BLOCKS
+        )
 
     def __repr__(self):
         """Name, delay and the non-zero blocks (the blocks themselves are the fields)."""
         nonzero = [k for k in BLOCKS if np.any(getattr(getattr(self, k), "num", 1.0))]
-        return (f"<FourChannel {self.name!r}: delay {self.delay!r} s, "
-                f"non-zero blocks {' '.join(nonzero) or 'none'}>")
+        return (
+            f"<FourChannel {self.name!r}: delay {self.delay!r} s, "
+            f"non-zero blocks {' '.join(nonzero) or 'none'}>"
+        )
 
     def with_delay(self, delay):
         """Copy with another one-way delay ``Td`` (s)."""
@@ -315,7 +331,9 @@ def four_channel_network(omega, arch, wave_impedance=1.0):
     e = np.exp(-s * td)
     den = c61 * zcs - c3 * c4 * e**2
     if np.any(den == 0):
-        raise ValueError("the hybrid matrix does not exist: C61 Zcs - C3 C4 e^{-2sTd} = 0")
+        raise ValueError(
+            "the hybrid matrix does not exist: C61 Zcs - C3 C4 e^{-2sTd} = 0"
+        )
     h = np.empty((w.size, 2, 2), dtype=complex)
     h[:, 0, 0] = zcm * zcs + c1 * c4 * e**2
     h[:, 0, 1] = e * (c2 * zcs - c4 * c51)
@@ -325,7 +343,9 @@ def four_channel_network(omega, arch, wave_impedance=1.0):
     return TwoPort.from_hybrid(w, h, wave_impedance)
 
 
-def transparency_optimized(zm, zs, cm, cs, *, acceleration=True, c5=0.0, c6=0.0, delay=0.0):
+def transparency_optimized(
+    zm, zs, cm, cs, *, acceleration=True, c5=0.0, c6=0.0, delay=0.0
+):
     """Transparency-optimised control (TOC), eq. (2.25) / §3.7.1.
 
     With acceleration: ``C1 = Zs + Cs``, ``C4 = -(Zm + Cm)``; without (Lawrence's
@@ -349,12 +369,25 @@ def transparency_optimized(zm, zs, cm, cs, *, acceleration=True, c5=0.0, c6=0.0,
     -------
     FourChannel
     """
-    zm, zs, cm, cs = (as_transfer_function(n, v) for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs)))
+    zm, zs, cm, cs = (
+        as_transfer_function(n, v)
+        for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs))
+    )
     c5, c6 = as_transfer_function("c5", c5), as_transfer_function("c6", c6)
     c1 = zs + cs if acceleration else cs
     c4 = -(zm + cm) if acceleration else -cm
     return FourChannel(
-        zm, zs, cm, cs, c1=c1, c2=1 + c6, c3=1 + c5, c4=c4, c5=c5, c6=c6, delay=delay,
+        zm,
+        zs,
+        cm,
+        cs,
+        c1=c1,
+        c2=1 + c6,
+        c3=1 + c5,
+        c4=c4,
+        c5=c5,
+        c6=c6,
+        delay=delay,
         name="TOC" if acceleration else "TOC without acceleration",
     )
 
@@ -386,11 +419,24 @@ def delay_robust_toc(zm, zs, cm, cs, *, delay=0.0):
     ``C6 = Zcm - 1``; gives ``Γin = Γe e^{-2 s Td}`` (eq. (5.17)). Parameters
     ``zm, zs, cm, cs, delay`` as in :func:`transparency_optimized`.
     """
-    zm, zs, cm, cs = (as_transfer_function(n, v) for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs)))
+    zm, zs, cm, cs = (
+        as_transfer_function(n, v)
+        for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs))
+    )
     zcm, zcs = zm + cm, zs + cs
     return FourChannel(
-        zm, zs, cm, cs, c1=zcs, c2=zcm, c3=zcs, c4=-zcm, c5=zcs - 1, c6=zcm - 1,
-        delay=delay, name="delay-robust TOC",
+        zm,
+        zs,
+        cm,
+        cs,
+        c1=zcs,
+        c2=zcm,
+        c3=zcs,
+        c4=-zcm,
+        c5=zcs - 1,
+        c6=zcm - 1,
+        delay=delay,
+        name="delay-robust TOC",
     )
 
 
@@ -400,8 +446,21 @@ def delay_robust_toc_nonideal(zm, zs, cm, cs, *, delay=0.0):
     ``C1 = C3 = C51 = Cs``, ``C2 = -C4 = C61 = Cm``. Parameters
     ``zm, zs, cm, cs, delay`` as in :func:`transparency_optimized`.
     """
-    zm, zs, cm, cs = (as_transfer_function(n, v) for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs)))
+    zm, zs, cm, cs = (
+        as_transfer_function(n, v)
+        for n, v in (("zm", zm), ("zs", zs), ("cm", cm), ("cs", cs))
+    )
     return FourChannel(
-        zm, zs, cm, cs, c1=cs, c2=cm, c3=cs, c4=-cm, c5=cs - 1, c6=cm - 1,
-        delay=delay, name="delay-robust TOC (non-ideal, (5.23))",
+        zm,
+        zs,
+        cm,
+        cs,
+        c1=cs,
+        c2=cm,
+        c3=cs,
+        c4=-cm,
+        c5=cs - 1,
+        c6=cm - 1,
+        delay=delay,
+        name="delay-robust TOC (non-ideal, (5.23))",
     )

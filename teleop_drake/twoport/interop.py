@@ -30,9 +30,10 @@ __all__ = [
 def _import(name):
     try:
         return __import__(name)
-    except ImportError as err:   # pragma: no cover - the extra is installed in CI
+    except ImportError as err:  # pragma: no cover - the extra is installed in CI
         raise ImportError(
-            f"{name} is needed for this conversion: pip install 'teleop-drake[interop]'") from err
+            f"{name} is needed for this conversion: pip install 'teleop-drake[interop]'"
+        ) from err
 
 
 def to_frd(tp):
@@ -52,8 +53,9 @@ def to_frd(tp):
     control = _import("control")
     if not isinstance(tp, TwoPort):
         raise TypeError(f"tp must be a TwoPort; got {type(tp).__name__}")
-    return control.FrequencyResponseData(np.moveaxis(tp.h, 0, -1), tp.omega,
-                                         inputs=["Vh", "Fe"], outputs=["Fh", "-Ve"])
+    return control.FrequencyResponseData(
+        np.moveaxis(tp.h, 0, -1), tp.omega, inputs=["Vh", "Fe"], outputs=["Fh", "-Ve"]
+    )
 
 
 def from_frd(frd, wave_impedance=1.0):
@@ -72,11 +74,17 @@ def from_frd(frd, wave_impedance=1.0):
     """
     control = _import("control")
     if not isinstance(frd, control.FrequencyResponseData):
-        raise TypeError(f"frd must be a control.FrequencyResponseData; got {type(frd).__name__}")
+        raise TypeError(
+            f"frd must be a control.FrequencyResponseData; got {type(frd).__name__}"
+        )
     data = np.asarray(frd.frdata)
     if data.shape[:2] != (2, 2):
-        raise ValueError(f"frd must have 2 inputs and 2 outputs (a hybrid matrix); got {data.shape[:2]}")
-    return TwoPort.from_hybrid(np.asarray(frd.omega, float), np.moveaxis(data, -1, 0), wave_impedance)
+        raise ValueError(
+            f"frd must have 2 inputs and 2 outputs (a hybrid matrix); got {data.shape[:2]}"
+        )
+    return TwoPort.from_hybrid(
+        np.asarray(frd.omega, float), np.moveaxis(data, -1, 0), wave_impedance
+    )
 
 
 def to_network(tp, name=None):
@@ -121,9 +129,13 @@ def from_network(network):
         raise ValueError(f"network must have 2 ports; got {network.nports}")
     z0 = np.asarray(network.z0)
     if np.any(z0.imag != 0) or np.ptp(z0.real) > 1e-12 * np.max(np.abs(z0.real)):
-        raise ValueError("network.z0 must be one real reference impedance (the wave impedance b)")
+        raise ValueError(
+            "network.z0 must be one real reference impedance (the wave impedance b)"
+        )
     b = check_wave_impedance(float(z0.real.flat[0]))
-    return TwoPort.from_scattering(2 * np.pi * np.asarray(network.f, float), network.s, b)
+    return TwoPort.from_scattering(
+        2 * np.pi * np.asarray(network.f, float), network.s, b
+    )
 
 
 def write_touchstone(tp, path):
@@ -144,8 +156,9 @@ def write_touchstone(tp, path):
 
     path = Path(path)
     stem = path.name[:-4] if path.suffix.lower() == ".s2p" else path.name
-    to_network(tp, name=stem).write_touchstone(filename=stem, dir=str(path.parent or "."),
-                                              form="ri", r_ref=tp.wave_impedance)
+    to_network(tp, name=stem).write_touchstone(
+        filename=stem, dir=str(path.parent or "."), form="ri", r_ref=tp.wave_impedance
+    )
     return path.parent / f"{stem}.s2p"
 
 

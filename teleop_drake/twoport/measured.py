@@ -79,26 +79,37 @@ def load_measured(path):
     meta, body = _parse_header(path.read_text(encoding="utf-8").splitlines(), path)
     parameter = meta["parameter"].lower()
     if parameter not in _PARAMETERS:
-        raise ValueError(f"{path}: parameter must be one of {_PARAMETERS}; got {meta['parameter']!r}")
+        raise ValueError(
+            f"{path}: parameter must be one of {_PARAMETERS}; got {meta['parameter']!r}"
+        )
     try:
         b = check_wave_impedance(float(meta["wave_impedance"]))
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
     number, header = body[0]
     columns = [c.strip().lower() for c in header.split(",")]
-    if len(columns) != 9 or columns[0] not in _FREQUENCY or tuple(columns[1:]) != _ENTRIES:
+    if (
+        len(columns) != 9
+        or columns[0] not in _FREQUENCY
+        or tuple(columns[1:]) != _ENTRIES
+    ):
         raise ValueError(
             f"{path}:{number}: the column header must be 'omega' (rad/s) or 'frequency' (Hz) "
-            f"followed by {','.join(_ENTRIES)}; got {header!r}")
+            f"followed by {','.join(_ENTRIES)}; got {header!r}"
+        )
     rows = []
     for number, text in body[1:]:
         fields = text.split(",")
         if len(fields) != 9:
-            raise ValueError(f"{path}:{number}: expected 9 comma-separated fields; got {len(fields)}")
+            raise ValueError(
+                f"{path}:{number}: expected 9 comma-separated fields; got {len(fields)}"
+            )
         try:
             values = [float(f) for f in fields]
         except ValueError:
-            raise ValueError(f"{path}:{number}: non-numeric field in {text!r}") from None
+            raise ValueError(
+                f"{path}:{number}: non-numeric field in {text!r}"
+            ) from None
         if not all(math.isfinite(v) for v in values):
             raise ValueError(f"{path}:{number}: NaN or infinite field in {text!r}")
         rows.append(values)
@@ -109,7 +120,11 @@ def load_measured(path):
     if np.any(omega <= 0) or np.any(np.diff(omega) <= 0):
         raise ValueError(f"{path}: frequencies must be > 0 and strictly increasing")
     m = (data[:, 1::2] + 1j * data[:, 2::2]).reshape(-1, 2, 2)
-    build = {"h": TwoPort.from_hybrid, "z": TwoPort.from_impedance, "s": TwoPort.from_scattering}
+    build = {
+        "h": TwoPort.from_hybrid,
+        "z": TwoPort.from_impedance,
+        "s": TwoPort.from_scattering,
+    }
     return build[parameter](omega, m, b)
 
 
@@ -135,8 +150,12 @@ def write_measured_csv(tp, path, parameter="h", provenance=""):
     if "\n" in provenance:
         raise ValueError("provenance must be a single line")
     m = {"h": tp.h, "z": tp.z if parameter == "z" else None, "s": tp.s}[parameter]
-    lines = [f"# parameter: {parameter}", f"# wave_impedance: {tp.wave_impedance!r}",
-             f"# provenance: {provenance}", "omega," + ",".join(_ENTRIES)]
+    lines = [
+        f"# parameter: {parameter}",
+        f"# wave_impedance: {tp.wave_impedance!r}",
+        f"# provenance: {provenance}",
+        "omega," + ",".join(_ENTRIES),
+    ]
     flat = m.reshape(-1, 4)
     for w, row in zip(tp.omega, flat, strict=True):
         parts = [repr(float(w))]

@@ -64,7 +64,9 @@ def check_omega(omega):
     """Validate a frequency grid: non-empty 1-D, finite, > 0 rad/s; returns a float array."""
     w = np.atleast_1d(np.asarray(omega, dtype=float))
     if w.ndim != 1 or w.size == 0:
-        raise ValueError(f"omega must be a non-empty 1-D array (rad/s); got shape {np.shape(omega)}")
+        raise ValueError(
+            f"omega must be a non-empty 1-D array (rad/s); got shape {np.shape(omega)}"
+        )
     bad = ~(np.isfinite(w) & (w > 0.0))
     if np.any(bad):
         # Report the first offending value: np.nanmin would warn (and, with
@@ -87,9 +89,13 @@ def check_operator_damping(damping):
     """Validate operator damping ``P``: finite, ≥ 0 N·s/m, scalar or 1-D; returns an array."""
     p = np.asarray(damping, dtype=float)
     if p.ndim > 1:
-        raise ValueError(f"operator damping must be a scalar or a 1-D array of values; got shape {p.shape}")
+        raise ValueError(
+            f"operator damping must be a scalar or a 1-D array of values; got shape {p.shape}"
+        )
     if not np.all(np.isfinite(p)) or np.any(p < 0):
-        raise ValueError(f"operator damping must be finite and ≥ 0 N·s/m; got {damping!r}")
+        raise ValueError(
+            f"operator damping must be finite and ≥ 0 N·s/m; got {damping!r}"
+        )
     return p
 
 
@@ -101,7 +107,9 @@ def _solve_right(a, m):
     """Return ``a @ inv(m)`` for stacks of 2×2 matrices, raising if singular."""
     det = m[..., 0, 0] * m[..., 1, 1] - m[..., 0, 1] * m[..., 1, 0]
     if np.any(det == 0):
-        raise ValueError("representation does not exist: singular matrix at some frequency")
+        raise ValueError(
+            "representation does not exist: singular matrix at some frequency"
+        )
     inv = np.empty_like(m)
     inv[..., 0, 0] = m[..., 1, 1]
     inv[..., 1, 1] = m[..., 0, 0]
@@ -273,7 +281,9 @@ class TwoPort:
         """
         p = check_operator_damping(damping)
         if p.ndim:
-            raise ValueError(f"operator damping must be a scalar here; got shape {p.shape}")
+            raise ValueError(
+                f"operator damping must be a scalar here; got shape {p.shape}"
+            )
         hp = self.h.copy()
         hp[:, 0, 0] += float(p)
         return TwoPort(self.omega, hp, self.wave_impedance)

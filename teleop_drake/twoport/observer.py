@@ -98,7 +98,8 @@ def _finite(name, value, unit, *, minimum=None):
         v = float(value)
     except (TypeError, ValueError):
         raise ValueError(
-            f"{name} must be a real number ({unit}); got {value!r}") from None
+            f"{name} must be a real number ({unit}); got {value!r}"
+        ) from None
     if not np.isfinite(v) or (minimum is not None and v < minimum):
         bound = "" if minimum is None else f" and ≥ {minimum:g}"
         raise ValueError(f"{name} must be finite{bound} ({unit}); got {value!r}")
@@ -139,8 +140,10 @@ def sampled_network_delay(delay, time_step):
 def _check_gains(gains, n):
     g = np.asarray(gains, dtype=float)
     if g.shape != (n,):
-        raise ValueError(f"gains must be a 1-D array with one gain per network ({n}); "
-                         f"got shape {g.shape}")
+        raise ValueError(
+            f"gains must be a 1-D array with one gain per network ({n}); "
+            f"got shape {g.shape}"
+        )
     if not np.all(np.isfinite(g)) or np.any(np.diff(g) <= 0):
         raise ValueError(f"gains must be finite and strictly increasing; got {g}")
     return g
@@ -191,28 +194,41 @@ class BiasMarginEvaluator:
         nets = [networks] if isinstance(networks, TwoPort) else list(networks)
         if not nets or not all(isinstance(tp, TwoPort) for tp in nets):
             raise TypeError(
-                "networks must be a TwoPort or a non-empty sequence of TwoPorts")
+                "networks must be a TwoPort or a non-empty sequence of TwoPorts"
+            )
         first = nets[0]
         for i, tp in enumerate(nets[1:], start=1):
             if tp.omega.shape != first.omega.shape or np.any(tp.omega != first.omega):
                 raise ValueError(
-                    f"networks must share one frequency grid: network {i} differs")
+                    f"networks must share one frequency grid: network {i} differs"
+                )
             if tp.wave_impedance != first.wave_impedance:
                 raise ValueError(
                     f"networks must share one wave impedance: network {i} has "
                     f"{tp.wave_impedance:g} N·s/m, network 0 "
-                    f"{first.wave_impedance:g} N·s/m")
-        self._gains = (np.arange(len(nets), dtype=float) if gains is None
-                       else _check_gains(gains, len(nets)))
+                    f"{first.wave_impedance:g} N·s/m"
+                )
+        self._gains = (
+            np.arange(len(nets), dtype=float)
+            if gains is None
+            else _check_gains(gains, len(nets))
+        )
         self._omega = first.omega.copy()
         self._b = first.wave_impedance
-        ce, de, k12 = (np.stack(v, axis=1) for v in zip(
-            *(circle_coefficients(tp, "environment")[:3] for tp in nets)))
+        ce, de, k12 = (
+            np.stack(v, axis=1)
+            for v in zip(
+                *(circle_coefficients(tp, "environment")[:3] for tp in nets),
+                strict=False,
+            )
+        )
         bad = np.argwhere(de == 0)
         if bad.size:
             f, g = bad[0]
-            raise ValueError(f"γe is undefined where De = 0 (the stability circle is a "
-                             f"line): network {g} at ω = {self._omega[f]:g} rad/s")
+            raise ValueError(
+                f"γe is undefined where De = 0 (the stability circle is a "
+                f"line): network {g} at ω = {self._omega[f]:g} rad/s"
+            )
         slope_c, slope_d = [], []
         for tp in nets:
             s11, _, _, s22, delta = s_parts(tp.s)
@@ -222,7 +238,7 @@ class BiasMarginEvaluator:
         self._slope_c = np.stack(slope_c, axis=1)
         self._slope_d = np.stack(slope_d, axis=1)
         self._released = Circles(np.conj(ce) / de, k12 / np.abs(de), de)
-        self._last_circles = None   # (P, circles) of the last P > 0 asked for
+        self._last_circles = None  # (P, circles) of the last P > 0 asked for
 
     @classmethod
     def from_gain_family(cls, make_network, gains):
@@ -243,7 +259,8 @@ class BiasMarginEvaluator:
         g = np.asarray(gains, dtype=float)
         if g.ndim != 1 or g.size == 0:
             raise ValueError(
-                f"gains must be a non-empty 1-D array; got shape {g.shape}")
+                f"gains must be a non-empty 1-D array; got shape {g.shape}"
+            )
         return cls([make_network(float(v)) for v in g], g)
 
     @property
@@ -275,11 +292,12 @@ class BiasMarginEvaluator:
         p = check_operator_damping(operator_damping)
         if p.ndim:
             raise ValueError(
-                f"operator_damping must be a scalar (N·s/m); got shape {p.shape}")
+                f"operator_damping must be a scalar (N·s/m); got shape {p.shape}"
+            )
         if p == 0:
             return self._released
         if self._last_circles is not None and self._last_circles[0] == float(p):
-            return self._last_circles[1]   # the observer asks at one P every update
+            return self._last_circles[1]  # the observer asks at one P every update
         key, p = float(p), float(p) / self._b
         c = self._ce + p * self._slope_c
         d = self._de + p * self._slope_d
@@ -288,7 +306,8 @@ class BiasMarginEvaluator:
             f, g = bad[0]
             raise ValueError(
                 f"γe is undefined where Dhe = 0 (the OA-ES circle is a line): "
-                f"gain index {g} at ω = {self._omega[f]:g} rad/s")
+                f"gain index {g} at ω = {self._omega[f]:g} rad/s"
+            )
         self._last_circles = (key, Circles(np.conj(c) / d, self._k12 / np.abs(d), d))
         return self._last_circles[1]
 
@@ -316,8 +335,13 @@ class BiasMarginEvaluator:
         circ = self._circles(operator_damping)
         b = self._b
         r_lo, r_hi, x_lo, x_hi = box.rectangle(self._omega)
-        return region_gamma(circ, r_lo / b, r_hi / b, (x_lo / b)[:, np.newaxis],
-                             (x_hi / b)[:, np.newaxis])
+        return region_gamma(
+            circ,
+            r_lo / b,
+            r_hi / b,
+            (x_lo / b)[:, np.newaxis],
+            (x_hi / b)[:, np.newaxis],
+        )
 
     def margin(self, box, operator_damping=0.0):
         """BIAS margin ``min_ω γe(ω)`` of ``box`` at every candidate gain.
@@ -338,8 +362,9 @@ class BiasMarginEvaluator:
         return self.gamma(box, operator_damping).min(axis=0)
 
 
-def box_from_estimate(stiffness, damping, stiffness_sigma, damping_sigma, n_sigma,
-                      mass=(0.0, 0.0)):
+def box_from_estimate(
+    stiffness, damping, stiffness_sigma, damping_sigma, n_sigma, mass=(0.0, 0.0)
+):
     """Kelvin–Voigt impedance box ``estimate ± n_sigma σ``, clipped at 0 (eq. (7.16)).
 
     Parameters
@@ -407,11 +432,16 @@ def kv_from_hunt_crossley(stiffness, damping, exponent, penetration, velocity):
         Local stiffness (N/m) and damping (N·s/m), broadcast to a common
         shape. ``K < 0`` when the contact unloads fast (``v < -Kc/Bc``).
     """
-    kc, bc, n, delta, v = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (
-        stiffness, damping, exponent, penetration, velocity)))
+    kc, bc, n, delta, v = np.broadcast_arrays(
+        *(
+            np.asarray(a, dtype=float)
+            for a in (stiffness, damping, exponent, penetration, velocity)
+        )
+    )
     if not all(np.all(np.isfinite(a)) for a in (kc, bc, n, delta, v)):
         raise ValueError(
-            "stiffness, damping, exponent, penetration and velocity must be finite")
+            "stiffness, damping, exponent, penetration and velocity must be finite"
+        )
     if np.any(n <= 0):
         raise ValueError(f"exponent must be > 0 (dimensionless); got {exponent!r}")
     contact = delta > 0
@@ -421,9 +451,18 @@ def kv_from_hunt_crossley(stiffness, damping, exponent, penetration, velocity):
     return k, b
 
 
-def box_from_hunt_crossley(stiffness, damping, exponent, penetration, velocity,
-                           stiffness_sigma, damping_sigma, exponent_sigma, n_sigma,
-                           mass=(0.0, 0.0)):
+def box_from_hunt_crossley(
+    stiffness,
+    damping,
+    exponent,
+    penetration,
+    velocity,
+    stiffness_sigma,
+    damping_sigma,
+    exponent_sigma,
+    n_sigma,
+    mass=(0.0, 0.0),
+):
     """Impedance box of the linearised Hunt–Crossley law over a parameter box.
 
     The parameters range over ``Kc ± nσ``, ``Bc ± nσ``, ``n ± nσ`` (each
@@ -474,14 +513,20 @@ def box_from_hunt_crossley(stiffness, damping, exponent, penetration, velocity,
     delta = _finite("penetration", penetration, "m")
     v = _finite("velocity", velocity, "m/s")
     spread = _finite("n_sigma", n_sigma, "standard deviations", minimum=0.0)
-    half = [spread * _finite(name, s, unit, minimum=0.0) for name, s, unit in (
-        ("stiffness_sigma", stiffness_sigma, "N/m^n"),
-        ("damping_sigma", damping_sigma, "N·s/m^(n+1)"),
-        ("exponent_sigma", exponent_sigma, "dimensionless"))]
+    half = [
+        spread * _finite(name, s, unit, minimum=0.0)
+        for name, s, unit in (
+            ("stiffness_sigma", stiffness_sigma, "N/m^n"),
+            ("damping_sigma", damping_sigma, "N·s/m^(n+1)"),
+            ("exponent_sigma", exponent_sigma, "dimensionless"),
+        )
+    ]
     if delta <= 0:
         return ImpedanceBox(mass=mass)
     (kc_lo, kc_hi), (bc_lo, bc_hi), (n_lo, n_hi) = (
-        (max(c - h, 0.0), max(c + h, 0.0)) for c, h in zip((kc, bc, n), half, strict=True))
+        (max(c - h, 0.0), max(c + h, 0.0))
+        for c, h in zip((kc, bc, n), half, strict=True)
+    )
     h_lo = kc_lo + min(bc_lo * v, bc_hi * v)
     h_hi = kc_hi + max(bc_lo * v, bc_hi * v)
     ends = [n_lo, n_hi]
@@ -546,19 +591,22 @@ class GainSchedule:
         g = np.asarray(gains, dtype=float)
         if g.ndim != 1 or g.size == 0:
             raise ValueError(
-                f"gains must be a non-empty 1-D array; got shape {g.shape}")
+                f"gains must be a non-empty 1-D array; got shape {g.shape}"
+            )
         self._gains = _check_gains(g, g.size)
         self._threshold = _finite("threshold", threshold, "margin units")
-        self._hysteresis = _finite("hysteresis", hysteresis, "margin units",
-                                   minimum=0.0)
+        self._hysteresis = _finite(
+            "hysteresis", hysteresis, "margin units", minimum=0.0
+        )
         rate = float(max_rate) if isinstance(max_rate, numbers.Real) else np.nan
         if not rate > 0:
-            raise ValueError(f"max_rate must be > 0 (gain units/s; inf for no limit); "
-                             f"got {max_rate!r}")
+            raise ValueError(
+                f"max_rate must be > 0 (gain units/s; inf for no limit); "
+                f"got {max_rate!r}"
+            )
         time_step = _finite("time_step", time_step, "s")
         if time_step <= 0:
-            raise ValueError(
-                f"time_step must be finite and > 0 (s); got {time_step!r}")
+            raise ValueError(f"time_step must be finite and > 0 (s); got {time_step!r}")
         self._max_step = rate * time_step
 
     @property
@@ -576,14 +624,17 @@ class GainSchedule:
         lo, hi = self._gains[0], self._gains[-1]
         if not lo <= g <= hi:
             raise ValueError(
-                f"gain must lie in the candidate range [{lo:g}, {hi:g}]; got {g!r}")
+                f"gain must lie in the candidate range [{lo:g}, {hi:g}]; got {g!r}"
+            )
         return g
 
     def _check_margins(self, margins):
         m = np.asarray(margins, dtype=float)
         if m.shape != self._gains.shape:
-            raise ValueError(f"margins must have shape ({self._gains.size},), one per "
-                             f"candidate gain; got {m.shape}")
+            raise ValueError(
+                f"margins must have shape ({self._gains.size},), one per "
+                f"candidate gain; got {m.shape}"
+            )
         if np.any(np.isnan(m)):
             raise ValueError("margins must not be NaN")
         return m
@@ -657,7 +708,8 @@ class GainSchedule:
         seq = np.asarray(margins, dtype=float)
         if seq.ndim != 2:
             raise ValueError(
-                f"margins must have shape (n_steps, n_gain); got {seq.shape}")
+                f"margins must have shape (n_steps, n_gain); got {seq.shape}"
+            )
         out = np.empty(seq.shape[0])
         g = self._check_gain(initial_gain)
         for k, m in enumerate(seq):

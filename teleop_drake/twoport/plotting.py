@@ -33,8 +33,8 @@ __all__ = [
     "smith_chart",
 ]
 
-_N_THETA = 361          # points per drawn circle in 2-D views (1° steps)
-_GRID_COLOR = "0.8"     # light grey of the Smith-chart grid
+_N_THETA = 361  # points per drawn circle in 2-D views (1° steps)
+_GRID_COLOR = "0.8"  # light grey of the Smith-chart grid
 _HALVES = {None: (0.0, 2 * np.pi), "upper": (0.0, np.pi), "lower": (-np.pi, 0.0)}
 
 
@@ -123,8 +123,12 @@ def _label_reflection_plane(ax, port="e"):
     ax.set_ylabel(f"Im(Γ{port})")
 
 
-def smith_chart(ax, resistances=(0, 0.25, 0.5, 1, 2), reactances=(0.25, 0.5, 1, 2),
-                wave_impedance=1.0):
+def smith_chart(
+    ax,
+    resistances=(0, 0.25, 0.5, 1, 2),
+    reactances=(0.25, 0.5, 1, 2),
+    wave_impedance=1.0,
+):
     """Draw the Smith-chart grid of the Γe plane, thesis fig. 3.7.
 
     Constant-resistance circles ``Re Ze = R`` (eq. (3.13): centre
@@ -150,8 +154,9 @@ def smith_chart(ax, resistances=(0, 0.25, 0.5, 1, 2), reactances=(0.25, 0.5, 1, 
     theta = np.linspace(0.0, 2 * np.pi, _N_THETA)
     grid = {"color": _GRID_COLOR, "linewidth": 0.6, "linestyle": "-"}
     unit = _circle(0.0, 1.0, theta)
-    (unit_line,) = ax.plot(unit.real, unit.imag, color=_GRID_COLOR, linewidth=1.0,
-                           linestyle="-")
+    (unit_line,) = ax.plot(
+        unit.real, unit.imag, color=_GRID_COLOR, linewidth=1.0, linestyle="-"
+    )
     (axis_line,) = ax.plot([-1.0, 1.0], [0.0, 0.0], **grid)
     resistance = []
     for r in resistances:
@@ -175,8 +180,15 @@ def smith_chart(ax, resistances=(0, 0.25, 0.5, 1, 2), reactances=(0.25, 0.5, 1, 
     return SmithChartArtists(unit_line, axis_line, resistance, reactance)
 
 
-def plot_stability_circles(ax, tp, every=1, side="environment", operator_damping=0.0,
-                           cmap="viridis", label_frequency=True):
+def plot_stability_circles(
+    ax,
+    tp,
+    every=1,
+    side="environment",
+    operator_damping=0.0,
+    cmap="viridis",
+    label_frequency=True,
+):
     """Draw stability circles in top view, coloured by ω (figs 3.5, 3.11(a), 3.13(a)).
 
     One circle ``|Γin| = 1`` (eqs. (3.3)–(3.7)) per ``every``-th frequency of
@@ -213,8 +225,12 @@ def plot_stability_circles(ax, tp, every=1, side="environment", operator_damping
     omega, centre, radius = _finite_circles(tp, every, side, operator_damping)
     theta = np.linspace(0.0, 2 * np.pi, _N_THETA)
     pts = _circle(centre[:, np.newaxis], radius[:, np.newaxis], theta)
-    circles = LineCollection(np.stack([pts.real, pts.imag], axis=-1), cmap=cmap,
-                             norm=LogNorm(), linewidths=0.8)
+    circles = LineCollection(
+        np.stack([pts.real, pts.imag], axis=-1),
+        cmap=cmap,
+        norm=LogNorm(),
+        linewidths=0.8,
+    )
     circles.set_array(omega)
     circles.autoscale_None()
     ax.add_collection(circles)
@@ -227,10 +243,16 @@ def plot_stability_circles(ax, tp, every=1, side="environment", operator_damping
             corners.append((high, 0.98, "right", 0.25 * np.pi))
         for i, corner, ha, angle in corners:
             tip = centre[i] + radius[i] * np.exp(1j * angle)
-            ax.annotate(f"ω = {format_number(omega[i])} rad/s", (tip.real, tip.imag),
-                        xytext=(corner, 0.98), textcoords="axes fraction", ha=ha, va="top",
-                        fontsize="small", arrowprops={"arrowstyle": "-", "linewidth": 0.5,
-                                                      "color": "0.3"})
+            ax.annotate(
+                f"ω = {format_number(omega[i])} rad/s",
+                (tip.real, tip.imag),
+                xytext=(corner, 0.98),
+                textcoords="axes fraction",
+                ha=ha,
+                va="top",
+                fontsize="small",
+                arrowprops={"arrowstyle": "-", "linewidth": 0.5, "color": "0.3"},
+            )
     _label_reflection_plane(ax, "e" if side == "environment" else "h")
     ax.autoscale_view()
     return circles
@@ -292,8 +314,9 @@ def plot_route(ax, omega, gamma, **kw):
     return line
 
 
-def plot_stability_tunnel(ax3d, tp, every=1, routes=(), n_theta=90,
-                          operator_damping=0.0):
+def plot_stability_tunnel(
+    ax3d, tp, every=1, routes=(), n_theta=90, operator_damping=0.0
+):
     """Draw the 3-D stability tunnel in (Re Γe, Im Γe, ω), figs 3.6, 3.13(b), 3.15(a).
 
     Each selected environment stability circle is drawn at height ω, inside a
@@ -326,20 +349,42 @@ def plot_stability_tunnel(ax3d, tp, every=1, routes=(), n_theta=90,
     circles = []
     for w, c, r in zip(omega, centre, radius, strict=True):
         pts = _circle(c, r, theta)
-        circles.append(ax3d.plot(pts.real, pts.imag, np.full(n_theta, w),
-                                 color=COLORS[0], linestyle="-", alpha=0.45,
-                                 linewidth=0.7)[0])
+        circles.append(
+            ax3d.plot(
+                pts.real,
+                pts.imag,
+                np.full(n_theta, w),
+                color=COLORS[0],
+                linestyle="-",
+                alpha=0.45,
+                linewidth=0.7,
+            )[0]
+        )
     grid_theta, grid_omega = np.meshgrid(theta, tp.omega[[0, -1]])
-    cylinder = ax3d.plot_surface(np.cos(grid_theta), np.sin(grid_theta), grid_omega,
-                                 color="0.5", alpha=0.15, linewidth=0)
+    cylinder = ax3d.plot_surface(
+        np.cos(grid_theta),
+        np.sin(grid_theta),
+        grid_omega,
+        color="0.5",
+        alpha=0.15,
+        linewidth=0,
+    )
     drawn = []
     for i, (gamma, label) in enumerate(routes):
         _, g = _frequency_series(tp.omega, gamma)
-        drawn.append(ax3d.plot(g.real, g.imag, tp.omega, label=label, linewidth=2.0,
-                               color=COLORS[(i + 1) % len(COLORS)],
-                               linestyle=DASHES[i % len(DASHES)])[0])
+        drawn.append(
+            ax3d.plot(
+                g.real,
+                g.imag,
+                tp.omega,
+                label=label,
+                linewidth=2.0,
+                color=COLORS[(i + 1) % len(COLORS)],
+                linestyle=DASHES[i % len(DASHES)],
+            )[0]
+        )
     if routes:
-        ax3d.legend(loc="upper left")   # the empty corner outside the tunnel's box
+        ax3d.legend(loc="upper left")  # the empty corner outside the tunnel's box
     ax3d.set_xlabel("Re(Γe)")
     ax3d.set_ylabel("Im(Γe)")
     ax3d.set_zlabel(axis_label("ω", "rad/s"))

@@ -109,7 +109,7 @@ def refine_grid_minimum(f, x, values, iterations=40):
     ratio = (np.sqrt(5) - 1) / 2
     x1, x2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
     f1, f2 = f(x1), f(x2)
-    for _ in range(iterations):                 # bracket × 0.618 per iteration
+    for _ in range(iterations):  # bracket × 0.618 per iteration
         left = f1 <= f2
         hi = np.where(left, x2, hi)
         lo = np.where(left, lo, x1)
@@ -164,7 +164,7 @@ def stability_region(circle, distance, n_theta, points):
         c = circle.centre[sel, None]
         r = circle.radius[sel, None]
         sg = circle.sign[sel, None]
-        p = (np.conj(c) * u).real                    # |t u - c|² - r² = t² - 2pt + c0
+        p = (np.conj(c) * u).real  # |t u - c|² - r² = t² - 2pt + c0
         c0 = np.abs(c) ** 2 - r * r
         disc = p * p - c0
         root = np.sqrt(np.maximum(disc, 0.0))
@@ -172,7 +172,7 @@ def stability_region(circle, distance, n_theta, points):
         # De > 0: enter it
         enter_outside = np.where((disc > 0) & (p > 0), p - root, np.inf)
         first = np.where(sg < 0, exit_inside, enter_outside)
-        first = np.where(sg * c0 > 0, first, 0.0)   # origin unstable at this ω
+        first = np.where(sg * c0 > 0, first, 0.0)  # origin unstable at this ω
         k = np.argmin(first, axis=0)
         better = first[k, np.arange(n_theta)] < t_max
         binding[better] = sel[k[better]]
@@ -186,10 +186,10 @@ def stability_region(circle, distance, n_theta, points):
     # most points and rays; then every frequency by increasing distance.
     strided = np.arange(0, distance.size, max(1, distance.size // 2048))
     for i in range(0, strided.size, chunk):
-        apply(strided[i:i + chunk])
+        apply(strided[i : i + chunk])
     order = np.argsort(distance)
     for i in range(0, order.size, chunk):
-        sel = order[i:i + chunk]
+        sel = order[i : i + chunk]
         reach = max(np.max(t_max), np.max(np.abs(points[alive])) if alive.size else 0.0)
         if distance[sel[0]] >= reach:
             break

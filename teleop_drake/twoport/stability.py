@@ -142,15 +142,26 @@ def absolutely_stable(tp, rtol=1e-12):
     c3 = margin >= -rtol * (2 * np.abs(h11) * np.abs(h22) + 2 * np.abs(p))
     per = c1 & c2 & c3
     reason = ""
-    for ok, text in ((c1, ("Re h11 < 0 (the operator port is active with the environment port "
-                          "open)")),
-                     (c2, ("Re h22 < 0 (the environment port is active with the operator port "
-                          "shorted)")),
-                     (c3, "η < 1 (Llewellyn's parameter, Theorem 2)")):
+    for ok, text in (
+        (
+            c1,
+            ("Re h11 < 0 (the operator port is active with the environment port open)"),
+        ),
+        (
+            c2,
+            (
+                "Re h22 < 0 (the environment port is active with the operator port "
+                "shorted)"
+            ),
+        ),
+        (c3, "η < 1 (Llewellyn's parameter, Theorem 2)"),
+    ):
         if not ok.all():
             bad = np.flatnonzero(~ok)
-            reason = (f"{text} at {bad.size} of {tp.n_freq} frequencies, first at "
-                      f"ω = {tp.omega[bad[0]]:.6g} rad/s")
+            reason = (
+                f"{text} at {bad.size} of {tp.n_freq} frequencies, first at "
+                f"ω = {tp.omega[bad[0]]:.6g} rad/s"
+            )
             break
     return AbsoluteStability(bool(per.all()), reason, per, h11.real, h22.real, margin)
 
@@ -160,7 +171,8 @@ def _check_no_nan(name, values):
         bad = np.argwhere(np.isnan(values))[0]
         raise ValueError(
             f"{name} contains NaN (first at index {tuple(int(i) for i in bad)}); impedances "
-            "must be finite complex numbers in N·s/m or inf (an open circuit)")
+            "must be finite complex numbers in N·s/m or inf (an open circuit)"
+        )
 
 
 @dataclass(frozen=True)
@@ -194,8 +206,16 @@ def _operator_affected_coefficients(tp, operator_damping):
     if p.ndim:
         p = p[:, np.newaxis]
     s11, s12, s21, s22, delta = s_parts(tp.s)
-    che = s22 * (1 + p) - delta * np.conj(s11) * (1 - p) - p * (delta + np.conj(s11) * s22)
-    dhe = np.abs(s22) ** 2 * (1 + p) - np.abs(delta) ** 2 * (1 - p) - 2 * p * (delta * np.conj(s22)).real
+    che = (
+        s22 * (1 + p)
+        - delta * np.conj(s11) * (1 - p)
+        - p * (delta + np.conj(s11) * s22)
+    )
+    dhe = (
+        np.abs(s22) ** 2 * (1 + p)
+        - np.abs(delta) ** 2 * (1 - p)
+        - 2 * p * (delta * np.conj(s22)).real
+    )
     minus_g = (1 - np.abs(s11) ** 2) + p * np.abs(1 - s11) ** 2
     k12 = np.broadcast_to(np.abs(s12 * s21), che.shape)
     return che, dhe, k12, minus_g
@@ -302,8 +322,11 @@ def absolute_stability_damping(tp):
     need = np.where(denom > 0, p.imag**2 / np.where(denom > 0, denom, 1), 2 * mag)
     re22 = h[:, 1, 1].real
     with np.errstate(divide="ignore", invalid="ignore"):
-        pmin = np.where(re22 > 0, need / (2 * np.where(re22 > 0, re22, 1)) - h[:, 0, 0].real,
-                        np.where(need == 0, -h[:, 0, 0].real, np.inf))
+        pmin = np.where(
+            re22 > 0,
+            need / (2 * np.where(re22 > 0, re22, 1)) - h[:, 0, 0].real,
+            np.where(need == 0, -h[:, 0, 0].real, np.inf),
+        )
     return np.maximum(pmin, 0.0)
 
 
@@ -338,7 +361,9 @@ def input_impedance(tp, z_e):
     z = _frequency_first(z_e, tp, "z_e")
     _check_no_nan("z_e", z)
     h = tp.h
-    h11, h12, h21, h22 = (_expand(h[:, i, j], z) for i, j in ((0, 0), (0, 1), (1, 0), (1, 1)))
+    h11, h12, h21, h22 = (
+        _expand(h[:, i, j], z) for i, j in ((0, 0), (0, 1), (1, 0), (1, 1))
+    )
     det = h11 * h22 - h12 * h21
     inf = ~np.isfinite(z)
     zf = np.where(inf, 0.0, z)
@@ -377,7 +402,9 @@ def robust_stability_parameter(tp, z_e):
     _check_no_nan("z_e", z)
     c, d, _, k = circle_coefficients(tp, "environment")
     if np.any(d == 0):
-        raise ValueError("γe is undefined where De = 0 (the stability circle is a line)")
+        raise ValueError(
+            "γe is undefined where De = 0 (the stability circle is a line)"
+        )
     # With Γe = (Ze - b)/(Ze + b) and Ze = x + jy, eq. (3.15) times |Ze + b|² is
     # a quadratic in (x, y) with per-frequency coefficients:
     #   γe = (A|Ze|² + B x + C y + E) / (|Ze|² + 2 b x + b²),
@@ -388,7 +415,12 @@ def robust_stability_parameter(tp, z_e):
     b = tp.wave_impedance
     scale = 1.0 / np.abs(d)
     sig, cr, ci, kap = np.sign(d), c.real * scale, c.imag * scale, k * scale
-    coef = (sig - 2 * cr + kap, 2 * b * (kap - sig), 4 * b * ci, b * b * (sig + 2 * cr + kap))
+    coef = (
+        sig - 2 * cr + kap,
+        2 * b * (kap - sig),
+        4 * b * ci,
+        b * b * (sig + 2 * cr + kap),
+    )
     direct = (sig, cr, ci, kap)
     out = np.empty(z.shape)
     rows = max(1, _BLOCK_ELEMENTS // max(1, z[0].size))
@@ -419,9 +451,12 @@ def robust_stability_parameter(tp, z_e):
             # |Ze| ≳ 1e154 overflows |Ze|²: evaluate those points through Γe
             # (numpy's complex division scales), eq. (3.15) expanded.
             g = (zb[overflow] - b) / (zb[overflow] + b)
-            s_, r_, i_, k_ = (np.broadcast_to(_expand(v[sl], zb), zb.shape)[overflow]
-                              for v in direct)
-            q[overflow] = s_ * (g.real**2 + g.imag**2) - 2 * r_ * g.real + 2 * i_ * g.imag + k_
+            s_, r_, i_, k_ = (
+                np.broadcast_to(_expand(v[sl], zb), zb.shape)[overflow] for v in direct
+            )
+            q[overflow] = (
+                s_ * (g.real**2 + g.imag**2) - 2 * r_ * g.real + 2 * i_ * g.imag + k_
+            )
     return out
 
 

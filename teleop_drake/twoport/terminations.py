@@ -76,7 +76,9 @@ def mass_damper_spring(omega, mass=0.0, damping=0.0, stiffness=0.0):
     """
     w = check_omega(omega)
     m, bd, k = np.broadcast_arrays(
-        np.asarray(mass, float), np.asarray(damping, float), np.asarray(stiffness, float)
+        np.asarray(mass, float),
+        np.asarray(damping, float),
+        np.asarray(stiffness, float),
     )
     for name, v in (("mass", m), ("damping", bd), ("stiffness", k)):
         if not np.all(np.isfinite(v)):

@@ -32,7 +32,9 @@ def z_width(tp):
     h = tp.h
     h22 = h[:, 1, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(h22 != 0, -h[:, 0, 1] * h[:, 1, 0] / np.where(h22 != 0, h22, 1), np.inf)
+        return np.where(
+            h22 != 0, -h[:, 0, 1] * h[:, 1, 0] / np.where(h22 != 0, h22, 1), np.inf
+        )
 
 
 def transparency_ratio(tp, z_e):

@@ -145,8 +145,17 @@ def delay_robust_input_impedance(omega, z_e, delay, wave_impedance=1.0):
     return np.where(inf, at_inf, finite)
 
 
-def _benchmark_blocks(omega, master_mass, master_damping, slave_mass, slave_damping,
-                      coordinating_damping, coordinating_stiffness, alpha, delay):
+def _benchmark_blocks(
+    omega,
+    master_mass,
+    master_damping,
+    slave_mass,
+    slave_damping,
+    coordinating_damping,
+    coordinating_stiffness,
+    alpha,
+    delay,
+):
     w = check_omega(omega)
     mm = _check_real("master_mass", master_mass, nonnegative=True)
     bm = _check_real("master_damping", master_damping)
@@ -163,9 +172,20 @@ def _benchmark_blocks(omega, master_mass, master_damping, slave_mass, slave_damp
     return w, mm * s + bm, ms * s + bs2, coordinating, a, np.exp(-s * td)
 
 
-def wave_variable_input_impedance(omega, z_e, *, master_mass, master_damping, slave_mass,
-                                  slave_damping, coordinating_damping, coordinating_stiffness,
-                                  alpha, delay, wave_impedance=1.0):
+def wave_variable_input_impedance(
+    omega,
+    z_e,
+    *,
+    master_mass,
+    master_damping,
+    slave_mass,
+    slave_damping,
+    coordinating_damping,
+    coordinating_stiffness,
+    alpha,
+    delay,
+    wave_impedance=1.0,
+):
     """Impedance transmitted by the Anderson–Spong wave-variable controller, eqs. (5.27)–(5.28).
 
     Parameters
@@ -213,10 +233,20 @@ def wave_variable_input_impedance(omega, z_e, *, master_mass, master_damping, sl
     """
     b = check_wave_impedance(wave_impedance)
     w, zmaster, zslave, coordinating, a, e = _benchmark_blocks(
-        omega, master_mass, master_damping, slave_mass, slave_damping,
-        coordinating_damping, coordinating_stiffness, alpha, delay)
+        omega,
+        master_mass,
+        master_damping,
+        slave_mass,
+        slave_damping,
+        coordinating_damping,
+        coordinating_stiffness,
+        alpha,
+        delay,
+    )
     z = _frequency_first(z_e, w.size, "z_e")
-    zmaster, zslave, coordinating, e2 = (_expand(x, z) for x in (zmaster, zslave, coordinating, e**2))
+    zmaster, zslave, coordinating, e2 = (
+        _expand(x, z) for x in (zmaster, zslave, coordinating, e**2)
+    )
     inf = ~np.isfinite(z)
     zf = np.where(inf, 0.0, z)
     series = zslave + (1 + a) * zf
@@ -224,16 +254,28 @@ def wave_variable_input_impedance(omega, z_e, *, master_mass, master_damping, sl
         z1 = series * coordinating / (series + coordinating)
     # Ze = ∞: the slave is blocked (Ve = 0), Z1 is the coordinating PD alone
     # (for α = -1 the environment force is cancelled and Ze drops out).
-    z1_blocked = coordinating if a != -1 else zslave * coordinating / (zslave + coordinating)
+    z1_blocked = (
+        coordinating if a != -1 else zslave * coordinating / (zslave + coordinating)
+    )
     z1 = np.where(inf, z1_blocked, z1)
     with np.errstate(divide="ignore", invalid="ignore"):
         zmd = b * (z1 + b + e2 * (z1 - b)) / (z1 + b - e2 * (z1 - b))
     return zmaster + zmd
 
 
-def wave_variable_network(omega, *, master_mass, master_damping, slave_mass, slave_damping,
-                          coordinating_damping, coordinating_stiffness, alpha, delay,
-                          wave_impedance=1.0):
+def wave_variable_network(
+    omega,
+    *,
+    master_mass,
+    master_damping,
+    slave_mass,
+    slave_damping,
+    coordinating_damping,
+    coordinating_stiffness,
+    alpha,
+    delay,
+    wave_impedance=1.0,
+):
     """Hybrid two-port of the Anderson–Spong teleoperator, from its port equations (§5.6).
 
     Solves, per frequency, the five linear equations of the module docstring
@@ -265,20 +307,32 @@ def wave_variable_network(omega, *, master_mass, master_damping, slave_mass, sla
     """
     b = check_wave_impedance(wave_impedance)
     w, zmaster, zslave, coordinating, a, e = _benchmark_blocks(
-        omega, master_mass, master_damping, slave_mass, slave_damping,
-        coordinating_damping, coordinating_stiffness, alpha, delay)
+        omega,
+        master_mass,
+        master_damping,
+        slave_mass,
+        slave_damping,
+        coordinating_damping,
+        coordinating_stiffness,
+        alpha,
+        delay,
+    )
     n = w.size
     # unknowns x = (Fh, Fmd, Vsd, Fs, Ve); right-hand sides for (Vh, Fe)
     m = np.zeros((n, 5, 5), dtype=complex)
     rhs = np.zeros((n, 5, 2), dtype=complex)
-    m[:, 0, 0], m[:, 0, 1] = 1.0, -1.0                  # Fh - Fmd = (Mm s + Bm) Vh
+    m[:, 0, 0], m[:, 0, 1] = 1.0, -1.0  # Fh - Fmd = (Mm s + Bm) Vh
     rhs[:, 0, 0] = zmaster
     m[:, 1, 1], m[:, 1, 2], m[:, 1, 3] = 1.0, b * e, -e  # Fmd + b E Vsd - E Fs = b Vh
     rhs[:, 1, 0] = b
-    m[:, 2, 1], m[:, 2, 2], m[:, 2, 3] = -e, b, 1.0     # b Vsd - E Fmd + Fs = b E Vh
+    m[:, 2, 1], m[:, 2, 2], m[:, 2, 3] = -e, b, 1.0  # b Vsd - E Fmd + Fs = b E Vh
     rhs[:, 2, 0] = b * e
-    m[:, 3, 2], m[:, 3, 3], m[:, 3, 4] = -coordinating, 1.0, coordinating  # Fs = C (Vsd - Ve)
-    m[:, 4, 3], m[:, 4, 4] = 1.0, -zslave               # Fs - (Ms s + Bs2) Ve = (1 + α) Fe
+    m[:, 3, 2], m[:, 3, 3], m[:, 3, 4] = (
+        -coordinating,
+        1.0,
+        coordinating,
+    )  # Fs = C (Vsd - Ve)
+    m[:, 4, 3], m[:, 4, 4] = 1.0, -zslave  # Fs - (Ms s + Bs2) Ve = (1 + α) Fe
     rhs[:, 4, 1] = 1 + a
     x = np.linalg.solve(m, rhs)
     h = np.empty((n, 2, 2), dtype=complex)

@@ -24,10 +24,24 @@ from teleop_drake.cli import main
 from teleop_drake.live import run_live  # noqa: F401 -- loaded before the fork
 from teleop_drake.systems.visualization import SCENE_PATHS
 
-CHROMIUM = next((p for p in (os.environ.get("CHROMIUM"), shutil.which("chromium"),
-                             shutil.which("chromium-browser")) if p), None)
-pytestmark = pytest.mark.skipif(CHROMIUM is None, reason=(
-    "no Chromium browser installed (Debian: apt-get install chromium; or set CHROMIUM)"))
+CHROMIUM = next(
+    (
+        p
+        for p in (
+            os.environ.get("CHROMIUM"),
+            shutil.which("chromium"),
+            shutil.which("chromium-browser"),
+        )
+        if p
+    ),
+    None,
+)
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None,
+    reason=(
+        "no Chromium browser installed (Debian: apt-get install chromium; or set CHROMIUM)"
+    ),
+)
 # s: package import + diagram + scene until the URL is printed; measured 12–16 s on a
 # 2-core machine at load average 14 (the import is most of it), hence a wide margin
 STARTUP_S = 60.0
@@ -49,7 +63,7 @@ class _LiveProcess:
     def __init__(self, scenario, port):
         read_fd, write_fd = os.pipe()
         pid = os.fork()
-        if pid == 0:   # the child: the CLI with its stdout into the pipe
+        if pid == 0:  # the child: the CLI with its stdout into the pipe
             code = 1
             try:
                 os.close(read_fd)
@@ -83,8 +97,10 @@ class _LiveProcess:
             match = re.search(pattern, line)
             if match:
                 return match
-        raise AssertionError(f"no line matching {pattern!r} in {timeout} s; output:\n"
-                             + "\n".join(self.seen))
+        raise AssertionError(
+            f"no line matching {pattern!r} in {timeout} s; output:\n"
+            + "\n".join(self.seen)
+        )
 
     def stop(self):
         """Ctrl-C (SIGINT) the child, as a user ends the live view; kill it after 10 s."""
@@ -101,26 +117,41 @@ class _LiveProcess:
 
 
 def _in_effect(line):
-    return {k: float(v) for k, v in re.findall(r"(\w+)=([-+0-9.eE]+)", line.split("in effect:")[1])}
+    return {
+        k: float(v)
+        for k, v in re.findall(r"(\w+)=([-+0-9.eE]+)", line.split("in effect:")[1])
+    }
 
 
 def _drag(page, label, fraction):
     """Click the slider ``label`` at ``fraction`` of its width; returns the browser's value."""
-    box = page.evaluate("""label => {
+    box = page.evaluate(
+        """label => {
         const row = [...document.querySelectorAll('li.cr.has-slider')].find(
             li => li.innerText.includes(label));
         row.scrollIntoView({block: 'center'});
         const r = row.querySelector('.slider').getBoundingClientRect();
-        return {x: r.x, y: r.y, width: r.width, height: r.height}; }""", label)
+        return {x: r.x, y: r.y, width: r.width, height: r.height}; }""",
+        label,
+    )
     page.mouse.click(box["x"] + fraction * box["width"], box["y"] + box["height"] / 2)
-    return float(page.evaluate("""label => [...document.querySelectorAll('li.cr.has-slider')]
-        .find(li => li.innerText.includes(label)).querySelector('input').value""", label))
+    return float(
+        page.evaluate(
+            """label => [...document.querySelectorAll('li.cr.has-slider')]
+        .find(li => li.innerText.includes(label)).querySelector('input').value""",
+            label,
+        )
+    )
 
 
 def test_live_view_scene_and_sliders_in_chromium():
-    sync_api = pytest.importorskip("playwright.sync_api", reason=(
-        "Playwright missing (pip install playwright; the system Chromium is used, no "
-        "browser download)"))
+    sync_api = pytest.importorskip(
+        "playwright.sync_api",
+        reason=(
+            "Playwright missing (pip install playwright; the system Chromium is used, no "
+            "browser download)"
+        ),
+    )
     port = _free_port()
     live = _LiveProcess("kelvin_voigt_wall", port)
     try:
@@ -138,9 +169,15 @@ def test_live_view_scene_and_sliders_in_chromium():
                        const node = viewer.scene_tree.find(p);
                        return node.object.children.length > 0
                            || Object.keys(node.children).length > 0; })""",
-                arg=paths, timeout=30_000)
-            children = page.evaluate("Object.keys(viewer.scene_tree.find(['teleop']).children)")
-            assert {"master", "slave", "wall", "hand_force", "traces"} <= set(children), children
+                arg=paths,
+                timeout=30_000,
+            )
+            children = page.evaluate(
+                "Object.keys(viewer.scene_tree.find(['teleop']).children)"
+            )
+            assert {"master", "slave", "wall", "hand_force", "traces"} <= set(
+                children
+            ), children
             # the bodies move: the slave box's world position changes while it runs
             where = "viewer.scene_tree.find(['teleop','slave']).object.position.x"
             x0 = page.evaluate(where)

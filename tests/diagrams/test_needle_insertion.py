@@ -30,10 +30,12 @@ def config(kind="bevel", side=1, rigid=False, coupling="static", **tissue):
     return NeedleInsertionConfig(
         needle=NeedleConfig(rigid=rigid),
         tissue=TissueBlockConfig(**tissue),
-        interaction=InteractionConfig(tip=BevelTipConfig(kind=kind, side=side),
-                                      coupling=coupling),
+        interaction=InteractionConfig(
+            tip=BevelTipConfig(kind=kind, side=side), coupling=coupling
+        ),
         controller=TipTargetingConfig(insertion_speed=0.02),
-        initial_insertion=0.005 - GAP)
+        initial_insertion=0.005 - GAP,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +45,9 @@ def rigid_symmetric():
 
 @pytest.fixture(scope="module")
 def bevel_runs():
-    return {side: simulate_insertion(config("bevel", side=side), 0.8) for side in (1, -1)}
+    return {
+        side: simulate_insertion(config("bevel", side=side), 0.8) for side in (1, -1)
+    }
 
 
 def test_structure_and_ports():
@@ -51,16 +55,27 @@ def test_structure_and_ports():
     names = [s.get_name() for s in diagram.GetSystems()]
     for n in ("needle_plant", "interaction", "controller", "pose_sensor"):
         assert n in names, f"{n} missing from {names}"
-    outputs = [diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())]
-    assert outputs == ["needle_state", "tip_pose", "base_pose", "tissue_displacement",
-                       "interaction", "actuation", "cut_state"]
+    outputs = [
+        diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())
+    ]
+    assert outputs == [
+        "needle_state",
+        "tip_pose",
+        "base_pose",
+        "tissue_displacement",
+        "interaction",
+        "actuation",
+        "cut_state",
+    ]
     assert diagram.GetOutputPort("tissue_displacement").size() == h.tissue.n_dofs
     assert diagram.GetOutputPort("interaction").size() == len(SUMMARY_FIELDS)
     assert h.time_step == 1e-3
     assert h.tissue.mesh.n_nodes == 99
     # the cut path is the free part of the insertion line, top first
     y = h.tissue.mesh.nodes[h.path_nodes, 1]
-    assert np.all(np.diff(y) < 0) and np.allclose(h.tissue.mesh.nodes[h.path_nodes, 0], 0.0)
+    assert np.all(np.diff(y) < 0) and np.allclose(
+        h.tissue.mesh.nodes[h.path_nodes, 0], 0.0
+    )
     ctx = diagram.CreateDefaultContext()
     q = h.plant.GetPositions(h.plant.GetMyContextFromRoot(ctx))
     assert q[0] == pytest.approx(0.005 - GAP)
@@ -71,13 +86,19 @@ def test_insertion_needle_has_joints_inside_the_tissue():
     from teleop_drake.diagrams.needle_insertion import insertion_needle
     from teleop_drake.systems.needle import flexural_rigidity
 
-    assert NeedleInsertionConfig().needle == NeedleConfig(), "the config keeps the thesis preset"
+    assert NeedleInsertionConfig().needle == NeedleConfig(), (
+        "the config keeps the thesis preset"
+    )
     needle = insertion_needle()
-    assert flexural_rigidity(needle) == pytest.approx(flexural_rigidity(NeedleConfig()),
-                                                      rel=1e-14)
+    assert flexural_rigidity(needle) == pytest.approx(
+        flexural_rigidity(NeedleConfig()), rel=1e-14
+    )
     # pseudo joints k L from the tip: three within a 35 mm insertion
-    inside = [k * needle.link_length for k in range(1, needle.n_links)
-              if k * needle.link_length < 0.035]
+    inside = [
+        k * needle.link_length
+        for k in range(1, needle.n_links)
+        if k * needle.link_length < 0.035
+    ]
     assert len(inside) == 3 and needle.hub_inertia > 0.0
 
 
@@ -99,7 +120,11 @@ def test_graphviz(tmp_path):
     diagram, _ = MakeNeedleInsertionDiagram(config())
     (p,) = WriteDiagramGraphviz(diagram, tmp_path / "needle.dot")
     text = p.read_text()
-    assert text.startswith("digraph") and "interaction" in text and "generalized_force" in text
+    assert (
+        text.startswith("digraph")
+        and "interaction" in text
+        and "generalized_force" in text
+    )
 
 
 def test_rigid_needle_straight_path(rigid_symmetric):
@@ -115,8 +140,9 @@ def test_rigid_needle_straight_path(rigid_symmetric):
     assert np.abs(r.q[0] - ramp).max() < 2e-4
     # deep in the tissue the bevel face is fully embedded: ℓ = b cos λ
     tip = BevelTipConfig()
-    assert r.interaction[SUMMARY_FIELDS.index("bevel_embedded_length"), -1] == pytest.approx(
-        tip.edge_b * np.cos(tip.bevel_angle), rel=1e-12)
+    assert r.interaction[
+        SUMMARY_FIELDS.index("bevel_embedded_length"), -1
+    ] == pytest.approx(tip.edge_b * np.cos(tip.bevel_angle), rel=1e-12)
 
 
 def test_cut_sequence_in_order(rigid_symmetric):
@@ -144,8 +170,9 @@ def test_bevel_deflects_towards_its_side(bevel_runs):
     assert plus.tip[0, -1] > 1e-6, "side=+1 pushes the tip towards +n = world +x"
     assert minus.tip[0, -1] < -1e-6
     # mirror images: the mesh is symmetric about x = 0 (integrator round-off only)
-    np.testing.assert_allclose(minus.tip[0], -plus.tip[0], rtol=1e-6,
-                               atol=1e-9 * np.abs(plus.tip[0]).max())
+    np.testing.assert_allclose(
+        minus.tip[0], -plus.tip[0], rtol=1e-6, atol=1e-9 * np.abs(plus.tip[0]).max()
+    )
 
 
 def test_symmetric_flexible_is_straight():
@@ -188,7 +215,7 @@ def test_snapshots_and_node_status(bevel_runs):
 def test_diverging_run_is_a_result():
     """A base-angle damping above the sampled bound 2 I_1 / T (class notes) diverges."""
     cfg = config("bevel")
-    cfg.controller.angle_damping = 5e-3      # > 1.25e-3 N·m·s/rad at 1 kHz
+    cfg.controller.angle_damping = 5e-3  # > 1.25e-3 N·m·s/rad at 1 kHz
     r = simulate_insertion(cfg, 1.0)
     assert r.status == "unstable"
     assert r.message.startswith("unstable at t = ")
@@ -198,14 +225,17 @@ def test_diverging_run_is_a_result():
 def test_config_from_yaml():
     from pydrake.common.yaml import yaml_load_typed
 
-    cfg = yaml_load_typed(schema=NeedleInsertionConfig, data="""
+    cfg = yaml_load_typed(
+        schema=NeedleInsertionConfig,
+        data="""
         initial_insertion: 0.004
         tissue: {nx: 11, ny: 13, fixed_sides: [bottom, left],
                  material: {youngs_modulus: 30000.0}}
         interaction: {coupling: dynamic, tip: {kind: symmetric, side: -1}}
         controller: {target: [0.001, -0.2]}
         needle: {rigid: true}
-    """)
+    """,
+    )
     assert cfg.tissue.material.youngs_modulus == 30000.0 and cfg.needle.rigid
     _, h = MakeNeedleInsertionDiagram(cfg)
     assert h.tissue.mesh.n_nodes == 143 and h.interaction.coupling == "dynamic"
@@ -224,7 +254,9 @@ def test_meshcat_scene_holds_the_needle_and_the_tissue():
     _, handles, sim = watch_insertion(cfg, 0.12, meshcat=meshcat, realtime_rate=0.0)
     assert handles.meshcat is meshcat
     assert sim.get_context().get_time() == pytest.approx(0.12)
-    links = [f"/drake/visualizer/rp2r_needle/link{k + 1}" for k in range(cfg.needle.n_links)]
+    links = [
+        f"/drake/visualizer/rp2r_needle/link{k + 1}" for k in range(cfg.needle.n_links)
+    ]
     for path in links + ["/drake/visualizer/rp2r_needle/carriage"]:
         assert meshcat.HasPath(path), path
     for path in TISSUE_PATHS:

@@ -58,7 +58,7 @@ from teleop_drake.twoport.fourchannel import TransferFunction
 
 EPS = 2.0**-53
 T = 1e-3
-HAND = OperatorConfig()   # mh = 0.5 kg, bh = 5 N·s/m, kh = 200 N/m
+HAND = OperatorConfig()  # mh = 0.5 kg, bh = 5 N·s/m, kh = 200 N/m
 
 
 def unstable_wall(**kw):
@@ -67,21 +67,29 @@ def unstable_wall(**kw):
 
 def delayed_teleoperator(delay=0.1):
     return TeleoperationConfig(
-        architecture="position_position", delay=delay, cm_gains=(10.0, 1000.0),
-        cs_gains=(10.0, 1000.0), environment=EnvironmentConfig(
-            kind="kelvin_voigt", stiffness=2000.0, damping=5.0, wall_position=0.018))
+        architecture="position_position",
+        delay=delay,
+        cm_gains=(10.0, 1000.0),
+        cs_gains=(10.0, 1000.0),
+        environment=EnvironmentConfig(
+            kind="kelvin_voigt", stiffness=2000.0, damping=5.0, wall_position=0.018
+        ),
+    )
 
 
 def haptic_run(haptic, duration, **kw):
     return simulate_haptic_passivity(
-        *MakeHapticPassivityDiagram(HapticPassivityConfig(haptic, **kw)), duration)
+        *MakeHapticPassivityDiagram(HapticPassivityConfig(haptic, **kw)), duration
+    )
 
 
 def teleop_run(teleoperation, duration, **kw):
     diagram, handles = MakeTeleoperationPassivityDiagram(
-        TeleoperationPassivityConfig(teleoperation, **kw), duration=duration)
-    return simulate_teleoperation_passivity(diagram, handles, duration, check_every=10), \
-        handles
+        TeleoperationPassivityConfig(teleoperation, **kw), duration=duration
+    )
+    return simulate_teleoperation_passivity(
+        diagram, handles, duration, check_every=10
+    ), handles
 
 
 def rounding_floor(result_coefficient, velocity):
@@ -91,20 +99,33 @@ def rounding_floor(result_coefficient, velocity):
 
 # ----------------------------------------------------------------- haptic
 def test_haptic_structure():
-    diagram, handles = MakeHapticPassivityDiagram(HapticPassivityConfig(unstable_wall()))
+    diagram, handles = MakeHapticPassivityDiagram(
+        HapticPassivityConfig(unstable_wall())
+    )
     names = [s.get_name() for s in diagram.GetSystems()]
     assert len(set(names)) == len(names) and all(names), names
-    outputs = [diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())]
-    assert outputs == ["device_state", "wall_force", "applied_force", "observed_energy",
-                       "hand_force", "dissipation_coefficient"]
-    assert not handles.passivity.HasAnyDirectFeedthrough(), \
+    outputs = [
+        diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())
+    ]
+    assert outputs == [
+        "device_state",
+        "wall_force",
+        "applied_force",
+        "observed_energy",
+        "hand_force",
+        "dissipation_coefficient",
+    ]
+    assert not handles.passivity.HasAnyDirectFeedthrough(), (
         "a continuous device gets the held (state) PC output"
+    )
     assert handles.force_lag == 1 and handles.device_damping_credit == 0.27
-    _, discrete = MakeHapticPassivityDiagram(HapticPassivityConfig(
-        unstable_wall(device_model="discrete")))
+    _, discrete = MakeHapticPassivityDiagram(
+        HapticPassivityConfig(unstable_wall(device_model="discrete"))
+    )
     assert discrete.force_lag == 0 and discrete.hold is None
-    _, observer = MakeHapticPassivityDiagram(HapticPassivityConfig(
-        unstable_wall(), controller=False))
+    _, observer = MakeHapticPassivityDiagram(
+        HapticPassivityConfig(unstable_wall(), controller=False)
+    )
     assert observer.coefficient_log is None and observer.hold is not None
 
 
@@ -115,8 +136,12 @@ def test_observer_loop_is_the_haptic_factory(operator, device_model):
     haptic = HapticRenderingConfig(operator=operator, device_model=device_model)
     a = simulate_haptic(*MakeHapticRenderingDiagram(haptic), 1.0)
     b = haptic_run(haptic, 1.0, controller=False)
-    for ref, got in ((a.position, b.position), (a.velocity, b.velocity),
-                     (a.force, b.force), (a.force, b.wall_force)):
+    for ref, got in (
+        (a.position, b.position),
+        (a.velocity, b.velocity),
+        (a.force, b.force),
+        (a.force, b.wall_force),
+    ):
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
 
 
@@ -126,36 +151,64 @@ def test_pc_samples_what_the_wall_sampled():
     np.testing.assert_array_equal(r.wall_force, -3.0e4 * r.position)
     # replaying the logged F1(k), v(k), x(k) reproduces the block's E, alpha, F2:
     # the PC read exactly these samples at t_k
-    replay = run_passivity_controller(PassivityControllerConfig(
-        time_step=T, accounting="zoh_exact", device_damping=0.27),
-        r.wall_force, r.velocity, r.position)
+    replay = run_passivity_controller(
+        PassivityControllerConfig(
+            time_step=T, accounting="zoh_exact", device_damping=0.27
+        ),
+        r.wall_force,
+        r.velocity,
+        r.position,
+    )
     np.testing.assert_array_equal(replay.observed_energy, r.observed_energy)
-    np.testing.assert_array_equal(replay.dissipation_coefficient, r.dissipation_coefficient)
+    np.testing.assert_array_equal(
+        replay.dissipation_coefficient, r.dissipation_coefficient
+    )
     np.testing.assert_array_equal(replay.modified, r.force)
-    np.testing.assert_allclose(replay.settled_energy, r.settled_energy, rtol=0,
-                               atol=64 * EPS * np.max(np.abs(r.settled_energy)))
+    np.testing.assert_allclose(
+        replay.settled_energy,
+        r.settled_energy,
+        rtol=0,
+        atol=64 * EPS * np.max(np.abs(r.settled_energy)),
+    )
 
 
 def test_haptic_benchmark_diverges_without_pc():
-    r = simulate_haptic_passivity(*MakeHapticPassivityDiagram(HapticPassivityConfig(
-        unstable_wall(), controller=False)), 2.0, check_every=10)
+    r = simulate_haptic_passivity(
+        *MakeHapticPassivityDiagram(
+            HapticPassivityConfig(unstable_wall(), controller=False)
+        ),
+        2.0,
+        check_every=10,
+    )
     assert r.status == "unstable", "Colgate: b = 0.27 < KT/2 = 15 N·s/m"
-    assert float(r.message.split("=")[1].split()[0]) < 0.5   # 0.324 s per tick
+    assert float(r.message.split("=")[1].split()[0]) < 0.5  # 0.324 s per tick
     # the exact energy through the ZOH falls far below the initial 1.4 mJ ...
     assert r.observed_energy.min() < -1e3 and r.settled_energy.min() < -1e3
     # ... while Hannaford & Ryu's same-tick PO on the same run stays within
     # 0.1 mJ of zero: the sampled accounting does not see the hold's energy
-    same_tick = haptic_run(unstable_wall(), 2.0, controller=False, accounting="sampled",
-                           credit_device_damping=False)
+    same_tick = haptic_run(
+        unstable_wall(),
+        2.0,
+        controller=False,
+        accounting="sampled",
+        credit_device_damping=False,
+    )
     assert same_tick.status == "unstable"
-    assert same_tick.observed_energy.min() > -1e-4 and same_tick.settled_energy.min() < -1e3
+    assert (
+        same_tick.observed_energy.min() > -1e-4
+        and same_tick.settled_energy.min() < -1e3
+    )
 
 
 def test_same_tick_pc_does_not_stabilise_the_zoh_instability():
     # the paper's PO/PC verbatim: E >= 0 throughout, yet the device diverges
-    r = haptic_run(unstable_wall(), 2.0, accounting="sampled", credit_device_damping=False)
+    r = haptic_run(
+        unstable_wall(), 2.0, accounting="sampled", credit_device_damping=False
+    )
     assert r.status == "unstable"
-    assert np.all(r.observed_energy >= rounding_floor(r.dissipation_coefficient, r.velocity))
+    assert np.all(
+        r.observed_energy >= rounding_floor(r.dissipation_coefficient, r.velocity)
+    )
 
 
 @pytest.mark.parametrize("operator", [None, HAND], ids=["released", "hand"])
@@ -164,14 +217,20 @@ def test_haptic_benchmark_pc_keeps_energy_nonnegative_and_motion_bounded(operato
     assert r.status == "completed", r.message
     assert np.any(r.dissipation_coefficient > 0), "the PC must act on this run"
     # observed energy: >= 0 up to the recursion's round-off
-    assert np.all(r.observed_energy >= rounding_floor(r.dissipation_coefficient, r.velocity))
+    assert np.all(
+        r.observed_energy >= rounding_floor(r.dissipation_coefficient, r.velocity)
+    )
     # the exact energy at t_{n+1} is E(n) plus that interval's prediction error
     # (module docstring), so it is bounded below by minus that error
     step = np.diff(r.position)
     v, f = r.velocity[:-1], r.force[:-1]
     error = -f * (step - T * v) + 0.27 * (step**2 - (T * v) ** 2) / T
-    np.testing.assert_allclose(r.settled_energy[1:] - r.observed_energy[:-1], error,
-                               rtol=0, atol=1e-9 * np.max(np.abs(r.settled_energy)))
+    np.testing.assert_allclose(
+        r.settled_energy[1:] - r.observed_energy[:-1],
+        error,
+        rtol=0,
+        atol=1e-9 * np.max(np.abs(r.settled_energy)),
+    )
     # motion bounded: the free spring's peak is v0 sqrt(M/K) = 0.31 mm (0.51 mm
     # with the hand's mass); without the PC |x| passes 1 m within 1.5 s
     assert np.max(np.abs(r.position)) < 1e-3
@@ -186,26 +245,36 @@ def test_pc_never_acts_inside_colgates_bound(operator, v0, margin):
     # b >= KT/2 (B = 0, x0 = 0): W(n) >= 0 for every motion (factory docstring),
     # so the PC never acts, with or without a hand
     K = 1.0e4
-    haptic = HapticRenderingConfig(stiffness=K, damping=0.0, device_damping=margin * K * T / 2,
-                                   operator=operator, initial_state=[0.0, v0])
+    haptic = HapticRenderingConfig(
+        stiffness=K,
+        damping=0.0,
+        device_damping=margin * K * T / 2,
+        operator=operator,
+        initial_state=[0.0, v0],
+    )
     r = haptic_run(haptic, 2.0)
     assert r.status == "completed"
     assert np.all(r.dissipation_coefficient == 0.0)
     assert np.all(r.observed_energy >= 0.0)
     # and the PO is the identity's sum of non-negative terms (to round-off)
     b, x, v = haptic.device_damping, r.position, r.velocity
-    swept = np.concatenate([[0.0], np.cumsum(np.diff(x) ** 2)])[:x.size]
-    identity = (0.5 * K * (x + T * v) ** 2 + T * v**2 * (b - K * T / 2)
-                + (b / T - K / 2) * swept)
-    np.testing.assert_allclose(r.observed_energy, identity, rtol=0,
-                               atol=1e-12 * np.max(identity))
+    swept = np.concatenate([[0.0], np.cumsum(np.diff(x) ** 2)])[: x.size]
+    identity = (
+        0.5 * K * (x + T * v) ** 2
+        + T * v**2 * (b - K * T / 2)
+        + (b / T - K / 2) * swept
+    )
+    np.testing.assert_allclose(
+        r.observed_energy, identity, rtol=0, atol=1e-12 * np.max(identity)
+    )
 
 
 @pytest.mark.parametrize("operator", [None, HAND], ids=["released", "hand"])
 def test_pc_acts_just_outside_colgates_bound(operator):
     K = 1.0e4
-    haptic = HapticRenderingConfig(stiffness=K, damping=0.0, device_damping=0.9 * K * T / 2,
-                                   operator=operator)
+    haptic = HapticRenderingConfig(
+        stiffness=K, damping=0.0, device_damping=0.9 * K * T / 2, operator=operator
+    )
     r = haptic_run(haptic, 2.0)
     assert np.any(r.dissipation_coefficient > 0)
     observer = haptic_run(haptic, 2.0, controller=False)
@@ -218,9 +287,12 @@ def test_continuous_and_discrete_devices_agree():
     # over 3000 ticks; 1e-9 of the peak.
     a = haptic_run(unstable_wall(), 3.0)
     b = haptic_run(unstable_wall(device_model="discrete"), 3.0)
-    np.testing.assert_allclose(a.position, b.position, rtol=0,
-                               atol=1e-9 * np.max(np.abs(b.position)))
-    np.testing.assert_allclose(a.force, b.force, rtol=0, atol=1e-9 * np.max(np.abs(b.force)))
+    np.testing.assert_allclose(
+        a.position, b.position, rtol=0, atol=1e-9 * np.max(np.abs(b.position))
+    )
+    np.testing.assert_allclose(
+        a.force, b.force, rtol=0, atol=1e-9 * np.max(np.abs(b.force))
+    )
 
 
 def test_haptic_pc_is_deterministic():
@@ -231,19 +303,27 @@ def test_haptic_pc_is_deterministic():
 
 def test_haptic_config_errors():
     with pytest.raises(TypeError, match="operator"):
-        MakeHapticPassivityDiagram(HapticPassivityConfig(HapticRenderingConfig(
-            operator=TransferFunction([5.0], [1.0]))))
+        MakeHapticPassivityDiagram(
+            HapticPassivityConfig(
+                HapticRenderingConfig(operator=TransferFunction([5.0], [1.0]))
+            )
+        )
     with pytest.raises(ValueError, match="accounting"):
         MakeHapticPassivityDiagram(HapticPassivityConfig(accounting="exact"))
     with pytest.raises(TypeError, match="controller"):
         MakeHapticPassivityDiagram(HapticPassivityConfig(controller="yes"))
     with pytest.raises(ValueError, match="device_model"):
-        MakeHapticPassivityDiagram(HapticPassivityConfig(HapticRenderingConfig(
-            device_model="hybrid")))
+        MakeHapticPassivityDiagram(
+            HapticPassivityConfig(HapticRenderingConfig(device_model="hybrid"))
+        )
     with pytest.raises(ValueError, match="max_dissipation_coefficient"):
-        MakeHapticPassivityDiagram(HapticPassivityConfig(max_dissipation_coefficient=-1.0))
+        MakeHapticPassivityDiagram(
+            HapticPassivityConfig(max_dissipation_coefficient=-1.0)
+        )
     with pytest.raises(ValueError, match="duration"):
-        simulate_haptic_passivity(*MakeHapticPassivityDiagram(HapticPassivityConfig()), 0.0)
+        simulate_haptic_passivity(
+            *MakeHapticPassivityDiagram(HapticPassivityConfig()), 0.0
+        )
 
 
 # ---------------------------------------------------------- teleoperation
@@ -267,7 +347,7 @@ def test_teleop_benchmark_diverges_without_pc():
 
 
 def _shifted(energy, steps):
-    return np.concatenate([np.zeros(steps), energy[:energy.size - steps]])
+    return np.concatenate([np.zeros(steps), energy[: energy.size - steps]])
 
 
 def test_teleop_benchmark_pc_keeps_energy_nonnegative_and_motion_bounded():
@@ -276,7 +356,9 @@ def test_teleop_benchmark_pc_keeps_energy_nonnegative_and_motion_bounded():
     assert np.all(r.dissipation_coefficient.max(axis=1) > 0), "both PCs must act"
     n = handles.delay_steps
     assert n == 100
-    received = np.vstack([_shifted(r.input_energy[1], n), _shifted(r.input_energy[0], n)])
+    received = np.vstack(
+        [_shifted(r.input_energy[1], n), _shifted(r.input_energy[0], n)]
+    )
     # the energy channels deliver E_in,remote(k - N): W = R - E_out exactly
     np.testing.assert_array_equal(r.observed_energy, received - r.output_energy)
     # W >= 0: round-off of the running sums, 4 eps max(R, E_out)
@@ -293,11 +375,15 @@ def test_teleop_pc_replay_matches_the_blocks():
     params = TwoPortPassivityControllerConfig(time_step=T)
     for side, velocity, other in ((0, r.master[1], 1), (1, r.slave[1], 0)):
         replay = run_two_port_passivity_controller(
-            params, r.controller_forces[side], velocity,
-            _shifted(r.input_energy[other], n))
+            params,
+            r.controller_forces[side],
+            velocity,
+            _shifted(r.input_energy[other], n),
+        )
         np.testing.assert_array_equal(replay.modified_force, r.commands[side])
-        np.testing.assert_array_equal(replay.dissipation_coefficient,
-                                      r.dissipation_coefficient[side])
+        np.testing.assert_array_equal(
+            replay.dissipation_coefficient, r.dissipation_coefficient[side]
+        )
         np.testing.assert_array_equal(replay.observed_energy, r.observed_energy[side])
 
 
@@ -320,11 +406,14 @@ def test_teleop_pc_is_deterministic():
     np.testing.assert_array_equal(a.observed_energy, b.observed_energy)
 
 
-@pytest.mark.parametrize("change, match", [
-    ({"architecture": "wave_variable"}, "four-channel"),
-    ({"environment": EnvironmentConfig(kind="port")}, "port"),
-    ({"continuous_controller": True}, "continuous_controller"),
-])
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"architecture": "wave_variable"}, "four-channel"),
+        ({"environment": EnvironmentConfig(kind="port")}, "port"),
+        ({"continuous_controller": True}, "continuous_controller"),
+    ],
+)
 def test_teleop_config_errors(change, match):
     cfg = TeleoperationConfig(**change)
     with pytest.raises(ValueError, match=match):
@@ -333,8 +422,9 @@ def test_teleop_config_errors(change, match):
 
 def test_teleop_flag_and_accounting_errors():
     with pytest.raises(TypeError, match="credit_device_damping"):
-        MakeTeleoperationPassivityDiagram(TeleoperationPassivityConfig(
-            credit_device_damping=1))
+        MakeTeleoperationPassivityDiagram(
+            TeleoperationPassivityConfig(credit_device_damping=1)
+        )
     with pytest.raises(ValueError, match="accounting"):
         MakeTeleoperationPassivityDiagram(TeleoperationPassivityConfig(accounting="x"))
 

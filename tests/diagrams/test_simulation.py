@@ -24,21 +24,33 @@ matplotlib.use("Agg")
 DIAGRAMS = Path(__file__).resolve().parents[2] / "teleop_drake" / "diagrams"
 
 
-@pytest.mark.parametrize(("kw", "name"), [
-    ({"divergence_limit": math.nan}, "divergence_limit"),   # issue 14: reached 1e11, "completed"
-    ({"divergence_limit": 0.0}, "divergence_limit"),
-    ({"accuracy": -1.0}, "accuracy"),                        # issue 14: was SystemExit
-    ({"accuracy": math.nan}, "accuracy"),                    # issue 14: was accepted
-    ({"accuracy": math.inf}, "accuracy"),
-    ({"check_every": 0}, "check_every"),
-    ({"check_every": 2.5}, "check_every"),
-    ({"substeps": 0}, "substeps"),
-    ({"integration_scheme": "runge_kutta9"}, "integration_scheme"),
-    ({"min_step_size": -1e-6}, "min_step_size"),
-    ({"initial_state": {"master": [math.nan, 0.0]}}, "initial_state"),   # issue 14: was
-    ({"initial_state": {"master": [0.0]}}, "initial_state"),        # "unstable at t = 0.05 s"
-    ({"initial_state": {"nowhere": [0.0, 0.0]}}, "initial_state"),
-])
+@pytest.mark.parametrize(
+    ("kw", "name"),
+    [
+        (
+            {"divergence_limit": math.nan},
+            "divergence_limit",
+        ),  # issue 14: reached 1e11, "completed"
+        ({"divergence_limit": 0.0}, "divergence_limit"),
+        ({"accuracy": -1.0}, "accuracy"),  # issue 14: was SystemExit
+        ({"accuracy": math.nan}, "accuracy"),  # issue 14: was accepted
+        ({"accuracy": math.inf}, "accuracy"),
+        ({"check_every": 0}, "check_every"),
+        ({"check_every": 2.5}, "check_every"),
+        ({"substeps": 0}, "substeps"),
+        ({"integration_scheme": "runge_kutta9"}, "integration_scheme"),
+        ({"min_step_size": -1e-6}, "min_step_size"),
+        (
+            {"initial_state": {"master": [math.nan, 0.0]}},
+            "initial_state",
+        ),  # issue 14: was
+        (
+            {"initial_state": {"master": [0.0]}},
+            "initial_state",
+        ),  # "unstable at t = 0.05 s"
+        ({"initial_state": {"nowhere": [0.0, 0.0]}}, "initial_state"),
+    ],
+)
 def test_bad_input_is_a_value_error_naming_the_parameter(kw, name):
     diagram, handles = MakeRegisteredDiagram("teleoperation_free")
     with pytest.raises(ValueError, match=name):
@@ -53,15 +65,22 @@ def test_bad_duration(duration):
 
 def unstable_wall():
     """A released device on a K = 3e4 N/m, B = 0 wall: unstable (Colgate, b = 0.27 < KT/2)."""
-    return MakeHapticRenderingDiagram(HapticRenderingConfig(stiffness=3.0e4, damping=0.0))
+    return MakeHapticRenderingDiagram(
+        HapticRenderingConfig(stiffness=3.0e4, damping=0.0)
+    )
 
 
 @pytest.mark.parametrize("check_every", [1, 10])
 def test_divergence_is_a_termination_at_the_first_check(check_every):
     """The monitor ends the run at the first check past the limit; the record stops there."""
     limit = 0.05
-    r = simulate(*unstable_wall(), 5.0, integration_scheme="runge_kutta5",
-                 divergence_limit=limit, check_every=check_every)
+    r = simulate(
+        *unstable_wall(),
+        5.0,
+        integration_scheme="runge_kutta5",
+        divergence_limit=limit,
+        check_every=check_every,
+    )
     assert r.status == "unstable" and re.fullmatch(r"unstable at t = \S+ s", r.message)
     assert r.verdict == r.message and math.isnan(r.growth_rate)
     T = 1e-3
@@ -77,8 +96,13 @@ def test_divergence_is_a_termination_at_the_first_check(check_every):
 
 def test_limit_nan_state_is_unstable_not_completed():
     """A non-finite state ends the run as unstable (never "completed")."""
-    r = simulate(*unstable_wall(), 30.0, integration_scheme="runge_kutta5",
-                 divergence_limit=1e300, check_every=100)
+    r = simulate(
+        *unstable_wall(),
+        30.0,
+        integration_scheme="runge_kutta5",
+        divergence_limit=1e300,
+        check_every=100,
+    )
     assert r.status == "unstable"
 
 
@@ -131,7 +155,11 @@ def test_csv_and_plot(tmp_path):
 
 def test_result_attributes():
     r = simulate(*MakeRegisteredDiagram("teleoperation_free"), 0.1)
-    assert type(r) is SimulationResult and r.t is r.time and r.slave is r.signals["slave"].values
+    assert (
+        type(r) is SimulationResult
+        and r.t is r.time
+        and r.slave is r.signals["slave"].values
+    )
     with pytest.raises(AttributeError, match="nope"):
         _ = r.nope
 
@@ -145,8 +173,11 @@ def test_no_chunked_advance_loops_outside_the_run_path():
     (parameters cannot be changed by an event) and ends on the
     DivergenceMonitor's termination.
     """
-    offenders = [p.name for p in DIAGRAMS.glob("*.py")
-                 if p.name != "simulation.py" and ".AdvanceTo(" in p.read_text()]
+    offenders = [
+        p.name
+        for p in DIAGRAMS.glob("*.py")
+        if p.name != "simulation.py" and ".AdvanceTo(" in p.read_text()
+    ]
     assert offenders == []
     assert "kReachedTerminationCondition" in (DIAGRAMS.parent / "live.py").read_text()
 
@@ -154,7 +185,9 @@ def test_no_chunked_advance_loops_outside_the_run_path():
 def test_in_diagram_monitor_and_simulator_monitor_agree():
     """The teleoperation diagram's DivergenceMonitor (every 50 samples) and the Simulator
     monitor (any other check_every) end the same trajectory at their own checks."""
-    cfg = TeleoperationConfig(delay=0.1)     # free motion at Td = 0.1 s grows (≈ doubling in 2 s)
+    cfg = TeleoperationConfig(
+        delay=0.1
+    )  # free motion at Td = 0.1 s grows (≈ doubling in 2 s)
     diagram, handles = MakeTeleoperationDiagram(cfg, duration=10.0)
     assert handles.divergence_monitor is not None
     built_in = simulate(diagram, handles, 10.0, divergence_limit=0.05)
@@ -164,8 +197,10 @@ def test_in_diagram_monitor_and_simulator_monitor_agree():
     for r, every in ((built_in, 50), (fallback, 7)):
         k = round(r.divergence_time / T)
         assert k % every == 0 and abs(r.divergence_time - k * T) < 1e-12
-        assert max(abs(r.master[0, k]), abs(r.slave[0, k])) > 0.05     # beyond at the check
-        prev = k - every                                               # inside at the one before
+        assert (
+            max(abs(r.master[0, k]), abs(r.slave[0, k])) > 0.05
+        )  # beyond at the check
+        prev = k - every  # inside at the one before
         assert max(abs(r.master[0, prev]), abs(r.slave[0, prev])) <= 0.05
     n = min(built_in.time.size, fallback.time.size)
     np.testing.assert_array_equal(built_in.master[:, :n], fallback.master[:, :n])

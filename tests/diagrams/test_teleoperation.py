@@ -21,9 +21,18 @@ from teleop_drake.twoport import four_channel_network
 def test_every_system_is_named_and_ports_exported():
     d, h = MakeTeleoperationDiagram(TeleoperationConfig(delay=0.01), duration=1.0)
     names = {s.get_name() for s in d.GetSystems()}
-    for expected in ("master", "slave", "master_controller", "slave_controller", "environment",
-                     "delay_master_to_slave_position", "delay_master_to_slave_force",
-                     "delay_slave_to_master_position", "delay_slave_to_master_force", "operator"):
+    for expected in (
+        "master",
+        "slave",
+        "master_controller",
+        "slave_controller",
+        "environment",
+        "delay_master_to_slave_position",
+        "delay_master_to_slave_force",
+        "delay_slave_to_master_position",
+        "delay_slave_to_master_force",
+        "operator",
+    ):
         assert expected in names, f"{expected} missing from {sorted(names)}"
     assert d.HasOutputPort("master_state_and_force") and d.HasOutputPort("slave_state")
     assert h.delay_steps == 10
@@ -39,17 +48,28 @@ def test_linearised_diagram_matches_hybrid_matrix(arch):
     normalised by the size of the terms; 1e-6 is the issue's bound (measured
     ~1e-9: round-off of (jωI - A)⁻¹ with |A| up to ~1e6 for the 2 ms filters).
     """
-    cfg = TeleoperationConfig(architecture=arch, environment=EnvironmentConfig(kind="port"),
-                              continuous_controller=True)
+    cfg = TeleoperationConfig(
+        architecture=arch,
+        environment=EnvironmentConfig(kind="port"),
+        continuous_controller=True,
+    )
     d, h = MakeTeleoperationDiagram(cfg)
     ctx = d.CreateDefaultContext()
     d.GetInputPort("port_forces").FixValue(ctx, np.zeros(2))
-    lin = Linearize(d, ctx, input_port_index=d.GetInputPort("port_forces").get_index(),
-                    output_port_index=d.GetOutputPort("port_velocities").get_index())
+    lin = Linearize(
+        d,
+        ctx,
+        input_port_index=d.GetInputPort("port_forces").get_index(),
+        output_port_index=d.GetOutputPort("port_velocities").get_index(),
+    )
     w = np.logspace(-1, 3, 61)
     n = lin.A().shape[0]
-    G = np.array([lin.C() @ np.linalg.solve(1j * wk * np.eye(n) - lin.A(), lin.B()) + lin.D()
-                  for wk in w])
+    G = np.array(
+        [
+            lin.C() @ np.linalg.solve(1j * wk * np.eye(n) - lin.A(), lin.B()) + lin.D()
+            for wk in w
+        ]
+    )
     H = four_channel_network(w, h.architecture).h
     for j, (fh, fe) in enumerate(((1.0, 0.0), (0.0, 1.0))):
         vh, ve = G[:, 0, j], G[:, 1, j]
@@ -67,7 +87,9 @@ def exact_recursion(cfg, h, K, B, slave0, duration):
     Adm, Bdm, *_ = cont2discrete((Am, Bm, np.eye(2), np.zeros((2, 4))), T, "zoh")
     ms, bs = cfg.slave.mass, cfg.slave.damping
     As = np.array([[0, 1], [-K / ms, -(bs + B) / ms]])
-    Ads, Bds, *_ = cont2discrete((As, np.array([[0], [1 / ms]]), np.eye(2), np.zeros((2, 1))), T, "zoh")
+    Ads, Bds, *_ = cont2discrete(
+        (As, np.array([[0], [1 / ms]]), np.eye(2), np.zeros((2, 1))), T, "zoh"
+    )
     ctl = {}
     for side in ("master", "slave"):
         A, Bc, C, D = controller_state_space(h.architecture, side)
@@ -85,7 +107,10 @@ def exact_recursion(cfg, h, K, B, slave0, duration):
         dm = lm_hist[k - N] if k - N >= 0 else np.zeros(2)
         ds = ls_hist[k - N] if k - N >= 0 else np.zeros(2)
         new = {}
-        for side, u in (("master", np.concatenate([lm, ds])), ("slave", np.concatenate([ls, dm]))):
+        for side, u in (
+            ("master", np.concatenate([lm, ds])),
+            ("slave", np.concatenate([ls, dm])),
+        ):
             a, b, c, d = ctl[side]
             new[side] = float((c @ xc[side] + d @ u)[0])
             xc[side] = a @ xc[side] + b @ u
@@ -97,9 +122,15 @@ def exact_recursion(cfg, h, K, B, slave0, duration):
     return np.array(out_m).T, np.array(out_s).T
 
 
-@pytest.mark.parametrize("arch, td", [("delay_robust_toc_nonideal", 0.0),
-                                      ("delay_robust_toc_nonideal", 0.005),
-                                      ("position_position", 0.003), ("force_position", 0.0)])
+@pytest.mark.parametrize(
+    "arch, td",
+    [
+        ("delay_robust_toc_nonideal", 0.0),
+        ("delay_robust_toc_nonideal", 0.005),
+        ("position_position", 0.003),
+        ("force_position", 0.0),
+    ],
+)
 def test_sampled_data_loop_matches_exact_zoh(arch, td):
     """Simulated samples equal the exact ZOH recursion (plants by cont2discrete).
 
@@ -108,11 +139,22 @@ def test_sampled_data_loop_matches_exact_zoh(arch, td):
     accuracy 1e-12 integrates the continuous plants to ~5e-10 over 0.5 s.
     """
     K, B = 800.0, 2.0
-    cfg = TeleoperationConfig(architecture=arch, delay=td, intent=None, external_force=0.5,
-                              environment=EnvironmentConfig(kind="linear", stiffness=K, damping=B))
+    cfg = TeleoperationConfig(
+        architecture=arch,
+        delay=td,
+        intent=None,
+        external_force=0.5,
+        environment=EnvironmentConfig(kind="linear", stiffness=K, damping=B),
+    )
     d, h = MakeTeleoperationDiagram(cfg, duration=1.0)
-    res = simulate(d, h, 0.5, integration_scheme="runge_kutta5", accuracy=1e-12,
-                   initial_state={"slave": [0.01, 0.0]})
+    res = simulate(
+        d,
+        h,
+        0.5,
+        integration_scheme="runge_kutta5",
+        accuracy=1e-12,
+        initial_state={"slave": [0.01, 0.0]},
+    )
     xm, xs = exact_recursion(cfg, h, K, B, [0.01, 0.0], 0.5)
     scale = max(np.abs(xm[0]).max(), np.abs(xs[0]).max())
     assert res.status == "completed"
@@ -131,9 +173,15 @@ def test_divergence_is_reported_not_raised():
 
 
 def test_same_config_same_numbers():
-    cfg = TeleoperationConfig(delay=0.1, environment=EnvironmentConfig(kind="linear", stiffness=100.0))
-    runs = [simulate(*MakeTeleoperationDiagram(cfg, duration=1.0), 1.0) for _ in range(2)]
-    np.testing.assert_array_equal(runs[0].master, runs[1].master)   # deterministic: bitwise
+    cfg = TeleoperationConfig(
+        delay=0.1, environment=EnvironmentConfig(kind="linear", stiffness=100.0)
+    )
+    runs = [
+        simulate(*MakeTeleoperationDiagram(cfg, duration=1.0), 1.0) for _ in range(2)
+    ]
+    np.testing.assert_array_equal(
+        runs[0].master, runs[1].master
+    )  # deterministic: bitwise
     assert np.all(np.isfinite(runs[0].slave))
 
 
@@ -143,8 +191,14 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="architecture must be one of"):
         MakeTeleoperationDiagram(TeleoperationConfig(architecture="magic"))
     with pytest.raises(ValueError, match="continuous_controller needs delay = 0"):
-        MakeTeleoperationDiagram(TeleoperationConfig(delay=0.1, continuous_controller=True))
+        MakeTeleoperationDiagram(
+            TeleoperationConfig(delay=0.1, continuous_controller=True)
+        )
     with pytest.raises(ValueError, match="environment.kind"):
-        MakeTeleoperationDiagram(TeleoperationConfig(environment=EnvironmentConfig(kind="jelly")))
+        MakeTeleoperationDiagram(
+            TeleoperationConfig(environment=EnvironmentConfig(kind="jelly"))
+        )
     with pytest.raises(ValueError, match="operator.mass"):
-        MakeTeleoperationDiagram(TeleoperationConfig(operator=OperatorConfig(mass=-1.0)))
+        MakeTeleoperationDiagram(
+            TeleoperationConfig(operator=OperatorConfig(mass=-1.0))
+        )

@@ -69,7 +69,9 @@ def assert_backward_stable(coeffs, lam):
     promise. Where the root is simple it implies the forward bound
     ``|δλ| ≲ 8 ε κ |λ|``; near a triple root ``|δλ| ~ ε^{1/3}``.
     """
-    size = sum(abs(Fraction(c)) * abs(Fraction(lam)) ** i for i, c in enumerate(coeffs[::-1]))
+    size = sum(
+        abs(Fraction(c)) * abs(Fraction(lam)) ** i for i, c in enumerate(coeffs[::-1])
+    )
     assert abs(exact_value(coeffs, lam)) <= 8 * Fraction(EPS) * size, (coeffs, lam)
 
 
@@ -248,8 +250,10 @@ def test_each_step_is_the_exact_line_minimiser_on_its_window(rng):
         step = est.theta - theta
         # θ_{k+1} = θ_k + λ_g u_k (7.5), up to the rounding of u and the sum.
         np.testing.assert_allclose(
-            step, est.last_gain * u, rtol=0, atol=1e-12 * abs(est.last_gain)
-            + 4 * EPS * np.max(np.abs(est.theta))
+            step,
+            est.last_gain * u,
+            rtol=0,
+            atol=1e-12 * abs(est.last_gain) + 4 * EPS * np.max(np.abs(est.theta)),
         )
 
 

@@ -371,7 +371,9 @@ def test_run_checks_the_whole_record_before_the_first_update():
     force[1000] = math.nan
     est = KelvinVoigtContactEstimator(EWRLS(2, 0.99, 1e6, [0.0, 0.0]))
     before = est.core.covariance
-    with pytest.raises(ValueError, match=r"F must be finite; F\[1000\] = nan \(1 non-finite"):
+    with pytest.raises(
+        ValueError, match=r"F must be finite; F\[1000\] = nan \(1 non-finite"
+    ):
         est.run(x, v, force)
     np.testing.assert_array_equal(est.params, [0.0, 0.0])
     np.testing.assert_array_equal(est.core.covariance, before)

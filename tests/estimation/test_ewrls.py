@@ -53,7 +53,10 @@ def relative_error(actual, expected):
     [
         (1.0, lambda k: 1.0),
         (0.95, lambda k: 0.95),
-        (ExponentialForgetting(0.99, 5.0, PERIOD), lambda k: 1 - 0.01 * math.exp(-5e-3 * k)),
+        (
+            ExponentialForgetting(0.99, 5.0, PERIOD),
+            lambda k: 1 - 0.01 * math.exp(-5e-3 * k),
+        ),
     ],
     ids=["rls", "constant", "exponential"],
 )
@@ -158,7 +161,9 @@ def test_schedule_is_copied():
     held = est.forgetting_factor
     held.rate = 0.0
     assert est.forgetting_factor.rate == 5.0
-    assert copy.deepcopy(est).forgetting_factor == ExponentialForgetting(0.99, 5.0, PERIOD)
+    assert copy.deepcopy(est).forgetting_factor == ExponentialForgetting(
+        0.99, 5.0, PERIOD
+    )
 
 
 @pytest.mark.parametrize(
@@ -170,10 +175,22 @@ def test_schedule_is_copied():
         (np.nan, r"forgetting_factor must be a finite real scalar in \(0, 1\]"),
         ("0.9", r"forgetting_factor must be a finite real scalar"),
         ([0.9], r"forgetting_factor must be a finite real scalar"),
-        (ExponentialForgetting(0.0, 5.0, PERIOD), r"forgetting_factor.initial .* \(0, 1\]"),
-        (ExponentialForgetting(1.2, 5.0, PERIOD), r"forgetting_factor.initial .* \(0, 1\]"),
-        (ExponentialForgetting(0.99, -1.0, PERIOD), r"forgetting_factor.rate .* \[0, inf\)"),
-        (ExponentialForgetting(0.99, 5.0, 0.0), r"forgetting_factor.time_step .* \(0, inf\)"),
+        (
+            ExponentialForgetting(0.0, 5.0, PERIOD),
+            r"forgetting_factor.initial .* \(0, 1\]",
+        ),
+        (
+            ExponentialForgetting(1.2, 5.0, PERIOD),
+            r"forgetting_factor.initial .* \(0, 1\]",
+        ),
+        (
+            ExponentialForgetting(0.99, -1.0, PERIOD),
+            r"forgetting_factor.rate .* \[0, inf\)",
+        ),
+        (
+            ExponentialForgetting(0.99, 5.0, 0.0),
+            r"forgetting_factor.time_step .* \(0, inf\)",
+        ),
         (ExponentialForgetting(0.99, 5.0, np.inf), r"forgetting_factor.time_step"),
     ],
 )
@@ -188,10 +205,16 @@ def test_bad_forgetting_factor_raises(forgetting, match):
         (0.0, r"initial_covariance must be a finite real scalar in \(0, inf\)"),
         (-1.0, r"initial_covariance must be a finite real scalar in \(0, inf\)"),
         (np.inf, r"initial_covariance must be a finite real scalar"),
-        (np.eye(3), r"initial_covariance must be a positive scalar or have shape \(2, 2\)"),
+        (
+            np.eye(3),
+            r"initial_covariance must be a positive scalar or have shape \(2, 2\)",
+        ),
         (np.ones(2), r"initial_covariance must be a positive scalar or have shape"),
         (np.array([[1.0, 0.5], [0.4, 1.0]]), "initial_covariance must be symmetric"),
-        (np.array([[1.0, 2.0], [2.0, 1.0]]), "initial_covariance must be positive definite"),
+        (
+            np.array([[1.0, 2.0], [2.0, 1.0]]),
+            "initial_covariance must be positive definite",
+        ),
         (np.array([[1.0, np.nan], [np.nan, 1.0]]), "initial_covariance must be finite"),
     ],
 )
@@ -228,9 +251,11 @@ def test_unexcited_record_keeps_finite_sensible_estimates():
     np.testing.assert_allclose(run.params[-1], [300.0, 1.0], rtol=1e-12)
     core = est.core
     assert core.bound_active
-    assert core.max_covariance == 1e8 * 100.0            # the default: 1e8 × P0's eigenvalue
+    assert core.max_covariance == 1e8 * 100.0  # the default: 1e8 × P0's eigenvalue
     # the saturated eigenvalue sits on the bound, to the round-off of one eigh
-    np.testing.assert_allclose(np.linalg.eigvalsh(core.covariance)[-1], 1e10, rtol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.eigvalsh(core.covariance)[-1], 1e10, rtol=1e-12
+    )
 
 
 def test_estimates_recover_after_a_rest(rng):
@@ -262,7 +287,7 @@ def test_inactive_bound_is_bit_identical(rng):
         thetas.append(free.step(phi[k], y[k]))
         peak = max(peak, np.linalg.eigvalsh(free.covariance)[-1])
     thetas = np.array(thetas)
-    assert peak > 50.0           # the rest wound P_BB up from 1 to 0.98^-200 ≈ 57
+    assert peak > 50.0  # the rest wound P_BB up from 1 to 0.98^-200 ≈ 57
     same = EWRLS(2, 0.98, 1.0, THETA0, max_covariance=peak * (1 + 1e-9))
     np.testing.assert_array_equal(same.run(phi, y), thetas)
     capped = EWRLS(2, 0.98, 1.0, THETA0, max_covariance=peak * (1 - 1e-6))
@@ -281,15 +306,20 @@ def test_bound_caps_every_eigenvalue(rng):
         # eigh reconstructs P to ~10 ε ‖P‖; P stays exactly symmetric and SPD
         assert values[-1] <= 20.0 * (1 + 1e-12) and values[0] > 0
         np.testing.assert_array_equal(p, p.T)
-    assert active > 0           # 0.98^-k passes 20 at k = 149 of the 200 at rest
+    assert active > 0  # 0.98^-k passes 20 at k = 149 of the 200 at rest
 
 
 def test_default_bound_and_its_errors():
     from teleop_drake.estimation.ewrls import DEFAULT_COVARIANCE_RATIO
 
     largest = np.linalg.eigvalsh(P0)[-1]
-    assert EWRLS(2, 0.9, P0, THETA0).max_covariance == DEFAULT_COVARIANCE_RATIO * largest
+    assert (
+        EWRLS(2, 0.9, P0, THETA0).max_covariance == DEFAULT_COVARIANCE_RATIO * largest
+    )
     for bad in (largest * (1 - 1e-9), math.nan, math.inf, "1e9"):
-        with pytest.raises(ValueError, match=r"max_covariance must be a finite real scalar in "
-                                             r"\[10000.1, inf\)"):
+        with pytest.raises(
+            ValueError,
+            match=r"max_covariance must be a finite real scalar in "
+            r"\[10000.1, inf\)",
+        ):
             EWRLS(2, 0.9, P0, THETA0, max_covariance=bad)

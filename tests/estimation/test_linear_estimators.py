@@ -289,6 +289,8 @@ def test_every_parameter_is_documented(obj):
     doc = inspect.getdoc(obj)
     assert doc and len(doc) > 20, f"{obj.__qualname__} lacks a docstring"
     target = obj.__init__ if inspect.isclass(obj) else obj
-    params = [p for p in inspect.signature(target).parameters if p not in {"self", "cls"}]
+    params = [
+        p for p in inspect.signature(target).parameters if p not in {"self", "cls"}
+    ]
     missing = [p for p in params if f"{p} :" not in doc]
     assert not missing, f"{obj.__qualname__}: parameters {missing} are not described"

@@ -37,8 +37,10 @@ def test_convergence_criteria_boundaries():
     est[130] = 10.0 - 0.8 - 1e-9  # just outside the 10 % band
     est[150] = 10.0 - 0.8 + 1e-9  # just inside
     est[200] = 10.0 + 0.41  # outside the 5 % band only
-    iters = {c: metrics.convergence_iterations(est, 10.0, 100, 600, c, 2.0)
-             for c in metrics.CONVERGENCE_CRITERIA}
+    iters = {
+        c: metrics.convergence_iterations(est, 10.0, 100, 600, c, 2.0)
+        for c in metrics.CONVERGENCE_CRITERIA
+    }
     assert iters == {"stay10": 32.0, "stay5": 102.0, "first10": 11.0, "rise90": 11.0}
     est[600] = 0.0  # outside at the segment end: never converged
     never = metrics.convergence_iterations(est, 10.0, 100, 600, "stay10", 2.0)

@@ -92,7 +92,10 @@ def test_dead_zone_boundary_and_kick_size(first_output, kicks, forgetting):
     # itself: a few ulps of P_sp.
     difference = sp.covariance - ew.covariance
     np.testing.assert_allclose(
-        difference, [[beta * kicks / forgetting]], rtol=0, atol=4 * EPS * sp.covariance[0, 0]
+        difference,
+        [[beta * kicks / forgetting]],
+        rtol=0,
+        atol=4 * EPS * sp.covariance[0, 0],
     )
     if kicks == 0.0:
         np.testing.assert_array_equal(difference, [[0.0]])
@@ -109,7 +112,9 @@ def test_kick_is_driven_by_the_previous_a_priori_error():
     assert perturbations[0] == 0.0  # no previous error at the first step
     for k in range(1, 4):
         assert perturbations[k] == nint(errors[k - 1] ** 2)  # γ = 1
-    assert perturbations[1] == 0.0 and perturbations[2] > 0.0  # the jump kicks one later
+    assert (
+        perturbations[1] == 0.0 and perturbations[2] > 0.0
+    )  # the jump kicks one later
     sp.reset()
     sp.step([1.0], 0.0)
     assert sp.last_perturbation == 0.0  # reset forgets the previous error

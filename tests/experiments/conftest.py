@@ -70,12 +70,15 @@ def check_pinned(claims, table):
         statuses = (status,) if isinstance(status, str) else status
         value_ok = (low <= c.value <= high) or (math.isnan(low) and math.isnan(c.value))
         if c.status not in statuses or not value_ok:
-            wrong.append(f"{cid}: {c.status} {c.value!r}; pinned {status} in [{low!r}, {high!r}]")
+            wrong.append(
+                f"{cid}: {c.status} {c.value!r}; pinned {status} in [{low!r}, {high!r}]"
+            )
     assert not wrong, "\n".join(wrong)
 
 
 @pytest.fixture
 def pinned():
     """The helpers of this module (``check``, ``near``, ``exact``, ``roundoff``, ``GRID``)."""
-    return types.SimpleNamespace(check=check_pinned, near=near, exact=exact,
-                                 roundoff=roundoff, GRID=GRID)
+    return types.SimpleNamespace(
+        check=check_pinned, near=near, exact=exact, roundoff=roundoff, GRID=GRID
+    )

@@ -60,10 +60,17 @@ def test_quick_results_are_complete_and_serialisable(quick):
                 # a diverged run ends before the later phases are complete
                 mat = row["materials"][label]
                 assert mat["n_windows"] >= 1 or "diverged" in row["verdict"], (
-                    name, run, label)
+                    name,
+                    run,
+                    label,
+                )
         a = case["analysis"]
         # the scenario: the soft-tuned gain is BIAS-safe on soft and not on hard
-        assert a["soft_margin_at_aggressive"] >= a["threshold"] > a["hard_margin_at_aggressive"]
+        assert (
+            a["soft_margin_at_aggressive"]
+            >= a["threshold"]
+            > a["hard_margin_at_aggressive"]
+        )
         assert a["conservative"] < a["aggressive"]
         # grid convergence of the BIAS-safe gains (quick: one 4× finer grid)
         for check in a["grid_check"]:
@@ -84,19 +91,31 @@ def test_quick_results_are_complete_and_serialisable(quick):
     assert pp["onset"]["last_stable"] / pp["analysis"]["gain_max_hard"] > 10
     json.dumps(to_jsonable(res.results))
     names = {p.name for p, _ in res.figures}
-    assert names == {f"beyond_{c}_{f}.png" for c in ("fp", "pp") for f in (
-        "scenario", "margin_gain", "estimate", "forces", "positions", "energy",
-        "transparency")}
+    assert names == {
+        f"beyond_{c}_{f}.png"
+        for c in ("fp", "pp")
+        for f in (
+            "scenario",
+            "margin_gain",
+            "estimate",
+            "forces",
+            "positions",
+            "energy",
+            "transparency",
+        )
+    }
     assert all((out / n).stat().st_size > 10_000 for n in names)
 
 
 def test_safe_prefix():
     g = np.array([1.0, 2.0, 3.0, 4.0])
     tau = -1e-9
-    assert beyond.safe_prefix(g, [1e-8, 1e-8, -1.0, 1e-8], tau) == 2.0   # no jump over 3
+    assert beyond.safe_prefix(g, [1e-8, 1e-8, -1.0, 1e-8], tau) == 2.0  # no jump over 3
     assert beyond.safe_prefix(g, [1e-8] * 4, tau) == 4.0
     assert math.isnan(beyond.safe_prefix(g, [-1.0, 1e-8, 1e-8, 1e-8], tau))
-    assert beyond.safe_prefix(g, [-1e-9, -2e-9, 0, 0], tau) == 1.0     # the boundary itself
+    assert (
+        beyond.safe_prefix(g, [-1e-9, -2e-9, 0, 0], tau) == 1.0
+    )  # the boundary itself
 
 
 def test_harmonic_ratio():
@@ -122,8 +141,10 @@ def test_oscillation_index():
     # 20 Hz chatter is not: its rms relative to the signal's, to the 1e-3 the
     # harmonics' leakage onto a 20 Hz sine over whole 1 s blocks allows
     chatter = intended + 0.2 * np.sin(2 * np.pi * 20 * t)
-    expected = np.sqrt(0.02) / np.sqrt(np.mean(chatter ** 2))
-    assert beyond.oscillation_index(t, chatter, 1.0) == pytest.approx(expected, rel=1e-3)
+    expected = np.sqrt(0.02) / np.sqrt(np.mean(chatter**2))
+    assert beyond.oscillation_index(t, chatter, 1.0) == pytest.approx(
+        expected, rel=1e-3
+    )
     assert math.isnan(beyond.oscillation_index(t[:10], chatter[:10], 1.0))
 
 
@@ -132,7 +153,7 @@ def test_material_metrics_count_chatter_and_contact_loss_as_failure():
     from types import SimpleNamespace
 
     cfg = beyond.BeyondConfig()
-    tc = beyond._quick_config(cfg.force_position, cfg)   # soft 0–2.5, hard 2.5–5.5, soft
+    tc = beyond._quick_config(cfg.force_position, cfg)  # soft 0–2.5, hard 2.5–5.5, soft
     t = np.arange(0.0, 8.5, tc.time_step)
     xm = 0.006 + 0.002 * np.sin(2 * np.pi * t)
     fe = 300.0 * (xm - 0.002)
@@ -140,8 +161,12 @@ def test_material_metrics_count_chatter_and_contact_loss_as_failure():
     # on hard: 25 Hz chatter that lifts the slave off the surface (Fe < 0 at troughs)
     fe = np.where(hard, fe + 2.0 * np.sin(2 * np.pi * 25 * t), fe)
     fe_contact = np.maximum(fe, 0.0)
-    res = SimpleNamespace(t=t, master=np.stack([xm, np.zeros_like(t), fe_contact]),
-                          environment_force=-fe_contact, divergence_time=math.nan)
+    res = SimpleNamespace(
+        t=t,
+        master=np.stack([xm, np.zeros_like(t), fe_contact]),
+        environment_force=-fe_contact,
+        divergence_time=math.nan,
+    )
     m = beyond.material_metrics(res, tc, cfg, 8.5)
     assert m["soft"]["failure"] == []
     assert m["hard"]["failure"] == ["chatter", "contact loss"]
@@ -153,7 +178,8 @@ def test_material_metrics_count_chatter_and_contact_loss_as_failure():
     # stiffness (inertia mm ω² added back) is 300 + mm ω² to round-off
     omega = 2 * np.pi
     assert m["soft"]["stiffness_felt"] == pytest.approx(
-        300.0 + tc.master.mass * omega**2, rel=1e-9)
+        300.0 + tc.master.mass * omega**2, rel=1e-9
+    )
     # a divergence verdict inside a hard phase is a failure of the hard material
     res.divergence_time = 3.0
     assert "diverged" in beyond.material_metrics(res, tc, cfg, 8.5)["hard"]["failure"]

@@ -41,19 +41,31 @@ def test_claims_pinned(output, pinned):
     _, res = output
     p = pinned
     assert {c.id for c in res.claims} == CLAIM_IDS
-    p.check(res.claims, {
-        # η ≡ 1 for the ideal TOC (an identity): the value farthest from 1 is round-off
-        "ch3.toc_eta_unity": ("reproduced", (1 - 1e-12, 1 + 1e-12)),
-        "ch3.toc_noacc_eta_min": ("reproduced", p.near(0.9919838759789703, p.GRID)),
-        "ch3.toc_noacc_min_damping": ("differs", p.near(1.4166311544831842, p.GRID)),
-        "ch3.fp_gamma_positive": ("reproduced", p.near(0.37250165143881786, p.GRID)),
-        "ch3.fp_max_stiffness": ("reproduced-with-correction", p.near(264.5622416883707, p.GRID)),
-        # the tangent frequency is picked on the 2001-point refinement grid around the
-        # critical ω (step ≈ 5e-3 rad/s) from a flat curve: the wave-impedance-invariant
-        # BIAS evaluation (issue 13) moved it one step, 245.6425 → 245.6375 rad/s, so
-        # the band is ±2 steps (5e-5 relative)
-        "ch3.fp_tangent_frequency": ("differs", p.near(245.64, 5e-5)),
-    })
+    p.check(
+        res.claims,
+        {
+            # η ≡ 1 for the ideal TOC (an identity): the value farthest from 1 is round-off
+            "ch3.toc_eta_unity": ("reproduced", (1 - 1e-12, 1 + 1e-12)),
+            "ch3.toc_noacc_eta_min": ("reproduced", p.near(0.9919838759789703, p.GRID)),
+            "ch3.toc_noacc_min_damping": (
+                "differs",
+                p.near(1.4166311544831842, p.GRID),
+            ),
+            "ch3.fp_gamma_positive": (
+                "reproduced",
+                p.near(0.37250165143881786, p.GRID),
+            ),
+            "ch3.fp_max_stiffness": (
+                "reproduced-with-correction",
+                p.near(264.5622416883707, p.GRID),
+            ),
+            # the tangent frequency is picked on the 2001-point refinement grid around the
+            # critical ω (step ≈ 5e-3 rad/s) from a flat curve: the wave-impedance-invariant
+            # BIAS evaluation (issue 13) moved it one step, 245.6425 → 245.6375 rad/s, so
+            # the band is ±2 steps (5e-5 relative)
+            "ch3.fp_tangent_frequency": ("differs", p.near(245.64, 5e-5)),
+        },
+    )
     assert all(math.isfinite(c.value) for c in res.claims)
 
 
@@ -64,7 +76,7 @@ def test_figures_written(output):
     for fig in ("3_07", "3_08", "3_10", "3_11", "3_12", "3_13", "3_14", "3_15"):
         assert any(f"fig{fig}" in n for n in names), f"fig. {fig} missing"
     for p, caption in res.figures:
-        assert p.stat().st_size > 10_000, p   # a real plot, not an empty canvas
+        assert p.stat().st_size > 10_000, p  # a real plot, not an empty canvas
         assert caption
 
 
@@ -73,10 +85,15 @@ def test_figures_in_both_formats_with_captions_of_the_drawn_grid(output):
     _, res = output
     assert all(p.with_suffix(".pdf").stat().st_size > 0 for p, _ in res.figures)
     captions = {p.name: c for p, c in res.figures}
-    w_log = np.logspace(-2, 3, 400)     # the quick logarithmic grid of ch3.run
+    w_log = np.logspace(-2, 3, 400)  # the quick logarithmic grid of ch3.run
     for name in ("fig3_10_toc.png", "fig3_11_toc_noacc.png"):
-        assert f"of the {w_log.size} grid frequencies, ω = 0.01–1000 rad/s" in captions[name]
-    assert "ω = 0.5–1000 rad/s" in captions["fig3_13_fp_tunnel.png"]   # linear grid 0.5…1000
+        assert (
+            f"of the {w_log.size} grid frequencies, ω = 0.01–1000 rad/s"
+            in captions[name]
+        )
+    assert (
+        "ω = 0.5–1000 rad/s" in captions["fig3_13_fp_tunnel.png"]
+    )  # linear grid 0.5…1000
 
 
 def test_max_stiffness_bound_is_tight():
@@ -88,8 +105,12 @@ def test_max_stiffness_bound_is_tight():
     fine = ch3._refined_grid(w, bound.omega_critical, 2.5)
     tp = four_channel_network(fine, arch)
     # 1e-6 relative below: BIAS; 1e-4 above: γe < 0 by ~1e-7, well beyond atol 1e-9.
-    assert is_bias(tp, ImpedanceBox(cfg.fp_damping_range, (0, bound.value * (1 - 1e-6))))
-    assert not is_bias(tp, ImpedanceBox(cfg.fp_damping_range, (0, bound.value * (1 + 1e-4))))
+    assert is_bias(
+        tp, ImpedanceBox(cfg.fp_damping_range, (0, bound.value * (1 - 1e-6)))
+    )
+    assert not is_bias(
+        tp, ImpedanceBox(cfg.fp_damping_range, (0, bound.value * (1 + 1e-4)))
+    )
 
 
 def test_min_damping_binds_at_pure_damper():

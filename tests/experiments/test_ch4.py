@@ -5,10 +5,15 @@ import pytest
 from teleop_drake.experiments import ch4_operator_circles as ch4
 
 CLAIM_IDS = {
-    "ch4.toc_oa_circle", "ch4.noacc_smallest_circle_centre",
-    "ch4.noacc_smallest_circle_centre_imag", "ch4.noacc_P0",
-    "ch4.noacc_smallest_circle_radius", "ch4.noacc_centre_slope",
-    "ch4.noacc_potentially_unstable_all_P", "ch4.pp_P_at_kc1", "ch4.pp_P_at_kc_max",
+    "ch4.toc_oa_circle",
+    "ch4.noacc_smallest_circle_centre",
+    "ch4.noacc_smallest_circle_centre_imag",
+    "ch4.noacc_P0",
+    "ch4.noacc_smallest_circle_radius",
+    "ch4.noacc_centre_slope",
+    "ch4.noacc_potentially_unstable_all_P",
+    "ch4.pp_P_at_kc1",
+    "ch4.pp_P_at_kc_max",
     "ch4.pp_transparency_db",
 }
 
@@ -24,25 +29,43 @@ def test_claims_pinned(output, pinned):
     _, res = output
     p = pinned
     assert {c.id for c in res.claims} == CLAIM_IDS
-    p.check(res.claims, {
-        # deviation of the computed circles from the closed form (4.12): round-off
-        # (observed 1.4e-13); 1e-11 is 70x that and 100x below the claim's tolerance
-        "ch4.toc_oa_circle": ("reproduced", p.roundoff(1e-11)),
-        "ch4.noacc_smallest_circle_centre": ("reproduced", p.near(1.4840905546149459, p.GRID)),
-        "ch4.noacc_smallest_circle_centre_imag": ("reproduced",
-                                                  p.near(0.1334517034149113, p.GRID)),
-        "ch4.noacc_P0": ("reproduced", p.near(2.531710145802109, p.GRID)),
-        "ch4.noacc_smallest_circle_radius": ("reproduced-with-correction",
-                                             p.near(1.0560853019630645, p.GRID)),
-        "ch4.noacc_centre_slope": ("reproduced", p.near(0.12738565080067257, p.GRID)),
-        # sup_P min_ω μe = 1 − 8.4e-9 (< 1, the thesis's "potentially unstable"):
-        # the band keeps the distance from 1 to 1 %, far above round-off
-        "ch4.noacc_potentially_unstable_all_P": (
-            "reproduced", (1 - 8.431e-9 * 1.01, 1 - 8.431e-9 * 0.99)),
-        "ch4.pp_P_at_kc1": ("reproduced-with-correction", p.near(0.08615384594416824, p.GRID)),
-        "ch4.pp_P_at_kc_max": ("differs", p.near(238.99485774802093, p.GRID)),
-        "ch4.pp_transparency_db": ("differs", p.near(-31.971989186307038, p.GRID)),
-    })
+    p.check(
+        res.claims,
+        {
+            # deviation of the computed circles from the closed form (4.12): round-off
+            # (observed 1.4e-13); 1e-11 is 70x that and 100x below the claim's tolerance
+            "ch4.toc_oa_circle": ("reproduced", p.roundoff(1e-11)),
+            "ch4.noacc_smallest_circle_centre": (
+                "reproduced",
+                p.near(1.4840905546149459, p.GRID),
+            ),
+            "ch4.noacc_smallest_circle_centre_imag": (
+                "reproduced",
+                p.near(0.1334517034149113, p.GRID),
+            ),
+            "ch4.noacc_P0": ("reproduced", p.near(2.531710145802109, p.GRID)),
+            "ch4.noacc_smallest_circle_radius": (
+                "reproduced-with-correction",
+                p.near(1.0560853019630645, p.GRID),
+            ),
+            "ch4.noacc_centre_slope": (
+                "reproduced",
+                p.near(0.12738565080067257, p.GRID),
+            ),
+            # sup_P min_ω μe = 1 − 8.4e-9 (< 1, the thesis's "potentially unstable"):
+            # the band keeps the distance from 1 to 1 %, far above round-off
+            "ch4.noacc_potentially_unstable_all_P": (
+                "reproduced",
+                (1 - 8.431e-9 * 1.01, 1 - 8.431e-9 * 0.99),
+            ),
+            "ch4.pp_P_at_kc1": (
+                "reproduced-with-correction",
+                p.near(0.08615384594416824, p.GRID),
+            ),
+            "ch4.pp_P_at_kc_max": ("differs", p.near(238.99485774802093, p.GRID)),
+            "ch4.pp_transparency_db": ("differs", p.near(-31.971989186307038, p.GRID)),
+        },
+    )
 
 
 def test_figures(output):
@@ -70,7 +93,7 @@ def test_kc_max_numeric_matches_closed_form(output):
 def test_noacc_constants_and_geometry(output):
     _, res = output
     c = res.results["noacc_constants"]
-    assert abs(c["kappa"] - 1) < 1e-9          # 1 - S11 = S22 - Δ when h22 = 0
+    assert abs(c["kappa"] - 1) < 1e-9  # 1 - S11 = S22 - Δ when h22 = 0
     assert res.results["noacc_form_err"] < 1e-9
     # every OA-ES circle passes through Γe = 1: rho = |P0 - a + b j|
     assert c["rho"] == pytest.approx(abs(c["p0"] - c["a"] + 1j * c["b"]), rel=1e-9)
@@ -83,4 +106,6 @@ def test_pp_closed_forms_agree_with_numerics(output):
     for tag in ("1300", "300"):
         for key in ("P_kc1", "P_kc_max"):
             # numeric max over ω ≥ 1e-3 vs the ω → 0 limit: O(ω²) apart
-            assert r[f"pp_{tag}_{key}"] == pytest.approx(r[f"pp_{tag}_{key}_dc"], rel=1e-5)
+            assert r[f"pp_{tag}_{key}"] == pytest.approx(
+                r[f"pp_{tag}_{key}_dc"], rel=1e-5
+            )

@@ -26,7 +26,9 @@ def test_small_delay_tracking_and_force(result):
     b = result["runs"][("free", "benchmark", 0.001)]
     assert p["status"] == b["status"] == "completed"
     assert p["rmse"] < b["rmse"]
-    assert result["runs"][("contact", "proposed", 0.001)]["fe_peak"] > 0.1   # the wall is reached
+    assert (
+        result["runs"][("contact", "proposed", 0.001)]["fe_peak"] > 0.1
+    )  # the wall is reached
 
 
 def test_claims_pinned(result, pinned):
@@ -37,13 +39,16 @@ def test_claims_pinned(result, pinned):
     by the slow test below.
     """
     p = pinned
-    p.check(ch5.claims(result), {
-        "ch5.free_rmse_proposed_lt_benchmark": ("reproduced", p.exact(1.0)),
-        "ch5.contact_rmse_proposed_lt_benchmark": ("reproduced", p.exact(1.0)),
-        "ch5.stable_at_5s": ("reproduced", p.exact(4.0)),
-        # fixed-step simulations of stable loops: GRID (see conftest)
-        "ch5.free_motion_force_grows_with_delay": ("differs", p.near(1.0, p.GRID)),
-    })
+    p.check(
+        ch5.claims(result),
+        {
+            "ch5.free_rmse_proposed_lt_benchmark": ("reproduced", p.exact(1.0)),
+            "ch5.contact_rmse_proposed_lt_benchmark": ("reproduced", p.exact(1.0)),
+            "ch5.stable_at_5s": ("reproduced", p.exact(4.0)),
+            # fixed-step simulations of stable loops: GRID (see conftest)
+            "ch5.free_motion_force_grows_with_delay": ("differs", p.near(1.0, p.GRID)),
+        },
+    )
 
 
 @pytest.mark.slow
@@ -51,13 +56,18 @@ def test_quick_claims_pinned(pinned):
     """The time-domain claims of ``reproduce --quick`` (the ledger's)."""
     p = pinned
     r = ch5.run(ch5.Ch5TimeConfig(), quick=True, progress=lambda m: None)
-    p.check(ch5.claims(r), {
-        "ch5.free_rmse_proposed_lt_benchmark": ("differs", p.exact(1.0)),
-        "ch5.contact_rmse_proposed_lt_benchmark": ("differs", p.exact(1.0)),
-        "ch5.stable_at_5s": ("reproduced", p.exact(4.0)),
-        "ch5.free_motion_force_grows_with_delay": ("differs",
-                                                   p.near(1.0345540138526819, p.GRID)),
-    })
+    p.check(
+        ch5.claims(r),
+        {
+            "ch5.free_rmse_proposed_lt_benchmark": ("differs", p.exact(1.0)),
+            "ch5.contact_rmse_proposed_lt_benchmark": ("differs", p.exact(1.0)),
+            "ch5.stable_at_5s": ("reproduced", p.exact(4.0)),
+            "ch5.free_motion_force_grows_with_delay": (
+                "differs",
+                p.near(1.0345540138526819, p.GRID),
+            ),
+        },
+    )
 
 
 def test_impedance_fit():

@@ -13,22 +13,42 @@ CFG = appb.AppendixBConfig()
 TH1, TH2 = np.array(CFG.theta_k1), np.array(CFG.theta_k2)
 
 CLAIM_IDS = (
-    {f"appB.convergence_L{w}{s}" for w in (10, 50, 100) for s in ("", "_blms", "_ewrls")}
+    {
+        f"appB.convergence_L{w}{s}"
+        for w in (10, 50, 100)
+        for s in ("", "_blms", "_ewrls")
+    }
     | {f"appB.std_L{w}{s}" for w in (10, 50, 100) for s in ("", "_blms", "_ewrls")}
-    | {"appB.convergence_grows_with_L", "appB.ewrls_least_noise",
-       "appB.ewrls_forgetting_L10", "appB.theta1_start_blmf", "appB.theta1_start_blms",
-       "appB.rise_ratio_theta1", "appB.rise_ratio_theta2", "appB.rise_ratio_theta3",
-       "appB.gain_ratio_at_jump", "appB.gain_ratio_at_return", "appB.error_below_one",
-       "appB.error_below_one_blms", "appB.blmf_fastest_initial",
-       "appB.blmf_beats_blms_at_jumps"}
+    | {
+        "appB.convergence_grows_with_L",
+        "appB.ewrls_least_noise",
+        "appB.ewrls_forgetting_L10",
+        "appB.theta1_start_blmf",
+        "appB.theta1_start_blms",
+        "appB.rise_ratio_theta1",
+        "appB.rise_ratio_theta2",
+        "appB.rise_ratio_theta3",
+        "appB.gain_ratio_at_jump",
+        "appB.gain_ratio_at_return",
+        "appB.error_below_one",
+        "appB.error_below_one_blms",
+        "appB.blmf_fastest_initial",
+        "appB.blmf_beats_blms_at_jumps",
+    }
 )
 
 
 def test_schedule_matches_k1_k2_definition():
     # App. B: K1 = {k < 100, k > 600}, K2 = {100 ≤ k ≤ 600}
     theta = appb.parameter_schedule(1000, 100, 600, TH1, TH2)
-    for k, expected in ((0, TH1), (99, TH1), (100, TH2), (600, TH2), (601, TH1),
-                        (999, TH1)):
+    for k, expected in (
+        (0, TH1),
+        (99, TH1),
+        (100, TH2),
+        (600, TH2),
+        (601, TH1),
+        (999, TH1),
+    ):
         np.testing.assert_array_equal(theta[k], expected, err_msg=f"k = {k}")
     assert appb.change_events(CFG) == {"start": 0, "jump": 100, "return": 601}
 
@@ -47,24 +67,35 @@ def test_generator_matches_b1_by_hand():
     np.testing.assert_allclose(y, [3.6, 1.44, 104.856, -8.1856], rtol=0, atol=1e-12)
     np.testing.assert_allclose(y, [y0, y1, y2, y3], rtol=0, atol=1e-12)
     np.testing.assert_allclose(
-        phi, [[1, 0.5, 0.25, 0], [1, -1, 1, y0], [1, 2, 4, y1], [1, 0, 0, y2]],
-        rtol=0, atol=1e-12)
+        phi,
+        [[1, 0.5, 0.25, 0], [1, -1, 1, y0], [1, 2, 4, y1], [1, 0, 0, y2]],
+        rtol=0,
+        atol=1e-12,
+    )
 
 
 def test_generate_trial_draws_inputs_then_noise():
     seed = appb.trial_seeds(CFG.master_seed, 3)[2]
     trial = appb.generate_trial(seed, CFG)
     rng = np.random.default_rng(seed)
-    np.testing.assert_array_equal(trial.inputs, rng.normal(0, CFG.input_std, CFG.n_samples))
-    np.testing.assert_array_equal(trial.noise, rng.normal(0, CFG.noise_std, CFG.n_samples))
+    np.testing.assert_array_equal(
+        trial.inputs, rng.normal(0, CFG.input_std, CFG.n_samples)
+    )
+    np.testing.assert_array_equal(
+        trial.noise, rng.normal(0, CFG.noise_std, CFG.n_samples)
+    )
     phi, y = appb.simulate_b1(trial.theta, trial.inputs, trial.noise)
     np.testing.assert_array_equal(trial.y, y)
     np.testing.assert_array_equal(trial.phi, phi)
     # |θ4| = 0.1 < 1: the AR part is stable; |y| is bounded by (|θ1| + |θ2||u| + |θ3|u² +
     # |n|)/(1 − |θ4|) sample by sample.
     th = trial.theta
-    bound = (np.abs(th[:, 0]) + np.abs(th[:, 1] * trial.inputs) + th[:, 2] * trial.inputs**2
-             + np.abs(trial.noise)).max() / (1 - 0.1)
+    bound = (
+        np.abs(th[:, 0])
+        + np.abs(th[:, 1] * trial.inputs)
+        + th[:, 2] * trial.inputs**2
+        + np.abs(trial.noise)
+    ).max() / (1 - 0.1)
     assert np.abs(trial.y).max() <= bound
 
 
@@ -92,27 +123,39 @@ def test_noiseless_estimators_converge_in_each_segment(window):
     #   segment (a contraction, not chaotic): < 1e-3·18;
     # * BLMS/BLMF θ error at the end of K2: median over the six seeds < 1e-2·18 (largest
     #   single value measured over seeds and 1e-15 perturbations of y: 0.10; medians ≲ 0.02).
-    cfg = replace(CFG, noise_std=0.0, n_samples=3000, change_start=1000, change_end=1999)
-    trials = [appb.generate_trial(np.random.SeedSequence(seed), cfg) for seed in range(1, 7)]
+    cfg = replace(
+        CFG, noise_std=0.0, n_samples=3000, change_start=1000, change_end=1999
+    )
+    trials = [
+        appb.generate_trial(np.random.SeedSequence(seed), cfg) for seed in range(1, 7)
+    ]
     for method in appb.METHODS:
         k2_errors = []
         for seed, trial in enumerate(trials, start=1):
-            tr = appb.track(appb.make_estimator(method, window, cfg.ewrls_covariance),
-                            trial.phi, trial.y)
+            tr = appb.track(
+                appb.make_estimator(method, window, cfg.ewrls_covariance),
+                trial.phi,
+                trial.y,
+            )
             for end in (999, 1999, 2999):
                 s = slice(end - 99, end + 1)
                 fit = np.einsum("ij,ij->i", trial.phi[s], tr.theta[s] - trial.theta[s])
                 rel = np.sqrt(np.mean(fit**2) / np.mean(trial.y[s] ** 2))
-                assert rel < 1e-2, f"{method}, L = {window}, seed {seed}, k = {end}: {rel:.3g}"
+                assert rel < 1e-2, (
+                    f"{method}, L = {window}, seed {seed}, k = {end}: {rel:.3g}"
+                )
                 err = np.abs(tr.theta[end] - trial.theta[end]).max()
                 if end == 1999 and method != "EWRLS":
                     k2_errors.append(err)
                 else:
                     assert err < 1e-3 * 18, (
-                        f"{method}, L = {window}, seed {seed}, k = {end}: error {err:.3g}")
+                        f"{method}, L = {window}, seed {seed}, k = {end}: error {err:.3g}"
+                    )
         if k2_errors:
             median = float(np.median(k2_errors))
-            assert median < 1e-2 * 18, f"{method}, L = {window}: median K2 error {median:.3g}"
+            assert median < 1e-2 * 18, (
+                f"{method}, L = {window}: median K2 error {median:.3g}"
+            )
 
 
 def test_ewrls_steady_state_std_matches_theory():
@@ -139,7 +182,12 @@ def _reference_step(phi, y, theta, power):
         return theta + (a @ e) / (a @ a) * u
     if a.size == 1:  # single sample: the quartic (e − λa)⁴ has its minimum at e/a
         return theta + e[0] / a[0] * u
-    coeffs = [np.sum(a**4), -3 * np.sum(a**3 * e), 3 * np.sum(a**2 * e**2), -np.sum(a * e**3)]
+    coeffs = [
+        np.sum(a**4),
+        -3 * np.sum(a**3 * e),
+        3 * np.sum(a**2 * e**2),
+        -np.sum(a * e**3),
+    ]
     roots = np.roots(coeffs)
     lam = roots[np.argmin(np.abs(roots.imag))].real
     for _ in range(4):  # Newton on dJ/dλ = −Σ a (e − λa)³ from the data
@@ -164,7 +212,9 @@ def test_block_cores_match_an_independent_step(method, power):
         scale = max(1.0, np.abs(tr.theta[k]).max())
         assert np.abs(ref - tr.theta[k]).max() <= 1e-9 * scale, f"k = {k}"
         step = np.linalg.norm(tr.theta[k] - previous[k])
-        assert tr.gain[k] == pytest.approx(step, rel=1e-9, abs=1e-12)  # λ_g ≥ 0, ‖u‖ = 1
+        assert tr.gain[k] == pytest.approx(
+            step, rel=1e-9, abs=1e-12
+        )  # λ_g ≥ 0, ‖u‖ = 1
 
 
 @pytest.fixture(scope="module")
@@ -199,41 +249,44 @@ def test_quick_reproduce_claims(output, pinned):
         return p.near(v, 0.02)
 
     rep, dif = "reproduced", "differs"
-    p.check(res.claims, {
-        "appB.convergence_L10": (rep, count(114.66666666666667)),
-        "appB.convergence_L10_blms": (rep, count(117.66666666666667)),
-        "appB.convergence_L10_ewrls": (rep, p.near(29.333333333333332, p.GRID)),
-        "appB.convergence_L50": (rep, count(108.33333333333333)),
-        "appB.convergence_L50_blms": (dif, count(151.66666666666666)),
-        "appB.convergence_L50_ewrls": (rep, p.near(112.33333333333333, p.GRID)),
-        "appB.convergence_L100": (rep, count(251.66666666666666)),
-        "appB.convergence_L100_blms": (dif, count(121.33333333333333)),
-        "appB.convergence_L100_ewrls": (dif, p.near(172.66666666666666, p.GRID)),
-        "appB.std_L10": (rep, chaotic(0.05551671516698961)),
-        "appB.std_L10_blms": (dif, chaotic(0.0391132428710105)),
-        "appB.std_L10_ewrls": (rep, p.near(0.06822439202021008, p.GRID)),
-        "appB.std_L50": (dif, chaotic(0.027304524176742017)),
-        "appB.std_L50_blms": (dif, chaotic(0.018595469376797482)),
-        "appB.std_L50_ewrls": (rep, p.near(0.027773529682537938, p.GRID)),
-        "appB.std_L100": (rep, chaotic(0.07813434166245915)),
-        "appB.std_L100_blms": ((dif, rep), chaotic(0.0154411942568789)),
-        "appB.std_L100_ewrls": (rep, p.near(0.05759736015419892, p.GRID)),
-        "appB.convergence_grows_with_L": (dif, p.exact(1.0)),
-        "appB.ewrls_least_noise": (dif, p.exact(0.0)),
-        # λ_f = L/(L + 1) at L = 10 is 0.90909…, printed 0.9091 (4 decimals)
-        "appB.ewrls_forgetting_L10": (rep, p.exact(10 / 11)),
-        "appB.theta1_start_blmf": (dif, count(100.0)),
-        "appB.theta1_start_blms": (rep, count(96.0)),
-        "appB.rise_ratio_theta1": (rep, count(1.4285714285714286)),
-        "appB.rise_ratio_theta2": (dif, count(1.5522388059701493)),
-        "appB.rise_ratio_theta3": (dif, count(1.1538461538461537)),
-        "appB.gain_ratio_at_jump": (dif, p.near(1.1538628541747553, p.GRID)),
-        "appB.gain_ratio_at_return": (dif, p.near(1.0079445263494236, 0.1)),
-        "appB.error_below_one": (dif, count(241.0)),
-        "appB.error_below_one_blms": (dif, count(362.0)),
-        "appB.blmf_fastest_initial": (dif, p.near(1.3477948856138178, 0.1)),
-        "appB.blmf_beats_blms_at_jumps": (rep, p.near(0.9008482525213175, 0.1)),
-    })
+    p.check(
+        res.claims,
+        {
+            "appB.convergence_L10": (rep, count(114.66666666666667)),
+            "appB.convergence_L10_blms": (rep, count(117.66666666666667)),
+            "appB.convergence_L10_ewrls": (rep, p.near(29.333333333333332, p.GRID)),
+            "appB.convergence_L50": (rep, count(108.33333333333333)),
+            "appB.convergence_L50_blms": (dif, count(151.66666666666666)),
+            "appB.convergence_L50_ewrls": (rep, p.near(112.33333333333333, p.GRID)),
+            "appB.convergence_L100": (rep, count(251.66666666666666)),
+            "appB.convergence_L100_blms": (dif, count(121.33333333333333)),
+            "appB.convergence_L100_ewrls": (dif, p.near(172.66666666666666, p.GRID)),
+            "appB.std_L10": (rep, chaotic(0.05551671516698961)),
+            "appB.std_L10_blms": (dif, chaotic(0.0391132428710105)),
+            "appB.std_L10_ewrls": (rep, p.near(0.06822439202021008, p.GRID)),
+            "appB.std_L50": (dif, chaotic(0.027304524176742017)),
+            "appB.std_L50_blms": (dif, chaotic(0.018595469376797482)),
+            "appB.std_L50_ewrls": (rep, p.near(0.027773529682537938, p.GRID)),
+            "appB.std_L100": (rep, chaotic(0.07813434166245915)),
+            "appB.std_L100_blms": ((dif, rep), chaotic(0.0154411942568789)),
+            "appB.std_L100_ewrls": (rep, p.near(0.05759736015419892, p.GRID)),
+            "appB.convergence_grows_with_L": (dif, p.exact(1.0)),
+            "appB.ewrls_least_noise": (dif, p.exact(0.0)),
+            # λ_f = L/(L + 1) at L = 10 is 0.90909…, printed 0.9091 (4 decimals)
+            "appB.ewrls_forgetting_L10": (rep, p.exact(10 / 11)),
+            "appB.theta1_start_blmf": (dif, count(100.0)),
+            "appB.theta1_start_blms": (rep, count(96.0)),
+            "appB.rise_ratio_theta1": (rep, count(1.4285714285714286)),
+            "appB.rise_ratio_theta2": (dif, count(1.5522388059701493)),
+            "appB.rise_ratio_theta3": (dif, count(1.1538461538461537)),
+            "appB.gain_ratio_at_jump": (dif, p.near(1.1538628541747553, p.GRID)),
+            "appB.gain_ratio_at_return": (dif, p.near(1.0079445263494236, 0.1)),
+            "appB.error_below_one": (dif, count(241.0)),
+            "appB.error_below_one_blms": (dif, count(362.0)),
+            "appB.blmf_fastest_initial": (dif, p.near(1.3477948856138178, 0.1)),
+            "appB.blmf_beats_blms_at_jumps": (rep, p.near(0.9008482525213175, 0.1)),
+        },
+    )
     table = res.results["table_b1"]
     assert set(table["convergence"]) == set(appb.CRITERIA)
     for crit in appb.CRITERIA:
@@ -262,7 +315,8 @@ def test_figures_from_run(small_run, tmp_path):
     writer = FigureWriter(tmp_path)
     appb.figures(small_run, writer)
     assert {"figB_01_blmf_blms.png", "figB_04_blmf_ewrls.png"} <= {
-        p.name for p, _ in writer.figures}
+        p.name for p, _ in writer.figures
+    }
 
 
 def test_deterministic(small_run):
@@ -271,7 +325,10 @@ def test_deterministic(small_run):
     np.testing.assert_equal(again["table_b1"], small_run["table_b1"])
     np.testing.assert_equal(again["per_trial"], small_run["per_trial"])
     np.testing.assert_equal(again["steady_state_std"], small_run["steady_state_std"])
-    other = appb.run(replace(SMALL, master_seed=SMALL.master_seed + 1), quick=True,
-                     progress=lambda m: None)
+    other = appb.run(
+        replace(SMALL, master_seed=SMALL.master_seed + 1),
+        quick=True,
+        progress=lambda m: None,
+    )
     assert other["trial0"].y[0] != small_run["trial0"].y[0]
     assert other["table_b1"]["std"] != small_run["table_b1"]["std"]

@@ -85,10 +85,16 @@ def test_parts(parts, quick):
     assert {c.id for c in kv.claims} == KV_IDS and {c.id for c in hc.claims} == HC_IDS
     assert res.figures == kv.figures + hc.figures
     assert list(kv.results["tables"]) == [
-        "table_7_1", "table_7_2", "table_7_3", "table_7_4", "convergence_7_4"
+        "table_7_1",
+        "table_7_2",
+        "table_7_3",
+        "table_7_4",
+        "convergence_7_4",
     ]
     assert list(hc.results["tables"]) == [
-        "tables_7_6_7_8_7_10", "final_estimates", "convergence_7_6"
+        "tables_7_6_7_8_7_10",
+        "final_estimates",
+        "convergence_7_6",
     ]
     assert list(res.results["tables"]) == [*kv.results["tables"], *hc.results["tables"]]
     assert kv.results["config"] == hc.results["config"] == res.results["config"]
@@ -114,30 +120,41 @@ def test_claims_ids_and_values(quick, pinned):
     # Every status and value on the quick run. Counts of environments, cells or
     # runs are exact; the rest come from seeded, quantised sensor data through
     # fixed-step simulations and contracting estimators: GRID (see conftest).
-    p.check(res.claims, {
-        "ch7.block_methods_converge_fastest": (dif, p.exact(2.0)),
-        "ch7.block_methods_lowest_rmse": (dif, p.exact(0.0)),
-        "ch7.ewrls_rmse_below_sprls_soft": (dif, p.exact(0.0)),
-        "ch7.window_rmse_directions": (dif, p.exact(2.0)),
-        "ch7.small_window_noisier": (dif, p.exact(2.0)),
-        "ch7.blmf_less_noisy_than_bls_small_window": (dif, p.near(1.0067692215761659, p.GRID)),
-        "ch7.blmf_highest_cost": "a count of windows where BLMF's measured wall-clock cost "
-                                 "per iteration is the highest: machine and load decide it",
-        "ch7.single_stage_insensitive_to_initial_values": (
-            rep, p.near(0.004392735293854617, p.GRID)),
-        "ch7.double_stage_sensitive": (rep, p.near(0.1995460564463305, p.GRID)),
-        "ch7.rmse_single_lt_double": (rep, p.exact(9.0)),
-        "ch7.rmse_hc_lt_kv": (rep, p.exact(6.0)),
-        "ch7.single_stage_converges_faster_than_double": (rep, p.exact(3.0)),
-        "ch7.single_stage_repeatable": (dif, p.near(0.09487698195274036, p.GRID)),
-        "ch7.validity_rubber_ball": (rep, p.exact(0.0)),   # no sample violates (7.35)
-        "ch7.validity_sponge_after_5s": (dif, p.near(0.5415430267062314, p.GRID)),
-        "ch7.validity_pvc": (rep, p.near(0.9988778754441743, p.GRID)),
-        "ch7.one_sine_converges_slower": (rep, p.near(1.173379363252781, p.GRID)),
-        "ch7.one_sine_convergence_time": (dif, p.near(3.059, p.GRID)),
-        "ch7.sprls_tracks_inclusion": (rep, p.exact(1.0)),
-        "ch7.kv_negative_force": (rep, p.near(-0.085426893883224, p.GRID)),
-    })
+    p.check(
+        res.claims,
+        {
+            "ch7.block_methods_converge_fastest": (dif, p.exact(2.0)),
+            "ch7.block_methods_lowest_rmse": (dif, p.exact(0.0)),
+            "ch7.ewrls_rmse_below_sprls_soft": (dif, p.exact(0.0)),
+            "ch7.window_rmse_directions": (dif, p.exact(2.0)),
+            "ch7.small_window_noisier": (dif, p.exact(2.0)),
+            "ch7.blmf_less_noisy_than_bls_small_window": (
+                dif,
+                p.near(1.0067692215761659, p.GRID),
+            ),
+            "ch7.blmf_highest_cost": "a count of windows where BLMF's measured wall-clock cost "
+            "per iteration is the highest: machine and load decide it",
+            "ch7.single_stage_insensitive_to_initial_values": (
+                rep,
+                p.near(0.004392735293854617, p.GRID),
+            ),
+            "ch7.double_stage_sensitive": (rep, p.near(0.1995460564463305, p.GRID)),
+            "ch7.rmse_single_lt_double": (rep, p.exact(9.0)),
+            "ch7.rmse_hc_lt_kv": (rep, p.exact(6.0)),
+            "ch7.single_stage_converges_faster_than_double": (rep, p.exact(3.0)),
+            "ch7.single_stage_repeatable": (dif, p.near(0.09487698195274036, p.GRID)),
+            "ch7.validity_rubber_ball": (
+                rep,
+                p.exact(0.0),
+            ),  # no sample violates (7.35)
+            "ch7.validity_sponge_after_5s": (dif, p.near(0.5415430267062314, p.GRID)),
+            "ch7.validity_pvc": (rep, p.near(0.9988778754441743, p.GRID)),
+            "ch7.one_sine_converges_slower": (rep, p.near(1.173379363252781, p.GRID)),
+            "ch7.one_sine_convergence_time": (dif, p.near(3.059, p.GRID)),
+            "ch7.sprls_tracks_inclusion": (rep, p.exact(1.0)),
+            "ch7.kv_negative_force": (rep, p.near(-0.085426893883224, p.GRID)),
+        },
+    )
     claims = {c.id: c for c in res.claims}
     # the thesis side of a count claim is derived from the reference tables:
     # Table 7.6's ball set III (2-stage 7.70 < 1-stage 9.71) leaves 8 of 9 cells
@@ -177,8 +194,24 @@ def test_in_loop_equals_offline(quick):
 def test_figures(quick):
     out, res = quick
     names = {p.name for p, _ in res.figures}
-    for number in ("7_02", "7_05", "7_08", "7_10", "7_16", "7_17", "7_19", "7_21",
-                   "7_22", "7_23", "7_24", "7_25", "7_26", "7_27", "7_28", "7_30"):
+    for number in (
+        "7_02",
+        "7_05",
+        "7_08",
+        "7_10",
+        "7_16",
+        "7_17",
+        "7_19",
+        "7_21",
+        "7_22",
+        "7_23",
+        "7_24",
+        "7_25",
+        "7_26",
+        "7_27",
+        "7_28",
+        "7_30",
+    ):
         assert any(n.startswith(f"fig{number}") for n in names), number
     for path, caption in res.figures:
         assert path.parent == out and path.stat().st_size > 5_000
@@ -196,5 +229,3 @@ def test_determinism():
     x = ch7_hc.hc_material_run(cfg, "pvc", 5, **run)
     y = ch7_hc.hc_material_run(cfg, "pvc", 5, **run)
     assert x == y and x["rmse"]["single I"] > 0
-
-

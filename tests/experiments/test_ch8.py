@@ -6,12 +6,24 @@ import math
 import pytest
 from teleop_drake.experiments import ch8_needle_insertion as ch8
 
-IDS = ["ch8.bevel_deflects", "ch8.symmetric_tip_straight", "ch8.rigid_straight_path",
-       "ch8.flexible_bends_more", "ch8.cuts_in_order"]
-STEERING_IDS = ["ch8.curvature_radius", "ch8.puncture_offset_share",
-                "ch8.withdrawal_face_load"]
-CONTROLLABILITY_IDS = ["ch8.rigid_controllable", "ch8.flexible_linear_rank",
-                       "ch8.flexible_nonlinear_rank", "ch8.controllability_condition_number"]
+IDS = [
+    "ch8.bevel_deflects",
+    "ch8.symmetric_tip_straight",
+    "ch8.rigid_straight_path",
+    "ch8.flexible_bends_more",
+    "ch8.cuts_in_order",
+]
+STEERING_IDS = [
+    "ch8.curvature_radius",
+    "ch8.puncture_offset_share",
+    "ch8.withdrawal_face_load",
+]
+CONTROLLABILITY_IDS = [
+    "ch8.rigid_controllable",
+    "ch8.flexible_linear_rank",
+    "ch8.flexible_nonlinear_rank",
+    "ch8.controllability_condition_number",
+]
 
 
 @pytest.fixture(scope="module")
@@ -63,9 +75,14 @@ def test_claims(output):
 def test_figures_and_results(output):
     out, res = output
     names = {p.name for p, _ in res.figures}
-    assert names == {"fig8_tip_paths.png", "fig8_insertion_force.png",
-                     "fig8_tissue_deformation.png", "fig8_controllability.png",
-                     "fig8_steering.png", "fig8_withdrawal.png"}
+    assert names == {
+        "fig8_tip_paths.png",
+        "fig8_insertion_force.png",
+        "fig8_tissue_deformation.png",
+        "fig8_controllability.png",
+        "fig8_steering.png",
+        "fig8_withdrawal.png",
+    }
     assert all(p.parent == out and p.stat().st_size > 10_000 for p, _ in res.figures)
     runs = res.results["insertion"]
     assert set(runs) == set(ch8.RUNS) | {"withdrawal"}
@@ -89,14 +106,23 @@ def test_run_config_variants():
     # the controllability study keeps the thesis's 3-link needle
     assert cfg.controllability_needle.n_links == 3
     studies = ch8.study_configs(cfg)
-    assert {"study_base", "thesis_3_links", "bevel_15deg", "bevel_45deg",
-            "stiffness_x0.5", "stiffness_x2"} == set(studies)
+    assert {
+        "study_base",
+        "thesis_3_links",
+        "bevel_15deg",
+        "bevel_45deg",
+        "stiffness_x0.5",
+        "stiffness_x2",
+    } == set(studies)
     # the studies run on the quick mesh, long enough to reach the steering window
     quick_base = ch8.run_config(cfg, "flexible_bevel", quick=True)
     assert studies["study_base"] == quick_base
     needle = quick_base.needle
-    gap = (-needle.n_links * needle.link_length - quick_base.initial_insertion
-           - quick_base.tissue.surface)
+    gap = (
+        -needle.n_links * needle.link_length
+        - quick_base.initial_insertion
+        - quick_base.tissue.surface
+    )
     reach = cfg.study_duration * quick_base.controller.insertion_speed - gap
     assert reach >= ch8.STEERING_DEPTH and cfg.quick_duration == cfg.study_duration
     # the physical steel needle is opt-in
@@ -128,7 +154,10 @@ def test_full_mode_same_verdicts(output, tmp_path):
     # a sharper bevel and a stiffer tissue curve more
     for kind, sign in (("bevel", -1.0), ("stiffness", 1.0)):
         kappa = [k for _, k in sorted((v, k) for kd, v, k in rows if kd == kind)]
-        assert all(sign * (b - a) > 0.0 for a, b in itertools.pairwise(kappa)), (kind, kappa)
+        assert all(sign * (b - a) > 0.0 for a, b in itertools.pairwise(kappa)), (
+            kind,
+            kappa,
+        )
     mesh = full.results["mesh_check"]
     assert mesh["nodes"] == [525, 189]
     # the study mesh's curvature lies within 25 % of the full mesh's (measured 17 %)

@@ -72,7 +72,9 @@ def impulse_response(k, b, t, sampling, method, n):
             state = state + t * u[i]  # x[k] = x[k-1] + T v[k]
             f[i] = k * state + b * u[i]
         else:
-            state = state + 0.5 * t * (u[i] + prev)  # x[k] = x[k-1] + T/2 (v[k] + v[k-1])
+            state = state + 0.5 * t * (
+                u[i] + prev
+            )  # x[k] = x[k-1] + T/2 (v[k] + v[k-1])
             f[i] = k * state + b * u[i]
         prev = u[i]
     return f
@@ -80,7 +82,9 @@ def impulse_response(k, b, t, sampling, method, n):
 
 @pytest.mark.parametrize("sampling", SAMPLINGS)
 @pytest.mark.parametrize("method", METHODS)
-@pytest.mark.parametrize("k, b, t", [(1e4, 20.0, 0.005), (5e4, 200.0, 0.001), (0.0, 3.0, 0.1)])
+@pytest.mark.parametrize(
+    "k, b, t", [(1e4, 20.0, 0.005), (5e4, 200.0, 0.001), (0.0, 3.0, 0.1)]
+)
 def test_wall_is_z_transform_of_its_difference_equation(sampling, method, k, b, t):
     n = 400
     h = impulse_response(k, b, t, sampling, method, n)
@@ -111,9 +115,11 @@ def test_velocity_wall_is_position_wall_times_integrator(rng, method):
 def test_frequency_response_is_wall_on_unit_circle(sampling, method):
     theta = np.linspace(0.01, 0.9 * np.pi, 300)
     rational = virtual_wall_transfer_function(
-        np.exp(1j * theta), 1e4, 20.0, T, sampling=sampling, method=method)
+        np.exp(1j * theta), 1e4, 20.0, T, sampling=sampling, method=method
+    )
     trig = virtual_wall_frequency_response(
-        theta / T, 1e4, 20.0, T, sampling=sampling, method=method)
+        theta / T, 1e4, 20.0, T, sampling=sampling, method=method
+    )
     # The rational form loses ~eps/θ near the velocity walls' pole z = 1 and
     # ~eps/(π − θ) near the Tustin position pole z = −1: ≤ 1e-13 on this grid.
     np.testing.assert_allclose(trig, rational, rtol=1e-11)
@@ -180,8 +186,15 @@ def test_rotation_factor_vs_definition(sampling):
     # tail bound is tight at ω = π/T, so 1e-6 relative slack is added. The
     # per-term exponentials (|ωn T| ≤ 2π(N + 1)) add rounding ≤ 1e-11 (2/T)/ω^p.
     zoh = 2.0 * np.sin(OMEGA * T / 2) / T
-    tail = (2.0 / (WS**2 * (N_ALIAS - 0.5)) if p == 2
-            else 2.0 * OMEGA / (WS**2 * (N_ALIAS + 0.5))) * zoh * (1 + 1e-6)
+    tail = (
+        (
+            2.0 / (WS**2 * (N_ALIAS - 0.5))
+            if p == 2
+            else 2.0 * OMEGA / (WS**2 * (N_ALIAS + 0.5))
+        )
+        * zoh
+        * (1 + 1e-6)
+    )
     rounding = 1e-11 * (2.0 / T) / OMEGA**p
     assert np.all(np.abs(got - direct) <= tail + rounding)
 
@@ -192,7 +205,9 @@ def test_approximate_model_is_zeroth_alias(sampling):
     p = 2 if sampling == "position" else 1
     expect = (1 - np.exp(-1j * OMEGA * T)) / (1j * OMEGA) ** p / T
     got = rotation_scaling_factor(OMEGA, T, sampling=sampling, model="approximate")
-    np.testing.assert_allclose(got, expect, rtol=1e-10)  # 1 − e^{−jθ} cancels at θ = π·1e-3
+    np.testing.assert_allclose(
+        got, expect, rtol=1e-10
+    )  # 1 − e^{−jθ} cancels at θ = π·1e-3
 
 
 def test_sampler_models_agree_to_second_order_at_low_frequency():
@@ -202,38 +217,53 @@ def test_sampler_models_agree_to_second_order_at_low_frequency():
     theta = 1e-3
     w = np.array([theta / T])
     for sampling, sign in (("position", 1.0), ("velocity", -1.0)):
-        ratio = (rotation_scaling_factor(w, T, sampling=sampling, model="accurate")
-                 / rotation_scaling_factor(w, T, sampling=sampling, model="approximate"))
+        ratio = rotation_scaling_factor(
+            w, T, sampling=sampling, model="accurate"
+        ) / rotation_scaling_factor(w, T, sampling=sampling, model="approximate")
         assert ratio.real[0] - 1.0 == pytest.approx(sign * theta**2 / 12, rel=1e-5)
         assert abs(ratio.imag[0]) < 1e-15
 
 
 # ------------------------------------------------------- the general conditions
-@pytest.mark.parametrize("sampling, model, fn", [
-    ("position", "accurate", eq_6_4), ("position", "approximate", eq_6_9),
-    ("velocity", "accurate", eq_6_13), ("velocity", "approximate", eq_6_19)])
+@pytest.mark.parametrize(
+    "sampling, model, fn",
+    [
+        ("position", "accurate", eq_6_4),
+        ("position", "approximate", eq_6_9),
+        ("velocity", "accurate", eq_6_13),
+        ("velocity", "approximate", eq_6_19),
+    ],
+)
 def test_general_conditions_as_printed(sampling, model, fn):
     # (6.4): T/(2(1 − cos θ)) Re{(1 − e^{−jθ})H};  (6.9): Re{(1 − e^{−jθ})H}/(Tω²);
     # (6.13): ½cot(θ/2) Re{j(1 − e^{−jθ})Hv};   (6.19): Re{j(1 − e^{−jθ})Hv}/(Tω).
     theta = np.linspace(0.05, 0.95 * np.pi, 200)
     w = theta / T
     for method in METHODS:
-        h = virtual_wall_transfer_function(np.exp(1j * theta), 1e4, 20.0, T,
-                                           sampling=sampling, method=method)
+        h = virtual_wall_transfer_function(
+            np.exp(1j * theta), 1e4, 20.0, T, sampling=sampling, method=method
+        )
         q = 1 - np.exp(-1j * theta)
         if sampling == "position":
             num = np.real(q * h)
-            expect = (T / 2 * num / (1 - np.cos(theta)) if model == "accurate"
-                      else num / (T * w**2))
+            expect = (
+                T / 2 * num / (1 - np.cos(theta))
+                if model == "accurate"
+                else num / (T * w**2)
+            )
         else:
             num = np.real(1j * q * h)
-            expect = (0.5 / np.tan(theta / 2) * num if model == "accurate"
-                      else num / (T * w))
+            expect = (
+                0.5 / np.tan(theta / 2) * num if model == "accurate" else num / (T * w)
+            )
         got = fn(w, h, T)
         assert np.allclose(got, expect, rtol=0, atol=1e-10 * scale(1e4, 20.0, T))
         np.testing.assert_allclose(
-            minimum_device_damping(w, 1e4, 20.0, T, sampling, method, model), got,
-            rtol=0, atol=1e-10 * scale(1e4, 20.0, T))  # ~eps/0.05 from the rational H
+            minimum_device_damping(w, 1e4, 20.0, T, sampling, method, model),
+            got,
+            rtol=0,
+            atol=1e-10 * scale(1e4, 20.0, T),
+        )  # ~eps/0.05 from the rational H
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(c))
@@ -253,11 +283,15 @@ def test_small_gain_test_reduces_to_real_part_condition(case, kbt, rng):
 
 # -------------------------------------------------------------- printed forms
 @pytest.mark.parametrize("eq", ["6.5", "6.7", "6.15", "6.20"])
-@pytest.mark.parametrize("kbt", THESIS_CHECK_PARAMETERS + ((0.0, 20.0, 0.005), (1e4, 0.0, 0.005)))
+@pytest.mark.parametrize(
+    "kbt", THESIS_CHECK_PARAMETERS + ((0.0, 20.0, 0.005), (1e4, 0.0, 0.005))
+)
 def test_correct_printed_forms_follow_from_general_condition(eq, kbt):
     form = FORMS[eq]
     k, b, t = kbt
-    general = minimum_device_damping(THETA / t, k, b, t, form.sampling, form.method, form.model)
+    general = minimum_device_damping(
+        THETA / t, k, b, t, form.sampling, form.method, form.model
+    )
     printed = form.printed(THETA / t, k, b, t)
     assert np.max(np.abs(printed - general)) <= FOLLOWS * scale(k, b, t)
 
@@ -282,7 +316,9 @@ def test_printed_form_disagrees_by_grouping_error(eq, kbt):
     general = minimum_device_damping(w, k, b, t, form.sampling, form.method, form.model)
     error = general - form.printed(w, k, b, t)
     # pointwise: exactly B g(θ)(1 − F(θ))
-    assert np.max(np.abs(error - b * g(THETA) * (1 - factor(THETA)))) <= FOLLOWS * scale(k, b, t)
+    assert np.max(
+        np.abs(error - b * g(THETA) * (1 - factor(THETA)))
+    ) <= FOLLOWS * scale(k, b, t)
     # size: max |error| is B(1 − 4/π²) ≈ 0.595 B for (6.10)/(6.12) and B for
     # (6.17)/(6.22), at ω = π/T (the last grid point)
     assert np.argmax(np.abs(error)) == THETA.size - 1
@@ -301,26 +337,47 @@ def test_printed_form_disagrees_by_grouping_error(eq, kbt):
 def test_printed_form_is_right_without_wall_damping(eq):
     # The grouping error is proportional to B: with B = 0 the printed form is right.
     form = FORMS[eq]
-    general = minimum_device_damping(THETA / T, 1e4, 0.0, T, form.sampling, form.method,
-                                     form.model)
-    assert np.max(np.abs(form.printed(THETA / T, 1e4, 0.0, T) - general)) <= FOLLOWS * 25.0
+    general = minimum_device_damping(
+        THETA / T, 1e4, 0.0, T, form.sampling, form.method, form.model
+    )
+    assert (
+        np.max(np.abs(form.printed(THETA / T, 1e4, 0.0, T) - general)) <= FOLLOWS * 25.0
+    )
 
 
 def test_closed_form_checks_verdicts():
     checks = {c.equation: c for c in closed_form_checks()}
-    assert list(checks) == ["6.5", "6.7", "6.10", "6.12", "6.15", "6.17", "6.20", "6.22"]
+    assert list(checks) == [
+        "6.5",
+        "6.7",
+        "6.10",
+        "6.12",
+        "6.15",
+        "6.17",
+        "6.20",
+        "6.22",
+    ]
     for eq in ("6.5", "6.7", "6.15", "6.20"):
         assert checks[eq].follows and checks[eq].max_relative_deviation <= FOLLOWS
-        assert checks[eq].correction == "" and checks[eq].corrected_max_relative_deviation is None
+        assert (
+            checks[eq].correction == ""
+            and checks[eq].corrected_max_relative_deviation is None
+        )
     for eq, (_, _, at_pi) in DISCREPANCIES.items():
         c = checks[eq]
         assert not c.follows and "whole bracket" in c.correction
         # largest relative error over the sets: |at_pi| B/(KT/2 + B), biggest for
         # (K, B, T) = (1e4, 200, 0.005), where KT/2 + B = 225 N·s/m
-        expect = max(abs(at_pi) * b / scale(k, b, t) for k, b, t in THESIS_CHECK_PARAMETERS)
+        expect = max(
+            abs(at_pi) * b / scale(k, b, t) for k, b, t in THESIS_CHECK_PARAMETERS
+        )
         assert c.max_relative_deviation == pytest.approx(expect, rel=1e-12)
-        assert c.at_parameters == (1e4, 200.0, 0.005) and c.at_omega_t == pytest.approx(np.pi)
-        assert c.max_deviation == pytest.approx(abs(at_pi) * 200.0, rel=1e-12)  # B = 200
+        assert c.at_parameters == (1e4, 200.0, 0.005) and c.at_omega_t == pytest.approx(
+            np.pi
+        )
+        assert c.max_deviation == pytest.approx(
+            abs(at_pi) * 200.0, rel=1e-12
+        )  # B = 200
         assert c.corrected_max_relative_deviation <= FOLLOWS
 
 
@@ -330,16 +387,24 @@ def test_eq_6_20_needs_the_integrating_velocity_wall():
     # sin2θ)/θ, not (6.20). Hv_BD = KT/(1 − z⁻¹) + B of §6.3.4 gives (6.20).
     k, b = 1e4, 20.0
     w = THETA / T
-    printed_wall = virtual_wall_frequency_response(w, k, b, T, sampling="position",
-                                                   method="backward_difference")
-    velocity_wall = virtual_wall_frequency_response(w, k, b, T, sampling="velocity",
-                                                    method="backward_difference")
+    printed_wall = virtual_wall_frequency_response(
+        w, k, b, T, sampling="position", method="backward_difference"
+    )
+    velocity_wall = virtual_wall_frequency_response(
+        w, k, b, T, sampling="velocity", method="backward_difference"
+    )
     eq_6_20 = FORMS["6.20"].printed(w, k, b, T)
-    assert np.max(np.abs(eq_6_19(w, velocity_wall, T) - eq_6_20)) <= FOLLOWS * scale(k, b, T)
+    assert np.max(np.abs(eq_6_19(w, velocity_wall, T) - eq_6_20)) <= FOLLOWS * scale(
+        k, b, T
+    )
     wrong = eq_6_19(w, printed_wall, T)
-    expect = (-k * np.sin(THETA) - b / T * (2 * np.sin(THETA) - np.sin(2 * THETA))) / THETA
+    expect = (
+        -k * np.sin(THETA) - b / T * (2 * np.sin(THETA) - np.sin(2 * THETA))
+    ) / THETA
     np.testing.assert_allclose(wrong, expect, rtol=0, atol=1e-9 * k)
-    assert wrong[0] == pytest.approx(-k, rel=1e-5)  # ≈ −K = −1e4 as ω → 0, vs (6.20) → −B
+    assert wrong[0] == pytest.approx(
+        -k, rel=1e-5
+    )  # ≈ −K = −1e4 as ω → 0, vs (6.20) → −B
 
 
 # ----------------------------------------------------------------- worst cases
@@ -348,7 +413,9 @@ def test_colgate_bound_recovered(kbt):
     # (6.6), Colgate et al. [33]: position sampling, BD wall: b > KT/2 + B,
     # reached at the Nyquist frequency.
     k, b, t = kbt
-    wc = worst_case_device_damping(k, b, t, "position", "backward_difference", "accurate")
+    wc = worst_case_device_damping(
+        k, b, t, "position", "backward_difference", "accurate"
+    )
     assert wc.value == pytest.approx(0.5 * k * t + b, rel=1e-15)
     assert (wc.location, wc.attained, wc.omega) == ("nyquist", True, np.pi / t)
     assert eq_6_6(np.array([1.0]), k, b, t)[0] == wc.value
@@ -364,8 +431,11 @@ def test_colgate_bound_recovered(kbt):
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(c))
-@pytest.mark.parametrize("kbt", THESIS_CHECK_PARAMETERS + ((0.0, 20.0, 0.005), (1e4, 0.0, 0.005),
-                                                           (0.0, 0.0, 0.005), (8e3, 20.0, 0.005)))
+@pytest.mark.parametrize(
+    "kbt",
+    THESIS_CHECK_PARAMETERS
+    + ((0.0, 20.0, 0.005), (1e4, 0.0, 0.005), (0.0, 0.0, 0.005), (8e3, 20.0, 0.005)),
+)
 def test_worst_case_is_sup_on_dense_grid(case, kbt):
     k, b, t = kbt
     theta = np.pi * np.arange(1, 200_001) / 200_000
@@ -396,19 +466,28 @@ def test_worst_case_locations_and_values():
     # velocity, BD: sup 0 at π/T for both models, K-independent (6.15), (6.20)
     for model in MODELS:
         for kk in (0.0, 1e4, 1e6):
-            wc = worst_case_device_damping(kk, 20.0, t, "velocity", "backward_difference", model)
+            wc = worst_case_device_damping(
+                kk, 20.0, t, "velocity", "backward_difference", model
+            )
             assert wc.value == 0.0 and wc.location == "nyquist"
     # velocity, Tustin: c as ω → 0 when c > 0, else 0 at π/T
     wc = worst_case_device_damping(k, 20.0, t, "velocity", "tustin", "accurate")
-    assert (wc.value, wc.location, wc.attained) == (pytest.approx(5.0), "zero_limit", False)
+    assert (wc.value, wc.location, wc.attained) == (
+        pytest.approx(5.0),
+        "zero_limit",
+        False,
+    )
     wc = worst_case_device_damping(k, 200.0, t, "velocity", "tustin", "approximate")
     assert (wc.value, wc.location) == (0.0, "nyquist")
     # position, BD, approximate: interior maximum for the fig. 6.2(a) wall; the
     # value/argmax are from a 2e5-point grid (spacing 1.6e-5 rad)
-    wc = worst_case_device_damping(k, 20.0, t, "position", "backward_difference", "approximate")
+    wc = worst_case_device_damping(
+        k, 20.0, t, "position", "backward_difference", "approximate"
+    )
     theta = np.pi * np.arange(1, 200_001) / 200_000
-    grid = minimum_device_damping(theta / t, k, 20.0, t, "position", "backward_difference",
-                                  "approximate")
+    grid = minimum_device_damping(
+        theta / t, k, 20.0, t, "position", "backward_difference", "approximate"
+    )
     assert wc.location == "interior" and wc.attained
     assert wc.omega * t == pytest.approx(theta[np.argmax(grid)], abs=2e-5)
     assert wc.value == pytest.approx(24.1620954644, abs=1e-9)
@@ -416,11 +495,18 @@ def test_worst_case_locations_and_values():
     assert wc.value > max(5.0, 4 / np.pi**2 * 45.0)
 
 
-@pytest.mark.parametrize("sampling, method, model", [
-    ("position", "tustin", "approximate"), ("velocity", "tustin", "accurate"),
-    ("velocity", "tustin", "approximate")])
+@pytest.mark.parametrize(
+    "sampling, method, model",
+    [
+        ("position", "tustin", "approximate"),
+        ("velocity", "tustin", "accurate"),
+        ("velocity", "tustin", "approximate"),
+    ],
+)
 @pytest.mark.parametrize("b", [0.0, 5.0, 20.0, 25.0, 200.0])
-def test_thesis_frequency_independent_bound_suffices_for_positive_b(sampling, method, model, b):
+def test_thesis_frequency_independent_bound_suffices_for_positive_b(
+    sampling, method, model, b
+):
     # After (6.12), (6.17) and (6.22) the thesis states b > KT/2 − B. The true
     # supremum is max(c, 0)-bounded, so b > KT/2 − B with b > 0 is sufficient,
     # and it is the supremum whenever c > 0.
@@ -446,7 +532,9 @@ def test_bounds_are_finite_as_omega_goes_to_zero(case):
     # rounding of the small-θ products stays at ~eps relative.
     k, b, t = 1e4, 20.0, T
     got = minimum_device_damping(np.array([1e-6 / t]), k, b, t, *case)[0]
-    assert got == pytest.approx(LIMITS_AT_ZERO[case[:2]](k, b, t), abs=1e-9 * scale(k, b, t))
+    assert got == pytest.approx(
+        LIMITS_AT_ZERO[case[:2]](k, b, t), abs=1e-9 * scale(k, b, t)
+    )
 
 
 def test_velocity_sampling_approximate_model_is_more_conservative():
@@ -459,9 +547,12 @@ def test_velocity_sampling_approximate_model_is_more_conservative():
     acc = minimum_device_damping(w, 1e4, 20.0, T, "velocity", "tustin", "accurate")
     app = minimum_device_damping(w, 1e4, 20.0, T, "velocity", "tustin", "approximate")
     assert np.all(app > acc)
-    acc = minimum_device_damping(w, 1e4, 20.0, T, "position", "backward_difference", "accurate")
-    app = minimum_device_damping(w, 1e4, 20.0, T, "position", "backward_difference",
-                                 "approximate")
+    acc = minimum_device_damping(
+        w, 1e4, 20.0, T, "position", "backward_difference", "accurate"
+    )
+    app = minimum_device_damping(
+        w, 1e4, 20.0, T, "position", "backward_difference", "approximate"
+    )
     assert np.all(app[acc > 0] < acc[acc > 0])
 
 
@@ -478,10 +569,16 @@ def test_figure_surfaces_are_general_conditions(figure):
         for j, v in enumerate(swept):
             k, b = (v, spec.fixed) if spec.swept == "stiffness" else (spec.fixed, v)
             if label == "accurate_worst_case":
-                expect = worst_case_device_damping(k, b, T, spec.sampling, method, model).value
+                expect = worst_case_device_damping(
+                    k, b, T, spec.sampling, method, model
+                ).value
             else:
-                expect = minimum_device_damping(theta / T, k, b, T, spec.sampling, method, model)
-            np.testing.assert_allclose(fs.curves[label][:, j], expect, rtol=0, atol=1e-12)
+                expect = minimum_device_damping(
+                    theta / T, k, b, T, spec.sampling, method, model
+                )
+            np.testing.assert_allclose(
+                fs.curves[label][:, j], expect, rtol=0, atol=1e-12
+            )
 
 
 def test_figure_6_6_differences():
@@ -494,38 +591,50 @@ def test_figure_6_6_differences():
     np.testing.assert_allclose(diff, b * (1 - np.cos(th)), rtol=0, atol=1e-12)
     v = figure_surfaces("6.6b")
     diff = v.curves["backward_difference"] - v.curves["tustin"]
-    np.testing.assert_allclose(diff, np.broadcast_to(-25.0 * np.cos(th / 2) ** 2, diff.shape),
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        diff,
+        np.broadcast_to(-25.0 * np.cos(th / 2) ** 2, diff.shape),
+        rtol=0,
+        atol=1e-12,
+    )
     printed = v.printed["backward_difference"] - v.printed["tustin"]
-    assert np.max(np.abs(printed - diff)) == pytest.approx(200.0, rel=1e-12)  # B sin²(π/2), B = 200
+    assert np.max(np.abs(printed - diff)) == pytest.approx(
+        200.0, rel=1e-12
+    )  # B sin²(π/2), B = 200
 
 
 def test_figure_6_2_worst_case_dominates():
     for fig in ("6.2a", "6.2b"):
         fs = figure_surfaces(fig)
         assert np.all(fs.curves["accurate_worst_case"] >= fs.curves["accurate"] - 1e-12)
-        np.testing.assert_allclose(fs.curves["accurate_worst_case"], fs.printed["accurate_worst_case"],
-                                   rtol=1e-15)
+        np.testing.assert_allclose(
+            fs.curves["accurate_worst_case"],
+            fs.printed["accurate_worst_case"],
+            rtol=1e-15,
+        )
 
 
 # ------------------------------------------------------------------ validation
-@pytest.mark.parametrize("kwargs, match", [
-    ({"omega": 0.0}, "omega"),
-    ({"omega": -1.0}, "omega"),
-    ({"omega": np.nan}, "omega"),
-    ({"omega": np.pi / T * (1 + 1e-9)}, r"omega must lie in \(0, π/time_step\]"),
-    ({"omega": []}, "omega"),
-    ({"stiffness": -1.0}, "stiffness"),
-    ({"stiffness": np.inf}, "stiffness"),
-    ({"damping": -0.1}, "damping"),
-    ({"time_step": 0.0}, "time_step"),
-    ({"time_step": -T}, "time_step"),
-    ({"time_step": np.nan}, "time_step"),
-    ({"time_step": "fast"}, "time_step"),
-    ({"sampling": "pos"}, "sampling"),
-    ({"method": "euler"}, "method"),
-    ({"model": "exact"}, "model"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"omega": 0.0}, "omega"),
+        ({"omega": -1.0}, "omega"),
+        ({"omega": np.nan}, "omega"),
+        ({"omega": np.pi / T * (1 + 1e-9)}, r"omega must lie in \(0, π/time_step\]"),
+        ({"omega": []}, "omega"),
+        ({"stiffness": -1.0}, "stiffness"),
+        ({"stiffness": np.inf}, "stiffness"),
+        ({"damping": -0.1}, "damping"),
+        ({"time_step": 0.0}, "time_step"),
+        ({"time_step": -T}, "time_step"),
+        ({"time_step": np.nan}, "time_step"),
+        ({"time_step": "fast"}, "time_step"),
+        ({"sampling": "pos"}, "sampling"),
+        ({"method": "euler"}, "method"),
+        ({"model": "exact"}, "model"),
+    ],
+)
 def test_minimum_device_damping_validation(kwargs, match):
     args = {"omega": 100.0, "stiffness": 1e4, "damping": 20.0, "time_step": T}
     args.update(kwargs)
@@ -535,7 +644,9 @@ def test_minimum_device_damping_validation(kwargs, match):
 
 def test_nyquist_frequency_is_accepted():
     # np.pi / T may round above π/T; the documented 1e-12 slack admits it.
-    assert np.isfinite(minimum_device_damping(np.pi / T, 1e4, 20.0, T, method="tustin")).all()
+    assert np.isfinite(
+        minimum_device_damping(np.pi / T, 1e4, 20.0, T, method="tustin")
+    ).all()
 
 
 def test_other_validation_errors():
@@ -580,6 +691,8 @@ def test_public_names_documented():
 
 
 def test_no_pydrake_import():
-    code = ("import sys, teleop_drake.haptics; "
-            "sys.exit(any(m.split('.')[0] == 'pydrake' for m in sys.modules))")
+    code = (
+        "import sys, teleop_drake.haptics; "
+        "sys.exit(any(m.split('.')[0] == 'pydrake' for m in sys.modules))"
+    )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

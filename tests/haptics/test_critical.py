@@ -35,7 +35,7 @@ from teleop_drake.manipulator_models import OperatorConfig
 from teleop_drake.twoport.fourchannel import TransferFunction
 
 BD, TU = "backward_difference", "tustin"
-HAND = OperatorConfig(mass=0.2, damping=0.5, stiffness=500.0)   # a lightly damped grasp
+HAND = OperatorConfig(mass=0.2, damping=0.5, stiffness=500.0)  # a lightly damped grasp
 
 # (m kg, K N/m, B N·s/m, T s, sampling, method, hand); every set has 0 < b* < ∞
 AGREEMENT_SETS = [
@@ -43,20 +43,22 @@ AGREEMENT_SETS = [
     (0.1, 1e3, 0.0, 1e-3, "position", BD, None),
     (1.0, 1e4, 2.0, 1e-3, "position", BD, None),
     (0.1, 1e4, 2.0, 1e-3, "position", BD, HAND),
-    (1.0, 1e4, 20.0, 5e-3, "position", BD, None),     # thesis fig. 6.6 wall (T = 5 ms)
+    (1.0, 1e4, 20.0, 5e-3, "position", BD, None),  # thesis fig. 6.6 wall (T = 5 ms)
     (1.0, 1e4, 20.0, 5e-3, "position", BD, HAND),
-    (1.0, 1e4, 0.0, 5e-3, "position", TU, HAND),      # B = 0: the Tustin wall is the gain K
+    (1.0, 1e4, 0.0, 5e-3, "position", TU, HAND),  # B = 0: the Tustin wall is the gain K
     (0.1, 1e4, 2.0, 1e-3, "velocity", TU, None),
     (1.0, 1e4, 0.0, 1e-3, "velocity", TU, HAND),
     (1.0, 1e4, 20.0, 5e-3, "velocity", TU, None),
     (0.1, 1e4, 20.0, 5e-3, "velocity", TU, HAND),
-    (0.1, 1e4, 20.0, 5e-3, "velocity", BD, None),     # (6.15) says any b > 0; it is not
+    (0.1, 1e4, 20.0, 5e-3, "velocity", BD, None),  # (6.15) says any b > 0; it is not
 ]
 
 
 def _id(case):
     m, K, B, T, s, meth, hand = case
-    return f"{s[:3]}-{meth[:2]}-m{m:g}-K{K:g}-B{B:g}-T{T:g}-{'hand' if hand else 'free'}"
+    return (
+        f"{s[:3]}-{meth[:2]}-m{m:g}-K{K:g}-B{B:g}-T{T:g}-{'hand' if hand else 'free'}"
+    )
 
 
 @pytest.mark.parametrize("case", AGREEMENT_SETS, ids=_id)
@@ -73,8 +75,13 @@ def test_eigenvalue_and_simulation_solvers_agree(case):
     sim = simulated_critical_device_damping(*case, full_output=True)
     assert 0 < eig.damping < math.inf and eig.interval
     rel = abs(sim.damping - eig.damping) / eig.damping
-    assert rel <= 1e-3, f"eigenvalue b* = {eig.damping:.7g}, simulation b* = {sim.damping:.7g}"
-    assert all(v.reason in ("converged", "horizon", "diverged", "decayed") for _, v in sim.verdicts)
+    assert rel <= 1e-3, (
+        f"eigenvalue b* = {eig.damping:.7g}, simulation b* = {sim.damping:.7g}"
+    )
+    assert all(
+        v.reason in ("converged", "horizon", "diverged", "decayed")
+        for _, v in sim.verdicts
+    )
 
 
 @pytest.mark.parametrize("m", [0.05, 0.1, 1.0, 10.0])
@@ -92,13 +99,20 @@ def test_released_position_bd_matches_jury_threshold(m, B):
 def test_released_position_bd_closed_form_without_damper():
     """B = 0: K T = b δ (1 − e^{−δ})/(1 − e^{−δ} − δ e^{−δ}), δ = bT/m → b* ≈ (KT/2)(1 − δ/6)."""
     for m, K, T in [(0.1, 1e4, 1e-3), (1.0, 1e3, 1e-3), (0.3, 2e4, 5e-3)]:
+
         def condition(b, m=m, K=K, T=T):
             d = b * T / m
-            return b * d * -math.expm1(-d) / (-math.expm1(-d) - d * math.exp(-d)) - K * T
+            return (
+                b * d * -math.expm1(-d) / (-math.expm1(-d) - d * math.exp(-d)) - K * T
+            )
+
         b_closed = brentq(condition, 1e-6, K * T, xtol=1e-300, rtol=1e-15)
-        assert released_position_bd_threshold(m, K, 0.0, T) == pytest.approx(b_closed, rel=1e-12)
+        assert released_position_bd_threshold(m, K, 0.0, T) == pytest.approx(
+            b_closed, rel=1e-12
+        )
         assert critical_device_damping(m, K, 0.0, T, "position", BD) == pytest.approx(
-            b_closed, rel=1e-9)
+            b_closed, rel=1e-9
+        )
         d = b_closed * T / m
         # first-order expansion: the O(δ²) remainder is below δ² (checked for δ ≤ 0.4)
         assert b_closed == pytest.approx(K * T / 2 * (1 - d / 6), abs=K * T / 2 * d**2)
@@ -108,16 +122,23 @@ def test_released_position_bd_tends_to_colgate_minus_2b():
     """T → 0 with KT fixed: the released device needs KT/2 − B, not Colgate's KT/2 + B (6.6)."""
     B, m = 2.0, 1.0
     for T in (1e-3, 2e-4, 4e-5):
-        K = 10.0 / T                       # KT/2 − B = 3 N·s/m throughout
+        K = 10.0 / T  # KT/2 − B = 3 N·s/m throughout
         b = released_position_bd_threshold(m, K, B, T)
         # first-order correction: measured (b − 3)/3 ≈ 0.83 δ with δ = bT/m
         assert b == pytest.approx(K * T / 2 - B, rel=b * T / m)
 
 
 @pytest.mark.parametrize("method", [BD, TU])
-@pytest.mark.parametrize("m, K, B, T", [(0.1, 1e4, 20.0, 5e-3), (0.05, 1e4, 20.0, 5e-3),
-                                         (0.01, 1e3, 20.0, 5e-3), (0.02, 2e3, 10.0, 5e-3),
-                                         (0.1, 1e4, 2.0, 1e-3)])
+@pytest.mark.parametrize(
+    "m, K, B, T",
+    [
+        (0.1, 1e4, 20.0, 5e-3),
+        (0.05, 1e4, 20.0, 5e-3),
+        (0.01, 1e3, 20.0, 5e-3),
+        (0.02, 2e3, 10.0, 5e-3),
+        (0.1, 1e4, 2.0, 1e-3),
+    ],
+)
 def test_released_velocity_closed_forms(m, K, B, T, method):
     """BD: b = (KT/2 + B) tanh(bT/2m); Tustin: max(KT/2 − B, root of b = B tanh(bT/2m))."""
     closed = released_velocity_threshold(m, K, B, T, method)
@@ -131,7 +152,7 @@ def test_velocity_bd_contradicts_6_15():
     m, K, B, T = 0.1, 1e4, 20.0, 5e-3
     assert (K * T / 2 + B) * T > 2 * m
     b_star = critical_device_damping(m, K, B, T, "velocity", BD)
-    assert b_star == pytest.approx(24.8035123, rel=1e-8)   # closed form above
+    assert b_star == pytest.approx(24.8035123, rel=1e-8)  # closed form above
     assert closed_loop_spectral_radius(0.5 * b_star, m, K, B, T, "velocity", BD) > 1
     v = simulation_verdict(0.5 * b_star, m, K, B, T, "velocity", BD)
     assert not v.stable
@@ -141,8 +162,9 @@ def test_position_tustin_is_never_stable():
     """(6.7) promises b > KT/2 − B. The Tustin pole at −1 leaves the unit circle for any b > 0."""
     m, K, B, T = 1.0, 1e4, 20.0, 1e-3
     # b = 0: the ZOH sampling zero of 1/(m s²) at −1 cancels the pole exactly
-    assert closed_loop_spectral_radius(0.0, m, K, B, T, "position", TU) == pytest.approx(
-        1.0, abs=1e-13)
+    assert closed_loop_spectral_radius(
+        0.0, m, K, B, T, "position", TU
+    ) == pytest.approx(1.0, abs=1e-13)
     for b in (0.1, 1.0, 10.0, 100.0):
         ev = closed_loop_eigenvalues(b, m, K, B, T, "position", TU)
         lead = ev[np.argmax(np.abs(ev))]
@@ -150,7 +172,9 @@ def test_position_tustin_is_never_stable():
     assert critical_device_damping(m, K, B, T, "position", TU) == math.inf
     v = simulation_verdict(10.0, m, K, B, T, "position", TU)
     assert not v.stable and v.growth_rate == pytest.approx(
-        math.log(closed_loop_spectral_radius(10.0, m, K, B, T, "position", TU)), rel=1e-2)
+        math.log(closed_loop_spectral_radius(10.0, m, K, B, T, "position", TU)),
+        rel=1e-2,
+    )
 
 
 def test_boundary_flips_the_verdict():
@@ -177,40 +201,47 @@ def test_drift_mode_of_velocity_sampling_is_deflated():
     """Velocity sampling + hand spring: an equilibrium family at z = 1, removed exactly once."""
     args = (3.0, 1.0, 1e4, 0.0, 1e-3, "velocity", TU, HAND)
     ev = closed_loop_eigenvalues(*args)
-    assert ev.size == 2                              # [x, v] + wall − the drift mode
+    assert ev.size == 2  # [x, v] + wall − the drift mode
     assert np.min(np.abs(ev - 1)) > 1e-3
     released = closed_loop_eigenvalues(3.0, 1.0, 1e4, 0.0, 1e-3, "velocity", TU)
-    assert released.size == 2                        # position integrator removed instead
+    assert released.size == 2  # position integrator removed instead
 
 
 def test_transfer_function_hand_equals_operator_params():
     tf = TransferFunction([HAND.mass, HAND.damping, HAND.stiffness], [1.0, 0.0])
     for sampling, method in [("position", BD), ("velocity", TU), ("velocity", BD)]:
-        a = closed_loop_spectral_radius(3.0, 0.1, 1e4, 2.0, 1e-3, sampling, method, HAND)
+        a = closed_loop_spectral_radius(
+            3.0, 0.1, 1e4, 2.0, 1e-3, sampling, method, HAND
+        )
         b = closed_loop_spectral_radius(3.0, 0.1, 1e4, 2.0, 1e-3, sampling, method, tf)
         assert a == pytest.approx(b, rel=1e-12)
 
 
 def test_hand_with_internal_dynamics_agrees():
     """Zh = 0.1 s + Maxwell element (2 N·s/m in series with 500 N/m): a state the energy omits."""
-    maxwell = TransferFunction([0.1, 0.0]) + TransferFunction([500.0 * 2.0], [2.0, 500.0])
+    maxwell = TransferFunction([0.1, 0.0]) + TransferFunction(
+        [500.0 * 2.0], [2.0, 500.0]
+    )
     case = (0.1, 1e4, 2.0, 1e-3, "position", BD, maxwell)
     eig = critical_device_damping(*case)
     sim = simulated_critical_device_damping(*case)
-    assert eig == pytest.approx(1.93858445, rel=1e-7)     # below the released 3.07
-    assert sim == pytest.approx(eig, rel=1e-3)             # measured 2.4e-5
+    assert eig == pytest.approx(1.93858445, rel=1e-7)  # below the released 3.07
+    assert sim == pytest.approx(eig, rel=1e-3)  # measured 2.4e-5
 
 
 def test_worst_operator_is_at_least_the_released_device():
     m, K, B, T = 1.0, 1e4, 20.0, 1e-3
     for sampling, method, b in [("position", BD, 25.5), ("velocity", TU, 8.0)]:
         released = closed_loop_spectral_radius(b, m, K, B, T, sampling, method)
-        op, rho = worst_passive_operator(b, m, K, B, T, sampling, method, harmonics=1,
-                                         n_random=0, maxiter=150)
+        op, rho = worst_passive_operator(
+            b, m, K, B, T, sampling, method, harmonics=1, n_random=0, maxiter=150
+        )
         assert rho >= released
         if op is not None:
-            assert rho == pytest.approx(closed_loop_spectral_radius(b, m, K, B, T, sampling,
-                                                                    method, op), rel=1e-12)
+            assert rho == pytest.approx(
+                closed_loop_spectral_radius(b, m, K, B, T, sampling, method, op),
+                rel=1e-12,
+            )
 
 
 def test_worst_operator_destabilises_velocity_bd():
@@ -222,23 +253,27 @@ def test_worst_operator_destabilises_velocity_bd():
     """
     m, K, B, T, b = 1.0, 1e4, 20.0, 1e-3, 2.0
     assert closed_loop_spectral_radius(b, m, K, B, T, "velocity", BD) < 1
-    op, rho = worst_passive_operator(b, m, K, B, T, "velocity", BD, harmonics=2, n_random=0,
-                                     maxiter=300)
+    op, rho = worst_passive_operator(
+        b, m, K, B, T, "velocity", BD, harmonics=2, n_random=0, maxiter=300
+    )
     assert rho > 1.0005, (op, rho)
-    assert op.damping < 0.01 * b                        # lightly damped
+    assert op.damping < 0.01 * b  # lightly damped
     resonance = math.sqrt(op.stiffness / (m + op.mass)) * T / math.pi
     assert resonance > 1, "the destabilising resonance is above the Nyquist frequency"
 
 
 def test_non_interval_stable_set_is_reported(monkeypatch):
     """A synthetic ρ(b) stable on [1, 2] and [4, ∞): the scan warns and lists both runs."""
+
     def fake(b, *args):
         stable = 1.0 <= b <= 2.0 or b >= 4.0
         return np.array([-1e-3 if stable else 1e-3])
+
     monkeypatch.setattr(critical, "_increments", fake)
     with pytest.warns(StabilityIntervalWarning, match="not an interval"):
-        r = critical_device_damping(1.0, 1e3, 0.0, 1e-3, "position", BD, b_max=100.0,
-                                    full_output=True)
+        r = critical_device_damping(
+            1.0, 1e3, 0.0, 1e-3, "position", BD, b_max=100.0, full_output=True
+        )
     assert r.damping == pytest.approx(1.0, rel=1e-3)
     assert len(r.stable_intervals) == 2 and r.interval is False
 
@@ -275,9 +310,17 @@ def test_validation():
         released_velocity_threshold(1.0, 1e4, -1.0, 1e-3, BD)
 
 
-SWEEP = [case for case in itertools.product(
-    (0.05, 0.1, 0.3, 1.0), (1e3, 1e4, 3e4), (0.0, 2.0, 20.0), (1e-3, 5e-3),
-    (("position", BD), ("position", TU), ("velocity", BD), ("velocity", TU)), (None, HAND))]
+SWEEP = [
+    case
+    for case in itertools.product(
+        (0.05, 0.1, 0.3, 1.0),
+        (1e3, 1e4, 3e4),
+        (0.0, 2.0, 20.0),
+        (1e-3, 5e-3),
+        (("position", BD), ("position", TU), ("velocity", BD), ("velocity", TU)),
+        (None, HAND),
+    )
+]
 
 
 @pytest.mark.slow

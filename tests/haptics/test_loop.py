@@ -15,7 +15,9 @@ from teleop_drake.haptics.loop import (
 from teleop_drake.haptics.wall import VirtualWallConfig, wall_difference_equation
 from teleop_drake.manipulator_models import OperatorConfig
 
-CASES = [(s, m) for s in ("position", "velocity") for m in ("backward_difference", "tustin")]
+CASES = [
+    (s, m) for s in ("position", "velocity") for m in ("backward_difference", "tustin")
+]
 
 
 def test_released_closed_form_is_the_expm_discretisation():
@@ -28,11 +30,14 @@ def test_released_closed_form_is_the_expm_discretisation():
     for i in range(200):
         model = device_state_space(m[i], b[i])
         d_ref, g_ref = zoh_increment(model.A, model.B, T[i])
-        ad, bd, *_ = cont2discrete((model.A, model.B, np.eye(2), np.zeros((2, 1))), T[i],
-                                   method="zoh")
+        ad, bd, *_ = cont2discrete(
+            (model.A, model.B, np.eye(2), np.zeros((2, 1))), T[i], method="zoh"
+        )
         # Two exact formulas evaluated differently (closed form vs Padé expm):
         # 1e-12 of each entry's scale is a few hundred ulp.
-        np.testing.assert_allclose(dphi[i], d_ref, rtol=1e-12, atol=1e-12 * np.abs(d_ref).max())
+        np.testing.assert_allclose(
+            dphi[i], d_ref, rtol=1e-12, atol=1e-12 * np.abs(d_ref).max()
+        )
         np.testing.assert_allclose(gamma[i], g_ref, rtol=1e-12, atol=0)
         np.testing.assert_allclose(np.eye(2) + dphi[i], ad, rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(gamma[i], bd, rtol=1e-12, atol=0)
@@ -44,12 +49,20 @@ def test_batched_increment_equals_each_loop_bit_for_bit():
     K, B, T = rng.uniform(1e3, 3e4, 7), rng.uniform(-5, 20, 7), 1e-3
     dphi, gamma = released_zoh_increment(m, b, T)
     from teleop_drake.haptics.wall import wall_coefficients
-    batch = closed_loop_increment(dphi, gamma, sampled_output("position"),
-                                  wall_coefficients(K, B, T, "position", "backward_difference"))
+
+    batch = closed_loop_increment(
+        dphi,
+        gamma,
+        sampled_output("position"),
+        wall_coefficients(K, B, T, "position", "backward_difference"),
+    )
     for i in range(7):
-        one = closed_loop_increment(dphi[i], gamma[i], sampled_output("position"),
-                                    wall_coefficients(K[i], B[i], T, "position",
-                                                      "backward_difference"))
+        one = closed_loop_increment(
+            dphi[i],
+            gamma[i],
+            sampled_output("position"),
+            wall_coefficients(K[i], B[i], T, "position", "backward_difference"),
+        )
         np.testing.assert_array_equal(batch[i], one)
 
 

@@ -25,8 +25,8 @@ from teleop_drake.systems.communication import (
     AddDelayLine,
     AddJitteryDelayLine,
     DelaySchedule,
-    JitteryDelayLine,
     JitteryDelayConfig,
+    JitteryDelayLine,
     delay_samples,
     draw_delay_schedule,
 )
@@ -216,6 +216,7 @@ def test_schedule_is_deterministic_per_seed():
     np.testing.assert_array_equal(
         draw_delay_schedule(no_jitter, 500, seed=3).lost, a.lost
     )
+
     # And the simulated outputs follow.
     def run(seed):
         return _run_counter_through(

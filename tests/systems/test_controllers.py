@@ -15,8 +15,9 @@ from teleop_drake.twoport import delay_robust_toc_nonideal, transparency_optimiz
 
 @pytest.fixture
 def toc():
-    return transparency_optimized(T.mass_damper(0.7), T.mass_damper(0.5), T.pd(29.4, 630),
-                                  T.pd(1300, 25000))
+    return transparency_optimized(
+        T.mass_damper(0.7), T.mass_damper(0.5), T.pd(29.4, 630), T.pd(1300, 25000)
+    )
 
 
 def test_filtering_only_where_needed(toc):
@@ -38,7 +39,9 @@ def test_state_space_reproduces_the_blocks(toc, side):
     f = filtered_architecture(toc, 2e-3)
     A, B, C, D = controller_state_space(f, side)
     s = 1j * np.logspace(-1, 3, 7)
-    resp = np.array([C @ np.linalg.solve(sk * np.eye(A.shape[0]) - A, B) + D for sk in s])[:, 0]
+    resp = np.array(
+        [C @ np.linalg.solve(sk * np.eye(A.shape[0]) - A, B) + D for sk in s]
+    )[:, 0]
     if side == "master":
         expected = [-f.cm(s) * s, f.c6(s), -f.c4(s) * s, -f.c2(s)]
     else:
@@ -59,8 +62,15 @@ def test_improper_blocks_are_rejected(toc):
 
 def test_discrete_controller_holds_the_sampled_output():
     """One step: y[k+1] = Cd x[k] + Dd u[k], x[k+1] = Ad x[k] + Bd u[k] (scipy's Tustin)."""
-    arch = filtered_architecture(delay_robust_toc_nonideal(
-        T.mass_damper(0.28, 0.27), T.mass_damper(0.29, 0.38), T.pd(3.65, 28.1), T.pd(3.72, 29.3)), 2e-3)
+    arch = filtered_architecture(
+        delay_robust_toc_nonideal(
+            T.mass_damper(0.28, 0.27),
+            T.mass_damper(0.29, 0.38),
+            T.pd(3.65, 28.1),
+            T.pd(3.72, 29.3),
+        ),
+        2e-3,
+    )
     sys = MakeFourChannelController(arch, "slave", 1e-3)
     ctx = sys.CreateDefaultContext()
     rng = np.random.default_rng(7)
@@ -68,9 +78,15 @@ def test_discrete_controller_holds_the_sampled_output():
     ctx.SetDiscreteState(x0)
     u = rng.normal(size=4)
     sys.get_input_port().FixValue(ctx, u)
-    assert sys.get_output_port().Eval(ctx)[0] == x0[-1]       # output = held state, no feedthrough
+    assert (
+        sys.get_output_port().Eval(ctx)[0] == x0[-1]
+    )  # output = held state, no feedthrough
     nxt = sys.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
-    a, b, c, d, _ = cont2discrete(controller_state_space(arch, "slave"), 1e-3, method="bilinear")
+    a, b, c, d, _ = cont2discrete(
+        controller_state_space(arch, "slave"), 1e-3, method="bilinear"
+    )
     np.testing.assert_allclose(nxt[:-1], a @ x0[:-1] + b @ u, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(nxt[-1], (c @ x0[:-1] + d @ u)[0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        nxt[-1], (c @ x0[:-1] + d @ u)[0], rtol=1e-12, atol=1e-12
+    )
     assert not sys.HasAnyDirectFeedthrough()

@@ -25,10 +25,10 @@ from pydrake.systems.primitives import (
 )
 
 from teleop_drake.systems.environments import (
-    HuntCrossleyEnvironment,
     HuntCrossleyConfig,
-    KelvinVoigtEnvironment,
+    HuntCrossleyEnvironment,
     KelvinVoigtConfig,
+    KelvinVoigtEnvironment,
     MakeSymbolicHuntCrossleyEnvironment,
     MakeSymbolicKelvinVoigtEnvironment,
     SetSymbolicEnvironmentParameters,

@@ -177,7 +177,9 @@ def test_rigid_mass_matrix_against_8_3_and_8_4():
         plant.SetPositions(context, [alpha, theta])
         M = plant.CalcMassMatrix(context)
         np.testing.assert_allclose(M[0, 0], 3 * m + mc, rtol=1e-14)
-        np.testing.assert_allclose(M[1, 1], 14 * m * L**2 + 3 * link_inertia, rtol=1e-14)
+        np.testing.assert_allclose(
+            M[1, 1], 14 * m * L**2 + 3 * link_inertia, rtol=1e-14
+        )
         np.testing.assert_allclose(
             M[0, 1], -6 * m * L * np.sin(theta), rtol=1e-12, atol=1e-20
         )
@@ -345,9 +347,13 @@ def test_refine_needle_keeps_the_beam():
     p = refine_needle(NeedleConfig(), 15)
     assert p.n_links == 15 and p.link_length == pytest.approx(0.01, rel=1e-15)
     # same EI, total length and mass per length (round-off of one division)
-    assert flexural_rigidity(p) == pytest.approx(flexural_rigidity(NeedleConfig()), rel=1e-14)
+    assert flexural_rigidity(p) == pytest.approx(
+        flexural_rigidity(NeedleConfig()), rel=1e-14
+    )
     assert p.bending_stiffness == pytest.approx(0.025, rel=1e-14)
-    assert p.n_links * p.link_mass == pytest.approx(3 * NeedleConfig().link_mass, rel=1e-14)
+    assert p.n_links * p.link_mass == pytest.approx(
+        3 * NeedleConfig().link_mass, rel=1e-14
+    )
     with pytest.raises(ValueError, match="n_links"):
         refine_needle(NeedleConfig(), 0)
 
@@ -356,8 +362,12 @@ def test_tube_needle_22G():
     D, d = NEEDLE_GAUGES["22G"]
     p = tube_needle(D, d, 0.15, 10)
     area_moment = np.pi * (D**4 - d**4) / 64
-    assert p.bending_stiffness * p.link_length == pytest.approx(200e9 * area_moment, rel=1e-14)
-    assert p.link_mass == pytest.approx(7850 * np.pi * (D**2 - d**2) / 4 * 0.015, rel=1e-14)
+    assert p.bending_stiffness * p.link_length == pytest.approx(
+        200e9 * area_moment, rel=1e-14
+    )
+    assert p.link_mass == pytest.approx(
+        7850 * np.pi * (D**2 - d**2) / 4 * 0.015, rel=1e-14
+    )
     # the 22G steel tube is ~9× stiffer in bending than the thesis preset
     assert 8 < flexural_rigidity(p) / flexural_rigidity(NeedleConfig()) < 10
     with pytest.raises(ValueError, match="inner_diameter"):
@@ -370,7 +380,7 @@ def test_hub_inertia_adds_to_the_rotation():
     M0 = plain.CalcMassMatrix(plain.CreateDefaultContext())
     M1 = hub.CalcMassMatrix(hub.CreateDefaultContext())
     expected = M0.copy()
-    expected[1, 1] += 1e-6          # θ is coordinate 1 ("PR")
+    expected[1, 1] += 1e-6  # θ is coordinate 1 ("PR")
     np.testing.assert_allclose(M1, expected, rtol=1e-12, atol=1e-18)
     with pytest.raises(ValueError, match="hub_inertia"):
         MakeNeedlePlant(NeedleConfig(hub_inertia=-1.0))

@@ -38,8 +38,8 @@ from teleop_drake.systems.needle_tissue import (
     NeedlePoseSensor,
     NeedleTissueInteraction,
     ShaftFrictionConfig,
-    TipTargetingController,
     TipTargetingConfig,
+    TipTargetingController,
     bevel_tip_forces,
     needle_kinematics,
     point_generalized_force,
@@ -64,8 +64,10 @@ def test_bevel_forces_hand_computed():
     assert Q == pytest.approx(Q_ref, rel=EXACT)
     # the same numbers written out: 0.01296 N · tan 27° · (sin 30°, cos 30°)
     assert P == pytest.approx(0.01296 * 0.5095254494944288 * 0.5, rel=1e-13)
-    assert Q == pytest.approx(0.01296 * 0.5095254494944288 * math.sqrt(3) / 2
-                              - 1e-3 * 0.05240777928304121, rel=1e-13)
+    assert Q == pytest.approx(
+        0.01296 * 0.5095254494944288 * math.sqrt(3) / 2 - 1e-3 * 0.05240777928304121,
+        rel=1e-13,
+    )
 
 
 def test_bevel_forces_special_angles():
@@ -79,23 +81,31 @@ def test_bevel_forces_special_angles():
     assert Q == pytest.approx(-1e4 * 4e-6 / 2, rel=EXACT)
     # units: K_T (N/m²) × area (m²) = N, linear in K_T
     assert bevel_tip_forces(2e4, 1e-3, 1e-3, 0.5, 0.05)[0] == pytest.approx(
-        2 * bevel_tip_forces(1e4, 1e-3, 1e-3, 0.5, 0.05)[0], rel=EXACT)
+        2 * bevel_tip_forces(1e4, 1e-3, 1e-3, 0.5, 0.05)[0], rel=EXACT
+    )
 
 
 def test_symmetric_tip_has_no_lateral_force():
     bevel = BevelTipConfig()
     sym = BevelTipConfig(kind="symmetric")
     assert tip_forces(sym)[1] == 0.0
-    assert tip_forces(sym)[0] == tip_forces(bevel)[0]     # same axial P
-    assert tip_forces(bevel)[1] > 0.0                     # default bevel pushes towards +n
+    assert tip_forces(sym)[0] == tip_forces(bevel)[0]  # same axial P
+    assert tip_forces(bevel)[1] > 0.0  # default bevel pushes towards +n
 
 
-@pytest.mark.parametrize("kwargs, name", [
-    ({"KT": -1.0}, "KT"), ({"KT": float("nan")}, "KT"), ({"a": -1e-3}, "a"),
-    ({"b": -1e-3}, "b"), ({"bevel_angle": 0.0}, "bevel_angle"),
-    ({"bevel_angle": math.pi / 2}, "bevel_angle"), ({"beta": -0.01}, "beta"),
-    ({"beta": 0.6}, "beta"),
-])
+@pytest.mark.parametrize(
+    "kwargs, name",
+    [
+        ({"KT": -1.0}, "KT"),
+        ({"KT": float("nan")}, "KT"),
+        ({"a": -1e-3}, "a"),
+        ({"b": -1e-3}, "b"),
+        ({"bevel_angle": 0.0}, "bevel_angle"),
+        ({"bevel_angle": math.pi / 2}, "bevel_angle"),
+        ({"beta": -0.01}, "beta"),
+        ({"beta": 0.6}, "beta"),
+    ],
+)
 def test_bevel_forces_reject_nonsense(kwargs, name):
     args = {"KT": 8e3, "a": 5e-4, "b": 1.8e-3, "bevel_angle": 0.5, "beta": 0.05}
     args.update(kwargs)
@@ -114,20 +124,26 @@ def test_tip_params_validation():
 def test_friction_law():
     cn, bn, vs, d = 2.0, 20.0, 1e-3, 0.04
     # eq. (8.15) during insertion faster than the stick band: exact
-    assert shaft_friction_force(0.01, d, cn, bn, vs) == pytest.approx((cn + bn * 0.01) * d,
-                                                                       rel=EXACT)
+    assert shaft_friction_force(0.01, d, cn, bn, vs) == pytest.approx(
+        (cn + bn * 0.01) * d, rel=EXACT
+    )
     # withdrawal: the mirror image (friction opposes the motion)
     assert shaft_friction_force(-0.01, d, cn, bn, vs) == pytest.approx(
-        -(cn + bn * 0.01) * d, rel=EXACT)
+        -(cn + bn * 0.01) * d, rel=EXACT
+    )
     # stick band: linear ramp through 0, continuous at ±v_s
     assert shaft_friction_force(0.0, d, cn, bn, vs) == 0.0
     assert shaft_friction_force(0.5 * vs, d, cn, bn, vs) == pytest.approx(
-        (0.5 * cn + bn * 0.5 * vs) * d, rel=EXACT)
-    assert shaft_friction_force(vs, d, cn, bn, vs) == pytest.approx((cn + bn * vs) * d,
-                                                                     rel=EXACT)
+        (0.5 * cn + bn * 0.5 * vs) * d, rel=EXACT
+    )
+    assert shaft_friction_force(vs, d, cn, bn, vs) == pytest.approx(
+        (cn + bn * vs) * d, rel=EXACT
+    )
     # no contact, no friction; v_s = 0 is the discontinuous Coulomb sign
     assert shaft_friction_force(0.01, 0.0, cn, bn, vs) == 0.0
-    assert shaft_friction_force(1e-9, d, cn, 0.0, 0.0) == pytest.approx(cn * d, rel=EXACT)
+    assert shaft_friction_force(1e-9, d, cn, 0.0, 0.0) == pytest.approx(
+        cn * d, rel=EXACT
+    )
     with pytest.raises(ValueError, match="contact_length"):
         shaft_friction_force(0.01, -1e-3, cn, bn, vs)
     with pytest.raises(ValueError, match="stick_velocity"):
@@ -135,8 +151,12 @@ def test_friction_law():
 
 
 # --------------------------------------------------------- kinematics, J^T F
-PARAMS = [NeedleConfig(), NeedleConfig(base_order="RP"), NeedleConfig(rigid=True),
-          NeedleConfig(n_links=4, link_length=0.04)]
+PARAMS = [
+    NeedleConfig(),
+    NeedleConfig(base_order="RP"),
+    NeedleConfig(rigid=True),
+    NeedleConfig(n_links=4, link_length=0.04),
+]
 IDS = ["PR", "RP", "rigid", "4links"]
 
 
@@ -150,9 +170,16 @@ def test_kinematics_match_needle_module(params, rng):
         np.testing.assert_allclose(jac[1:], node_jacobians(params, q), atol=EXACT)
         # the base Jacobian against central differences (truncation ~h² = 1e-12)
         h = 1e-6
-        fd = np.column_stack([(needle_base_position(params, q + h * e)
-                               - needle_base_position(params, q - h * e)) / (2 * h)
-                              for e in np.eye(nq)])
+        fd = np.column_stack(
+            [
+                (
+                    needle_base_position(params, q + h * e)
+                    - needle_base_position(params, q - h * e)
+                )
+                / (2 * h)
+                for e in np.eye(nq)
+            ]
+        )
         np.testing.assert_allclose(jac[0], fd, atol=1e-9)
 
 
@@ -176,13 +203,17 @@ def test_generalized_force_equals_drake_spatial_force(params, rng):
             f.body_index = h.link_bodies[link].index()
             f.p_BoBq_B = [0.0, -ell, 0.0]
             f.F_Bq_W = SpatialForce(np.zeros(3), [force[0], force[1], 0.0])
-            plant.get_applied_spatial_force_input_port().FixValue(ctx, AbstractValue.Make([f]))
+            plant.get_applied_spatial_force_input_port().FixValue(
+                ctx, AbstractValue.Make([f])
+            )
             return plant.EvalTimeDerivatives(ctx).CopyToVector()[nq:]
 
         tau_drake = plant.CalcMassMatrix(ctx) @ (accel(F) - accel(np.zeros(2)))
         tau = point_generalized_force(params, q, link, ell, F)
         # both exact; M (v̇_F − v̇_0) loses digits to the 0.25 g link masses (M ~ 1e-7)
-        np.testing.assert_allclose(tau, tau_drake, rtol=1e-10, atol=1e-10 * np.abs(tau).max())
+        np.testing.assert_allclose(
+            tau, tau_drake, rtol=1e-10, atol=1e-10 * np.abs(tau).max()
+        )
 
 
 def test_point_generalized_force_validation():
@@ -193,7 +224,7 @@ def test_point_generalized_force_validation():
 
 
 # ------------------------------------------------------------- FE coupling
-STATIC_TOL = 1e-9   # dense inverses of ~1e3 N/m compliance blocks: ~1e-12 relative
+STATIC_TOL = 1e-9  # dense inverses of ~1e3 N/m compliance blocks: ~1e-12 relative
 
 
 @pytest.fixture(scope="module")
@@ -201,8 +232,16 @@ def tissue():
     return make_insertion_tissue(TissueBlockConfig())
 
 
-def _state(n_path, stick=-1, offset=(0.0, 0.0), cut=(), axis=(0.0, -1.0), stations=None,
-           lateral=None, front=0.0):
+def _state(
+    n_path,
+    stick=-1,
+    offset=(0.0, 0.0),
+    cut=(),
+    axis=(0.0, -1.0),
+    stations=None,
+    lateral=None,
+    front=0.0,
+):
     xd = np.zeros(2 + 7 * n_path)
     xd[0], xd[1] = float(front), float(stick)
     nodes = xd[2:].reshape(n_path, 7)
@@ -235,22 +274,30 @@ def _context(system, q, v, xd, tissue_state=None):
 
 def _cut_state(values):
     """The ``cut_state`` layout of an update's discrete values (groups front, nodes)."""
-    return np.concatenate([values.get_vector(0).CopyToVector(),
-                           values.get_vector(1).CopyToVector()])
+    return np.concatenate(
+        [values.get_vector(0).CopyToVector(), values.get_vector(1).CopyToVector()]
+    )
 
 
 def _straight_case(tissue):
     """Tip exactly on path node 2 (10 mm deep), nodes 0, 1 cut on the straight channel."""
     model, path = tissue
     X = model.mesh.nodes[path]
-    alpha = -X[2, 1] - 0.15                    # tip y = −0.15 − α
+    alpha = -X[2, 1] - 0.15  # tip y = −0.15 − α
     q = np.array([alpha, 0.0, 0.0, 0.0])
     offset = np.array([1e-4, 2e-4])
     lateral = np.array([3e-5, -2e-5])
-    xd = _state(path.size, stick=2, offset=offset, cut=(0, 1),
-                stations=-X[:2, 1], lateral=lateral, front=X[0, 1] - X[2, 1])
+    xd = _state(
+        path.size,
+        stick=2,
+        offset=offset,
+        cut=(0, 1),
+        stations=-X[:2, 1],
+        lateral=lateral,
+        front=X[0, 1] - X[2, 1],
+    )
     wd = np.concatenate([model.mesh.dofs(path[:2], "x"), model.mesh.dofs(path[2])])
-    uw = np.concatenate([lateral, offset])     # channel x = 0: u_x = e; tip on X_2: u = a
+    uw = np.concatenate([lateral, offset])  # channel x = 0: u_x = e; tip on X_2: u = a
     return q, xd, wd, uw
 
 
@@ -260,24 +307,37 @@ def test_static_coupling_equals_condensed_stiffness(tissue):
     q, xd, wd, uw = _straight_case(tissue)
     ctx = _context(sys_, q, np.zeros(4), xd)
     u = sys_.get_tissue_displacement_output_port().Eval(ctx)
-    np.testing.assert_allclose(u, model.condensed_displacements(wd, uw),
-                               atol=STATIC_TOL * np.abs(uw).max())
-    Fw = model.working_forces(wd, uw)           # forces on the tissue, eq. (8.5)
+    np.testing.assert_allclose(
+        u, model.condensed_displacements(wd, uw), atol=STATIC_TOL * np.abs(uw).max()
+    )
+    Fw = model.working_forces(wd, uw)  # forces on the tissue, eq. (8.5)
     P, _ = sys_.tip_force_magnitudes
     needle = NeedleConfig()
     L = needle.link_length
     X = model.mesh.nodes[path]
     tip_y = -0.15 - q[0]
     # shaft nodes: −F_x at the crossing point of link 3; tip: −F_w − P d (d = −e_y)
-    tau = sum(point_generalized_force(needle, q, 2, L - (X[k, 1] - tip_y), [-Fw[k], 0.0])
-              for k in range(2))
-    tau = tau + point_generalized_force(needle, q, 2, L, -Fw[2:] - P * np.array([0, -1.0]))
+    tau = sum(
+        point_generalized_force(needle, q, 2, L - (X[k, 1] - tip_y), [-Fw[k], 0.0])
+        for k in range(2)
+    )
+    tau = tau + point_generalized_force(
+        needle, q, 2, L, -Fw[2:] - P * np.array([0, -1.0])
+    )
     got = sys_.get_generalized_force_output_port().Eval(ctx)
-    np.testing.assert_allclose(got, tau, rtol=STATIC_TOL, atol=STATIC_TOL * np.abs(tau).max())
-    summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx), strict=True))
+    np.testing.assert_allclose(
+        got, tau, rtol=STATIC_TOL, atol=STATIC_TOL * np.abs(tau).max()
+    )
+    summary = dict(
+        zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx), strict=True)
+    )
     assert summary["stick_node"] == 2 and summary["cut_count"] == 2
-    assert summary["tip_axial_force"] == pytest.approx(-Fw[3] + P, rel=1e-9)   # −F·d, d = −e_y
-    assert summary["friction_force"] == 0.0      # v = 0: inside the stick band, at its centre
+    assert summary["tip_axial_force"] == pytest.approx(
+        -Fw[3] + P, rel=1e-9
+    )  # −F·d, d = −e_y
+    assert (
+        summary["friction_force"] == 0.0
+    )  # v = 0: inside the stick band, at its centre
     assert summary["contact_length"] == pytest.approx(X[0, 1] - tip_y, rel=1e-12)
 
 
@@ -297,7 +357,11 @@ def test_static_coupling_rotated_channel(tissue):
     ctx = _context(sys_, q, np.zeros(4), xd)
     u = sys_.get_tissue_displacement_output_port().Eval(ctx)
     # prescribed: n·(X_k + u_k) = n·c_k + e_k, c_k on the straight needle at station s_k
-    c = np.array([n @ (pts[0] + (s - d @ pts[0]) * d) for s in stations]) + lateral - X[:2] @ n
+    c = (
+        np.array([n @ (pts[0] + (s - d @ pts[0]) * d) for s in stations])
+        + lateral
+        - X[:2] @ n
+    )
     free = model.free_dofs
     T = np.zeros((2, free.size))
     for r, k in enumerate(path[:2]):
@@ -307,7 +371,7 @@ def test_static_coupling_rotated_channel(tissue):
     kkt = np.block([[K, T.T], [T, np.zeros((2, 2))]])
     sol = sla.solve(kkt, np.concatenate([np.zeros(free.size), c]))
     expected = np.zeros(model.n_dofs)
-    expected[free] = sol[:free.size]
+    expected[free] = sol[: free.size]
     np.testing.assert_allclose(u, expected, atol=STATIC_TOL * np.abs(c).max())
     # no axial FE force on a channel node: the force on the tissue is along n only
     f_nodes = (model.K @ u).reshape(-1, 2)[path[:2]]
@@ -324,16 +388,20 @@ def test_dynamic_coupling_has_the_static_equilibrium(tissue):
     free = dyn.free_dofs()
     zero = np.zeros(free.size)
     ctx_d = _context(dyn, q, np.zeros(4), xd, (u_static[free], zero, zero))
-    ctx_d.SetTime(1e-3)                        # the end of the step from t_k = 0
+    ctx_d.SetTime(1e-3)  # the end of the step from t_k = 0
     ctx_s = _context(static, q, np.zeros(4), xd)
     for port in ("generalized_force", "interaction", "tissue_displacement"):
         a = dyn.GetOutputPort(port).Eval(ctx_d)
         b = static.GetOutputPort(port).Eval(ctx_s)
         # two factorizations of well-conditioned SPD systems: round-off of the solves
-        np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-8 * max(np.abs(b).max(), 1e-30))
+        np.testing.assert_allclose(
+            a, b, rtol=1e-8, atol=1e-8 * max(np.abs(b).max(), 1e-30)
+        )
     u, _, acc = dyn.tissue_state(dyn.EvalUniquePeriodicDiscreteUpdate(ctx_d))
     np.testing.assert_allclose(u, u_static[free], atol=1e-8 * np.abs(u_static).max())
-    scale = np.abs(model.K @ u_static).max() / model.M[free].min()   # accelerations' scale
+    scale = (
+        np.abs(model.K @ u_static).max() / model.M[free].min()
+    )  # accelerations' scale
     np.testing.assert_allclose(acc, 0.0, atol=1e-8 * scale)
 
 
@@ -350,22 +418,30 @@ def test_engage_then_cut_events(tissue):
     new = _cut_state(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
     assert new[1] == 0 and new[2] == NODE_STATUS["stick"]
     assert new[0] == pytest.approx(1e-4, abs=EXACT), "the front is the tip depth"
-    np.testing.assert_allclose(new[3:5], X0 - np.array([0.0, -0.15 - alpha]), atol=EXACT)
+    np.testing.assert_allclose(
+        new[3:5], X0 - np.array([0.0, -0.15 - alpha]), atol=EXACT
+    )
     # push the engaged node down until its force exceeds F_cut: it is cut
     sys_.set_cut_state(ctx, new)
     k_yy = model.condensed_stiffness(model.mesh.dofs(path[0]))[1, 1]
     depth = 1.2 * sys_._fcut / k_yy
     q_push = q.copy()
     q_push[0] = alpha + depth
-    sys_.get_needle_state_input_port().FixValue(ctx, np.concatenate([q_push, np.zeros(4)]))
-    summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx), strict=True))
+    sys_.get_needle_state_input_port().FixValue(
+        ctx, np.concatenate([q_push, np.zeros(4)])
+    )
+    summary = dict(
+        zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx), strict=True)
+    )
     assert summary["tip_axial_force"] > sys_._fcut
     cut = _cut_state(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
     node0 = cut[2:9]
     assert cut[0] == pytest.approx(1e-4 + depth, abs=EXACT), "the front follows the tip"
     assert node0[0] == NODE_STATUS["cut"]
-    np.testing.assert_allclose(node0[3:5], [0.0, -1.0], atol=EXACT)   # channel axis = heading
-    assert node0[6] == pytest.approx(new[3], abs=EXACT)               # lateral offset kept
+    np.testing.assert_allclose(
+        node0[3:5], [0.0, -1.0], atol=EXACT
+    )  # channel axis = heading
+    assert node0[6] == pytest.approx(new[3], abs=EXACT)  # lateral offset kept
     assert cut[1] == -1, "node 1 lies 5 mm deeper: not reached, so nothing is engaged"
 
 
@@ -386,7 +462,9 @@ def test_node_cut_at_the_tip_stays_cut(tissue):
     new = _cut_state(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
     assert new[2 + 7 * 2] == NODE_STATUS["cut"]
     # station 1 µm deeper than the (withdrawn) tip: released
-    xd = _state(path.size, cut=(2,), stations=[-tip[1] + 1e-6], lateral=[0.0], front=0.01)
+    xd = _state(
+        path.size, cut=(2,), stations=[-tip[1] + 1e-6], lateral=[0.0], front=0.01
+    )
     ctx = _context(sys_, q, np.zeros(2), xd)
     new = _cut_state(sys_.EvalUniquePeriodicDiscreteUpdate(ctx))
     assert new[2 + 7 * 2] == NODE_STATUS["released"]
@@ -403,14 +481,17 @@ def test_retracting_tip_lets_go_of_its_stick_node(tissue):
         assert new[1] == (2.0 if status == "stick" else -1.0)
 
 
-@pytest.mark.parametrize("depth, front, expected", [
-    (-1e-3, 0.0, 0.0),                 # above the surface
-    (0.5e-3, 0.5e-3, 0.5e-3),          # puncture: the face fills up with depth
-    (5e-3, 5e-3, "face"),              # fully embedded
-    (5e-3, 4.99e-3, "face"),           # ahead of the front between two events
-    (4.5e-3, 5e-3, "face - 0.5e-3"),   # retracted 0.5 mm from the front
-    (3e-3, 5e-3, 0.0),                 # retracted by more than b cos λ: no face load
-])
+@pytest.mark.parametrize(
+    "depth, front, expected",
+    [
+        (-1e-3, 0.0, 0.0),  # above the surface
+        (0.5e-3, 0.5e-3, 0.5e-3),  # puncture: the face fills up with depth
+        (5e-3, 5e-3, "face"),  # fully embedded
+        (5e-3, 4.99e-3, "face"),  # ahead of the front between two events
+        (4.5e-3, 5e-3, "face - 0.5e-3"),  # retracted 0.5 mm from the front
+        (3e-3, 5e-3, 0.0),  # retracted by more than b cos λ: no face load
+    ],
+)
 def test_bevel_face_load_follows_the_embedding(tissue, depth, front, expected):
     """Q scales with (ℓ / b cos λ)², ℓ the embedded face length (class notes)."""
     model, path = tissue
@@ -421,29 +502,40 @@ def test_bevel_face_load_follows_the_embedding(tissue, depth, front, expected):
     X0 = model.mesh.nodes[path[0]]
     q = np.array([-X0[1] - 0.15 + depth, 0.0, 0.0, 0.0])
     ctx = _context(sys_, q, np.zeros(4), _state(path.size, front=front))
-    summary = dict(zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx), strict=True))
+    summary = dict(
+        zip(SUMMARY_FIELDS, sys_.get_interaction_output_port().Eval(ctx), strict=True)
+    )
     _, Q = sys_.tip_force_magnitudes
     # closed forms on exact inputs: a few ulps of the products
     assert summary["bevel_embedded_length"] == pytest.approx(ell, rel=1e-12, abs=1e-18)
-    assert summary["tip_lateral_force"] == pytest.approx(Q * (ell / face) ** 2, rel=1e-12,
-                                                         abs=1e-18)
+    assert summary["tip_lateral_force"] == pytest.approx(
+        Q * (ell / face) ** 2, rel=1e-12, abs=1e-18
+    )
     assert summary["tip_axial_force"] == 0.0, "P acts only while a node sticks"
     got = sys_.get_generalized_force_output_port().Eval(ctx)
-    want = point_generalized_force(NeedleConfig(), q, 2, NeedleConfig().link_length,
-                                   [Q * (ell / face) ** 2, 0.0])
+    want = point_generalized_force(
+        NeedleConfig(), q, 2, NeedleConfig().link_length, [Q * (ell / face) ** 2, 0.0]
+    )
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-18)
 
 
 def test_interaction_validation(tissue):
     model, path = tissue
     with pytest.raises(ValueError, match="coupling"):
-        NeedleTissueInteraction(NeedleConfig(), model, path, InteractionConfig(coupling="x"))
+        NeedleTissueInteraction(
+            NeedleConfig(), model, path, InteractionConfig(coupling="x")
+        )
     with pytest.raises(ValueError, match="cutting_force"):
-        NeedleTissueInteraction(NeedleConfig(), model, path,
-                                InteractionConfig(cutting_force=0.0))
+        NeedleTissueInteraction(
+            NeedleConfig(), model, path, InteractionConfig(cutting_force=0.0)
+        )
     with pytest.raises(ValueError, match="stick_velocity"):
-        NeedleTissueInteraction(NeedleConfig(), model, path, InteractionConfig(
-            friction=ShaftFrictionConfig(stick_velocity=0.0)))
+        NeedleTissueInteraction(
+            NeedleConfig(),
+            model,
+            path,
+            InteractionConfig(friction=ShaftFrictionConfig(stick_velocity=0.0)),
+        )
     bottom = model.mesh.boundary_nodes("bottom")
     with pytest.raises(ValueError, match="path_nodes"):
         NeedleTissueInteraction(NeedleConfig(), model, bottom[:1], InteractionConfig())
@@ -451,15 +543,26 @@ def test_interaction_validation(tissue):
 
 def test_ports_are_named(tissue):
     sys_ = _interaction(tissue)
-    assert [sys_.get_input_port(i).get_name() for i in range(sys_.num_input_ports())] == [
-        "needle_state"]
+    assert [
+        sys_.get_input_port(i).get_name() for i in range(sys_.num_input_ports())
+    ] == ["needle_state"]
     names = [sys_.get_output_port(i).get_name() for i in range(sys_.num_output_ports())]
-    assert names == ["force_matrix", "force_offset", "generalized_force",
-                     "tissue_displacement", "interaction", "cut_state"]
-    assert not sys_.HasDirectFeedthrough(0, sys_.get_cut_state_output_port().get_index())
+    assert names == [
+        "force_matrix",
+        "force_offset",
+        "generalized_force",
+        "tissue_displacement",
+        "interaction",
+        "cut_state",
+    ]
+    assert not sys_.HasDirectFeedthrough(
+        0, sys_.get_cut_state_output_port().get_index()
+    )
     sensor = NeedlePoseSensor(NeedleConfig())
-    assert [sensor.get_output_port(i).get_name() for i in range(2)] == ["tip_pose",
-                                                                         "base_pose"]
+    assert [sensor.get_output_port(i).get_name() for i in range(2)] == [
+        "tip_pose",
+        "base_pose",
+    ]
 
 
 # -------------------------------------------------------------- controller
@@ -473,10 +576,12 @@ def test_controller_one_step():
     ctx.SetTime(0.05)
     ctrl.get_needle_state_input_port().FixValue(ctx, np.concatenate([q, v]))
     u = ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
-    f_in = p.position_gain * (0.002 + 0.01 * 0.05 - q[0]) + p.velocity_gain * (0.01 - v[0])
+    f_in = p.position_gain * (0.002 + 0.01 * 0.05 - q[0]) + p.velocity_gain * (
+        0.01 - v[0]
+    )
     pts = needle_kinematics(needle, q)[0]
     base, tip = pts[0], pts[-1]
-    aim = math.atan2(0.01 - base[0], -(-0.2 - base[1]))      # base → target
+    aim = math.atan2(0.01 - base[0], -(-0.2 - base[1]))  # base → target
     err = math.atan2(0.01 - tip[0], -(-0.2 - tip[1])) - 0.01  # tip heading error
     theta_ref = min(p.max_steering_angle, aim + 0.5 * err)
     tau = p.angle_gain * (theta_ref - q[1]) - p.angle_damping * v[1]
@@ -492,7 +597,7 @@ def test_controller_one_step():
     ctx = ctrl.CreateDefaultContext()
     for t, alpha_ref, v_ref in ((6.0, 0.002 + 0.04, -0.01), (10.0, 0.002 + 0.03, 0.0)):
         qw = q.copy()
-        qw[0] = alpha_ref - 2e-4          # near the reference: the force does not saturate
+        qw[0] = alpha_ref - 2e-4  # near the reference: the force does not saturate
         ctrl.get_needle_state_input_port().FixValue(ctx, np.concatenate([qw, v]))
         ctx.SetTime(t)
         u = ctrl.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector(0).CopyToVector()
@@ -506,8 +611,6 @@ def test_controller_one_step():
         TipTargetingController(needle, TipTargetingConfig(target=[0.0]))
 
 
-
-
 def test_dynamic_step_solves_the_constrained_newmark_equations(tissue, rng):
     """One event from a random tissue state against a dense KKT solve of (8.16) + Newmark."""
     from teleop_drake.systems.needle_tissue import NEWMARK_BETA, NEWMARK_GAMMA
@@ -518,22 +621,26 @@ def test_dynamic_step_solves_the_constrained_newmark_equations(tissue, rng):
     dyn = _interaction(tissue, coupling="dynamic")
     free = dyn.free_dofs()
     nf = free.size
-    state = (1e-4 * rng.normal(size=nf), 1e-3 * rng.normal(size=nf), rng.normal(size=nf))
+    state = (
+        1e-4 * rng.normal(size=nf),
+        1e-3 * rng.normal(size=nf),
+        rng.normal(size=nf),
+    )
     ctx = _context(dyn, q, v, xd, state)
-    ctx.SetTime(1e-3)                          # the end of the step from t_k = 0
+    ctx.SetTime(1e-3)  # the end of the step from t_k = 0
     u1, v1, a1 = dyn.tissue_state(dyn.EvalUniquePeriodicDiscreteUpdate(ctx))
     # independent: the constraint rows and values at q, then the dense KKT system
     pos = {d: i for i, d in enumerate(free)}
     pts, _, _, _ = needle_kinematics(NeedleConfig(), q)
     X = model.mesh.nodes[path]
     rows, values = [], []
-    for axis in range(2):                       # stick node 2: tip + a − X
+    for axis in range(2):  # stick node 2: tip + a − X
         e = np.zeros(nf)
         e[pos[2 * path[2] + axis]] = 1.0
-        a = xd[2 + 7 * 2 + 1: 2 + 7 * 2 + 3]
+        a = xd[2 + 7 * 2 + 1 : 2 + 7 * 2 + 3]
         rows.append(e)
         values.append((pts[-1] + a - X[2])[axis])
-    for k in (0, 1):                            # channel x = 0, lateral e_k along +x
+    for k in (0, 1):  # channel x = 0, lateral e_k along +x
         e = np.zeros(nf)
         e[pos[2 * path[k]]] = 1.0
         rows.append(e)
@@ -548,15 +655,18 @@ def test_dynamic_step_solves_the_constrained_newmark_equations(tissue, rng):
     # M a1 + C v1 + K u1 = Tᵀ λ with a1 = (u1 − ũ)/(β h²), v1 = ṽ + γ h a1; T u1 = c;
     # the constrained components carry no inertia or damping (their rows of M, C
     # removed: the rows here are single DOFs)
-    R = np.diag(T.sum(axis=0))                  # 1 on the constrained DOFs
+    R = np.diag(T.sum(axis=0))  # 1 on the constrained DOFs
     M, C = M - R @ M, C - R @ C
     A = M / (beta * h * h) + C * gamma / (beta * h) + K
     rhs = M @ u_p / (beta * h * h) + C @ (gamma / (beta * h) * u_p - v_p)
     m = T.shape[0]
-    sol = sla.solve(np.block([[A, -T.T], [T, np.zeros((m, m))]]),
-                    np.concatenate([rhs, values]))
+    sol = sla.solve(
+        np.block([[A, -T.T], [T, np.zeros((m, m))]]), np.concatenate([rhs, values])
+    )
     # dense vs sparse LU of the same SPD system: round-off (amplified by 1/(β h²) in a)
-    np.testing.assert_allclose(u1, sol[:nf], rtol=1e-9, atol=1e-9 * np.abs(sol[:nf]).max())
+    np.testing.assert_allclose(
+        u1, sol[:nf], rtol=1e-9, atol=1e-9 * np.abs(sol[:nf]).max()
+    )
     a_ref = (sol[:nf] - u_p) / (beta * h * h)
     np.testing.assert_allclose(a1, a_ref, rtol=1e-6, atol=1e-6 * np.abs(a_ref).max())
     v_ref = v_p + gamma * h * a_ref

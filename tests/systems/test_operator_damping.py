@@ -294,7 +294,9 @@ def test_matches_plain_function_sample_by_sample(rng, release_sec):
     )
     system = OperatorDampingEstimator(params)
     context = system.CreateDefaultContext()
-    got = np.array([step(system, context, f, v) for f, v in zip(force, velocity, strict=True)])
+    got = np.array(
+        [step(system, context, f, v) for f, v in zip(force, velocity, strict=True)]
+    )
     # Ring-buffer sums against cumulative-sum differences: ~n_samples·eps·|C|.
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
 

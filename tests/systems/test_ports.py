@@ -34,8 +34,11 @@ def test_measurement_channel_delays_exactly_n_samples(n):
     """Same timing as AddDelayLine (the counter reference of test_communication)."""
     ticks = n + 20
     z = _run_counter_through(
-        lambda b: _OnePort(AddMeasurementChannel(b, n * T, T, "channel", signals=("position",))),
-        ticks)
+        lambda b: _OnePort(
+            AddMeasurementChannel(b, n * T, T, "channel", signals=("position",))
+        ),
+        ticks,
+    )
     np.testing.assert_array_equal(z, _expected(ticks, n))
 
 
@@ -48,7 +51,10 @@ def test_measurement_channel_blocks_are_named_for_the_signals_in_the_callers_dia
         assert channel.GetInputPort(signal).get_name() == "u"
         assert channel.GetOutputPort(signal).get_name() == "delayed_u"
         assert unnamed_ports(block) == []
-    assert {s.get_name() for s in builder.GetSystems()} == {"delay_position", "delay_force"}
+    assert {s.get_name() for s in builder.GetSystems()} == {
+        "delay_position",
+        "delay_force",
+    }
     with pytest.raises(ValueError, match="no signal 'velocity'"):
         channel.GetOutputPort("velocity")
 
@@ -58,25 +64,37 @@ def test_named_port_diagram_checks_sizes_and_unnamed_ports_finds_defaults():
     assert unnamed_ports(gain) == ["input u0", "output y0"]
     with pytest.raises(ValueError, match="must add up to the size 2"):
         MakeNamedPortDiagram(gain, [("position", 1)], [("force", 1)], "bad")
-    wrapped = MakeNamedPortDiagram(MatrixGain(np.ones((1, 2))), [("position", 1),
-                                   ("velocity", 1)], [("force", 1)], "good")
+    wrapped = MakeNamedPortDiagram(
+        MatrixGain(np.ones((1, 2))),
+        [("position", 1), ("velocity", 1)],
+        [("force", 1)],
+        "good",
+    )
     assert unnamed_ports(wrapped) == []
 
 
 @pytest.mark.parametrize("force_tau, feedthrough", [(2e-3, False), (0.0, True)])
-def test_continuous_controller_has_feedthrough_only_where_its_channel_has(force_tau,
-                                                                           feedthrough):
+def test_continuous_controller_has_feedthrough_only_where_its_channel_has(
+    force_tau, feedthrough
+):
     """(5.23): C6 = Cm − 1 is biproper; the 2 ms force filter makes it strictly proper.
 
     The position channel is biproper either way (the filtered PD), so a
     packed MIMO block would report feedthrough from every input.
     """
     arch = four_channel_architecture(TeleoperationConfig(force_filter_tau=force_tau))
-    ctl = AddFourChannelController(DiagramBuilder(), arch, "master", None, "bilinear", "c")
-    assert [ctl.get_input_port(i).get_name() for i in range(4)] == list(CONTROLLER_INPUTS)
+    ctl = AddFourChannelController(
+        DiagramBuilder(), arch, "master", None, "bilinear", "c"
+    )
+    assert [ctl.get_input_port(i).get_name() for i in range(4)] == list(
+        CONTROLLER_INPUTS
+    )
     out = ctl.GetOutputPort("command").get_index()
     assert ctl.HasDirectFeedthrough(ctl.GetInputPort("position").get_index(), out)
-    assert ctl.HasDirectFeedthrough(ctl.GetInputPort("force").get_index(), out) == feedthrough
+    assert (
+        ctl.HasDirectFeedthrough(ctl.GetInputPort("force").get_index(), out)
+        == feedthrough
+    )
 
 
 def test_sampled_controller_has_no_feedthrough():

@@ -65,12 +65,15 @@ def test_pid_one_step_is_the_printed_recursion():
     params = ProbeControllerConfig()
     T = 1e-3
     A, B, C, D = pid_state_space(params, T)
-    e = 2e-3                                    # x_d − x_m at t_0, from z = 0
+    e = 2e-3  # x_d − x_m at t_0, from z = 0
     z = A @ np.zeros(4) + B @ np.array([e, 0.0])
     alpha = math.exp(-params.derivative_cutoff * T)
     d = (1 - alpha) / T * e
-    kp, kd, ki = (params.proportional_gain, params.derivative_gain,
-                  params.integral_gain)
+    kp, kd, ki = (
+        params.proportional_gain,
+        params.derivative_gain,
+        params.integral_gain,
+    )
     u = kp * e + kd * d + ki * T * e
     # a handful of products of O(1e3) gains: round-off ~1e-12 relative
     np.testing.assert_allclose(z, [e, T * e, d, u], rtol=1e-12)

@@ -272,9 +272,7 @@ def test_constant_gain_equals_the_lti_controller(rng, kc, discretisation):
         law.architecture(kc), "master", law.time_step, discretisation
     )
     inputs = rng.normal(size=(400, 4))
-    scheduled = run_controller(
-        ScheduledMasterController(law), inputs, np.full(400, kc)
-    )
+    scheduled = run_controller(ScheduledMasterController(law), inputs, np.full(400, kc))
     reference = run_controller(lti, inputs, np.full(400, kc))
     np.testing.assert_allclose(
         scheduled, reference, rtol=1e-9, atol=1e-9 * np.abs(reference).max()
@@ -283,7 +281,9 @@ def test_constant_gain_equals_the_lti_controller(rng, kc, discretisation):
 
 @pytest.mark.parametrize("discretisation", ["bilinear", "zoh"])
 @pytest.mark.parametrize("kf", [0.05, 0.37, 1.0])
-def test_force_position_constant_gain_equals_the_lti_controller(rng, kf, discretisation):
+def test_force_position_constant_gain_equals_the_lti_controller(
+    rng, kf, discretisation
+):
     """At a constant Kf: ``MakeFourChannelController`` of ``architecture(Kf)``.
 
     The scheduled block realises ``Cm`` and ``C2`` as two parts, the LTI
@@ -295,9 +295,7 @@ def test_force_position_constant_gain_equals_the_lti_controller(rng, kf, discret
         law.architecture(kf), "master", law.time_step, discretisation
     )
     inputs = rng.normal(size=(400, 4))
-    scheduled = run_controller(
-        ScheduledMasterController(law), inputs, np.full(400, kf)
-    )
+    scheduled = run_controller(ScheduledMasterController(law), inputs, np.full(400, kf))
     reference = run_controller(lti, inputs, np.full(400, kf))
     np.testing.assert_allclose(
         scheduled, reference, rtol=1e-9, atol=1e-9 * np.abs(reference).max()
@@ -318,8 +316,9 @@ def test_force_position_gain_scales_the_reflected_force(rng):
     got = run_controller(ScheduledMasterController(law), inputs, kf)
     ratio = 2 * law.force_filter_tau / law.time_step
     low = lfilter([1 / (1 + ratio)] * 2, [1.0, (1 - ratio) / (1 + ratio)], inputs[:, 3])
-    np.testing.assert_allclose(got, -kf * low, rtol=1e-10,
-                               atol=1e-10 * np.abs(low).max())
+    np.testing.assert_allclose(
+        got, -kf * low, rtol=1e-10, atol=1e-10 * np.abs(low).max()
+    )
 
 
 def test_gain_scales_the_filter_outputs(rng):
@@ -349,21 +348,15 @@ def test_controller_errors():
     with pytest.raises(
         ValueError, match="filter_tau must be a finite time constant > 0"
     ):
-        ScheduledMasterController(
-            ScheduledPositionPositionConfig(filter_tau=0)
-        )
+        ScheduledMasterController(ScheduledPositionPositionConfig(filter_tau=0))
     with pytest.raises(ValueError, match="discretisation must be one of"):
         ScheduledMasterController(
             ScheduledPositionPositionConfig(discretisation="magic")
         )
     with pytest.raises(ValueError, match="time_step must be a finite period > 0"):
-        ScheduledMasterController(
-            ScheduledPositionPositionConfig(time_step=0)
-        )
+        ScheduledMasterController(ScheduledPositionPositionConfig(time_step=0))
     with pytest.raises(ValueError, match="master_kp must be finite and ≥ 0"):
-        ScheduledMasterController(
-            ScheduledPositionPositionConfig(master_kp=-1)
-        )
+        ScheduledMasterController(ScheduledPositionPositionConfig(master_kp=-1))
     with pytest.raises(ValueError, match="gain must be finite and > 0"):
         LAW.architecture(0.0)
     with pytest.raises(ValueError, match=r"gain must be finite and > 0 \(Kf"):
@@ -422,9 +415,13 @@ def test_short_simulation_follows_the_schedule(evaluator):
     b.Connect(obs.get_margin_output_port(), sch.get_margin_input_port())
     b.Connect(sch.get_gain_output_port(), ctl.get_gain_input_port())
     b.Connect(meas.get_output_port(), ctl.get_measurements_input_port())
-    margin_log = LogVectorOutput(obs.get_margin_output_port(), b, publish_period=time_step)
+    margin_log = LogVectorOutput(
+        obs.get_margin_output_port(), b, publish_period=time_step
+    )
     gain_log = LogVectorOutput(sch.get_gain_output_port(), b, publish_period=time_step)
-    force_log = LogVectorOutput(ctl.get_force_output_port(), b, publish_period=time_step)
+    force_log = LogVectorOutput(
+        ctl.get_force_output_port(), b, publish_period=time_step
+    )
     sim = Simulator(b.Build())
     sim.AdvanceTo(duration)
     ctx = sim.get_context()

@@ -34,8 +34,8 @@ from teleop_drake.systems.wave_variable import (
     AddWaveVariableController,
     MakeWaveVariableMasterDiagram,
     MakeWaveVariableSlaveDiagram,
-    WaveVariableMaster,
     WaveVariableConfig,
+    WaveVariableMaster,
     WaveVariableSlave,
 )
 

@@ -31,26 +31,41 @@ def test_critical_time_step_closed_forms():
     w = 1.3e3  # rad/s
     # Undamped imaginary-axis limits: RK3 sqrt(3), RK4 2 sqrt(2); leapfrog 2/omega.
     assert critical_time_step(w, 0.0, "rk3") == pytest.approx(np.sqrt(3) / w, rel=1e-12)
-    assert critical_time_step(w, 0.0, "rk4") == pytest.approx(2 * np.sqrt(2) / w, rel=1e-12)
-    assert critical_time_step(w, 0.0, "semi_explicit_euler") == pytest.approx(2 / w, rel=1e-15)
+    assert critical_time_step(w, 0.0, "rk4") == pytest.approx(
+        2 * np.sqrt(2) / w, rel=1e-12
+    )
+    assert critical_time_step(w, 0.0, "semi_explicit_euler") == pytest.approx(
+        2 / w, rel=1e-15
+    )
     # Explicit Euler and RK2 do not contain the imaginary axis near 0.
     assert critical_time_step(w, 0.0, "explicit_euler") == 0.0
     assert critical_time_step(w, 0.0, "rk2") == 0.0
     # Explicit Euler, underdamped: |1 + h lam| = 1 at h = -2 Re(lam)/|lam|² = c/omega².
     c = 0.2
-    assert critical_time_step(w, c, "explicit_euler") == pytest.approx(c / w**2, rel=1e-10)
+    assert critical_time_step(w, c, "explicit_euler") == pytest.approx(
+        c / w**2, rel=1e-10
+    )
     zeta = c / (2 * w)
     assert critical_time_step(w, c, "semi_explicit_euler") == pytest.approx(
-        2 / w * (np.sqrt(1 + zeta**2) - zeta), rel=1e-14)
+        2 / w * (np.sqrt(1 + zeta**2) - zeta), rel=1e-14
+    )
     # No stiffness: lam = -c; real-axis limits 2, 2, 2.5127453266, 2.7852935634
     # (standard values, 10 digits).
-    for method, limit in [("explicit_euler", 2.0), ("rk2", 2.0), ("rk3", 2.5127453266),
-                          ("rk4", 2.7852935634)]:
-        assert critical_time_step(0.0, 50.0, method) == pytest.approx(limit / 50, rel=1e-10)
+    for method, limit in [
+        ("explicit_euler", 2.0),
+        ("rk2", 2.0),
+        ("rk3", 2.5127453266),
+        ("rk4", 2.7852935634),
+    ]:
+        assert critical_time_step(0.0, 50.0, method) == pytest.approx(
+            limit / 50, rel=1e-10
+        )
     assert critical_time_step(0.0, 50.0, "semi_explicit_euler") == pytest.approx(2 / 50)
     # Overdamped (omega < c/2): the most negative real root limits the step.
     lam = -5 - np.sqrt(24)  # roots of lam² + 10 lam + 1
-    assert critical_time_step(1.0, 10.0, "explicit_euler") == pytest.approx(-2 / lam, rel=1e-12)
+    assert critical_time_step(1.0, 10.0, "explicit_euler") == pytest.approx(
+        -2 / lam, rel=1e-12
+    )
     assert critical_time_step(0.0, 0.0, "rk3") == np.inf
     assert critical_time_step(0.0, 0.0, "semi_explicit_euler") == np.inf
 
@@ -72,8 +87,12 @@ def one_step_matrix(method, h, stiffness, c):
     n = stiffness.shape[0]
     eye = np.eye(n)
     if method == "semi_explicit_euler":
-        return np.block([[eye - h * h * stiffness, h * (1 - h * c) * eye],
-                         [-h * stiffness, (1 - h * c) * eye]])
+        return np.block(
+            [
+                [eye - h * h * stiffness, h * (1 - h * c) * eye],
+                [-h * stiffness, (1 - h * c) * eye],
+            ]
+        )
     A = np.block([[np.zeros((n, n)), eye], [-stiffness, -c * eye]])
     R, term = np.eye(2 * n), np.eye(2 * n)
     for k in range(1, RK[method] + 1):
@@ -92,8 +111,12 @@ def test_stable_time_step_is_sharp_for_the_whole_mesh(method, c):
     stiffness = model.K.toarray()[np.ix_(f, f)] / model.M[f][:, None]
     h = model.stable_time_step(method)
     assert h == critical_time_step(model.max_frequency(), c, method)
-    below = np.abs(np.linalg.eigvals(one_step_matrix(method, 0.99 * h, stiffness, c))).max()
-    above = np.abs(np.linalg.eigvals(one_step_matrix(method, 1.01 * h, stiffness, c))).max()
+    below = np.abs(
+        np.linalg.eigvals(one_step_matrix(method, 0.99 * h, stiffness, c))
+    ).max()
+    above = np.abs(
+        np.linalg.eigvals(one_step_matrix(method, 1.01 * h, stiffness, c))
+    ).max()
     assert below <= 1 + 1e-12 < above, (below, above)
     # Holding the working nodes removes modes: the step can only grow.
     assert model.stable_time_step(method, working) >= h
@@ -112,8 +135,9 @@ def reference_solution(model, working, u_w, t_end):
         u, v = x[:n], x[n:]
         return np.concatenate([v, -(Knn @ u + Knw @ u_w(t) + c * v) / m])
 
-    sol = solve_ivp(rhs, (0.0, t_end), np.zeros(2 * n), method="DOP853", rtol=1e-13,
-                    atol=1e-18)
+    sol = solve_ivp(
+        rhs, (0.0, t_end), np.zeros(2 * n), method="DOP853", rtol=1e-13, atol=1e-18
+    )
     return sol.y[:n, -1]
 
 
@@ -125,10 +149,13 @@ def run(stepper, u_w, t_end):
     return x
 
 
-@pytest.mark.parametrize("method, order, steps", [
-    ("newmark", 2, (2e-4, 1e-4, 5e-5)),
-    ("backward_euler", 1, (1e-4, 5e-5, 2.5e-5)),
-])
+@pytest.mark.parametrize(
+    "method, order, steps",
+    [
+        ("newmark", 2, (2e-4, 1e-4, 5e-5)),
+        ("backward_euler", 1, (1e-4, 5e-5, 2.5e-5)),
+    ],
+)
 def test_implicit_stepper_converges_to_the_ode_solution(method, order, steps):
     """omega_max ~ 1.35e3 rad/s, so h omega_max <= 0.27: the asymptotic regime."""
     model, working = small_model()
@@ -160,8 +187,9 @@ def test_steady_state_is_the_static_condensation(method):
     np.testing.assert_array_equal(stepper.full_displacement(x_static, u_w), full)
     fw = model.working_forces(working, u_w)
     scale = np.abs(fw).max()
-    np.testing.assert_allclose(stepper.working_forces(x_static, u_w), fw, rtol=0,
-                               atol=1e-10 * scale)
+    np.testing.assert_allclose(
+        stepper.working_forces(x_static, u_w), fw, rtol=0, atol=1e-10 * scale
+    )
     # The static equilibrium is a fixed point of one step. Round-off: the force
     # residual eps |K| |u| gives accelerations ~ eps omega_max² |u| and
     # velocities ~ h times that.
@@ -177,8 +205,9 @@ def test_steady_state_is_the_static_condensation(method):
         x = slow.initial_state(u_w)
         for _ in range(60):
             x = slow.advance(x, u_w)
-        np.testing.assert_allclose(slow.working_forces(x, u_w), fw, rtol=0,
-                                   atol=1e-9 * scale)
+        np.testing.assert_allclose(
+            slow.working_forces(x, u_w), fw, rtol=0, atol=1e-9 * scale
+        )
 
 
 def test_newmark_energy_never_grows_even_at_huge_steps():
@@ -204,7 +233,9 @@ def test_newmark_energy_never_grows_even_at_huge_steps():
         _, v1, _ = stepper.split_state(x1)
         dissipated = h / 4 * (v0 + v1) @ (b.Cnw2 * (v0 + v1))
         current = energy(x1)
-        np.testing.assert_allclose(current, previous - dissipated, rtol=0, atol=1e-10 * e0)
+        np.testing.assert_allclose(
+            current, previous - dissipated, rtol=0, atol=1e-10 * e0
+        )
         x, previous = x1, current
     assert previous <= e0
 
@@ -219,7 +250,9 @@ def test_advance_is_pure_and_validates():
     copy = x.copy()
     first = stepper.advance(x, [0.0, -1e-3])
     np.testing.assert_array_equal(x, copy)  # input untouched
-    np.testing.assert_array_equal(stepper.advance(x, [0.0, -1e-3]), first)  # deterministic
+    np.testing.assert_array_equal(
+        stepper.advance(x, [0.0, -1e-3]), first
+    )  # deterministic
     # Consistent initial acceleration: M a = -(Knw1 u_w) at rest and undeformed.
     _, _, a = stepper.split_state(x)
     b = stepper.blocks
@@ -255,10 +288,12 @@ def test_state_round_trips_through_full_fields_and_moves_to_a_new_working_set(me
     v_full = stepper.full_velocity(x)
     again = stepper.state_from_full(u_full, v_full)
     _, _, a = stepper.split_state(x)
-    np.testing.assert_array_equal(again[: 2 * stepper.n_nonworking],
-                                  x[: 2 * stepper.n_nonworking])
-    np.testing.assert_allclose(stepper.split_state(again)[2], a, rtol=0,
-                               atol=1e-12 * np.abs(a).max())  # round-off (measured 2e-15)
+    np.testing.assert_array_equal(
+        again[: 2 * stepper.n_nonworking], x[: 2 * stepper.n_nonworking]
+    )
+    np.testing.assert_allclose(
+        stepper.split_state(again)[2], a, rtol=0, atol=1e-12 * np.abs(a).max()
+    )  # round-off (measured 2e-15)
     # The needle reaches the next node down the line: it joins the working set.
     deeper = mesh.dofs(nodes_along_line(mesh, 0.5 * W)[:2])
     moved = ImplicitTissueStepper(model, deeper, 2e-4, method)

@@ -45,9 +45,12 @@ def perturbed_mesh(rng, nx=7, ny=6, amplitude=0.25):
     """Irregular mesh: interior nodes moved by up to amplitude * spacing (seeded)."""
     mesh = rectangular_mesh(W, H, nx, ny, pattern="right")
     nodes = mesh.nodes.copy()
-    interior = np.setdiff1d(np.arange(mesh.n_nodes),
-                            np.concatenate([mesh.boundary_nodes(s) for s in
-                                            ("left", "right", "top", "bottom")]))
+    interior = np.setdiff1d(
+        np.arange(mesh.n_nodes),
+        np.concatenate(
+            [mesh.boundary_nodes(s) for s in ("left", "right", "top", "bottom")]
+        ),
+    )
     spacing = np.array([W / (nx - 1), H / (ny - 1)])
     nodes[interior] += amplitude * spacing * rng.uniform(-1, 1, (interior.size, 2))
     return TriangleMesh(nodes, mesh.triangles)
@@ -67,7 +70,11 @@ def test_material_matrix_closed_forms_and_lame_form():
     lam_star = 2 * lam * mu / (lam + 2 * mu)
     np.testing.assert_allclose(
         material_matrix(E, NU, "stress"),
-        [[lam_star + 2 * mu, lam_star, 0], [lam_star, lam_star + 2 * mu, 0], [0, 0, mu]],
+        [
+            [lam_star + 2 * mu, lam_star, 0],
+            [lam_star, lam_star + 2 * mu, 0],
+            [0, 0, mu],
+        ],
         rtol=1e-12,
     )
 
@@ -104,11 +111,13 @@ def test_cst_right_triangle_by_hand(plane):
     xy = np.array([[0.0, 0.0], [a, 0.0], [0.0, b]])
     # u_x = u1 (1 - x/a - y/b) + u2 x/a + u3 y/b (same for u_y), so
     # eps_xx = (u2 - u1)/a, eps_yy = (v3 - v1)/b, gamma = (u3 - u1)/b + (v2 - v1)/a.
-    B_hand = np.array([
-        [-1 / a, 0, 1 / a, 0, 0, 0],
-        [0, -1 / b, 0, 0, 0, 1 / b],
-        [-1 / b, -1 / a, 0, 1 / a, 1 / b, 0],
-    ])
+    B_hand = np.array(
+        [
+            [-1 / a, 0, 1 / a, 0, 0, 0],
+            [0, -1 / b, 0, 0, 0, 1 / b],
+            [-1 / b, -1 / a, 0, 1 / a, 1 / b, 0],
+        ]
+    )
     B, area = cst_strain_displacement(xy)
     np.testing.assert_allclose(B, B_hand, rtol=1e-12, atol=0)
     assert area == pytest.approx(a * b / 2, rel=1e-15)
@@ -139,7 +148,10 @@ def test_cst_right_triangle_by_hand(plane):
         (2, 3): 0.0,
     }
     for (i, j), v in expected.items():
-        assert Ke[i, j] == pytest.approx(v, rel=1e-12, abs=1e-12 * abs(Ke).max()), (i, j)
+        assert Ke[i, j] == pytest.approx(v, rel=1e-12, abs=1e-12 * abs(Ke).max()), (
+            i,
+            j,
+        )
 
 
 def test_cst_symmetry_rigid_modes_and_batching(rng):
@@ -155,7 +167,9 @@ def test_cst_symmetry_rigid_modes_and_batching(rng):
     batch = xy[None] + rng.uniform(-1e-3, 1e-3, (5, 3, 2))
     Kb = cst_stiffness(batch, E, NU, T, "strain")
     for e in range(5):
-        np.testing.assert_array_equal(Kb[e], cst_stiffness(batch[e], E, NU, T, "strain"))
+        np.testing.assert_array_equal(
+            Kb[e], cst_stiffness(batch[e], E, NU, T, "strain")
+        )
 
 
 def test_cst_error_paths():
@@ -208,8 +222,13 @@ def naive_assembly(mesh, material):
     """Element loop into a dense matrix: an independent check of the COO indexing."""
     K = np.zeros((mesh.n_dofs, mesh.n_dofs))
     for tri in mesh.triangles:
-        ke = cst_stiffness(mesh.nodes[tri], material.youngs_modulus,
-                           material.poisson_ratio, material.thickness, material.plane)
+        ke = cst_stiffness(
+            mesh.nodes[tri],
+            material.youngs_modulus,
+            material.poisson_ratio,
+            material.thickness,
+            material.plane,
+        )
         dofs = [d for n in tri for d in (2 * n, 2 * n + 1)]
         K[np.ix_(dofs, dofs)] += ke
     return K
@@ -223,8 +242,9 @@ def test_assembly_matches_element_loop_and_is_symmetric(rng, plane):
     K = model.K.toarray()
     np.testing.assert_array_equal(K, K.T)  # exactly symmetric
     # Summation order differs from the loop: round-off of the largest entry.
-    np.testing.assert_allclose(K, naive_assembly(mesh, mat), rtol=0,
-                               atol=1e-13 * np.abs(K).max())
+    np.testing.assert_allclose(
+        K, naive_assembly(mesh, mat), rtol=0, atol=1e-13 * np.abs(K).max()
+    )
 
 
 def test_free_mesh_has_three_rigid_modes_and_clamped_mesh_is_positive_definite(rng):
@@ -235,13 +255,16 @@ def test_free_mesh_has_three_rigid_modes_and_clamped_mesh_is_positive_definite(r
     # Zero eigenvalues come out at round-off of the largest one.
     assert np.all(np.abs(eig[:3]) < 1e-12 * eig[-1]), eig[:4]
     assert eig[3] > 1e-6 * eig[-1], "no further zero-energy modes"
-    np.testing.assert_allclose(K @ rigid_modes(mesh.nodes), 0.0,
-                               atol=1e-12 * np.abs(K).max() * W)
+    np.testing.assert_allclose(
+        K @ rigid_modes(mesh.nodes), 0.0, atol=1e-12 * np.abs(K).max() * W
+    )
     clamped = assemble_tissue(mesh, TissueMaterial(), mesh.boundary_nodes("bottom"))
     Kff = clamped.restricted().K.toarray()
     sla.cholesky(Kff)  # raises LinAlgError unless positive definite
     assert clamped.free_dofs.size == mesh.n_dofs - 2 * 5
-    np.testing.assert_array_equal(clamped.fixed_dofs, mesh.dofs(mesh.boundary_nodes("bottom")))
+    np.testing.assert_array_equal(
+        clamped.fixed_dofs, mesh.dofs(mesh.boundary_nodes("bottom"))
+    )
 
 
 def test_lumped_mass_and_damping():
@@ -261,9 +284,10 @@ def test_lumped_mass_and_damping():
     r = model.restricted(model.free_dofs[:4])
     np.testing.assert_array_equal(r.M, model.M[model.free_dofs[:4]])
     np.testing.assert_array_equal(r.C, model.C[model.free_dofs[:4]])
-    np.testing.assert_array_equal(r.K.toarray(),
-                                  model.K.toarray()[np.ix_(model.free_dofs[:4],
-                                                           model.free_dofs[:4])])
+    np.testing.assert_array_equal(
+        r.K.toarray(),
+        model.K.toarray()[np.ix_(model.free_dofs[:4], model.free_dofs[:4])],
+    )
 
 
 def test_assembly_error_paths():
@@ -292,27 +316,42 @@ def test_patch_test_linear_field_is_reproduced_exactly(rng, plane):
     A = np.array([[1.2e-3, -0.7e-3], [0.4e-3, -2.1e-3]])
     c = np.array([3e-5, -1e-5])
     exact = (mesh.nodes @ A.T + c).ravel()
-    boundary = np.unique(np.concatenate([mesh.boundary_nodes(s) for s in
-                                         ("left", "right", "top", "bottom")]))
+    boundary = np.unique(
+        np.concatenate(
+            [mesh.boundary_nodes(s) for s in ("left", "right", "top", "bottom")]
+        )
+    )
     dofs = mesh.dofs(boundary)
     u, reactions = model.static_solve(dofs, exact[dofs])
     # Linear solve on a well-conditioned 30-node problem: cond * eps << 1e-12.
     np.testing.assert_allclose(u, exact, rtol=0, atol=1e-12 * np.abs(exact).max())
     strain = np.array([A[0, 0], A[1, 1], A[0, 1] + A[1, 0]])  # engineering shear
     sigma = mat.material_matrix() @ strain
-    np.testing.assert_allclose(model.element_strains(u), np.tile(strain, (mesh.n_elements, 1)),
-                               rtol=0, atol=1e-11 * np.abs(strain).max())
-    np.testing.assert_allclose(model.element_stresses(u), np.tile(sigma, (mesh.n_elements, 1)),
-                               rtol=0, atol=1e-11 * np.abs(sigma).max())
+    np.testing.assert_allclose(
+        model.element_strains(u),
+        np.tile(strain, (mesh.n_elements, 1)),
+        rtol=0,
+        atol=1e-11 * np.abs(strain).max(),
+    )
+    np.testing.assert_allclose(
+        model.element_stresses(u),
+        np.tile(sigma, (mesh.n_elements, 1)),
+        rtol=0,
+        atol=1e-11 * np.abs(sigma).max(),
+    )
     # Reactions are the consistent loads of the uniform traction sigma . n on
     # the four sides (divergence theorem, exact for constant stress).
     s = np.array([[sigma[0], sigma[2]], [sigma[2], sigma[1]]])
     normals = {"left": [-1, 0], "right": [1, 0], "top": [0, 1], "bottom": [0, -1]}
-    loads = sum(edge_traction_forces(mesh, side, s @ n, T) for side, n in normals.items())
-    np.testing.assert_allclose(reactions, loads[dofs], rtol=0,
-                               atol=1e-11 * np.abs(loads).max())
-    np.testing.assert_allclose(reactions.reshape(-1, 2).sum(axis=0), 0.0,
-                               atol=1e-12 * np.abs(loads).max())
+    loads = sum(
+        edge_traction_forces(mesh, side, s @ n, T) for side, n in normals.items()
+    )
+    np.testing.assert_allclose(
+        reactions, loads[dofs], rtol=0, atol=1e-11 * np.abs(loads).max()
+    )
+    np.testing.assert_allclose(
+        reactions.reshape(-1, 2).sum(axis=0), 0.0, atol=1e-12 * np.abs(loads).max()
+    )
 
 
 @pytest.mark.parametrize("plane", ["stress", "strain"])
@@ -339,10 +378,16 @@ def test_uniaxial_bar_under_traction(plane):
     x, y = mesh.nodes.T
     scale = abs(exx) * W
     np.testing.assert_allclose(u[0::2], exx * x, rtol=0, atol=1e-12 * scale)
-    np.testing.assert_allclose(u[1::2], eyy * (y - y[left[0]]), rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(
+        u[1::2], eyy * (y - y[left[0]]), rtol=0, atol=1e-12 * scale
+    )
     stresses = model.element_stresses(u)
-    np.testing.assert_allclose(stresses, np.tile([sigma0, 0.0, 0.0], (mesh.n_elements, 1)),
-                               rtol=0, atol=1e-10 * sigma0)
+    np.testing.assert_allclose(
+        stresses,
+        np.tile([sigma0, 0.0, 0.0], (mesh.n_elements, 1)),
+        rtol=0,
+        atol=1e-10 * sigma0,
+    )
     # Reactions: the rollers push back with -sigma0 t H in total, the pin carries nothing.
     assert reactions[: left.size].sum() == pytest.approx(-sigma0 * T * H, rel=1e-10)
     assert abs(reactions[-1]) < 1e-10 * sigma0 * T * H
@@ -385,14 +430,18 @@ def test_rigid_motion_check_finds_a_hinge():
     with pytest.raises(ValueError, match="working_dofs: .* rigid-body motion"):
         model.condensed_stiffness(mesh.dofs([3], "x"))
     u, _ = model.static_solve(mesh.dofs([3], "y"), 1e-4)
-    np.testing.assert_allclose(u[mesh.dofs([2])], 0.0, atol=1e-18)  # the hinge stays put
+    np.testing.assert_allclose(
+        u[mesh.dofs([2])], 0.0, atol=1e-18
+    )  # the hinge stays put
 
 
 # ---------------------------------------------------------------- condensation
 def needle_model(nx=9, ny=7, plane="stress"):
     mesh = rectangular_mesh(W, H, nx, ny, insertion_x=0.5 * W)
     mat = TissueMaterial(plane=plane)
-    fixed = np.concatenate([mesh.boundary_nodes(s) for s in ("bottom", "left", "right")])
+    fixed = np.concatenate(
+        [mesh.boundary_nodes(s) for s in ("bottom", "left", "right")]
+    )
     return mesh, assemble_tissue(mesh, mat, np.unique(fixed))
 
 
@@ -407,21 +456,32 @@ def test_condensation_equals_full_solve(rng, plane):
     assert np.all(np.linalg.eigvalsh(S) > 0), "condensed stiffness is positive definite"
     full, reactions = model.static_solve(w, u_w)
     fw = model.working_forces(w, u_w)
-    np.testing.assert_allclose(fw, reactions, rtol=0, atol=1e-10 * np.abs(reactions).max())
-    np.testing.assert_allclose(model.condensed_displacements(w, u_w), full, rtol=0,
-                               atol=1e-10 * np.abs(full).max())
+    np.testing.assert_allclose(
+        fw, reactions, rtol=0, atol=1e-10 * np.abs(reactions).max()
+    )
+    np.testing.assert_allclose(
+        model.condensed_displacements(w, u_w),
+        full,
+        rtol=0,
+        atol=1e-10 * np.abs(full).max(),
+    )
     # Independent dense Schur complement over the free non-working DOFs (eq. (8.5)).
     K = model.K.toarray()
     nw = np.setdiff1d(model.free_dofs, w)
-    schur = K[np.ix_(w, w)] - K[np.ix_(w, nw)] @ np.linalg.solve(K[np.ix_(nw, nw)],
-                                                                 K[np.ix_(nw, w)])
+    schur = K[np.ix_(w, w)] - K[np.ix_(w, nw)] @ np.linalg.solve(
+        K[np.ix_(nw, nw)], K[np.ix_(nw, w)]
+    )
     np.testing.assert_allclose(S, schur, rtol=0, atol=1e-10 * np.abs(schur).max())
     # Several right-hand sides at once, and the caller's DOF order is kept.
     cols = rng.uniform(-1e-3, 1e-3, (w.size, 4))
     np.testing.assert_allclose(model.working_forces(w, cols), S @ cols, rtol=1e-13)
     perm = rng.permutation(w.size)
-    np.testing.assert_allclose(model.condensed_stiffness(w[perm]), S[np.ix_(perm, perm)],
-                               rtol=0, atol=1e-10 * np.abs(S).max())
+    np.testing.assert_allclose(
+        model.condensed_stiffness(w[perm]),
+        S[np.ix_(perm, perm)],
+        rtol=0,
+        atol=1e-10 * np.abs(S).max(),
+    )
 
 
 def test_condensation_returns_copies_and_validates():
@@ -429,7 +489,9 @@ def test_condensation_returns_copies_and_validates():
     w = mesh.dofs(nodes_along_line(mesh, 0.5 * W)[:1])
     S = model.condensed_stiffness(w)
     S[:] = 0.0
-    assert np.all(model.condensed_stiffness(w).diagonal() > 0), "cache must not be shared"
+    assert np.all(model.condensed_stiffness(w).diagonal() > 0), (
+        "cache must not be shared"
+    )
     with pytest.raises(ValueError, match="working_dofs must be free"):
         model.condensed_stiffness([0])
     with pytest.raises(ValueError, match="u_w"):
@@ -445,9 +507,15 @@ def test_dynamic_blocks_are_the_partition_of_K_M_C(rng):
     K = model.K.toarray()
     nw = np.setdiff1d(model.free_dofs, w)
     np.testing.assert_array_equal(b.nonworking_dofs, nw)
-    for block, (r, c) in {"Kw1": (w, w), "Kw2": (w, nw), "Knw1": (nw, w),
-                          "Knw2": (nw, nw)}.items():
-        np.testing.assert_array_equal(getattr(b, block).toarray(), K[np.ix_(r, c)], block)
+    for block, (r, c) in {
+        "Kw1": (w, w),
+        "Kw2": (w, nw),
+        "Knw1": (nw, w),
+        "Knw2": (nw, nw),
+    }.items():
+        np.testing.assert_array_equal(
+            getattr(b, block).toarray(), K[np.ix_(r, c)], block
+        )
     np.testing.assert_array_equal(b.Mw1, model.M[w])
     np.testing.assert_array_equal(b.Mnw2, model.M[nw])
     np.testing.assert_array_equal(b.Cw1, model.C[w])
@@ -455,11 +523,20 @@ def test_dynamic_blocks_are_the_partition_of_K_M_C(rng):
     u_w, u_nw, v_nw = (rng.standard_normal(n) for n in (w.size, nw.size, nw.size))
     v_w, a_w = rng.standard_normal((2, w.size))
     a = b.nonworking_accelerations(u_w, u_nw, v_nw)
-    np.testing.assert_allclose(model.M[nw] * a + model.C[nw] * v_nw + K[np.ix_(nw, nw)] @ u_nw
-                               + K[np.ix_(nw, w)] @ u_w, 0.0, atol=1e-9 * np.abs(K).max())
+    np.testing.assert_allclose(
+        model.M[nw] * a
+        + model.C[nw] * v_nw
+        + K[np.ix_(nw, nw)] @ u_nw
+        + K[np.ix_(nw, w)] @ u_w,
+        0.0,
+        atol=1e-9 * np.abs(K).max(),
+    )
     np.testing.assert_allclose(
         b.working_forces(u_w, u_nw, v_w, a_w),
-        K[np.ix_(w, w)] @ u_w + K[np.ix_(w, nw)] @ u_nw + model.C[w] * v_w + model.M[w] * a_w,
+        K[np.ix_(w, w)] @ u_w
+        + K[np.ix_(w, nw)] @ u_nw
+        + model.C[w] * v_w
+        + model.M[w] * a_w,
         rtol=1e-12,
     )
     A, Bm = b.state_matrices()
@@ -471,26 +548,34 @@ def test_dynamic_blocks_are_the_partition_of_K_M_C(rng):
 def test_max_frequency_matches_dense_generalized_eigenproblem():
     mesh, model = needle_model(7, 5)
     f = model.free_dofs
-    lam = sla.eigh(model.K.toarray()[np.ix_(f, f)], np.diag(model.M[f]), eigvals_only=True)
+    lam = sla.eigh(
+        model.K.toarray()[np.ix_(f, f)], np.diag(model.M[f]), eigvals_only=True
+    )
     omega = model.max_frequency()
     # eigsh at tol = 0 converges to machine precision.
     assert omega == pytest.approx(np.sqrt(lam[-1]), rel=1e-10)
     assert model.max_frequency() == omega, "deterministic (seeded start vector)"
     w = mesh.dofs(nodes_along_line(mesh, 0.5 * W)[:2])
     nw = np.setdiff1d(f, w)
-    lam_nw = sla.eigh(model.K.toarray()[np.ix_(nw, nw)], np.diag(model.M[nw]),
-                      eigvals_only=True)
+    lam_nw = sla.eigh(
+        model.K.toarray()[np.ix_(nw, nw)], np.diag(model.M[nw]), eigvals_only=True
+    )
     assert model.max_frequency(w) == pytest.approx(np.sqrt(lam_nw[-1]), rel=1e-10)
     A, _ = model.dynamic_matrices(w).state_matrices()
     # First-order eigenvalues: -c/2 ± i sqrt(omega² - c²/4); the largest modulus is omega_max.
     assert np.abs(np.linalg.eigvals(A.toarray())).max() == pytest.approx(
-        model.max_frequency(w), rel=1e-9)
+        model.max_frequency(w), rel=1e-9
+    )
 
 
 def test_docstrings_document_every_parameter():
     """Same rule as tests/test_docstrings.py, applied to the tissue modules."""
-    for name in ("teleop_drake.tissue", "teleop_drake.tissue.mesh",
-                 "teleop_drake.tissue.fem", "teleop_drake.tissue.dynamics"):
+    for name in (
+        "teleop_drake.tissue",
+        "teleop_drake.tissue.mesh",
+        "teleop_drake.tissue.fem",
+        "teleop_drake.tissue.dynamics",
+    ):
         mod = importlib.import_module(name)
         assert mod.__doc__, name
         for attr in mod.__all__:
@@ -499,9 +584,15 @@ def test_docstrings_document_every_parameter():
             assert doc and len(doc) > 20, f"{name}.{attr} lacks a docstring"
             if not (inspect.isfunction(obj) or inspect.isclass(obj)):
                 continue
-            members = [obj] + ([m for _, m in inspect.getmembers(obj, inspect.isfunction)
-                                if not m.__name__.startswith("_")]
-                               if inspect.isclass(obj) else [])
+            members = [obj] + (
+                [
+                    m
+                    for _, m in inspect.getmembers(obj, inspect.isfunction)
+                    if not m.__name__.startswith("_")
+                ]
+                if inspect.isclass(obj)
+                else []
+            )
             for member in members:
                 target = member.__init__ if inspect.isclass(member) else member
                 text = inspect.getdoc(member) or ""
@@ -509,4 +600,6 @@ def test_docstrings_document_every_parameter():
                     text += inspect.getdoc(member.__init__) or ""
                 params = inspect.signature(target).parameters
                 missing = [p for p in params if p not in UNIFORM and p not in text]
-                assert not missing, f"{name}.{attr}.{member.__name__}: {missing} undocumented"
+                assert not missing, (
+                    f"{name}.{attr}.{member.__name__}: {missing} undocumented"
+                )

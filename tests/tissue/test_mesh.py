@@ -12,8 +12,9 @@ def signed_areas(nodes, tri):
     """Independent shoelace formula, 0.5 * sum over edges of (x_i y_j - x_j y_i)."""
     p = nodes[tri]
     x, y = p[..., 0], p[..., 1]
-    return 0.5 * sum(x[:, i] * y[:, (i + 1) % 3] - x[:, (i + 1) % 3] * y[:, i]
-                     for i in range(3))
+    return 0.5 * sum(
+        x[:, i] * y[:, (i + 1) % 3] - x[:, (i + 1) % 3] * y[:, i] for i in range(3)
+    )
 
 
 @pytest.mark.parametrize("pattern", ["alternating", "union-jack", "right", "left"])
@@ -43,7 +44,9 @@ def test_node_numbering_and_origin():
     for j in range(ny):
         for i in range(nx):
             np.testing.assert_array_equal(mesh.nodes[j * nx + i], [xs[i], ys[j]])
-    assert mesh.nodes[:, 1].max() == origin[1] + H, "top edge must be exact (needle entry)"
+    assert mesh.nodes[:, 1].max() == origin[1] + H, (
+        "top edge must be exact (needle entry)"
+    )
 
 
 def _diagonal_of_cells(mesh, nx, ny):
@@ -65,12 +68,16 @@ def _diagonal_of_cells(mesh, nx, ny):
 
 def test_patterns():
     nx, ny = 5, 4
-    diag = {p: _diagonal_of_cells(rectangular_mesh(W, H, nx, ny, pattern=p), nx, ny)
-            for p in ["right", "left", "alternating", "union-jack"]}
+    diag = {
+        p: _diagonal_of_cells(rectangular_mesh(W, H, nx, ny, pattern=p), nx, ny)
+        for p in ["right", "left", "alternating", "union-jack"]
+    }
     assert np.all(diag["right"] == 1)
     assert np.all(diag["left"] == -1)
     j, i = np.mgrid[0 : ny - 1, 0 : nx - 1]
-    np.testing.assert_array_equal(diag["alternating"], np.where((i + j) % 2 == 0, 1, -1))
+    np.testing.assert_array_equal(
+        diag["alternating"], np.where((i + j) % 2 == 0, 1, -1)
+    )
     np.testing.assert_array_equal(diag["union-jack"], diag["alternating"])
 
 
@@ -83,7 +90,9 @@ def test_alternating_is_mirror_symmetric_about_the_needle_line():
     mesh = rectangular_mesh(W, H, 7, 5, insertion_x=x_line)
     mirrored = mesh.nodes.copy()
     mirrored[:, 0] = 2 * x_line - mirrored[:, 0]
-    assert _triangle_set(mesh.nodes, mesh.triangles) == _triangle_set(mirrored, mesh.triangles)
+    assert _triangle_set(mesh.nodes, mesh.triangles) == _triangle_set(
+        mirrored, mesh.triangles
+    )
 
 
 @pytest.mark.parametrize("x_line", [0.0, 0.013, 0.5 * W, 0.0471, W])
@@ -92,7 +101,9 @@ def test_insertion_line_nodes_exist_and_are_ordered(x_line):
     mesh = rectangular_mesh(W, H, nx, ny, insertion_x=x_line)
     line = nodes_along_line(mesh, x_line)
     assert line.size == ny
-    assert np.all(mesh.nodes[line, 0] == x_line), "the column must lie exactly on the line"
+    assert np.all(mesh.nodes[line, 0] == x_line), (
+        "the column must lie exactly on the line"
+    )
     y = mesh.nodes[line, 1]
     assert y[0] == H, "first node is the entry point on the top edge"
     assert np.all(np.diff(y) < 0), "ordered from the top downward"
@@ -113,8 +124,9 @@ def test_refine_line_grades_columns_geometrically():
         # Geometric growth: constant ratio, extremes in the requested ratio
         # (cumulative-sum round-off only).
         np.testing.assert_allclose(side[-1] / side[0], ratio, rtol=1e-10)
-        np.testing.assert_allclose(side[1:] / side[:-1], ratio ** (1 / (side.size - 1)),
-                                   rtol=1e-10)
+        np.testing.assert_allclose(
+            side[1:] / side[:-1], ratio ** (1 / (side.size - 1)), rtol=1e-10
+        )
     even = np.unique(rectangular_mesh(W, H, nx, 3, insertion_x=x_line).nodes[:, 0])
     assert np.allclose(np.diff(even[: k + 1]), np.diff(even[: k + 1])[0], rtol=1e-12)
 
@@ -123,15 +135,20 @@ def test_boundary_nodes_dofs_and_predicates():
     nx, ny = 4, 3
     mesh = rectangular_mesh(W, H, nx, ny)
     np.testing.assert_array_equal(mesh.boundary_nodes("bottom"), np.arange(nx))
-    np.testing.assert_array_equal(mesh.boundary_nodes("top"), np.arange(nx) + nx * (ny - 1))
+    np.testing.assert_array_equal(
+        mesh.boundary_nodes("top"), np.arange(nx) + nx * (ny - 1)
+    )
     np.testing.assert_array_equal(mesh.boundary_nodes("left"), np.arange(ny) * nx)
-    np.testing.assert_array_equal(mesh.boundary_nodes("right"), np.arange(ny) * nx + nx - 1)
+    np.testing.assert_array_equal(
+        mesh.boundary_nodes("right"), np.arange(ny) * nx + nx - 1
+    )
     np.testing.assert_array_equal(mesh.dofs([3, 0]), [6, 7, 0, 1])
     np.testing.assert_array_equal(mesh.dofs([3, 0], "x"), [6, 0])
     np.testing.assert_array_equal(mesh.dofs(5, "y"), [11])
     assert mesh.dofs([]).size == 0
-    np.testing.assert_array_equal(mesh.nodes_on(lambda x, y: (x > 0.5 * W) & (y < 1e-9)),
-                                  [2, 3])
+    np.testing.assert_array_equal(
+        mesh.nodes_on(lambda x, y: (x > 0.5 * W) & (y < 1e-9)), [2, 3]
+    )
 
 
 def test_triangle_mesh_rejects_bad_input():
@@ -183,8 +200,13 @@ def test_triangle_mesh_rejects_bad_input():
 def test_rectangular_mesh_error_paths(kwargs, name):
     args = {"width": W, "height": H, "nx": 5, "ny": 4} | kwargs
     with pytest.raises(ValueError, match=name):
-        rectangular_mesh(args.pop("width"), args.pop("height"), args.pop("nx"),
-                         args.pop("ny"), **args)
+        rectangular_mesh(
+            args.pop("width"),
+            args.pop("height"),
+            args.pop("nx"),
+            args.pop("ny"),
+            **args,
+        )
 
 
 def test_nodes_along_line_without_a_column_raises():
@@ -194,5 +216,6 @@ def test_nodes_along_line_without_a_column_raises():
     with pytest.raises(ValueError, match="x_line"):
         nodes_along_line(mesh, np.inf)
     # A tolerance wide enough catches the nearest column (x = 0).
-    np.testing.assert_array_equal(nodes_along_line(mesh, 0.001, tol=0.002),
-                                  [15, 10, 5, 0])
+    np.testing.assert_array_equal(
+        nodes_along_line(mesh, 0.001, tol=0.002), [15, 10, 5, 0]
+    )

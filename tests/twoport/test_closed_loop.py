@@ -29,8 +29,8 @@ from teleop_drake.twoport import (
 from teleop_drake.twoport import closed_loop as cl
 
 T = TransferFunction
-ZM, ZS = T.mass_damper(0.28, 0.27), T.mass_damper(0.29, 0.38)       # (5.24)
-CM, CS = T.pd(3.65, 28.1), T.pd(3.72, 29.3)                          # (5.25)
+ZM, ZS = T.mass_damper(0.28, 0.27), T.mass_damper(0.29, 0.38)  # (5.24)
+CM, CS = T.pd(3.65, 28.1), T.pd(3.72, 29.3)  # (5.25)
 OPERATOR = T([0.5, 5.0, 200.0], [1.0, 0.0])
 ARCH = delay_robust_toc_nonideal(ZM, ZS, CM, CS)
 
@@ -38,15 +38,19 @@ ARCH = delay_robust_toc_nonideal(ZM, ZS, CM, CS)
 def residual(arch, zh, ze, td, s):
     a, b = characteristic_quasi_polynomial(arch, zh, ze)
     return abs(np.polyval(a, s) + np.polyval(b, s) * np.exp(-2 * td * s)) / (
-        abs(np.polyval(a, s)) + abs(np.polyval(b, s) * np.exp(-2 * td * s)))
+        abs(np.polyval(a, s)) + abs(np.polyval(b, s) * np.exp(-2 * td * s))
+    )
 
 
-@pytest.mark.parametrize(("td", "sigma", "omega", "unstable"), [(0.1, 0.28, 11.2, 2),
-                                                               (1.0, 0.09, 7.6, 8)])
+@pytest.mark.parametrize(
+    ("td", "sigma", "omega", "unstable"), [(0.1, 0.28, 11.2, 2), (1.0, 0.09, 7.6, 8)]
+)
 def test_523_rightmost_roots_reproduce_issue_13(td, sigma, omega, unstable):
     r = closed_loop_roots(ARCH, OPERATOR, 0.0, td)
     # the issue prints two significant digits: ±0.005 on σ, ±0.05 on ω
-    assert abs(r.rightmost.real - sigma) < 0.005 and abs(r.rightmost.imag - omega) < 0.05
+    assert (
+        abs(r.rightmost.real - sigma) < 0.005 and abs(r.rightmost.imag - omega) < 0.05
+    )
     assert r.unstable == unstable and not r.stable
     # a root of the exact quasi-polynomial to round-off (relative to its terms)
     assert residual(ARCH, OPERATOR, 0.0, td, r.rightmost) < 1e-12
@@ -59,7 +63,7 @@ def test_523_rightmost_roots_reproduce_issue_13(td, sigma, omega, unstable):
 
 def test_critical_delay_is_the_first_axis_crossing():
     c = critical_delay(ARCH, OPERATOR, 0.0)
-    assert abs(c.delay - 0.08) < 0.005          # issue 13: "≈ 0.08 s"
+    assert abs(c.delay - 0.08) < 0.005  # issue 13: "≈ 0.08 s"
     # boundary test: 1e-6 relative either side flips the unstable count 0 → 2
     assert closed_loop_roots(ARCH, OPERATOR, 0.0, c.delay * (1 - 1e-6)).unstable == 0
     above = closed_loop_roots(ARCH, OPERATOR, 0.0, c.delay * (1 + 1e-6))
@@ -73,12 +77,14 @@ def test_critical_delay_is_the_first_axis_crossing():
 def test_exact_roots_against_pade(td):
     """Padé [m/m] of e^{-2sTd}: the rightmost root converges to the exact one, counts agree."""
     r = closed_loop_roots(ARCH, OPERATOR, 0.0, td)
-    a, b, _, _ = cl._split_zero_roots(*characteristic_quasi_polynomial(ARCH, OPERATOR, 0.0))
+    a, b, _, _ = cl._split_zero_roots(
+        *characteristic_quasi_polynomial(ARCH, OPERATOR, 0.0)
+    )
     qp = cl._QuasiPolynomial(a, b, 2 * td)
     errors = []
     for m in (4, 8, 16):
         p = qp.pade_seeds(m)
-        p = p[np.abs(p.imag) < 40]      # the band where [16/16] is accurate for Td ≤ 1 s
+        p = p[np.abs(p.imag) < 40]  # the band where [16/16] is accurate for Td ≤ 1 s
         errors.append(np.min(np.abs(p - r.rightmost)))
         if m == 16:
             assert np.sum(p.real > 0) == r.unstable
@@ -117,7 +123,7 @@ def test_sampled_roots_are_eigenvalues_of_the_lifted_matrix(n_delay):
     r = closed_loop_roots(arch, OPERATOR, ze, n_delay * T_, time_step=T_)
     z = np.linalg.eigvals(_full_lifted(arch, OPERATOR, ze, T_, n_delay))
     z = z[np.abs(z) > math.exp(r.abscissa * T_)]
-    z = np.delete(z, np.argsort(np.abs(z - 1))[:r.zero_roots])   # the modes at z = 1
+    z = np.delete(z, np.argsort(np.abs(z - 1))[: r.zero_roots])  # the modes at z = 1
     # dense eig of a well-conditioned map: 1e-9 relative in z
     assert z.size == r.z.size
     for zi in r.z:
@@ -127,8 +133,13 @@ def test_sampled_roots_are_eigenvalues_of_the_lifted_matrix(n_delay):
 
 def test_dominant_mode_recovers_a_known_mode():
     t = np.arange(0.0, 5.0, 0.01)
-    y = np.vstack([np.exp(0.3 * t) * np.cos(11 * t + 0.2) + 0.5 * np.exp(-2 * t) * np.cos(30 * t),
-                   np.exp(0.3 * t) * np.sin(11 * t)])
+    y = np.vstack(
+        [
+            np.exp(0.3 * t) * np.cos(11 * t + 0.2)
+            + 0.5 * np.exp(-2 * t) * np.cos(30 * t),
+            np.exp(0.3 * t) * np.sin(11 * t),
+        ]
+    )
     s = dominant_mode(t, y, order=6)
     # noiseless sum of exponentials: exact to the least-squares round-off
     assert abs(s - (0.3 + 11j)) < 1e-8
@@ -141,13 +152,14 @@ def test_bad_input():
         closed_loop_roots(ARCH, OPERATOR, 0.0, 0.1, n_roots=0)
     with pytest.raises(ValueError, match="time_step"):
         closed_loop_roots(ARCH, OPERATOR, 0.0, 0.1, time_step=-1.0)
-    with pytest.raises(ValueError, match="improper"):   # unfiltered PD on position
+    with pytest.raises(ValueError, match="improper"):  # unfiltered PD on position
         closed_loop_roots(ARCH, OPERATOR, 0.0, 0.1, time_step=1e-3)
     with pytest.raises(ValueError, match="multiple"):
         from teleop_drake.systems.controllers import filtered_architecture
 
-        closed_loop_roots(filtered_architecture(ARCH, 2e-3), OPERATOR, 0.0, 0.0105,
-                          time_step=1e-3)
+        closed_loop_roots(
+            filtered_architecture(ARCH, 2e-3), OPERATOR, 0.0, 0.0105, time_step=1e-3
+        )
     with pytest.raises(TypeError, match="FourChannel"):
         closed_loop_roots("toc", OPERATOR, 0.0, 0.1)
 
@@ -165,12 +177,18 @@ def test_stiff_wall_roots_and_counts(td):
     """
     ze = T([50.0, 1e4], [1.0, 0.0])
     r = closed_loop_roots(ARCH, OPERATOR, ze, td)
-    assert r.zero_roots == 3     # C2, C5 integrators and the unrestored offset (a(0) + b(0) = 0)
+    assert (
+        r.zero_roots == 3
+    )  # C2, C5 integrators and the unrestored offset (a(0) + b(0) = 0)
     for s in r.roots[:8]:
         assert residual(ARCH, OPERATOR, ze, td, s) < 1e-9
-    a, b, _, _ = cl._split_zero_roots(*characteristic_quasi_polynomial(ARCH, OPERATOR, ze))
+    a, b, _, _ = cl._split_zero_roots(
+        *characteristic_quasi_polynomial(ARCH, OPERATOR, ze)
+    )
     p = cl._QuasiPolynomial(a, b, 2 * td).pade_seeds(24)
-    if 2 * td * np.max(np.abs(r.roots[:max(r.unstable, 2)])) < 8:   # Padé [24/24] accurate
+    if (
+        2 * td * np.max(np.abs(r.roots[: max(r.unstable, 2)])) < 8
+    ):  # Padé [24/24] accurate
         assert r.unstable == int(np.sum(p.real > 1e-9))
     if td < critical_delay(ARCH, OPERATOR, ze).delay:
         assert r.unstable == 0

@@ -425,8 +425,12 @@ def test_singular_denominator_is_reported():
 
 def test_transfer_function_equality_is_by_normalised_coefficients():
     """Equal as rational functions with the same denominator degree: exact, no tolerance."""
-    assert TransferFunction([2.0, 4.0], [2.0, 0.0]) == TransferFunction([1.0, 2.0], [1.0, 0.0])
-    assert TransferFunction([0.0, 1.0, 2.0]) == TransferFunction([1.0, 2.0])   # leading zeros
+    assert TransferFunction([2.0, 4.0], [2.0, 0.0]) == TransferFunction(
+        [1.0, 2.0], [1.0, 0.0]
+    )
+    assert TransferFunction([0.0, 1.0, 2.0]) == TransferFunction(
+        [1.0, 2.0]
+    )  # leading zeros
     assert TransferFunction([1.0]) != TransferFunction([2.0])
     assert TransferFunction([1.0], [1.0, 1.0]) != TransferFunction([1.0], [1.0, 2.0])
     with pytest.raises(TypeError):
@@ -448,13 +452,21 @@ def test_four_channel_equality_by_blocks_not_name():
     zm, zs = TransferFunction.mass_damper(0.5), TransferFunction.mass_damper(2.0)
     cm, cs = TransferFunction.pd(5.0, 100.0), TransferFunction.pd(40.0, 800.0)
     preset = force_position(zm, zs, cm, cs)
-    hand_built = FourChannel(zm=TransferFunction([0.5, 0.0]), zs=TransferFunction([2.0, 0.0]),
-                             cm=cm, cs=cs, c1=TransferFunction([40.0, 800.0], [1.0, 0.0]),
-                             c2=1.0, name="mine")
+    hand_built = FourChannel(
+        zm=TransferFunction([0.5, 0.0]),
+        zs=TransferFunction([2.0, 0.0]),
+        cm=cm,
+        cs=cs,
+        c1=TransferFunction([40.0, 800.0], [1.0, 0.0]),
+        c2=1.0,
+        name="mine",
+    )
     assert hand_built == preset and hand_built.name != preset.name
     assert hand_built != replace(preset, c6=TransferFunction([0.1]))
     assert hand_built != preset.with_delay(0.01)
-    assert FourChannel().zm is not FourChannel().zm   # fresh default blocks (YAML merges into them)
+    assert (
+        FourChannel().zm is not FourChannel().zm
+    )  # fresh default blocks (YAML merges into them)
 
 
 def test_pd_without_kp_is_a_static_gain():
@@ -467,8 +479,14 @@ def test_pd_without_kp_is_a_static_gain():
 
 def test_four_channel_repr_is_short():
     zm, zs = TransferFunction.mass_damper(0.5), TransferFunction.mass_damper(2.0)
-    arch = force_position(zm, zs, TransferFunction.pd(5.0, 100.0), TransferFunction.pd(40.0, 800.0))
+    arch = force_position(
+        zm, zs, TransferFunction.pd(5.0, 100.0), TransferFunction.pd(40.0, 800.0)
+    )
     text = repr(arch.with_delay(0.01))
-    assert text == (f"<FourChannel {arch.name!r}: delay 0.01 s, "
-                    "non-zero blocks zm zs cm cs c1 c2>"), text
-    assert repr(FourChannel()) == "<FourChannel 'four-channel': delay 0.0 s, non-zero blocks none>"
+    assert text == (
+        f"<FourChannel {arch.name!r}: delay 0.01 s, non-zero blocks zm zs cm cs c1 c2>"
+    ), text
+    assert (
+        repr(FourChannel())
+        == "<FourChannel 'four-channel': delay 0.0 s, non-zero blocks none>"
+    )

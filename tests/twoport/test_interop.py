@@ -18,12 +18,14 @@ control = pytest.importorskip("control")
 skrf = pytest.importorskip("skrf")
 
 T = TransferFunction
-ZM, ZS = T.mass_damper(0.28, 0.27), T.mass_damper(0.29, 0.38)      # (5.24)
-CM, CS = T.pd(3.65, 28.1), T.pd(3.72, 29.3)                         # (5.25)
+ZM, ZS = T.mass_damper(0.28, 0.27), T.mass_damper(0.29, 0.38)  # (5.24)
+CM, CS = T.pd(3.65, 28.1), T.pd(3.72, 29.3)  # (5.25)
 OMEGA = np.logspace(-1, 3, 200)
 NETWORKS = {
     "force-position": force_position(ZM, ZS, CM, CS),
-    "TOC without acceleration": transparency_optimized(ZM, ZS, CM, CS, acceleration=False),
+    "TOC without acceleration": transparency_optimized(
+        ZM, ZS, CM, CS, acceleration=False
+    ),
     "TOC, Td = 0.1 s": transparency_optimized(ZM, ZS, CM, CS, delay=0.1),
 }
 
@@ -42,7 +44,9 @@ def test_transfer_function_to_and_from_control():
     back = T.from_control(sys)
     np.testing.assert_array_equal(back.num, g.num)
     np.testing.assert_array_equal(back.den, g.den)
-    np.testing.assert_allclose(np.sort_complex(g.zeros()), np.sort_complex(sys.zeros()), rtol=1e-12)
+    np.testing.assert_allclose(
+        np.sort_complex(g.zeros()), np.sort_complex(sys.zeros()), rtol=1e-12
+    )
     np.testing.assert_allclose(g.poles(), [0.0])
     assert T.constant(0.0).zeros().size == 0
     with pytest.raises(ValueError, match="continuous"):
@@ -58,7 +62,9 @@ def test_frd_round_trip(tp):
     np.testing.assert_array_equal(back.omega, tp.omega)
     np.testing.assert_array_equal(back.h, tp.h)
     # python-control evaluates its FRD at the stored frequencies: the same h
-    np.testing.assert_allclose(np.moveaxis(frd(1j * OMEGA[:3]), -1, 0), tp.h[:3], rtol=1e-14)
+    np.testing.assert_allclose(
+        np.moveaxis(frd(1j * OMEGA[:3]), -1, 0), tp.h[:3], rtol=1e-14
+    )
 
 
 @pytest.mark.parametrize("b", [1.0, 37.5])
@@ -85,7 +91,9 @@ def test_touchstone_round_trip(tp, tmp_path):
     back = interop.read_touchstone(path)
     assert back.wave_impedance == 50.0
     # scikit-rf writes 'ri' with repr precision: exact to round-off in S
-    np.testing.assert_allclose(back.s, tp.with_wave_impedance(50.0).s, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+        back.s, tp.with_wave_impedance(50.0).s, rtol=1e-12, atol=1e-15
+    )
     np.testing.assert_allclose(back.omega, OMEGA, rtol=1e-12)
 
 
@@ -93,31 +101,42 @@ def test_stability_circle_and_mu_agree_with_scikit_rf(tp):
     """skrf's load circle (target port 1) is our environment circle at z0 = 1."""
     net = interop.to_network(tp)
     c = stability_circle(tp, "environment")
-    loci = net.stability_circle(target_port=1, npoints=7)      # shape (7, n_freq)
+    loci = net.stability_circle(target_port=1, npoints=7)  # shape (7, n_freq)
     finite = np.isfinite(c.radius) & (c.radius < 1e6)
     dist = np.abs(loci[:, finite] - c.centre[finite])
-    np.testing.assert_allclose(dist, np.broadcast_to(c.radius[finite], dist.shape), rtol=1e-9)
+    np.testing.assert_allclose(
+        dist, np.broadcast_to(c.radius[finite], dist.shape), rtol=1e-9
+    )
     # Edwards–Sinsky μ > 1  ⇔  Rollett K > 1 and |Δ| < 1 (skrf's `stability` is K)
     mu = stability_mu(tp)
     k = net.stability
     delta = np.abs(np.linalg.det(net.s))
-    clear = (np.abs(mu - 1) > 1e-9) & (np.abs(k - 1) > 1e-9) & (np.abs(delta - 1) > 1e-9)
+    clear = (
+        (np.abs(mu - 1) > 1e-9) & (np.abs(k - 1) > 1e-9) & (np.abs(delta - 1) > 1e-9)
+    )
     np.testing.assert_array_equal((mu > 1)[clear], ((k > 1) & (delta < 1))[clear])
 
 
 def test_twoport_methods_delegate(tp):
     # ω → f = ω/2π → 2π f: a few ulps
-    np.testing.assert_allclose(type(tp).from_network(tp.to_network()).omega, tp.omega, rtol=1e-15)
+    np.testing.assert_allclose(
+        type(tp).from_network(tp.to_network()).omega, tp.omega, rtol=1e-15
+    )
     np.testing.assert_array_equal(type(tp).from_frd(tp.to_frd()).h, tp.h)
 
 
 def test_interop_errors():
     with pytest.raises(TypeError):
         interop.to_network("not a network")
-    net = skrf.Network(frequency=skrf.Frequency(1, 2, 3, unit="hz"), s=np.zeros((3, 2, 2)),
-                       z0=[[50.0, 75.0]] * 3)
+    net = skrf.Network(
+        frequency=skrf.Frequency(1, 2, 3, unit="hz"),
+        s=np.zeros((3, 2, 2)),
+        z0=[[50.0, 75.0]] * 3,
+    )
     with pytest.raises(ValueError, match="z0"):
         interop.from_network(net)
-    one_port = skrf.Network(frequency=skrf.Frequency(1, 2, 3, unit="hz"), s=np.zeros((3, 1, 1)))
+    one_port = skrf.Network(
+        frequency=skrf.Frequency(1, 2, 3, unit="hz"), s=np.zeros((3, 1, 1))
+    )
     with pytest.raises(ValueError, match="2 ports"):
         interop.from_network(one_port)

@@ -26,20 +26,31 @@ from teleop_drake.twoport.measured import load_measured, write_measured_csv
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "measured_force_position.csv"
 T = TransferFunction
-PROVENANCE = ("synthesised: force_position on (5.24) with gains (5.25), h on "
-              "logspace(-1, 3, 120) rad/s, each entry x (1 + 0.005 (n1 + j n2)/sqrt 2), "
-              "numpy.random.default_rng(13)")
+PROVENANCE = (
+    "synthesised: force_position on (5.24) with gains (5.25), h on "
+    "logspace(-1, 3, 120) rad/s, each entry x (1 + 0.005 (n1 + j n2)/sqrt 2), "
+    "numpy.random.default_rng(13)"
+)
 
 
 def model(omega):
-    return four_channel_network(omega, force_position(
-        T.mass_damper(0.28, 0.27), T.mass_damper(0.29, 0.38), T.pd(3.65, 28.1), T.pd(3.72, 29.3)))
+    return four_channel_network(
+        omega,
+        force_position(
+            T.mass_damper(0.28, 0.27),
+            T.mass_damper(0.29, 0.38),
+            T.pd(3.65, 28.1),
+            T.pd(3.72, 29.3),
+        ),
+    )
 
 
 def synthesise(path):
     omega = np.logspace(-1, 3, 120)
     rng = np.random.default_rng(13)
-    noise = (rng.normal(size=(120, 2, 2)) + 1j * rng.normal(size=(120, 2, 2))) / np.sqrt(2)
+    noise = (
+        rng.normal(size=(120, 2, 2)) + 1j * rng.normal(size=(120, 2, 2))
+    ) / np.sqrt(2)
     tp = model(omega)
     noisy = type(tp)(omega, tp.h * (1 + 0.005 * noise))
     return write_measured_csv(noisy, path, "h", PROVENANCE)
@@ -75,7 +86,9 @@ def test_analysis_on_measured_data_matches_the_model():
 @pytest.mark.parametrize("parameter", ["h", "z", "s"])
 def test_csv_round_trip(tmp_path, parameter):
     tp = model(np.logspace(-1, 3, 30)).with_wave_impedance(12.5)
-    back = load_measured(write_measured_csv(tp, tmp_path / "x.csv", parameter, "unit test"))
+    back = load_measured(
+        write_measured_csv(tp, tmp_path / "x.csv", parameter, "unit test")
+    )
     assert back.wave_impedance == 12.5
     # repr() is exact; z and s go through one 2×2 conversion each way
     np.testing.assert_allclose(back.h, tp.h, rtol=1e-9, atol=1e-12 * np.abs(tp.h).max())
@@ -83,25 +96,47 @@ def test_csv_round_trip(tmp_path, parameter):
 
 def test_frequency_column_in_hz(tmp_path):
     p = tmp_path / "hz.csv"
-    p.write_text("frequency,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1,0\n"
-                 "2,1,0,0.5,0,0.5,0,1,0\n", encoding="utf-8")
+    p.write_text(
+        "frequency,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1,0\n"
+        "2,1,0,0.5,0,0.5,0,1,0\n",
+        encoding="utf-8",
+    )
     tp = load_measured(p)
     np.testing.assert_allclose(tp.omega, [2 * np.pi, 4 * np.pi], rtol=1e-15)
 
 
-@pytest.mark.parametrize(("text", "match"), [
-    ("# parameter: y\nomega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1,0\n", "parameter"),
-    ("omega,re11,im11\n1,1,0\n", "column header"),
-    ("omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1\n", r":2: expected 9"),
-    ("omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,x,0,1,0\n", r":2: non-numeric"),
-    ("omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,nan,0,0,0,1,0\n", r":2: NaN"),
-    ("omega,re11,im11,re12,im12,re21,im21,re22,im22\n2,1,0,0,0,0,0,1,0\n1,1,0,0,0,0,0,1,0\n",
-     "increasing"),
-    ("# wave_impedance: -1\n"
-     "omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1,0\n",
-     "wave_impedance"),
-    ("# only a comment\n", "no column header"),
-])
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        (
+            "# parameter: y\nomega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1,0\n",
+            "parameter",
+        ),
+        ("omega,re11,im11\n1,1,0\n", "column header"),
+        (
+            "omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1\n",
+            r":2: expected 9",
+        ),
+        (
+            "omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,x,0,1,0\n",
+            r":2: non-numeric",
+        ),
+        (
+            "omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,nan,0,0,0,1,0\n",
+            r":2: NaN",
+        ),
+        (
+            "omega,re11,im11,re12,im12,re21,im21,re22,im22\n2,1,0,0,0,0,0,1,0\n1,1,0,0,0,0,0,1,0\n",
+            "increasing",
+        ),
+        (
+            "# wave_impedance: -1\n"
+            "omega,re11,im11,re12,im12,re21,im21,re22,im22\n1,1,0,0,0,0,0,1,0\n",
+            "wave_impedance",
+        ),
+        ("# only a comment\n", "no column header"),
+    ],
+)
 def test_bad_files(tmp_path, text, match):
     p = tmp_path / "bad.csv"
     p.write_text(text, encoding="utf-8")

@@ -132,7 +132,6 @@ def test_margin_on_the_thesis_family_to_1e9(pp_family, p):
     np.testing.assert_allclose(ev.margin(box, p), ref.min(axis=0), rtol=0, atol=1e-9)
 
 
-
 def test_margin_reuses_circles_only_at_the_same_operator_damping(pp_family):
     """Interleaved P on one evaluator: bit-identical to a fresh evaluator per call."""
     nets, ev = pp_family
@@ -140,6 +139,7 @@ def test_margin_reuses_circles_only_at_the_same_operator_damping(pp_family):
     for p in (10.0, 10.0, 0.0, 10.0, 268.0, 10.0):
         fresh = BiasMarginEvaluator(nets, KC_GRID).margin(box, p)
         np.testing.assert_array_equal(ev.margin(box, p), fresh)
+
 
 def test_agreement_is_round_off_where_the_circle_is_nearly_a_line(pp_family):
     """All P: |Δγe| ≤ 64 eps κ (|c| + r)², the offline computation's own round-off.
@@ -455,7 +455,10 @@ def test_schedule_invariants_on_random_sequences(rng):
     for _ in range(200):
         threshold = rng.uniform(-0.2, 0.2)
         hysteresis = rng.choice([0.0, rng.uniform(0, 0.3)])
-        rate, time_step = rng.choice([0.5, 3.0, 50.0, np.inf]), 0.01 * rng.integers(1, 5)
+        rate, time_step = (
+            rng.choice([0.5, 3.0, 50.0, np.inf]),
+            0.01 * rng.integers(1, 5),
+        )
         sch = GainSchedule(GAINS, threshold, hysteresis, rate, time_step)
         seq = random_margin_sequence(rng, 300, GAINS.size)
         g = float(rng.choice(GAINS))

@@ -40,7 +40,9 @@ def test_dhe_identity_and_the_sign_error_of_4_11(rng):
         scale = (1 + p) * (1 + np.abs(s11) + np.abs(s22) + np.abs(s12 * s21)) ** 2
         # corrected form: the same quantity, round-off of a few products
         np.testing.assert_array_less(np.abs(circ.d - corrected), 64 * EPS * scale)
-        assert np.median(np.abs(circ.d - printed) / scale) > 1e-3   # the typo is not round-off
+        assert (
+            np.median(np.abs(circ.d - printed) / scale) > 1e-3
+        )  # the typo is not round-off
         # Che = Ce + P (S22 - Δ)(1 - S11*) and the constant of (A.8)
         che = (s22 - d * np.conj(s11)) + p * (s22 - d) * (1 - np.conj(s11))
         np.testing.assert_allclose(circ.centre, np.conj(che) / circ.d, rtol=1e-9)
@@ -53,12 +55,12 @@ def test_theorem_6_region_grows_with_p(rng):
     worst = np.inf
     for _ in range(n_net):
         tp = random_network(rng, omega)
-        g = complex_normal(rng, (1, n_env)) * 1.2    # Γe inside and outside the unit disk
+        g = complex_normal(rng, (1, n_env)) * 1.2  # Γe inside and outside the unit disk
         z = (1 + g) / (1 - g)
         p1, p2 = np.sort(rng.uniform(0, 5, 2))
         gam1 = robust_stability_parameter(tp.with_operator_damping(p1), z)
         gam2 = robust_stability_parameter(tp.with_operator_damping(p2), z)
-        stable1 = gam1 > 1e-9   # strictly inside the P1 region (away from round-off)
+        stable1 = gam1 > 1e-9  # strictly inside the P1 region (away from round-off)
         assert np.all(gam2[stable1] > -1e-9), "a stable environment became unstable"
         re = input_impedance(tp, z).real
         # the same statement in impedance terms: Re Zin ≥ -P1 ⇒ Re Zin ≥ -P2
@@ -69,23 +71,37 @@ def test_theorem_6_region_grows_with_p(rng):
 
 def test_toc_closed_form_4_12():
     w = np.logspace(-2, 3, 50)
-    tp = four_channel_network(w, transparency_optimized(
-        T.mass_damper(0.7), T.mass_damper(0.5), T.pd(29.4, 630), T.pd(1300, 25000)))
+    tp = four_channel_network(
+        w,
+        transparency_optimized(
+            T.mass_damper(0.7), T.mass_damper(0.5), T.pd(29.4, 630), T.pd(1300, 25000)
+        ),
+    )
     ps = np.array([0.0, 0.5, 0.9, 1.1, 3.0])
     circ = stability_circle(tp, operator_damping=ps)
     p = ps[:, None]
     # TOC's S is ideal to ~1e-11 (H entries ~1e4 cancel); 1/|P-1|² ≤ 100 amplifies it.
-    np.testing.assert_allclose(circ.centre, np.broadcast_to(p / (p - 1), circ.centre.shape), atol=1e-8)
-    np.testing.assert_allclose(circ.radius, np.broadcast_to(1 / np.abs(p - 1), circ.radius.shape), rtol=1e-8)
+    np.testing.assert_allclose(
+        circ.centre, np.broadcast_to(p / (p - 1), circ.centre.shape), atol=1e-8
+    )
+    np.testing.assert_allclose(
+        circ.radius, np.broadcast_to(1 / np.abs(p - 1), circ.radius.shape), rtol=1e-8
+    )
     np.testing.assert_allclose(circ.d, np.broadcast_to(p - 1, circ.d.shape), atol=1e-9)
     # Llewellyn's η of MSN+P stays 1 for every P (h22 = 0), §4.5.1
     for pv in ps:
-        np.testing.assert_allclose(llewellyn_eta(tp.with_operator_damping(pv)), 1, atol=1e-9)
+        np.testing.assert_allclose(
+            llewellyn_eta(tp.with_operator_damping(pv)), 1, atol=1e-9
+        )
 
 
 def pp(kc, bs=1300.0):
-    return position_position(T.mass_damper(0.7), T.mass_damper(0.5),
-                             T.pd(29.4 * np.sqrt(kc), 630 * kc), T.pd(bs, 25000))
+    return position_position(
+        T.mass_damper(0.7),
+        T.mass_damper(0.5),
+        T.pd(29.4 * np.sqrt(kc), 630 * kc),
+        T.pd(bs, 25000),
+    )
 
 
 @pytest.mark.parametrize("kc", [1.0, 10.0, 25000 / 630])
@@ -118,13 +134,22 @@ def test_pp_dc_closed_form():
 
 def test_no_damping_rescues_toc_without_acceleration():
     w = np.logspace(-2, 3, 30)
-    tp = four_channel_network(w, transparency_optimized(
-        T.mass_damper(0.7), T.mass_damper(0.5), T.pd(29.4, 630), T.pd(1300, 25000),
-        acceleration=False))
+    tp = four_channel_network(
+        w,
+        transparency_optimized(
+            T.mass_damper(0.7),
+            T.mass_damper(0.5),
+            T.pd(29.4, 630),
+            T.pd(1300, 25000),
+            acceleration=False,
+        ),
+    )
     assert np.all(np.isinf(absolute_stability_damping(tp)))
     # potentially unstable for each P: some frequency has μe < 1 (at low ω μe → 1⁻
     # below double precision, so the verdict is per P, not per frequency)
-    assert np.all(stability_mu(tp, operator_damping=np.array([1.0, 1e3, 1e6])).min(axis=1) < 1)
+    assert np.all(
+        stability_mu(tp, operator_damping=np.array([1.0, 1e3, 1e6])).min(axis=1) < 1
+    )
 
 
 def test_operator_damping_validation():

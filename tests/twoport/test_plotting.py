@@ -92,8 +92,9 @@ def test_one_path_per_selected_finite_circle(tp, ax):
     np.testing.assert_array_equal(lines.get_array(), OMEGA[selected])
 
 
-@pytest.mark.parametrize("side, damping", [("environment", 0.0), ("operator", 0.0),
-                                           ("environment", 2.0)])
+@pytest.mark.parametrize(
+    "side, damping", [("environment", 0.0), ("operator", 0.0), ("environment", 2.0)]
+)
 def test_drawn_circles_are_the_stability_circles(tp, ax, side, damping):
     lines = plot_stability_circles(ax, tp, side=side, operator_damping=damping)
     circle = stability_circle(tp, side, damping)
@@ -103,8 +104,9 @@ def test_drawn_circles_are_the_stability_circles(tp, ax, side, damping):
         points = segments[k][:, 0] + 1j * segments[k][:, 1]
         assert_on_circle(points, circle.centre[k], circle.radius[k])
         # Equally spaced points (closing point dropped) average to the centre.
-        np.testing.assert_allclose(points[:-1].mean(), circle.centre[k],
-                                   rtol=0, atol=ATOL)
+        np.testing.assert_allclose(
+            points[:-1].mean(), circle.centre[k], rtol=0, atol=ATOL
+        )
     plane = "e" if side == "environment" else "h"
     assert (ax.get_xlabel(), ax.get_ylabel()) == (f"Re(Γ{plane})", f"Im(Γ{plane})")
 
@@ -114,7 +116,10 @@ def test_mappable_spans_the_whole_grid_in_rad_per_s(tp, ax):
     # colour bar (log scale, rad/s) spans the grid a caption states.
     lines = plot_stability_circles(ax, tp, every=7)
     colorbar = ax.figure.colorbar(lines, ax=ax)
-    assert (colorbar.mappable.norm.vmin, colorbar.mappable.norm.vmax) == (OMEGA[0], OMEGA[49])
+    assert (colorbar.mappable.norm.vmin, colorbar.mappable.norm.vmax) == (
+        OMEGA[0],
+        OMEGA[49],
+    )
     assert isinstance(colorbar.mappable.norm, LogNorm)
 
 
@@ -124,10 +129,13 @@ def test_unit_circle_drawn(tp, ax):
     assert_on_circle(xy(unit), 0.0, 1.0)
 
 
-@pytest.mark.parametrize("label, expected", [
-    (True, {"ω = 0.01 rad/s", "ω = 1000 rad/s"}),
-    (False, set()),
-])
+@pytest.mark.parametrize(
+    "label, expected",
+    [
+        (True, {"ω = 0.01 rad/s", "ω = 1000 rad/s"}),
+        (False, set()),
+    ],
+)
 def test_frequency_labels_on_extreme_circles(tp, ax, label, expected):
     plot_stability_circles(ax, tp, label_frequency=label)
     assert {t.get_text() for t in ax.texts} == expected
@@ -176,8 +184,9 @@ def test_smith_chart_reactance_arcs_eq_3_14_inside_the_disk(ax):
             assert np.all(np.abs(points) <= 1 + ATOL)
             assert np.all(np.sign(points.imag[1:-1]) == np.sign(xs))
             # From Z = ∞ (Γ = 1) to the pure reactance Z = jX on |Γ| = 1.
-            np.testing.assert_allclose(points[[0, -1]], [1.0, reflection(1j * xs)],
-                                       rtol=0, atol=ATOL)
+            np.testing.assert_allclose(
+                points[[0, -1]], [1.0, reflection(1j * xs)], rtol=0, atol=ATOL
+            )
 
 
 def test_smith_chart_real_axis_is_x_zero(ax):
@@ -232,7 +241,7 @@ def test_tunnel_circles_at_their_frequencies(tp, ax3d):
     ]
     artists = plot_stability_tunnel(ax3d, tp, every=4, routes=routes, n_theta=30)
     circle = stability_circle(tp)
-    selected = np.append(np.arange(0, 50, 4), 49)   # the last frequency is always drawn
+    selected = np.append(np.arange(0, 50, 4), 49)  # the last frequency is always drawn
     assert len(artists.circles) == selected.size
     np.testing.assert_array_equal(artists.omega, OMEGA[selected])
     for k, line in zip(selected, artists.circles, strict=True):

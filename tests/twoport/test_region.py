@@ -14,8 +14,12 @@ from teleop_drake.twoport.region import (
 
 def test_stability_region_on_known_circles():
     """Two circles: stable inside |Γ| < 0.5 and outside |Γ - 0.6| < 0.2."""
-    circ = StabilityCircle(centre=np.array([0.0, 0.6]), radius=np.array([0.5, 0.2]),
-                           sign=np.array([-1.0, 1.0]), d=np.array([-1.0, 1.0]))
+    circ = StabilityCircle(
+        centre=np.array([0.0, 0.6]),
+        radius=np.array([0.5, 0.2]),
+        sign=np.array([-1.0, 1.0]),
+        d=np.array([-1.0, 1.0]),
+    )
     dist = origin_disk_radius(circ)
     np.testing.assert_allclose(dist, [0.5, 0.4])
     pts = np.array([0.0, 0.39, 0.41, -0.49, -0.51, 0.45j, 0.6])
@@ -29,19 +33,24 @@ def test_stability_region_on_known_circles():
 
 def test_origin_disk_radius_is_zero_where_the_origin_is_unstable():
     # stable inside a circle that misses the origin; stable outside one that covers it
-    circ = StabilityCircle(centre=np.array([1.0, 0.1]), radius=np.array([0.5, 0.5]),
-                           sign=np.array([-1.0, 1.0]), d=np.array([-1.0, 1.0]))
+    circ = StabilityCircle(
+        centre=np.array([1.0, 0.1]),
+        radius=np.array([0.5, 0.5]),
+        sign=np.array([-1.0, 1.0]),
+        d=np.array([-1.0, 1.0]),
+    )
     np.testing.assert_array_equal(origin_disk_radius(circ), [0.0, 0.0])
 
 
 def test_refine_grid_minimum_picks_the_deepest_basin():
     """Two basins; the coarse grid's smallest sample lies in the shallower one."""
+
     def f(x):
         return np.minimum((x - 1.03) ** 2 + 0.0015, (x - 3.0) ** 2 + 0.001)
 
-    x = np.linspace(0.0, 4.0, 11)               # step 0.4: samples 1.2 and 2.8
+    x = np.linspace(0.0, 4.0, 11)  # step 0.4: samples 1.2 and 2.8
     values = f(x)
-    assert abs(x[np.argmin(values)] - 1.2) < 1e-12   # the grid alone is misled
+    assert abs(x[np.argmin(values)] - 1.2) < 1e-12  # the grid alone is misled
     f_min, x_min = refine_grid_minimum(f, x, values, iterations=60)
     # 60 golden steps shrink the 0.8 bracket by 0.618^60 ≈ 3e-13: x to ~1e-6
     # (the minimum is quadratic, so f is flat to round-off within √eps)

@@ -321,11 +321,17 @@ def test_operator_affected_circle(random_twoport, rng, b):
         scale = conversion_condition(net) * (1 + np.abs(direct.centre) + direct.radius)
         # Two algebraically equal routes (closed form on S vs S of H + diag(P, 0));
         # round-off of the 2x2 conversions, amplified by their conditioning.
-        np.testing.assert_array_less(np.abs(sc.centre[i] - direct.centre), 1e3 * EPS * scale)
-        np.testing.assert_array_less(np.abs(sc.radius[i] - direct.radius), 1e3 * EPS * scale)
+        np.testing.assert_array_less(
+            np.abs(sc.centre[i] - direct.centre), 1e3 * EPS * scale
+        )
+        np.testing.assert_array_less(
+            np.abs(sc.radius[i] - direct.radius), 1e3 * EPS * scale
+        )
         np.testing.assert_array_equal(sc.sign[i], direct.sign)
-        np.testing.assert_array_less(np.abs(mu[i] - stability_mu(net)),
-                                     1e3 * EPS * conversion_condition(net) * (1 + np.abs(mu[i])))
+        np.testing.assert_array_less(
+            np.abs(mu[i] - stability_mu(net)),
+            1e3 * EPS * conversion_condition(net) * (1 + np.abs(mu[i])),
+        )
         z_e = random_environments(rng, tp.n_freq, 30)
         gamma = robust_stability_parameter(net, z_e)
         re_zin = input_impedance(tp, z_e).real
@@ -404,4 +410,6 @@ def test_gamma_of_huge_and_infinite_impedances(random_twoport):
     for z in (1e160, 1e300j, -1e200 + 1e200j):
         g = robust_stability_parameter(tp, np.full(20, z))
         assert np.all(np.isfinite(g))
-        np.testing.assert_allclose(g, g_inf, rtol=0, atol=1e-12 * (1 + np.abs(g_inf).max()))
+        np.testing.assert_allclose(
+            g, g_inf, rtol=0, atol=1e-12 * (1 + np.abs(g_inf).max())
+        )
