@@ -70,3 +70,20 @@ def test_numpy_modules_import_without_pydrake():
         timeout=300,
     )
     assert run.returncode == 0, run.stderr[-3000:]
+
+
+def test_no_leaf_system_is_defined_in_diagrams():
+    """``diagrams/`` only wires: every block (a ``LeafSystem`` subclass) lives in ``systems/``."""
+    import ast
+    from pathlib import Path
+
+    import teleop_drake.diagrams as diagrams
+
+    found = []
+    for path in sorted(Path(diagrams.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ClassDef):
+                bases = ast.unparse(node).split("\n", 1)[0]
+                if "LeafSystem" in bases or "VectorSystem" in bases:
+                    found.append(f"{path.name}:{node.lineno} {node.name}")
+    assert found == []

@@ -67,6 +67,8 @@ with units. The names below are re-exported here (imported on first use).
   :mod:`~teleop_drake.systems.needle_cut_state`, :class:`TipTargetingController`
   and :class:`NeedlePoseSensor` in :mod:`~teleop_drake.systems.needle_control`,
   :class:`TissueMeshcatDrawer` in :mod:`~teleop_drake.systems.needle_meshcat`.
+* :mod:`~teleop_drake.systems.divergence_monitor` — the Drake termination of a
+  diverging run: :class:`DivergenceMonitor`, :func:`AddDivergenceMonitor`.
 * :mod:`~teleop_drake.systems.visualization` — Meshcat drawing of a
   teleoperation run: :class:`TeleoperationMeshcatVisualizer`,
   :class:`MeshcatSceneConfig`.
@@ -166,6 +168,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "NoisyQuantizingSampler",
             "SensorConfig",
         ),
+        "divergence_monitor": ("AddDivergenceMonitor", "DivergenceMonitor"),
         "stability_observer": (
             "GainScheduler",
             "GainSchedulerConfig",
