@@ -76,6 +76,7 @@ Run: ``python benchmarks/bench_teleop_rtf.py [--duration 15 --repeats 3]``.
 import argparse
 import functools
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
@@ -83,8 +84,15 @@ from pydrake.systems.framework import (
     ContinuousStateIndex,
     DiagramBuilder,
     LeafSystem,
+    OutputPort,
 )
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    LogVectorOutput,
+    MatrixGain,
+    Multiplexer,
+    TrajectorySource,
+)
 from scipy.signal import cont2discrete
 
 from teleop_drake.diagrams.simulation import (
@@ -93,9 +101,6 @@ from teleop_drake.diagrams.simulation import (
     simulate,
 )
 from teleop_drake.diagrams.teleoperation import (
-    AddLocalMeasurements,
-    AddTeleoperatorLoggers,
-    ConnectTeleoperatorCommands,
     EnvironmentConfig,
     IntentConfig,
     MakeTeleoperationDiagram,
@@ -508,6 +513,211 @@ def best_of(fn, repeats):
 def positions(result):
     """``(x_master, x_slave)`` (m) of a SimulationResult."""
     return result.master[0], result.slave[0]
+
+
+# --------------------------------------------------------------------------
+# The pre-named-port wiring (baseline only): packed plants, Mux/MatrixGain
+# sensors, as MakeTeleoperationDiagram wired them before the rework
+# --------------------------------------------------------------------------
+
+
+@dataclass
+class TeleoperatorMeasurements:
+    """The plants and local-measurement systems wired by :func:`AddLocalMeasurements`.
+
+    Attributes
+    ----------
+    master, slave : System
+        The manipulator plants ``"master"`` (input ``[um, x_ref, v_ref, F_ext]``,
+        output ``[x, v]``) and ``"slave"`` (input ``[us, f_env]``, output ``[x, v]``).
+    master_inputs : Multiplexer
+        ``"master_inputs"`` ``[um | x_ref, v_ref | F_ext]`` into the master; its
+        inputs are connected by :func:`ConnectTeleoperatorCommands`.
+    master_measurement : Multiplexer
+        ``"master_measurement_mux"``, output ``[x, v, Fh]``.
+    hand_force_sensor : System or None
+        ``"hand_force_sensor"`` (``None`` when ``Fh`` comes from a port).
+    master_sensors, slave_sensors : MatrixGain
+        ``"master_sensors"`` ``[xh, Fh]`` and ``"slave_sensors"``
+        ``[xe, Fe = -f_env]``: the local measurements the controllers use.
+    """
+
+    master: object
+    slave: object
+    master_inputs: object
+    master_measurement: object
+    hand_force_sensor: object
+    master_sensors: object
+    slave_sensors: object
+
+
+def AddLocalMeasurements(
+    builder, master, slave, environment_force, master_params, operator, hand_force=None
+):
+    """Wire the local measurements of master and slave around the added plants.
+
+    Adds ``"master_inputs"``, ``"master_measurement_mux"``, (unless
+    ``hand_force`` is given) ``"hand_force_sensor_inputs"`` and
+    ``"hand_force_sensor"``, then ``"master_sensors"``, ``"slave_sensor_mux"``
+    and ``"slave_sensors"``, in that order, and connects them.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+        The builder holding the plants.
+    master : System
+        The master plant (``MakeMasterPlant``), already in ``builder``.
+    slave : System
+        The slave plant (``MakeSlavePlant``), already in ``builder``.
+    environment_force : OutputPort
+        ``f_env``, the environment's force on the slave (N).
+    master_params : ManipulatorConfig
+        The master, for the hand force sensor.
+    operator : OperatorConfig
+        The operator, for the hand force sensor.
+    hand_force : OutputPort or None
+        If given, ``Fh`` is taken from this port and no hand force sensor is
+        added (the two-port mode).
+
+    Returns
+    -------
+    TeleoperatorMeasurements
+    """
+    b = builder
+    # local measurements: master [xh, Fh]; slave [xe, Fe = -f_env]
+    m_mux = b.AddNamedSystem("master_inputs", Multiplexer([1, 2, 1]))
+    b.Connect(m_mux.get_output_port(), master.get_input_port())
+    m_meas = b.AddNamedSystem("master_measurement_mux", Multiplexer([2, 1]))
+    b.Connect(master.get_output_port(), m_meas.get_input_port(0))
+    if hand_force is not None:
+        b.Connect(hand_force, m_meas.get_input_port(1))
+        hand = None
+    else:
+        hand_in = b.AddNamedSystem("hand_force_sensor_inputs", Multiplexer([2, 4]))
+        b.Connect(master.get_output_port(), hand_in.get_input_port(0))
+        b.Connect(m_mux.get_output_port(), hand_in.get_input_port(1))
+        hand = b.AddNamedSystem(
+            "hand_force_sensor", MakeHandForceSensor(master_params, operator)
+        )
+        b.Connect(hand_in.get_output_port(), hand.get_input_port())
+        b.Connect(hand.get_output_port(), m_meas.get_input_port(1))
+    m_local = b.AddNamedSystem(
+        "master_sensors", MatrixGain(np.array([[1.0, 0, 0], [0, 0, 1.0]]))
+    )
+    b.Connect(m_meas.get_output_port(), m_local.get_input_port())
+    s_mux = b.AddNamedSystem("slave_sensor_mux", Multiplexer([2, 1]))
+    b.Connect(slave.get_output_port(), s_mux.get_input_port(0))
+    b.Connect(environment_force, s_mux.get_input_port(1))
+    s_local = b.AddNamedSystem(
+        "slave_sensors", MatrixGain(np.array([[1.0, 0, 0], [0, 0, -1.0]]))
+    )
+    b.Connect(s_mux.get_output_port(), s_local.get_input_port())
+    return TeleoperatorMeasurements(
+        master, slave, m_mux, m_meas, hand, m_local, s_local
+    )
+
+
+def ConnectTeleoperatorCommands(
+    builder,
+    measurements,
+    master_force,
+    slave_force,
+    environment_force,
+    intent,
+    external_force,
+):
+    """Close the loop: operator sources and commands into the plants; export the outputs.
+
+    Adds ``"operator_intent"``, (for a constant ``external_force``)
+    ``"operator_external_force"``, ``"slave_inputs"`` and ``"commands"``, in
+    that order, then exports ``master_state_and_force``, ``slave_state`` and
+    ``environment_force`` (the caller exports ``commands`` if it wants it).
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+        The builder holding ``measurements``.
+    measurements : TeleoperatorMeasurements
+        From :func:`AddLocalMeasurements`.
+    master_force, slave_force : OutputPort
+        The commands ``um`` and ``us`` (N) applied to master and slave.
+    environment_force : OutputPort
+        ``f_env`` (N), the environment's force on the slave.
+    intent : Trajectory
+        ``[x_ref, v_ref]`` of the operator's intended motion.
+    external_force : float or OutputPort
+        ``F_ext`` (N) on the master: a constant, or a port connected directly.
+
+    Returns
+    -------
+    Multiplexer
+        ``"commands"``, output ``[um, us]``.
+    """
+    b = builder
+    m_mux, m_meas = measurements.master_inputs, measurements.master_measurement
+    # master inputs [um, x_ref, v_ref, F_ext]
+    source = b.AddNamedSystem("operator_intent", TrajectorySource(intent))
+    b.Connect(master_force, m_mux.get_input_port(0))
+    b.Connect(source.get_output_port(), m_mux.get_input_port(1))
+    if isinstance(external_force, OutputPort):
+        b.Connect(external_force, m_mux.get_input_port(2))
+    else:
+        f_ext = b.AddNamedSystem(
+            "operator_external_force", ConstantVectorSource([float(external_force)])
+        )
+        b.Connect(f_ext.get_output_port(), m_mux.get_input_port(2))
+    sl_mux = b.AddNamedSystem("slave_inputs", Multiplexer([1, 1]))
+    b.Connect(slave_force, sl_mux.get_input_port(0))
+    b.Connect(environment_force, sl_mux.get_input_port(1))
+    b.Connect(sl_mux.get_output_port(), measurements.slave.get_input_port())
+    cmd = b.AddNamedSystem("commands", Multiplexer([1, 1]))
+    b.Connect(master_force, cmd.get_input_port(0))
+    b.Connect(slave_force, cmd.get_input_port(1))
+
+    b.ExportOutput(m_meas.get_output_port(), "master_state_and_force")
+    b.ExportOutput(measurements.slave.get_output_port(), "slave_state")
+    b.ExportOutput(environment_force, "environment_force")
+    return cmd
+
+
+def AddTeleoperatorLoggers(
+    builder, measurements, environment_force, commands, time_step
+):
+    """Log the four standard teleoperation signals every ``time_step``.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+        The builder holding ``measurements``.
+    measurements : TeleoperatorMeasurements
+        From :func:`AddLocalMeasurements`.
+    environment_force : OutputPort
+        ``f_env`` (N).
+    commands : OutputPort
+        ``[um, us]`` (N), e.g. of the ``"commands"`` mux.
+    time_step : float
+        Publish period (s).
+
+    Returns
+    -------
+    list of VectorLogSink
+        ``"master_log"`` ``[x, v, Fh]``, ``"slave_log"`` ``[x, v]``,
+        ``"environment_log"`` and ``"command_log"``, in that order.
+    """
+    logs = [
+        LogVectorOutput(p, builder, publish_period=time_step)
+        for p in (
+            measurements.master_measurement.get_output_port(),
+            measurements.slave.get_output_port(),
+            environment_force,
+            commands,
+        )
+    ]
+    for lg, name in zip(
+        logs, ("master_log", "slave_log", "environment_log", "command_log"), strict=True
+    ):
+        lg.set_name(name)
+    return logs
 
 
 def MakeFlatDiagram(cfg, duration):

@@ -10,8 +10,11 @@ names below are re-exported here (imported on first use).
   :func:`simulate`, :class:`SimulationResult`, :func:`AddDivergenceMonitor`.
 * :mod:`~teleop_drake.diagrams.teleoperation` — the bilateral teleoperator of
   chs. 2–5: :func:`MakeTeleoperationDiagram`, :class:`TeleoperationConfig`,
-  :class:`IntentConfig`, :class:`EnvironmentConfig`, :class:`TeleoperationHandles`
-  and the wiring helpers it is built from.
+  :class:`TeleoperationHandles`; its configuration
+  (:mod:`~teleop_drake.diagrams.teleoperation_config`: :class:`TeleoperationConfig`,
+  :class:`IntentConfig`, :class:`EnvironmentConfig`, :func:`four_channel_architecture`)
+  and the named-port wiring every teleoperation diagram shares
+  (:mod:`~teleop_drake.diagrams.teleoperator_wiring`).
 * :mod:`~teleop_drake.diagrams.haptic_rendering` — the sampled haptic wall of
   ch. 6: :func:`MakeHapticRenderingDiagram`, :class:`HapticRenderingConfig`,
   :func:`simulate_haptic`.
@@ -102,17 +105,23 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "simulate",
         ),
         "teleoperation": (
+            "MakeTeleoperationDiagram",
+            "TeleoperationHandles",
+        ),
+        "teleoperation_config": (
             "ARCHITECTURES",
-            "AddLocalMeasurements",
-            "AddTeleoperatorLoggers",
-            "ConnectTeleoperatorCommands",
             "EnvironmentConfig",
             "IntentConfig",
-            "MakeOperatorSources",
-            "MakeTeleoperationDiagram",
             "TeleoperationConfig",
-            "TeleoperationHandles",
+            "four_channel_architecture",
+            "intent_trajectory",
+        ),
+        "teleoperator_wiring": (
             "AddEnvironment",
+            "AddMeasurementChannels",
+            "AddOperatorSources",
+            "AddTeleoperatorRecord",
+            "MakeOperatorSources",
         ),
     },
 )

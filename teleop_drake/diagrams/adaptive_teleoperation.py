@@ -108,11 +108,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
-    Adder,
+    AffineSystem,
     ConstantVectorSource,
-    Demultiplexer,
     LogVectorOutput,
-    Multiplexer,
 )
 
 from teleop_drake.diagrams.passivity import feedthrough_controller
@@ -122,22 +120,27 @@ from teleop_drake.diagrams.simulation import (
     TeleoperatorRecord,
     simulate,
 )
-from teleop_drake.diagrams.teleoperation import (
+from teleop_drake.diagrams.teleoperation_config import (
     ARCHITECTURES,
-    AddLocalMeasurements,
-    AddTeleoperatorLoggers,
-    ConnectTeleoperatorCommands,
     IntentConfig,
     TeleoperationConfig,
     four_channel_architecture,
-    intent_trajectory,
+)
+from teleop_drake.diagrams.teleoperator_wiring import (
+    AddMeasurementChannels,
+    AddOperatorSources,
+    AddTeleoperatorRecord,
 )
 from teleop_drake.estimation.contact_config import (
     ContactEstimatorConfig,
     make_contact_estimator,
 )
 from teleop_drake.systems.communication import AddDelayLine, delay_samples
-from teleop_drake.systems.controllers import MakeFourChannelController
+from teleop_drake.systems.controllers import (
+    CONTROLLER_INPUTS,
+    SIDES,
+    AddFourChannelController,
+)
 from teleop_drake.systems.environments import KelvinVoigtConfig
 from teleop_drake.systems.estimate_uncertainty import (
     EstimateUncertainty,
@@ -145,14 +148,20 @@ from teleop_drake.systems.estimate_uncertainty import (
 )
 from teleop_drake.systems.estimators import OnlineEstimator
 from teleop_drake.systems.manipulators import (
-    MakeMasterPlant,
-    MakeSlavePlant,
+    MakeMasterManipulator,
+    MakeSlaveManipulator,
     ManipulatorConfig,
     OperatorConfig,
 )
 from teleop_drake.systems.passivity import (
     AddTwoPortPassivityControl,
     TwoPortPassivityControllerConfig,
+)
+from teleop_drake.systems.ports import (
+    ConnectInputsByName,
+    MakeNamedPortDiagram,
+    MakeSignalBundle,
+    MakeSignalRouter,
 )
 from teleop_drake.systems.sensors import AddNoisyQuantizingSampler, SensorConfig
 from teleop_drake.systems.stability_observer import (
@@ -755,6 +764,13 @@ def _check_config(cfg):
     return T, n
 
 
+def _constant(name, port, value):
+    """A constant source named ``name`` with one named output ``port``."""
+    return MakeNamedPortDiagram(
+        ConstantVectorSource([value]), [], [(port, 1)], name, "value"
+    )
+
+
 def _log(builder, port, publish_period, name):
     logger = LogVectorOutput(port, builder, publish_period=publish_period)
     logger.set_name(name)
@@ -794,8 +810,8 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
     cfg = replace(config, law=replace(config.law, time_step=T))
     law = cfg.law
     b = DiagramBuilder()
-    master = b.AddNamedSystem("master", MakeMasterPlant(cfg.master, cfg.operator))
-    slave = b.AddNamedSystem("slave", MakeSlavePlant(cfg.slave))
+    master = b.AddSystem(MakeMasterManipulator(cfg.master, cfg.operator, "master"))
+    slave = b.AddSystem(MakeSlaveManipulator(cfg.slave, "slave"))
     env = b.AddNamedSystem(
         "environment",
         SwitchingContactEnvironment(
@@ -805,10 +821,9 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
         ),
     )
     env_out = env.get_force_output_port()
-    b.Connect(slave.get_output_port(), env.get_state_input_port())
-
-    meas = AddLocalMeasurements(b, master, slave, env_out, cfg.master, cfg.operator)
-    m_local, s_local = meas.master_sensors, meas.slave_sensors
+    b.Connect(slave.GetOutputPort("state"), env.get_state_input_port())
+    b.Connect(env_out, slave.GetInputPort("environment_force"))
+    AddOperatorSources(b, master, cfg.intent, 0.0, duration, T)
 
     scheme = cfg.scheme
     estimator = uncertainty = observer = scheduler = gain_source = None
@@ -818,40 +833,40 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             b, replace(cfg.wave, time_step=T), cfg.delay, name="wave"
         )
         mctl, sctl = wv.master, wv.slave
-        b.Connect(master.get_output_port(), mctl.GetInputPort("master_state"))
-        b.Connect(slave.get_output_port(), sctl.GetInputPort("slave_state"))
+        b.Connect(master.GetOutputPort("state"), mctl.GetInputPort("master_state"))
+        b.Connect(slave.GetOutputPort("state"), sctl.GetInputPort("slave_state"))
         b.Connect(env_out, sctl.GetInputPort("environment_force"))
         m_force, s_force = (
             mctl.GetOutputPort("master_force"),
             sctl.GetOutputPort("slave_force"),
         )
     else:
-        to_slave = AddDelayLine(b, cfg.delay, T, 2, "delay_master_to_slave")
-        to_master = AddDelayLine(b, cfg.delay, T, 2, "delay_slave_to_master")
-        b.Connect(m_local.get_output_port(), to_slave.get_input_port(0))
-        b.Connect(s_local.get_output_port(), to_master.get_input_port(0))
-        m_in = b.AddNamedSystem("master_controller_inputs", Multiplexer([2, 2]))
-        b.Connect(m_local.get_output_port(), m_in.get_input_port(0))
-        b.Connect(to_master.get_output_port(0), m_in.get_input_port(1))
-        s_in = b.AddNamedSystem("slave_controller_inputs", Multiplexer([2, 2]))
-        b.Connect(s_local.get_output_port(), s_in.get_input_port(0))
-        b.Connect(to_slave.get_output_port(0), s_in.get_input_port(1))
         if scheme in _SCHEDULED:
             mctl = b.AddNamedSystem("master_controller", ScheduledMasterController(law))
-            b.Connect(m_in.get_output_port(), mctl.get_measurements_input_port())
-            sctl = b.AddNamedSystem(
-                "slave_controller",
-                MakeFourChannelController(
-                    law.architecture(cfg.gains[0]), "slave", T, law.discretisation
-                ),
+            bundle = b.AddSystem(
+                MakeSignalBundle(
+                    [(port, 1) for port in CONTROLLER_INPUTS],
+                    "measurements",
+                    "master_controller_inputs",
+                )
             )
-            b.Connect(s_in.get_output_port(), sctl.get_input_port())
-            m_force, s_force = mctl.get_force_output_port(), sctl.get_output_port()
+            b.Connect(
+                bundle.GetOutputPort("measurements"),
+                mctl.get_measurements_input_port(),
+            )
+            sctl = AddFourChannelController(
+                b,
+                law.architecture(cfg.gains[0]),
+                "slave",
+                T,
+                law.discretisation,
+                "slave_controller",
+            )
+            inputs = {"master": bundle, "slave": sctl}
+            m_force = mctl.get_force_output_port()
         else:
             if scheme == "passivity":
                 arch = law.architecture(cfg.fixed_gain)
-                make = feedthrough_controller
-                disc = law.discretisation
             else:
                 fcp = cfg.four_channel
                 arch = four_channel_architecture(
@@ -868,13 +883,28 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
                         discretisation=law.discretisation,
                     )
                 )
-                make = MakeFourChannelController
-                disc = law.discretisation
-            mctl = b.AddNamedSystem("master_controller", make(arch, "master", T, disc))
-            sctl = b.AddNamedSystem("slave_controller", make(arch, "slave", T, disc))
-            b.Connect(m_in.get_output_port(), mctl.get_input_port())
-            b.Connect(s_in.get_output_port(), sctl.get_input_port())
-            m_force, s_force = mctl.get_output_port(), sctl.get_output_port()
+            mctl, sctl = (
+                b.AddSystem(
+                    MakeNamedPortDiagram(
+                        feedthrough_controller(arch, side, T, law.discretisation),
+                        [(port, 1) for port in CONTROLLER_INPUTS],
+                        [("command", 1)],
+                        f"{side}_controller",
+                        "law",
+                    )
+                )
+                if scheme == "passivity"
+                else AddFourChannelController(
+                    b, arch, side, T, law.discretisation, f"{side}_controller"
+                )
+                for side in SIDES
+            )
+            inputs = {"master": mctl, "slave": sctl}
+            m_force = mctl.GetOutputPort("command")
+        s_force = sctl.GetOutputPort("command")
+        sources = AddMeasurementChannels(b, master, slave, cfg.delay, T)
+        for side in SIDES:
+            ConnectInputsByName(b, inputs[side], sources[side], f"{side}_controller")
         if scheme == "passivity":
             port = TwoPortPassivityControllerConfig(
                 time_step=T,
@@ -885,14 +915,16 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             passivity = AddTwoPortPassivityControl(
                 b, port, port, cfg.delay, name="passivity"
             )
-            for plant, controller, pc, side in (
-                (master, mctl, passivity.master, "master"),
-                (slave, sctl, passivity.slave, "slave"),
+            for manipulator, controller, pc in (
+                (master, mctl, passivity.master),
+                (slave, sctl, passivity.slave),
             ):
-                split = b.AddNamedSystem(f"{side}_state_split", Demultiplexer(2))
-                b.Connect(plant.get_output_port(), split.get_input_port())
-                b.Connect(controller.get_output_port(), pc.get_force_input_port())
-                b.Connect(split.get_output_port(1), pc.get_velocity_input_port())
+                b.Connect(
+                    controller.GetOutputPort("command"), pc.get_force_input_port()
+                )
+                b.Connect(
+                    manipulator.GetOutputPort("velocity"), pc.get_velocity_input_port()
+                )
             m_force = passivity.master.get_modified_force_output_port()
             s_force = passivity.slave.get_modified_force_output_port()
 
@@ -910,14 +942,24 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             raise ValueError("evaluator.gains must equal config.gains")
         # slave side: estimator and uncertainty on the local measurements
         wall = float(cfg.environment.parameter_sets[0].wall_position)
-        s_split = b.AddNamedSystem("slave_state_split", Demultiplexer(2))
-        b.Connect(slave.get_output_port(), s_split.get_input_port())
-        f_split = b.AddNamedSystem("slave_sensor_split", Demultiplexer(2))
-        b.Connect(s_local.get_output_port(), f_split.get_input_port())
-        surface = b.AddNamedSystem("tissue_surface", ConstantVectorSource([-wall]))
-        penetration = b.AddNamedSystem("penetration", Adder(2, 1))
-        b.Connect(s_split.get_output_port(0), penetration.get_input_port(0))
-        b.Connect(surface.get_output_port(), penetration.get_input_port(1))
+        # penetration x_e - x_wall, as the affine map 1 · x + (-x_wall)
+        penetration = b.AddSystem(
+            MakeNamedPortDiagram(
+                AffineSystem(
+                    np.zeros((0, 0)),
+                    np.zeros((0, 1)),
+                    np.zeros(0),
+                    np.zeros((1, 0)),
+                    np.ones((1, 1)),
+                    [-wall],
+                ),
+                [("position", 1)],
+                [("penetration", 1)],
+                "penetration",
+                "offset",
+            )
+        )
+        b.Connect(slave.GetOutputPort("position"), penetration.GetInputPort("position"))
         n_samples = math.floor(float(duration) / T + 1e-9) + 2
         position_seed, force_seed = np.random.SeedSequence(int(cfg.seed)).spawn(2)
         x_sensor = AddNoisyQuantizingSampler(
@@ -926,8 +968,8 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
         f_sensor = AddNoisyQuantizingSampler(
             b, cfg.force_sensor, T, n_samples, force_seed, "force_sensor"
         )
-        b.Connect(penetration.get_output_port(), x_sensor.get_u_input_port())
-        b.Connect(f_split.get_output_port(1), f_sensor.get_u_input_port())
+        b.Connect(penetration.GetOutputPort("penetration"), x_sensor.get_u_input_port())
+        b.Connect(slave.GetOutputPort("contact_force"), f_sensor.get_u_input_port())
         source = "input" if cfg.velocity_source == "true" else "filtered_difference"
         estimator = b.AddNamedSystem(
             cfg.estimator.name,
@@ -941,7 +983,9 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
         b.Connect(x_sensor.get_y_output_port(), estimator.get_penetration_input_port())
         b.Connect(f_sensor.get_y_output_port(), estimator.get_force_input_port())
         if source == "input":
-            b.Connect(s_split.get_output_port(1), estimator.get_velocity_input_port())
+            b.Connect(
+                slave.GetOutputPort("velocity"), estimator.get_velocity_input_port()
+            )
         uncertainty = b.AddNamedSystem(
             "estimate_uncertainty", EstimateUncertainty(cfg.uncertainty, T)
         )
@@ -959,27 +1003,48 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             estimator.get_contact_output_port(), uncertainty.get_contact_input_port()
         )
         # the channel: [K̂, B̂, σK, σB] slave -> master, delay Td
-        packet = b.AddNamedSystem("estimate_packet", Multiplexer([2, 2]))
-        b.Connect(estimator.get_estimate_output_port(), packet.get_input_port(0))
-        b.Connect(uncertainty.get_uncertainty_output_port(), packet.get_input_port(1))
+        packet = b.AddSystem(
+            MakeSignalBundle(
+                [("estimate", 2), ("uncertainty", 2)], "packet", "estimate_packet"
+            )
+        )
+        b.Connect(estimator.get_estimate_output_port(), packet.GetInputPort("estimate"))
+        b.Connect(
+            uncertainty.get_uncertainty_output_port(),
+            packet.GetInputPort("uncertainty"),
+        )
         to_observer = AddDelayLine(b, cfg.delay, T, 4, "delay_estimate_to_master")
-        b.Connect(packet.get_output_port(), to_observer.get_input_port(0))
-        unpack = b.AddNamedSystem("estimate_unpack", Demultiplexer([2, 2]))
-        b.Connect(to_observer.get_output_port(0), unpack.get_input_port())
+        b.Connect(packet.GetOutputPort("packet"), to_observer.get_input_port(0))
+        unpack = b.AddSystem(
+            MakeSignalRouter(
+                [("packet", 4)],
+                [
+                    ("estimate", [("packet", 0), ("packet", 1)]),
+                    ("uncertainty", [("packet", 2), ("packet", 3)]),
+                ],
+                "estimate_unpack",
+            )
+        )
+        b.Connect(to_observer.get_output_port(0), unpack.GetInputPort("packet"))
         # master side: observer, scheduler (or a constant gain), controller gain
         observer = b.AddNamedSystem(
             "stability_observer", StabilityObserver(evaluator, cfg.observer)
         )
         b.Connect(
-            unpack.get_output_port(0), observer.get_environment_estimate_input_port()
+            unpack.GetOutputPort("estimate"),
+            observer.get_environment_estimate_input_port(),
         )
         b.Connect(
-            unpack.get_output_port(1), observer.get_estimate_uncertainty_input_port()
+            unpack.GetOutputPort("uncertainty"),
+            observer.get_estimate_uncertainty_input_port(),
         )
-        damping = b.AddNamedSystem(
-            "operator_damping", ConstantVectorSource([float(cfg.operator_damping)])
+        damping = b.AddSystem(
+            _constant("operator_damping", "damping", float(cfg.operator_damping))
         )
-        b.Connect(damping.get_output_port(), observer.get_operator_damping_input_port())
+        b.Connect(
+            damping.GetOutputPort("damping"),
+            observer.get_operator_damping_input_port(),
+        )
         if scheme == "adaptive":
             scheduler = b.AddNamedSystem(
                 "gain_scheduler", GainScheduler(cfg.gains, cfg.scheduler)
@@ -990,31 +1055,24 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             gain_source = scheduler
             gain_port = scheduler.get_gain_output_port()
         else:
-            gain_source = b.AddNamedSystem(
-                "fixed_gain", ConstantVectorSource([float(cfg.fixed_gain)])
+            gain_source = b.AddSystem(
+                _constant("fixed_gain", "gain", float(cfg.fixed_gain))
             )
-            gain_port = gain_source.get_output_port()
+            gain_port = gain_source.GetOutputPort("gain")
         b.Connect(gain_port, mctl.get_gain_input_port())
     elif scheme == "fixed":
-        gain_source = b.AddNamedSystem(
-            "fixed_gain", ConstantVectorSource([float(cfg.fixed_gain)])
+        gain_source = b.AddSystem(
+            _constant("fixed_gain", "gain", float(cfg.fixed_gain))
         )
-        b.Connect(gain_source.get_output_port(), mctl.get_gain_input_port())
+        b.Connect(gain_source.GetOutputPort("gain"), mctl.get_gain_input_port())
 
-    cmd = ConnectTeleoperatorCommands(
-        b,
-        meas,
-        m_force,
-        s_force,
-        env_out,
-        intent_trajectory(cfg.intent, duration, T),
-        0.0,
+    b.Connect(m_force, master.GetInputPort("command"))
+    b.Connect(s_force, slave.GetInputPort("command"))
+    cmd, teleoperator_logs = AddTeleoperatorRecord(
+        b, master, slave, env_out, m_force, s_force, T
     )
-    b.ExportOutput(cmd.get_output_port(), "commands")
-    logs = {
-        lg.get_name(): lg
-        for lg in AddTeleoperatorLoggers(b, meas, env_out, cmd.get_output_port(), T)
-    }
+    b.ExportOutput(cmd.GetOutputPort("commands"), "commands")
+    logs = {lg.get_name(): lg for lg in teleoperator_logs}
     logs.update(
         gain_log=None,
         margin_log=None,
@@ -1037,24 +1095,51 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             logs["current_margin_log"] = _log(
                 b, scheduler.get_current_margin_output_port(), po, "current_margin_log"
             )
-        est = b.AddNamedSystem("estimate_record", Multiplexer([2, 1, 1, 1]))
-        b.Connect(estimator.get_estimate_output_port(), est.get_input_port(0))
-        b.Connect(estimator.get_prediction_error_output_port(), est.get_input_port(1))
-        b.Connect(estimator.get_valid_output_port(), est.get_input_port(2))
-        b.Connect(estimator.get_contact_output_port(), est.get_input_port(3))
-        logs["estimate_log"] = _log(b, est.get_output_port(), T, "estimate_log")
+        est = b.AddSystem(
+            MakeSignalBundle(
+                [
+                    ("estimate", 2),
+                    ("prediction_error", 1),
+                    ("valid", 1),
+                    ("contact", 1),
+                ],
+                "record",
+                "estimate_record",
+            )
+        )
+        for port in (
+            estimator.get_estimate_output_port(),
+            estimator.get_prediction_error_output_port(),
+            estimator.get_valid_output_port(),
+            estimator.get_contact_output_port(),
+        ):
+            b.Connect(port, est.GetInputPort(port.get_name()))
+        logs["estimate_log"] = _log(b, est.GetOutputPort("record"), T, "estimate_log")
         logs["uncertainty_log"] = _log(
             b, uncertainty.get_uncertainty_output_port(), T, "uncertainty_log"
         )
     if passivity is not None:
-        rec = b.AddNamedSystem("passivity_signals", Multiplexer([1, 1, 1, 1]))
-        for i, pc in enumerate((passivity.master, passivity.slave)):
-            b.Connect(pc.get_observed_energy_output_port(), rec.get_input_port(2 * i))
+        rec = b.AddSystem(
+            MakeSignalBundle(
+                [
+                    (f"{side}_{signal}", 1)
+                    for side in SIDES
+                    for signal in ("energy", "coefficient")
+                ],
+                "record",
+                "passivity_signals",
+            )
+        )
+        for side, pc in zip(SIDES, (passivity.master, passivity.slave), strict=True):
+            b.Connect(
+                pc.get_observed_energy_output_port(),
+                rec.GetInputPort(f"{side}_energy"),
+            )
             b.Connect(
                 pc.get_dissipation_coefficient_output_port(),
-                rec.get_input_port(2 * i + 1),
+                rec.GetInputPort(f"{side}_coefficient"),
             )
-        logs["passivity_log"] = _log(b, rec.get_output_port(), T, "passivity_log")
+        logs["passivity_log"] = _log(b, rec.GetOutputPort("record"), T, "passivity_log")
     diagram = b.Build()
     diagram.set_name(f"adaptive teleoperation ({scheme}, Td = {cfg.delay:g} s)")
     handles = AdaptiveTeleoperationHandles(

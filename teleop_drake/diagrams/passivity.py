@@ -105,7 +105,6 @@ from pydrake.systems.primitives import (
     Multiplexer,
     ZeroOrderHold,
 )
-from pydrake.trajectories import PiecewisePolynomial
 
 from teleop_drake.diagrams.haptic_rendering import (
     DEVICE_MODELS,
@@ -118,23 +117,29 @@ from teleop_drake.diagrams.simulation import (
     TeleoperatorRecord,
     simulate,
 )
-from teleop_drake.diagrams.teleoperation import (
+from teleop_drake.diagrams.teleoperation_config import (
     WAVE_VARIABLE,
-    AddEnvironment,
-    AddLocalMeasurements,
-    AddTeleoperatorLoggers,
-    ConnectTeleoperatorCommands,
     TeleoperationConfig,
     four_channel_architecture,
-    intent_trajectory,
+)
+from teleop_drake.diagrams.teleoperator_wiring import (
+    AddEnvironment,
+    AddMeasurementChannels,
+    AddOperatorSources,
+    AddTeleoperatorRecord,
 )
 from teleop_drake.haptics.wall import check_virtual_wall
-from teleop_drake.systems.communication import AddDelayLine, delay_samples
-from teleop_drake.systems.controllers import MakeFourChannelController
+from teleop_drake.systems.communication import delay_samples
+from teleop_drake.systems.controllers import (
+    CONTROLLER_INPUTS,
+    SIDES,
+    MakeFourChannelController,
+)
 from teleop_drake.systems.manipulators import (
     MakeHandForceSensor,
+    MakeMasterManipulator,
     MakeMasterPlant,
-    MakeSlavePlant,
+    MakeSlaveManipulator,
     ManipulatorConfig,
     OperatorConfig,
 )
@@ -147,7 +152,11 @@ from teleop_drake.systems.passivity import (
     PassivityObserverConfig,
     TwoPortPassivityControllerConfig,
 )
-from teleop_drake.systems.ports import ConnectState
+from teleop_drake.systems.ports import (
+    ConnectInputsByName,
+    MakeNamedPortDiagram,
+    MakeSignalBundle,
+)
 from teleop_drake.systems.sampling import MakeVirtualWall
 from teleop_drake.validation import check_real
 
@@ -783,34 +792,37 @@ def MakeTeleoperationPassivityDiagram(config, duration=60.0):
     n = delay_samples(cfg.delay, T)
     arch = four_channel_architecture(cfg)
     b = DiagramBuilder()
-    master = b.AddNamedSystem("master", MakeMasterPlant(cfg.master, cfg.operator))
-    slave = b.AddNamedSystem("slave", MakeSlavePlant(cfg.slave))
+    master = b.AddSystem(MakeMasterManipulator(cfg.master, cfg.operator, "master"))
+    slave = b.AddSystem(MakeSlaveManipulator(cfg.slave, "slave"))
     env, initialize = AddEnvironment(b, cfg)
-    env_out = env.get_output_port()
-    ConnectState(b, slave.get_output_port(), env)
-
-    meas = AddLocalMeasurements(b, master, slave, env_out, cfg.master, cfg.operator)
-    m_local, s_local = meas.master_sensors, meas.slave_sensors
-
-    mctl = b.AddNamedSystem(
-        "master_controller",
-        feedthrough_controller(arch, "master", T, cfg.discretisation),
+    ConnectInputsByName(
+        b,
+        env,
+        {
+            "position": slave.GetOutputPort("position"),
+            "velocity": slave.GetOutputPort("velocity"),
+        },
+        "environment",
     )
-    sctl = b.AddNamedSystem(
-        "slave_controller", feedthrough_controller(arch, "slave", T, cfg.discretisation)
+    env_out = env.GetOutputPort("force")
+    b.Connect(env_out, slave.GetInputPort("environment_force"))
+    AddOperatorSources(b, master, cfg.intent, cfg.external_force, duration, T)
+
+    mctl, sctl = (
+        b.AddSystem(
+            MakeNamedPortDiagram(
+                feedthrough_controller(arch, side, T, cfg.discretisation),
+                [(port, 1) for port in CONTROLLER_INPUTS],
+                [("command", 1)],
+                f"{side}_controller",
+                "law",
+            )
+        )
+        for side in SIDES
     )
-    to_slave = AddDelayLine(b, cfg.delay, T, 2, "delay_master_to_slave")
-    to_master = AddDelayLine(b, cfg.delay, T, 2, "delay_slave_to_master")
-    b.Connect(m_local.get_output_port(), to_slave.get_input_port(0))
-    b.Connect(s_local.get_output_port(), to_master.get_input_port(0))
-    m_in = b.AddNamedSystem("master_controller_inputs", Multiplexer([2, 2]))
-    b.Connect(m_local.get_output_port(), m_in.get_input_port(0))
-    b.Connect(to_master.get_output_port(0), m_in.get_input_port(1))
-    b.Connect(m_in.get_output_port(), mctl.get_input_port())
-    s_in = b.AddNamedSystem("slave_controller_inputs", Multiplexer([2, 2]))
-    b.Connect(s_local.get_output_port(), s_in.get_input_port(0))
-    b.Connect(to_slave.get_output_port(0), s_in.get_input_port(1))
-    b.Connect(s_in.get_output_port(), sctl.get_input_port())
+    sources = AddMeasurementChannels(b, master, slave, cfg.delay, T)
+    for side, ctl in (("master", mctl), ("slave", sctl)):
+        ConnectInputsByName(b, ctl, sources[side], f"{side}_controller")
 
     # the TDPN PO/PC at both actuator ports, energies sent with the data
     control = AddTwoPortPassivityControl(
@@ -820,54 +832,69 @@ def MakeTeleoperationPassivityDiagram(config, duration=60.0):
         cfg.delay,
         name="passivity",
     )
-    for plant, controller, port, side in (
-        (master, mctl, control.master, "master"),
-        (slave, sctl, control.slave, "slave"),
+    for manipulator, controller, port in (
+        (master, mctl, control.master),
+        (slave, sctl, control.slave),
     ):
-        split = b.AddNamedSystem(f"{side}_state_split", Demultiplexer(2))
-        b.Connect(plant.get_output_port(), split.get_input_port())
-        b.Connect(controller.get_output_port(), port.get_force_input_port())
-        b.Connect(split.get_output_port(1), port.get_velocity_input_port())
+        b.Connect(controller.GetOutputPort("command"), port.get_force_input_port())
+        b.Connect(manipulator.GetOutputPort("velocity"), port.get_velocity_input_port())
         if config.accounting == "zoh_exact":
-            b.Connect(split.get_output_port(0), port.get_position_input_port())
+            b.Connect(
+                manipulator.GetOutputPort("position"), port.get_position_input_port()
+            )
     m_force = control.master.get_modified_force_output_port()
     s_force = control.slave.get_modified_force_output_port()
+    b.Connect(m_force, master.GetInputPort("command"))
+    b.Connect(s_force, slave.GetInputPort("command"))
+    cmd, logs = AddTeleoperatorRecord(b, master, slave, env_out, m_force, s_force, T)
 
-    ref = (
-        PiecewisePolynomial(np.zeros((2, 1)))
-        if cfg.intent is None
-        else intent_trajectory(cfg.intent, duration, T)
-    )
-    cmd = ConnectTeleoperatorCommands(
-        b, meas, m_force, s_force, env_out, ref, cfg.external_force
-    )
-    raw = b.AddNamedSystem("controller_forces", Multiplexer([1, 1]))
-    b.Connect(mctl.get_output_port(), raw.get_input_port(0))
-    b.Connect(sctl.get_output_port(), raw.get_input_port(1))
-    energy = b.AddNamedSystem("observed_energies", Multiplexer([1, 1]))
-    coefficient = b.AddNamedSystem("dissipation_coefficients", Multiplexer([1, 1]))
-    record = b.AddNamedSystem("passivity_signals", Multiplexer([1, 1, 2, 1, 1, 2]))
-    for i, port in enumerate((control.master, control.slave)):
-        b.Connect(port.get_observed_energy_output_port(), energy.get_input_port(i))
-        b.Connect(
-            port.get_dissipation_coefficient_output_port(),
-            coefficient.get_input_port(i),
+    raw = b.AddSystem(
+        MakeSignalBundle(
+            [("master_command", 1), ("slave_command", 1)],
+            "controller_forces",
+            "controller_forces",
         )
-        b.Connect(port.get_observed_energy_output_port(), record.get_input_port(3 * i))
-        b.Connect(
-            port.get_dissipation_coefficient_output_port(),
-            record.get_input_port(3 * i + 1),
+    )
+    b.Connect(mctl.GetOutputPort("command"), raw.GetInputPort("master_command"))
+    b.Connect(sctl.GetOutputPort("command"), raw.GetInputPort("slave_command"))
+    sides = [("master", 1), ("slave", 1)]
+    energy = b.AddSystem(
+        MakeSignalBundle(sides, "observed_energy", "observed_energies")
+    )
+    coefficient = b.AddSystem(
+        MakeSignalBundle(sides, "dissipation_coefficient", "dissipation_coefficients")
+    )
+    record = b.AddSystem(
+        MakeSignalBundle(
+            [
+                (f"{side}_{signal}", size)
+                for side in SIDES
+                for signal, size in (("energy", 1), ("coefficient", 1), ("flows", 2))
+            ],
+            "passivity_signals",
+            "passivity_signals",
         )
-        b.Connect(port.get_energy_flows_output_port(), record.get_input_port(3 * i + 2))
+    )
+    for side, port in zip(SIDES, (control.master, control.slave), strict=True):
+        W = port.get_observed_energy_output_port()
+        alpha = port.get_dissipation_coefficient_output_port()
+        b.Connect(W, energy.GetInputPort(side))
+        b.Connect(alpha, coefficient.GetInputPort(side))
+        b.Connect(W, record.GetInputPort(f"{side}_energy"))
+        b.Connect(alpha, record.GetInputPort(f"{side}_coefficient"))
+        b.Connect(
+            port.get_energy_flows_output_port(), record.GetInputPort(f"{side}_flows")
+        )
 
-    b.ExportOutput(raw.get_output_port(), "controller_forces")
-    b.ExportOutput(cmd.get_output_port(), "commands")
-    b.ExportOutput(energy.get_output_port(), "observed_energy")
-    b.ExportOutput(coefficient.get_output_port(), "dissipation_coefficient")
-    logs = AddTeleoperatorLoggers(b, meas, env_out, cmd.get_output_port(), T)
+    b.ExportOutput(raw.GetOutputPort("controller_forces"), "controller_forces")
+    b.ExportOutput(cmd.GetOutputPort("commands"), "commands")
+    b.ExportOutput(energy.GetOutputPort("observed_energy"), "observed_energy")
+    b.ExportOutput(
+        coefficient.GetOutputPort("dissipation_coefficient"), "dissipation_coefficient"
+    )
     for port, name in (
-        (raw.get_output_port(), "controller_force_log"),
-        (record.get_output_port(), "passivity_log"),
+        (raw.GetOutputPort("controller_forces"), "controller_force_log"),
+        (record.GetOutputPort("passivity_signals"), "passivity_log"),
     ):
         logs.append(LogVectorOutput(port, b, publish_period=T))
         logs[-1].set_name(name)

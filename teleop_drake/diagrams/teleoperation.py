@@ -6,6 +6,9 @@ to the parts and their loggers. The controller is described once, as a
 :class:`~teleop_drake.twoport.fourchannel.FourChannel`, by
 :func:`four_channel_architecture`; the frequency-domain two-port of the same
 description is ``four_channel_network(omega, four_channel_architecture(cfg))``.
+The configuration lives in :mod:`~teleop_drake.diagrams.teleoperation_config`
+and the wiring shared with the passivity and adaptive diagrams in
+:mod:`~teleop_drake.diagrams.teleoperator_wiring`; both are importable from here.
 
 Signal flow (all forces in N, positions in m), every arrow a connection
 between named ports (:mod:`teleop_drake.systems.ports`)::
@@ -18,52 +21,42 @@ between named ports (:mod:`teleop_drake.systems.ports`)::
     master_controller ─command─► master      (each controller also reads its own side)
 
 :func:`MakeTeleoperationDiagram` takes a user's controllers, environment or
-operator model in place of the built-in blocks (same port names). The
-wiring helpers :func:`AddLocalMeasurements`, :func:`ConnectTeleoperatorCommands`
-and :func:`AddTeleoperatorLoggers` serve the passivity and adaptive diagrams,
-which still wire the packed ``LinearSystem`` plants.
+operator model in place of the built-in blocks (same port names).
 """
 
-import math
-import typing
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, OutputPort
-from pydrake.systems.primitives import (
-    ConstantVectorSource,
-    LogVectorOutput,
-    MatrixGain,
-    Multiplexer,
-    TrajectorySource,
-)
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import MatrixGain
 
 from teleop_drake.diagrams.simulation import (
     DEFAULT_CHECK_EVERY,
     AddDivergenceMonitor,
     TeleoperatorRecord,
 )
+from teleop_drake.diagrams.teleoperation_config import (
+    ARCHITECTURES,
+    WAVE_VARIABLE,
+    EnvironmentConfig,
+    IntentConfig,
+    TeleoperationConfig,
+    check_teleoperation_config,
+    four_channel_architecture,
+    intent_trajectory,
+)
+from teleop_drake.diagrams.teleoperator_wiring import (
+    AddEnvironment,
+    AddMeasurementChannels,
+    AddOperatorSources,
+    AddTeleoperatorRecord,
+    MakeOperatorSources,
+)
 from teleop_drake.systems.communication import AddMeasurementChannel, delay_samples
-from teleop_drake.systems.controllers import (
-    SIDES,
-    AddFourChannelController,
-    filtered_architecture,
-)
-from teleop_drake.systems.environments import (
-    HuntCrossleyConfig,
-    HuntCrossleyEnvironment,
-    KelvinVoigtConfig,
-    KelvinVoigtEnvironment,
-    MakeSymbolicHuntCrossleyEnvironment,
-    MakeSymbolicKelvinVoigtEnvironment,
-    SetSymbolicEnvironmentParameters,
-)
+from teleop_drake.systems.controllers import SIDES, AddFourChannelController
 from teleop_drake.systems.manipulators import (
-    MakeHandForceSensor,
     MakeMasterManipulator,
     MakeSlaveManipulator,
-    ManipulatorConfig,
     OperatorConfig,
 )
 from teleop_drake.systems.ports import (
@@ -71,183 +64,21 @@ from teleop_drake.systems.ports import (
     MakeNamedPortDiagram,
     MakeSignalBundle,
 )
-from teleop_drake.systems.wave_variable import (
-    AddWaveVariableController,
-    WaveVariableConfig,
-)
-from teleop_drake.twoport import fourchannel as fc
+from teleop_drake.systems.wave_variable import AddWaveVariableController
 from teleop_drake.twoport.fourchannel import FourChannel
 
 __all__ = [
     "ARCHITECTURES",
-    "AddLocalMeasurements",
-    "AddTeleoperatorLoggers",
-    "ConnectTeleoperatorCommands",
+    "AddEnvironment",
     "EnvironmentConfig",
     "IntentConfig",
     "MakeOperatorSources",
     "MakeTeleoperationDiagram",
     "TeleoperationConfig",
     "TeleoperationHandles",
-    "TeleoperatorMeasurements",
-    "AddEnvironment",
     "four_channel_architecture",
     "intent_trajectory",
 ]
-
-WAVE_VARIABLE = "wave_variable"
-ARCHITECTURES = {
-    "toc": lambda zm, zs, cm, cs: fc.transparency_optimized(
-        zm, zs, cm, cs, acceleration=True
-    ),
-    "toc_no_acceleration": lambda zm, zs, cm, cs: fc.transparency_optimized(
-        zm, zs, cm, cs, acceleration=False
-    ),
-    "force_position": fc.force_position,
-    "position_position": fc.position_position,
-    "delay_robust_toc": fc.delay_robust_toc,
-    "delay_robust_toc_nonideal": fc.delay_robust_toc_nonideal,
-}
-ENVIRONMENTS = ("none", "linear", "kelvin_voigt", "hunt_crossley", "port")
-
-
-@dataclass
-class IntentConfig:
-    """The operator's intended master trajectory (§5.7: ±25 mm at ≈ 0.5 Hz about operating points).
-
-    Attributes
-    ----------
-    amplitude : float
-        m (≥ 0).
-    frequency_hz : float
-        Frequency ``f`` of the sinusoid, in Hz as §5.7 states it (≥ 0).
-    operating_points : list of float
-        Centres visited in turn (m), each for ``dwell`` s; the switch between
-        centres is a raised-cosine blend over ``blend`` s.
-    dwell : float
-        s (> 0).
-    blend : float
-        s (≥ 0, < dwell).
-    """
-
-    amplitude: float = 0.025
-    frequency_hz: float = 0.5
-    operating_points: list[float] = field(default_factory=lambda: [0.0])
-    dwell: float = 20.0
-    blend: float = 2.0
-
-
-@dataclass
-class EnvironmentConfig:
-    """The slave's environment.
-
-    Attributes
-    ----------
-    kind : str
-        ``"none"`` (free motion), ``"linear"`` (an always-engaged spring–damper
-        ``f = -(K x + B v)``, for exactness checks), ``"kelvin_voigt"`` (7.16)
-        or ``"hunt_crossley"`` (7.26) contact with a wall, or ``"port"``: the
-        diagram is the bare two-port — input ``port_forces`` ``[Fh, Fe]`` (N),
-        output ``port_velocities`` ``[Vh, Ve]`` (m/s) — for linearisation
-        against the analytic hybrid matrix (operator and intent unused).
-    stiffness : float
-        N/m (KV, linear) or N/mⁿ (HC).
-    damping : float
-        N·s/m (KV, linear) or N·s/mⁿ⁺¹ (HC).
-    exponent : float
-        Hunt–Crossley exponent n.
-    wall_position : float
-        m; contact when the slave position exceeds it.
-    implementation : str
-        ``"cpp"`` (a ``SymbolicVectorSystem``; fastest, parameters written by
-        ``handles.initialize_context``) or ``"python"`` (a scalar-convertible
-        LeafSystem whose parameters are numeric parameters with these defaults,
-        for Monte Carlo and ``Linearize``).
-    no_pulling : bool
-        Clamp the contact force so the wall never pulls (default off, as (7.16), (7.26)).
-    """
-
-    kind: str = "none"
-    stiffness: float = 0.0
-    damping: float = 0.0
-    exponent: float = 1.5
-    wall_position: float = 0.0
-    implementation: str = "cpp"
-    no_pulling: bool = False
-
-
-@dataclass
-class TeleoperationConfig:
-    """Everything :func:`MakeTeleoperationDiagram` needs (SI units).
-
-    Attributes
-    ----------
-    architecture : str or FourChannel
-        A key of :data:`ARCHITECTURES` (built from ``master``, ``slave``,
-        ``cm_gains`` and ``cs_gains``), any
-        :class:`~teleop_drake.twoport.fourchannel.FourChannel` (its own
-        ``cm``/``cs`` blocks are used and ``cm_gains``/``cs_gains`` ignored; its
-        ``zm``/``zs`` must be the impedances of ``master``/``slave`` and its
-        delay 0 or ``delay``), or ``"wave_variable"`` for the
-        Anderson–Spong / Niemeyer–Slotine benchmark (eqs. (5.26)–(5.28),
-        gains ``wave`` ; needs ``delay ≥ time_step``). Both domains realise
-        the description of :func:`four_channel_architecture`.
-    master, slave : ManipulatorConfig
-        Twin-Pantograph defaults, eq. (5.24).
-    cm_gains, cs_gains : (float, float)
-        ``(kd, kp)`` of ``Cm = kd + kp/s``, ``Cs`` (N·s/m, N/m); eq. (5.25) defaults.
-    delay : float
-        One-way communication delay ``Td`` (s), a multiple of ``time_step``.
-    time_step : float
-        Controller period ``T`` (s); 1 kHz as in the experiments.
-    filter_tau : float
-        Derivative filter time constant (s), §5.5.1.
-    force_filter_tau : float
-        Force-sensor low-pass time constant (s, ≥ 0), applied in both domains.
-        With a rigidly grasped hand of mass ``mh`` the sensed ``Fh`` responds to
-        the held command within one sample (``∂Fh/∂um = -mh/(mm + mh)``), so
-        force feedback ``C6`` closes a one-sample loop of gain ≈
-        ``|C6(∞)| mh/(mm + mh)``: above 1 (e.g. the non-ideal law (5.23), 2.65 ×
-        0.64) it diverges unless the force measurement is filtered.
-    discretisation : str
-        Controller discretisation (``scipy.signal.cont2discrete`` method).
-    operator : OperatorConfig
-    intent : IntentConfig or None
-        ``None``: no intended motion (``x_ref = v_ref = 0``).
-    environment : EnvironmentConfig
-    wave : WaveVariableConfig
-        Benchmark gains (§5.6); its ``time_step`` is replaced by ``time_step``.
-    external_force : float
-        A constant exogenous force ``F_ext`` on the handle (N).
-    continuous_controller : bool
-        Use the continuous controllers (for linearisation); then ``delay`` must
-        be 0. With a holding hand ``C6`` must be strictly proper (it is for
-        every preset with ``force_filter_tau > 0``): each channel is then its
-        own ``LinearSystem``, so the hand force sensor's feedthrough from
-        ``um`` closes no algebraic loop.
-    """
-
-    # typing.Union, not `|`: the form pydrake.common.yaml reads
-    architecture: typing.Union[str, FourChannel] = "delay_robust_toc_nonideal"  # noqa: UP007
-    master: ManipulatorConfig = field(
-        default_factory=lambda: ManipulatorConfig(0.28, 0.27)
-    )
-    slave: ManipulatorConfig = field(
-        default_factory=lambda: ManipulatorConfig(0.29, 0.38)
-    )
-    cm_gains: list[float] = field(default_factory=lambda: [3.65, 28.1])
-    cs_gains: list[float] = field(default_factory=lambda: [3.72, 29.3])
-    delay: float = 0.0
-    time_step: float = 1e-3
-    filter_tau: float = 2e-3
-    force_filter_tau: float = 2e-3
-    discretisation: str = "bilinear"
-    operator: OperatorConfig = field(default_factory=OperatorConfig)
-    intent: IntentConfig | None = field(default_factory=IntentConfig)
-    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
-    wave: WaveVariableConfig = field(default_factory=WaveVariableConfig)
-    external_force: float = 0.0
-    continuous_controller: bool = False
 
 
 @dataclass
@@ -297,461 +128,6 @@ class TeleoperationHandles(TeleoperatorRecord):
     initialize_context: object = None
     operator: object = None
     divergence_monitor: object = None
-
-
-_CHECK_S = 1j * np.logspace(-2, 4, 7)  # rad/s: where a custom zm/zs is compared
-
-
-def _same_impedance(tf, reference):
-    """``tf`` and ``reference`` agree to 1e-12 relative at 7 frequencies (0.01–1e4 rad/s)."""
-    a, r = tf(_CHECK_S), reference(_CHECK_S)
-    return bool(np.all(np.abs(a - r) <= 1e-12 * np.abs(r)))
-
-
-def four_channel_architecture(cfg):
-    """The filtered four-channel description of ``cfg`` (both domains use it).
-
-    Parameters
-    ----------
-    cfg : TeleoperationConfig
-        ``architecture`` a preset name or a ``FourChannel``.
-
-    Returns
-    -------
-    FourChannel
-        ``filtered_architecture(arch.with_delay(cfg.delay), cfg.filter_tau,
-        cfg.force_filter_tau)`` of the preset built from ``cfg`` or of the
-        given ``FourChannel``; a ``FourChannel`` equal to a preset gives the
-        same blocks, hence the same realisation, bit for bit.
-
-    Raises
-    ------
-    ValueError
-        An unknown name, or a ``FourChannel`` whose ``zm``/``zs``/delay
-        contradict ``master``/``slave``/``delay``.
-    """
-    T = fc.TransferFunction
-    zm = T.mass_damper(cfg.master.mass, cfg.master.damping)
-    zs = T.mass_damper(cfg.slave.mass, cfg.slave.damping)
-    if isinstance(cfg.architecture, FourChannel):
-        arch = cfg.architecture
-        for label, tf, ref, params in (
-            ("zm", arch.zm, zm, "master"),
-            ("zs", arch.zs, zs, "slave"),
-        ):
-            if not _same_impedance(tf, ref):
-                raise ValueError(
-                    f"architecture.{label} = {tf!r} is not the impedance of {params} "
-                    f"(mass {getattr(cfg, params).mass!r} kg, damping "
-                    f"{getattr(cfg, params).damping!r} N·s/m): set {params} to match"
-                )
-        if arch.delay not in (0.0, cfg.delay):
-            raise ValueError(
-                f"architecture.delay = {arch.delay!r} s differs from delay = "
-                f"{cfg.delay!r} s (give it as 0 or equal)"
-            )
-    elif isinstance(cfg.architecture, str) and cfg.architecture in ARCHITECTURES:
-        gains = {}
-        for name in ("cm_gains", "cs_gains"):
-            value = tuple(getattr(cfg, name))
-            if len(value) != 2 or not all(math.isfinite(float(g)) for g in value):
-                raise ValueError(
-                    f"{name} must be two finite gains (kd N·s/m, kp N/m); got {value!r}"
-                )
-            gains[name] = T.pd(*value)
-        arch = ARCHITECTURES[cfg.architecture](
-            zm, zs, gains["cm_gains"], gains["cs_gains"]
-        )
-    else:
-        raise ValueError(
-            f"architecture must be one of {sorted(ARCHITECTURES)}, "
-            f"{WAVE_VARIABLE!r} or a FourChannel; got {cfg.architecture!r}"
-        )
-    return filtered_architecture(
-        arch.with_delay(cfg.delay), cfg.filter_tau, cfg.force_filter_tau
-    )
-
-
-def intent_trajectory(intent, duration, time_step):
-    """``[x_ref, v_ref]`` of the operator's intended motion as a ``PiecewisePolynomial``.
-
-    ``x_ref(t) = c(t) + A sin(2π f t)`` with ``c(t)`` stepping through the
-    operating points every ``dwell`` s with a raised-cosine blend; sampled at
-    ``time_step`` with exact derivatives (first-order hold between samples).
-    ``intent`` is an :class:`IntentConfig`, ``duration`` the length covered (s).
-    """
-    for name in ("amplitude", "frequency_hz", "dwell", "blend"):
-        value = getattr(intent, name)
-        if not (
-            isinstance(value, (int, float, np.floating, np.integer))
-            and math.isfinite(value)
-            and value >= 0
-        ):
-            raise ValueError(f"intent.{name} must be finite and ≥ 0; got {value!r}")
-    if intent.dwell <= 0 or not 0 <= intent.blend < intent.dwell:
-        raise ValueError("intent needs dwell > 0 and 0 ≤ blend < dwell (s)")
-    t = np.arange(0.0, float(duration) + 2 * time_step, time_step)
-    pts = np.asarray(intent.operating_points, dtype=float)
-    if pts.ndim != 1 or pts.size == 0 or not np.all(np.isfinite(pts)):
-        raise ValueError(
-            "intent.operating_points must be a non-empty list of finite "
-            f"positions (m); got {intent.operating_points!r}"
-        )
-    idx = np.minimum((t // intent.dwell).astype(int), pts.size - 1)
-    centre = pts[idx].copy()
-    dcentre = np.zeros_like(t)
-    if intent.blend > 0 and pts.size > 1:
-        tau = t - idx * intent.dwell
-        prev = pts[np.maximum(idx - 1, 0)]
-        blending = (idx > 0) & (tau < intent.blend)
-        u = np.where(blending, tau / intent.blend, 1.0)
-        w = 0.5 - 0.5 * np.cos(np.pi * u)
-        centre = np.where(blending, prev + (centre - prev) * w, centre)
-        dcentre = np.where(
-            blending,
-            (pts[idx] - prev) * 0.5 * np.pi * np.sin(np.pi * u) / intent.blend,
-            0.0,
-        )
-    om = 2 * np.pi * intent.frequency_hz
-    x = centre + intent.amplitude * np.sin(om * t)
-    v = dcentre + intent.amplitude * om * np.cos(om * t)
-    return PiecewisePolynomial.FirstOrderHold(t, np.vstack([x, v]))
-
-
-_STATE_PORTS = [("position", 1), ("velocity", 1)]
-
-
-def AddEnvironment(builder, cfg):
-    """Add ``cfg.environment`` to ``builder`` as the system named ``"environment"``.
-
-    Parameters
-    ----------
-    builder : DiagramBuilder
-        The builder the environment is added to.
-    cfg : TeleoperationConfig
-        Its ``environment`` (:class:`EnvironmentConfig`) selects the model.
-
-    Returns
-    -------
-    (System or None, callable or None)
-        The environment — inputs ``position`` (m), ``velocity`` (m/s) of the
-        slave, output ``force`` (``f_env``, N), the contract of
-        :mod:`teleop_drake.systems.ports`; the contact law is its subsystem
-        ``"law"`` — and ``initialize(root_context)``, which writes the
-        parameters of a symbolic (``"cpp"``) model into a root context
-        (``None`` otherwise); ``(None, None)`` for ``kind == "port"``.
-
-    Raises
-    ------
-    ValueError
-        An unknown ``kind`` or ``implementation``, or invalid parameters.
-    """
-    env = cfg.environment
-    if env.kind not in ENVIRONMENTS:
-        raise ValueError(
-            f"environment.kind must be one of {ENVIRONMENTS}; got {env.kind!r}"
-        )
-    if env.kind == "port":
-        return None, None
-    initialize = None
-    if env.kind in ("none", "linear"):
-        for name in ("stiffness", "damping"):
-            value = getattr(env, name)
-            if env.kind == "linear" and not (math.isfinite(value) and value >= 0):
-                raise ValueError(
-                    f"environment.{name} must be finite and ≥ 0; got {value!r}"
-                )
-        gain = (
-            np.zeros((1, 2))
-            if env.kind == "none"
-            else np.array([[-env.stiffness, -env.damping]])
-        )
-        law = MatrixGain(gain)
-    else:
-        if env.kind == "kelvin_voigt":
-            params = KelvinVoigtConfig(env.stiffness, env.damping, env.wall_position)
-            python, cpp = KelvinVoigtEnvironment, MakeSymbolicKelvinVoigtEnvironment
-        else:
-            params = HuntCrossleyConfig(
-                env.stiffness, env.damping, env.exponent, env.wall_position
-            )
-            python, cpp = HuntCrossleyEnvironment, MakeSymbolicHuntCrossleyEnvironment
-        if env.implementation not in ("cpp", "python"):
-            raise ValueError(
-                "environment.implementation must be 'cpp' or 'python'; "
-                f"got {env.implementation!r}"
-            )
-        try:
-            if env.implementation == "python":
-                law = python(params, no_pulling=env.no_pulling)
-            else:
-                law = cpp(no_pulling=env.no_pulling)
-                SetSymbolicEnvironmentParameters(
-                    law, law.CreateDefaultContext(), params
-                )
-        except ValueError as error:
-            raise ValueError(f"environment.{error}") from error
-        if env.implementation == "cpp":
-
-            def initialize(root):
-                SetSymbolicEnvironmentParameters(
-                    law, law.GetMyMutableContextFromRoot(root), params
-                )
-
-    system = builder.AddSystem(
-        MakeNamedPortDiagram(law, _STATE_PORTS, [("force", 1)], "environment", "law")
-    )
-    return system, initialize
-
-
-def MakeOperatorSources(intent, external_force, with_intent=True):
-    """The exogenous inputs of the built-in operator, as a ``Diagram`` named ``"operator"``.
-
-    Parameters
-    ----------
-    intent : Trajectory
-        ``[x_ref, v_ref]`` (m, m/s), e.g. :func:`intent_trajectory`.
-    external_force : float
-        ``F_ext`` (N), constant.
-    with_intent : bool
-        Whether to output the intent (the master takes it only when the hand
-        holds with a damping or stiffness).
-
-    Returns
-    -------
-    Diagram
-        Outputs ``intent`` ``[x_ref (m), v_ref (m/s)]`` (with ``with_intent``),
-        then ``external_force`` (N): the master's inputs of the same names
-        (:func:`~teleop_drake.systems.manipulators.MakeMasterManipulator`).
-    """
-    b = DiagramBuilder()
-    if with_intent:
-        source = b.AddNamedSystem("intent", TrajectorySource(intent))
-        b.ExportOutput(source.get_output_port(), "intent")
-    force = b.AddNamedSystem(
-        "external_force", ConstantVectorSource([float(external_force)])
-    )
-    b.ExportOutput(force.get_output_port(), "external_force")
-    diagram = b.Build()
-    diagram.set_name("operator")
-    return diagram
-
-
-@dataclass
-class TeleoperatorMeasurements:
-    """The plants and local-measurement systems wired by :func:`AddLocalMeasurements`.
-
-    Attributes
-    ----------
-    master, slave : System
-        The manipulator plants ``"master"`` (input ``[um, x_ref, v_ref, F_ext]``,
-        output ``[x, v]``) and ``"slave"`` (input ``[us, f_env]``, output ``[x, v]``).
-    master_inputs : Multiplexer
-        ``"master_inputs"`` ``[um | x_ref, v_ref | F_ext]`` into the master; its
-        inputs are connected by :func:`ConnectTeleoperatorCommands`.
-    master_measurement : Multiplexer
-        ``"master_measurement_mux"``, output ``[x, v, Fh]``.
-    hand_force_sensor : System or None
-        ``"hand_force_sensor"`` (``None`` when ``Fh`` comes from a port).
-    master_sensors, slave_sensors : MatrixGain
-        ``"master_sensors"`` ``[xh, Fh]`` and ``"slave_sensors"``
-        ``[xe, Fe = -f_env]``: the local measurements the controllers use.
-    """
-
-    master: object
-    slave: object
-    master_inputs: object
-    master_measurement: object
-    hand_force_sensor: object
-    master_sensors: object
-    slave_sensors: object
-
-
-def AddLocalMeasurements(
-    builder, master, slave, environment_force, master_params, operator, hand_force=None
-):
-    """Wire the local measurements of master and slave around the added plants.
-
-    Adds ``"master_inputs"``, ``"master_measurement_mux"``, (unless
-    ``hand_force`` is given) ``"hand_force_sensor_inputs"`` and
-    ``"hand_force_sensor"``, then ``"master_sensors"``, ``"slave_sensor_mux"``
-    and ``"slave_sensors"``, in that order, and connects them.
-
-    Parameters
-    ----------
-    builder : DiagramBuilder
-        The builder holding the plants.
-    master : System
-        The master plant (``MakeMasterPlant``), already in ``builder``.
-    slave : System
-        The slave plant (``MakeSlavePlant``), already in ``builder``.
-    environment_force : OutputPort
-        ``f_env``, the environment's force on the slave (N).
-    master_params : ManipulatorConfig
-        The master, for the hand force sensor.
-    operator : OperatorConfig
-        The operator, for the hand force sensor.
-    hand_force : OutputPort or None
-        If given, ``Fh`` is taken from this port and no hand force sensor is
-        added (the two-port mode).
-
-    Returns
-    -------
-    TeleoperatorMeasurements
-    """
-    b = builder
-    # local measurements: master [xh, Fh]; slave [xe, Fe = -f_env]
-    m_mux = b.AddNamedSystem("master_inputs", Multiplexer([1, 2, 1]))
-    b.Connect(m_mux.get_output_port(), master.get_input_port())
-    m_meas = b.AddNamedSystem("master_measurement_mux", Multiplexer([2, 1]))
-    b.Connect(master.get_output_port(), m_meas.get_input_port(0))
-    if hand_force is not None:
-        b.Connect(hand_force, m_meas.get_input_port(1))
-        hand = None
-    else:
-        hand_in = b.AddNamedSystem("hand_force_sensor_inputs", Multiplexer([2, 4]))
-        b.Connect(master.get_output_port(), hand_in.get_input_port(0))
-        b.Connect(m_mux.get_output_port(), hand_in.get_input_port(1))
-        hand = b.AddNamedSystem(
-            "hand_force_sensor", MakeHandForceSensor(master_params, operator)
-        )
-        b.Connect(hand_in.get_output_port(), hand.get_input_port())
-        b.Connect(hand.get_output_port(), m_meas.get_input_port(1))
-    m_local = b.AddNamedSystem(
-        "master_sensors", MatrixGain(np.array([[1.0, 0, 0], [0, 0, 1.0]]))
-    )
-    b.Connect(m_meas.get_output_port(), m_local.get_input_port())
-    s_mux = b.AddNamedSystem("slave_sensor_mux", Multiplexer([2, 1]))
-    b.Connect(slave.get_output_port(), s_mux.get_input_port(0))
-    b.Connect(environment_force, s_mux.get_input_port(1))
-    s_local = b.AddNamedSystem(
-        "slave_sensors", MatrixGain(np.array([[1.0, 0, 0], [0, 0, -1.0]]))
-    )
-    b.Connect(s_mux.get_output_port(), s_local.get_input_port())
-    return TeleoperatorMeasurements(
-        master, slave, m_mux, m_meas, hand, m_local, s_local
-    )
-
-
-def ConnectTeleoperatorCommands(
-    builder,
-    measurements,
-    master_force,
-    slave_force,
-    environment_force,
-    intent,
-    external_force,
-):
-    """Close the loop: operator sources and commands into the plants; export the outputs.
-
-    Adds ``"operator_intent"``, (for a constant ``external_force``)
-    ``"operator_external_force"``, ``"slave_inputs"`` and ``"commands"``, in
-    that order, then exports ``master_state_and_force``, ``slave_state`` and
-    ``environment_force`` (the caller exports ``commands`` if it wants it).
-
-    Parameters
-    ----------
-    builder : DiagramBuilder
-        The builder holding ``measurements``.
-    measurements : TeleoperatorMeasurements
-        From :func:`AddLocalMeasurements`.
-    master_force, slave_force : OutputPort
-        The commands ``um`` and ``us`` (N) applied to master and slave.
-    environment_force : OutputPort
-        ``f_env`` (N), the environment's force on the slave.
-    intent : Trajectory
-        ``[x_ref, v_ref]`` of the operator's intended motion.
-    external_force : float or OutputPort
-        ``F_ext`` (N) on the master: a constant, or a port connected directly.
-
-    Returns
-    -------
-    Multiplexer
-        ``"commands"``, output ``[um, us]``.
-    """
-    b = builder
-    m_mux, m_meas = measurements.master_inputs, measurements.master_measurement
-    # master inputs [um, x_ref, v_ref, F_ext]
-    source = b.AddNamedSystem("operator_intent", TrajectorySource(intent))
-    b.Connect(master_force, m_mux.get_input_port(0))
-    b.Connect(source.get_output_port(), m_mux.get_input_port(1))
-    if isinstance(external_force, OutputPort):
-        b.Connect(external_force, m_mux.get_input_port(2))
-    else:
-        f_ext = b.AddNamedSystem(
-            "operator_external_force", ConstantVectorSource([float(external_force)])
-        )
-        b.Connect(f_ext.get_output_port(), m_mux.get_input_port(2))
-    sl_mux = b.AddNamedSystem("slave_inputs", Multiplexer([1, 1]))
-    b.Connect(slave_force, sl_mux.get_input_port(0))
-    b.Connect(environment_force, sl_mux.get_input_port(1))
-    b.Connect(sl_mux.get_output_port(), measurements.slave.get_input_port())
-    cmd = b.AddNamedSystem("commands", Multiplexer([1, 1]))
-    b.Connect(master_force, cmd.get_input_port(0))
-    b.Connect(slave_force, cmd.get_input_port(1))
-
-    b.ExportOutput(m_meas.get_output_port(), "master_state_and_force")
-    b.ExportOutput(measurements.slave.get_output_port(), "slave_state")
-    b.ExportOutput(environment_force, "environment_force")
-    return cmd
-
-
-def AddTeleoperatorLoggers(
-    builder, measurements, environment_force, commands, time_step
-):
-    """Log the four standard teleoperation signals every ``time_step``.
-
-    Parameters
-    ----------
-    builder : DiagramBuilder
-        The builder holding ``measurements``.
-    measurements : TeleoperatorMeasurements
-        From :func:`AddLocalMeasurements`.
-    environment_force : OutputPort
-        ``f_env`` (N).
-    commands : OutputPort
-        ``[um, us]`` (N), e.g. of the ``"commands"`` mux.
-    time_step : float
-        Publish period (s).
-
-    Returns
-    -------
-    list of VectorLogSink
-        ``"master_log"`` ``[x, v, Fh]``, ``"slave_log"`` ``[x, v]``,
-        ``"environment_log"`` and ``"command_log"``, in that order.
-    """
-    logs = [
-        LogVectorOutput(p, builder, publish_period=time_step)
-        for p in (
-            measurements.master_measurement.get_output_port(),
-            measurements.slave.get_output_port(),
-            environment_force,
-            commands,
-        )
-    ]
-    for lg, name in zip(
-        logs, ("master_log", "slave_log", "environment_log", "command_log"), strict=True
-    ):
-        lg.set_name(name)
-    return logs
-
-
-def _check_config(cfg, duration):
-    if not isinstance(cfg, TeleoperationConfig):
-        raise TypeError(f"cfg must be a TeleoperationConfig; got {type(cfg).__name__}")
-    if not (
-        isinstance(duration, (int, float, np.floating, np.integer))
-        and math.isfinite(duration)
-        and duration > 0
-    ):
-        raise ValueError(f"duration must be finite and > 0 s; got {duration!r}")
-    for name in ("external_force", "time_step"):
-        value = getattr(cfg, name)
-        if not (
-            isinstance(value, (int, float, np.floating, np.integer))
-            and math.isfinite(value)
-        ):
-            raise ValueError(f"{name} must be a finite real number; got {value!r}")
 
 
 def _add_user_system(builder, system, role):
@@ -817,7 +193,7 @@ def MakeTeleoperationDiagram(
     ValueError
         Invalid settings, or a user system with a port outside the contract.
     """
-    _check_config(cfg, duration)
+    check_teleoperation_config(cfg, duration)
     T = float(cfg.time_step)
     n = delay_samples(cfg.delay, T)
     custom = master_controller is not None or slave_controller is not None
@@ -872,19 +248,9 @@ def MakeTeleoperationDiagram(
         ConnectInputsByName(b, env, slave_motion, "environment")
         env_out = env.GetOutputPort("force")
         if operator is None:
-            ref = (
-                PiecewisePolynomial(np.zeros((2, 1)))
-                if cfg.intent is None
-                else intent_trajectory(cfg.intent, duration, T)
+            op = AddOperatorSources(
+                b, master, cfg.intent, cfg.external_force, duration, T
             )
-            op = b.AddSystem(
-                MakeOperatorSources(
-                    ref, cfg.external_force, master.HasInputPort("intent")
-                )
-            )
-            for i in range(op.num_output_ports()):
-                port = op.get_output_port(i)
-                b.Connect(port, master.GetInputPort(port.get_name()))
         else:
             op = _add_user_system(b, operator, "operator")
             ConnectInputsByName(
@@ -930,46 +296,15 @@ def MakeTeleoperationDiagram(
                 )
                 for side in SIDES
             )
-        sensed = {
-            "master": (master, master.GetOutputPort("hand_force")),
-            "slave": (slave, slave.GetOutputPort("contact_force")),
-        }
-        channel = {}
-        for side, other in (("master", "slave"), ("slave", "master")):
-            channel[side] = measurement_channel(
-                b, cfg.delay, T, f"delay_{side}_to_{other}"
-            )
-            b.Connect(
-                sensed[side][0].GetOutputPort("position"),
-                channel[side].GetInputPort("position"),
-            )
-            b.Connect(sensed[side][1], channel[side].GetInputPort("force"))
-        for side, other, ctl in (("master", "slave", mctl), ("slave", "master", sctl)):
-            ConnectInputsByName(
-                b,
-                ctl,
-                {
-                    "position": sensed[side][0].GetOutputPort("position"),
-                    "force": sensed[side][1],
-                    "remote_position": channel[other].GetOutputPort("position"),
-                    "remote_force": channel[other].GetOutputPort("force"),
-                },
-                f"{side}_controller",
-            )
+        sources = AddMeasurementChannels(
+            b, master, slave, cfg.delay, T, measurement_channel
+        )
+        for side, ctl in (("master", mctl), ("slave", sctl)):
+            ConnectInputsByName(b, ctl, sources[side], f"{side}_controller")
         m_force, s_force = mctl.GetOutputPort("command"), sctl.GetOutputPort("command")
     b.Connect(m_force, master.GetInputPort("command"))
     b.Connect(s_force, slave.GetInputPort("command"))
-    cmd = b.AddSystem(
-        MakeSignalBundle(
-            [("master_command", 1), ("slave_command", 1)], "commands", "commands"
-        )
-    )
-    b.Connect(m_force, cmd.GetInputPort("master_command"))
-    b.Connect(s_force, cmd.GetInputPort("slave_command"))
-
-    b.ExportOutput(master.GetOutputPort("state_and_force"), "master_state_and_force")
-    b.ExportOutput(slave.GetOutputPort("state"), "slave_state")
-    b.ExportOutput(env_out, "environment_force")
+    _, logs = AddTeleoperatorRecord(b, master, slave, env_out, m_force, s_force, T)
     if two_port:
         vel = b.AddSystem(
             MakeSignalBundle(
@@ -983,15 +318,6 @@ def MakeTeleoperationDiagram(
             slave.GetOutputPort("velocity"), vel.GetInputPort("environment_velocity")
         )
         b.ExportOutput(vel.GetOutputPort("velocities"), "port_velocities")
-    logs = []
-    for port, name in (
-        (master.GetOutputPort("state_and_force"), "master_log"),
-        (slave.GetOutputPort("state"), "slave_log"),
-        (env_out, "environment_log"),
-        (cmd.GetOutputPort("commands"), "command_log"),
-    ):
-        logs.append(LogVectorOutput(port, b, publish_period=T))
-        logs[-1].set_name(name)
     monitor = AddDivergenceMonitor(
         b,
         [(master.GetOutputPort("position"), 0), (slave.GetOutputPort("position"), 0)],

@@ -31,7 +31,7 @@ with units. The names below are re-exported here (imported on first use).
   :class:`WaveVariableConfig`.
 * :mod:`~teleop_drake.systems.ports` — the teleoperator port contract and
   named-port wrappers: :func:`MakeNamedPortDiagram`, :func:`MakeSignalRouter`,
-  :func:`MakeSignalBundle`, :func:`ConnectInputsByName`, :func:`ConnectState`.
+  :func:`MakeSignalBundle`, :func:`ConnectInputsByName`.
 * :mod:`~teleop_drake.systems.sampling` — the sampled virtual wall of §6.3:
   :func:`MakeVirtualWall` (its parameters and difference equations are the numpy
   :mod:`teleop_drake.haptics.wall`).
@@ -156,7 +156,6 @@ __all__, __getattr__, __dir__ = lazy_exports(
         ),
         "ports": (
             "ConnectInputsByName",
-            "ConnectState",
             "MakeNamedPortDiagram",
             "MakeSignalBundle",
             "MakeSignalRouter",

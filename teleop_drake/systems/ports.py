@@ -66,7 +66,6 @@ from pydrake.systems.primitives import (
 
 __all__ = [
     "ConnectInputsByName",
-    "ConnectState",
     "MakeNamedPortDiagram",
     "MakeSignalBundle",
     "MakeSignalRouter",
@@ -249,27 +248,6 @@ def ConnectInputsByName(builder, system, sources, role):
                 f"a {role} may have the inputs {sorted(sources)}"
             )
         builder.Connect(sources[port.get_name()], port)
-
-
-def ConnectState(builder, state, system):
-    """Wire a packed ``[x, v]`` output into ``system``'s ``position``/``velocity`` inputs.
-
-    For diagrams that still carry a plant's packed state: adds a
-    ``Demultiplexer`` named ``"<system>_state_split"``.
-
-    Parameters
-    ----------
-    builder : DiagramBuilder
-        Holds ``system`` and the producer of ``state``.
-    state : OutputPort
-        ``[x (m), v (m/s)]``.
-    system : System
-        With inputs ``position`` and ``velocity`` (e.g. an environment).
-    """
-    split = builder.AddNamedSystem(f"{system.get_name()}_state_split", Demultiplexer(2))
-    builder.Connect(state, split.get_input_port())
-    builder.Connect(split.get_output_port(0), system.GetInputPort("position"))
-    builder.Connect(split.get_output_port(1), system.GetInputPort("velocity"))
 
 
 def unnamed_ports(system):

@@ -29,6 +29,7 @@ from teleop_drake.systems.estimate_uncertainty import (
     EstimateUncertaintyConfig,
 )
 from teleop_drake.systems.manipulators import ManipulatorConfig
+from teleop_drake.systems.ports import unnamed_ports
 from teleop_drake.systems.stability_observer import ScheduledForcePositionConfig
 from teleop_drake.twoport import four_channel_network
 from teleop_drake.twoport.observer import (
@@ -85,6 +86,15 @@ def test_every_scheme_builds_without_algebraic_loop(scheme):
     assert (handles.passivity is not None) == (scheme == "passivity")
 
 
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_every_scheme_has_named_ports_and_no_packing_blocks(scheme):
+    """Issue 12's port contract holds for the adaptive diagram too (every scheme)."""
+    diagram, _ = MakeAdaptiveTeleoperationDiagram(replace(SMALL, scheme=scheme), 2.0)
+    for system in diagram.GetSystems():
+        assert unnamed_ports(system) == [], (system.get_name(), unnamed_ports(system))
+        assert type(system).__name__ not in ("Multiplexer", "Demultiplexer", "Adder")
+
+
 def test_adaptive_structure_and_channels():
     diagram, h = MakeAdaptiveTeleoperationDiagram(SMALL, 2.0)
     names = {s.get_name() for s in diagram.GetSystems()}
@@ -96,8 +106,10 @@ def test_adaptive_structure_and_channels():
         "kv_sprls",
         "estimate_uncertainty",
         "delay_estimate_to_master",
-        "delay_master_to_slave",
-        "delay_slave_to_master",
+        "delay_master_to_slave_position",
+        "delay_master_to_slave_force",
+        "delay_slave_to_master_position",
+        "delay_slave_to_master_force",
         "stability_observer",
         "gain_scheduler",
         "master_controller",

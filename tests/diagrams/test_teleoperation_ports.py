@@ -61,7 +61,7 @@ def _configs():
 
 @pytest.mark.parametrize(
     "name",
-    [n for n in DIAGRAMS if "teleoperation_" in n and "passivity" not in n]
+    [n for n in DIAGRAMS if "teleoperation" in n]
     + ["two_port_toc"]
     + [n for n, _ in _configs()],
 )
