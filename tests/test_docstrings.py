@@ -19,6 +19,8 @@ MODULES = [
     "teleop_drake.twoport.fourchannel",
     "teleop_drake.twoport.bias",
     "teleop_drake.twoport.closed_loop",
+    "teleop_drake.twoport.quasi_polynomial",
+    "teleop_drake.twoport.sampled_loop",
     "teleop_drake.twoport.interop",
     "teleop_drake.twoport.measured",
     "teleop_drake.twoport.plotting",

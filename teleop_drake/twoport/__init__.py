@@ -5,10 +5,12 @@ have shape ``(n_freq, 2, 2)``. Modules: ``network`` (the ``TwoPort`` and its
 representations), ``terminations``, ``fourchannel`` (controllers and their
 networks), ``wave_variable``, ``stability`` (Llewellyn, stability circles,
 γe), ``bias`` (impedance boxes and BIAS searches), ``observer`` (margins over
-a gain family), ``transparency``, ``closed_loop`` (roots and critical delays),
-``interop`` and ``measured`` (data exchange), ``plotting`` (matplotlib; import
-it explicitly). The circle geometry shared by ``stability``, ``bias`` and
-``observer`` is private (``_circles``).
+a gain family), ``transparency``, ``quasi_polynomial`` (the characteristic
+function of a delayed loop), ``closed_loop`` (its roots and critical delay),
+``sampled_loop`` (the sampled-data loop's roots), ``interop`` and ``measured``
+(data exchange), ``plotting`` (matplotlib; import it explicitly). The circle
+geometry shared by ``stability``, ``bias`` and ``observer`` is private
+(``_circles``), as is the root search of the two loops (``_root_search``).
 """
 
 from .bias import (
@@ -27,7 +29,6 @@ from .bias import (
 from .closed_loop import (
     ClosedLoopRoots,
     CriticalDelay,
-    characteristic_quasi_polynomial,
     closed_loop_roots,
     critical_delay,
     dominant_mode,
@@ -66,6 +67,7 @@ from .observer import (
     kv_from_hunt_crossley,
     sampled_network_delay,
 )
+from .quasi_polynomial import characteristic_quasi_polynomial
 from .stability import (
     AbsoluteStability,
     StabilityCircle,

@@ -25,8 +25,9 @@ from teleop_drake.twoport import (
     delay_robust_toc_nonideal,
     dominant_mode,
     position_position,
+    sampled_loop,
 )
-from teleop_drake.twoport import closed_loop as cl
+from teleop_drake.twoport import quasi_polynomial as qpm
 
 T = TransferFunction
 ZM, ZS = T.mass_damper(0.28, 0.27), T.mass_damper(0.29, 0.38)  # (5.24)
@@ -77,10 +78,10 @@ def test_critical_delay_is_the_first_axis_crossing():
 def test_exact_roots_against_pade(td):
     """Padé [m/m] of e^{-2sTd}: the rightmost root converges to the exact one, counts agree."""
     r = closed_loop_roots(ARCH, OPERATOR, 0.0, td)
-    a, b, _, _ = cl._split_zero_roots(
+    a, b, _, _ = qpm.split_zero_roots(
         *characteristic_quasi_polynomial(ARCH, OPERATOR, 0.0)
     )
-    qp = cl._QuasiPolynomial(a, b, 2 * td)
+    qp = qpm.QuasiPolynomial(a, b, 2 * td)
     errors = []
     for m in (4, 8, 16):
         p = qp.pade_seeds(m)
@@ -109,7 +110,8 @@ def test_delay_free_loop_matches_numpy_roots():
 
 
 def _full_lifted(arch, zh, ze, T_, n_delay):
-    return cl._dense_lifted(*cl._lifted_map(arch, zh, ze, T_, "bilinear"), n_delay)
+    p, q, meas = sampled_loop.lifted_map(arch, zh, ze, T_, "bilinear")
+    return sampled_loop.dense_lifted(p, q, meas, n_delay)
 
 
 @pytest.mark.parametrize("n_delay", [1, 20])
@@ -182,10 +184,10 @@ def test_stiff_wall_roots_and_counts(td):
     )  # C2, C5 integrators and the unrestored offset (a(0) + b(0) = 0)
     for s in r.roots[:8]:
         assert residual(ARCH, OPERATOR, ze, td, s) < 1e-9
-    a, b, _, _ = cl._split_zero_roots(
+    a, b, _, _ = qpm.split_zero_roots(
         *characteristic_quasi_polynomial(ARCH, OPERATOR, ze)
     )
-    p = cl._QuasiPolynomial(a, b, 2 * td).pade_seeds(24)
+    p = qpm.QuasiPolynomial(a, b, 2 * td).pade_seeds(24)
     if (
         2 * td * np.max(np.abs(r.roots[: max(r.unstable, 2)])) < 8
     ):  # Padé [24/24] accurate
