@@ -21,7 +21,7 @@ Two laws, one pipeline (:func:`run_case`)
   ``P = 5 N·s/m``). Candidates ``Kf ∈ [0.05, 1]``.
 * **Position–position** (§4.6, the honest negative example): the scheduled
   gain scales the master PD, ``Cm = kd √Kc + kp Kc/s``, with the scenario's
-  PDs (:mod:`teleop_drake.diagrams.adaptive_teleoperation` defaults).
+  PDs (:mod:`teleop_drake.diagrams.adaptive_teleoperation_config` defaults).
 
 For each law: the BIAS-safe gains on the nominal soft and hard boxes (the
 soft-tuned *aggressive* gain, the *conservative* gain safe on both),
@@ -93,11 +93,13 @@ from teleop_drake.experiments.ch7_contact_data import run_data_sets
 from teleop_drake import plotting
 from teleop_drake.claims import make_claim
 from teleop_drake.diagrams.adaptive_teleoperation import (
-    AdaptiveTeleoperationConfig,
     MakeAdaptiveTeleoperationDiagram,
-    make_margin_evaluator,
     reaction_latency_bounds,
     simulate_adaptive_teleoperation,
+)
+from teleop_drake.diagrams.adaptive_teleoperation_config import (
+    AdaptiveTeleoperationConfig,
+    make_margin_evaluator,
 )
 from teleop_drake.diagrams.teleoperation import (
     TeleoperationConfig,
@@ -140,7 +142,7 @@ class BeyondConfig:
     teleoperation : AdaptiveTeleoperationConfig
         The position–position case: teleoperator, materials, estimator,
         observer and scheduler
-        (:mod:`teleop_drake.diagrams.adaptive_teleoperation` defaults).
+        (:mod:`teleop_drake.diagrams.adaptive_teleoperation_config` defaults).
     force_position : AdaptiveTeleoperationConfig
         The force–position case: the same with
         :class:`~teleop_drake.systems.stability_observer.ScheduledForcePositionConfig`

@@ -2,7 +2,9 @@
 
 import math
 
-__all__ = ["check_real"]
+import numpy as np
+
+__all__ = ["check_bool", "check_choice", "check_real"]
 
 
 def check_real(name, value, *, low=None, strict=False, unit=""):
@@ -33,3 +35,35 @@ def check_real(name, value, *, low=None, strict=False, unit=""):
         )
         raise ValueError(f"{name} must be finite{rng} ({unit}); got {value!r}")
     return v
+
+
+def check_bool(name, value):
+    """Return ``bool(value)`` for a bool or ``numpy.bool_``; else ``TypeError`` naming ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name for the message.
+    value : object
+        The value to check (``0`` and ``1`` are refused: a flag is a bool).
+    """
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be a bool; got {value!r}")
+    return bool(value)
+
+
+def check_choice(name, value, choices):
+    """Return ``value`` if it is one of ``choices``; ``ValueError`` naming ``name`` and them else.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name for the message.
+    value : object
+        The value to check.
+    choices : tuple
+        The accepted values.
+    """
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {choices}; got {value!r}")
+    return value

@@ -23,9 +23,12 @@ names below are re-exported here (imported on first use).
   :class:`NeedleInsertionConfig`, :func:`simulate_insertion`.
 * :mod:`~teleop_drake.diagrams.adaptive_teleoperation` — online estimate →
   BIAS margin → gain under delay (§9.2.1):
-  :func:`MakeAdaptiveTeleoperationDiagram`, :class:`AdaptiveTeleoperationConfig`.
-* :mod:`~teleop_drake.diagrams.passivity` — the time-domain passivity
-  benchmark: :func:`MakeHapticPassivityDiagram`,
+  :func:`MakeAdaptiveTeleoperationDiagram`; its configuration
+  :class:`AdaptiveTeleoperationConfig` is in
+  :mod:`~teleop_drake.diagrams.adaptive_teleoperation_config`.
+* :mod:`~teleop_drake.diagrams.haptic_passivity` and
+  :mod:`~teleop_drake.diagrams.teleoperation_passivity` — the time-domain
+  passivity benchmark: :func:`MakeHapticPassivityDiagram`,
   :func:`MakeTeleoperationPassivityDiagram`.
 * :mod:`~teleop_drake.diagrams.live` — a live, tunable Meshcat view of a
   scenario: :func:`MakeLiveTeleoperationDiagram`, :func:`AddLiveSliders`.
@@ -41,12 +44,14 @@ __all__, __getattr__, __dir__ = lazy_exports(
     __name__,
     {
         "adaptive_teleoperation": (
-            "AdaptiveTeleoperationConfig",
             "AdaptiveTeleoperationHandles",
-            "FourChannelBenchmarkConfig",
             "MakeAdaptiveTeleoperationDiagram",
-            "SwitchingEnvironmentConfig",
             "simulate_adaptive_teleoperation",
+        ),
+        "adaptive_teleoperation_config": (
+            "AdaptiveTeleoperationConfig",
+            "FourChannelBenchmarkConfig",
+            "SwitchingEnvironmentConfig",
         ),
         "contact_probe": (
             "ContactEnvironmentConfig",
@@ -80,14 +85,16 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "TissueBlockConfig",
             "simulate_insertion",
         ),
-        "passivity": (
+        "haptic_passivity": (
             "HapticPassivityConfig",
             "HapticPassivityHandles",
             "MakeHapticPassivityDiagram",
+            "simulate_haptic_passivity",
+        ),
+        "teleoperation_passivity": (
             "MakeTeleoperationPassivityDiagram",
             "TeleoperationPassivityConfig",
             "TeleoperationPassivityHandles",
-            "simulate_haptic_passivity",
             "simulate_teleoperation_passivity",
         ),
         "registry": ("DIAGRAMS", "MakeRegisteredDiagram"),

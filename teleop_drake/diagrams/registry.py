@@ -7,13 +7,19 @@ Each entry maps a name to a zero-argument callable returning
 """
 
 from teleop_drake.diagrams.adaptive_teleoperation import (
-    AdaptiveTeleoperationConfig,
     MakeAdaptiveTeleoperationDiagram,
+)
+from teleop_drake.diagrams.adaptive_teleoperation_config import (
+    AdaptiveTeleoperationConfig,
 )
 from teleop_drake.diagrams.contact_probe import (
     ContactEnvironmentConfig,
     ContactProbeConfig,
     MakeContactProbeDiagram,
+)
+from teleop_drake.diagrams.haptic_passivity import (
+    HapticPassivityConfig,
+    MakeHapticPassivityDiagram,
 )
 from teleop_drake.diagrams.haptic_rendering import (
     HapticRenderingConfig,
@@ -23,16 +29,14 @@ from teleop_drake.diagrams.needle_insertion import (
     MakeNeedleInsertionDiagram,
     NeedleInsertionConfig,
 )
-from teleop_drake.diagrams.passivity import (
-    HapticPassivityConfig,
-    MakeHapticPassivityDiagram,
-    MakeTeleoperationPassivityDiagram,
-    TeleoperationPassivityConfig,
-)
 from teleop_drake.diagrams.teleoperation import (
     EnvironmentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
+)
+from teleop_drake.diagrams.teleoperation_passivity import (
+    MakeTeleoperationPassivityDiagram,
+    TeleoperationPassivityConfig,
 )
 from teleop_drake.estimation.contact_config import ContactEstimatorConfig
 from teleop_drake.systems.manipulators import OperatorConfig
@@ -85,7 +89,8 @@ DIAGRAMS = {
             ],
         )
     ),
-    # issue 8: the time-domain passivity benchmark (teleop_drake.diagrams.passivity)
+    # issue 8: the time-domain passivity benchmark (diagrams.haptic_passivity and
+    # diagrams.teleoperation_passivity)
     "haptic_passivity_controller": lambda: MakeHapticPassivityDiagram(
         HapticPassivityConfig(HapticRenderingConfig(stiffness=3.0e4, damping=0.0))
     ),

@@ -78,7 +78,7 @@ only approximates: it misses the energy the hold's half-sample lag
 generates, Colgate's ``K T/2`` of negative damping (thesis §6.3). On a
 stiff wall that the ZOH destabilises, the sampled PO stays within 0.1 mJ
 of zero while the exact energy falls below −10⁴ J and the device diverges
-(:mod:`teleop_drake.diagrams.passivity`).
+(:mod:`teleop_drake.diagrams.haptic_passivity`).
 ``accounting="zoh_exact"`` keeps the same-tick PC but, once the next
 position sample arrives, replaces each completed interval's predicted
 increment by its exact value ``−F2(n) Δx(n)`` (the energy through a

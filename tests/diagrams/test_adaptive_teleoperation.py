@@ -16,12 +16,14 @@ import numpy as np
 import pytest
 
 from teleop_drake.diagrams.adaptive_teleoperation import (
-    SCHEMES,
-    AdaptiveTeleoperationConfig,
     MakeAdaptiveTeleoperationDiagram,
-    make_margin_evaluator,
     reaction_latency_bounds,
     simulate_adaptive_teleoperation,
+)
+from teleop_drake.diagrams.adaptive_teleoperation_config import (
+    SCHEMES,
+    AdaptiveTeleoperationConfig,
+    make_margin_evaluator,
 )
 from teleop_drake.systems.environments import KelvinVoigtConfig
 from teleop_drake.systems.estimate_uncertainty import (
@@ -339,8 +341,11 @@ def test_environment_errors():
 def test_docstrings_cover_every_parameter():
     """The project's docstring check (``tests/test_docstrings.py``) on this module."""
     check = importlib.import_module("test_docstrings").test_documented
-    name = "teleop_drake.diagrams.adaptive_teleoperation"
-    mod = importlib.import_module(name)
-    assert mod.__doc__
-    for attr in mod.__all__:
-        check(f"{name}.{attr}", getattr(mod, attr))
+    for name in (
+        "teleop_drake.diagrams.adaptive_teleoperation",
+        "teleop_drake.diagrams.adaptive_teleoperation_config",
+    ):
+        mod = importlib.import_module(name)
+        assert mod.__doc__
+        for attr in mod.__all__:
+            check(f"{name}.{attr}", getattr(mod, attr))

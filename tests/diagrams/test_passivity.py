@@ -27,18 +27,15 @@ import math
 import numpy as np
 import pytest
 
+from teleop_drake.diagrams.haptic_passivity import (
+    HapticPassivityConfig,
+    MakeHapticPassivityDiagram,
+    simulate_haptic_passivity,
+)
 from teleop_drake.diagrams.haptic_rendering import (
     HapticRenderingConfig,
     MakeHapticRenderingDiagram,
     simulate_haptic,
-)
-from teleop_drake.diagrams.passivity import (
-    HapticPassivityConfig,
-    MakeHapticPassivityDiagram,
-    MakeTeleoperationPassivityDiagram,
-    TeleoperationPassivityConfig,
-    simulate_haptic_passivity,
-    simulate_teleoperation_passivity,
 )
 from teleop_drake.diagrams.registry import DIAGRAMS
 from teleop_drake.diagrams.simulation import simulate
@@ -46,6 +43,11 @@ from teleop_drake.diagrams.teleoperation import (
     EnvironmentConfig,
     MakeTeleoperationDiagram,
     TeleoperationConfig,
+)
+from teleop_drake.diagrams.teleoperation_passivity import (
+    MakeTeleoperationPassivityDiagram,
+    TeleoperationPassivityConfig,
+    simulate_teleoperation_passivity,
 )
 from teleop_drake.systems.manipulators import OperatorConfig
 from teleop_drake.systems.passivity import (

@@ -537,10 +537,15 @@ def test_two_port_helper_rejects_mismatched_periods_and_delays():
 
 # --------------------------------------------------------- docstrings
 @pytest.mark.parametrize(
-    "module", ["teleop_drake.systems.passivity", "teleop_drake.diagrams.passivity"]
+    "module",
+    [
+        "teleop_drake.systems.passivity",
+        "teleop_drake.diagrams.haptic_passivity",
+        "teleop_drake.diagrams.teleoperation_passivity",
+    ],
 )
 def test_every_public_parameter_is_documented(module):
-    # tests/test_docstrings.py's rule, for the two passivity modules
+    # tests/test_docstrings.py's rule, for the passivity modules
     mod = importlib.import_module(module)
     assert mod.__doc__
     for name in mod.__all__:
