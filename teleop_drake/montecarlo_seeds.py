@@ -3,7 +3,8 @@
 :func:`teleop_drake.montecarlo.sample_seed` gives sample ``i`` the seed
 ``SeedSequence(master, spawn_key=(i,)).generate_state(1, uint64)[0]`` and the
 generator ``numpy.random.default_rng(seed)``. Built one at a time, the two
-cost about 20 µs per sample, more than a cheap verdict. This module computes
+can cost more than a cheap verdict (``benchmarks/bench_montecarlo.py``
+measures it). This module computes
 the same numbers for a whole batch with numpy arithmetic on ``uint32`` words:
 numpy's ``SeedSequence`` hash (entropy mixing, then ``generate_state``) and
 ``PCG64``'s seeding (two LCG steps of the 128-bit state from the

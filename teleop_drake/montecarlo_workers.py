@@ -5,8 +5,8 @@ batch (:class:`_WorkerPool`: SIGINT ignored, death with the parent, per-sample
 timeouts, crash isolation), on the run-wide pool this process is a worker of
 (:func:`_run_on_task_pool`), or on a Dask cluster (:func:`_run_dask`). Every
 outcome is the JSON tail of a record (``"result":{...}`` or ``"error":{...}``)
-with the seconds spent in ``evaluate``; the module docstring of
-:mod:`teleop_drake.montecarlo` gives the file format and the guarantees.
+with the seconds spent in ``evaluate``; :mod:`teleop_drake.montecarlo` gives
+the guarantees and :mod:`teleop_drake.montecarlo_store` the file format.
 """
 
 import contextlib

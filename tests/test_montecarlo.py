@@ -1230,6 +1230,8 @@ MODULES = [
     "teleop_drake.montecarlo",
     "teleop_drake.montecarlo_examples",
     "teleop_drake.montecarlo_seeds",
+    "teleop_drake.montecarlo_spec",
+    "teleop_drake.montecarlo_store",
 ]
 UNIFORM = {"self", "args", "kwargs"}
 
