@@ -10,6 +10,42 @@ Time domain (the evaluation the thesis leaves to future work, §9.2.3): the
 exact sampled-data loop — its spectral radius and Drake simulation — gives
 the critical device damping for the released device and for random passive
 operators, overlaid on the analytic bounds.
+
+Notes: readings of §6.3
+-----------------------
+The four printed forms (6.10), (6.12), (6.17) and (6.22) put the frequency
+factor on ``KT/2`` alone, ``F(θ) KT/2 − B g(θ)``, where the general
+condition gives ``F(θ) (KT/2 − B g(θ))``. The error is ``B g (1 − F)``: it
+is zero as θ→0 and for ``B = 0``, and largest at ω = π/T, where it is
+``B (1 − 4/π²) ≈ 0.595 B`` for (6.10) and (6.12) and ``B`` for (6.17) and
+(6.22). The printed (6.12), (6.17) and (6.22) lie *below*
+the true bound, so they are unsafe. The printed (6.10) lies below it for
+ωT < π/2 and above it beyond. The thesis's own §6.4 difference
+"−(KT/2) cos²" between (6.15) and (6.17) holds only for the bracketed form
+(with argument ``ωT/2``). The thesis's frequency-independent statements
+(``KT/2 − B`` after (6.12), (6.17) and (6.22), "always stable" for velocity
+BD) still hold under its standing assumption ``b > 0``: each corrected
+supremum is ``≤ max(c, 0)``.
+
+Other readings: the BD velocity wall in §6.3.5 is printed
+``Hv = K + B(1 − z⁻¹)/T`` (the position wall); (6.20) follows only from
+``Hv = KT/(1 − z⁻¹) + B`` of §6.3.4. (6.11) cites "(6.10)" for the condition
+it uses, which is (6.9). The intermediate form ``B sin²θ/(1 − cos²θ)`` in
+(6.7) equals ``B`` identically. For velocity sampling the accurate factor
+``½cot(θ/2)`` is *smaller* than the approximate ``1/θ`` (ratio
+``(θ/2)cot(θ/2) ≤ 1``). Where a positive ``b`` is required, the ``1/T`` model
+is therefore *more* conservative, not less as §6.3.6 and the legends of
+fig. 6.5 state. For position sampling the opposite holds, as the thesis says.
+
+Caveat on Appendix C: (C.5) scales the disk ``R1`` by the *signed* sum ``S1``.
+This is what you get if ``[ms + b + Zh]⁻¹`` takes one common value at every
+alias ``ω + nωs``. For Colgate's position case the weights
+``1/(ω + nωs)²`` are positive, so convexity gives the region exactly. For
+velocity sampling the weights change sign and ``Σ 1/|ω + nωs|`` diverges, so
+(C.5) does not follow from the convexity argument for independent passive
+values at the aliases. :mod:`teleop_drake.haptics.bounds` implements (6.13)
+as the thesis states it; the exact loop (``ch6.velocity_bd_always_stable``)
+needs ``b > 0`` for a light device.
 """
 
 from dataclasses import dataclass

@@ -265,8 +265,8 @@ def _add_montecarlo_parser(sub):
 
 def _montecarlo(parser, args):
     # The samples run in parallel processes, so each gets one BLAS thread: more
-    # only oversubscribe the cores (on a loaded 2-vCPU VM scipy's expm of a 3×3
-    # took 12 ms with OpenBLAS threads, 10 µs without). This works only before
+    # only oversubscribe the cores (threads of every worker compete for them and
+    # slow small matrix operations such as scipy's expm down). This works only before
     # numpy is first imported; set the variables yourself to override it.
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")

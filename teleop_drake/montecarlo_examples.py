@@ -385,4 +385,4 @@ HAPTIC_WALL_EIGENVALUE = HapticWallSpec(verdict="eigenvalue")
 """Eigenvalue verdict only (vectorised over a batch of samples)."""
 
 HAPTIC_WALL_SIMULATION = HapticWallSpec(verdict="simulation")
-"""Drake simulation verdict only (about 10 ms per sample)."""
+"""Drake simulation verdict only (one simulation per sample)."""

@@ -8,36 +8,17 @@ point and one-at-a-time deviations, with the linear
 (:mod:`~teleop_drake.controllability.brackets`,
 :mod:`~teleop_drake.controllability.control_affine`) tools.
 
-Findings at the §8.7.2 operating point (default parameters, 10 kN/m springs at
-all three nodes; 19 one-at-a-time points plus 4 along a short push; see
-:func:`needle_controllability_study` and ``tests/test_controllability.py``)
--------------------------------------------------------------------------------
-* Rigid needle: ``Ψ`` of (8.13) is reproduced exactly (up to the column
-  sign above). It depends on neither the state nor the tissue forces, and
-  ``det Ψ = 1/(9 m² (14 m L² + 3 I)²) ≠ 0``: rank 4 everywhere (claim
-  ``ch8.rigid_controllable``). The rigid MBP variant with the same springs
-  also has ``[g, ad_f g]`` of rank 4 (scaled condition number ≈ 58).
-* Flexible needle, linearized: the raw SI Kalman matrix (8.27) has MATLAB
-  rank 4–5 with condition number 1e21–1e25, and Drake's ``IsControllable``
-  says no: the thesis's symptom (rank < 8, 1e13–1e16 with its unpublished
-  parameters). Nondimensionalised (``ℓ = L``, ``μ = m``, ``τ = √(m/k)``)
-  the rank is 8 at every point (condition 2e3–2e8); balanced with unit
-  columns it is 8 (condition 17–7e4); the orthogonal staircase finds 8
-  directions even on the raw SI pair. The PBH margin
-  ``min_λ σ_min[A − λI, B]/‖[A, B]‖`` (nondimensional) is 4e-6–5e-4 and
-  the distance to uncontrollability 2e-6–5e-4, ≥ 1e10 × ε. The weakest
-  modes are the three lightly damped node–tissue oscillations near
-  ``√(k/m) ≈ 6.3e3 rad/s``, which have almost the same frequency. The rank
-  deficiency is a numerical artefact of the Kalman matrix of a stiff,
-  badly scaled model, not a structural property.
-* Nonlinear: the columns ``[g1, g2]`` and ``[g1, [g1, g2]]`` of the CNL
-  matrix (8.23) are **identically zero** for any mechanical system whose
-  input fields are ``(0, M⁻¹(q) B)``: ``g_1`` has no ``q`` part and ``g_2``
-  depends only on ``q``. (8.23) therefore has rank ≤ 6 < 8 at every state,
-  by construction (6 at every point here). Replacing them by
-  ``ad_f³ g_1``, ``ad_f³ g_2`` gives rank 8 after scaling at every point
-  (8 also within the difference-error bound at 22 of 23 points, 7 at
-  ``θ = π/2``).
+What the study finds at the §8.7.2 operating point is stated, computed, by
+the claims ``ch8.rigid_controllable``, ``ch8.flexible_linear_rank``,
+``ch8.flexible_nonlinear_rank`` and ``ch8.controllability_condition_number``
+of ``experiments/ch8_needle_insertion.py``, and asserted by
+``tests/test_controllability.py``. One structural fact shapes the nonlinear
+part: for any mechanical system whose input fields are ``(0, M⁻¹(q) B)``,
+the columns ``[g1, g2]`` and ``[g1, [g1, g2]]`` of the CNL matrix (8.23)
+vanish identically (``g_1`` has no ``q`` part and ``g_2`` depends only on
+``q``), so (8.23) has rank ≤ 6 < 8 at every state; the study therefore also
+evaluates the order-3 accessibility distribution
+``[g, ad_f g, ad_f² g, ad_f³ g]``.
 """
 
 from dataclasses import dataclass, field
@@ -103,8 +84,8 @@ class CharacteristicScales:
     time : float
         ``τ`` (s): ``√(μ/k)`` with ``k`` the stiffest spring on a link mass
         (the tissue ``k`` or the bending ``kb/L²``): the fastest physical
-        time scale, so that the nondimensional ``‖τ A‖`` is O(1) (≈ 1.4 at
-        the §8.7.2 point; ``τ = 0.16 ms`` for 10 kN/m).
+        time scale, so that the nondimensional ``‖τ A‖`` is O(1)
+        (``τ = 0.16 ms`` for 10 kN/m).
 
     Notes
     -----

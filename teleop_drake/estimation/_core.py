@@ -332,8 +332,8 @@ class GramWindow(SlidingWindow):
     follow each :meth:`push` by the rank-one addition of the new row and
     removal of the row that left: O(m²) per sample instead of O(W m²). For
     the small ``m`` of the thesis (2–4) the ``(m + 1)²`` entries are kept as
-    Python floats (a list of lists, exactly symmetric), which is several
-    times faster than NumPy calls on 3 × 3 arrays.
+    Python floats (a list of lists, exactly symmetric), which avoids NumPy's
+    per-call overhead on 3 × 3 arrays.
 
     Round-off drift: the update ``M_ij ← (M_ij + z_i z_j) − o_i o_j`` (new
     row ``z``, outgoing row ``o``) perturbs ``M_ij`` by at most about

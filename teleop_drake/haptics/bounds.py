@@ -53,39 +53,21 @@ printed equation; the verdict.
 * vel, Tustin, approx: ``(sin θ/θ) (KT/2 − B)``; ``c`` as ω→0 if c > 0, else 0
   at π/T; (6.22); **wrong**.
 
-The four wrong forms print the frequency factor on ``KT/2`` alone,
-``F(θ) KT/2 − B g(θ)``, where the derivation gives ``F(θ) (KT/2 − B g(θ))``.
-The error is ``B g (1 − F)``: it is zero as θ→0 and for ``B = 0``, and largest
-at ω = π/T, where it is ``B (1 − 4/π²) ≈ 0.595 B`` for (6.10) and (6.12) and
-``B`` for (6.17) and (6.22). The printed (6.12), (6.17) and (6.22) lie *below*
-the true bound, so they are unsafe. The printed (6.10) lies below it for
-ωT < π/2 and above it beyond. The thesis's own §6.4 difference
-"−(KT/2) cos²" between (6.15) and (6.17) holds only for the bracketed form
-(with argument ``ωT/2``). The thesis's frequency-independent statements
-(``KT/2 − B`` after (6.12), (6.17) and (6.22), "always stable" for velocity
-BD) still hold under its standing assumption ``b > 0``: each corrected
-supremum is ``≤ max(c, 0)``. Every supremum is finite. The factors ``S2/T`` and
-``S1/T`` diverge as ω→0, but the ``Re{…}`` terms vanish as fast. The Tustin
-position wall has a pole at ``z = −1`` (ω = π/T), but there ``Re{…}`` stays
-finite.
+Every supremum is finite: the factors ``S2/T`` and ``S1/T`` diverge as ω→0,
+but the ``Re{…}`` terms vanish as fast; the Tustin position wall has a pole
+at ``z = −1`` (ω = π/T), but there ``Re{…}`` stays finite. The four printed
+forms marked wrong put the frequency factor on ``KT/2`` alone,
+``F(θ) KT/2 − B g(θ)``, where the derivation gives ``F(θ) (KT/2 − B g(θ))``;
+claim ``ch6.approximate_forms`` states their deviations, and the notes of
+``experiments/ch6_haptic_rendering.py`` discuss them and the other readings
+of §6.3.
 
-Other readings recorded: the BD velocity wall in §6.3.5 is printed
-``Hv = K + B(1 − z⁻¹)/T`` (the position wall); (6.20) follows only from
-``Hv = KT/(1 − z⁻¹) + B`` of §6.3.4. (6.11) cites "(6.10)" for the condition
-it uses, which is (6.9). The intermediate form ``B sin²θ/(1 − cos²θ)`` in
-(6.7) equals ``B`` identically. For velocity sampling the accurate factor
-``½cot(θ/2)`` is *smaller* than the approximate ``1/θ`` (ratio
-``(θ/2)cot(θ/2) ≤ 1``). Where a positive ``b`` is required, the ``1/T`` model
-is therefore *more* conservative, not less as §6.3.6 and the legends of
-fig. 6.5 state. For position sampling the opposite holds, as the thesis says.
-
-Caveat on Appendix C: (C.5) scales the disk ``R1`` by the *signed* sum ``S1``.
-This is what you get if ``[ms + b + Zh]⁻¹`` takes one common value at every
-alias ``ω + nωs``. For Colgate's position case the weights
-``1/(ω + nωs)²`` are positive, so convexity gives the region exactly. For
-velocity sampling the weights change sign and ``Σ 1/|ω + nωs|`` diverges, so
-(C.5) does not follow from the convexity argument for independent passive
-values at the aliases. This module implements (6.13) as the thesis states it.
+(6.13) is implemented as the thesis states it. For velocity sampling its
+derivation, Appendix C's (C.5), scales the disk ``R1`` by the *signed* sum
+``S1``, which the convexity argument does not support when the alias weights
+``1/(ω + nωs)`` change sign (:mod:`teleop_drake.haptics.critical` gives the
+exact thresholds of the released device; claim
+``ch6.velocity_bd_always_stable`` compares).
 
 The printed closed forms of §6.3 (``eq_6_5`` … ``eq_6_22_corrected``), their
 checks against the general condition and the figure tables are in
@@ -793,8 +775,8 @@ def worst_case_device_damping(
       bound (6.6);
     * position, Tustin, accurate: ``c`` at every ω, (6.7);
     * position, BD, approximate: ``sup sinc²(θ/2)(KT/2 − B cos θ)``. The
-      supremum is often at an interior ω (e.g. ``K = 1e4``, ``B = 20``,
-      ``T = 0.005``: 24.16 N·s/m at ωT ≈ 2.25), so it is found numerically.
+      supremum is often at an interior ω (``tests/haptics/test_bounds.py``
+      has an example), so it is found numerically.
       The thesis gives no frequency-independent form for this case;
     * position, Tustin, approximate: ``c`` (ω→0, not attained) if ``c > 0``,
       else ``4c/π²`` at π/T;

@@ -72,7 +72,8 @@ loop loses stability when a complex pair crosses the unit circle, at
 
 so ``b* = (KT/2)(1 − δ*/6 + …)``, which tends to Colgate's ``KT/2`` (6.6)
 from below. For ``0 < B < KT/2``, ``b* → KT/2 − B`` as ``T → 0`` with ``KT``
-fixed, with a relative error of about ``0.8 δ``. The released device therefore
+fixed, with a relative error of order ``δ`` (``tests/haptics/test_critical.py``
+measures it). The released device therefore
 needs ``2B`` less damping than the robust bound ``KT/2 + B`` of (6.6): that
 difference is what a passive hand can take away.
 
@@ -97,19 +98,16 @@ For the released device, the Tustin bound is exactly the
 frequency-independent value of (6.17), whatever ``m``. The BD condition fails
 whenever ``(KT/2 + B) T > 2m``: a light device needs damping even with
 ``B > 0``. This contradicts the robust claim (6.15), "any ``b > 0``", which
-follows from (6.13)/(C.10) (:func:`released_velocity_threshold`). Where the
-proof goes wrong, as read here: (C.5)–(C.9) treat the region of the sampled
-admittance as the disk ``R₁`` scaled by
-``r' ∝ Σ 1/(ω + n ω_s)``. But each alias ``n`` contributes its own point of
-the disk, so the region is the Minkowski sum of the disk scaled by the
-individual terms. For position sampling the terms ``1/(ω + n ω_s)²`` share
-one sign, and that sum is the scaled disk. For velocity sampling the signs
-alternate, the region is larger, and (6.13) is not sufficient. Lightly damped
-passive hands resonating above the Nyquist frequency
-(:func:`worst_passive_operator`) destabilise velocity-sampled BD walls at
-damping values that (6.15) declares safe. One example is ``b = 2 N·s/m``
-for ``m = 1 kg``, ``K = 10⁴ N/m``, ``B = 20 N·s/m``, ``T = 1 ms``
-(``tests/haptics/test_critical.py``).
+follows from (6.13)/(C.10) (:func:`released_velocity_threshold`). (C.5)–(C.9)
+treat the region of the sampled admittance as the disk ``R₁`` scaled by
+``r' ∝ Σ 1/(ω + n ω_s)``; each alias ``n`` contributes its own point of the
+disk, so the region is the Minkowski sum of the disk scaled by the individual
+terms, which equals the scaled disk only when the terms share one sign
+(position sampling, ``1/(ω + n ω_s)²``). For velocity sampling the signs
+alternate and (6.13) is not sufficient: :func:`worst_passive_operator` finds
+passive hands that destabilise velocity-sampled BD walls at damping values
+(6.15) declares safe (``tests/haptics/test_critical.py``; claim
+``ch6.velocity_bd_always_stable``).
 """
 
 import itertools

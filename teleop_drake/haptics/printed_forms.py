@@ -5,7 +5,8 @@ damping exactly as printed (eqs. (6.5)–(6.22)); the ``*_corrected`` forms
 are the simplifications the general condition
 (:func:`~teleop_drake.haptics.bounds.general_condition`) actually gives
 (the module docstring of :mod:`teleop_drake.haptics.bounds` tabulates the
-eight cases and where the printed forms go wrong). :data:`PRINTED_FORMS`
+eight cases; the notes of ``experiments/ch6_haptic_rendering.py`` say where
+the printed forms go wrong). :data:`PRINTED_FORMS`
 lists them, :func:`closed_form_checks` compares them over
 :data:`THESIS_CHECK_PARAMETERS`, and :data:`FIGURES` /
 :func:`figure_surfaces` give the surfaces of figs. 6.2, 6.3, 6.5 and 6.6.
