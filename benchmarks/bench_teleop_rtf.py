@@ -724,8 +724,8 @@ def MakeFlatDiagram(cfg, duration):
     """The pre-named-port wiring of ``cfg`` (C++ blocks, flat, packed ports; baseline).
 
     The ``MakeTeleoperationDiagram`` of before the named-port rework, rebuilt
-    from the packed wiring helpers it used (``AddLocalMeasurements``,
-    ``ConnectTeleoperatorCommands``, ``AddTeleoperatorLoggers``): the same
+    from the packed wiring helpers it used (``AddLocalMeasurements``, kept above
+    as the baseline, ``ConnectTeleoperatorCommands``, ``AddTeleoperatorLoggers``): the same
     C++ blocks as leaves of one diagram, no subdiagrams, one delay line of
     size 2 per direction, no in-diagram divergence monitor (``simulate``
     then checks with its Simulator monitor). Hunt–Crossley wall (C++) with

@@ -2,7 +2,7 @@
 
 The teleoperator of :func:`~teleop_drake.diagrams.teleoperation.MakeTeleoperationDiagram`
 and its variants (the TDPN passivity diagram of
-:mod:`teleop_drake.diagrams.passivity`, the adaptive diagram of
+:mod:`teleop_drake.diagrams.teleoperation_passivity`, the adaptive diagram of
 :mod:`teleop_drake.diagrams.adaptive_teleoperation`) are built from the same
 named-port blocks (:mod:`teleop_drake.systems.ports`), wired here once:
 
