@@ -49,6 +49,7 @@ from teleop_drake.systems.environments import (
     KelvinVoigtConfig,
     SetSymbolicEnvironmentParameters,
 )
+from teleop_drake.systems.ports import MakeNamedPortDiagram
 from teleop_drake.systems.visualization import (
     MeshcatSceneConfig,
     TeleoperationMeshcatVisualizer,
@@ -131,7 +132,9 @@ class LiveHandles:
     environment_law : System or None
         The contact law holding the wall parameters (``None`` without a wall).
     margin_source : ConstantVectorSource
-        ``"stability_margin"``: the margin the wall's colour shows.
+        The source (subsystem ``"value"`` of the named-port block
+        ``"stability_margin"``, output ``margin``) of the margin the wall's
+        colour shows.
     visualizer : TeleoperationMeshcatVisualizer
     config : TeleoperationConfig
         The scenario.
@@ -247,10 +250,19 @@ def MakeLiveTeleoperationDiagram(cfg, meshcat, duration=300.0, options=None):
     vis = b.AddNamedSystem(
         "meshcat_visualizer", TeleoperationMeshcatVisualizer(meshcat, scene)
     )
-    margin = b.AddNamedSystem("stability_margin", ConstantVectorSource([math.nan]))
+    margin_face = b.AddSystem(
+        MakeNamedPortDiagram(
+            ConstantVectorSource([math.nan]),
+            [],
+            [("margin", 1)],
+            "stability_margin",
+            "value",
+        )
+    )
+    margin = margin_face.GetSubsystemByName("value")
     for port in ("master_state_and_force", "slave_state", "environment_force"):
         b.Connect(teleop.GetOutputPort(port), vis.GetInputPort(port))
-    b.Connect(margin.get_output_port(), vis.GetInputPort("margin"))
+    b.Connect(margin_face.GetOutputPort("margin"), vis.GetInputPort("margin"))
     diagram = b.Build()
     diagram.set_name(f"live {teleop.get_name()}")
     law = th.environment.GetSubsystemByName("law") if wall else None

@@ -29,6 +29,7 @@ from teleop_drake.systems.controllers import (
     MakeFourChannelController,
     TunableFourChannelController,
 )
+from teleop_drake.systems.ports import unnamed_ports
 from teleop_drake.systems.visualization import (
     AT_RISK,
     SCENE_PATHS,
@@ -168,6 +169,9 @@ def test_live_blocks_reproduce_the_default_diagram(wall, meshcat):
     # place of Eigen's in the controllers, round-off only (measured ≤ 1.3e-13
     # of each signal's peak over 2 s on the shipped scenarios; 1e-11 leaves 75×)
     diagram, handles = MakeLiveTeleoperationDiagram(wall, meshcat, 1.0)
+    teleoperation = diagram.GetSubsystemByName("teleoperation")
+    for system in diagram.GetSystems() + teleoperation.GetSystems():
+        assert unnamed_ports(system) == [], system.get_name()
     live = simulate(diagram, handles.teleoperation, 1.0)
     for name, sig in default.signals.items():
         np.testing.assert_allclose(
