@@ -28,7 +28,9 @@ names below are re-exported here (imported on first use).
   BIAS margin → gain under delay (§9.2.1):
   :func:`MakeAdaptiveTeleoperationDiagram`; its configuration
   :class:`AdaptiveTeleoperationConfig` is in
-  :mod:`~teleop_drake.diagrams.adaptive_teleoperation_config`.
+  :mod:`~teleop_drake.diagrams.adaptive_teleoperation_config` and its online
+  stability monitor (:func:`AddBiasMonitor`) in
+  :mod:`~teleop_drake.diagrams.adaptive_monitor`.
 * :mod:`~teleop_drake.diagrams.haptic_passivity` and
   :mod:`~teleop_drake.diagrams.teleoperation_passivity` — the time-domain
   passivity benchmark: :func:`MakeHapticPassivityDiagram`,
@@ -46,6 +48,7 @@ from teleop_drake._exports import lazy_exports
 __all__, __getattr__, __dir__ = lazy_exports(
     __name__,
     {
+        "adaptive_monitor": ("AddBiasMonitor", "BiasMonitor"),
         "adaptive_teleoperation": (
             "AdaptiveTeleoperationHandles",
             "MakeAdaptiveTeleoperationDiagram",

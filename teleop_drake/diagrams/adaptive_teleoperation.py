@@ -108,15 +108,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
-    AffineSystem,
-    ConstantVectorSource,
     LogVectorOutput,
 )
 
+from teleop_drake.diagrams.adaptive_monitor import AddBiasMonitor
 from teleop_drake.diagrams.adaptive_teleoperation_config import (
     check_adaptive_config,
     is_monitored,
-    make_margin_evaluator,
 )
 from teleop_drake.diagrams.simulation import (
     Record,
@@ -134,19 +132,11 @@ from teleop_drake.diagrams.teleoperator_wiring import (
     AddOperatorSources,
     AddTeleoperatorRecord,
 )
-from teleop_drake.estimation.contact_config import (
-    make_contact_estimator,
-)
-from teleop_drake.systems.communication import AddDelayLine
 from teleop_drake.systems.controllers import (
     CONTROLLER_INPUTS,
     SIDES,
     AddFourChannelController,
 )
-from teleop_drake.systems.estimate_uncertainty import (
-    EstimateUncertainty,
-)
-from teleop_drake.systems.estimators import OnlineEstimator
 from teleop_drake.systems.manipulators import (
     MakeMasterManipulator,
     MakeSlaveManipulator,
@@ -157,21 +147,17 @@ from teleop_drake.systems.passivity import (
 )
 from teleop_drake.systems.ports import (
     ConnectInputsByName,
+    MakeConstantSource,
     MakeNamedPortDiagram,
     MakeSignalBundle,
-    MakeSignalRouter,
 )
-from teleop_drake.systems.sensors import AddNoisyQuantizingSampler
 from teleop_drake.systems.stability_observer import (
-    GainScheduler,
     ScheduledMasterController,
-    StabilityObserver,
 )
 from teleop_drake.systems.varying_environments import SwitchingContactEnvironment
 from teleop_drake.systems.wave_variable import (
     AddWaveVariableController,
 )
-from teleop_drake.twoport.observer import BiasMarginEvaluator
 from teleop_drake.validation import check_real
 
 __all__ = [
@@ -400,13 +386,6 @@ def reaction_latency_bounds(config):
     return base, base + po
 
 
-def _constant(name, port, value):
-    """A constant source named ``name`` with one named output ``port``."""
-    return MakeNamedPortDiagram(
-        ConstantVectorSource([value]), [], [(port, 1)], name, "value"
-    )
-
-
 def _log(builder, port, publish_period, name):
     logger = LogVectorOutput(port, builder, publish_period=publish_period)
     logger.set_name(name)
@@ -565,140 +544,22 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             s_force = passivity.slave.get_modified_force_output_port()
 
     if is_monitored(cfg):
-        if evaluator is None:
-            evaluator = make_margin_evaluator(cfg)
-        elif not isinstance(evaluator, BiasMarginEvaluator):
-            raise TypeError(
-                f"evaluator must be a BiasMarginEvaluator or None; got "
-                f"{type(evaluator).__name__}"
-            )
-        elif evaluator.n_gain != len(cfg.gains) or np.any(
-            evaluator.gains != np.asarray(cfg.gains, dtype=float)
-        ):
-            raise ValueError("evaluator.gains must equal config.gains")
-        # slave side: estimator and uncertainty on the local measurements
-        wall = float(cfg.environment.parameter_sets[0].wall_position)
-        # penetration x_e - x_wall, as the affine map 1 · x + (-x_wall)
-        penetration = b.AddSystem(
-            MakeNamedPortDiagram(
-                AffineSystem(
-                    np.zeros((0, 0)),
-                    np.zeros((0, 1)),
-                    np.zeros(0),
-                    np.zeros((1, 0)),
-                    np.ones((1, 1)),
-                    [-wall],
-                ),
-                [("position", 1)],
-                [("penetration", 1)],
-                "penetration",
-                "offset",
-            )
+        monitor = AddBiasMonitor(b, cfg, slave, duration, evaluator)
+        estimator, uncertainty, observer = (
+            monitor.estimator,
+            monitor.uncertainty,
+            monitor.observer,
         )
-        b.Connect(slave.GetOutputPort("position"), penetration.GetInputPort("position"))
-        n_samples = math.floor(float(duration) / T + 1e-9) + 2
-        position_seed, force_seed = np.random.SeedSequence(int(cfg.seed)).spawn(2)
-        x_sensor = AddNoisyQuantizingSampler(
-            b, cfg.position_sensor, T, n_samples, position_seed, "penetration_sensor"
+        scheduler, gain_source, gain_port = (
+            monitor.scheduler,
+            monitor.gain_source,
+            monitor.gain_port,
         )
-        f_sensor = AddNoisyQuantizingSampler(
-            b, cfg.force_sensor, T, n_samples, force_seed, "force_sensor"
-        )
-        b.Connect(penetration.GetOutputPort("penetration"), x_sensor.get_u_input_port())
-        b.Connect(slave.GetOutputPort("contact_force"), f_sensor.get_u_input_port())
-        source = "input" if cfg.velocity_source == "true" else "filtered_difference"
-        estimator = b.AddNamedSystem(
-            cfg.estimator.name,
-            OnlineEstimator(
-                make_contact_estimator(cfg.estimator, T),
-                T,
-                velocity_source=source,
-                velocity_cutoff=cfg.velocity_cutoff,
-            ),
-        )
-        b.Connect(x_sensor.get_y_output_port(), estimator.get_penetration_input_port())
-        b.Connect(f_sensor.get_y_output_port(), estimator.get_force_input_port())
-        if source == "input":
-            b.Connect(
-                slave.GetOutputPort("velocity"), estimator.get_velocity_input_port()
-            )
-        uncertainty = b.AddNamedSystem(
-            "estimate_uncertainty", EstimateUncertainty(cfg.uncertainty, T)
-        )
-        b.Connect(
-            estimator.get_estimate_output_port(), uncertainty.get_estimate_input_port()
-        )
-        b.Connect(
-            estimator.get_prediction_error_output_port(),
-            uncertainty.get_prediction_error_input_port(),
-        )
-        b.Connect(
-            x_sensor.get_y_output_port(), uncertainty.get_penetration_input_port()
-        )
-        b.Connect(
-            estimator.get_contact_output_port(), uncertainty.get_contact_input_port()
-        )
-        # the channel: [K̂, B̂, σK, σB] slave -> master, delay Td
-        packet = b.AddSystem(
-            MakeSignalBundle(
-                [("estimate", 2), ("uncertainty", 2)], "packet", "estimate_packet"
-            )
-        )
-        b.Connect(estimator.get_estimate_output_port(), packet.GetInputPort("estimate"))
-        b.Connect(
-            uncertainty.get_uncertainty_output_port(),
-            packet.GetInputPort("uncertainty"),
-        )
-        to_observer = AddDelayLine(b, cfg.delay, T, 4, "delay_estimate_to_master")
-        b.Connect(packet.GetOutputPort("packet"), to_observer.get_input_port(0))
-        unpack = b.AddSystem(
-            MakeSignalRouter(
-                [("packet", 4)],
-                [
-                    ("estimate", [("packet", 0), ("packet", 1)]),
-                    ("uncertainty", [("packet", 2), ("packet", 3)]),
-                ],
-                "estimate_unpack",
-            )
-        )
-        b.Connect(to_observer.get_output_port(0), unpack.GetInputPort("packet"))
-        # master side: observer, scheduler (or a constant gain), controller gain
-        observer = b.AddNamedSystem(
-            "stability_observer", StabilityObserver(evaluator, cfg.observer)
-        )
-        b.Connect(
-            unpack.GetOutputPort("estimate"),
-            observer.get_environment_estimate_input_port(),
-        )
-        b.Connect(
-            unpack.GetOutputPort("uncertainty"),
-            observer.get_estimate_uncertainty_input_port(),
-        )
-        damping = b.AddSystem(
-            _constant("operator_damping", "damping", float(cfg.operator_damping))
-        )
-        b.Connect(
-            damping.GetOutputPort("damping"),
-            observer.get_operator_damping_input_port(),
-        )
-        if scheme == "adaptive":
-            scheduler = b.AddNamedSystem(
-                "gain_scheduler", GainScheduler(cfg.gains, cfg.scheduler)
-            )
-            b.Connect(
-                observer.get_margin_output_port(), scheduler.get_margin_input_port()
-            )
-            gain_source = scheduler
-            gain_port = scheduler.get_gain_output_port()
-        else:
-            gain_source = b.AddSystem(
-                _constant("fixed_gain", "gain", float(cfg.fixed_gain))
-            )
-            gain_port = gain_source.GetOutputPort("gain")
+        evaluator = monitor.evaluator
         b.Connect(gain_port, mctl.get_gain_input_port())
     elif scheme == "fixed":
         gain_source = b.AddSystem(
-            _constant("fixed_gain", "gain", float(cfg.fixed_gain))
+            MakeConstantSource([float(cfg.fixed_gain)], "gain", "fixed_gain")
         )
         b.Connect(gain_source.GetOutputPort("gain"), mctl.get_gain_input_port())
 

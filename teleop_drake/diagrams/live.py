@@ -30,7 +30,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
 
 from teleop_drake.diagrams.teleoperation import (
     ARCHITECTURES,
@@ -49,7 +48,7 @@ from teleop_drake.systems.environments import (
     KelvinVoigtConfig,
     SetSymbolicEnvironmentParameters,
 )
-from teleop_drake.systems.ports import MakeNamedPortDiagram
+from teleop_drake.systems.ports import MakeConstantSource
 from teleop_drake.systems.visualization import (
     MeshcatSceneConfig,
     TeleoperationMeshcatVisualizer,
@@ -251,13 +250,7 @@ def MakeLiveTeleoperationDiagram(cfg, meshcat, duration=300.0, options=None):
         "meshcat_visualizer", TeleoperationMeshcatVisualizer(meshcat, scene)
     )
     margin_face = b.AddSystem(
-        MakeNamedPortDiagram(
-            ConstantVectorSource([math.nan]),
-            [],
-            [("margin", 1)],
-            "stability_margin",
-            "value",
-        )
+        MakeConstantSource([math.nan], "margin", "stability_margin")
     )
     margin = margin_face.GetSubsystemByName("value")
     for port in ("master_state_and_force", "slave_state", "environment_force"):

@@ -30,8 +30,8 @@ with units. The names below are re-exported here (imported on first use).
   :func:`AddWaveVariableController`, :class:`WaveVariableController`,
   :class:`WaveVariableConfig`.
 * :mod:`~teleop_drake.systems.ports` — the teleoperator port contract and
-  named-port wrappers: :func:`MakeNamedPortDiagram`, :func:`MakeSignalRouter`,
-  :func:`MakeSignalBundle`, :func:`ConnectInputsByName`.
+  named-port wrappers: :func:`MakeNamedPortDiagram`, :func:`MakeConstantSource`,
+  :func:`MakeSignalRouter`, :func:`MakeSignalBundle`, :func:`ConnectInputsByName`.
 * :mod:`~teleop_drake.systems.sampling` — the sampled virtual wall of §6.3:
   :func:`MakeVirtualWall` (its parameters and difference equations are the numpy
   :mod:`teleop_drake.haptics.wall`).
@@ -156,6 +156,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
         ),
         "ports": (
             "ConnectInputsByName",
+            "MakeConstantSource",
             "MakeNamedPortDiagram",
             "MakeSignalBundle",
             "MakeSignalRouter",

@@ -56,8 +56,10 @@ and ``state_and_force`` ``[x, v, Fh]``. Slave: inputs ``command``,
 ``contact_force`` (``Fe = -f_env``) and ``state``.
 """
 
+import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import (
+    ConstantVectorSource,
     Demultiplexer,
     Multiplexer,
     Selector,
@@ -66,6 +68,7 @@ from pydrake.systems.primitives import (
 
 __all__ = [
     "ConnectInputsByName",
+    "MakeConstantSource",
     "MakeNamedPortDiagram",
     "MakeSignalBundle",
     "MakeSignalRouter",
@@ -219,6 +222,31 @@ def MakeSignalBundle(inputs, output, name):
         E.g. ``commands`` ``[um, us]`` from ``master_command`` and ``slave_command``.
     """
     return MakeSignalRouter(inputs, [(output, [port for port, _ in inputs])], name)
+
+
+def MakeConstantSource(value, output, name):
+    """A constant vector source with a named output, as a small ``Diagram``.
+
+    Parameters
+    ----------
+    value : sequence of float
+        The constant.
+    output : str
+        The output port's name.
+    name : str
+        The diagram's name; the ``ConstantVectorSource`` inside is ``"value"``.
+
+    Returns
+    -------
+    Diagram
+    """
+    return MakeNamedPortDiagram(
+        ConstantVectorSource(np.asarray(value, dtype=float)),
+        [],
+        [(output, len(value))],
+        name,
+        "value",
+    )
 
 
 def ConnectInputsByName(builder, system, sources, role):
