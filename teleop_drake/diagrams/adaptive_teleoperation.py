@@ -191,8 +191,8 @@ class AdaptiveTeleoperationHandles(TeleoperatorRecord):
     scheduler : GainScheduler or None
         ``adaptive`` only.
     gain_source : System or None
-        Whatever drives the controller's ``gain`` port (the scheduler or a
-        ``ConstantVectorSource``).
+        Whatever drives the controller's ``gain`` port (the scheduler or the
+        constant ``"fixed_gain"``, a :func:`~teleop_drake.systems.ports.MakeConstantSource`).
     evaluator : BiasMarginEvaluator or None
     passivity : TwoPortPassivityControl or None
         ``passivity`` only.
