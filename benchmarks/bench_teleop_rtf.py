@@ -70,7 +70,11 @@ fixed-step RK3 at ``h = T`` is then accurate to ~2e-7: the defaults
 ``Kc = 1e3 N/m^1.5``, ``Bc = 1e5 N·s/m^2.5`` (peak penetration ≈ 1.8 mm, in
 contact ≈ 25 % of a 15 s run, |f_env| ≤ 0.26 N).
 
-Run: ``python benchmarks/bench_teleop_rtf.py [--duration 15 --repeats 3]``.
+Run: ``python benchmarks/bench_teleop_rtf.py [--duration 15 --repeats 3]``;
+``--ablation`` instead prints where the per-step cost goes: the named-port
+diagram without its divergence monitor and with idle loggers, and the flat
+wiring plus an empty Python ``LeafSystem``, a Python leaf with a periodic
+event, or a one-leaf ``Diagram`` wrapper.
 """
 
 import argparse
@@ -720,7 +724,7 @@ def AddTeleoperatorLoggers(
     return logs
 
 
-def MakeFlatDiagram(cfg, duration):
+def MakeFlatDiagram(cfg, duration, extra=None):
     """The pre-named-port wiring of ``cfg`` (C++ blocks, flat, packed ports; baseline).
 
     The ``MakeTeleoperationDiagram`` of before the named-port rework, rebuilt
@@ -729,7 +733,8 @@ def MakeFlatDiagram(cfg, duration):
     C++ blocks as leaves of one diagram, no subdiagrams, one delay line of
     size 2 per direction, no in-diagram divergence monitor (``simulate``
     then checks with its Simulator monitor). Hunt–Crossley wall (C++) with
-    intent only. Returns ``(diagram, TeleoperationHandles)``.
+    intent only. ``extra(builder)``, if given, adds a part before ``Build``
+    (:func:`ablation`). Returns ``(diagram, TeleoperationHandles)``.
     """
     env = cfg.environment
     if env.kind != "hunt_crossley" or env.implementation != "cpp" or cfg.intent is None:
@@ -778,6 +783,8 @@ def MakeFlatDiagram(cfg, duration):
         cfg.external_force,
     )
     logs = AddTeleoperatorLoggers(b, meas, env_out, cmd.get_output_port(), T)
+    if extra is not None:  # the ablation's added part
+        extra(b)
     diagram = b.Build()
     diagram.set_name("teleoperation, flat pre-rework wiring")
 
@@ -822,6 +829,93 @@ def make_config(stiffness, damping, implementation):
 SCHEMES = {"RK3": "runge_kutta3", "RK5": "runge_kutta5"}
 
 
+# --------------------------------------------------------------------------
+# Where the per-step cost goes (--ablation)
+# --------------------------------------------------------------------------
+
+
+class _EmptyLeaf(LeafSystem):
+    """A Python LeafSystem with no ports, state or events (its bare per-step cost)."""
+
+
+class _PeriodicLeaf(LeafSystem):
+    """A Python LeafSystem with only a periodic publish event every 50 samples."""
+
+    def __init__(self, period):
+        super().__init__()
+        self.DeclarePeriodicPublishEvent(period, period, lambda context: None)
+
+
+def _named_port_variant(cfg, duration, monitor=True, logging=True):
+    """The library diagram without its divergence monitor and/or with idle loggers.
+
+    The library's builder is called with ``AddDivergenceMonitor`` and
+    ``LogVectorOutput`` (as its modules see them) replaced for the call:
+    without the monitor, and with loggers whose publish period is the run's
+    length (they stay in the diagram but record nothing per step).
+    """
+    from teleop_drake.diagrams import teleoperation, teleoperator_wiring
+
+    saved = teleoperation.AddDivergenceMonitor, teleoperator_wiring.LogVectorOutput
+    try:
+        if not monitor:
+            teleoperation.AddDivergenceMonitor = lambda *args, **kwargs: None
+        if not logging:
+            teleoperator_wiring.LogVectorOutput = lambda port, builder, publish_period: (
+                saved[1](port, builder, publish_period=duration)
+            )
+        return MakeTeleoperationDiagram(cfg, duration=duration)
+    finally:
+        teleoperation.AddDivergenceMonitor, teleoperator_wiring.LogVectorOutput = saved
+
+
+def _wrapped_master(builder):
+    """Add a one-leaf ``Diagram`` (a pass-through ``Multiplexer``) fed by a constant."""
+    inner = DiagramBuilder()
+    core = inner.AddSystem(Multiplexer([1]))
+    inner.ExportInput(core.get_input_port(0), "u")
+    inner.ExportOutput(core.get_output_port(), "y")
+    wrapper = builder.AddNamedSystem("wrapper", inner.Build())
+    source = builder.AddNamedSystem("wrapper_source", ConstantVectorSource([0.0]))
+    builder.Connect(source.get_output_port(), wrapper.get_input_port(0))
+
+
+def ablation(cfg, duration, repeats):
+    """Print the CPU per step (µs) of the named-port diagram with parts removed.
+
+    And of the flat wiring with parts added, all in one interleaved loop.
+    """
+    variants = {
+        "named-port (library)": MakeTeleoperationDiagram(cfg, duration=duration),
+        "  without the divergence monitor": _named_port_variant(
+            cfg, duration, monitor=False
+        ),
+        "  without monitor, loggers idle": _named_port_variant(
+            cfg, duration, monitor=False, logging=False
+        ),
+        "flat (before)": MakeFlatDiagram(cfg, duration),
+        "  + an empty Python LeafSystem": MakeFlatDiagram(
+            cfg, duration, lambda b: b.AddSystem(_EmptyLeaf())
+        ),
+        "  + a Python leaf with a periodic event": MakeFlatDiagram(
+            cfg, duration, lambda b: b.AddSystem(_PeriodicLeaf(50 * cfg.time_step))
+        ),
+        "  + a one-leaf Diagram wrapper (and its source)": MakeFlatDiagram(
+            cfg, duration, _wrapped_master
+        ),
+    }
+    best = dict.fromkeys(variants, np.inf)
+    for _ in range(repeats):  # interleaved: drift of a shared machine hits all alike
+        for name, (diagram, handles) in variants.items():
+            t0 = time.process_time()
+            run_bare(diagram, handles, duration, "runge_kutta3")
+            best[name] = min(best[name], time.process_time() - t0)
+    steps = round(duration / cfg.time_step)
+    print(f"where the cost goes (RK3, bare Simulator, best of {repeats}, interleaved):")
+    for name, cpu in best.items():
+        print(f"  {name:48s} {cpu / steps * 1e6:6.1f} µs CPU per step")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=15.0, help="simulated s")
@@ -832,10 +926,18 @@ def main(argv=None):
     parser.add_argument(
         "--damping", type=float, default=1e5, help="Hunt–Crossley Bc (N·s/m^2.5)"
     )
+    parser.add_argument(
+        "--ablation",
+        action="store_true",
+        help="only print where the per-step cost goes (parts removed/added)",
+    )
     args = parser.parse_args(argv)
     if not args.duration > 0 or args.repeats < 1:
         parser.error("--duration must be > 0 s and --repeats >= 1")
     D, R = args.duration, args.repeats
+    if args.ablation:
+        ablation(make_config(args.stiffness, args.damping, "cpp"), D, R)
+        return
 
     cfg = make_config(args.stiffness, args.damping, "cpp")
     diagrams = {
