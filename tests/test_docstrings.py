@@ -64,6 +64,8 @@ MODULES = [
     "teleop_drake.twoport.region",
     "teleop_drake.claim_table",
     "teleop_drake.systems.passivity",
+    "teleop_drake.systems.passivity_energy",
+    "teleop_drake.systems.two_port_passivity",
     "teleop_drake.diagrams.passivity",
     "teleop_drake.twoport.observer",
     "teleop_drake.systems.stability_observer",

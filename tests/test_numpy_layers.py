@@ -26,6 +26,7 @@ NUMPY_MODULES = [
     "teleop_drake.controllability.linear",
     "teleop_drake.controllability.brackets",
     "teleop_drake.manipulator_models",
+    "teleop_drake.systems.passivity_energy",
 ]
 
 BLOCKER = """

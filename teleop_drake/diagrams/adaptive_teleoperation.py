@@ -74,7 +74,7 @@ Schemes (``AdaptiveTeleoperationConfig.scheme``)
   (the same matrices as
   :func:`~teleop_drake.diagrams.passivity.MakeTeleoperationPassivityDiagram`)
   with the TDPN PO/PC of Ryu, Artigas & Preusche at both actuator ports
-  (:func:`~teleop_drake.systems.passivity.AddTwoPortPassivityControl`,
+  (:func:`~teleop_drake.systems.two_port_passivity.AddTwoPortPassivityControl`,
   sampled accounting, no damping credit, ``α_max = ∞``).
 * ``"four_channel"`` — any architecture of
   :data:`~teleop_drake.diagrams.teleoperation.ARCHITECTURES` with its own
@@ -150,10 +150,7 @@ from teleop_drake.systems.manipulators import (
     ManipulatorConfig,
     OperatorConfig,
 )
-from teleop_drake.systems.passivity import (
-    AddTwoPortPassivityControl,
-    TwoPortPassivityControllerConfig,
-)
+from teleop_drake.systems.passivity_energy import TwoPortPassivityControllerConfig
 from teleop_drake.systems.sensors import AddNoisyQuantizingSampler, SensorConfig
 from teleop_drake.systems.stability_observer import (
     GainScheduler,
@@ -163,6 +160,7 @@ from teleop_drake.systems.stability_observer import (
     StabilityObserver,
     StabilityObserverConfig,
 )
+from teleop_drake.systems.two_port_passivity import AddTwoPortPassivityControl
 from teleop_drake.systems.varying_environments import SwitchingContactEnvironment
 from teleop_drake.systems.wave_variable import (
     AddWaveVariableController,

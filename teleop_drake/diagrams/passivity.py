@@ -87,7 +87,7 @@ References
 ----------
 Hannaford & Ryu (2002); Ryu, Artigas & Preusche (2010); Artigas, Ryu &
 Preusche (2010); Colgate & Schenkel (1997) — see
-:mod:`teleop_drake.systems.passivity`. Thesis §2.6.1 (ref. [140]) and §6.3.
+:mod:`teleop_drake.systems.passivity_energy`. Thesis §2.6.1 (ref. [140]) and §6.3.
 """
 
 import math
@@ -139,16 +139,18 @@ from teleop_drake.systems.manipulators import (
     OperatorConfig,
 )
 from teleop_drake.systems.passivity import (
-    ACCOUNTINGS,
     AddPassivityController,
     AddPassivityObserver,
-    AddTwoPortPassivityControl,
+)
+from teleop_drake.systems.passivity_energy import (
+    ACCOUNTINGS,
     PassivityControllerConfig,
     PassivityObserverConfig,
     TwoPortPassivityControllerConfig,
 )
 from teleop_drake.systems.ports import ConnectState
 from teleop_drake.systems.sampling import MakeVirtualWall
+from teleop_drake.systems.two_port_passivity import AddTwoPortPassivityControl
 from teleop_drake.validation import check_real
 
 __all__ = [

@@ -52,10 +52,16 @@ with units. The names below are re-exported here (imported on first use).
 * :mod:`~teleop_drake.systems.stability_observer` — the BIAS stability
   observer and gain schedule of §9.2.1 (§3.6, §4.6): :class:`StabilityObserver`,
   :class:`GainScheduler`, :class:`ScheduledMasterController` and their params.
-* :mod:`~teleop_drake.systems.passivity` — time-domain passivity observers
-  and controllers (Hannaford & Ryu 2002; Ryu, Artigas & Preusche 2010):
+* :mod:`~teleop_drake.systems.passivity` — the one-port time-domain
+  passivity observer and controller (Hannaford & Ryu 2002):
   :class:`PassivityObserver`, :class:`PassivityController`,
-  :class:`TwoPortPassivityController`, their params and ``Add*`` helpers.
+  :func:`AddPassivityObserver`, :func:`AddPassivityController`;
+  :mod:`~teleop_drake.systems.two_port_passivity` — the time-delay power
+  network of a delayed teleoperator (Ryu, Artigas & Preusche 2010):
+  :class:`TwoPortPassivityController`, :func:`AddTwoPortPassivityControl`;
+  :mod:`~teleop_drake.systems.passivity_energy` — their settings
+  (:class:`PassivityObserverConfig`, :class:`PassivityControllerConfig`,
+  :class:`TwoPortPassivityControllerConfig`) and the numpy energy recursions.
 * :mod:`~teleop_drake.systems.needle` — the RP2R robot–needle
   ``MultibodyPlant`` of fig. 8.4(a), eq. (8.14): :func:`MakeNeedlePlant`,
   :func:`AddNeedlePlant`, :class:`NeedleConfig`, :class:`NeedlePlantHandles`,
@@ -145,13 +151,12 @@ __all__, __getattr__, __dir__ = lazy_exports(
         "passivity": (
             "AddPassivityController",
             "AddPassivityObserver",
-            "AddTwoPortPassivityControl",
             "PassivityController",
-            "PassivityControllerConfig",
             "PassivityObserver",
+        ),
+        "passivity_energy": (
+            "PassivityControllerConfig",
             "PassivityObserverConfig",
-            "TwoPortPassivityControl",
-            "TwoPortPassivityController",
             "TwoPortPassivityControllerConfig",
         ),
         "ports": (
@@ -181,6 +186,11 @@ __all__, __getattr__, __dir__ = lazy_exports(
         "varying_environments": (
             "DeflatingKelvinVoigtEnvironment",
             "SwitchingContactEnvironment",
+        ),
+        "two_port_passivity": (
+            "AddTwoPortPassivityControl",
+            "TwoPortPassivityControl",
+            "TwoPortPassivityController",
         ),
         "visualization": ("MeshcatSceneConfig", "TeleoperationMeshcatVisualizer"),
         "wave_variable": (

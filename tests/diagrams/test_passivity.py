@@ -18,7 +18,7 @@ Tolerances: "exact" comparisons of two Drake realisations of the same
 sampled loop are at 1e-12 of the signal's peak (a few hundred ulps of
 accumulated round-off over the run); ``E ≥ 0`` is asserted to the
 recursion's own round-off, ``|E| ≤ 2ε|W|`` on active ticks (module
-docstring of :mod:`teleop_drake.systems.passivity`), taken as
+docstring of :mod:`teleop_drake.systems.passivity_energy`), taken as
 ``4 ε α T v²`` since ``|W| = α T v² (1 + O(ε))`` there.
 """
 
@@ -48,7 +48,7 @@ from teleop_drake.diagrams.teleoperation import (
     TeleoperationConfig,
 )
 from teleop_drake.systems.manipulators import OperatorConfig
-from teleop_drake.systems.passivity import (
+from teleop_drake.systems.passivity_energy import (
     PassivityControllerConfig,
     TwoPortPassivityControllerConfig,
     run_passivity_controller,

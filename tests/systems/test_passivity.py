@@ -4,7 +4,7 @@ Hand-computed sequences use the period ``T = 2⁻¹⁰ s`` and dyadic samples,
 so every product and sum in the recursions is exact in binary floating
 point: those tests assert equality, not a tolerance. The recursions are
 Hannaford & Ryu (2002) for the one-port and Ryu, Artigas & Preusche (2010)
-for the TDPN port (module docstring of :mod:`teleop_drake.systems.passivity`).
+for the TDPN port (module docstring of :mod:`teleop_drake.systems.passivity_energy`).
 """
 
 import importlib
@@ -18,16 +18,20 @@ from pydrake.systems.framework import DiagramBuilder
 from teleop_drake.systems.passivity import (
     AddPassivityController,
     AddPassivityObserver,
-    AddTwoPortPassivityControl,
     PassivityController,
-    PassivityControllerConfig,
     PassivityObserver,
+)
+from teleop_drake.systems.passivity_energy import (
+    PassivityControllerConfig,
     PassivityObserverConfig,
-    TwoPortPassivityController,
     TwoPortPassivityControllerConfig,
     run_passivity_controller,
     run_passivity_observer,
     run_two_port_passivity_controller,
+)
+from teleop_drake.systems.two_port_passivity import (
+    AddTwoPortPassivityControl,
+    TwoPortPassivityController,
 )
 
 T = 2.0**-10  # s; dyadic, so the hand-computed recursions are exact
@@ -537,10 +541,16 @@ def test_two_port_helper_rejects_mismatched_periods_and_delays():
 
 # --------------------------------------------------------- docstrings
 @pytest.mark.parametrize(
-    "module", ["teleop_drake.systems.passivity", "teleop_drake.diagrams.passivity"]
+    "module",
+    [
+        "teleop_drake.systems.passivity",
+        "teleop_drake.systems.passivity_energy",
+        "teleop_drake.systems.two_port_passivity",
+        "teleop_drake.diagrams.passivity",
+    ],
 )
 def test_every_public_parameter_is_documented(module):
-    # tests/test_docstrings.py's rule, for the two passivity modules
+    # tests/test_docstrings.py's rule, for the passivity modules
     mod = importlib.import_module(module)
     assert mod.__doc__
     for name in mod.__all__:
