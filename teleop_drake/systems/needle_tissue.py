@@ -10,7 +10,7 @@ The tissue side of the RP2R needle of :mod:`teleop_drake.systems.needle`
   :func:`~teleop_drake.systems.needle_forces.shaft_friction_force`;
 * **FE tissue forces** ``F_w`` at the working nodes, eqs. (8.5)/(8.16),
   computed by :class:`NeedleTissueInteraction` from a
-  :class:`~teleop_drake.tissue.fem.TissueModel`.
+  :class:`~teleop_drake.tissue.model.TissueModel`.
 
 All of them enter the plant as one generalized force ``τ = Σ J_iᵀ F_i``
 (the ``G`` and ``F_f`` of (8.21)) through
@@ -386,7 +386,7 @@ class NeedleTissueInteraction(LeafSystem):
     needle : NeedleConfig
         Needle parameters (kinematics).
     tissue : TissueModel
-        The assembled tissue (:func:`~teleop_drake.tissue.fem.assemble_tissue`).
+        The assembled tissue (:func:`~teleop_drake.tissue.model.assemble_tissue`).
     path_nodes : array_like of int
         Cut-path nodes in the order the tip meets them (top first, e.g.
         :func:`~teleop_drake.tissue.mesh.nodes_along_line`); all must be free.

@@ -9,27 +9,30 @@ nodes.
 
 * :mod:`.mesh`: :class:`TriangleMesh`, :func:`rectangular_mesh`,
   :func:`nodes_along_line` (DOF order ``[u_x0, u_y0, u_x1, u_y1, ...]``);
-* :mod:`.fem`: element matrices, :class:`TissueMaterial`,
-  :func:`assemble_tissue` → :class:`TissueModel`;
-* :mod:`.dynamics`: :func:`critical_time_step`, :class:`ImplicitTissueStepper`.
+* :mod:`.elements`: CST element matrices, edge tractions, :class:`TissueMaterial`;
+* :mod:`.model`: :func:`assemble_tissue` → :class:`TissueModel` (static
+  solve, condensation, frequencies);
+* :mod:`.dynamics`: :class:`DynamicBlocks` of eq. (8.16),
+  :func:`critical_time_step`, :class:`ImplicitTissueStepper`.
 
 Forces ``F = K u`` are forces **on the tissue**; the needle feels ``-F_w``.
 """
 
-from .dynamics import EXPLICIT_METHODS, ImplicitTissueStepper, critical_time_step
-from .fem import (
+from .dynamics import (
+    EXPLICIT_METHODS,
     DynamicBlocks,
-    RestrictedMatrices,
-    StaticSolution,
+    ImplicitTissueStepper,
+    critical_time_step,
+)
+from .elements import (
     TissueMaterial,
-    TissueModel,
-    assemble_tissue,
     cst_stiffness,
     cst_strain_displacement,
     edge_traction_forces,
     material_matrix,
 )
 from .mesh import TriangleMesh, nodes_along_line, rectangular_mesh
+from .model import RestrictedMatrices, StaticSolution, TissueModel, assemble_tissue
 
 __all__ = [
     "EXPLICIT_METHODS",

@@ -13,6 +13,10 @@ so the working-node motion drives the tissue through stiffness only, and the
 working rows give the force on the tissue at the working DOFs,
 ``F_w = Kw1 u_w + Kw2 u_nw + Cw1 u̇_w + Mw1 ü_w``.
 
+* :class:`DynamicBlocks` holds the blocks of eq. (8.16) for one
+  working/non-working split
+  (:meth:`~teleop_drake.tissue.model.TissueModel.dynamic_matrices`), with the
+  rows above and their first-order form;
 * :func:`critical_time_step` is the largest stable step of an explicit
   scheme for a mode of frequency ``ω`` under ``C = c M``;
 * :class:`ImplicitTissueStepper` advances the non-working DOFs with an
@@ -21,6 +25,8 @@ working rows give the force on the tissue at the working DOFs,
   is a pure function of a state vector, as a Drake discrete update needs.
 """
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -28,6 +34,7 @@ from ._sparse import factor_spd
 
 __all__ = [
     "EXPLICIT_METHODS",
+    "DynamicBlocks",
     "ImplicitTissueStepper",
     "critical_time_step",
 ]
@@ -98,7 +105,7 @@ def critical_time_step(omega, damping_coefficient, method="rk3"):
     ----------
     omega : float
         Modal frequency ``ω`` (rad/s), >= 0; pass the largest one,
-        :meth:`~teleop_drake.tissue.fem.TissueModel.max_frequency`.
+        :meth:`~teleop_drake.tissue.model.TissueModel.max_frequency`.
     damping_coefficient : float
         ``c`` (1/s), >= 0 (thesis: 0.2).
     method : {"rk3", "rk2", "rk4", "explicit_euler", "semi_explicit_euler"}
@@ -150,6 +157,123 @@ def critical_time_step(omega, damping_coefficient, method="rk3"):
     return min(limits, default=np.inf)
 
 
+@dataclass(eq=False)
+class DynamicBlocks:
+    """Blocks of eq. (8.16) for a working/non-working split of the free DOFs.
+
+    With the lumped (diagonal) ``M`` and ``C = c M`` the off-diagonal blocks
+    ``Mw2 = Mnw1 = Cw2 = Cnw1`` are zero, and the diagonal blocks are stored
+    as 1-D arrays. Eq. (8.16) is then
+
+    .. math::
+
+        F_w = K_{w1} u_w + K_{w2} u_{nw} + C_{w1} \\dot u_w + M_{w1} \\ddot u_w,
+        \\qquad
+        F_{nw} = K_{nw1} u_w + K_{nw2} u_{nw} + C_{nw2} \\dot u_{nw}
+        + M_{nw2} \\ddot u_{nw},
+
+    with ``F_nw = 0`` (no load on the non-working nodes) in the thesis.
+
+    Attributes
+    ----------
+    working_dofs : ndarray of int
+        Working DOFs ``w`` (order of the rows of ``Kw1``, ``Kw2``).
+    nonworking_dofs : ndarray of int
+        Free non-working DOFs ``nw``, ascending.
+    Kw1, Kw2, Knw1, Knw2 : scipy.sparse.csr_matrix
+        ``K[w, w]``, ``K[w, nw]``, ``K[nw, w]``, ``K[nw, nw]`` (N/m).
+    Mw1, Mnw2 : ndarray
+        Mass diagonals (kg) at ``w`` and ``nw``.
+    Cw1, Cnw2 : ndarray
+        Damping diagonals (N·s/m) at ``w`` and ``nw``.
+    """
+
+    working_dofs: np.ndarray
+    nonworking_dofs: np.ndarray
+    Kw1: sp.csr_matrix
+    Kw2: sp.csr_matrix
+    Knw1: sp.csr_matrix
+    Knw2: sp.csr_matrix
+    Mw1: np.ndarray
+    Mnw2: np.ndarray
+    Cw1: np.ndarray
+    Cnw2: np.ndarray
+
+    def nonworking_accelerations(self, u_w, u_nw, v_nw, f_nw=None):
+        """``ü_nw`` from the non-working rows of eq. (8.16).
+
+        Parameters
+        ----------
+        u_w : ndarray, shape (n_w,)
+            Working displacements (m).
+        u_nw : ndarray, shape (n_nw,)
+            Non-working displacements (m).
+        v_nw : ndarray, shape (n_nw,)
+            Non-working velocities (m/s).
+        f_nw : ndarray, shape (n_nw,), optional
+            External forces on the non-working DOFs (N); default 0 (thesis).
+
+        Returns
+        -------
+        ndarray, shape (n_nw,)
+            ``(f_nw - Knw1 u_w - Knw2 u_nw - Cnw2 v_nw) / Mnw2`` (m/s²).
+        """
+        rhs = -(self.Knw1 @ u_w) - self.Knw2 @ u_nw - self.Cnw2 * v_nw
+        if f_nw is not None:
+            rhs = rhs + f_nw
+        return rhs / self.Mnw2
+
+    def working_forces(self, u_w, u_nw, v_w=None, a_w=None):
+        """``F_w`` from the working rows of eq. (8.16) (force on the tissue).
+
+        Parameters
+        ----------
+        u_w : ndarray, shape (n_w,)
+            Working displacements (m).
+        u_nw : ndarray, shape (n_nw,)
+            Non-working displacements (m).
+        v_w : ndarray, shape (n_w,), optional
+            Working velocities (m/s); default 0.
+        a_w : ndarray, shape (n_w,), optional
+            Working accelerations (m/s²); default 0.
+
+        Returns
+        -------
+        ndarray, shape (n_w,)
+            ``Kw1 u_w + Kw2 u_nw + Cw1 v_w + Mw1 a_w`` (N); the needle feels
+            ``-F_w``.
+        """
+        f = self.Kw1 @ u_w + self.Kw2 @ u_nw
+        if v_w is not None:
+            f = f + self.Cw1 * v_w
+        if a_w is not None:
+            f = f + self.Mw1 * a_w
+        return f
+
+    def state_matrices(self):
+        """First-order form ``ẋ = A x + B u_w`` of the non-working DOFs.
+
+        Returns
+        -------
+        A : scipy.sparse.csr_matrix, shape (2 n_nw, 2 n_nw)
+            With ``x = [u_nw, v_nw]``:
+            ``[[0, I], [-Mnw2⁻¹ Knw2, -Mnw2⁻¹ Cnw2]]`` (1/s, 1/s²).
+        B : scipy.sparse.csr_matrix, shape (2 n_nw, n_w)
+            ``[[0], [-Mnw2⁻¹ Knw1]]`` (1/s²).
+        """
+        n, w = self.nonworking_dofs.size, self.working_dofs.size
+        inv_m = sp.diags(1.0 / self.Mnw2)
+        A = sp.bmat(
+            [
+                [None, sp.identity(n)],
+                [-inv_m @ self.Knw2, sp.diags(-self.Cnw2 / self.Mnw2)],
+            ],
+            format="csr",
+        )
+        B = sp.vstack([sp.csr_matrix((n, w)), -inv_m @ self.Knw1], format="csr")
+        return A, B
+
+
 class ImplicitTissueStepper:
     """Unconditionally stable discrete-time FE tissue driven by working-node motion.
 
@@ -167,7 +291,7 @@ class ImplicitTissueStepper:
     Parameters
     ----------
     model : TissueModel
-        The assembled tissue (:func:`~teleop_drake.tissue.fem.assemble_tissue`).
+        The assembled tissue (:func:`~teleop_drake.tissue.model.assemble_tissue`).
     working_dofs : array_like of int
         Free DOFs whose motion is prescribed (the needle's working nodes).
     time_step : float
@@ -221,7 +345,7 @@ class ImplicitTissueStepper:
 
     @property
     def blocks(self):
-        """The :class:`~teleop_drake.tissue.fem.DynamicBlocks` of eq. (8.16) used."""
+        """The :class:`DynamicBlocks` of eq. (8.16) used."""
         return self._blocks
 
     @property

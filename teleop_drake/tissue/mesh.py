@@ -47,7 +47,7 @@ class TriangleMesh:
     The arrays are copied and converted on construction, and the mesh is
     checked: every node must belong to a triangle and every triangle must be
     counter-clockwise with positive area. Treat a mesh as immutable once a
-    :class:`~teleop_drake.tissue.fem.TissueModel` has been assembled from it.
+    :class:`~teleop_drake.tissue.model.TissueModel` has been assembled from it.
 
     Attributes
     ----------

@@ -52,7 +52,7 @@ class PathCoupling:
     Parameters
     ----------
     tissue : TissueModel
-        The assembled tissue (:func:`~teleop_drake.tissue.fem.assemble_tissue`).
+        The assembled tissue (:func:`~teleop_drake.tissue.model.assemble_tissue`).
     path_nodes : array_like of int
         Cut-path nodes (distinct, free), in visiting order.
     time_step : float or None

@@ -573,7 +573,8 @@ def test_docstrings_document_every_parameter():
     for name in (
         "teleop_drake.tissue",
         "teleop_drake.tissue.mesh",
-        "teleop_drake.tissue.fem",
+        "teleop_drake.tissue.elements",
+        "teleop_drake.tissue.model",
         "teleop_drake.tissue.dynamics",
     ):
         mod = importlib.import_module(name)
