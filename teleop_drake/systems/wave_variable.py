@@ -40,8 +40,7 @@ and ``v_m`` gives ``F_md = √(2b) v_m + b V_h``. Substituting
 ``v_m = v_s(t − Td)`` gives the first line of (5.26). Solving the slave map
 for ``V_sd`` given ``u_s`` and ``F_s`` gives
 ``V_sd = (√(2b) u_s − F_s)/b``. Substituting ``u_s = u_m(t − Td)`` gives the
-second line. The two forms are therefore the same, sample for sample. The
-tests check this against a direct power-form recursion.
+second line. The two forms are therefore the same, sample for sample.
 
 Passivity. Since ``F V = (u² − v²)/2`` at each end,
 
@@ -78,11 +77,10 @@ delay lines of ``d − 1`` samples, and the slave at ``t_k`` then reads
 
   Then ``v_s = u_s − √(2b) V_sd`` and ``u_s^cmd = F_s + α F_env − Bs2 Ve``.
 
-Backward Euler keeps the discrete coupling passive. Its real part on the
-unit circle is ``Bs1 + Ks T/2``, which adds 0.0145 N·s/m to
-``Bs1 = 3.75`` at 1 kHz. Initial state: all waves, forces and ``Δx`` are
-zero, and so are the delay lines. That is a channel at rest, consistent with
-(5.26) for zero history.
+Backward Euler keeps the discrete coupling passive: its real part on the
+unit circle is ``Bs1 + Ks T/2 ≥ Bs1``. Initial state: all waves, forces and
+``Δx`` are zero, and so are the delay lines. That is a channel at rest,
+consistent with (5.26) for zero history.
 
 Sign conventions. ``V_h`` and ``V_e`` are the master and slave velocities
 along their ``+x`` axes. ``u_m^cmd`` and ``u_s^cmd`` are actuator forces
