@@ -11,7 +11,7 @@ without Drake:
   :class:`PassivityControllerConfig`, :class:`TwoPortPassivityControllerConfig`,
   and their validation (``check_*_config``);
 * the per-tick recursions, :func:`one_port_step`, :func:`two_port_step`,
-  :func:`interval_energy`, :func:`settle_two_port`;
+  :func:`port_power`, :func:`interval_energy`, :func:`settle_two_port`;
 * their replay over recorded samples, :func:`run_passivity_observer`,
   :func:`run_passivity_controller`, :func:`run_two_port_passivity_controller`.
 
@@ -147,6 +147,7 @@ __all__ = [
     "check_two_port_config",
     "interval_energy",
     "one_port_step",
+    "port_power",
     "run_passivity_controller",
     "run_passivity_observer",
     "run_two_port_passivity_controller",
@@ -444,6 +445,29 @@ def one_port_step(time_step, damping, limit, settled, signal, output):
     )
 
 
+def port_power(time_step, damping, velocity, force):
+    """Energy ``p(n)`` from a manipulator into the TDPN over tick ``n``.
+
+    Parameters
+    ----------
+    time_step : float
+        ``T`` (s), > 0.
+    damping : float
+        Damping credit ``b`` (N·s/m), ≥ 0.
+    velocity : float
+        ``v(n)`` (m/s).
+    force : float
+        ``F1(n)`` (N), the controller's force on the manipulator.
+
+    Returns
+    -------
+    float
+        ``p = −T F1 v + b T v²`` (J): positive while energy enters the
+        network at this port.
+    """
+    return -time_step * force * velocity + damping * (time_step * velocity * velocity)
+
+
 def two_port_step(
     time_step, damping, limit, settled_in, settled_out, remote, velocity, force
 ):
@@ -480,7 +504,7 @@ def two_port_step(
     (Ryu, Artigas & Preusche 2010).
     """
     denominator = time_step * velocity * velocity
-    power = -time_step * force * velocity + damping * denominator
+    power = port_power(time_step, damping, velocity, force)
     energy_in = settled_in + max(power, 0.0)
     outflow = max(-power, 0.0)
     observed = remote - settled_out - outflow

@@ -41,6 +41,7 @@ from teleop_drake.systems.passivity import PassivityBlock
 from teleop_drake.systems.passivity_energy import (
     check_finite,
     check_two_port_config,
+    port_power,
     settle_two_port,
     two_port_step,
 )
@@ -227,8 +228,7 @@ class TwoPortPassivityController(PassivityBlock):
     def CalcInputEnergy(self, context, output):
         """Feedthrough ``E_in(n) = S_in(n) + max(p(n), 0)`` at ``t_n``."""
         settled_in, _, _, force, velocity = self._local(context)
-        denominator = self._time_step * velocity * velocity
-        power = -self._time_step * force * velocity + self._damping * denominator
+        power = port_power(self._time_step, self._damping, velocity, force)
         output.SetAtIndex(0, settled_in + max(power, 0.0))
 
     def Update(self, context, discrete_state):
