@@ -85,9 +85,11 @@ from teleop_drake.systems.manipulators import (
     OperatorConfig,
 )
 from teleop_drake.systems.passivity import (
-    ACCOUNTINGS,
     AddPassivityController,
     AddPassivityObserver,
+)
+from teleop_drake.systems.passivity_energy import (
+    ACCOUNTINGS,
     PassivityControllerConfig,
     PassivityObserverConfig,
 )

@@ -70,9 +70,8 @@ from teleop_drake.systems.manipulators import (
     MakeMasterManipulator,
     MakeSlaveManipulator,
 )
-from teleop_drake.systems.passivity import (
+from teleop_drake.systems.passivity_energy import (
     ACCOUNTINGS,
-    AddTwoPortPassivityControl,
     TwoPortPassivityControllerConfig,
 )
 from teleop_drake.systems.ports import (
@@ -80,6 +79,7 @@ from teleop_drake.systems.ports import (
     MakeNamedPortDiagram,
     MakeSignalBundle,
 )
+from teleop_drake.systems.two_port_passivity import AddTwoPortPassivityControl
 from teleop_drake.validation import check_bool, check_choice, check_real
 
 __all__ = [
