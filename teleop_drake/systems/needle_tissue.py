@@ -503,13 +503,8 @@ class NeedleTissueInteraction(LeafSystem):
         self._structure_cache = self.DeclareCacheEntry(
             description="cut structure of the nodes state",
             value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(object()),
-                calc=lambda context, value: value.set_value(
-                    self._structure(
-                        context.get_discrete_state(self._nodes_index).get_value(),
-                        context.get_discrete_state(self._rows_index).get_value(),
-                    )
-                ),
+                allocate=lambda: AbstractValue.Make((None, None)),
+                calc=self._CalcStructure,
             ),
             prerequisites_of_calc={ticket(self._nodes_index), ticket(self._rows_index)},
         )
@@ -685,7 +680,7 @@ class NeedleTissueInteraction(LeafSystem):
     def _CalcEvaluation(self, context, value):
         x = self._state_input.Eval(context)
         front = context.get_discrete_state(self._front_index).get_value()[0]
-        st = self._structure_cache.Eval(context)
+        st = self._structure_cache.Eval(context)[1]
         coupling = None
         if self._dynamic:
             start = context.get_discrete_state(self._start_index).get_value()
@@ -697,6 +692,20 @@ class NeedleTissueInteraction(LeafSystem):
                 None,
             )
         value.set_value(self._evaluate(x, front, st, coupling))
+
+    def _CalcStructure(self, context, value):
+        """The cache entry ``(key, CutStructure)`` of the ``nodes`` and ``rows`` state.
+
+        Every discrete update invalidates the entry, but the structure is a
+        function of those two vectors alone and they change only when a node
+        changes status: the entry keeps its value (computed from equal
+        vectors) while their bytes are unchanged.
+        """
+        nodes = context.get_discrete_state(self._nodes_index).get_value()
+        rows = context.get_discrete_state(self._rows_index).get_value()
+        key = (nodes.tobytes(), rows.tobytes())
+        if value.get_value()[0] != key:
+            value.set_value((key, self._structure(nodes, rows)))
 
     def _structure(self, nodes_state, stored=None):
         """The :class:`CutStructure` of the ``nodes`` state.
@@ -713,9 +722,10 @@ class NeedleTissueInteraction(LeafSystem):
                 st.rows_node, st.T
             )
             return st
+        # copies: the structure outlives the context values it was read from
         blocks = stored.reshape(self._n_row_matrices, self._m_max, self._m_max)[
             :, :m, :m
-        ]
+        ].copy()
         st.A, st.S = blocks[0], blocks[1]
         if self._dynamic:
             st.X, st.Y = blocks[2], blocks[3]
