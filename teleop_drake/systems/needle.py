@@ -732,22 +732,29 @@ class NeedleKinematics:
             [self.i_theta] + list(range(2, self.nq)), dtype=np.intp
         )
         n_angles = self._angle_cols.size
+        self._shape = (self.nq,)
+        self._zero_row = np.zeros((1, 4))
+        self._alpha_column = np.zeros((n + 1, 2, 1))
+        self._alpha_column[:, 1, 0] = -1.0
         k, a = np.meshgrid(np.arange(n + 1), np.arange(n_angles), indexing="ij")
         self._below = (a < k).astype(float)  # (n + 1, n_angles)
 
     def _q(self, q):
+        if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._shape:
+            return q
         q = np.asarray(q)
-        if q.shape != (self.nq,):
+        if q.shape != self._shape:
             raise ValueError(f"q must have shape ({self.nq},), got {q.shape}")
         return q if q.dtype == object else q.astype(float, copy=False)
 
     def angles(self, q):
         """Absolute link angles ``φ_k`` (rad), shape ``(n,)``."""
         q = self._q(q)
-        phis = np.full(self.n, q[self.i_theta], dtype=q.dtype)
-        if not self._rigid:
-            phis[1:] += np.cumsum(q[2:])
-        return phis
+        if self._rigid:
+            return np.full(self.n, q[self.i_theta], dtype=q.dtype)
+        gammas = q[1:].copy()  # [·, γ_1, …, γ_{n−1}]
+        gammas[0] = 0.0
+        return np.add.accumulate(gammas) + q[self.i_theta]
 
     def frames(self, q):
         """``(points, frames, S)`` at ``q``.
@@ -757,23 +764,24 @@ class NeedleKinematics:
         One cumulative sum gives the node positions and ``S``.
         """
         q = self._q(q)
-        n, L = self.n, self.L
-        alpha, theta = q[self.i_alpha], q[self.i_theta]
+        alpha = q[self.i_alpha]
         phis = self.angles(q)
         s, c = np.sin(phis), np.cos(phis)
-        frames = np.empty((n, 4), dtype=q.dtype)
+        frames = np.empty((self.n, 4), dtype=q.dtype)
         frames[:, 0] = s
         frames[:, 1] = -c
         frames[:, 2] = c
         frames[:, 3] = s
-        sums = np.empty((n + 1, 4), dtype=q.dtype)
-        sums[0] = 0.0
-        sums[1:] = L * np.cumsum(frames, axis=0)
+        sums = np.concatenate(
+            (self._zero_row, np.add.accumulate(frames, axis=0) * self.L)
+        )
         if self._pr:
-            base = np.array([0.0 * alpha if q.dtype == object else 0.0, -alpha])
+            points = sums[:, :2] - np.array([0.0, alpha])  # b = (0, −α)
         else:
-            base = np.array([alpha * np.sin(theta), -alpha * np.cos(theta)])
-        points = base + sums[:, :2]
+            theta = q[self.i_theta]
+            points = sums[:, :2] + np.array(
+                [alpha * np.sin(theta), -alpha * np.cos(theta)]
+            )
         return points, frames, sums[:, 2:]
 
     def tip_and_base(self, q):
@@ -790,23 +798,20 @@ class NeedleKinematics:
         q = self._q(q)
         if S is None:
             S = self.frames(q)[2]
-        n, nq = self.n, self.nq
         na = self._angle_cols.size
-        J = np.zeros((n + 1, 2, nq), dtype=q.dtype)
         # angle columns: S_k − S_a below the diagonal
-        J[:, :, self._angle_cols] = (
-            S[:, :, None] - S[:na].T[None, :, :]
-        ) * self._below[:, None, :]
+        angles = (S[:, :, None] - S[:na].T[None, :, :]) * self._below[:, None, :]
+        if self._pr:  # [α, angles…]; the α column is (0, −1)
+            return np.concatenate((self._alpha_column, angles), axis=2)
+        J = np.zeros((self.n + 1, 2, self.nq), dtype=q.dtype)
+        J[:, :, self._angle_cols] = angles
         ia, it = self.i_alpha, self.i_theta
-        if self._pr:
-            J[:, 1, ia] = -1.0
-        else:
-            alpha, theta = q[ia], q[it]
-            s0, c0 = np.sin(theta), np.cos(theta)
-            J[:, 0, ia] = s0
-            J[:, 1, ia] = -c0
-            J[:, 0, it] += alpha * c0
-            J[:, 1, it] += alpha * s0
+        alpha, theta = q[ia], q[it]
+        s0, c0 = np.sin(theta), np.cos(theta)
+        J[:, 0, ia] = s0
+        J[:, 1, ia] = -c0
+        J[:, 0, it] += alpha * c0
+        J[:, 1, it] += alpha * s0
         return J
 
 

@@ -246,6 +246,7 @@ class TipTargetingController(LeafSystem):
         super().__init__()
         self._p = _check_controller(params)
         self._alpha0 = check_real("initial_insertion", initial_insertion, unit="m")
+        self._target = tuple(self._p["target"].tolist())  # m
         self._kin = NeedleKinematics(needle)
         nq = self._kin.nq
         self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
@@ -280,34 +281,37 @@ class TipTargetingController(LeafSystem):
         """
         p, kin = self._p, self._kin
         x = np.asarray(x, dtype=float)
-        q, v = x[: kin.nq], x[kin.nq :]
-        ramp = p["insertion_speed"] * t
+        q = x[: kin.nq]
+        # Python floats: the same IEEE arithmetic as numpy scalars, cheaper
+        values = x.tolist()
+        alpha, theta = values[kin.i_alpha], values[kin.i_theta]
+        alpha_dot, theta_dot = values[kin.nq + kin.i_alpha], values[kin.nq + kin.i_theta]
+        speed = p["insertion_speed"]
+        ramp = speed * t
         depth, back = p["insertion_depth"], p["withdrawal_depth"]
         if ramp < depth:
-            alpha_ref, v_ref = self._alpha0 + ramp, p["insertion_speed"]
+            alpha_ref, v_ref = self._alpha0 + ramp, speed
         elif ramp - depth < back:
-            alpha_ref, v_ref = self._alpha0 + 2.0 * depth - ramp, -p["insertion_speed"]
+            alpha_ref, v_ref = self._alpha0 + 2.0 * depth - ramp, -speed
         else:
             alpha_ref, v_ref = self._alpha0 + depth - back, 0.0
-        f_in = p["position_gain"] * (alpha_ref - q[kin.i_alpha]) + p[
-            "velocity_gain"
-        ] * (v_ref - v[kin.i_alpha])
+        f_in = p["position_gain"] * (alpha_ref - alpha) + p["velocity_gain"] * (
+            v_ref - alpha_dot
+        )
         f_in = min(p["max_force"], max(-p["max_force"], f_in))
-        tip, d, base = kin.tip_and_base(q)
-        aim = p["target"] - base
-        theta_ref = math.atan2(aim[0], -aim[1]) if -aim[1] > 0.0 else 0.0
+        tip, d, base = (a.tolist() for a in kin.tip_and_base(q))
+        target_x, target_y = self._target
+        aim_x, aim_y = target_x - base[0], target_y - base[1]
+        theta_ref = math.atan2(aim_x, -aim_y) if -aim_y > 0.0 else 0.0
         if p["steering_gain"] != 0.0:
-            delta = p["target"] - tip
-            if -delta[1] > 0.0:
-                err = math.atan2(delta[0], -delta[1]) - math.atan2(d[0], -d[1])
+            delta_x, delta_y = target_x - tip[0], target_y - tip[1]
+            if -delta_y > 0.0:
+                err = math.atan2(delta_x, -delta_y) - math.atan2(d[0], -d[1])
                 err = (err + math.pi) % (2.0 * math.pi) - math.pi
                 theta_ref += p["steering_gain"] * err
         lim = p["max_steering_angle"]
         theta_ref = min(lim, max(-lim, theta_ref))
-        tau = (
-            p["angle_gain"] * (theta_ref - q[kin.i_theta])
-            - p["angle_damping"] * v[kin.i_theta]
-        )
+        tau = p["angle_gain"] * (theta_ref - theta) - p["angle_damping"] * theta_dot
         return np.array([f_in, tau])
 
     def Update(self, context, discrete_state):
