@@ -285,7 +285,10 @@ class TipTargetingController(LeafSystem):
         # Python floats: the same IEEE arithmetic as numpy scalars, cheaper
         values = x.tolist()
         alpha, theta = values[kin.i_alpha], values[kin.i_theta]
-        alpha_dot, theta_dot = values[kin.nq + kin.i_alpha], values[kin.nq + kin.i_theta]
+        alpha_dot, theta_dot = (
+            values[kin.nq + kin.i_alpha],
+            values[kin.nq + kin.i_theta],
+        )
         speed = p["insertion_speed"]
         ramp = speed * t
         depth, back = p["insertion_depth"], p["withdrawal_depth"]

@@ -255,42 +255,29 @@ class InteractionConfig:
     time_step: float = 1e-3  # s
 
 
+@dataclass(slots=True)
 class _Evaluation:
     """Everything the ports and the event need at one state."""
 
-    __slots__ = (
-        "Gq",
-        "anchor",
-        "anchor_rate",
-        "c",
-        "depth",
-        "f_path",
-        "f_tissue",
-        "force_gradient",
-        "heading",
-        "lam",
-        "sigma",
-        "stiffness",
-        "structure",
-        "summary",
-        "tau",
-        "tau_rest",
-        "tip",
-        "tip_jacobian",
-        "u_b",
-    )
-
-    def __init__(self, **values):
-        for name, value in values.items():
-            setattr(self, name, value)
-
-    # tau (nq,) generalized force on the plant; tau_rest (nq,) its tip and
-    # friction part; c (m,) prescribed components and Gq (m, nq) = ∂c/∂q;
-    # lam (m,) force on the tissue along each row (N); f_path (2 N_p,) the
-    # same at the path DOFs; u_b (n_free,) or None: the unconstrained step
-    # (dynamic); sigma (m_c,) arc length of each cut node's crossing (m);
-    # tip, heading (2,); tip_jacobian (2, nq); depth (m) beyond the entry
-    # node; force_gradient (nq,) ∂τ/∂α̇ of the friction; summary.
+    tau: np.ndarray  # (nq,) generalized force on the plant
+    tau_rest: np.ndarray  # (nq,) its tip and friction part
+    c: np.ndarray  # (m,) prescribed components
+    Gq: np.ndarray  # (m, nq) ∂c/∂q
+    summary: np.ndarray  # (8,) SUMMARY_FIELDS
+    structure: object  # the CutStructure
+    lam: np.ndarray  # (m,) force on the tissue along each row (N)
+    sigma: np.ndarray  # (m_c,) arc length of each cut node's crossing (m)
+    tip: np.ndarray  # (2,) tip position (m)
+    heading: np.ndarray  # (2,) tip direction
+    f_path: np.ndarray  # (2 N_p,) lam at the path DOFs (N)
+    u_b: object  # (n_free,) the unconstrained step (dynamic) or None
+    anchor: object  # (m,) the rows' anchor (dynamic) or None
+    anchor_rate: object  # (m,) its rate (dynamic) or None
+    f_tissue: np.ndarray  # (2 N_p,) force completing the tissue step (dynamic)
+    depth: float  # tip depth (m) beyond the entry node
+    tip_jacobian: np.ndarray  # (2, nq)
+    force_gradient: np.ndarray  # (nq,) ∂τ/∂α̇ of the friction
+    stiffness: np.ndarray  # (nq, nq) ∂τ/∂q of the force model
 
 
 @dataclass
@@ -455,7 +442,7 @@ class NeedleTissueInteraction(LeafSystem):
         self._path_free = fe.path_free  # (N_p, 2) positions in free vector
 
         # angle columns of q and, for a pair of them, the later joint (the
-        # geometric stiffness of a point force, _geometric_stiffness)
+        # geometric stiffness of the point forces in _evaluate)
         self._angle_cols = np.array(
             [self._kin.i_theta] + list(range(2, nq)), dtype=np.intp
         )
@@ -474,6 +461,20 @@ class NeedleTissueInteraction(LeafSystem):
         axis = self._X[-1] - self._X[0] if self._np > 1 else np.array([0.0, -1.0])
         self._axis = axis / np.linalg.norm(axis)
         self._face_length = float(params.tip.edge_b * math.cos(params.tip.bevel_angle))
+        self._axis_xy = tuple(self._axis.tolist())
+        self._entry_xy = tuple(self._entry.tolist())
+        # constants of the evaluation: j ≤ l masks of the geometric stiffness
+        # (joint j, link l), the angle block of the stiffness, zeros
+        n = self._kin.n
+        self._joint_index = np.arange(n)
+        self._on_own_link = self._joint_index[None, :] <= self._joint_index[:, None]
+        self._angle_index = (
+            slice(1, nq) if needle.base_order == "PR" else self._angle_cols
+        )
+        self._zero_angle_part = np.zeros((nq, na))
+        self._zero2 = np.zeros(2)
+        self._zero_q = np.zeros(nq)
+        self._no_rows = np.zeros((0, nq))
 
         nodes0 = np.zeros(1 + PER_NODE * self._np)
         nodes0[0] = -1.0
@@ -763,20 +764,15 @@ class NeedleTissueInteraction(LeafSystem):
 
     def _evaluate(self, x, front, st, coupling=None):
         nq, n, L = self._nq, self._kin.n, self._kin.L
-        q, v = x[:nq], x[nq:]
+        q = x[:nq]
         pts, frames, S_sum = self._kin.frames(q)
         jac = self._kin.jacobians(q, S_sum)
         dirs = frames[:, :2]
         tip, d_tip, n_tip = pts[-1], dirs[-1], frames[-1, 2:]
         J_tip = jac[-1]
         n_stick, cut = st.n_stick, st.cut
-        rows_dir = st.rows_dir
-        m = rows_dir.shape[0]
-        c = np.empty(m)
-        Gq = np.empty((m, nq))
-        if n_stick:
-            c[:2] = tip + st.stick_offset
-            Gq[:2] = J_tip
+        m = st.rows_node.size
+        # the prescribed components c(q) and G_q = ∂c/∂q, stick rows first
         if cut.size:
             dc, nc, s = st.dc, st.nc, st.s
             proj = dc @ pts.T  # (m_c, n + 1)
@@ -790,10 +786,17 @@ class NeedleTissueInteraction(LeafSystem):
             # J_c = (1 − r) J_l + r J_{l+1}: the material point of link l at ell
             J0 = jac[link]  # (m_c, 2, nq)
             Jc = J0 + (ell / L)[:, None, None] * (jac[link + 1] - J0)
-            Gq[n_stick:] = (w[:, :, None] * Jc).sum(axis=1)
-            c[n_stick:] = (nc * pts[link]).sum(axis=1) + ell * nd + st.lat0
+            Gq = (w[:, :, None] * Jc).sum(axis=1)
+            c = (nc * pts[link]).sum(axis=1) + ell * nd + st.lat0
+            if n_stick:
+                Gq = np.concatenate((J_tip, Gq))
+                c = np.concatenate((tip + st.stick_offset, c))
         else:
             sigma = self._empty
+            if n_stick:
+                Gq, c = J_tip, tip + st.stick_offset
+            else:
+                Gq, c = self._no_rows, self._empty
         anchor = rate = None
         f_tissue = self._zero_path
         if m:
@@ -805,7 +808,7 @@ class NeedleTissueInteraction(LeafSystem):
                 ub_rows, wb = PathCoupling.unconstrained_rows(
                     coupling.step,
                     st.rows_node,
-                    rows_dir,
+                    st.rows_dir,
                     st.d_row,
                     st.c_row,
                     st.X,
@@ -824,98 +827,105 @@ class NeedleTissueInteraction(LeafSystem):
                 # the tissue's displacement u_b + H f_tissue (f_tissue: path DOFs)
                 f_tissue = (wb + lam + st.Y @ (st.X @ lam)) @ st.T
             f_path = lam @ st.T
-            tau_fe = -(lam @ Gq)
+            SG = st.S @ Gq
+            # the tissue seen through G_q (the force model's stiffness)
+            stiffness = -(Gq.T @ SG)
+            tau = -(lam @ Gq)
         else:
-            lam, f_path, tau_fe = self._empty, self._zero_path, np.zeros(nq)
-        tau = np.zeros(nq)
+            lam, f_path = self._empty, self._zero_path
+            stiffness = np.zeros((nq, nq))
+            tau = np.zeros(nq)
+        tau_fe = tau
 
-        # tip: FE reaction (stick rows, e_x and e_y) + bevel forces
-        fx = fy = 0.0
-        if n_stick:
-            fx, fy = -lam[0], -lam[1]
-        depth = float(self._axis @ (tip - self._entry))
+        # tip: FE reaction (stick rows, e_x and e_y) + bevel forces; the
+        # geometric stiffness (below) of all forces at the tip, F_tip
+        F_tip = -lam[:2] if n_stick else self._zero2
+        tip_list, d_list, n_list = tip.tolist(), d_tip.tolist(), n_tip.tolist()
+        (ax, ay), (ex, ey) = self._axis_xy, self._entry_xy
+        depth = ax * (tip_list[0] - ex) + ay * (tip_list[1] - ey)
         embedded = self.embedded_length(depth, max(front, depth))
+        tau_rest = self._zero_q
+        angle_part = self._zero_angle_part
         if embedded > 0.0:
             share = face_share = (embedded / self._face_length) ** 2
-            bx, by = share * self._sideQ * n_tip[0], share * self._sideQ * n_tip[1]
+            bx, by = share * self._sideQ * n_list[0], share * self._sideQ * n_list[1]
             if n_stick:
-                bx -= share * self._P * d_tip[0]
-                by -= share * self._P * d_tip[1]
-            tau += bx * J_tip[0] + by * J_tip[1]
-            fx += bx
-            fy += by
+                bx -= share * self._P * d_list[0]
+                by -= share * self._P * d_list[1]
+            tau_rest = bx * J_tip[0] + by * J_tip[1]
+            F_tip = F_tip + np.array([bx, by])
+            # the turning of the tip forces with the tip heading
+            turn = -face_share * (
+                self._sideQ * d_tip + (self._P * n_tip if n_stick else 0.0)
+            )
+            angle_part = angle_part + (J_tip.T @ turn)[:, None]
+            if embedded < self._face_length:
+                # the face load grows with the depth, ∂ℓ/∂s = 1 inside the clip
+                unit = self._sideQ * n_tip - (self._P * d_tip if n_stick else 0.0)
+                slope = 2.0 * embedded / self._face_length**2
+                stiffness += np.outer(J_tip.T @ unit, slope * (self._axis @ J_tip))
+        fx, fy = F_tip.tolist()
+        # geometric stiffness ∂(J_pᵀ F)/∂q at fixed world forces F on
+        # material points: for a point on link l, ∂²p/∂q_a∂q_b = −(p − p_j),
+        # j = max(a, b), for the angles a, b ≤ l (rotations about nested
+        # joints at the base p_0 and the nodes p_j), 0 otherwise and for α;
+        # e_j = Σ_{points on links ≥ j} F·(p − p_j)
+        joints = pts[:n]
+        e = (tip - joints) @ F_tip
 
         # friction (8.15) along the links beyond the entry channel
         friction = contact = 0.0
         ia = self._kin.i_alpha
-        gradient = np.zeros(nq)
+        gradient = self._zero_q
         if cut.size:
             entry = sigma.min()
-            speed = float(v[ia])
+            speed = x[nq + ia].item()
             per_length = karnopp_friction(speed, 1.0, self._cn, self._bn, self._vs)
             lo = self._link_starts
             share = np.minimum(L, np.maximum(0.0, lo + L - np.maximum(entry, lo)))
             contact = sum(share.tolist())
             friction = per_length * contact
             g = (share[:, None] * dirs).ravel() @ jac[1:].reshape(2 * n, nq)
-            tau -= per_length * g
+            tau_rest = tau_rest - per_length * g
             slope = self._bn + (self._cn / self._vs if abs(speed) < self._vs else 0.0)
             gradient = -slope * g
-        tau_rest = tau
-        tau = tau_rest + tau_fe
-        # the force model's stiffness (module docstring): the tissue seen
-        # through G_q, the geometric stiffness of every point force and the
-        # turning of the tip forces with the tip heading
-        stiffness = -(Gq.T @ st.S @ Gq) if m else np.zeros((nq, nq))
-        points, forces, links = [], [], []
-        if n_stick:
-            points.append(tip[None, :])
-            forces.append(-lam[None, :2])
-            links.append([n - 1])
-        if cut.size:
-            points.append(pts[link] + ell[:, None] * d_link)
-            forces.append(-lam[n_stick:, None] * w)
-            links.append(link)
-        if embedded > 0.0:
-            points.append(tip[None, :])
-            forces.append(np.array([[bx, by]]))
-            links.append([n - 1])
-            turn = -face_share * (
-                self._sideQ * d_tip + (self._P * n_tip if n_stick else 0.0)
-            )
-            stiffness[:, self._angle_cols] += (J_tip.T @ turn)[:, None]
-            if embedded < self._face_length:
-                # the face load grows with the depth, ∂ℓ/∂s = 1 inside the clip
-                unit = self._sideQ * n_tip - (self._P * d_tip if n_stick else 0.0)
-                slope = 2.0 * embedded / self._face_length**2
-                stiffness += np.outer(J_tip.T @ unit, slope * (self._axis @ J_tip))
-        if cut.size:
-            points.append(pts[1:])
-            forces.append(-(per_length * share)[:, None] * dirs)
-            links.append(np.arange(n))
-            turn = -(per_length * share)[:, None] * frames[:, 2:]  # ∂F_i/∂φ_i
-            per_link = np.einsum("ikq,ik->iq", jac[1:], turn)  # (n, nq)
-            # φ_i depends on the angles a ≤ i with unit slope
-            stiffness[:, self._angle_cols] += per_link.T @ self._link_angles
+            # the friction turns with each link: ∂F_i/∂φ_i, φ_i depends on
+            # the angles a ≤ i with unit slope
+            turn = -(per_length * share)[:, None] * frames[:, 2:]
+            per_link = np.matmul(turn[:, None, :], jac[1:])[:, 0]  # (n, nq)
+            angle_part = angle_part + per_link.T @ self._link_angles
             # the contact length grows as the entry crossing σ_r* moves up
             # the needle: ∂σ/∂q = −d_c·J_c/(d_c·d_l) of the top shaft row
             # (only while the entry lies on the needle, where ∂share/∂σ = −1)
             if 0.0 <= entry < n * L:
-                r = int(np.argmin(sigma))
+                r = int(sigma.argmin())
                 i = int(entry // L)
                 h_i = jac[i + 1].T @ dirs[i]
                 dsigma = -(dc[r] @ Jc[r]) / dd[r]
                 stiffness += per_length * np.outer(h_i, dsigma)
-        if points:
-            stiffness += self._geometric_stiffness(
-                pts, np.vstack(points), np.vstack(forces), np.concatenate(links)
-            )
+            # geometric stiffness of the shaft rows' and the friction forces
+            F_rows = -lam[n_stick:, None] * w
+            p_rows = pts[link] + ell[:, None] * d_link
+            on_link = self._joint_index <= link[:, None]  # (m_c, n): j ≤ l
+            e += (
+                ((p_rows * F_rows).sum(axis=1)[:, None] - F_rows @ joints.T) * on_link
+            ).sum(axis=0)
+            F_fric = -(per_length * share)[:, None] * dirs  # at node i + 1 of link i
+            e += (
+                ((F_fric * pts[1:]).sum(axis=1)[:, None] - F_fric @ joints.T)
+                * self._on_own_link
+            ).sum(axis=0)
+        # the angle columns: tip and friction turning, geometric stiffness
+        geometric = np.zeros((nq, self._angle_cols.size))
+        geometric[self._angle_cols] = e[self._later_joint]
+        stiffness[:, self._angle_index] += angle_part - geometric
+        tau = tau_rest + tau_fe
         summary = np.array(
             [
                 -tau[ia],
                 friction,
-                -(fx * d_tip[0] + fy * d_tip[1]),
-                fx * n_tip[0] + fy * n_tip[1],
+                -(fx * d_list[0] + fy * d_list[1]),
+                fx * n_list[0] + fy * n_list[1],
                 contact,
                 st.n_cut,
                 st.stick,
@@ -943,22 +953,6 @@ class NeedleTissueInteraction(LeafSystem):
             force_gradient=gradient,
             stiffness=stiffness,
         )
-
-    def _geometric_stiffness(self, pts, points, forces, links):
-        """``∂(J_pᵀ F)/∂q`` at fixed world forces ``F`` on material points.
-
-        For a point on link ``l``, ``∂²p/∂q_a∂q_b = −(p − p_{max(a, b)})`` for
-        the angles ``a, b ≤ l`` (rotations about nested joints at the base
-        ``p_0`` and the nodes ``p_m``), 0 otherwise and for ``α`` (``"PR"``).
-        """
-        nq, n = self._nq, self._kin.n
-        fp = (forces * points).sum(axis=1)  # (r,)
-        fj = forces @ pts[:n].T  # (r, n): F·p_j at joint j
-        below = np.arange(n)[None, :] <= np.asarray(links)[:, None]
-        e = ((fp[:, None] - fj) * below).sum(axis=0)  # (n,)
-        K = np.zeros((nq, nq))
-        K[np.ix_(self._angle_cols, self._angle_cols)] = -e[self._later_joint]
-        return K
 
     # ---- outputs --------------------------------------------------------
     def CalcGeneralizedForce(self, context, output):

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+
+from ._sparse import factor_spd
 
 __all__ = ["NEWMARK_BETA", "NEWMARK_GAMMA", "NewmarkStep", "PathCoupling"]
 
@@ -118,7 +119,7 @@ class PathCoupling:
             self._C = C_ff
             self._C_over = C_ff * (gamma / (beta * h))  # γ C / (β h)
             A_h = (A_h + sp.diags(self._M_over + self._C_over)).tocsc()
-        self._lu = spla.splu(A_h)
+        self._lu = factor_spd(A_h)
         E = np.zeros((free.size, path_dofs.size))
         E[self.path_free.ravel(), np.arange(path_dofs.size)] = 1.0
         H_f = self._lu.solve(E)
