@@ -16,8 +16,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 
 from teleop_drake.systems.needle import NeedleKinematics
 from teleop_drake.validation import check_real
@@ -51,23 +50,11 @@ class NeedlePoseSensor(LeafSystem):
     def __init__(self, needle):
         super().__init__()
         self._kin = NeedleKinematics(needle)
+        self._pr = needle.base_order == "PR"
         nq = self._kin.nq
         self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
-        # both poses from one kinematics evaluation per input value
-        self._poses = self.DeclareCacheEntry(
-            description="tip and base poses",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(object()), calc=self._CalcPoses
-            ),
-            prerequisites_of_calc={self.input_port_ticket(self._input.get_index())},
-        )
-        tickets = {self._poses.ticket()}
-        self._tip = self.DeclareVectorOutputPort(
-            "tip_pose", 3, self.CalcTipPose, prerequisites_of_calc=tickets
-        )
-        self._base = self.DeclareVectorOutputPort(
-            "base_pose", 3, self.CalcBasePose, prerequisites_of_calc=tickets
-        )
+        self._tip = self.DeclareVectorOutputPort("tip_pose", 3, self.CalcTipPose)
+        self._base = self.DeclareVectorOutputPort("base_pose", 3, self.CalcBasePose)
 
     def get_needle_state_input_port(self):
         """Return the ``needle_state`` input port."""
@@ -81,23 +68,23 @@ class NeedlePoseSensor(LeafSystem):
         """Return the ``base_pose`` output port."""
         return self._base
 
-    def _CalcPoses(self, context, value):
-        q = self._input.Eval(context)[: self._kin.nq]
-        tip, d, base = self._kin.tip_and_base(q)
-        value.set_value(
-            (
-                np.array([tip[0], tip[1], math.atan2(d[0], -d[1])]),
-                np.array([base[0], base[1], q[self._kin.i_theta]]),
-            )
-        )
-
     def CalcTipPose(self, context, output):
         """Output ``[x, y, φ_n]`` of the tip."""
-        output.SetFromVector(self._poses.Eval(context)[0])
+        q = self._input.Eval(context)[: self._kin.nq]
+        tip, d, _ = self._kin.tip_and_base(q)
+        (x, y), (dx, dy) = tip.tolist(), d.tolist()
+        output.SetFromVector([x, y, math.atan2(dx, -dy)])
 
     def CalcBasePose(self, context, output):
-        """Output ``[x, y, θ]`` of the base."""
-        output.SetFromVector(self._poses.Eval(context)[1])
+        """Output ``[x, y, θ]`` of the base (no link kinematics needed)."""
+        q = self._input.Eval(context)
+        alpha, theta = q[self._kin.i_alpha], q[self._kin.i_theta]
+        if self._pr:  # b = (0, −α)
+            output.SetFromVector([0.0, -alpha, theta])
+        else:  # b = α d(θ)
+            output.SetFromVector(
+                [alpha * math.sin(theta), -alpha * math.cos(theta), theta]
+            )
 
 
 @dataclass

@@ -138,7 +138,7 @@ J. Dyn. Syst. Meas. Control 107, 1985 (the stick band).
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common import RandomDistribution
@@ -990,6 +990,31 @@ class NeedleTissueInteraction(LeafSystem):
             u = self._fe.H @ ev.f_path
         output.SetFromVector(u)
 
+    def _start_step(self, ev, step):
+        """The evaluation ``ev`` continued into the Newmark ``step`` that starts at its state.
+
+        At the start of a step the forces are those carried over
+        (``λ(t_k) = λ_k``, module docstring) and the needle state is the
+        same, so only the rows' anchor, its rate and the tissue's completion
+        force change: what :meth:`_evaluate` with ``lam0 = λ_k`` gives, without
+        recomputing the needle side.
+        """
+        st = ev.structure
+        if not st.rows_node.size:
+            return replace(ev, u_b=step.u_b)
+        ub_rows, wb = PathCoupling.unconstrained_rows(
+            step, st.rows_node, st.rows_dir, st.d_row, st.c_row, st.X, st.Y
+        )
+        lam = ev.lam
+        anchor = ev.c - st.A @ lam
+        return replace(
+            ev,
+            u_b=step.u_b,
+            anchor=anchor,
+            anchor_rate=(ub_rows - anchor) * (1.0 / self._fe.h),
+            f_tissue=(wb + lam + st.Y @ (st.X @ lam)) @ st.T,
+        )
+
     # ---- the event ------------------------------------------------------
     def Update(self, context, discrete_state):
         """The periodic event: tissue step (dynamic), engage/cut/release, force model."""
@@ -1016,7 +1041,11 @@ class NeedleTissueInteraction(LeafSystem):
             def position(_, k):
                 return self._X[k] + path_u[k]
 
+            now = ev
+
             def evaluate(front_, st):
+                if st is now.structure:  # the same rows: the same state and forces
+                    return self._start_step(now, step)
                 lam0 = (st.rows_dir * forces[st.rows_node]).sum(axis=1)
                 return self._evaluate(x, front_, st, _Coupling(step, 0.0, None, lam0))
         else:

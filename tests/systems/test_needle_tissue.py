@@ -693,3 +693,54 @@ def test_force_model_is_exact_at_the_event_and_first_order_nearby(tissue, rng):
         moved = sys_.get_generalized_force_output_port().Eval(ctx)
         # second order in dx: the model's error is well below the change it predicts
         assert np.abs(b + F @ (x + dx) - moved).max() < 0.05 * np.abs(moved - tau).max()
+
+
+def test_cut_structure_cache_follows_the_nodes_state(tissue):
+    """The structure entry is reused while the nodes are unchanged, rebuilt when they change."""
+    model, path = tissue
+    sys_ = _interaction(tissue)
+    q, xd, _, _ = _straight_case(tissue)
+    ctx = _context(sys_, q, np.zeros(4), xd)
+    first = sys_._structure_cache.Eval(ctx)[1]
+    sys_.set_cut_state(ctx, xd)  # new values, the same numbers
+    assert sys_._structure_cache.Eval(ctx)[1] is first
+    moved = xd.copy()
+    moved[1] = -1.0  # release the stick node: two rows fewer
+    moved[2 + 7 * 2] = NODE_STATUS["intact"]
+    sys_.set_cut_state(ctx, moved)
+    st = sys_._structure_cache.Eval(ctx)[1]
+    fresh = sys_._structure(moved[1:])
+    assert st.rows_node.tolist() == fresh.rows_node.tolist() == [0, 1]
+    np.testing.assert_array_equal(st.S, fresh.S)
+
+
+def test_dynamic_step_start_equals_the_full_evaluation(tissue, rng):
+    """The evaluation carried into a new Newmark step equals a full one (round-off)."""
+    from teleop_drake.systems.needle_tissue import _Coupling
+
+    q, xd, _, _ = _straight_case(tissue)
+    v = np.array([0.01, 0.02, -0.1, 0.05])
+    dyn = _interaction(tissue, coupling="dynamic", kind="bevel")
+    nf = dyn.free_dofs().size
+    state = (
+        1e-4 * rng.normal(size=nf),
+        1e-3 * rng.normal(size=nf),
+        rng.normal(size=nf),
+    )
+    ctx = _context(dyn, q, v, xd, state)
+    ctx.SetTime(1e-3)
+    ev = dyn._cache.Eval(ctx)
+    step = dyn._fe.predict(np.concatenate([s + 1e-6 for s in state]))  # another step
+    st = ev.structure
+    lam0 = (st.rows_dir * ev.f_path.reshape(-1, 2)[st.rows_node]).sum(axis=1)
+    front = max(xd[0], ev.depth)
+    full = dyn._evaluate(
+        np.concatenate([q, v]), front, st, _Coupling(step, 0.0, None, lam0)
+    )
+    carried = dyn._start_step(ev, step)
+    for name in ("tau", "stiffness", "lam", "anchor", "anchor_rate", "f_tissue", "u_b"):
+        want = getattr(full, name)
+        # λ carried as T Tᵀ λ: unit rows up to round-off, 1e-12 relative is ample
+        np.testing.assert_allclose(
+            getattr(carried, name), want, rtol=0, atol=1e-12 * np.abs(want).max()
+        )
