@@ -224,7 +224,7 @@ def advance_cut_state(
     fresh = final
     for _ in range(2 * nodes.shape[0] + 2):
         changed = False
-        stick = round(xd[0])
+        stick = round(float(xd[0]))
         d_tip = ev.heading
         n_tip = np.array([-d_tip[1], d_tip[0]])
         # release shaft nodes whose station is ahead of a withdrawn tip
@@ -252,7 +252,7 @@ def advance_cut_state(
                 xd[0] = -1.0
                 changed = True
         else:
-            intact = np.flatnonzero(nodes[:, 0] == _INTACT)
+            intact = (nodes[:, 0] == _INTACT).nonzero()[0]
             if intact.size:
                 k = intact[0]
                 pos = position(ev, k)

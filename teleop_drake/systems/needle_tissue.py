@@ -440,6 +440,8 @@ class NeedleTissueInteraction(LeafSystem):
         self._free = fe.free
         self._nf = fe.n_free
         self._path_free = fe.path_free  # (N_p, 2) positions in free vector
+        if not self._dynamic:  # (N_p, 2, 2 N_p): path displacements per path force
+            self._H_path = fe.H[fe.path_dofs].reshape(self._np, 2, -1)
 
         # angle columns of q and, for a pair of them, the later joint (the
         # geometric stiffness of the point forces in _evaluate)
@@ -1051,10 +1053,7 @@ class NeedleTissueInteraction(LeafSystem):
         else:
 
             def position(e, k):
-                return (
-                    self._X[k]
-                    + self._fe.H[self._path_dofs[2 * k : 2 * k + 2]] @ e.f_path
-                )
+                return self._X[k] + self._H_path[k] @ e.f_path
 
             def evaluate(front_, st):
                 return self._evaluate(x, front_, st)
@@ -1073,7 +1072,7 @@ class NeedleTissueInteraction(LeafSystem):
             needle_length=self._kin.n * self._kin.L,
         )
         discrete_state.get_mutable_vector(self._front_index).SetFromVector([front])
-        if not np.array_equal(nodes_state, old_nodes):
+        if nodes_state.tobytes() != old_nodes.tobytes():
             discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(
                 nodes_state
             )
