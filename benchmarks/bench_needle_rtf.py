@@ -81,11 +81,10 @@ from teleop_drake.diagrams.needle_insertion import (
     simulate_insertion,
 )
 from teleop_drake.systems.needle import MakeNeedlePlant
+from teleop_drake.systems.needle_control import NeedlePoseSensor, TipTargetingController
 from teleop_drake.systems.needle_tissue import (
     InteractionConfig,
-    NeedlePoseSensor,
     NeedleTissueInteraction,
-    TipTargetingController,
 )
 from teleop_drake.tissue import ImplicitTissueStepper
 
@@ -131,7 +130,7 @@ def timed_insertion(cfg, duration, accuracy):
     timer = _Timer()
     inter = handles.interaction
     # the evaluation behind every port and the derivatives, and the events
-    timer.wrap(inter, "_evaluate")
+    timer.wrap(inter._eval, "evaluate")
     run = simulate_insertion(
         cfg, duration, accuracy=accuracy, diagram=diagram, handles=handles
     )

@@ -7,7 +7,7 @@ RP2R needle of eq. (8.14) (:mod:`teleop_drake.systems.needle`) inserted at
 model with bevel-tip forces (8.17)–(8.18), loaded over the embedded bevel
 face, and shaft friction (8.15) (:mod:`teleop_drake.systems.needle_tissue`),
 base held by the sampled PD of
-:class:`~teleop_drake.systems.needle_tissue.TipTargetingController`. The
+:class:`~teleop_drake.systems.needle_control.TipTargetingController`. The
 needle is the thesis's (``kb = 5000 µN·m/rad`` on 50 mm links, i.e.
 ``EI = 2.5e-4 N·m²``) in 15 links of 10 mm
 (:func:`~teleop_drake.diagrams.needle_insertion.insertion_needle`), so
@@ -65,18 +65,16 @@ from teleop_drake.diagrams.needle_insertion import (
     simulate_insertion,
 )
 from teleop_drake.reproduce import ExperimentOutput, FigureWriter, experiment_main
-from teleop_drake.systems.needle import (
+from teleop_drake.systems.needle import NeedleConfig
+from teleop_drake.systems.needle_forces import tip_forces
+from teleop_drake.systems.needle_kinematics import needle_kinematics
+from teleop_drake.systems.needle_presets import (
     NEEDLE_GAUGES,
-    NeedleConfig,
     flexural_rigidity,
     solid_wire_diameter,
     tube_needle,
 )
-from teleop_drake.systems.needle_tissue import (
-    SUMMARY_FIELDS,
-    needle_kinematics,
-    tip_forces,
-)
+from teleop_drake.systems.needle_tissue import SUMMARY_FIELDS
 from teleop_drake.tissue.bevel_steering import (
     deflection_share,
     fit_kinematic_bevel_model,
@@ -139,7 +137,7 @@ class Ch8Config:
     controllability_needle : NeedleConfig
         The needle of the §8.7.2 controllability study: the thesis preset.
     physical_gauge : str or None
-        Gauge (:data:`~teleop_drake.systems.needle.NEEDLE_GAUGES`) of an
+        Gauge (:data:`~teleop_drake.systems.needle_presets.NEEDLE_GAUGES`) of an
         opt-in physical steel needle study (``None``: not run). Its 15 stiff
         10 mm links bound the explicit integrator's step (65 k steps for
         4 s), so it is not part of the default full mode.
@@ -251,7 +249,7 @@ def study_configs(cfg):
     dict
         ``"study_base"``, ``"thesis_3_links"`` (``NeedleConfig()`` with the
         insertion hub), ``"physical_<gauge>"`` if :attr:`Ch8Config.physical_gauge`
-        is set (:func:`~teleop_drake.systems.needle.tube_needle` of the same
+        is set (:func:`~teleop_drake.systems.needle_presets.tube_needle` of the same
         length and links), ``"bevel_<deg>"`` and ``"stiffness_x<f>"`` sweeps
         (the base values are ``"study_base"``).
     """

@@ -49,7 +49,8 @@ from teleop_drake.controllability.symbolic import (
     symbolic_lie_bracket,
 )
 from teleop_drake.diagrams.needle_spring_tissue import MakeNeedleSpringTissueDiagram
-from teleop_drake.systems.needle import NeedleConfig, needle_node_positions
+from teleop_drake.systems.needle import NeedleConfig
+from teleop_drake.systems.needle_kinematics import needle_node_positions
 
 EPS = np.finfo(float).eps
 

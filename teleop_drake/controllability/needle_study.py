@@ -2,7 +2,7 @@
 
 :func:`needle_controllability_study` analyses the RP2R plant of
 :mod:`teleop_drake.systems.needle` with linear node springs as the tissue
-(:class:`~teleop_drake.systems.needle.NodeSpringTissue`) at an operating
+(:class:`~teleop_drake.systems.node_spring_tissue.NodeSpringTissue`) at an operating
 point and one-at-a-time deviations, with the linear
 (:mod:`~teleop_drake.controllability.linear`) and nonlinear
 (:mod:`~teleop_drake.controllability.brackets`,
@@ -69,11 +69,8 @@ from teleop_drake.controllability.symbolic import (
     rigid_needle_symbolic_controllability,
 )
 from teleop_drake.diagrams.needle_spring_tissue import MakeNeedleSpringTissueDiagram
-from teleop_drake.systems.needle import (
-    NeedleConfig,
-    needle_coordinate_names,
-    needle_node_positions,
-)
+from teleop_drake.systems.needle import NeedleConfig, needle_coordinate_names
+from teleop_drake.systems.needle_kinematics import needle_node_positions
 
 __all__ = [
     "DEFAULT_DEVIATIONS",

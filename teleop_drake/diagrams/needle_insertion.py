@@ -60,15 +60,18 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from teleop_drake.diagrams.simulation import Record, Signal, simulate
-from teleop_drake.systems.needle import MakeNeedlePlant, NeedleConfig, refine_needle
+from teleop_drake.systems.needle import MakeNeedlePlant, NeedleConfig
+from teleop_drake.systems.needle_control import (
+    NeedlePoseSensor,
+    TipTargetingConfig,
+    TipTargetingController,
+)
+from teleop_drake.systems.needle_presets import refine_needle
 from teleop_drake.systems.needle_tissue import (
     SUMMARY_FIELDS,
     AddNeedleTissueForce,
     InteractionConfig,
-    NeedlePoseSensor,
     NeedleTissueInteraction,
-    TipTargetingConfig,
-    TipTargetingController,
 )
 from teleop_drake.tissue import (
     TissueMaterial,
@@ -117,7 +120,7 @@ def insertion_needle():
     Returns
     -------
     NeedleConfig
-        :func:`~teleop_drake.systems.needle.refine_needle` of the thesis preset
+        :func:`~teleop_drake.systems.needle_presets.refine_needle` of the thesis preset
         ``NeedleConfig()`` (150 mm, ``EI = kb L = 2.5e-4 N·m²``, 5 g/m) into
         15 links of 10 mm (``kb = EI / L = 0.025 N·m/rad``), with a holder of
         :data:`HUB_INERTIA` at the base.

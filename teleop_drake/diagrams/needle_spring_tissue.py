@@ -1,14 +1,15 @@
 """The needle plant closed by linear node springs (the tissue of the §8.7.2 controllability study).
 
 A wiring of :func:`~teleop_drake.systems.needle.AddNeedlePlant` and
-:class:`~teleop_drake.systems.needle.NodeSpringTissue`; the study is
+:class:`~teleop_drake.systems.node_spring_tissue.NodeSpringTissue`; the study is
 :mod:`teleop_drake.controllability.needle_study`.
 """
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from teleop_drake.systems.needle import AddNeedlePlant, NodeSpringTissue
+from teleop_drake.systems.needle import AddNeedlePlant
+from teleop_drake.systems.node_spring_tissue import NodeSpringTissue
 
 __all__ = ["MakeNeedleSpringTissueDiagram"]
 
@@ -16,7 +17,7 @@ __all__ = ["MakeNeedleSpringTissueDiagram"]
 def MakeNeedleSpringTissueDiagram(params, tissue_stiffness, anchors, nodes):
     """Needle plant with node-spring tissue feedback, for analysis.
 
-    The tissue is :class:`~teleop_drake.systems.needle.NodeSpringTissue`.
+    The tissue is :class:`~teleop_drake.systems.node_spring_tissue.NodeSpringTissue`.
 
     Parameters
     ----------

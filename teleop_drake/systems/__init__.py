@@ -58,11 +58,15 @@ with units. The names below are re-exported here (imported on first use).
   :class:`TwoPortPassivityController`, their params and ``Add*`` helpers.
 * :mod:`~teleop_drake.systems.needle` — the RP2R robot–needle
   ``MultibodyPlant`` of fig. 8.4(a), eq. (8.14): :func:`MakeNeedlePlant`,
-  :func:`AddNeedlePlant`, :class:`NeedleConfig`, :class:`NeedlePlantHandles`,
-  :class:`NodeSpringTissue`.
+  :func:`AddNeedlePlant`, :class:`NeedleConfig`, :class:`NeedlePlantHandles`;
+  its planar kinematics in :mod:`~teleop_drake.systems.needle_kinematics`,
+  gauge presets in :mod:`~teleop_drake.systems.needle_presets`, linear node
+  springs (:class:`NodeSpringTissue`) in
+  :mod:`~teleop_drake.systems.node_spring_tissue`.
 * :mod:`~teleop_drake.systems.needle_tissue` — FE tissue and stick–slip cutting
-  of §8.6: :class:`NeedleTissueInteraction`, :func:`AddNeedleTissueForce`; the
-  bevel-tip forces (8.17)–(8.18) and shaft friction (8.15) in
+  of §8.6: :class:`NeedleTissueInteraction`, :func:`AddNeedleTissueForce`; its
+  forces at one state in :mod:`~teleop_drake.systems.needle_tissue_evaluation`,
+  the bevel-tip forces (8.17)–(8.18) and shaft friction (8.15) in
   :mod:`~teleop_drake.systems.needle_forces`, the cut rules in
   :mod:`~teleop_drake.systems.needle_cut_state`, :class:`TipTargetingController`
   and :class:`NeedlePoseSensor` in :mod:`~teleop_drake.systems.needle_control`,
@@ -123,8 +127,6 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "MakeNeedlePlant",
             "NeedleConfig",
             "NeedlePlantHandles",
-            "NodeSpringTissue",
-            "NodeSpringTissue_",
         ),
         "needle_control": (
             "NeedlePoseSensor",
@@ -138,6 +140,7 @@ __all__, __getattr__, __dir__ = lazy_exports(
             "InteractionConfig",
             "NeedleTissueInteraction",
         ),
+        "node_spring_tissue": ("NodeSpringTissue", "NodeSpringTissue_"),
         "operator_damping": (
             "OperatorDampingEstimator",
             "OperatorDampingEstimatorConfig",

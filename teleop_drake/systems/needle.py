@@ -69,10 +69,9 @@ A. Haddadi, PhD thesis, Queen's University, 2011, §8.5 eqs. (8.2)–(8.4),
 §8.6.1 Fig. 8.4 and eq. (8.14), §8.7 eqs. (8.19)–(8.22) and §8.7.2.
 """
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd
 from pydrake.geometry import Box, Cylinder
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
@@ -85,33 +84,15 @@ from pydrake.multibody.tree import (
     SpatialInertia,
     WeldJoint,
 )
-from pydrake.systems.framework import BasicVector_, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 __all__ = [
-    "NEEDLE_GAUGES",
-    "STEEL_DENSITY",
-    "STEEL_YOUNGS_MODULUS",
     "VISUAL_RADIUS",
     "AddNeedlePlant",
     "MakeNeedlePlant",
-    "NeedleKinematics",
     "NeedleConfig",
     "NeedlePlantHandles",
-    "NodeSpringTissue",
-    "NodeSpringTissue_",
-    "flexural_rigidity",
-    "link_angles",
-    "link_directions",
-    "needle_base_position",
     "needle_coordinate_names",
-    "needle_kinematics",
-    "needle_node_positions",
-    "node_jacobians",
-    "refine_needle",
-    "solid_wire_diameter",
-    "tip_pose",
-    "tube_needle",
+    "validate_needle_config",
 ]
 
 _BASE_ORDERS = ("PR", "RP")
@@ -129,10 +110,12 @@ class NeedleConfig:
     spring model discretises a beam of flexural rigidity ``EI`` with
     ``kb = EI / L`` (the moment ``EI κ`` at curvature ``κ ≈ γ / L``), so the
     thesis preset is a needle of ``EI = kb L = 2.5e-4 N·m²``: a solid steel
-    wire of :func:`solid_wire_diameter` ``≈ 0.40 mm``, about 26× softer in
-    bending than the 0.9 mm wire its mass implies. :func:`refine_needle`
-    keeps that needle (``EI``, length, mass per length) in more links;
-    :func:`tube_needle` builds a physical preset from a needle gauge.
+    wire of :func:`~teleop_drake.systems.needle_presets.solid_wire_diameter`
+    ``≈ 0.40 mm``, about 26× softer in bending than the 0.9 mm wire its mass
+    implies. :func:`~teleop_drake.systems.needle_presets.refine_needle` keeps
+    that needle (``EI``, length, mass per length) in more links;
+    :func:`~teleop_drake.systems.needle_presets.tube_needle` builds a physical
+    preset from a needle gauge.
 
     Attributes
     ----------
@@ -224,7 +207,19 @@ class NeedlePlantHandles:
     pivot_body: object = None
 
 
-def _validate(params):
+def validate_needle_config(params):
+    """Check a needle's parameters.
+
+    Parameters
+    ----------
+    params : NeedleConfig
+        The needle.
+
+    Raises
+    ------
+    ValueError
+        A field outside its range (the message names it and the range).
+    """
     if int(params.n_links) != params.n_links or params.n_links < 1:
         raise ValueError(f"n_links must be an integer >= 1, got {params.n_links}")
     for name in (
@@ -300,7 +295,7 @@ def MakeNeedlePlant(params, *, builder=None, time_step=0.0, scene_graph=None):
     generalized force is ``−kb γ_k − b γ̇_k``. Only the insertion and
     rotation joints are actuated, in that order.
     """
-    _validate(params)
+    validate_needle_config(params)
     if not np.isfinite(time_step) or time_step < 0.0:
         raise ValueError(f"time_step must be finite and >= 0, got {time_step}")
     if scene_graph is not None and builder is None:
@@ -372,162 +367,6 @@ def AddNeedlePlant(builder, params, *, time_step=0.0):
         Joints, bodies and node frames.
     """
     return MakeNeedlePlant(params, builder=builder, time_step=time_step)
-
-
-STEEL_YOUNGS_MODULUS = 200e9
-"""Young's modulus (Pa) of stainless steel used by :func:`tube_needle`."""
-
-STEEL_DENSITY = 7850.0
-"""Density (kg/m³) of stainless steel used by :func:`tube_needle`."""
-
-NEEDLE_GAUGES = {
-    "18G": (1.270e-3, 0.838e-3),
-    "20G": (0.9081e-3, 0.603e-3),
-    "22G": (0.7176e-3, 0.413e-3),
-}
-"""Nominal ``(outer, inner)`` diameters (m) of regular-wall hypodermic tubing
-(ISO 9626) for :func:`tube_needle`."""
-
-
-def flexural_rigidity(params):
-    """Flexural rigidity ``EI = kb L`` (N·m²) of the beam a needle model discretises.
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        Needle parameters (``bending_stiffness`` and ``link_length``).
-
-    Returns
-    -------
-    float
-        ``EI`` (N·m²): the angular spring model's ``kb = EI / L``.
-    """
-    _validate(params)
-    return float(params.bending_stiffness) * float(params.link_length)
-
-
-def solid_wire_diameter(rigidity, youngs_modulus=STEEL_YOUNGS_MODULUS):
-    """Diameter (m) of the solid round wire of flexural rigidity ``EI``.
-
-    Parameters
-    ----------
-    rigidity : float
-        ``EI`` (N·m²), > 0.
-    youngs_modulus : float
-        ``E`` (Pa), > 0 (default steel).
-
-    Returns
-    -------
-    float
-        ``D = (64 EI / (π E))^(1/4)`` (m), from ``I = π D⁴ / 64``.
-    """
-    for name, value in (("rigidity", rigidity), ("youngs_modulus", youngs_modulus)):
-        if not np.isfinite(value) or value <= 0.0:
-            raise ValueError(f"{name} must be finite and > 0; got {value!r}")
-    return float((64.0 * rigidity / (np.pi * youngs_modulus)) ** 0.25)
-
-
-def refine_needle(params, n_links):
-    """The same needle in ``n_links`` links: length, ``EI`` and mass per length kept.
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        The needle to re-discretise (e.g. the thesis preset ``NeedleConfig()``).
-    n_links : int
-        New number of links, ≥ 1 (``n_links − 1`` pseudo joints).
-
-    Returns
-    -------
-    NeedleConfig
-        ``L' = n L / n'``, ``m' = m L' / L``, ``I' = I L' / L`` (the central
-        moment of the distal mass scales with it), ``kb' = EI / L'``; every
-        other field as in ``params``.
-    """
-    _validate(params)
-    if isinstance(n_links, bool) or int(n_links) != n_links or n_links < 1:
-        raise ValueError(f"n_links must be an integer >= 1, got {n_links!r}")
-    n_links = int(n_links)
-    length = params.n_links * params.link_length / n_links
-    ratio = length / params.link_length
-    return replace(
-        params,
-        n_links=n_links,
-        link_length=length,
-        link_mass=params.link_mass * ratio,
-        link_inertia=params.link_inertia * ratio,
-        bending_stiffness=flexural_rigidity(params) / length,
-    )
-
-
-def tube_needle(
-    outer_diameter,
-    inner_diameter,
-    needle_length,
-    n_links,
-    *,
-    youngs_modulus=STEEL_YOUNGS_MODULUS,
-    density=STEEL_DENSITY,
-    **fields,
-):
-    """Physical preset: a hollow round needle of stated gauge in ``n_links`` links.
-
-    Parameters
-    ----------
-    outer_diameter, inner_diameter : float
-        Tube diameters (m), ``0 ≤ inner < outer`` (e.g. :data:`NEEDLE_GAUGES`).
-    needle_length : float
-        Free length (m), > 0, from the holder to the tip.
-    n_links : int
-        Number of links, ≥ 1.
-    youngs_modulus : float
-        ``E`` (Pa), > 0 (default steel).
-    density : float
-        ``ρ`` (kg/m³), > 0 (default steel).
-    **fields
-        Any other :class:`NeedleConfig` field (damping, carriage, hub, ...).
-
-    Returns
-    -------
-    NeedleConfig
-        ``L = needle_length / n``, ``I_A = π (D⁴ − d⁴) / 64``,
-        ``kb = E I_A / L``, ``m = ρ π (D² − d²) L / 4`` at each link's
-        distal end, ``link_inertia = m (D² + d²) / 8`` (the tube's polar
-        radius of gyration, which only has to keep the body valid).
-    """
-    D = float(outer_diameter)
-    d = float(inner_diameter)
-    if not np.isfinite(D) or D <= 0.0:
-        raise ValueError(
-            f"outer_diameter must be finite and > 0 (m); got {outer_diameter!r}"
-        )
-    if not np.isfinite(d) or not 0.0 <= d < D:
-        raise ValueError(
-            f"inner_diameter must lie in [0, outer_diameter) (m); "
-            f"got {inner_diameter!r}"
-        )
-    for name, value in (
-        ("needle_length", needle_length),
-        ("youngs_modulus", youngs_modulus),
-        ("density", density),
-    ):
-        if not np.isfinite(value) or value <= 0.0:
-            raise ValueError(f"{name} must be finite and > 0; got {value!r}")
-    if isinstance(n_links, bool) or int(n_links) != n_links or n_links < 1:
-        raise ValueError(f"n_links must be an integer >= 1, got {n_links!r}")
-    L = float(needle_length) / int(n_links)
-    area_moment = np.pi * (D**4 - d**4) / 64.0
-    mass = density * np.pi * (D * D - d * d) / 4.0 * L
-    params = NeedleConfig(
-        n_links=int(n_links),
-        link_length=L,
-        link_mass=mass,
-        link_inertia=mass * (D * D + d * d) / 8.0,
-        bending_stiffness=youngs_modulus * area_moment / L,
-        **fields,
-    )
-    _validate(params)
-    return params
 
 
 def _populate(plant, params):
@@ -658,12 +497,6 @@ def _populate(plant, params):
     )
 
 
-# ----------------------------------------------------------------------------
-# Pure-numpy planar kinematics. Every function accepts float arrays and also
-# object arrays of AutoDiffXd (used by NodeSpringTissue for Linearize).
-# ----------------------------------------------------------------------------
-
-
 def needle_coordinate_names(params):
     """Names of the generalized positions in the plant's order.
 
@@ -682,424 +515,3 @@ def needle_coordinate_names(params):
     base = ("alpha", "theta") if params.base_order == "PR" else ("theta", "alpha")
     n_pseudo = 0 if params.rigid else int(params.n_links) - 1
     return base + tuple(f"gamma{k + 1}" for k in range(n_pseudo))
-
-
-class NeedleKinematics:
-    """Planar kinematics of the needle: the one implementation of the closed forms.
-
-    Every function of this module and the tissue interaction
-    (:mod:`teleop_drake.systems.needle_tissue`) evaluate the needle through
-    this class. It is vectorised over the links (a handful of numpy
-    operations whatever ``n_links``) and accepts ``float`` arrays and
-    object arrays of ``AutoDiffXd`` alike (the dtype of ``q`` is kept).
-
-    With ``φ_k = θ + γ_1 + … + γ_{k−1}``, ``d(φ) = (sin φ, −cos φ)``,
-    ``n(φ) = (cos φ, sin φ)`` and ``S_k = L Σ_{j≤k} n(φ_j)`` (``S_0 = 0``),
-    node ``k`` is at ``p_k = b + L Σ_{j≤k} d(φ_j)`` and its Jacobian column
-    of angle ``a`` (``θ`` for ``a = 0``, ``γ_a`` otherwise) is ``S_k − S_a``
-    for ``a < k`` and 0 otherwise; the column of ``α`` is ``(0, −1)``
-    (``"PR"``) or ``d(θ)`` (``"RP"``, whose ``θ`` column adds ``α n(θ)``).
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        Needle parameters; validated here.
-
-    Attributes
-    ----------
-    n : int
-        Number of links.
-    L : float
-        Link length (m).
-    nq : int
-        Number of generalized positions.
-    i_alpha, i_theta : int
-        Indices of ``α`` and ``θ`` in ``q`` (plant order).
-    """
-
-    def __init__(self, params):
-        _validate(params)
-        self.params = params
-        self.n = int(params.n_links)
-        self.L = float(params.link_length)
-        self.nq = len(needle_coordinate_names(params))
-        self.i_alpha, self.i_theta = (0, 1) if params.base_order == "PR" else (1, 0)
-        self._pr = params.base_order == "PR"
-        self._rigid = self.nq == 2
-        n = self.n
-        # angle a (0: θ, m ≥ 1: γ_m) and its column of q
-        self._angle_cols = np.array(
-            [self.i_theta] + list(range(2, self.nq)), dtype=np.intp
-        )
-        n_angles = self._angle_cols.size
-        self._shape = (self.nq,)
-        self._zero_row = np.zeros((1, 4))
-        self._alpha_column = np.zeros((n + 1, 2, 1))
-        self._alpha_column[:, 1, 0] = -1.0
-        k, a = np.meshgrid(np.arange(n + 1), np.arange(n_angles), indexing="ij")
-        self._below = (a < k).astype(float)  # (n + 1, n_angles)
-
-    def _q(self, q):
-        if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._shape:
-            return q
-        q = np.asarray(q)
-        if q.shape != self._shape:
-            raise ValueError(f"q must have shape ({self.nq},), got {q.shape}")
-        return q if q.dtype == object else q.astype(float, copy=False)
-
-    def angles(self, q):
-        """Absolute link angles ``φ_k`` (rad), shape ``(n,)``."""
-        q = self._q(q)
-        if self._rigid:
-            return np.full(self.n, q[self.i_theta], dtype=q.dtype)
-        gammas = q[1:].copy()  # [·, γ_1, …, γ_{n−1}]
-        gammas[0] = 0.0
-        return np.add.accumulate(gammas) + q[self.i_theta]
-
-    def frames(self, q):
-        """``(points, frames, S)`` at ``q``.
-
-        ``points`` (n + 1, 2): base, node 1, …, tip (m); ``frames`` (n, 4):
-        ``[d, n]`` of each link; ``S`` (n + 1, 2): ``L Σ_{j≤k} n(φ_j)``.
-        One cumulative sum gives the node positions and ``S``.
-        """
-        q = self._q(q)
-        alpha = q[self.i_alpha]
-        phis = self.angles(q)
-        s, c = np.sin(phis), np.cos(phis)
-        frames = np.empty((self.n, 4), dtype=q.dtype)
-        frames[:, 0] = s
-        frames[:, 1] = -c
-        frames[:, 2] = c
-        frames[:, 3] = s
-        sums = np.concatenate(
-            (self._zero_row, np.add.accumulate(frames, axis=0) * self.L)
-        )
-        if self._pr:
-            points = sums[:, :2] - np.array([0.0, alpha])  # b = (0, −α)
-        else:
-            theta = q[self.i_theta]
-            points = sums[:, :2] + np.array(
-                [alpha * np.sin(theta), -alpha * np.cos(theta)]
-            )
-        return points, frames, sums[:, 2:]
-
-    def tip_and_base(self, q):
-        """``(tip, tip direction, base)`` (m, unit vector, m), no Jacobians."""
-        points, frames, _ = self.frames(q)
-        return points[-1], frames[-1, :2], points[0]
-
-    def jacobians(self, q, S=None):
-        """``∂p_k/∂q`` of the base and every node, shape ``(n + 1, 2, nq)``.
-
-        ``S`` of :meth:`frames` at the same ``q`` may be passed to save
-        recomputing it.
-        """
-        q = self._q(q)
-        if S is None:
-            S = self.frames(q)[2]
-        na = self._angle_cols.size
-        # angle columns: S_k − S_a below the diagonal
-        angles = (S[:, :, None] - S[:na].T[None, :, :]) * self._below[:, None, :]
-        if self._pr:  # [α, angles…]; the α column is (0, −1)
-            return np.concatenate((self._alpha_column, angles), axis=2)
-        J = np.zeros((self.n + 1, 2, self.nq), dtype=q.dtype)
-        J[:, :, self._angle_cols] = angles
-        ia, it = self.i_alpha, self.i_theta
-        alpha, theta = q[ia], q[it]
-        s0, c0 = np.sin(theta), np.cos(theta)
-        J[:, 0, ia] = s0
-        J[:, 1, ia] = -c0
-        J[:, 0, it] += alpha * c0
-        J[:, 1, it] += alpha * s0
-        return J
-
-
-def needle_kinematics(params, q):
-    """Base and node positions, link frames and Jacobians of the needle.
-
-    :class:`NeedleKinematics` in one call, with the needle base as an extra
-    "node 0".
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        Needle parameters.
-    q : array_like, shape (nq,)
-        Generalized positions in the plant's order.
-
-    Returns
-    -------
-    points : ndarray, shape (n_links + 1, 2)
-        World positions (m) of the base ``p_0`` and the nodes ``p_1 … p_n``
-        (``p_n`` is the tip).
-    directions : ndarray, shape (n_links, 2)
-        ``d(φ_k)`` of each link.
-    normals : ndarray, shape (n_links, 2)
-        ``n(φ_k)`` of each link.
-    jacobians : ndarray, shape (n_links + 1, 2, nq)
-        ``∂p_k/∂q`` for the base and every node (``v = q̇``).
-    """
-    kin = NeedleKinematics(params)
-    points, frames, S = kin.frames(q)
-    return points, frames[:, :2], frames[:, 2:], kin.jacobians(q, S)
-
-
-def link_angles(params, q):
-    """Absolute angle of each link, ``φ_k = θ + γ_1 + … + γ_{k−1}`` (rad).
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        Needle parameters.
-    q : array_like, shape (nq,)
-        Generalized positions in the plant's order
-        (:func:`needle_coordinate_names`).
-
-    Returns
-    -------
-    numpy.ndarray, shape (n_links,)
-        Angles from world ``−y``, counter-clockwise about ``+z``.
-    """
-    return NeedleKinematics(params).angles(q)
-
-
-def link_directions(params, q):
-    """Unit vectors along and normal to each link.
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        Needle parameters.
-    q : array_like, shape (nq,)
-        Generalized positions in the plant's order.
-
-    Returns
-    -------
-    directions : numpy.ndarray, shape (n_links, 2)
-        ``d(φ_k) = (sin φ_k, −cos φ_k)``, from the proximal to the distal
-        end of link ``k`` (the insertion direction).
-    normals : numpy.ndarray, shape (n_links, 2)
-        ``n(φ_k) = (cos φ_k, sin φ_k) = ∂d/∂φ``: ``d`` turned by +90° about
-        ``z``.
-    """
-    frames = NeedleKinematics(params).frames(q)[1]
-    return frames[:, :2], frames[:, 2:]
-
-
-def needle_base_position(params, q):
-    """World position (m) of the needle base (proximal end of link 1).
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        Needle parameters.
-    q : array_like, shape (nq,)
-        Generalized positions in the plant's order.
-
-    Returns
-    -------
-    numpy.ndarray, shape (2,)
-        ``(0, −α)`` for ``"PR"``; ``α d(θ)`` for ``"RP"`` (pivot at origin).
-    """
-    return NeedleKinematics(params).frames(q)[0][0]
-
-
-def needle_node_positions(params, q):
-    """World positions (m) of the distal end of every link (the nodes).
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        Needle parameters.
-    q : array_like, shape (nq,)
-        Generalized positions in the plant's order.
-
-    Returns
-    -------
-    numpy.ndarray, shape (n_links, 2)
-        ``p_k = b + L Σ_{j≤k} d(φ_j)``; row ``n − 1`` is the tip. Equal to
-        ``plant.CalcPointsPositions(node_frames[k], 0, world)[:2]``.
-    """
-    return NeedleKinematics(params).frames(q)[0][1:]
-
-
-def tip_pose(params, q):
-    """Planar pose of the needle tip.
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        Needle parameters.
-    q : array_like, shape (nq,)
-        Generalized positions in the plant's order.
-
-    Returns
-    -------
-    numpy.ndarray, shape (3,)
-        ``(x (m), y (m), heading (rad))``; the heading is ``φ_n``, the
-        angle of the last link from world ``−y``, counter-clockwise.
-    """
-    kin = NeedleKinematics(params)
-    p = kin.frames(q)[0][-1]
-    return np.array([p[0], p[1], kin.angles(q)[-1]])
-
-
-def node_jacobians(params, q):
-    """Translational Jacobians ``∂p_k/∂q`` of the nodes (equal to ``∂ṗ_k/∂v``).
-
-    Parameters
-    ----------
-    params : NeedleConfig
-        Needle parameters.
-    q : array_like, shape (nq,)
-        Generalized positions in the plant's order.
-
-    Returns
-    -------
-    numpy.ndarray, shape (n_links, 2, nq)
-        ``J[k]`` maps ``v`` to the world velocity of node ``k``; equal to
-        the ``x``, ``y`` rows of ``CalcJacobianTranslationalVelocity`` with
-        ``JacobianWrtVariable.kV``. Columns: ``∂/∂α`` is ``(0, −1)``
-        (``"PR"``) or ``d(θ)`` (``"RP"``); ``∂/∂θ = L Σ_{j≤k} n(φ_j)``
-        (``+ α n(θ)`` for ``"RP"``); ``∂/∂γ_m = L Σ_{m<j≤k} n(φ_j)``.
-    """
-    return NeedleKinematics(params).jacobians(q)[1:]
-
-
-# ----------------------------------------------------------------------------
-# Linear node springs: the simplest tissue, for linearization and analysis.
-# ----------------------------------------------------------------------------
-
-
-@TemplateSystem.define("NodeSpringTissue_", T_list=[float, AutoDiffXd])
-def NodeSpringTissue_(T):
-    """Scalar-type template of :class:`NodeSpringTissue`."""
-
-    class Impl(LeafSystem_[T]):
-        """Linear springs from needle nodes to their tissue insertion points.
-
-        Node ``k`` (for ``k`` in ``nodes``) is tied to its insertion point
-        ``a_k`` by a spring ``k_par`` along the link and ``k_perp`` normal to
-        it, in the frame of link ``k`` (the thesis's "tissue effective
-        stiffness along the direction and perpendicular to the needle",
-        §8.7.2):
-
-        .. math::
-
-            F_k = -k_\\parallel (d_k·Δ_k) d_k - k_\\perp (n_k·Δ_k) n_k,
-            \\quad Δ_k = p_k(q) - a_k,
-            \\qquad τ = Σ_k J_k(q)^T F_k .
-
-        ``τ`` is the generalized force on the plant (connect to
-        ``applied_generalized_force``); it is the ``G`` of (8.21). The link
-        frame makes ``τ`` depend on ``q`` through ``d_k``, ``n_k``, ``J_k``
-        and ``p_k``, not only through ``Δ_k``.
-
-        Ports
-        -----
-        * input ``state`` (nq + nv): the plant state ``[q, v]``.
-        * output ``generalized_force`` (nv), N or N·m per coordinate.
-
-        Parameters
-        ----------
-        params : NeedleConfig
-            Needle parameters (for the kinematics).
-        anchors : array_like, shape (n_links, 2)
-            Insertion points ``a_k`` (m), one row per node; rows of nodes not
-            in ``nodes`` are ignored.
-        stiffness_along : float
-            ``k_par`` (N/m), ≥ 0.
-        stiffness_perpendicular : float
-            ``k_perp`` (N/m), ≥ 0.
-        nodes : sequence of int
-            0-based indices of the nodes inside the tissue.
-        converter : pydrake.systems.framework.SystemScalarConverter, optional
-            Used by Drake for scalar conversion; leave ``None``.
-        """
-
-        def _construct(
-            self,
-            params,
-            anchors,
-            stiffness_along,
-            stiffness_perpendicular,
-            nodes,
-            converter=None,
-        ):
-            LeafSystem_[T].__init__(self, converter)
-            _validate(params)
-            n = int(params.n_links)
-            anchors = np.array(anchors, dtype=float)
-            if anchors.shape != (n, 2):
-                raise ValueError(
-                    f"anchors must have shape ({n}, 2), got {anchors.shape}"
-                )
-            for name, value in (
-                ("stiffness_along", stiffness_along),
-                ("stiffness_perpendicular", stiffness_perpendicular),
-            ):
-                if not np.isfinite(value) or value < 0.0:
-                    raise ValueError(f"{name} must be finite and >= 0, got {value}")
-            nodes = tuple(int(k) for k in nodes)
-            if any(k < 0 or k >= n for k in nodes):
-                raise ValueError(f"nodes must lie in [0, {n - 1}], got {nodes}")
-            self._args = (
-                params,
-                anchors,
-                float(stiffness_along),
-                float(stiffness_perpendicular),
-                nodes,
-            )
-            self._nq = len(needle_coordinate_names(params))
-            self._state = self.DeclareVectorInputPort("state", 2 * self._nq)
-            self._force = self.DeclareVectorOutputPort(
-                "generalized_force",
-                BasicVector_[T](self._nq),
-                self.CalcGeneralizedForce,
-            )
-
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, *other._args, converter=converter)
-
-        def get_state_input_port(self):
-            """Return the ``state`` input port."""
-            return self._state
-
-        def get_generalized_force_output_port(self):
-            """Return the ``generalized_force`` output port."""
-            return self._force
-
-        def CalcGeneralizedForce(self, context, output):
-            """Evaluate ``τ = Σ J_kᵀ F_k`` (see the class docstring).
-
-            Parameters
-            ----------
-            context : pydrake.systems.framework.Context
-                This system's context (reads the ``state`` input).
-            output : pydrake.systems.framework.BasicVector
-                The ``generalized_force`` value (nv,), N or N·m.
-            """
-            params, anchors, k_par, k_perp, nodes = self._args
-            x = self._state.Eval(context)
-            q = np.array(x[: self._nq])
-            positions = needle_node_positions(params, q)
-            directions, normals = link_directions(params, q)
-            jac = node_jacobians(params, q)
-            tau = 0.0 * q
-            for k in nodes:
-                delta = positions[k] - anchors[k]
-                force = -k_par * (directions[k] @ delta) * directions[k]
-                force = force - k_perp * (normals[k] @ delta) * normals[k]
-                tau = tau + jac[k].T @ force
-            output.SetFromVector(tau)
-
-    return Impl
-
-
-NodeSpringTissue = NodeSpringTissue_[None]
-NodeSpringTissue_.__doc__ = (
-    "Scalar-type template of :class:`NodeSpringTissue` over ``T`` in "
-    "``[float, AutoDiffXd]``; ``NodeSpringTissue_[AutoDiffXd]`` is what "
-    "``ToAutoDiffXd()`` returns."
-)

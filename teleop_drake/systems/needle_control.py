@@ -1,7 +1,7 @@
 """Pose sensor and tip-targeting controller of the needle insertion (thesis §8.6–§8.7).
 
 * :class:`NeedlePoseSensor`: the planar tip and base poses from the plant
-  state (pure kinematics, :class:`~teleop_drake.systems.needle.NeedleKinematics`);
+  state (pure kinematics, :class:`~teleop_drake.systems.needle_kinematics.NeedleKinematics`);
 * :class:`TipTargetingController`: the sampled insertion-speed and
   base-rotation PD that drives ``[F_in, τ_in]`` of eq. (8.19), a sampler and
   zero-order hold in one discrete block.
@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from teleop_drake.systems.needle import NeedleKinematics
+from teleop_drake.systems.needle_kinematics import NeedleKinematics
 from teleop_drake.validation import check_real
 
 __all__ = [
@@ -35,7 +35,7 @@ class NeedlePoseSensor(LeafSystem):
     -----
     * input ``needle_state`` (2 nq): ``[q, v]`` in the plant's order.
     * output ``tip_pose`` (3): ``[x (m), y (m), heading φ_n (rad)]``, as
-      :func:`~teleop_drake.systems.needle.tip_pose`.
+      :func:`~teleop_drake.systems.needle_kinematics.tip_pose`.
     * output ``base_pose`` (3): ``[x (m), y (m), θ (rad)]`` of the needle
       base (proximal end of link 1) and the base rotation.
 

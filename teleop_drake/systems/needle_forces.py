@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from teleop_drake.systems.needle import NeedleKinematics
+from teleop_drake.systems.needle_kinematics import NeedleKinematics
 from teleop_drake.validation import check_real
 
 __all__ = [

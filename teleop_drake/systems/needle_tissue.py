@@ -137,8 +137,7 @@ eqs. (8.17)–(8.18) and Fig. 8.6; the bevel model is thesis ref. [116]
 J. Dyn. Syst. Meas. Control 107, 1985 (the stick band).
 """
 
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common import RandomDistribution
@@ -151,60 +150,31 @@ from pydrake.systems.primitives import (
     Multiplexer,
 )
 
-from teleop_drake.systems.needle import (
-    NeedleConfig,
-    NeedleKinematics,
-    needle_kinematics,
-)
-from teleop_drake.systems.needle_control import (
-    NeedlePoseSensor,
-    TipTargetingConfig,
-    TipTargetingController,
-)
+from teleop_drake.systems.needle import NeedleConfig
 from teleop_drake.systems.needle_cut_state import (
-    NODE_STATUS,
     PER_NODE,
     advance_cut_state,
     cut_structure,
 )
 from teleop_drake.systems.needle_forces import (
-    TIP_KINDS,
     BevelTipConfig,
     ShaftFrictionConfig,
-    bevel_tip_forces,
-    karnopp_friction,
-    point_generalized_force,
-    shaft_friction_force,
     tip_forces,
 )
-from teleop_drake.tissue.path_coupling import (
-    NEWMARK_BETA,
-    NEWMARK_GAMMA,
-    NewmarkStep,
-    PathCoupling,
+from teleop_drake.systems.needle_kinematics import NeedleKinematics
+from teleop_drake.systems.needle_tissue_evaluation import (
+    InteractionEvaluator,
+    StepCoupling,
 )
+from teleop_drake.tissue.path_coupling import PathCoupling
 from teleop_drake.validation import check_real
 
 __all__ = [
     "COUPLING_MODES",
-    "NEWMARK_BETA",
-    "NEWMARK_GAMMA",
-    "NODE_STATUS",
     "SUMMARY_FIELDS",
-    "TIP_KINDS",
     "AddNeedleTissueForce",
-    "BevelTipConfig",
     "InteractionConfig",
-    "NeedlePoseSensor",
     "NeedleTissueInteraction",
-    "ShaftFrictionConfig",
-    "TipTargetingController",
-    "TipTargetingConfig",
-    "bevel_tip_forces",
-    "needle_kinematics",
-    "point_generalized_force",
-    "shaft_friction_force",
-    "tip_forces",
 ]
 
 COUPLING_MODES = ("static", "dynamic")
@@ -253,41 +223,6 @@ class InteractionConfig:
     cutting_force: float = 0.05  # N
     coupling: str = "static"  # "static" | "dynamic"
     time_step: float = 1e-3  # s
-
-
-@dataclass(slots=True)
-class _Evaluation:
-    """Everything the ports and the event need at one state."""
-
-    tau: np.ndarray  # (nq,) generalized force on the plant
-    tau_rest: np.ndarray  # (nq,) its tip and friction part
-    c: np.ndarray  # (m,) prescribed components
-    Gq: np.ndarray  # (m, nq) ∂c/∂q
-    summary: np.ndarray  # (8,) SUMMARY_FIELDS
-    structure: object  # the CutStructure
-    lam: np.ndarray  # (m,) force on the tissue along each row (N)
-    sigma: np.ndarray  # (m_c,) arc length of each cut node's crossing (m)
-    tip: np.ndarray  # (2,) tip position (m)
-    heading: np.ndarray  # (2,) tip direction
-    f_path: np.ndarray  # (2 N_p,) lam at the path DOFs (N)
-    u_b: object  # (n_free,) the unconstrained step (dynamic) or None
-    anchor: object  # (m,) the rows' anchor (dynamic) or None
-    anchor_rate: object  # (m,) its rate (dynamic) or None
-    f_tissue: np.ndarray  # (2 N_p,) force completing the tissue step (dynamic)
-    depth: float  # tip depth (m) beyond the entry node
-    tip_jacobian: np.ndarray  # (2, nq)
-    force_gradient: np.ndarray  # (nq,) ∂τ/∂α̇ of the friction
-    stiffness: np.ndarray  # (nq, nq) ∂τ/∂q of the force model
-
-
-@dataclass
-class _Coupling:
-    """How the dynamic rows' anchor enters an evaluation (module docstring)."""
-
-    step: NewmarkStep  # the step's predictors
-    s: float  # (t − t_k) / h, the fraction of the step
-    anchor: object  # (m,) r_k, the rows' anchor at the step's start, or None
-    lam0: object  # (m,) the force carried into a step that starts now, or None
 
 
 def _check_params(params):
@@ -350,10 +285,12 @@ class NeedleTissueInteraction(LeafSystem):
       of the tissue on the tip along ``−d_tip``), ``tip_lateral_force`` (N,
       along ``+n_tip``), ``contact_length`` ``d`` (m), ``cut_count``,
       ``stick_node`` (cut-path index, −1 if none), ``bevel_embedded_length``
-      ``ℓ`` (m, the length of the bevel face loaded by tissue, Notes).
+      ``ℓ`` (m, the length of the bevel face loaded by tissue: the Notes of
+      :class:`~teleop_drake.systems.needle_tissue_evaluation.InteractionEvaluator`).
     * output ``cut_state`` (2 + 7 N_p): ``[front, stick_node]``
       (``front``: the deepest tip depth reached, m) then per cut-path node
-      ``[status, a_x, a_y, d_x, d_y, s, e]`` (:data:`NODE_STATUS`; the stick
+      ``[status, a_x, a_y, d_x, d_y, s, e]``
+      (:data:`~teleop_drake.systems.needle_cut_state.NODE_STATUS`; the stick
       offset ``a`` (m); the channel axis ``d`` and station ``s`` (m) and the
       lateral offset ``e`` (m) of a cut node).
 
@@ -382,27 +319,8 @@ class NeedleTissueInteraction(LeafSystem):
 
     Notes
     -----
-    Bevel face load. The tip forces (8.17)–(8.18) are the loads of a fully
-    embedded face. The face spans ``b cos λ`` along the shaft behind the
-    tip; with the tip depth ``s = e·(p_tip − X_0)`` beyond the entry node
-    ``X_0`` along the cut path's axis ``e`` and the cut front ``s_f`` (the
-    deepest ``s`` reached, updated by the event), the loaded length is
-
-    .. math::
-
-        ℓ = \\mathrm{clip}\\bigl(\\min(s,\\ b\\cos λ - (s_f - s)),\\ 0,\\ b\\cos λ\\bigr),
-
-    and ``P`` and ``Q`` are scaled by ``(ℓ / (b cos λ))²``: the embedded
-    part of the face is a similar, smaller triangle of edges ``ℓ/cos λ``
-    (and ``a ℓ/(b cos λ)``), and (8.17)–(8.18) are quadratic in the edges.
-    The load builds over the first ``b cos λ`` of depth at puncture and,
-    on retraction, falls to zero once the tip is ``b cos λ`` behind the
-    front (withdrawing the wedge by ``δ`` relaxes the face's lateral
-    compression by ``δ tan λ``, all of its ``b sin λ`` after ``b cos λ``);
-    it is zero outside the tissue. ``P`` acts only while a node sticks to
-    the tip (§8.6.2). ``ℓ`` is the same with ``s_f`` replaced by
-    ``max(s_f, s)``, the front the next event stores.
-
+    The forces at one state are evaluated by
+    :class:`~teleop_drake.systems.needle_tissue_evaluation.InteractionEvaluator`.
     ``G_h`` comes from one sparse LU of ``A_h`` over the free DOFs; for
     Cartesian rows and ``A_h = K``, ``(T G_h Tᵀ)⁻¹`` is the condensed
     stiffness ``K_w1 − K_w2 K_nw2⁻¹ K_nw1`` of (8.5), because
@@ -411,7 +329,7 @@ class NeedleTissueInteraction(LeafSystem):
 
     The system is ``float`` only (no ``AutoDiffXd``): ``Linearize`` of the
     whole insertion diagram is not available; the controllability analysis
-    uses the plant with :class:`~teleop_drake.systems.needle.NodeSpringTissue`.
+    uses the plant with :class:`~teleop_drake.systems.node_spring_tissue.NodeSpringTissue`.
     """
 
     def __init__(self, needle, tissue, path_nodes, params):
@@ -421,11 +339,7 @@ class NeedleTissueInteraction(LeafSystem):
         self._P, self._Q, self._cn, self._bn, self._vs, self._fcut, time_step = (
             _check_params(params)
         )
-        self._side = float(params.tip.side)
         self._kin = NeedleKinematics(needle)
-        self._link_starts = (
-            np.arange(self._kin.n) * self._kin.L
-        )  # m, σ of each link's start
         self._params = params
         nq = self._kin.nq
         self._nq = nq
@@ -443,40 +357,13 @@ class NeedleTissueInteraction(LeafSystem):
         if not self._dynamic:  # (N_p, 2, 2 N_p): path displacements per path force
             self._H_path = fe.H[fe.path_dofs].reshape(self._np, 2, -1)
 
-        # angle columns of q and, for a pair of them, the later joint (the
-        # geometric stiffness of the point forces in _evaluate)
-        self._angle_cols = np.array(
-            [self._kin.i_theta] + list(range(2, nq)), dtype=np.intp
+        self._eval = InteractionEvaluator(
+            self._kin,
+            params,
+            (self._P, self._Q, self._cn, self._bn, self._vs),
+            fe,
+            self._X,
         )
-        na = self._angle_cols.size
-        self._later_joint = np.maximum.outer(np.arange(na), np.arange(na))
-        # (n, na): 1 where angle a turns link i (a ≤ i; θ turns every link)
-        self._link_angles = (
-            np.arange(na)[None, :] <= np.arange(self._kin.n)[:, None]
-        ).astype(float)
-        self._empty = np.zeros(0)
-        self._zero_path = np.zeros(2 * self._np)
-        self._sideQ = self._side * self._Q
-        # the entry node and the path axis measure the tip depth; the bevel
-        # face spans ``b cos λ`` along the shaft behind the tip
-        self._entry = self._X[0].copy()
-        axis = self._X[-1] - self._X[0] if self._np > 1 else np.array([0.0, -1.0])
-        self._axis = axis / np.linalg.norm(axis)
-        self._face_length = float(params.tip.edge_b * math.cos(params.tip.bevel_angle))
-        self._axis_xy = tuple(self._axis.tolist())
-        self._entry_xy = tuple(self._entry.tolist())
-        # constants of the evaluation: j ≤ l masks of the geometric stiffness
-        # (joint j, link l), the angle block of the stiffness, zeros
-        n = self._kin.n
-        self._joint_index = np.arange(n)
-        self._on_own_link = self._joint_index[None, :] <= self._joint_index[:, None]
-        self._angle_index = (
-            slice(1, nq) if needle.base_order == "PR" else self._angle_cols
-        )
-        self._zero_angle_part = np.zeros((nq, na))
-        self._zero2 = np.zeros(2)
-        self._zero_q = np.zeros(nq)
-        self._no_rows = np.zeros((0, nq))
 
         nodes0 = np.zeros(1 + PER_NODE * self._np)
         nodes0[0] = -1.0
@@ -688,13 +575,13 @@ class NeedleTissueInteraction(LeafSystem):
         if self._dynamic:
             start = context.get_discrete_state(self._start_index).get_value()
             s = (context.get_time() - start[0]) / self._fe.h
-            coupling = _Coupling(
+            coupling = StepCoupling(
                 self._step_cache.Eval(context),
                 s,
                 start[1 : 1 + st.rows_node.size],
                 None,
             )
-        value.set_value(self._evaluate(x, front, st, coupling))
+        value.set_value(self._eval.evaluate(x, front, st, coupling))
 
     def _CalcStructure(self, context, value):
         """The cache entry ``(key, CutStructure)`` of the ``nodes`` and ``rows`` state.
@@ -745,217 +632,6 @@ class NeedleTissueInteraction(LeafSystem):
                 out[i, :m, :m] = M
         return out.ravel()
 
-    def embedded_length(self, depth, front):
-        """Length (m) of the bevel face pressing on tissue, along the shaft.
-
-        Parameters
-        ----------
-        depth : float
-            Tip depth (m) beyond the entry node along the cut path.
-        front : float
-            Deepest tip depth (m) reached so far (the cut front).
-
-        Returns
-        -------
-        float
-            ``ℓ = clip(min(depth, b cos λ − (front − depth)), 0, b cos λ)``
-            (class notes).
-        """
-        face = self._face_length
-        return min(face, max(0.0, min(depth, face - (front - depth))))
-
-    def _evaluate(self, x, front, st, coupling=None):
-        nq, n, L = self._nq, self._kin.n, self._kin.L
-        q = x[:nq]
-        pts, frames, S_sum = self._kin.frames(q)
-        jac = self._kin.jacobians(q, S_sum)
-        dirs = frames[:, :2]
-        tip, d_tip, n_tip = pts[-1], dirs[-1], frames[-1, 2:]
-        J_tip = jac[-1]
-        n_stick, cut = st.n_stick, st.cut
-        m = st.rows_node.size
-        # the prescribed components c(q) and G_q = ∂c/∂q, stick rows first
-        if cut.size:
-            dc, nc, s = st.dc, st.nc, st.s
-            proj = dc @ pts.T  # (m_c, n + 1)
-            link = (proj[:, 1:n] < s[:, None]).sum(axis=1)  # 0-based link index
-            d_link = dirs[link]
-            dd = (dc * d_link).sum(axis=1)
-            nd = (nc * d_link).sum(axis=1)
-            ell = (s - proj[st.rng, link]) / dd
-            sigma = link * L + ell
-            w = nc - (nd / dd)[:, None] * dc  # ⟂ to the link
-            # J_c = (1 − r) J_l + r J_{l+1}: the material point of link l at ell
-            J0 = jac[link]  # (m_c, 2, nq)
-            Jc = J0 + (ell / L)[:, None, None] * (jac[link + 1] - J0)
-            Gq = (w[:, :, None] * Jc).sum(axis=1)
-            c = (nc * pts[link]).sum(axis=1) + ell * nd + st.lat0
-            if n_stick:
-                Gq = np.concatenate((J_tip, Gq))
-                c = np.concatenate((tip + st.stick_offset, c))
-        else:
-            sigma = self._empty
-            if n_stick:
-                Gq, c = J_tip, tip + st.stick_offset
-            else:
-                Gq, c = self._no_rows, self._empty
-        anchor = rate = None
-        f_tissue = self._zero_path
-        if m:
-            if coupling is None:
-                lam = st.S @ c
-            else:
-                # the unconstrained step with the rows' inertia removed,
-                # u_b' = u_b + H Tᵀ w_b, and its rows T u_b' = T u_b + X w_b
-                ub_rows, wb = PathCoupling.unconstrained_rows(
-                    coupling.step,
-                    st.rows_node,
-                    st.rows_dir,
-                    st.d_row,
-                    st.c_row,
-                    st.X,
-                    st.Y,
-                )
-                # the row anchor r(t) runs from r_k to T u_b' over the step
-                if coupling.lam0 is not None:  # the step starts here
-                    lam = coupling.lam0
-                    anchor = c - st.A @ lam
-                else:
-                    anchor = coupling.anchor
-                    lam = st.S @ (
-                        c - ((1.0 - coupling.s) * anchor + coupling.s * ub_rows)
-                    )
-                rate = (ub_rows - anchor) * (1.0 / self._fe.h)
-                # the tissue's displacement u_b + H f_tissue (f_tissue: path DOFs)
-                f_tissue = (wb + lam + st.Y @ (st.X @ lam)) @ st.T
-            f_path = lam @ st.T
-            SG = st.S @ Gq
-            # the tissue seen through G_q (the force model's stiffness)
-            stiffness = -(Gq.T @ SG)
-            tau = -(lam @ Gq)
-        else:
-            lam, f_path = self._empty, self._zero_path
-            stiffness = np.zeros((nq, nq))
-            tau = np.zeros(nq)
-        tau_fe = tau
-
-        # tip: FE reaction (stick rows, e_x and e_y) + bevel forces; the
-        # geometric stiffness (below) of all forces at the tip, F_tip
-        F_tip = -lam[:2] if n_stick else self._zero2
-        tip_list, d_list, n_list = tip.tolist(), d_tip.tolist(), n_tip.tolist()
-        (ax, ay), (ex, ey) = self._axis_xy, self._entry_xy
-        depth = ax * (tip_list[0] - ex) + ay * (tip_list[1] - ey)
-        embedded = self.embedded_length(depth, max(front, depth))
-        tau_rest = self._zero_q
-        angle_part = self._zero_angle_part
-        if embedded > 0.0:
-            share = face_share = (embedded / self._face_length) ** 2
-            bx, by = share * self._sideQ * n_list[0], share * self._sideQ * n_list[1]
-            if n_stick:
-                bx -= share * self._P * d_list[0]
-                by -= share * self._P * d_list[1]
-            tau_rest = bx * J_tip[0] + by * J_tip[1]
-            F_tip = F_tip + np.array([bx, by])
-            # the turning of the tip forces with the tip heading
-            turn = -face_share * (
-                self._sideQ * d_tip + (self._P * n_tip if n_stick else 0.0)
-            )
-            angle_part = angle_part + (J_tip.T @ turn)[:, None]
-            if embedded < self._face_length:
-                # the face load grows with the depth, ∂ℓ/∂s = 1 inside the clip
-                unit = self._sideQ * n_tip - (self._P * d_tip if n_stick else 0.0)
-                slope = 2.0 * embedded / self._face_length**2
-                stiffness += np.outer(J_tip.T @ unit, slope * (self._axis @ J_tip))
-        fx, fy = F_tip.tolist()
-        # geometric stiffness ∂(J_pᵀ F)/∂q at fixed world forces F on
-        # material points: for a point on link l, ∂²p/∂q_a∂q_b = −(p − p_j),
-        # j = max(a, b), for the angles a, b ≤ l (rotations about nested
-        # joints at the base p_0 and the nodes p_j), 0 otherwise and for α;
-        # e_j = Σ_{points on links ≥ j} F·(p − p_j)
-        joints = pts[:n]
-        e = (tip - joints) @ F_tip
-
-        # friction (8.15) along the links beyond the entry channel
-        friction = contact = 0.0
-        ia = self._kin.i_alpha
-        gradient = self._zero_q
-        if cut.size:
-            entry = sigma.min()
-            speed = x[nq + ia].item()
-            per_length = karnopp_friction(speed, 1.0, self._cn, self._bn, self._vs)
-            lo = self._link_starts
-            share = np.minimum(L, np.maximum(0.0, lo + L - np.maximum(entry, lo)))
-            contact = sum(share.tolist())
-            friction = per_length * contact
-            g = (share[:, None] * dirs).ravel() @ jac[1:].reshape(2 * n, nq)
-            tau_rest = tau_rest - per_length * g
-            slope = self._bn + (self._cn / self._vs if abs(speed) < self._vs else 0.0)
-            gradient = -slope * g
-            # the friction turns with each link: ∂F_i/∂φ_i, φ_i depends on
-            # the angles a ≤ i with unit slope
-            turn = -(per_length * share)[:, None] * frames[:, 2:]
-            per_link = np.matmul(turn[:, None, :], jac[1:])[:, 0]  # (n, nq)
-            angle_part = angle_part + per_link.T @ self._link_angles
-            # the contact length grows as the entry crossing σ_r* moves up
-            # the needle: ∂σ/∂q = −d_c·J_c/(d_c·d_l) of the top shaft row
-            # (only while the entry lies on the needle, where ∂share/∂σ = −1)
-            if 0.0 <= entry < n * L:
-                r = int(sigma.argmin())
-                i = int(entry // L)
-                h_i = jac[i + 1].T @ dirs[i]
-                dsigma = -(dc[r] @ Jc[r]) / dd[r]
-                stiffness += per_length * np.outer(h_i, dsigma)
-            # geometric stiffness of the shaft rows' and the friction forces
-            F_rows = -lam[n_stick:, None] * w
-            p_rows = pts[link] + ell[:, None] * d_link
-            on_link = self._joint_index <= link[:, None]  # (m_c, n): j ≤ l
-            e += (
-                ((p_rows * F_rows).sum(axis=1)[:, None] - F_rows @ joints.T) * on_link
-            ).sum(axis=0)
-            F_fric = -(per_length * share)[:, None] * dirs  # at node i + 1 of link i
-            e += (
-                ((F_fric * pts[1:]).sum(axis=1)[:, None] - F_fric @ joints.T)
-                * self._on_own_link
-            ).sum(axis=0)
-        # the angle columns: tip and friction turning, geometric stiffness
-        geometric = np.zeros((nq, self._angle_cols.size))
-        geometric[self._angle_cols] = e[self._later_joint]
-        stiffness[:, self._angle_index] += angle_part - geometric
-        tau = tau_rest + tau_fe
-        summary = np.array(
-            [
-                -tau[ia],
-                friction,
-                -(fx * d_list[0] + fy * d_list[1]),
-                fx * n_list[0] + fy * n_list[1],
-                contact,
-                st.n_cut,
-                st.stick,
-                embedded,
-            ]
-        )
-        return _Evaluation(
-            tau=tau,
-            tau_rest=tau_rest,
-            c=c,
-            Gq=Gq,
-            summary=summary,
-            structure=st,
-            lam=lam,
-            sigma=sigma,
-            tip=tip,
-            heading=d_tip,
-            f_path=f_path,
-            u_b=None if coupling is None else coupling.step.u_b,
-            anchor=anchor,
-            anchor_rate=rate,
-            f_tissue=f_tissue,
-            depth=depth,
-            tip_jacobian=J_tip,
-            force_gradient=gradient,
-            stiffness=stiffness,
-        )
-
     # ---- outputs --------------------------------------------------------
     def CalcGeneralizedForce(self, context, output):
         """Output ``τ`` (nq): the tissue's generalized force on the plant (full evaluation)."""
@@ -992,31 +668,6 @@ class NeedleTissueInteraction(LeafSystem):
             u = self._fe.H @ ev.f_path
         output.SetFromVector(u)
 
-    def _start_step(self, ev, step):
-        """The evaluation ``ev`` continued into the Newmark ``step`` that starts at its state.
-
-        At the start of a step the forces are those carried over
-        (``λ(t_k) = λ_k``, module docstring) and the needle state is the
-        same, so only the rows' anchor, its rate and the tissue's completion
-        force change: what :meth:`_evaluate` with ``lam0 = λ_k`` gives, without
-        recomputing the needle side.
-        """
-        st = ev.structure
-        if not st.rows_node.size:
-            return replace(ev, u_b=step.u_b)
-        ub_rows, wb = PathCoupling.unconstrained_rows(
-            step, st.rows_node, st.rows_dir, st.d_row, st.c_row, st.X, st.Y
-        )
-        lam = ev.lam
-        anchor = ev.c - st.A @ lam
-        return replace(
-            ev,
-            u_b=step.u_b,
-            anchor=anchor,
-            anchor_rate=(ub_rows - anchor) * (1.0 / self._fe.h),
-            f_tissue=(wb + lam + st.Y @ (st.X @ lam)) @ st.T,
-        )
-
     # ---- the event ------------------------------------------------------
     def Update(self, context, discrete_state):
         """The periodic event: tissue step (dynamic), engage/cut/release, force model."""
@@ -1047,16 +698,18 @@ class NeedleTissueInteraction(LeafSystem):
 
             def evaluate(front_, st):
                 if st is now.structure:  # the same rows: the same state and forces
-                    return self._start_step(now, step)
+                    return self._eval.start_step(now, step)
                 lam0 = (st.rows_dir * forces[st.rows_node]).sum(axis=1)
-                return self._evaluate(x, front_, st, _Coupling(step, 0.0, None, lam0))
+                return self._eval.evaluate(
+                    x, front_, st, StepCoupling(step, 0.0, None, lam0)
+                )
         else:
 
             def position(e, k):
                 return self._X[k] + self._H_path[k] @ e.f_path
 
             def evaluate(front_, st):
-                return self._evaluate(x, front_, st)
+                return self._eval.evaluate(x, front_, st)
 
         front, nodes_state, ev = advance_cut_state(
             x[self._nq :],

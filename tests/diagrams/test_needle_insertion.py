@@ -15,13 +15,10 @@ from teleop_drake.diagrams.needle_insertion import (
     simulate_insertion,
 )
 from teleop_drake.systems.needle import NeedleConfig
-from teleop_drake.systems.needle_tissue import (
-    NODE_STATUS,
-    SUMMARY_FIELDS,
-    BevelTipConfig,
-    InteractionConfig,
-    TipTargetingConfig,
-)
+from teleop_drake.systems.needle_control import TipTargetingConfig
+from teleop_drake.systems.needle_cut_state import NODE_STATUS
+from teleop_drake.systems.needle_forces import BevelTipConfig
+from teleop_drake.systems.needle_tissue import SUMMARY_FIELDS, InteractionConfig
 
 GAP = 1e-3  # m, tip above the surface at t = 0 (surface 5 mm below the tip at α = 0)
 
@@ -84,7 +81,7 @@ def test_structure_and_ports():
 def test_insertion_needle_has_joints_inside_the_tissue():
     """The studies' insertion needle: the thesis EI in 15 links of 10 mm, with a hub."""
     from teleop_drake.diagrams.needle_insertion import insertion_needle
-    from teleop_drake.systems.needle import flexural_rigidity
+    from teleop_drake.systems.needle_presets import flexural_rigidity
 
     assert NeedleInsertionConfig().needle == NeedleConfig(), (
         "the config keeps the thesis preset"

@@ -16,24 +16,28 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Linearize
 
 from teleop_drake.systems.needle import (
-    NEEDLE_GAUGES,
-    STEEL_YOUNGS_MODULUS,
     AddNeedlePlant,
     MakeNeedlePlant,
     NeedleConfig,
-    NodeSpringTissue,
-    flexural_rigidity,
+    needle_coordinate_names,
+)
+from teleop_drake.systems.needle_kinematics import (
     link_angles,
     link_directions,
     needle_base_position,
-    needle_coordinate_names,
     needle_node_positions,
     node_jacobians,
+    tip_pose,
+)
+from teleop_drake.systems.needle_presets import (
+    NEEDLE_GAUGES,
+    STEEL_YOUNGS_MODULUS,
+    flexural_rigidity,
     refine_needle,
     solid_wire_diameter,
-    tip_pose,
     tube_needle,
 )
+from teleop_drake.systems.node_spring_tissue import NodeSpringTissue
 
 VARIANTS = [
     NeedleConfig(),

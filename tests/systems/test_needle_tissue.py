@@ -26,25 +26,31 @@ from teleop_drake.diagrams.needle_insertion import (
 from teleop_drake.systems.needle import (
     MakeNeedlePlant,
     NeedleConfig,
-    needle_base_position,
     needle_coordinate_names,
-    node_jacobians,
 )
-from teleop_drake.systems.needle_tissue import (
-    NODE_STATUS,
-    SUMMARY_FIELDS,
-    BevelTipConfig,
-    InteractionConfig,
+from teleop_drake.systems.needle_control import (
     NeedlePoseSensor,
-    NeedleTissueInteraction,
-    ShaftFrictionConfig,
     TipTargetingConfig,
     TipTargetingController,
+)
+from teleop_drake.systems.needle_cut_state import NODE_STATUS
+from teleop_drake.systems.needle_forces import (
+    BevelTipConfig,
+    ShaftFrictionConfig,
     bevel_tip_forces,
-    needle_kinematics,
     point_generalized_force,
     shaft_friction_force,
     tip_forces,
+)
+from teleop_drake.systems.needle_kinematics import (
+    needle_base_position,
+    needle_kinematics,
+    node_jacobians,
+)
+from teleop_drake.systems.needle_tissue import (
+    SUMMARY_FIELDS,
+    InteractionConfig,
+    NeedleTissueInteraction,
 )
 
 # Closed forms evaluated two ways: rounding only.
@@ -613,7 +619,7 @@ def test_controller_one_step():
 
 def test_dynamic_step_solves_the_constrained_newmark_equations(tissue, rng):
     """One event from a random tissue state against a dense KKT solve of (8.16) + Newmark."""
-    from teleop_drake.systems.needle_tissue import NEWMARK_BETA, NEWMARK_GAMMA
+    from teleop_drake.tissue.path_coupling import NEWMARK_BETA, NEWMARK_GAMMA
 
     model, path = tissue
     q, xd, _, _ = _straight_case(tissue)
@@ -716,7 +722,7 @@ def test_cut_structure_cache_follows_the_nodes_state(tissue):
 
 def test_dynamic_step_start_equals_the_full_evaluation(tissue, rng):
     """The evaluation carried into a new Newmark step equals a full one (round-off)."""
-    from teleop_drake.systems.needle_tissue import _Coupling
+    from teleop_drake.systems.needle_tissue_evaluation import StepCoupling
 
     q, xd, _, _ = _straight_case(tissue)
     v = np.array([0.01, 0.02, -0.1, 0.05])
@@ -734,10 +740,10 @@ def test_dynamic_step_start_equals_the_full_evaluation(tissue, rng):
     st = ev.structure
     lam0 = (st.rows_dir * ev.f_path.reshape(-1, 2)[st.rows_node]).sum(axis=1)
     front = max(xd[0], ev.depth)
-    full = dyn._evaluate(
-        np.concatenate([q, v]), front, st, _Coupling(step, 0.0, None, lam0)
+    full = dyn._eval.evaluate(
+        np.concatenate([q, v]), front, st, StepCoupling(step, 0.0, None, lam0)
     )
-    carried = dyn._start_step(ev, step)
+    carried = dyn._eval.start_step(ev, step)
     for name in ("tau", "stiffness", "lam", "anchor", "anchor_rate", "f_tissue", "u_b"):
         want = getattr(full, name)
         # λ carried as T Tᵀ λ: unit rows up to round-off, 1e-12 relative is ample
