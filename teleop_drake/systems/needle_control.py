@@ -50,7 +50,6 @@ class NeedlePoseSensor(LeafSystem):
     def __init__(self, needle):
         super().__init__()
         self._kin = NeedleKinematics(needle)
-        self._pr = needle.base_order == "PR"
         nq = self._kin.nq
         self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
         self._tip = self.DeclareVectorOutputPort("tip_pose", 3, self.CalcTipPose)
@@ -78,13 +77,10 @@ class NeedlePoseSensor(LeafSystem):
     def CalcBasePose(self, context, output):
         """Output ``[x, y, θ]`` of the base (no link kinematics needed)."""
         q = self._input.Eval(context)
-        alpha, theta = q[self._kin.i_alpha], q[self._kin.i_theta]
-        if self._pr:  # b = (0, −α)
-            output.SetFromVector([0.0, -alpha, theta])
-        else:  # b = α d(θ)
-            output.SetFromVector(
-                [alpha * math.sin(theta), -alpha * math.cos(theta), theta]
-            )
+        theta = float(q[self._kin.i_theta])
+        output.SetFromVector(
+            [*self._kin.base_xy(float(q[self._kin.i_alpha]), theta), theta]
+        )
 
 
 @dataclass
@@ -289,11 +285,12 @@ class TipTargetingController(LeafSystem):
             v_ref - alpha_dot
         )
         f_in = min(p["max_force"], max(-p["max_force"], f_in))
-        tip, d, base = (a.tolist() for a in kin.tip_and_base(q))
+        base_x, base_y = kin.base_xy(alpha, theta)
         target_x, target_y = self._target
-        aim_x, aim_y = target_x - base[0], target_y - base[1]
+        aim_x, aim_y = target_x - base_x, target_y - base_y
         theta_ref = math.atan2(aim_x, -aim_y) if -aim_y > 0.0 else 0.0
-        if p["steering_gain"] != 0.0:
+        if p["steering_gain"] != 0.0:  # the tip only for its heading error
+            tip, d, _ = (a.tolist() for a in kin.tip_and_base(q))
             delta_x, delta_y = target_x - tip[0], target_y - tip[1]
             if -delta_y > 0.0:
                 err = math.atan2(delta_x, -delta_y) - math.atan2(d[0], -d[1])

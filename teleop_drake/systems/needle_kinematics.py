@@ -16,6 +16,8 @@ A. Haddadi, PhD thesis, Queen's University, 2011, §8.5 eqs. (8.2)–(8.4) and
 Fig. 8.4(a).
 """
 
+import math
+
 import numpy as np
 
 from teleop_drake.systems.needle import needle_coordinate_names, validate_needle_config
@@ -131,6 +133,15 @@ class NeedleKinematics:
                 [alpha * np.sin(theta), -alpha * np.cos(theta)]
             )
         return points, frames, sums[:, 2:]
+
+    def base_xy(self, alpha, theta):
+        """The needle base ``b`` (m) from the scalars ``α``, ``θ``: no link kinematics.
+
+        ``(0, −α)`` for ``"PR"``; ``α d(θ) = (α sin θ, −α cos θ)`` for ``"RP"``.
+        """
+        if self._pr:
+            return 0.0, -alpha
+        return alpha * math.sin(theta), -alpha * math.cos(theta)
 
     def tip_and_base(self, q):
         """``(tip, tip direction, base)`` (m, unit vector, m), no Jacobians."""

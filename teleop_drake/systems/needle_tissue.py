@@ -295,8 +295,9 @@ class NeedleTissueInteraction(LeafSystem):
       lateral offset ``e`` (m) of a cut node).
 
     State (all discrete, updated every ``time_step`` s at offset 0):
-    ``front`` (1), ``nodes`` (1 + 7 N_p: the stick node and the per-node
-    block of ``cut_state``), ``force_matrix``, ``force_offset``, ``rows``
+    ``cut`` (2 + 7 N_p: the ``cut_state`` output, whose front changes at
+    every event and whose nodes change when a node changes status),
+    ``force_matrix``, ``force_offset``, ``rows``
     (the constraint rows' ``m × m`` matrices, recomputed when the nodes
     change) and, for ``coupling="dynamic"``, the tissue ``[u, v, a]`` at the
     last event with the unconstrained step ``u_b`` from it (``4 n_free``: m,
@@ -365,10 +366,10 @@ class NeedleTissueInteraction(LeafSystem):
             self._X,
         )
 
-        nodes0 = np.zeros(1 + PER_NODE * self._np)
-        nodes0[0] = -1.0
-        self._front_index = self.DeclareDiscreteState(1)
-        self._nodes_index = self.DeclareDiscreteState(BasicVector(nodes0))
+        # [front, stick node, per node …]: the cut_state output
+        cut0 = np.zeros(2 + PER_NODE * self._np)
+        cut0[1] = -1.0
+        self._cut_index = self.DeclareDiscreteState(BasicVector(cut0))
         # the force model's input: [q, v] (static) or [q, v, t] (dynamic)
         self._model_inputs = 2 * nq + (1 if self._dynamic else 0)
         self._matrix_index = self.DeclareDiscreteState(nq * self._model_inputs)
@@ -396,12 +397,11 @@ class NeedleTissueInteraction(LeafSystem):
                 allocate=lambda: AbstractValue.Make((None, None)),
                 calc=self._CalcStructure,
             ),
-            prerequisites_of_calc={ticket(self._nodes_index), ticket(self._rows_index)},
+            prerequisites_of_calc={ticket(self._cut_index), ticket(self._rows_index)},
         )
         eval_deps = {
             self.input_port_ticket(self._state_input.get_index()),
-            ticket(self._front_index),
-            ticket(self._nodes_index),
+            ticket(self._cut_index),
         }
         if self._dynamic:
             self._step_cache = self.DeclareCacheEntry(
@@ -454,14 +454,8 @@ class NeedleTissueInteraction(LeafSystem):
             self.CalcInteraction,
             prerequisites_of_calc=deps,
         )
-        self._cut_state_output = self.DeclareVectorOutputPort(
-            "cut_state",
-            2 + PER_NODE * self._np,
-            self.CalcCutState,
-            prerequisites_of_calc={
-                ticket(self._front_index),
-                ticket(self._nodes_index),
-            },
+        self._cut_state_output = self.DeclareStateOutputPort(
+            "cut_state", self._cut_index
         )
 
     # ---- accessors ------------------------------------------------------
@@ -527,8 +521,7 @@ class NeedleTissueInteraction(LeafSystem):
             raise ValueError(
                 f"cut_state must have shape ({2 + PER_NODE * self._np},); got {x.shape}"
             )
-        context.SetDiscreteState(self._front_index, x[:1])
-        context.SetDiscreteState(self._nodes_index, x[1:])
+        context.SetDiscreteState(self._cut_index, x)
         context.SetDiscreteState(
             self._rows_index, self._row_matrices(self._structure(x[1:]))
         )
@@ -569,7 +562,7 @@ class NeedleTissueInteraction(LeafSystem):
     # ---- the evaluation -------------------------------------------------
     def _CalcEvaluation(self, context, value):
         x = self._state_input.Eval(context)
-        front = context.get_discrete_state(self._front_index).get_value()[0]
+        front = context.get_discrete_state(self._cut_index).get_value()[0]
         st = self._structure_cache.Eval(context)[1]
         coupling = None
         if self._dynamic:
@@ -591,7 +584,7 @@ class NeedleTissueInteraction(LeafSystem):
         changes status: the entry keeps its value (computed from equal
         vectors) while their bytes are unchanged.
         """
-        nodes = context.get_discrete_state(self._nodes_index).get_value()
+        nodes = context.get_discrete_state(self._cut_index).get_value()[1:]
         rows = context.get_discrete_state(self._rows_index).get_value()
         key = (nodes.tobytes(), rows.tobytes())
         if value.get_value()[0] != key:
@@ -641,17 +634,6 @@ class NeedleTissueInteraction(LeafSystem):
         """Output the :data:`SUMMARY_FIELDS` vector."""
         output.SetFromVector(self._cache.Eval(context).summary)
 
-    def CalcCutState(self, context, output):
-        """Output ``[front, stick_node, per node …]``."""
-        output.SetFromVector(
-            np.concatenate(
-                [
-                    context.get_discrete_state(self._front_index).get_value(),
-                    context.get_discrete_state(self._nodes_index).get_value(),
-                ]
-            )
-        )
-
     def _free_displacement(self, ev):
         """Free-DOF displacements (m) at ``ev``: ``u_b + H f_path`` (``u_b = 0`` static)."""
         if ev.u_b is None:
@@ -673,10 +655,9 @@ class NeedleTissueInteraction(LeafSystem):
         """The periodic event: tissue step (dynamic), engage/cut/release, force model."""
         x = self._state_input.Eval(context)
         t = context.get_time()
-        front = context.get_discrete_state(self._front_index).get_value()[0]
-        nodes_state = old_nodes = context.get_discrete_state(
-            self._nodes_index
-        ).get_value()
+        cut = context.get_discrete_state(self._cut_index).get_value()
+        front, nodes_state = cut[0], cut[1:]
+        old_nodes = nodes_state
         ev = self._cache.Eval(context)
         if self._dynamic:
             # complete the Newmark step with the configuration at this instant
@@ -724,11 +705,11 @@ class NeedleTissueInteraction(LeafSystem):
             cutting_force=self._fcut,
             needle_length=self._kin.n * self._kin.L,
         )
-        discrete_state.get_mutable_vector(self._front_index).SetFromVector([front])
-        if nodes_state.tobytes() != old_nodes.tobytes():
-            discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(
-                nodes_state
-            )
+        cut_state = discrete_state.get_mutable_vector(self._cut_index)
+        if nodes_state.tobytes() == old_nodes.tobytes():
+            cut_state.SetAtIndex(0, front)
+        else:
+            cut_state.SetFromVector(np.concatenate(([front], nodes_state)))
             discrete_state.get_mutable_vector(self._rows_index).SetFromVector(
                 self._row_matrices(ev.structure)
             )

@@ -279,10 +279,8 @@ def _context(system, q, v, xd, tissue_state=None):
 
 
 def _cut_state(values):
-    """The ``cut_state`` layout of an update's discrete values (groups front, nodes)."""
-    return np.concatenate(
-        [values.get_vector(0).CopyToVector(), values.get_vector(1).CopyToVector()]
-    )
+    """The ``cut_state`` of an update's discrete values (group 0)."""
+    return values.get_vector(0).CopyToVector()
 
 
 def _straight_case(tissue):
@@ -687,8 +685,8 @@ def test_force_model_is_exact_at_the_event_and_first_order_nearby(tissue, rng):
     x = np.concatenate([q, v])
     ctx = _context(sys_, q, v, xd)
     values = sys_.EvalUniquePeriodicDiscreteUpdate(ctx)
-    F = values.get_vector(2).CopyToVector().reshape(4, 8, order="F")
-    b = values.get_vector(3).CopyToVector()
+    F = values.get_vector(1).CopyToVector().reshape(4, 8, order="F")
+    b = values.get_vector(2).CopyToVector()
     sys_.set_cut_state(ctx, _cut_state(values))
     tau = sys_.get_generalized_force_output_port().Eval(ctx)
     # exact at the event: round-off of τ − F x + F x
