@@ -37,9 +37,11 @@ Cost split
 
 Accuracy
 --------
-Without ``--quick`` the static run is repeated at accuracy 1e-4 and 1e-5:
-the change of the final lateral tip deflection is the integrator's error at
-1e-3, to set beside the force model's (affine against full evaluation).
+Each coupling is also run (affine force model) at RK3 accuracy 1e-9, the
+reference: the relative change of the final lateral tip deflection is the
+error of the timed runs (the integrator's at 1e-3; the ``full`` run also
+differs by the affine model's error, which the reference shares). Without ``--quick`` the static run is repeated at
+accuracy 1e-4 and 1e-5 as well.
 
 Coupling modes
 --------------
@@ -89,6 +91,7 @@ from teleop_drake.systems.needle_tissue import (
 from teleop_drake.tissue import ImplicitTissueStepper
 
 TARGETS = {"static": 3.0, "dynamic": 1.0}  # the aims (CPU RTF, one core)
+REFERENCE_ACCURACY = 1e-9  # RK3 accuracy of the reference run
 
 
 class _Timer:
@@ -331,6 +334,22 @@ def main(argv=None):
             f"loop without tissue {dur / base:.1f}); final lateral tip "
             f"deflection affine vs full: {dx:.1e} relative, same "
             f"{'cuts' if affine.cut_sequence == full.cut_sequence else 'NUMBER of cuts'}"
+        )
+    # the accuracy reference: the same insertion (affine) at RK3 accuracy 1e-9
+    print(
+        f"reference: RK3 at accuracy {REFERENCE_ACCURACY:g}, final lateral tip deflection"
+    )
+    for coupling, (dur, runs, _) in rows.items():
+        cfg = insertion_config(coupling, args.nx, args.ny)
+        ref = simulate_insertion(cfg, dur, accuracy=REFERENCE_ACCURACY)
+        x_ref = ref.tip[0, -1]
+        errors = ", ".join(
+            f"{model} at {args.accuracy:g} {abs(run.tip[0, -1] / x_ref - 1):.1e}"
+            for model, (run, _, _) in runs.items()
+        )
+        print(
+            f"  {coupling}: x_tip = {x_ref * 1e6:.4f} µm ({ref.steps} steps, "
+            f"{len(ref.cut_sequence)} cuts); relative error of {errors}"
         )
 
     # is the accuracy enough? the static run's result against tighter ones
