@@ -53,7 +53,8 @@ tip's deflection accumulates node after node.
 
 The bevel face load follows the embedding: ``P`` and ``Q`` build over the
 first ``b cos λ`` of depth, fall to zero within ``b cos λ`` of retraction,
-and vanish outside the tissue (:class:`NeedleTissueInteraction` notes).
+and vanish outside the tissue (the Notes of
+:class:`~teleop_drake.systems.needle_tissue_evaluation.InteractionEvaluator`).
 The cut front, the deepest tip depth reached, is part of the discrete
 state; no flag is latched.
 

@@ -46,7 +46,8 @@ The cut-path nodes are visited in order, each *intact* → *stick* (attached
 to the tip) → *cut* (on the shaft), and possibly *released*, by a periodic
 event (:mod:`teleop_drake.systems.needle_cut_state` describes the rules);
 the forces are smooth between events. The bevel face load follows the
-embedding (:class:`NeedleTissueInteraction` notes).
+embedding (the Notes of
+:class:`~teleop_drake.systems.needle_tissue_evaluation.InteractionEvaluator`).
 
 Coupling modes
 --------------
