@@ -40,8 +40,8 @@ Accuracy
 Each coupling is also run (affine force model) at RK3 accuracy 1e-9, the
 reference: the relative change of the final lateral tip deflection is the
 error of the timed runs (the integrator's at 1e-3; the ``full`` run also
-differs by the affine model's error, which the reference shares). Without ``--quick`` the static run is repeated at
-accuracy 1e-4 and 1e-5 as well.
+differs by the affine model's error, which the reference shares). Without
+``--quick`` the static run is repeated at accuracy 1e-4 and 1e-5 as well.
 
 Coupling modes
 --------------
