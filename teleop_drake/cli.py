@@ -508,7 +508,8 @@ def _needle(parser, args):
             _, handles, sim = watch_insertion(
                 cfg, args.duration, meshcat=meshcat, realtime_rate=args.realtime_rate
             )
-            tip = handles.tip_log.FindLog(sim.get_context()).data()[:, -1]
+            x = handles.state_log.FindLog(sim.get_context()).data()[:, -1]
+            tip = handles.pose_sensor.tip_pose_of(x[: handles.plant.num_positions()])
             print(
                 f"t = {sim.get_context().get_time():.3f} s: tip at ({tip[0] * 1e3:.4f}, "
                 f"{tip[1] * 1e3:.3f}) mm, heading {tip[2] * 1e3:.3f} mrad"

@@ -239,10 +239,14 @@ class NeedleInsertionHandles:
         The assembled FE tissue.
     path_nodes : ndarray of int
         Cut-path nodes, top first.
-    state_log, tip_log, base_log, command_log, interaction_log, cut_state_log : VectorLogSink
+    state_log, command_log, interaction_log, cut_state_log : VectorLogSink
         Logged every ``log_period`` (continuous states at ``t_k``; a held
         command logged at ``t_k`` is the one from ``t_{k−1}``: a periodic log
-        publishes before the discrete updates at ``t_k``).
+        publishes before the discrete updates at ``t_k``). The tip and base
+        poses of :meth:`record` are the pose sensor's at the logged states
+        (:meth:`~teleop_drake.systems.needle_control.NeedlePoseSensor.tip_pose_of`),
+        computed after the run instead of logged: a Python output per log
+        sample costs the run more than the loop over the samples afterwards.
     displacement_log : VectorLogSink
         Tissue displacements every ``snapshot_period``.
     time_step : float
@@ -265,8 +269,6 @@ class NeedleInsertionHandles:
     tissue: object
     path_nodes: np.ndarray
     state_log: object
-    tip_log: object
-    base_log: object
     command_log: object
     interaction_log: object
     cut_state_log: object
@@ -318,8 +320,11 @@ class NeedleInsertionHandles:
             if self.plant.get_joint(j).num_positions()
         )
         t, x = data(self.state_log)
-        _, tip = data(self.tip_log)
-        _, base = data(self.base_log)
+        q = x[:nq].T
+        tip = np.array([self.pose_sensor.tip_pose_of(qk) for qk in q]).reshape(-1, 3).T
+        base = (
+            np.array([self.pose_sensor.base_pose_of(qk) for qk in q]).reshape(-1, 3).T
+        )
         _, cmd = data(self.command_log)
         _, summary = data(self.interaction_log)
         _, cut_state = data(self.cut_state_log)
@@ -499,8 +504,6 @@ def MakeNeedleInsertionDiagram(config, *, meshcat=None):
     logs = {}
     for name, port in (
         ("state_log", state),
-        ("tip_log", exported["tip_pose"]),
-        ("base_log", exported["base_pose"]),
         ("command_log", exported["actuation"]),
         ("interaction_log", exported["interaction"]),
         ("cut_state_log", exported["cut_state"]),

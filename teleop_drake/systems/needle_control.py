@@ -67,20 +67,26 @@ class NeedlePoseSensor(LeafSystem):
         """Return the ``base_pose`` output port."""
         return self._base
 
-    def CalcTipPose(self, context, output):
-        """Output ``[x, y, φ_n]`` of the tip."""
-        q = self._input.Eval(context)[: self._kin.nq]
+    def tip_pose_of(self, q):
+        """``[x (m), y (m), φ_n (rad)]`` of the tip at positions ``q`` (the ``tip_pose`` output)."""
         tip, d, _ = self._kin.tip_and_base(q)
         (x, y), (dx, dy) = tip.tolist(), d.tolist()
-        output.SetFromVector([x, y, math.atan2(dx, -dy)])
+        return [x, y, math.atan2(dx, -dy)]
+
+    def base_pose_of(self, q):
+        """``[x (m), y (m), θ (rad)]`` of the base at positions ``q`` (the ``base_pose`` output)."""
+        theta = float(q[self._kin.i_theta])
+        return [*self._kin.base_xy(float(q[self._kin.i_alpha]), theta), theta]
+
+    def CalcTipPose(self, context, output):
+        """Output ``[x, y, φ_n]`` of the tip."""
+        output.SetFromVector(
+            self.tip_pose_of(self._input.Eval(context)[: self._kin.nq])
+        )
 
     def CalcBasePose(self, context, output):
         """Output ``[x, y, θ]`` of the base (no link kinematics needed)."""
-        q = self._input.Eval(context)
-        theta = float(q[self._kin.i_theta])
-        output.SetFromVector(
-            [*self._kin.base_xy(float(q[self._kin.i_alpha]), theta), theta]
-        )
+        output.SetFromVector(self.base_pose_of(self._input.Eval(context)))
 
 
 @dataclass
