@@ -563,7 +563,7 @@ class NeedleTissueInteraction(LeafSystem):
     # ---- the evaluation -------------------------------------------------
     def _CalcEvaluation(self, context, value):
         x = self._state_input.Eval(context)
-        front = context.get_discrete_state(self._cut_index).get_value()[0]
+        front = context.get_discrete_state(self._cut_index).get_value()[0].item()
         st = self._structure_cache.Eval(context)[1]
         coupling = None
         if self._dynamic:
@@ -657,7 +657,7 @@ class NeedleTissueInteraction(LeafSystem):
         x = self._state_input.Eval(context)
         t = context.get_time()
         cut = context.get_discrete_state(self._cut_index).get_value()
-        front, nodes_state = cut[0], cut[1:]
+        front, nodes_state = cut[0].item(), cut[1:]
         old_nodes = nodes_state
         ev = self._cache.Eval(context)
         if self._dynamic:

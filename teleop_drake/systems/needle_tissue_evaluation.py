@@ -295,7 +295,7 @@ class InteractionEvaluator:
         ia = self._kin.i_alpha
         gradient = self._zero_q
         if cut.size:
-            entry = sigma.min()
+            entry = sigma.min().item()
             speed = x[nq + ia].item()
             per_length = karnopp_friction(speed, 1.0, self._cn, self._bn, self._vs)
             lo = self._link_starts
