@@ -1,7 +1,7 @@
 """Pose sensor and tip-targeting controller of the needle insertion (thesis §8.6–§8.7).
 
 * :class:`NeedlePoseSensor`: the planar tip and base poses from the plant
-  state (pure kinematics, :class:`~teleop_drake.systems.needle.NeedleKinematics`);
+  state (pure kinematics, :class:`~teleop_drake.systems.needle_kinematics.NeedleKinematics`);
 * :class:`TipTargetingController`: the sampled insertion-speed and
   base-rotation PD that drives ``[F_in, τ_in]`` of eq. (8.19), a sampler and
   zero-order hold in one discrete block.
@@ -16,10 +16,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import LeafSystem
 
-from teleop_drake.systems.needle import NeedleKinematics
+from teleop_drake.systems.needle_kinematics import NeedleKinematics
 from teleop_drake.validation import check_real
 
 __all__ = [
@@ -36,7 +35,7 @@ class NeedlePoseSensor(LeafSystem):
     -----
     * input ``needle_state`` (2 nq): ``[q, v]`` in the plant's order.
     * output ``tip_pose`` (3): ``[x (m), y (m), heading φ_n (rad)]``, as
-      :func:`~teleop_drake.systems.needle.tip_pose`.
+      :func:`~teleop_drake.systems.needle_kinematics.tip_pose`.
     * output ``base_pose`` (3): ``[x (m), y (m), θ (rad)]`` of the needle
       base (proximal end of link 1) and the base rotation.
 
@@ -53,21 +52,8 @@ class NeedlePoseSensor(LeafSystem):
         self._kin = NeedleKinematics(needle)
         nq = self._kin.nq
         self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
-        # both poses from one kinematics evaluation per input value
-        self._poses = self.DeclareCacheEntry(
-            description="tip and base poses",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(object()), calc=self._CalcPoses
-            ),
-            prerequisites_of_calc={self.input_port_ticket(self._input.get_index())},
-        )
-        tickets = {self._poses.ticket()}
-        self._tip = self.DeclareVectorOutputPort(
-            "tip_pose", 3, self.CalcTipPose, prerequisites_of_calc=tickets
-        )
-        self._base = self.DeclareVectorOutputPort(
-            "base_pose", 3, self.CalcBasePose, prerequisites_of_calc=tickets
-        )
+        self._tip = self.DeclareVectorOutputPort("tip_pose", 3, self.CalcTipPose)
+        self._base = self.DeclareVectorOutputPort("base_pose", 3, self.CalcBasePose)
 
     def get_needle_state_input_port(self):
         """Return the ``needle_state`` input port."""
@@ -81,23 +67,26 @@ class NeedlePoseSensor(LeafSystem):
         """Return the ``base_pose`` output port."""
         return self._base
 
-    def _CalcPoses(self, context, value):
-        q = self._input.Eval(context)[: self._kin.nq]
-        tip, d, base = self._kin.tip_and_base(q)
-        value.set_value(
-            (
-                np.array([tip[0], tip[1], math.atan2(d[0], -d[1])]),
-                np.array([base[0], base[1], q[self._kin.i_theta]]),
-            )
-        )
+    def tip_pose_of(self, q):
+        """``[x (m), y (m), φ_n (rad)]`` of the tip at positions ``q`` (the ``tip_pose`` output)."""
+        tip, d, _ = self._kin.tip_and_base(q)
+        (x, y), (dx, dy) = tip.tolist(), d.tolist()
+        return [x, y, math.atan2(dx, -dy)]
+
+    def base_pose_of(self, q):
+        """``[x (m), y (m), θ (rad)]`` of the base at positions ``q`` (the ``base_pose`` output)."""
+        theta = float(q[self._kin.i_theta])
+        return [*self._kin.base_xy(float(q[self._kin.i_alpha]), theta), theta]
 
     def CalcTipPose(self, context, output):
         """Output ``[x, y, φ_n]`` of the tip."""
-        output.SetFromVector(self._poses.Eval(context)[0])
+        output.SetFromVector(
+            self.tip_pose_of(self._input.Eval(context)[: self._kin.nq])
+        )
 
     def CalcBasePose(self, context, output):
-        """Output ``[x, y, θ]`` of the base."""
-        output.SetFromVector(self._poses.Eval(context)[1])
+        """Output ``[x, y, θ]`` of the base (no link kinematics needed)."""
+        output.SetFromVector(self.base_pose_of(self._input.Eval(context)))
 
 
 @dataclass
@@ -246,6 +235,7 @@ class TipTargetingController(LeafSystem):
         super().__init__()
         self._p = _check_controller(params)
         self._alpha0 = check_real("initial_insertion", initial_insertion, unit="m")
+        self._target = tuple(self._p["target"].tolist())  # m
         self._kin = NeedleKinematics(needle)
         nq = self._kin.nq
         self._input = self.DeclareVectorInputPort("needle_state", 2 * nq)
@@ -280,34 +270,41 @@ class TipTargetingController(LeafSystem):
         """
         p, kin = self._p, self._kin
         x = np.asarray(x, dtype=float)
-        q, v = x[: kin.nq], x[kin.nq :]
-        ramp = p["insertion_speed"] * t
+        q = x[: kin.nq]
+        # Python floats: the same IEEE arithmetic as numpy scalars, cheaper
+        values = x.tolist()
+        alpha, theta = values[kin.i_alpha], values[kin.i_theta]
+        alpha_dot, theta_dot = (
+            values[kin.nq + kin.i_alpha],
+            values[kin.nq + kin.i_theta],
+        )
+        speed = p["insertion_speed"]
+        ramp = speed * t
         depth, back = p["insertion_depth"], p["withdrawal_depth"]
         if ramp < depth:
-            alpha_ref, v_ref = self._alpha0 + ramp, p["insertion_speed"]
+            alpha_ref, v_ref = self._alpha0 + ramp, speed
         elif ramp - depth < back:
-            alpha_ref, v_ref = self._alpha0 + 2.0 * depth - ramp, -p["insertion_speed"]
+            alpha_ref, v_ref = self._alpha0 + 2.0 * depth - ramp, -speed
         else:
             alpha_ref, v_ref = self._alpha0 + depth - back, 0.0
-        f_in = p["position_gain"] * (alpha_ref - q[kin.i_alpha]) + p[
-            "velocity_gain"
-        ] * (v_ref - v[kin.i_alpha])
+        f_in = p["position_gain"] * (alpha_ref - alpha) + p["velocity_gain"] * (
+            v_ref - alpha_dot
+        )
         f_in = min(p["max_force"], max(-p["max_force"], f_in))
-        tip, d, base = kin.tip_and_base(q)
-        aim = p["target"] - base
-        theta_ref = math.atan2(aim[0], -aim[1]) if -aim[1] > 0.0 else 0.0
-        if p["steering_gain"] != 0.0:
-            delta = p["target"] - tip
-            if -delta[1] > 0.0:
-                err = math.atan2(delta[0], -delta[1]) - math.atan2(d[0], -d[1])
+        base_x, base_y = kin.base_xy(alpha, theta)
+        target_x, target_y = self._target
+        aim_x, aim_y = target_x - base_x, target_y - base_y
+        theta_ref = math.atan2(aim_x, -aim_y) if -aim_y > 0.0 else 0.0
+        if p["steering_gain"] != 0.0:  # the tip only for its heading error
+            tip, d, _ = (a.tolist() for a in kin.tip_and_base(q))
+            delta_x, delta_y = target_x - tip[0], target_y - tip[1]
+            if -delta_y > 0.0:
+                err = math.atan2(delta_x, -delta_y) - math.atan2(d[0], -d[1])
                 err = (err + math.pi) % (2.0 * math.pi) - math.pi
                 theta_ref += p["steering_gain"] * err
         lim = p["max_steering_angle"]
         theta_ref = min(lim, max(-lim, theta_ref))
-        tau = (
-            p["angle_gain"] * (theta_ref - q[kin.i_theta])
-            - p["angle_damping"] * v[kin.i_theta]
-        )
+        tau = p["angle_gain"] * (theta_ref - theta) - p["angle_damping"] * theta_dot
         return np.array([f_in, tau])
 
     def Update(self, context, discrete_state):

@@ -53,7 +53,8 @@ tip's deflection accumulates node after node.
 
 The bevel face load follows the embedding: ``P`` and ``Q`` build over the
 first ``b cos λ`` of depth, fall to zero within ``b cos λ`` of retraction,
-and vanish outside the tissue (:class:`NeedleTissueInteraction` notes).
+and vanish outside the tissue (the Notes of
+:class:`~teleop_drake.systems.needle_tissue_evaluation.InteractionEvaluator`).
 The cut front, the deepest tip depth reached, is part of the discrete
 state; no flag is latched.
 
@@ -224,7 +225,7 @@ def advance_cut_state(
     fresh = final
     for _ in range(2 * nodes.shape[0] + 2):
         changed = False
-        stick = round(xd[0])
+        stick = round(float(xd[0]))
         d_tip = ev.heading
         n_tip = np.array([-d_tip[1], d_tip[0]])
         # release shaft nodes whose station is ahead of a withdrawn tip
@@ -252,7 +253,7 @@ def advance_cut_state(
                 xd[0] = -1.0
                 changed = True
         else:
-            intact = np.flatnonzero(nodes[:, 0] == _INTACT)
+            intact = (nodes[:, 0] == _INTACT).nonzero()[0]
             if intact.size:
                 k = intact[0]
                 pos = position(ev, k)

@@ -46,7 +46,8 @@ The cut-path nodes are visited in order, each *intact* → *stick* (attached
 to the tip) → *cut* (on the shaft), and possibly *released*, by a periodic
 event (:mod:`teleop_drake.systems.needle_cut_state` describes the rules);
 the forces are smooth between events. The bevel face load follows the
-embedding (:class:`NeedleTissueInteraction` notes).
+embedding (the Notes of
+:class:`~teleop_drake.systems.needle_tissue_evaluation.InteractionEvaluator`).
 
 Coupling modes
 --------------
@@ -137,7 +138,6 @@ eqs. (8.17)–(8.18) and Fig. 8.6; the bevel model is thesis ref. [116]
 J. Dyn. Syst. Meas. Control 107, 1985 (the stick band).
 """
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -151,60 +151,31 @@ from pydrake.systems.primitives import (
     Multiplexer,
 )
 
-from teleop_drake.systems.needle import (
-    NeedleConfig,
-    NeedleKinematics,
-    needle_kinematics,
-)
-from teleop_drake.systems.needle_control import (
-    NeedlePoseSensor,
-    TipTargetingConfig,
-    TipTargetingController,
-)
+from teleop_drake.systems.needle import NeedleConfig
 from teleop_drake.systems.needle_cut_state import (
-    NODE_STATUS,
     PER_NODE,
     advance_cut_state,
     cut_structure,
 )
 from teleop_drake.systems.needle_forces import (
-    TIP_KINDS,
     BevelTipConfig,
     ShaftFrictionConfig,
-    bevel_tip_forces,
-    karnopp_friction,
-    point_generalized_force,
-    shaft_friction_force,
     tip_forces,
 )
-from teleop_drake.tissue.path_coupling import (
-    NEWMARK_BETA,
-    NEWMARK_GAMMA,
-    NewmarkStep,
-    PathCoupling,
+from teleop_drake.systems.needle_kinematics import NeedleKinematics
+from teleop_drake.systems.needle_tissue_evaluation import (
+    InteractionEvaluator,
+    StepCoupling,
 )
+from teleop_drake.tissue.path_coupling import PathCoupling
 from teleop_drake.validation import check_real
 
 __all__ = [
     "COUPLING_MODES",
-    "NEWMARK_BETA",
-    "NEWMARK_GAMMA",
-    "NODE_STATUS",
     "SUMMARY_FIELDS",
-    "TIP_KINDS",
     "AddNeedleTissueForce",
-    "BevelTipConfig",
     "InteractionConfig",
-    "NeedlePoseSensor",
     "NeedleTissueInteraction",
-    "ShaftFrictionConfig",
-    "TipTargetingController",
-    "TipTargetingConfig",
-    "bevel_tip_forces",
-    "needle_kinematics",
-    "point_generalized_force",
-    "shaft_friction_force",
-    "tip_forces",
 ]
 
 COUPLING_MODES = ("static", "dynamic")
@@ -253,54 +224,6 @@ class InteractionConfig:
     cutting_force: float = 0.05  # N
     coupling: str = "static"  # "static" | "dynamic"
     time_step: float = 1e-3  # s
-
-
-class _Evaluation:
-    """Everything the ports and the event need at one state."""
-
-    __slots__ = (
-        "Gq",
-        "anchor",
-        "anchor_rate",
-        "c",
-        "depth",
-        "f_path",
-        "f_tissue",
-        "force_gradient",
-        "heading",
-        "lam",
-        "sigma",
-        "stiffness",
-        "structure",
-        "summary",
-        "tau",
-        "tau_rest",
-        "tip",
-        "tip_jacobian",
-        "u_b",
-    )
-
-    def __init__(self, **values):
-        for name, value in values.items():
-            setattr(self, name, value)
-
-    # tau (nq,) generalized force on the plant; tau_rest (nq,) its tip and
-    # friction part; c (m,) prescribed components and Gq (m, nq) = ∂c/∂q;
-    # lam (m,) force on the tissue along each row (N); f_path (2 N_p,) the
-    # same at the path DOFs; u_b (n_free,) or None: the unconstrained step
-    # (dynamic); sigma (m_c,) arc length of each cut node's crossing (m);
-    # tip, heading (2,); tip_jacobian (2, nq); depth (m) beyond the entry
-    # node; force_gradient (nq,) ∂τ/∂α̇ of the friction; summary.
-
-
-@dataclass
-class _Coupling:
-    """How the dynamic rows' anchor enters an evaluation (module docstring)."""
-
-    step: NewmarkStep  # the step's predictors
-    s: float  # (t − t_k) / h, the fraction of the step
-    anchor: object  # (m,) r_k, the rows' anchor at the step's start, or None
-    lam0: object  # (m,) the force carried into a step that starts now, or None
 
 
 def _check_params(params):
@@ -363,16 +286,19 @@ class NeedleTissueInteraction(LeafSystem):
       of the tissue on the tip along ``−d_tip``), ``tip_lateral_force`` (N,
       along ``+n_tip``), ``contact_length`` ``d`` (m), ``cut_count``,
       ``stick_node`` (cut-path index, −1 if none), ``bevel_embedded_length``
-      ``ℓ`` (m, the length of the bevel face loaded by tissue, Notes).
+      ``ℓ`` (m, the length of the bevel face loaded by tissue: the Notes of
+      :class:`~teleop_drake.systems.needle_tissue_evaluation.InteractionEvaluator`).
     * output ``cut_state`` (2 + 7 N_p): ``[front, stick_node]``
       (``front``: the deepest tip depth reached, m) then per cut-path node
-      ``[status, a_x, a_y, d_x, d_y, s, e]`` (:data:`NODE_STATUS`; the stick
+      ``[status, a_x, a_y, d_x, d_y, s, e]``
+      (:data:`~teleop_drake.systems.needle_cut_state.NODE_STATUS`; the stick
       offset ``a`` (m); the channel axis ``d`` and station ``s`` (m) and the
       lateral offset ``e`` (m) of a cut node).
 
     State (all discrete, updated every ``time_step`` s at offset 0):
-    ``front`` (1), ``nodes`` (1 + 7 N_p: the stick node and the per-node
-    block of ``cut_state``), ``force_matrix``, ``force_offset``, ``rows``
+    ``cut`` (2 + 7 N_p: the ``cut_state`` output, whose front changes at
+    every event and whose nodes change when a node changes status),
+    ``force_matrix``, ``force_offset``, ``rows``
     (the constraint rows' ``m × m`` matrices, recomputed when the nodes
     change) and, for ``coupling="dynamic"``, the tissue ``[u, v, a]`` at the
     last event with the unconstrained step ``u_b`` from it (``4 n_free``: m,
@@ -395,27 +321,8 @@ class NeedleTissueInteraction(LeafSystem):
 
     Notes
     -----
-    Bevel face load. The tip forces (8.17)–(8.18) are the loads of a fully
-    embedded face. The face spans ``b cos λ`` along the shaft behind the
-    tip; with the tip depth ``s = e·(p_tip − X_0)`` beyond the entry node
-    ``X_0`` along the cut path's axis ``e`` and the cut front ``s_f`` (the
-    deepest ``s`` reached, updated by the event), the loaded length is
-
-    .. math::
-
-        ℓ = \\mathrm{clip}\\bigl(\\min(s,\\ b\\cos λ - (s_f - s)),\\ 0,\\ b\\cos λ\\bigr),
-
-    and ``P`` and ``Q`` are scaled by ``(ℓ / (b cos λ))²``: the embedded
-    part of the face is a similar, smaller triangle of edges ``ℓ/cos λ``
-    (and ``a ℓ/(b cos λ)``), and (8.17)–(8.18) are quadratic in the edges.
-    The load builds over the first ``b cos λ`` of depth at puncture and,
-    on retraction, falls to zero once the tip is ``b cos λ`` behind the
-    front (withdrawing the wedge by ``δ`` relaxes the face's lateral
-    compression by ``δ tan λ``, all of its ``b sin λ`` after ``b cos λ``);
-    it is zero outside the tissue. ``P`` acts only while a node sticks to
-    the tip (§8.6.2). ``ℓ`` is the same with ``s_f`` replaced by
-    ``max(s_f, s)``, the front the next event stores.
-
+    The forces at one state are evaluated by
+    :class:`~teleop_drake.systems.needle_tissue_evaluation.InteractionEvaluator`.
     ``G_h`` comes from one sparse LU of ``A_h`` over the free DOFs; for
     Cartesian rows and ``A_h = K``, ``(T G_h Tᵀ)⁻¹`` is the condensed
     stiffness ``K_w1 − K_w2 K_nw2⁻¹ K_nw1`` of (8.5), because
@@ -424,7 +331,7 @@ class NeedleTissueInteraction(LeafSystem):
 
     The system is ``float`` only (no ``AutoDiffXd``): ``Linearize`` of the
     whole insertion diagram is not available; the controllability analysis
-    uses the plant with :class:`~teleop_drake.systems.needle.NodeSpringTissue`.
+    uses the plant with :class:`~teleop_drake.systems.node_spring_tissue.NodeSpringTissue`.
     """
 
     def __init__(self, needle, tissue, path_nodes, params):
@@ -434,11 +341,7 @@ class NeedleTissueInteraction(LeafSystem):
         self._P, self._Q, self._cn, self._bn, self._vs, self._fcut, time_step = (
             _check_params(params)
         )
-        self._side = float(params.tip.side)
         self._kin = NeedleKinematics(needle)
-        self._link_starts = (
-            np.arange(self._kin.n) * self._kin.L
-        )  # m, σ of each link's start
         self._params = params
         nq = self._kin.nq
         self._nq = nq
@@ -453,32 +356,21 @@ class NeedleTissueInteraction(LeafSystem):
         self._free = fe.free
         self._nf = fe.n_free
         self._path_free = fe.path_free  # (N_p, 2) positions in free vector
+        if not self._dynamic:  # (N_p, 2, 2 N_p): path displacements per path force
+            self._H_path = fe.H[fe.path_dofs].reshape(self._np, 2, -1)
 
-        # angle columns of q and, for a pair of them, the later joint (the
-        # geometric stiffness of a point force, _geometric_stiffness)
-        self._angle_cols = np.array(
-            [self._kin.i_theta] + list(range(2, nq)), dtype=np.intp
+        self._eval = InteractionEvaluator(
+            self._kin,
+            params,
+            (self._P, self._Q, self._cn, self._bn, self._vs),
+            fe,
+            self._X,
         )
-        na = self._angle_cols.size
-        self._later_joint = np.maximum.outer(np.arange(na), np.arange(na))
-        # (n, na): 1 where angle a turns link i (a ≤ i; θ turns every link)
-        self._link_angles = (
-            np.arange(na)[None, :] <= np.arange(self._kin.n)[:, None]
-        ).astype(float)
-        self._empty = np.zeros(0)
-        self._zero_path = np.zeros(2 * self._np)
-        self._sideQ = self._side * self._Q
-        # the entry node and the path axis measure the tip depth; the bevel
-        # face spans ``b cos λ`` along the shaft behind the tip
-        self._entry = self._X[0].copy()
-        axis = self._X[-1] - self._X[0] if self._np > 1 else np.array([0.0, -1.0])
-        self._axis = axis / np.linalg.norm(axis)
-        self._face_length = float(params.tip.edge_b * math.cos(params.tip.bevel_angle))
 
-        nodes0 = np.zeros(1 + PER_NODE * self._np)
-        nodes0[0] = -1.0
-        self._front_index = self.DeclareDiscreteState(1)
-        self._nodes_index = self.DeclareDiscreteState(BasicVector(nodes0))
+        # [front, stick node, per node …]: the cut_state output
+        cut0 = np.zeros(2 + PER_NODE * self._np)
+        cut0[1] = -1.0
+        self._cut_index = self.DeclareDiscreteState(BasicVector(cut0))
         # the force model's input: [q, v] (static) or [q, v, t] (dynamic)
         self._model_inputs = 2 * nq + (1 if self._dynamic else 0)
         self._matrix_index = self.DeclareDiscreteState(nq * self._model_inputs)
@@ -503,20 +395,14 @@ class NeedleTissueInteraction(LeafSystem):
         self._structure_cache = self.DeclareCacheEntry(
             description="cut structure of the nodes state",
             value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(object()),
-                calc=lambda context, value: value.set_value(
-                    self._structure(
-                        context.get_discrete_state(self._nodes_index).get_value(),
-                        context.get_discrete_state(self._rows_index).get_value(),
-                    )
-                ),
+                allocate=lambda: AbstractValue.Make((None, None)),
+                calc=self._CalcStructure,
             ),
-            prerequisites_of_calc={ticket(self._nodes_index), ticket(self._rows_index)},
+            prerequisites_of_calc={ticket(self._cut_index), ticket(self._rows_index)},
         )
         eval_deps = {
             self.input_port_ticket(self._state_input.get_index()),
-            ticket(self._front_index),
-            ticket(self._nodes_index),
+            ticket(self._cut_index),
         }
         if self._dynamic:
             self._step_cache = self.DeclareCacheEntry(
@@ -569,14 +455,8 @@ class NeedleTissueInteraction(LeafSystem):
             self.CalcInteraction,
             prerequisites_of_calc=deps,
         )
-        self._cut_state_output = self.DeclareVectorOutputPort(
-            "cut_state",
-            2 + PER_NODE * self._np,
-            self.CalcCutState,
-            prerequisites_of_calc={
-                ticket(self._front_index),
-                ticket(self._nodes_index),
-            },
+        self._cut_state_output = self.DeclareStateOutputPort(
+            "cut_state", self._cut_index
         )
 
     # ---- accessors ------------------------------------------------------
@@ -642,8 +522,7 @@ class NeedleTissueInteraction(LeafSystem):
             raise ValueError(
                 f"cut_state must have shape ({2 + PER_NODE * self._np},); got {x.shape}"
             )
-        context.SetDiscreteState(self._front_index, x[:1])
-        context.SetDiscreteState(self._nodes_index, x[1:])
+        context.SetDiscreteState(self._cut_index, x)
         context.SetDiscreteState(
             self._rows_index, self._row_matrices(self._structure(x[1:]))
         )
@@ -684,19 +563,33 @@ class NeedleTissueInteraction(LeafSystem):
     # ---- the evaluation -------------------------------------------------
     def _CalcEvaluation(self, context, value):
         x = self._state_input.Eval(context)
-        front = context.get_discrete_state(self._front_index).get_value()[0]
-        st = self._structure_cache.Eval(context)
+        front = context.get_discrete_state(self._cut_index).get_value()[0].item()
+        st = self._structure_cache.Eval(context)[1]
         coupling = None
         if self._dynamic:
             start = context.get_discrete_state(self._start_index).get_value()
             s = (context.get_time() - start[0]) / self._fe.h
-            coupling = _Coupling(
+            coupling = StepCoupling(
                 self._step_cache.Eval(context),
                 s,
                 start[1 : 1 + st.rows_node.size],
                 None,
             )
-        value.set_value(self._evaluate(x, front, st, coupling))
+        value.set_value(self._eval.evaluate(x, front, st, coupling))
+
+    def _CalcStructure(self, context, value):
+        """The cache entry ``(key, CutStructure)`` of the ``nodes`` and ``rows`` state.
+
+        Every discrete update invalidates the entry, but the structure is a
+        function of those two vectors alone and they change only when a node
+        changes status: the entry keeps its value (computed from equal
+        vectors) while their bytes are unchanged.
+        """
+        nodes = context.get_discrete_state(self._cut_index).get_value()[1:]
+        rows = context.get_discrete_state(self._rows_index).get_value()
+        key = (nodes.tobytes(), rows.tobytes())
+        if value.get_value()[0] != key:
+            value.set_value((key, self._structure(nodes, rows)))
 
     def _structure(self, nodes_state, stored=None):
         """The :class:`CutStructure` of the ``nodes`` state.
@@ -713,9 +606,10 @@ class NeedleTissueInteraction(LeafSystem):
                 st.rows_node, st.T
             )
             return st
+        # copies: the structure outlives the context values it was read from
         blocks = stored.reshape(self._n_row_matrices, self._m_max, self._m_max)[
             :, :m, :m
-        ]
+        ].copy()
         st.A, st.S = blocks[0], blocks[1]
         if self._dynamic:
             st.X, st.Y = blocks[2], blocks[3]
@@ -732,224 +626,6 @@ class NeedleTissueInteraction(LeafSystem):
                 out[i, :m, :m] = M
         return out.ravel()
 
-    def embedded_length(self, depth, front):
-        """Length (m) of the bevel face pressing on tissue, along the shaft.
-
-        Parameters
-        ----------
-        depth : float
-            Tip depth (m) beyond the entry node along the cut path.
-        front : float
-            Deepest tip depth (m) reached so far (the cut front).
-
-        Returns
-        -------
-        float
-            ``ℓ = clip(min(depth, b cos λ − (front − depth)), 0, b cos λ)``
-            (class notes).
-        """
-        face = self._face_length
-        return min(face, max(0.0, min(depth, face - (front - depth))))
-
-    def _evaluate(self, x, front, st, coupling=None):
-        nq, n, L = self._nq, self._kin.n, self._kin.L
-        q, v = x[:nq], x[nq:]
-        pts, frames, S_sum = self._kin.frames(q)
-        jac = self._kin.jacobians(q, S_sum)
-        dirs = frames[:, :2]
-        tip, d_tip, n_tip = pts[-1], dirs[-1], frames[-1, 2:]
-        J_tip = jac[-1]
-        n_stick, cut = st.n_stick, st.cut
-        rows_dir = st.rows_dir
-        m = rows_dir.shape[0]
-        c = np.empty(m)
-        Gq = np.empty((m, nq))
-        if n_stick:
-            c[:2] = tip + st.stick_offset
-            Gq[:2] = J_tip
-        if cut.size:
-            dc, nc, s = st.dc, st.nc, st.s
-            proj = dc @ pts.T  # (m_c, n + 1)
-            link = (proj[:, 1:n] < s[:, None]).sum(axis=1)  # 0-based link index
-            d_link = dirs[link]
-            dd = (dc * d_link).sum(axis=1)
-            nd = (nc * d_link).sum(axis=1)
-            ell = (s - proj[st.rng, link]) / dd
-            sigma = link * L + ell
-            w = nc - (nd / dd)[:, None] * dc  # ⟂ to the link
-            # J_c = (1 − r) J_l + r J_{l+1}: the material point of link l at ell
-            J0 = jac[link]  # (m_c, 2, nq)
-            Jc = J0 + (ell / L)[:, None, None] * (jac[link + 1] - J0)
-            Gq[n_stick:] = (w[:, :, None] * Jc).sum(axis=1)
-            c[n_stick:] = (nc * pts[link]).sum(axis=1) + ell * nd + st.lat0
-        else:
-            sigma = self._empty
-        anchor = rate = None
-        f_tissue = self._zero_path
-        if m:
-            if coupling is None:
-                lam = st.S @ c
-            else:
-                # the unconstrained step with the rows' inertia removed,
-                # u_b' = u_b + H Tᵀ w_b, and its rows T u_b' = T u_b + X w_b
-                ub_rows, wb = PathCoupling.unconstrained_rows(
-                    coupling.step,
-                    st.rows_node,
-                    rows_dir,
-                    st.d_row,
-                    st.c_row,
-                    st.X,
-                    st.Y,
-                )
-                # the row anchor r(t) runs from r_k to T u_b' over the step
-                if coupling.lam0 is not None:  # the step starts here
-                    lam = coupling.lam0
-                    anchor = c - st.A @ lam
-                else:
-                    anchor = coupling.anchor
-                    lam = st.S @ (
-                        c - ((1.0 - coupling.s) * anchor + coupling.s * ub_rows)
-                    )
-                rate = (ub_rows - anchor) * (1.0 / self._fe.h)
-                # the tissue's displacement u_b + H f_tissue (f_tissue: path DOFs)
-                f_tissue = (wb + lam + st.Y @ (st.X @ lam)) @ st.T
-            f_path = lam @ st.T
-            tau_fe = -(lam @ Gq)
-        else:
-            lam, f_path, tau_fe = self._empty, self._zero_path, np.zeros(nq)
-        tau = np.zeros(nq)
-
-        # tip: FE reaction (stick rows, e_x and e_y) + bevel forces
-        fx = fy = 0.0
-        if n_stick:
-            fx, fy = -lam[0], -lam[1]
-        depth = float(self._axis @ (tip - self._entry))
-        embedded = self.embedded_length(depth, max(front, depth))
-        if embedded > 0.0:
-            share = face_share = (embedded / self._face_length) ** 2
-            bx, by = share * self._sideQ * n_tip[0], share * self._sideQ * n_tip[1]
-            if n_stick:
-                bx -= share * self._P * d_tip[0]
-                by -= share * self._P * d_tip[1]
-            tau += bx * J_tip[0] + by * J_tip[1]
-            fx += bx
-            fy += by
-
-        # friction (8.15) along the links beyond the entry channel
-        friction = contact = 0.0
-        ia = self._kin.i_alpha
-        gradient = np.zeros(nq)
-        if cut.size:
-            entry = sigma.min()
-            speed = float(v[ia])
-            per_length = karnopp_friction(speed, 1.0, self._cn, self._bn, self._vs)
-            lo = self._link_starts
-            share = np.minimum(L, np.maximum(0.0, lo + L - np.maximum(entry, lo)))
-            contact = sum(share.tolist())
-            friction = per_length * contact
-            g = (share[:, None] * dirs).ravel() @ jac[1:].reshape(2 * n, nq)
-            tau -= per_length * g
-            slope = self._bn + (self._cn / self._vs if abs(speed) < self._vs else 0.0)
-            gradient = -slope * g
-        tau_rest = tau
-        tau = tau_rest + tau_fe
-        # the force model's stiffness (module docstring): the tissue seen
-        # through G_q, the geometric stiffness of every point force and the
-        # turning of the tip forces with the tip heading
-        stiffness = -(Gq.T @ st.S @ Gq) if m else np.zeros((nq, nq))
-        points, forces, links = [], [], []
-        if n_stick:
-            points.append(tip[None, :])
-            forces.append(-lam[None, :2])
-            links.append([n - 1])
-        if cut.size:
-            points.append(pts[link] + ell[:, None] * d_link)
-            forces.append(-lam[n_stick:, None] * w)
-            links.append(link)
-        if embedded > 0.0:
-            points.append(tip[None, :])
-            forces.append(np.array([[bx, by]]))
-            links.append([n - 1])
-            turn = -face_share * (
-                self._sideQ * d_tip + (self._P * n_tip if n_stick else 0.0)
-            )
-            stiffness[:, self._angle_cols] += (J_tip.T @ turn)[:, None]
-            if embedded < self._face_length:
-                # the face load grows with the depth, ∂ℓ/∂s = 1 inside the clip
-                unit = self._sideQ * n_tip - (self._P * d_tip if n_stick else 0.0)
-                slope = 2.0 * embedded / self._face_length**2
-                stiffness += np.outer(J_tip.T @ unit, slope * (self._axis @ J_tip))
-        if cut.size:
-            points.append(pts[1:])
-            forces.append(-(per_length * share)[:, None] * dirs)
-            links.append(np.arange(n))
-            turn = -(per_length * share)[:, None] * frames[:, 2:]  # ∂F_i/∂φ_i
-            per_link = np.einsum("ikq,ik->iq", jac[1:], turn)  # (n, nq)
-            # φ_i depends on the angles a ≤ i with unit slope
-            stiffness[:, self._angle_cols] += per_link.T @ self._link_angles
-            # the contact length grows as the entry crossing σ_r* moves up
-            # the needle: ∂σ/∂q = −d_c·J_c/(d_c·d_l) of the top shaft row
-            # (only while the entry lies on the needle, where ∂share/∂σ = −1)
-            if 0.0 <= entry < n * L:
-                r = int(np.argmin(sigma))
-                i = int(entry // L)
-                h_i = jac[i + 1].T @ dirs[i]
-                dsigma = -(dc[r] @ Jc[r]) / dd[r]
-                stiffness += per_length * np.outer(h_i, dsigma)
-        if points:
-            stiffness += self._geometric_stiffness(
-                pts, np.vstack(points), np.vstack(forces), np.concatenate(links)
-            )
-        summary = np.array(
-            [
-                -tau[ia],
-                friction,
-                -(fx * d_tip[0] + fy * d_tip[1]),
-                fx * n_tip[0] + fy * n_tip[1],
-                contact,
-                st.n_cut,
-                st.stick,
-                embedded,
-            ]
-        )
-        return _Evaluation(
-            tau=tau,
-            tau_rest=tau_rest,
-            c=c,
-            Gq=Gq,
-            summary=summary,
-            structure=st,
-            lam=lam,
-            sigma=sigma,
-            tip=tip,
-            heading=d_tip,
-            f_path=f_path,
-            u_b=None if coupling is None else coupling.step.u_b,
-            anchor=anchor,
-            anchor_rate=rate,
-            f_tissue=f_tissue,
-            depth=depth,
-            tip_jacobian=J_tip,
-            force_gradient=gradient,
-            stiffness=stiffness,
-        )
-
-    def _geometric_stiffness(self, pts, points, forces, links):
-        """``∂(J_pᵀ F)/∂q`` at fixed world forces ``F`` on material points.
-
-        For a point on link ``l``, ``∂²p/∂q_a∂q_b = −(p − p_{max(a, b)})`` for
-        the angles ``a, b ≤ l`` (rotations about nested joints at the base
-        ``p_0`` and the nodes ``p_m``), 0 otherwise and for ``α`` (``"PR"``).
-        """
-        nq, n = self._nq, self._kin.n
-        fp = (forces * points).sum(axis=1)  # (r,)
-        fj = forces @ pts[:n].T  # (r, n): F·p_j at joint j
-        below = np.arange(n)[None, :] <= np.asarray(links)[:, None]
-        e = ((fp[:, None] - fj) * below).sum(axis=0)  # (n,)
-        K = np.zeros((nq, nq))
-        K[np.ix_(self._angle_cols, self._angle_cols)] = -e[self._later_joint]
-        return K
-
     # ---- outputs --------------------------------------------------------
     def CalcGeneralizedForce(self, context, output):
         """Output ``τ`` (nq): the tissue's generalized force on the plant (full evaluation)."""
@@ -958,17 +634,6 @@ class NeedleTissueInteraction(LeafSystem):
     def CalcInteraction(self, context, output):
         """Output the :data:`SUMMARY_FIELDS` vector."""
         output.SetFromVector(self._cache.Eval(context).summary)
-
-    def CalcCutState(self, context, output):
-        """Output ``[front, stick_node, per node …]``."""
-        output.SetFromVector(
-            np.concatenate(
-                [
-                    context.get_discrete_state(self._front_index).get_value(),
-                    context.get_discrete_state(self._nodes_index).get_value(),
-                ]
-            )
-        )
 
     def _free_displacement(self, ev):
         """Free-DOF displacements (m) at ``ev``: ``u_b + H f_path`` (``u_b = 0`` static)."""
@@ -991,10 +656,9 @@ class NeedleTissueInteraction(LeafSystem):
         """The periodic event: tissue step (dynamic), engage/cut/release, force model."""
         x = self._state_input.Eval(context)
         t = context.get_time()
-        front = context.get_discrete_state(self._front_index).get_value()[0]
-        nodes_state = old_nodes = context.get_discrete_state(
-            self._nodes_index
-        ).get_value()
+        cut = context.get_discrete_state(self._cut_index).get_value()
+        front, nodes_state = cut[0].item(), cut[1:]
+        old_nodes = nodes_state
         ev = self._cache.Eval(context)
         if self._dynamic:
             # complete the Newmark step with the configuration at this instant
@@ -1012,19 +676,22 @@ class NeedleTissueInteraction(LeafSystem):
             def position(_, k):
                 return self._X[k] + path_u[k]
 
+            now = ev
+
             def evaluate(front_, st):
+                if st is now.structure:  # the same rows: the same state and forces
+                    return self._eval.start_step(now, step)
                 lam0 = (st.rows_dir * forces[st.rows_node]).sum(axis=1)
-                return self._evaluate(x, front_, st, _Coupling(step, 0.0, None, lam0))
+                return self._eval.evaluate(
+                    x, front_, st, StepCoupling(step, 0.0, None, lam0)
+                )
         else:
 
             def position(e, k):
-                return (
-                    self._X[k]
-                    + self._fe.H[self._path_dofs[2 * k : 2 * k + 2]] @ e.f_path
-                )
+                return self._X[k] + self._H_path[k] @ e.f_path
 
             def evaluate(front_, st):
-                return self._evaluate(x, front_, st)
+                return self._eval.evaluate(x, front_, st)
 
         front, nodes_state, ev = advance_cut_state(
             x[self._nq :],
@@ -1039,11 +706,11 @@ class NeedleTissueInteraction(LeafSystem):
             cutting_force=self._fcut,
             needle_length=self._kin.n * self._kin.L,
         )
-        discrete_state.get_mutable_vector(self._front_index).SetFromVector([front])
-        if not np.array_equal(nodes_state, old_nodes):
-            discrete_state.get_mutable_vector(self._nodes_index).SetFromVector(
-                nodes_state
-            )
+        cut_state = discrete_state.get_mutable_vector(self._cut_index)
+        if nodes_state.tobytes() == old_nodes.tobytes():
+            cut_state.SetAtIndex(0, front)
+        else:
+            cut_state.SetFromVector(np.concatenate(([front], nodes_state)))
             discrete_state.get_mutable_vector(self._rows_index).SetFromVector(
                 self._row_matrices(ev.structure)
             )
