@@ -30,22 +30,6 @@ def test_unknown_experiment_is_rejected(capsys):
     assert "invalid choice" in capsys.readouterr().err
 
 
-def test_failing_experiment_is_reported_and_others_run(tmp_path):
-    from teleop_drake.reproduce import run_experiments
-
-    registry = {
-        "bad": "teleop_drake.no_such_module",
-        "ch3": "teleop_drake.experiments.ch3_stability_tunnel",
-    }
-    logs = []
-    claims, failures = run_experiments(
-        registry, ["bad", "ch3"], tmp_path, quick=True, log=logs.append
-    )
-    assert failures == ["bad"]
-    assert claims and all(c.id.startswith("ch3.") for c in claims)
-    assert "Failed" in (tmp_path / "report.md").read_text()
-
-
 # --- path errors: one line on stderr, exit code 2, no traceback --------------
 
 

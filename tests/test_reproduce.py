@@ -123,6 +123,19 @@ def test_failed_experiment_is_recorded_with_its_reason(registry, tmp_path):
         assert "failed" in text and "solver diverged at t = 3 s" in text
 
 
+def test_unimportable_experiment_is_reported_and_others_run(registry, tmp_path):
+    """A registry entry whose module cannot be imported fails alone; the rest still run."""
+    reg, _ = registry
+    reg["bad"] = "teleop_drake.no_such_module"
+    logs = []
+    claims, failures = run_experiments(reg, ["bad", "a"], tmp_path, log=logs.append)
+    assert failures == ["bad"]
+    assert [c.id for c in claims] == ["a.c0", "a.c1"]
+    assert "Failed" in (tmp_path / "report.md").read_text()
+    rec = read_ledger(tmp_path / "claims.json").experiments["bad"]
+    assert rec.status == "failed" and "no_such_module" in rec.error
+
+
 @pytest.mark.parametrize("bad", ["duplicate", "foreign"])
 def test_claim_ids_must_be_unique_and_owned(registry, tmp_path, bad):
     reg, install = registry

@@ -26,6 +26,8 @@ import types
 
 import pytest
 
+from teleop_drake import reproduce
+
 GRID = 1e-6
 
 
@@ -82,3 +84,19 @@ def pinned():
     return types.SimpleNamespace(
         check=check_pinned, near=near, exact=exact, roundoff=roundoff, GRID=GRID
     )
+
+
+@pytest.fixture(scope="module", autouse=True)
+def figure_formats(request):
+    """Write the experiments' figures as ``reproduce --quick`` does: PNG only.
+
+    The experiments here run on their quick grids but are called directly, not
+    through :func:`teleop_drake.reproduce.run_experiments`, which is what makes a
+    quick run write PNG only; without this they would also render every PDF
+    copy (as long again as the PNGs). A module that checks the PDF copies sets
+    ``FIGURE_FORMATS = ("png", "pdf")``; the PDF writer itself is tested in
+    tests/test_figure_style.py, and full runs writing both in tests/test_reproduce.py.
+    """
+    formats = getattr(request.module, "FIGURE_FORMATS", ("png",))
+    with reproduce._default_formats(formats):
+        yield formats

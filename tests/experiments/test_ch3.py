@@ -25,6 +25,9 @@ CLAIM_IDS = {
     "ch3.fp_tangent_frequency",
 }
 
+# this module also checks the PDF copies (tests/experiments/conftest.py: figure_formats)
+FIGURE_FORMATS = ("png", "pdf")
+
 
 @pytest.fixture(scope="module")
 def output(tmp_path_factory):

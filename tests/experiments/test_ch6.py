@@ -109,8 +109,10 @@ def test_quick_claims_pinned(tmp_path, pinned):
 
 
 def test_figures(analysis, tmp_path):
-    writer = FigureWriter(tmp_path)
-    ch6.analysis_figures(analysis, writer)
+    # two curves per panel (the smallest and largest swept values) draw every
+    # element of the figures with one critical-damping search per panel, not three
+    writer = FigureWriter(tmp_path, formats=("png",))
+    ch6.analysis_figures(analysis, writer, n_curves=2)
     names = {p.name for p, _ in writer.figures}
     for n in ("6_02", "6_03", "6_05", "6_06"):
         assert any(f"fig{n}" in x for x in names)
