@@ -7,8 +7,6 @@ import numpy as np
 import pytest
 from teleop_drake.experiments import ch7_appendix_b as appb
 
-from teleop_drake.reproduce import FigureWriter
-
 CFG = appb.AppendixBConfig()
 TH1, TH2 = np.array(CFG.theta_k1), np.array(CFG.theta_k2)
 
@@ -299,6 +297,8 @@ def test_quick_reproduce_figures(output):
     names = {p.name for p, _ in res.figures}
     for n in ("01", "02", "03", "04", "05", "06"):
         assert any(x.startswith(f"figB_{n}") for x in names), n
+    # appb.figures draws from the run's result (the reproduce entry point calls it)
+    assert {"figB_01_blmf_blms.png", "figB_04_blmf_ewrls.png"} <= names
     assert all(p.parent == out and p.stat().st_size > 10_000 for p, _ in res.figures)
     assert all("Fig. B." in cap for p, cap in res.figures if p.name[5:7].isdigit())
 
@@ -309,14 +309,6 @@ SMALL = replace(CFG, windows=(10,))  # one window length: the cheap determinism 
 @pytest.fixture(scope="module")
 def small_run():
     return appb.run(SMALL, quick=True, progress=lambda m: None)
-
-
-def test_figures_from_run(small_run, tmp_path):
-    writer = FigureWriter(tmp_path)
-    appb.figures(small_run, writer)
-    assert {"figB_01_blmf_blms.png", "figB_04_blmf_ewrls.png"} <= {
-        p.name for p, _ in writer.figures
-    }
 
 
 def test_deterministic(small_run):
