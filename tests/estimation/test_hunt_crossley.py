@@ -125,18 +125,30 @@ def test_single_stage_bias_on_hunt_crossley_data_is_the_log_residual():
     assert np.all(np.abs(rel) < [0.005, 0.01, 0.001]), rel
 
 
-def test_single_stage_thesis_forgetting_converges_from_every_initial_set():
-    # Table 7.5: the single stage's estimates agree whatever the initial set
-    # (fig. 7.19, Table 7.6's identical 9.71 %).
+# Table 7.5's initial sets I, II, III (Kc0 N/m, Bc0 N·s/m, n0)
+INITIAL_SETS = [(0.1, 0.0, 1.0), (0.1, 0.0, 2.0), (2000.0, 4000.0, 2.0)]
+
+
+@pytest.fixture(scope="module")
+def thesis_runs():
+    """20 s of noiseless HC data and the single stage's runs from each initial set
+    (thesis forgetting factor); shared by the tests that compare against them."""
     _, x, v = probe_motion(20.0)
     f = hc(x, v)
-    finals = []
-    for kc0, bc0, n0 in [(0.1, 0.0, 1.0), (0.1, 0.0, 2.0), (2000.0, 4000.0, 2.0)]:
-        est = HuntCrossleySingleStage(
-            kc0, bc0, n0, forgetting_factor=thesis_forgetting_factor(T)
+    runs = [
+        HuntCrossleySingleStage(*s, forgetting_factor=thesis_forgetting_factor(T)).run(
+            x, v, f
         )
-        finals.append(est.run(x, v, f).params[-1])
-    finals = np.array(finals)
+        for s in INITIAL_SETS
+    ]
+    return (x, v, f), runs
+
+
+def test_single_stage_thesis_forgetting_converges_from_every_initial_set(thesis_runs):
+    # Table 7.5: the single stage's estimates agree whatever the initial set
+    # (fig. 7.19, Table 7.6's identical 9.71 %).
+    _, runs = thesis_runs
+    finals = np.array([run.params[-1] for run in runs])
     np.testing.assert_allclose(finals, np.tile(finals[0], (3, 1)), rtol=1e-3)
     np.testing.assert_allclose(finals[0], [KC, BC, N], rtol=0.01)  # the O(a²) bias
 
@@ -279,27 +291,25 @@ def test_double_stage_skips_gamma2_when_log_undefined():
     assert est.params[2] == 1.5
 
 
-def test_double_stage_from_good_and_far_initial_values():
+def test_double_stage_from_good_and_far_initial_values(thesis_runs):
     # Demonstration of §7.5.3 / fig. 7.20 on noiseless data (no tuning): from
     # ±5–10 % initial values the double stage lands near the truth with a
     # small force error; from Table 7.5's Set I it settles far away (the
     # coupled stages break Diolaiti's conditions (7.29)–(7.30)), while the
     # single stage, on the same data, converges from Set I.
-    _, x, v = probe_motion(20.0)
-    f = hc(x, v)
+    (x, v, f), single_runs = thesis_runs
     ff = thesis_forgetting_factor(T)
 
-    def rmse(est):
-        run = est.run(x, v, f)
+    def rmse(run):
         return run.params[-1], rmse_percent(f, f - run.prediction_error, T)
 
     good, good_rmse = rmse(
-        HuntCrossleyDoubleStage(1050.0, 1050.0, 1.25, forgetting_factor=ff)
+        HuntCrossleyDoubleStage(1050.0, 1050.0, 1.25, forgetting_factor=ff).run(x, v, f)
     )
-    far, far_rmse = rmse(HuntCrossleyDoubleStage(0.1, 0.0, 1.0, forgetting_factor=ff))
-    single, single_rmse = rmse(
-        HuntCrossleySingleStage(0.1, 0.0, 1.0, forgetting_factor=ff)
+    far, far_rmse = rmse(
+        HuntCrossleyDoubleStage(0.1, 0.0, 1.0, forgetting_factor=ff).run(x, v, f)
     )
+    single, single_rmse = rmse(single_runs[0])  # Set I
     # measured: good ≈ (1048, 1049, 1.21), RMSE ≈ 0.19 %; far ≈ (5, 6, 0.05),
     # RMSE ≈ 22 %; single stage ≈ (999, 997, 1.200), RMSE ≈ 0.07 %.
     np.testing.assert_allclose(good, [KC, BC, N], rtol=0.1)
