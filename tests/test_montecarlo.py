@@ -1234,10 +1234,17 @@ MODULES = [
 UNIFORM = {"self", "args", "kwargs"}
 
 
-@pytest.mark.parametrize(
-    "qualname",
-    [f"{m}:{a}" for m in MODULES for a in importlib.import_module(m).__all__],
-)
+def pytest_generate_tests(metafunc):
+    # The names are listed at collection, not at import: the CLI subprocesses and
+    # Dask workers import this module for its toy specs, and importing
+    # montecarlo_examples there would cost each one the pydrake and scipy imports.
+    if "qualname" in metafunc.fixturenames:
+        metafunc.parametrize(
+            "qualname",
+            [f"{m}:{a}" for m in MODULES for a in importlib.import_module(m).__all__],
+        )
+
+
 def test_public_names_are_documented(qualname):
     """The same rule as tests/test_docstrings.py, for the Monte Carlo modules."""
     module, attr = qualname.split(":")
