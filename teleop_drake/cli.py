@@ -75,8 +75,8 @@ def main(argv=None):
         default=None,
         metavar="N",
         help="processes running the experiments and their independent trials "
-        "(default 1: everything in this process; N > 1 is experimental: "
-        "nested trials can deadlock the pool; the claims do not depend on N)",
+        "(default: every CPU this process may use; 1: everything in this process; "
+        "the claims do not depend on N)",
     )
     graph = sub.add_parser(
         "graph", help="write a registered diagram's graph (.dot/.svg/.png)"
@@ -120,9 +120,10 @@ def main(argv=None):
     # This works only before numpy is first imported; set the variables to override.
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+    from teleop_drake.montecarlo_pool import usable_cpus
     from teleop_drake.reproduce import run_experiments
 
-    jobs = 1 if args.jobs is None else args.jobs
+    jobs = usable_cpus() if args.jobs is None else args.jobs
 
     names = args.only or list(registry)
     try:

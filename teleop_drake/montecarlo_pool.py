@@ -89,38 +89,43 @@ def _crash_blob(tid):
 
 
 class _Client:
-    """A worker's side of the pool: runs tasks, submits nested ones, forwards log lines."""
+    """A worker's side of the pool: runs tasks, submits nested ones, forwards log lines.
+
+    Every ``("want", ...)`` it sends is answered by exactly one ``run`` unless it
+    withdraws it (``unwant``), which the parent answers with one ``ack``. The
+    parent answers in the order it reads, so the k-th ``ack`` received answers
+    the k-th ``unwant`` sent: a wait for an ``ack`` counts them rather than
+    waiting for "the next one", because a task run while waiting (received
+    before the ``ack``) may itself map, withdraw and receive acks.
+    """
 
     def __init__(self, conn, slot, n_workers):
         self.conn, self.slot, self.n_workers = conn, slot, n_workers
         self.counter = itertools.count()
         self.results = {}  # task id -> pickled outcome, for tasks this worker submitted
         self.background = []  # ids of run_in_background tasks not yet finished
+        self.unwants_sent = 0
+        self.acks_received = 0
 
     def run(self, tid, payload):
         self.conn.send(("done", tid, _run_payload(payload)))
 
     def receive(self):
-        """Handle one message; return its kind."""
+        """Handle one message (run a task, keep a result, count an ack); return its kind."""
         kind, *body = self.conn.recv()
         if kind == "run":
             self.run(*body)
         elif kind == "result":
             self.results[body[0]] = body[1]
+        elif kind == "ack":
+            self.acks_received += 1
         return kind
 
     def submit(self, function, items):
         """Queue ``function(item)`` for each item on the pool; return their task ids."""
         ids = [(self.slot, os.getpid(), next(self.counter)) for _ in items]
-        self.conn.send(
-            (
-                "submit",
-                [
-                    (tid, pickle.dumps((function, item), _PICKLE))
-                    for tid, item in zip(ids, items, strict=False)
-                ],
-            )
-        )
+        payloads = [pickle.dumps((function, item), _PICKLE) for item in items]
+        self.conn.send(("submit", list(zip(ids, payloads, strict=True))))
         return ids
 
     def collect(self, ids):
@@ -136,8 +141,10 @@ class _Client:
             wanting
         ):  # withdraw the offer; run what the parent assigned before it saw that
             self.conn.send(("unwant",))
-            while self.receive() != "ack":
-                pass
+            self.unwants_sent += 1
+            mine = self.unwants_sent
+            while self.acks_received < mine:
+                self.receive()
         return [self.results.pop(tid) for tid in ids]
 
 
@@ -149,15 +156,14 @@ def _worker_main(conn, slot, n_workers, parent_pid):
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     _die_with_parent(parent_pid)
     _CLIENT = _Client(conn, slot, n_workers)
-    while True:
-        conn.send(("want", True))
+    kind = "run"
+    while kind != "stop":
+        if kind == "run":  # a result owed to a task that has gone asks for nothing
+            conn.send(("want", True))
         try:
-            kind, *body = conn.recv()
+            kind = _CLIENT.receive()
         except EOFError:
             return
-        if kind == "stop":
-            return
-        _CLIENT.run(*body)
 
 
 def _send_all(conn, outbox):

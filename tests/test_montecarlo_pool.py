@@ -1,6 +1,8 @@
 """The run-wide process pool: nested maps, item order, errors, crashes."""
 
+import contextlib
 import os
+import signal
 
 import pytest
 
@@ -53,8 +55,6 @@ def test_parallel_map_outside_a_pool_is_map_in_order():
         parallel_map(square, range(3), workers=0)
 
 
-# slow tier: a nested map can deadlock the pool (a known race, seen once in a full run)
-@pytest.mark.slow
 def test_nested_maps_share_the_pool_and_keep_item_order():
     lines, started, done = [], [], []
     with TaskPool(2, log=lines.append) as pool:
@@ -69,8 +69,35 @@ def test_nested_maps_share_the_pool_and_keep_item_order():
     assert sorted(lines) == ["nested 0", "nested 12", "nested 5"]
 
 
-# slow tier: a nested map can deadlock the pool (a known race, seen once in a full run)
-@pytest.mark.slow
+@contextlib.contextmanager
+def _fails_after(seconds):
+    """Raise TimeoutError in this (the main) thread if the block is still running after
+    ``seconds``: a deadlocked pool fails the test instead of hanging the run."""
+
+    def expire(signum, frame):
+        raise TimeoutError(f"the pool did not finish within {seconds} s: deadlock")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def test_nested_maps_two_deep_never_deadlock():
+    """A task received while its worker withdraws its offer (waiting for the parent's
+    ack) maps itself and receives that ack: it must count it, not swallow it. Before,
+    the outer wait then blocked forever on an ack already consumed (parent and worker
+    both receiving), within the first two rounds in 5 tries of 5. The limit of 30 s
+    is ~15x the rounds' time on a loaded 2-core machine."""
+    expected = [(list(range(n)), [1, 5, 14], 2) for n in (12, 0, 5)]
+    with _fails_after(30), TaskPool(2, log=list().append) as pool:
+        for _ in range(30):
+            assert pool.map(nested, [12, 0, 5]) == expected
+
+
 def test_nested_items_run_on_several_workers():
     with TaskPool(2) as pool:
         [pairs] = pool.map(_spread, [None])
@@ -120,8 +147,7 @@ def _monte_carlo_file(job):
     return out.read_bytes()
 
 
-# slow tier: a nested map can deadlock the pool (a known race, seen once in a full run)
-@pytest.mark.slow
+@pytest.mark.slow  # ~4 s: two 40-sample studies of a Drake diagram
 def test_monte_carlo_in_a_pool_task_uses_that_pool(tmp_path, monkeypatch):
     """No pool inside the pool: the study's samples go to the run-wide workers,
     and its file is byte-identical to an in-process run's."""
@@ -152,8 +178,6 @@ def _big_nested(n):
     return [len(b) for b in blobs]
 
 
-# slow tier: a nested map can deadlock the pool (a known race, seen once in a full run)
-@pytest.mark.slow
 def test_large_messages_both_ways_do_not_deadlock():
     """Before: the parent blocked sending a large message to a worker that was itself
     blocked sending a large one to the parent (both pipe buffers full)."""

@@ -42,8 +42,6 @@ def _claims(out_dir, skip=()):
     return json.dumps([c for c in ledger["claims"] if c["id"] not in skip])
 
 
-# slow tier: a nested map can deadlock the pool (a known race)
-@pytest.mark.slow
 def test_claims_identical_for_one_and_two_jobs(tmp_path, monkeypatch):
     registry = {}
     for seed in (11, 12):
