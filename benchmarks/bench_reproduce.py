@@ -6,8 +6,8 @@ pool of ``--jobs`` workers, each in a fresh subprocess so that both pay the
 same imports, and prints per experiment the wall time and, for the whole
 run, wall and CPU time (the CPU of the run and of its workers, from
 ``os.wait4``) beside issue 18's targets (full run <= 3 min, ``--quick`` <= 20 s
-on 2 cores). The claims of the two runs must be bit-identical (the wall-clock
-Table 7.4 claim aside). On a shared VM the wall clock moves with other load:
+on 2 cores). The claims of the two runs must be bit-identical (exit code 1
+otherwise). On a shared VM the wall clock moves with other load:
 the load average is printed with the results. Run:
 ``python benchmarks/bench_reproduce.py [--full] [--jobs N] [--only NAME ...]``.
 """
@@ -20,10 +20,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-
-WALL_CLOCK_CLAIMS = {
-    "ch7.blmf_highest_cost"
-}  # Table 7.4's measured cost: load decides it
 
 
 def run(out, quick, jobs, only):
@@ -97,13 +93,8 @@ def main(argv=None):
     )
     print(f"{'CPU':10s} {c1:11.1f} {cn:11.1f}   (run and workers, user + system)")
 
-    def claims(ledger):
-        return json.dumps(
-            [c for c in ledger["claims"] if c["id"] not in WALL_CLOCK_CLAIMS]
-        )
-
-    same = claims(l1) == claims(ln)
-    print(f"claims bit-identical (but {', '.join(sorted(WALL_CLOCK_CLAIMS))}): {same}")
+    same = json.dumps(l1["claims"]) == json.dumps(ln["claims"])
+    print(f"claims bit-identical: {same}")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0 if same else 1
 

@@ -174,7 +174,7 @@ class Ch7Config:
     """Settings of the chapter-7 contact experiments (SI units).
 
     One configuration for both parts; the module docstrings of
-    :mod:`ch7_kv_identification` (``kv_*``, ``sprls_*``, ``timing_*``) and
+    :mod:`ch7_kv_identification` (``kv_*``, ``sprls_*``, ``cost_windows``) and
     :mod:`ch7_hunt_crossley` (``hc_*``, ``repetition_*``, ``palpation_*``, …)
     explain the choices.
 
@@ -209,10 +209,8 @@ class Ch7Config:
     kv_steady_window : float
         Last part (s) of the steady contact over which the noise STD of K̂ is
         measured.
-    timing_windows : tuple of int
+    cost_windows : tuple of int
         Table 7.4's windows (10 and 300).
-    timing_repeats : int
-        Repeats of each timing (the minimum is kept).
     hc_duration : float
         Length of the §7.6.1–7.6.3 runs (s).
     hc_seed : int
@@ -277,8 +275,7 @@ class Ch7Config:
     sprls_gamma: float = 2.0  # 1/N²
     kv_convergence_band: float = 0.10
     kv_steady_window: float = 5.0  # s
-    timing_windows: tuple = (10, 300)
-    timing_repeats: int = 3
+    cost_windows: tuple = (10, 300)  # samples
     hc_duration: float = 60.0  # s
     hc_seed: int = 0
     hc_start_position: float = -0.002  # m
@@ -325,7 +322,6 @@ def quick_config(cfg=None):
         kv_seeds=(0,),
         kv_covariance_sweep=(1e2, 1e6),
         kv_steady_window=2.0,
-        timing_repeats=1,
         hc_duration=8.0,
         repetition_seeds=(1,),
         repetition_duration=4.0,

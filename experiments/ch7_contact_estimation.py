@@ -72,7 +72,6 @@ def reproduce(out_dir, *, quick=False, progress=print):
                 "in_loop",
             )
         },
-        "timing_table_7_4_ms": a["timing_table_7_4_ms"],
         "task_seconds": {**b["task_seconds"], **a["task_seconds"]},
         "seconds": {
             "simulation_and_estimation": a["seconds"]["simulation_and_estimation"]

@@ -71,6 +71,7 @@ from teleop_drake.estimation.contact_config import (
     ContactEstimatorConfig,
     make_contact_estimator,
 )
+from teleop_drake.estimation.flops import iteration_flops
 from teleop_drake.estimation.metrics import (
     contact_episodes,
     convergence_time,
@@ -96,7 +97,6 @@ __all__ = [
     "reproduce",
     "run",
     "tables",
-    "time_kv_iterations",
 ]
 
 KV_ENVIRONMENTS = ("soft", "soft_tvi", "medium")
@@ -104,6 +104,9 @@ KV_ENVIRONMENTS = ("soft", "soft_tvi", "medium")
 
 KV_METHODS = ("BLS", "BLMF", "SPRLS", "EWRLS")
 """The four §7.4 methods in Table 7.1's order."""
+
+KV_PARAMS = 2
+"""Parameters of the Kelvin–Voigt model (7.16): stiffness K and damping B."""
 
 _TABLE_7_2_LABELS = ("BLS W=50", "BLMF W=50", "EWRLS λ=0.98")
 
@@ -311,49 +314,11 @@ def kv_trial(cfg, environment_name, seed, keep_trace=False):
     return out
 
 
-def _kv_core_for_timing(method, window, cfg):
-    spec = kv_estimator_specs(cfg)[method]
-    if method != "EWRLS":
-        spec = replace(spec, window=int(window))
-    return make_contact_estimator(spec, cfg.time_step * cfg.kv_decimation)
-
-
-def time_kv_iterations(cfg, X, V, F):
-    """Table 7.4: wall time of one estimator iteration (this machine, Python).
-
-    Parameters
-    ----------
-    cfg : Ch7Config
-        ``timing_windows`` and ``timing_repeats``.
-    X, V, F : numpy.ndarray
-        In-contact soft-contact samples (m, m/s, N), shape ``(M,)``.
-
-    Returns
-    -------
-    dict
-        ``method → {window: ms per iteration}`` for BLS, BLMF and EWRLS
-        (the minimum over the repeats; EWRLS has no window).
-    """
-    out = {}
-    for method in ("BLS", "BLMF", "EWRLS"):
-        out[method] = {}
-        for window in cfg.timing_windows:
-            best = math.inf
-            for _ in range(cfg.timing_repeats):
-                est = _kv_core_for_timing(method, window, cfg)
-                start = time.perf_counter()
-                for k in range(X.size):
-                    est.step(X[k], V[k], F[k])
-                best = min(best, (time.perf_counter() - start) / X.size)
-            out[method][int(window)] = best * 1e3
-    return out
-
-
 # --------------------------------------------------------------------------- run
 
 
 def run(cfg, progress=print):
-    """Simulate every §7.4 data set once, run every KV estimator, time Table 7.4.
+    """Simulate every §7.4 data set once and run every KV estimator on it.
 
     Parameters
     ----------
@@ -365,8 +330,7 @@ def run(cfg, progress=print):
     Returns
     -------
     dict
-        ``kv`` (environment → list of :func:`kv_trial` per seed), ``timing``
-        (Table 7.4, :func:`time_kv_iterations`), ``cfg``, ``task_seconds``
+        ``kv`` (environment → list of :func:`kv_trial` per seed), ``cfg``, ``task_seconds``
         (wall time of each data set, in its worker) and ``seconds``.
     """
     start = time.perf_counter()
@@ -389,13 +353,6 @@ def run(cfg, progress=print):
         },
         "task_seconds": task_seconds,
     }
-    progress("Table 7.4: timing one iteration of each method")
-    trace = result["kv"]["soft"][0]["trace"]
-    contact = (trace["x"] > 0) & (trace["F"] > 0)
-    reps = max(1, 3000 // max(1, int(contact.sum())))
-    result["timing"] = time_kv_iterations(
-        cfg, *(np.tile(trace[k][contact], reps) for k in ("x", "v", "F"))
-    )
     result["seconds"] = time.perf_counter() - start
     return result
 
@@ -428,7 +385,7 @@ def tables(result):
         ``{"computed": …, "thesis": …, "columns": …, "note": …}`` (the
         convergence table has no thesis values) with rows keyed by method.
     """
-    kv = result["kv"]
+    kv, cfg = result["kv"], result["cfg"]
     t71 = {
         m: [_mean([tr["rmse"][m] for tr in kv[e]]) for e in KV_ENVIRONMENTS]
         for m in KV_METHODS
@@ -490,9 +447,10 @@ def tables(result):
         ]
         for large, small, row in pairs
     }
-    timing = result["timing"]
+    windows = sorted(cfg.cost_windows)
     t74 = {
-        m: [timing[m][w] for w in sorted(timing[m])] for m in ("BLS", "BLMF", "EWRLS")
+        m: [iteration_flops(m, KV_PARAMS, w) for w in windows]
+        for m in ("BLS", "BLMF", "EWRLS")
     }
     n_seeds = len(kv["soft"])
     return {
@@ -528,11 +486,13 @@ def tables(result):
         "table_7_4": {
             "computed": t74,
             "thesis": shared.THESIS_TABLES["table_7_4"]["rows"],
-            "columns": [f"W={w}" for w in sorted(timing["BLS"])],
-            "unit": "ms",
-            "note": "one KelvinVoigtContactEstimator.step in Python on this machine "
-            "(minimum over repeats); BLS here is incremental (O(1) per step), the "
-            "thesis's O(W)",
+            "columns": [f"W={w}" for w in windows],
+            "unit": "flops (thesis: ms)",
+            "note": "floating-point operations of one iteration for the 2 KV "
+            "parameters, counted in the formulations the thesis timed "
+            "(teleop_drake.estimation.flops: BLS solved anew on the window, EWRLS "
+            "recursive, BLMF's cubic (7.12) by Cardano); the thesis's column is "
+            "MATLAB wall time",
         },
         "convergence_7_4": {
             "computed": conv,
@@ -715,17 +675,25 @@ def _costliest(t):
 
 def _blmf_highest_cost(d):
     t74, t74_th = d.tabs["table_7_4"]["computed"], d.th["table_7_4"]["rows"]
+    ratios = [b / s for b, s in zip(t74["BLMF"], t74["BLS"], strict=True)]
+    ratios_th = [b / s for b, s in zip(t74_th["BLMF"], t74_th["BLS"], strict=True)]
     return Measured(
         _costliest(t74),
         "Window sizes (W = 10, 300) at which one BLMF iteration costs more than "
-        "one BLS and one EWRLS iteration. Measured here (ms, Python, this "
-        "machine): "
+        "one BLS and one EWRLS iteration, the cost being the floating-point "
+        "operations of each method's formulation for the 2 KV parameters (BLS "
+        "solved anew on the window, EWRLS recursive, BLMF with its cubic (7.12) "
+        "solved by Cardano): "
         + "; ".join(f"{m} {shared.format_row(t74[m])}" for m in t74)
-        + " (thesis, MATLAB: "
+        + " flops (thesis, MATLAB wall time: "
         + "; ".join(f"{m} {shared.format_row(t74_th[m])}" for m in t74_th)
-        + "). The library's BLMF "
-        "window sums are O(W) but vectorised, and its BLS is incremental (O(1)), "
-        "so neither grows like the thesis's (BLMF ×12 from W = 10 to 300).",
+        + " ms). BLMF over BLS: "
+        + shared.format_row(ratios)
+        + " (thesis "
+        + shared.format_row(ratios_th)
+        + "): both grow like W, so the counts keep BLMF's ratio near 2 where the "
+        "thesis's grows from 1.7 to 12 (its BLS time, 0.24 to 0.40 ms for 30× "
+        "the window, is mostly MATLAB's per-call overhead).",
         thesis=_costliest(t74_th),
     )
 
@@ -992,7 +960,7 @@ def reproduce(out_dir, *, quick=False, progress=print):
         Claims, figures and ``results``: ``config``, ``tables`` (Tables
         7.1–7.4 and the §7.4 convergence times next to the thesis's),
         ``kv_trials`` (per-trial statistics), ``kv_covariance_sensitivity``,
-        ``timing_table_7_4_ms``, ``task_seconds`` and ``seconds``.
+        ``task_seconds`` and ``seconds``.
     """
     cfg = shared.quick_config() if quick else shared.Ch7Config()
     start = time.perf_counter()
@@ -1009,7 +977,6 @@ def reproduce(out_dir, *, quick=False, progress=print):
         "kv_covariance_sensitivity": {
             e: result["kv"][e][0].get("sensitivity") for e in KV_ENVIRONMENTS
         },
-        "timing_table_7_4_ms": result["timing"],
         "task_seconds": result["task_seconds"],
         "seconds": {
             "simulation_and_estimation": result["seconds"],

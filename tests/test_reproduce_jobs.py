@@ -16,10 +16,6 @@ from teleop_drake.experiments import ch7_appendix_b as appb
 
 from teleop_drake.reproduce import ExperimentOutput, run_experiments
 
-# Claims whose value is a wall-clock measurement (Table 7.4's cost per iteration:
-# the machine and its load decide it), so no two runs need agree on them.
-WALL_CLOCK_CLAIMS = {"ch7.blmf_highest_cost"}
-
 
 def _appendix_b(seed):
     def reproduce(out_dir, *, quick, progress):
@@ -36,10 +32,9 @@ def _appendix_b(seed):
     return module
 
 
-def _claims(out_dir, skip=()):
+def _claims(out_dir):
     """The ledger's claims as JSON text (NaN-safe, bit-exact floats), all fields."""
-    ledger = json.loads((out_dir / "claims.json").read_text())
-    return json.dumps([c for c in ledger["claims"] if c["id"] not in skip])
+    return json.dumps(json.loads((out_dir / "claims.json").read_text())["claims"])
 
 
 def test_claims_identical_for_one_and_two_jobs(tmp_path, monkeypatch):
@@ -73,5 +68,5 @@ def test_every_quick_claim_identical_for_one_and_two_jobs(tmp_path):
             REGISTRY, list(REGISTRY), out, quick=True, jobs=jobs, log=lambda m: None
         )
         assert failures == []
-        runs[jobs] = _claims(out, skip=WALL_CLOCK_CLAIMS)
+        runs[jobs] = _claims(out)
     assert runs[1] == runs[2]

@@ -19,6 +19,8 @@
   (7.31)–(7.37) and double-stage (7.27)–(7.28) identification.
 * :mod:`~teleop_drake.estimation.metrics` — convergence, settling, agreement
   and noise statistics of estimate trajectories (§7.4–§7.6, appendix B).
+* :mod:`~teleop_drake.estimation.flops` — floating-point operations of one
+  BLS, BLMF or EWRLS iteration in the thesis's formulations (Table 7.4).
 
 The linear cores share one contract (:mod:`~teleop_drake.estimation._core`):
 ``step(phi, y)``, ``run(Phi, Y, return_errors=False)``, ``reset()``,
@@ -37,6 +39,7 @@ from .contact import (
     rmse_percent,
 )
 from .ewrls import EWRLS, ExponentialForgetting
+from .flops import iteration_flops
 from .hunt_crossley import (
     HuntCrossleyDoubleStage,
     HuntCrossleySingleStage,
@@ -78,6 +81,7 @@ __all__ = [
     "cubic_real_root",
     "detrended_std",
     "filtered_difference",
+    "iteration_flops",
     "first_run_below",
     "log_linearisation_residual",
     "min_operator_damping",

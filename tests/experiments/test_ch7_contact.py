@@ -99,7 +99,7 @@ def test_parts(parts, quick):
     assert list(res.results["tables"]) == [*kv.results["tables"], *hc.results["tables"]]
     assert kv.results["config"] == hc.results["config"] == res.results["config"]
     assert res.results["thesis_tables_reference"] is shared.THESIS_TABLES
-    for key in ("kv_trials", "kv_covariance_sensitivity", "timing_table_7_4_ms"):
+    for key in ("kv_trials", "kv_covariance_sensitivity"):
         assert res.results[key] is kv.results[key], key
     for key in ("hc", "repetitions", "sines", "palpation", "negative_force", "in_loop"):
         assert res.results[key] is hc.results[key], key
@@ -132,8 +132,7 @@ def test_claims_ids_and_values(quick, pinned):
                 dif,
                 p.near(1.0067692215761659, p.GRID),
             ),
-            "ch7.blmf_highest_cost": "a count of windows where BLMF's measured wall-clock cost "
-            "per iteration is the highest: machine and load decide it",
+            "ch7.blmf_highest_cost": (rep, p.exact(2.0)),  # flop counts
             "ch7.single_stage_insensitive_to_initial_values": (
                 rep,
                 p.near(0.004392735293854617, p.GRID),
