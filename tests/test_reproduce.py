@@ -272,7 +272,7 @@ def test_cli_exit_codes(registry, tmp_path, monkeypatch, capsys):
     ],
 )
 def test_claims_are_placed_by_the_figures_they_cite(source, expected):
-    from teleop_drake.reproduce import _cited_figures, _figure_numbers
+    from teleop_drake.report import _cited_figures, _figure_numbers
 
     assert _cited_figures(source) == expected
     assert _figure_numbers("ch5/fig5_07_free_proposed.png") == {("5", 7)}
