@@ -691,9 +691,10 @@ def _blmf_highest_cost(d):
         + shared.format_row(ratios)
         + " (thesis "
         + shared.format_row(ratios_th)
-        + "): both grow like W, so the counts keep BLMF's ratio near 2 where the "
-        "thesis's grows from 1.7 to 12 (its BLS time, 0.24 to 0.40 ms for 30× "
-        "the window, is mostly MATLAB's per-call overhead).",
+        + "): both counts grow like W, so BLMF's ratio stays near 2 where the "
+        "thesis's grows from 1.7 to 12; its BLS time grows 1.7× for 30× the "
+        "window, so a fixed cost per iteration, which no operation count "
+        "models, dominates it.",
         thesis=_costliest(t74_th),
     )
 
