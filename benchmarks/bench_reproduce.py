@@ -9,7 +9,9 @@ run, wall and CPU time (the CPU of the run and of its workers, from
 on 2 cores). The claims of the two runs must be bit-identical (exit code 1
 otherwise). On a shared VM the wall clock moves with other load:
 the load average is printed with the results. Run:
-``python benchmarks/bench_reproduce.py [--full] [--jobs N] [--only NAME ...]``.
+``python benchmarks/bench_reproduce.py [--full] [--jobs N] [--only NAME ...]
+[--against LEDGER]`` (``--against``: also list the claims that differ from another
+tree's ``claims.json``).
 """
 
 import argparse
@@ -68,6 +70,11 @@ def main(argv=None):
     parser.add_argument(
         "--only", nargs="+", metavar="NAME", help="these experiments only"
     )
+    parser.add_argument(
+        "--against",
+        metavar="LEDGER",
+        help="also compare the claims with this claims.json (e.g. from another tree)",
+    )
     args = parser.parse_args(argv)
     quick = not args.full
     print(
@@ -95,6 +102,18 @@ def main(argv=None):
 
     same = json.dumps(l1["claims"]) == json.dumps(ln["claims"])
     print(f"claims bit-identical: {same}")
+    if args.against:
+        other = {
+            c["id"]: c for c in json.loads(Path(args.against).read_text())["claims"]
+        }
+        ours = {c["id"]: c for c in l1["claims"]}
+        differ = sorted(
+            i for i in ours.keys() | other.keys() if ours.get(i) != other.get(i)
+        )
+        print(
+            f"against {args.against}: {len(ours) - len(differ)} of {len(ours)} claims "
+            f"identical in every field; differ or missing: {', '.join(differ) or 'none'}"
+        )
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0 if same else 1
 
