@@ -102,16 +102,18 @@ def main(argv=None):
 
     same = json.dumps(l1["claims"]) == json.dumps(ln["claims"])
     print(f"claims bit-identical: {same}")
-    if args.against:
-        other = {
-            c["id"]: c for c in json.loads(Path(args.against).read_text())["claims"]
-        }
+    if args.against:  # the claims of the experiments run here, in both ledgers
+        against = json.loads(Path(args.against).read_text())
+        other = {c["id"]: c for c in against["claims"]}
         ours = {c["id"]: c for c in l1["claims"]}
-        differ = sorted(
-            i for i in ours.keys() | other.keys() if ours.get(i) != other.get(i)
-        )
+        ids = set(ours) | {
+            i
+            for name in l1["experiments"]
+            for i in against["experiments"].get(name, {}).get("claim_ids", [])
+        }
+        differ = sorted(i for i in ids if ours.get(i) != other.get(i))
         print(
-            f"against {args.against}: {len(ours) - len(differ)} of {len(ours)} claims "
+            f"against {args.against}: {len(ids) - len(differ)} of {len(ids)} claims "
             f"identical in every field; differ or missing: {', '.join(differ) or 'none'}"
         )
     print(f"load average after: {os.getloadavg()[0]:.2f}")
