@@ -3,6 +3,7 @@
 import contextlib
 import os
 import signal
+import time
 
 import pytest
 
@@ -98,21 +99,27 @@ def test_nested_maps_two_deep_never_deadlock():
             assert pool.map(nested, [12, 0, 5]) == expected
 
 
-def test_nested_items_run_on_several_workers():
+def test_nested_items_run_on_several_workers(tmp_path):
     with TaskPool(2) as pool:
-        [pairs] = pool.map(_spread, [None])
-    values, pids = zip(*pairs, strict=False)
+        [pairs] = pool.map(_spread, [tmp_path])
+    values, pids = zip(*pairs, strict=True)
     assert values == tuple(range(40)) and len(set(pids)) == 2
 
 
-def _spread(_):
-    return parallel_map(_busy, range(40))
+def _spread(folder):
+    return parallel_map(_waits_for_another_worker, [(x, folder) for x in range(40)])
 
 
-def _busy(x):
-    total = 0
-    for i in range(20000):
-        total += i % 3
+def _waits_for_another_worker(job):
+    """Item 0 waits until an item has run in another process, so that the test does
+    not depend on the scheduler (the other worker could otherwise miss all 40 items
+    on a loaded machine); the 20 s limit only stops a broken pool from hanging."""
+    x, folder = job
+    (folder / str(os.getpid())).touch()
+    for _ in range(2000):
+        if x != 0 or any(p.name != str(os.getpid()) for p in folder.iterdir()):
+            break
+        time.sleep(0.01)
     return x, os.getpid()
 
 
