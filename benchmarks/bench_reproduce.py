@@ -6,10 +6,12 @@ pool of ``--jobs`` workers, each in a fresh subprocess so that both pay the
 same imports, and prints per experiment the wall time and, for the whole
 run, wall and CPU time (the CPU of the run and of its workers, from
 ``os.wait4``) beside issue 18's targets (full run <= 3 min, ``--quick`` <= 20 s
-on 2 cores). The claims of the two runs must be bit-identical (the wall-clock
-Table 7.4 claim aside). On a shared VM the wall clock moves with other load:
+on 2 cores). The claims of the two runs must be bit-identical (exit code 1
+otherwise). On a shared VM the wall clock moves with other load:
 the load average is printed with the results. Run:
-``python benchmarks/bench_reproduce.py [--full] [--jobs N] [--only NAME ...]``.
+``python benchmarks/bench_reproduce.py [--full] [--jobs N] [--only NAME ...]
+[--against LEDGER]`` (``--against``: also list the claims that differ from another
+tree's ``claims.json``).
 """
 
 import argparse
@@ -20,10 +22,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-
-WALL_CLOCK_CLAIMS = {
-    "ch7.blmf_highest_cost"
-}  # Table 7.4's measured cost: load decides it
 
 
 def run(out, quick, jobs, only):
@@ -72,6 +70,11 @@ def main(argv=None):
     parser.add_argument(
         "--only", nargs="+", metavar="NAME", help="these experiments only"
     )
+    parser.add_argument(
+        "--against",
+        metavar="LEDGER",
+        help="also compare the claims with this claims.json (e.g. from another tree)",
+    )
     args = parser.parse_args(argv)
     quick = not args.full
     print(
@@ -97,13 +100,22 @@ def main(argv=None):
     )
     print(f"{'CPU':10s} {c1:11.1f} {cn:11.1f}   (run and workers, user + system)")
 
-    def claims(ledger):
-        return json.dumps(
-            [c for c in ledger["claims"] if c["id"] not in WALL_CLOCK_CLAIMS]
+    same = json.dumps(l1["claims"]) == json.dumps(ln["claims"])
+    print(f"claims bit-identical: {same}")
+    if args.against:  # the claims of the experiments run here, in both ledgers
+        against = json.loads(Path(args.against).read_text())
+        other = {c["id"]: c for c in against["claims"]}
+        ours = {c["id"]: c for c in l1["claims"]}
+        ids = set(ours) | {
+            i
+            for name in l1["experiments"]
+            for i in against["experiments"].get(name, {}).get("claim_ids", [])
+        }
+        differ = sorted(i for i in ids if ours.get(i) != other.get(i))
+        print(
+            f"against {args.against}: {len(ids) - len(differ)} of {len(ids)} claims "
+            f"identical in every field; differ or missing: {', '.join(differ) or 'none'}"
         )
-
-    same = claims(l1) == claims(ln)
-    print(f"claims bit-identical (but {', '.join(sorted(WALL_CLOCK_CLAIMS))}): {same}")
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0 if same else 1
 
