@@ -120,6 +120,7 @@ from teleop_drake.diagrams.simulation import (
     Record,
     Signal,
     TeleoperatorRecord,
+    last_sample_time,
     simulate,
 )
 from teleop_drake.diagrams.teleoperation_config import (
@@ -156,7 +157,6 @@ from teleop_drake.systems.varying_environments import SwitchingContactEnvironmen
 from teleop_drake.systems.wave_variable import (
     AddWaveVariableController,
 )
-from teleop_drake.validation import check_real
 
 __all__ = [
     "AdaptiveTeleoperationHandles",
@@ -704,12 +704,10 @@ def simulate_adaptive_teleoperation(
     SimulationResult
         :meth:`AdaptiveTeleoperationHandles.record`'s signals.
     """
-    duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
-    n_samples = math.floor(duration / handles.time_step + 1e-9)
     return simulate(
         diagram,
         handles,
-        n_samples * handles.time_step,
+        last_sample_time(duration, handles.time_step),
         integration_scheme=integration_scheme,
         divergence_limit=divergence_limit,
         check_every=check_every,

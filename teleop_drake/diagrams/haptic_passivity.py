@@ -75,6 +75,7 @@ from teleop_drake.diagrams.haptic_rendering import (
 from teleop_drake.diagrams.simulation import (
     Record,
     Signal,
+    last_sample_time,
     simulate,
 )
 from teleop_drake.haptics.wall import check_virtual_wall
@@ -94,7 +95,7 @@ from teleop_drake.systems.passivity_energy import (
     PassivityObserverConfig,
 )
 from teleop_drake.systems.sampling import MakeVirtualWall
-from teleop_drake.validation import check_bool, check_choice, check_real
+from teleop_drake.validation import check_bool, check_choice
 
 __all__ = [
     "HapticPassivityConfig",
@@ -453,12 +454,10 @@ def simulate_haptic_passivity(
     SimulationResult
         :meth:`HapticPassivityHandles.record`'s signals.
     """
-    duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
-    n_samples = math.floor(duration / handles.time_step + 1e-9)
     return simulate(
         diagram,
         handles,
-        n_samples * handles.time_step,
+        last_sample_time(duration, handles.time_step),
         integration_scheme=integration_scheme,
         substeps=substeps,
         divergence_limit=divergence_limit,

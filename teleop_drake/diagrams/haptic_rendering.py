@@ -57,14 +57,18 @@ from pydrake.systems.primitives import (
     Multiplexer,
 )
 
-from teleop_drake.diagrams.simulation import Record, Signal, simulate
+from teleop_drake.diagrams.simulation import (
+    Record,
+    Signal,
+    last_sample_time,
+    simulate,
+)
 from teleop_drake.haptics.device import DeviceModel, device_state_space
 from teleop_drake.haptics.wall import VirtualWallConfig, check_virtual_wall
 from teleop_drake.manipulator_models import ManipulatorConfig, OperatorConfig
 from teleop_drake.systems.manipulators import MakeHandForceSensor, MakeMasterPlant
 from teleop_drake.systems.sampling import MakeVirtualWall
 from teleop_drake.twoport.fourchannel import TransferFunction
-from teleop_drake.validation import check_real
 
 __all__ = [
     "DEVICE_MODELS",
@@ -460,12 +464,10 @@ def simulate_haptic(
         :meth:`HapticRenderingHandles.record`'s signals up to ``t_N``,
         ``N = ⌊duration / T⌋``.
     """
-    duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
-    n_samples = math.floor(duration / handles.time_step + 1e-9)
     return simulate(
         diagram,
         handles,
-        n_samples * handles.time_step,
+        last_sample_time(duration, handles.time_step),
         integration_scheme=integration_scheme,
         substeps=substeps,
         divergence_limit=divergence_limit,

@@ -73,6 +73,7 @@ __all__ = [
     "SimulationResult",
     "TeleoperatorRecord",
     "growth_verdict",
+    "last_sample_time",
     "simulate",
 ]
 
@@ -390,6 +391,28 @@ def growth_verdict(t, positions):
         f"bounded: the position envelope changes x{factor:.3g} {where} (σ = {rate:.3g} 1/s)",
         rate,
     )
+
+
+def last_sample_time(duration, time_step):
+    """The last sample instant ``N T ≤ duration``, ``N = ⌊duration / T⌋`` (s).
+
+    The family wrappers (``simulate_haptic`` …) run ``simulate`` to it, so a
+    run covers whole controller periods.
+
+    Parameters
+    ----------
+    duration : float
+        s (> 0).
+    time_step : float
+        Sample period ``T`` (s).
+
+    Raises
+    ------
+    ValueError
+        A ``duration`` that is not a finite positive number.
+    """
+    duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
+    return math.floor(duration / time_step + 1e-9) * time_step
 
 
 def _count(name, value):

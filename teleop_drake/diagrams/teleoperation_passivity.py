@@ -47,6 +47,7 @@ from teleop_drake.diagrams.simulation import (
     Record,
     Signal,
     TeleoperatorRecord,
+    last_sample_time,
     simulate,
 )
 from teleop_drake.diagrams.teleoperation_config import (
@@ -80,7 +81,7 @@ from teleop_drake.systems.ports import (
     MakeSignalBundle,
 )
 from teleop_drake.systems.two_port_passivity import AddTwoPortPassivityControl
-from teleop_drake.validation import check_bool, check_choice, check_real
+from teleop_drake.validation import check_bool, check_choice
 
 __all__ = [
     "MakeTeleoperationPassivityDiagram",
@@ -492,12 +493,10 @@ def simulate_teleoperation_passivity(
     SimulationResult
         :meth:`TeleoperationPassivityHandles.record`'s signals.
     """
-    duration = check_real("duration", duration, low=0.0, strict=True, unit="s")
-    n_samples = math.floor(duration / handles.time_step + 1e-9)
     return simulate(
         diagram,
         handles,
-        n_samples * handles.time_step,
+        last_sample_time(duration, handles.time_step),
         integration_scheme=integration_scheme,
         divergence_limit=divergence_limit,
         check_every=check_every,
