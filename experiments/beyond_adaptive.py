@@ -99,11 +99,8 @@ from teleop_drake.diagrams.adaptive_teleoperation import (
 )
 from teleop_drake.diagrams.adaptive_teleoperation_config import (
     AdaptiveTeleoperationConfig,
+    benchmark_architecture,
     make_margin_evaluator,
-)
-from teleop_drake.diagrams.teleoperation import (
-    TeleoperationConfig,
-    four_channel_architecture,
 )
 from teleop_drake.estimation import rmse_percent
 from teleop_drake.reproduce import ExperimentOutput, FigureWriter, experiment_main
@@ -808,25 +805,8 @@ def observer_cost(tc, evaluator, repeats):
 
 def _benchmark_networks(tc, w):
     """The delay-robust four-channel and the wave-variable two-ports on ``w`` (rad/s)."""
-    law = tc.law
-    fcp = tc.four_channel
     return {
-        "delay_robust_4ch": four_channel_network(
-            w,
-            four_channel_architecture(
-                TeleoperationConfig(
-                    architecture=fcp.architecture,
-                    master=tc.master,
-                    slave=tc.slave,
-                    cm_gains=fcp.cm_gains,
-                    cs_gains=fcp.cs_gains,
-                    delay=tc.delay,
-                    time_step=tc.time_step,
-                    filter_tau=law.filter_tau,
-                    force_filter_tau=fcp.force_filter_tau,
-                )
-            ),
-        ),
+        "delay_robust_4ch": four_channel_network(w, benchmark_architecture(tc)),
         "wave_variable": wave_variable_network(
             w,
             master_mass=tc.master.mass,

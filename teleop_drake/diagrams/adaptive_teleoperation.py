@@ -113,6 +113,7 @@ from pydrake.systems.primitives import (
 
 from teleop_drake.diagrams.adaptive_monitor import AddBiasMonitor
 from teleop_drake.diagrams.adaptive_teleoperation_config import (
+    benchmark_architecture,
     check_adaptive_config,
     is_monitored,
 )
@@ -122,10 +123,6 @@ from teleop_drake.diagrams.simulation import (
     TeleoperatorRecord,
     last_sample_time,
     simulate,
-)
-from teleop_drake.diagrams.teleoperation_config import (
-    TeleoperationConfig,
-    four_channel_architecture,
 )
 from teleop_drake.diagrams.teleoperation_passivity import feedthrough_controller
 from teleop_drake.diagrams.teleoperator_wiring import (
@@ -481,21 +478,7 @@ def MakeAdaptiveTeleoperationDiagram(config, duration=60.0, evaluator=None):
             if scheme == "passivity":
                 arch = law.architecture(cfg.fixed_gain)
             else:
-                fcp = cfg.four_channel
-                arch = four_channel_architecture(
-                    TeleoperationConfig(
-                        architecture=fcp.architecture,
-                        master=cfg.master,
-                        slave=cfg.slave,
-                        cm_gains=fcp.cm_gains,
-                        cs_gains=fcp.cs_gains,
-                        delay=cfg.delay,
-                        time_step=T,
-                        filter_tau=law.filter_tau,
-                        force_filter_tau=fcp.force_filter_tau,
-                        discretisation=law.discretisation,
-                    )
-                )
+                arch = benchmark_architecture(cfg)
             mctl, sctl = (
                 b.AddSystem(
                     MakeNamedPortDiagram(

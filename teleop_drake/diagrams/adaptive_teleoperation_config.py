@@ -21,9 +21,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from teleop_drake.diagrams.teleoperation import (
+from teleop_drake.diagrams.teleoperation_config import (
     ARCHITECTURES,
     IntentConfig,
+    TeleoperationConfig,
+    four_channel_architecture,
 )
 from teleop_drake.estimation.contact_config import (
     ContactEstimatorConfig,
@@ -55,6 +57,7 @@ __all__ = [
     "AdaptiveTeleoperationConfig",
     "FourChannelBenchmarkConfig",
     "SwitchingEnvironmentConfig",
+    "benchmark_architecture",
     "check_adaptive_config",
     "is_monitored",
     "make_margin_evaluator",
@@ -322,6 +325,39 @@ def make_margin_evaluator(config):
     return BiasMarginEvaluator.from_gain_family(
         lambda k: four_channel_network(omega, law.architecture(k).with_delay(td)),
         config.gains,
+    )
+
+
+def benchmark_architecture(config):
+    """The filtered four-channel law of ``config.four_channel`` (the ``"four_channel"`` scheme).
+
+    :func:`~teleop_drake.diagrams.teleoperation_config.four_channel_architecture`
+    of the teleoperation configuration with the benchmark's architecture and
+    gains, the adaptive configuration's manipulators and delay, and the
+    filters of ``config.law`` (position) and ``config.four_channel`` (force).
+
+    Parameters
+    ----------
+    config : AdaptiveTeleoperationConfig
+
+    Returns
+    -------
+    FourChannel
+    """
+    fcp = config.four_channel
+    return four_channel_architecture(
+        TeleoperationConfig(
+            architecture=fcp.architecture,
+            master=config.master,
+            slave=config.slave,
+            cm_gains=fcp.cm_gains,
+            cs_gains=fcp.cs_gains,
+            delay=config.delay,
+            time_step=config.time_step,
+            filter_tau=config.law.filter_tau,
+            force_filter_tau=fcp.force_filter_tau,
+            discretisation=config.law.discretisation,
+        )
     )
 
 
