@@ -64,6 +64,7 @@ of BLMS at ``L = 10``, not 25×. The one-step maps of the cores were checked
 against an independent numpy implementation (tests).
 """
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, replace
@@ -779,6 +780,23 @@ def _single_run(values, thesis, half_unit):
     return median, tol, note
 
 
+def _single_run_row(claim_id, source, thesis, unit, measure_for):
+    """A claim read off one thesis run: ``measure_for(thesis)`` gets the row's number.
+
+    The tolerance comes from the spread of single runs (:func:`_single_run`),
+    so the row's own tolerance is ``None``; the thesis number is written once.
+    """
+    return ClaimSpec(
+        claim_id,
+        source,
+        thesis=thesis,
+        unit=unit,
+        tolerance=None,
+        relation="approx",
+        measure=measure_for(thesis),
+    )
+
+
 def _ratios(result, window, key, numerator, denominator):
     """Per-trial ratios ``numerator[key] / denominator[key]`` over the spread trials."""
     n = result["cfg"].spread_trials
@@ -1170,23 +1188,19 @@ def claim_table(windows):
             relation="approx",
             measure=_ewrls_forgetting_l10,
         ),
-        ClaimSpec(
+        _single_run_row(
             "appB.theta1_start_blmf",
             b11,
-            thesis=10,
-            unit="iterations",
-            tolerance=None,
-            relation="approx",
-            measure=_theta1_start("BLMF", 10),
+            10,
+            "iterations",
+            functools.partial(_theta1_start, "BLMF"),
         ),
-        ClaimSpec(
+        _single_run_row(
             "appB.theta1_start_blms",
             b11,
-            thesis=50,
-            unit="iterations",
-            tolerance=None,
-            relation="approx",
-            measure=_theta1_start("BLMS", 50),
+            50,
+            "iterations",
+            functools.partial(_theta1_start, "BLMS"),
         ),
         ClaimSpec(
             "appB.rise_ratio_theta1",
@@ -1215,41 +1229,33 @@ def claim_table(windows):
             relation="ge",
             measure=_rise_ratio(3, "'8 to 18 times'", _AT_LEAST),
         ),
-        ClaimSpec(
+        _single_run_row(
             "appB.gain_ratio_at_jump",
             "§B.1.1, fig. B.3",
-            thesis=25.0,
-            unit="",
-            tolerance=None,
-            relation="approx",
-            measure=_gain_ratio("jump", 25.0),
+            25.0,
+            "",
+            functools.partial(_gain_ratio, "jump"),
         ),
-        ClaimSpec(
+        _single_run_row(
             "appB.gain_ratio_at_return",
             "§B.1.1, fig. B.3",
-            thesis=17.0,
-            unit="",
-            tolerance=None,
-            relation="approx",
-            measure=_gain_ratio("return", 17.0),
+            17.0,
+            "",
+            functools.partial(_gain_ratio, "return"),
         ),
-        ClaimSpec(
+        _single_run_row(
             "appB.error_below_one",
             "§B.1.1, fig. B.2",
-            thesis=50,
-            unit="iterations",
-            tolerance=None,
-            relation="approx",
-            measure=_error_below_one("BLMF", 50),
+            50,
+            "iterations",
+            functools.partial(_error_below_one, "BLMF"),
         ),
-        ClaimSpec(
+        _single_run_row(
             "appB.error_below_one_blms",
             "§B.1.1, fig. B.2",
-            thesis=200,
-            unit="iterations",
-            tolerance=None,
-            relation="approx",
-            measure=_error_below_one("BLMS", 200),
+            200,
+            "iterations",
+            functools.partial(_error_below_one, "BLMS"),
         ),
         ClaimSpec(
             "appB.blmf_fastest_initial",
