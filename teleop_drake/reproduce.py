@@ -176,14 +176,44 @@ class FigureWriter:
 
 def _render(fig, paths, formats, dpi):
     """Write ``fig`` to ``paths`` (one per format), with no timestamps in the files, so that
-    reruns write identical vector copies."""
+    reruns write identical vector copies.
+
+    The layout engine runs once and the tight bounding box (padded by
+    ``savefig.pad_inches``) is measured once, at ``dpi``; every format is then
+    drawn once with that layout and box. ``savefig(bbox_inches="tight")``
+    would lay out, draw without rendering and measure the box again for each
+    format: the PNG is byte-identical to that, the vector copies share the
+    raster copy's layout.
+    """
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     metadata = {
         "png": {"Software": None},
         "pdf": {"CreationDate": None, "Producer": None},
         "svg": {"Date": None, "Creator": None},
     }
-    for path, ext in zip(paths, formats, strict=False):
-        fig.savefig(path, dpi=dpi, bbox_inches="tight", metadata=metadata.get(ext))
+    if not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)  # a Figure made without pyplot: measure with Agg
+    engine, figure_dpi = fig.get_layout_engine(), fig.dpi
+    fig.dpi = dpi
+    try:
+        if engine is not None:
+            engine.execute(fig)
+        bbox = fig.get_tightbbox(fig.canvas.get_renderer())
+    finally:
+        fig.dpi = figure_dpi
+    bbox = bbox.padded(matplotlib.rcParams["savefig.pad_inches"])
+    with matplotlib.rc_context(
+        {"figure.autolayout": False, "figure.constrained_layout.use": False}
+    ):
+        fig.set_layout_engine(None)  # draw with the layout just computed
+    try:
+        for path, ext in zip(paths, formats, strict=True):
+            fig.savefig(path, dpi=dpi, bbox_inches=bbox, metadata=metadata.get(ext))
+    finally:
+        if engine is not None:
+            fig.set_layout_engine(engine)
 
 
 def _render_pickled(job):

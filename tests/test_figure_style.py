@@ -104,6 +104,37 @@ def test_writer_output_is_reproducible(writer):
     assert contents[0] == contents[1]
 
 
+def _busy_figure(layout):
+    """Two axes, a log axis, a 3-D-free figure legend outside: what the experiments draw."""
+    fig, axes = plotting.subplots(1, 2, columns=2, layout=layout)
+    w = np.logspace(-1, 3, 50)
+    for i, ax in enumerate(axes):
+        ax.semilogx(w, np.sin(i + np.log(w)), label=f"series {i}", **plotting.series(i))
+        ax.set_xlabel(plotting.axis_label("ω", "rad/s"))
+        ax.set_title(f"panel {i}")
+    axes[0].set_ylabel(plotting.axis_label("force", "N"))
+    plotting.legend_outside(fig)
+    return fig
+
+
+@pytest.mark.parametrize("layout", ["constrained", None])
+def test_writer_png_is_the_tight_savefig_byte_for_byte(writer, tmp_path, layout):
+    """One layout and one box for every format: the PNG is what ``savefig(bbox_inches="tight")``
+    writes, byte for byte, and the figure keeps its layout engine for later use."""
+    fig = _busy_figure(layout)
+    reference = tmp_path / "ref.png"
+    fig.savefig(
+        reference, dpi=writer.dpi, bbox_inches="tight", metadata={"Software": None}
+    )
+    plt.close(fig)
+    fig = _busy_figure(layout)
+    engine = fig.get_layout_engine()
+    png = writer.save(fig, "busy", "A busy figure.")
+    assert png.read_bytes() == reference.read_bytes()
+    assert fig.get_layout_engine() is engine
+    assert png.with_suffix(".pdf").read_bytes()[:5] == b"%PDF-"
+
+
 @pytest.mark.parametrize("caption", ["", "   "])
 def test_writer_requires_a_caption(writer, caption):
     fig = plt.figure()
