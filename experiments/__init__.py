@@ -14,3 +14,8 @@ REGISTRY = {
     "ch8": "teleop_drake.experiments.ch8_needle_insertion",
     "beyond": "teleop_drake.experiments.beyond_adaptive",
 }
+
+EXPECTED_COST = ("ch7", "ch5", "ch8", "beyond", "ch6", "ch3", "ch4")
+"""The experiments from the longest run to the shortest (full and quick grids rank alike):
+the order in which ``reproduce --jobs N`` starts experiments that have no earlier
+record in the output folder's ledger, so that the longest one does not start last."""

@@ -436,16 +436,22 @@ def _finish_record(name, outcome, ledger, registry, out_dir, *, log, prefix):
 
 
 def _longest_first(names, ledger):
-    """``names`` by the run time their earlier ledger records give, longest first
-    (unrecorded ones first, in the given order), so that the workers finish together."""
+    """``names`` by the run time their earlier ledger records give, longest first, so that
+    the workers finish together; unrecorded ones go first, ranked by
+    ``teleop_drake.experiments.EXPECTED_COST`` (unranked ones after them, in the given
+    order)."""
+    from teleop_drake.experiments import EXPECTED_COST
 
-    def seconds(name):
+    def key(name):
         rec = ledger.experiments.get(name)
-        return (
-            rec.seconds if rec is not None and math.isfinite(rec.seconds) else math.inf
+        if rec is not None and math.isfinite(rec.seconds):
+            return (1, -rec.seconds)
+        rank = (
+            EXPECTED_COST.index(name) if name in EXPECTED_COST else len(EXPECTED_COST)
         )
+        return (0, rank)
 
-    return sorted(names, key=lambda n: -seconds(n))
+    return sorted(names, key=key)
 
 
 def run_experiments(registry, names, out_dir, *, quick=False, log=print, jobs=1):

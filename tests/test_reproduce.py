@@ -326,3 +326,30 @@ def test_quick_runs_write_png_only_full_runs_png_and_pdf(tmp_path, monkeypatch, 
             ["fig1_01_line.png"] if quick else ["fig1_01_line.pdf", "fig1_01_line.png"]
         )
         assert (out / "p" / "fig1_01_line.png").stat().st_size > 1000
+
+
+def test_pool_starts_the_longest_experiments_first():
+    """With no earlier record, the expected cost ranks the experiments (``ch7`` first, not
+    last as in chapter order); recorded run times rank them once a ledger has them."""
+    from teleop_drake.experiments import EXPECTED_COST, REGISTRY
+
+    from teleop_drake.claims import ExperimentRecord, Ledger
+    from teleop_drake.reproduce import _longest_first
+
+    assert sorted(EXPECTED_COST) == sorted(REGISTRY)
+    names = [*REGISTRY, "mine"]
+    empty = Ledger(names, {})
+    assert _longest_first(names, empty) == [*EXPECTED_COST, "mine"]
+    recorded = Ledger(
+        names,
+        {},
+        {
+            n: ExperimentRecord(status="ok", started="", seconds=seconds)
+            for n, seconds in (("ch3", 50.0), ("ch7", 10.0))
+        },
+    )
+    order = _longest_first(names, recorded)
+    assert order[-2:] == ["ch3", "ch7"]
+    assert order[:-2] == [
+        n for n in [*EXPECTED_COST, "mine"] if n not in ("ch3", "ch7")
+    ]
