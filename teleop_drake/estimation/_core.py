@@ -199,11 +199,13 @@ class LinearEstimator:
             raise ValueError(
                 f"phi must have shape ({self._n_params},); got shape {phi.shape}"
             )
-        if not np.isfinite(phi).all():
+        # (math.isfinite on the few entries: np.isfinite costs more than the update)
+        if not all(map(math.isfinite, phi.tolist())):
             raise ValueError("phi must be finite (no NaN or inf)")
-        if np.ndim(y) != 0:
-            raise ValueError(f"y must be a scalar; got shape {np.shape(y)}")
-        y = check_scalar("y", y, "finite")
+        if type(y) is not float or not math.isfinite(y):
+            if np.ndim(y) != 0:
+                raise ValueError(f"y must be a scalar; got shape {np.shape(y)}")
+            y = check_scalar("y", y, "finite")
         self._update(phi, y)
         return self._theta.copy()
 

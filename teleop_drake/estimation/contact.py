@@ -373,7 +373,12 @@ class ContactEstimator:
         ValueError
             If an input is not finite.
         """
-        x, v, force = _check_finite_sample(x, v, F)
+        self._advance(*_check_finite_sample(x, v, F))
+        return self.params
+
+    def _advance(self, x, v, force):
+        """:meth:`step` on a checked sample (Python floats)."""
+        self._start_step()
         self._error = force - (self._force(x, v) if x > 0 else 0.0)
         if x > self._min_penetration and force > self._force_threshold:
             self._update(x, v, force)
@@ -388,7 +393,9 @@ class ContactEstimator:
             if self._outside_contact == "reset" and self._moved:
                 self._reset_model()
                 self._moved = False
-        return self.params
+
+    def _start_step(self):
+        """Clear what a subclass reports of the last step only (a hook of :meth:`step`)."""
 
     def reset(self):
         """Return to the constructor's initial values (model and flags)."""
@@ -446,8 +453,10 @@ class ContactEstimator:
         errors = np.empty(n)
         valid = np.zeros(n, dtype=bool)
         contact = np.zeros(n, dtype=bool)
-        for k in range(n):
-            self.step(arrays[0][k], arrays[1][k], arrays[2][k])
+        for k, (x, v, force) in enumerate(
+            zip(*(a.tolist() for a in arrays), strict=True)
+        ):
+            self._advance(x, v, force)
             params[k] = self._params()
             errors[k] = self._error
             valid[k] = self._valid
@@ -529,7 +538,7 @@ class KelvinVoigtContactEstimator(ContactEstimator):
         return copy.deepcopy(self._core)
 
     def _update(self, x, v, force):
-        self._theta = tuple(float(t) for t in self._core.step(np.array([x, v]), force))
+        self._theta = tuple(self._core.step(np.array([x, v]), force).tolist())
 
     def _reset_model(self):
         self._core.reset()

@@ -303,7 +303,7 @@ class EWRLS(LinearEstimator):
         denominator = lam + float(phi @ p_phi)
         gain = p_phi / denominator  # L_{k+1}, eq. (7.20)
         self._theta = self._theta + gain * self._a_priori_error(phi, y)  # eq. (7.22)
-        p = p - np.outer(p_phi, p_phi) / denominator  # P − L φᵀ P
+        p = p - p_phi[:, None] * p_phi / denominator  # P − L φᵀ P (outer product)
         if perturbation:
             p.flat[:: self.n_params + 1] += perturbation
         p = p / lam  # eq. (7.21)

@@ -279,7 +279,7 @@ class HuntCrossleySingleStage(ContactEstimator):
         self._set_theta(self._core.theta)
 
     def _set_theta(self, theta):
-        t1, t2, t3 = (float(t) for t in theta)
+        t1, t2, t3 = np.asarray(theta, dtype=float).tolist()
         self._theta = (t1, t2, t3)
         kc = _exp(t1)
         self._p = (kc, kc * t2, t3)
@@ -329,25 +329,8 @@ class HuntCrossleySingleStage(ContactEstimator):
         super().reset()
         self._log_error = math.nan
 
-    def step(self, x, v, F):
-        """Process one sample (see :class:`~.contact.ContactEstimator`).
-
-        Parameters
-        ----------
-        x : float
-            Penetration ``x_k`` (m).
-        v : float
-            Penetration rate ``ẋ_k`` (m/s).
-        F : float
-            Force on the environment ``F_k`` (N).
-
-        Returns
-        -------
-        numpy.ndarray
-            ``[Kc, Bc, n]`` after the step.
-        """
+    def _start_step(self):
         self._log_error = math.nan
-        return super().step(x, v, F)
 
     def _force(self, x, v):
         stiffness, damping, exponent = self._p
@@ -474,30 +457,13 @@ class HuntCrossleyDoubleStage(ContactEstimator):
         """A deep copy of the Γ2 core (``θ = [n]``)."""
         return copy.deepcopy(self._stage2)
 
-    def step(self, x, v, F):
-        """Process one sample; see the class Notes for the order of the stages.
-
-        Parameters
-        ----------
-        x : float
-            Penetration ``x_k`` (m).
-        v : float
-            Penetration rate ``ẋ_k`` (m/s).
-        F : float
-            Force on the environment ``F_k`` (N).
-
-        Returns
-        -------
-        numpy.ndarray
-            ``[Kc, Bc, n]`` after the step.
-        """
+    def _start_step(self):
         self._exponent_updated = False
-        return super().step(x, v, F)
 
     def _update(self, x, v, force):
         exponent = self._p[2]
         xn = _pow(x, exponent)
-        kc, bc = (float(t) for t in self._stage1.step(np.array([xn, xn * v]), force))
+        kc, bc = self._stage1.step(np.array([xn, xn * v]), force).tolist()
         denominator = kc + bc * v
         log_x = math.log(x)
         if denominator > 0 and abs(log_x) >= _LOG_TOLERANCE:
