@@ -25,6 +25,11 @@ relative to ``√(M_ii M_jj)``, over a long record, with the library's
 re-accumulation rule and with plain rank-one updates only, on stationary data
 and after a transient 1e6 times larger leaves the window.
 
+The ch. 7 contact estimators (HC single and double stage, KV; §7.5–7.6)
+are timed on a seeded Hunt–Crossley record through their batch ``run``
+(which checks the arrays once) against a loop of their public ``step``
+(which checks every sample); the two must give identical estimates.
+
 Run: ``python3 benchmarks/bench_estimators.py [--quick] [--samples N --repeats R]``.
 """
 
@@ -40,6 +45,10 @@ import numpy as np
 
 from teleop_drake.estimation import BLMF, BLMS, BLS, EWRLS, SPRLS
 from teleop_drake.estimation._core import GramWindow, SlidingWindow
+from teleop_drake.estimation.contact_config import (
+    ContactEstimatorConfig,
+    make_contact_estimator,
+)
 
 PERIOD = 1e-3  # s, 1 kHz (§7.4.4)
 WINDOWS = (10, 300)
@@ -157,6 +166,44 @@ def gram_drift(window_type, phi, force, window, every):
     return worst
 
 
+CONTACT_MODELS = (
+    "hunt_crossley_single_stage",
+    "hunt_crossley_double_stage",
+    "kelvin_voigt",
+)
+
+
+def hc_record(n, seed):
+    """Penetration (m), its rate (m/s) and force (N) of a sinusoidally pressed HC material."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * PERIOD
+    x = 0.004 + 0.003 * np.sin(2 * np.pi * 1.3 * t) + 0.001 * np.sin(2 * np.pi * 4.1 * t)
+    v = np.gradient(x, PERIOD)
+    force = x**1.4 * (2000.0 + 30.0 * v) + 0.01 * rng.standard_normal(n)
+    return x, v, np.maximum(force, 0.0)
+
+
+def contact_per_sample(model, n, seed, repeats):
+    """CPU seconds per sample of ``run`` and of a ``step`` loop (µs), identical estimates."""
+    x, v, force = hc_record(n, seed)
+    config = ContactEstimatorConfig(
+        name=model, model=model, initial_stiffness=100.0, initial_damping=1.0
+    )
+    best = {"run": np.inf, "step": np.inf}
+    for _ in range(repeats):
+        est = make_contact_estimator(config, PERIOD)
+        start = time.process_time()
+        batch = est.run(x, v, force).params
+        best["run"] = min(best["run"], time.process_time() - start)
+        est = make_contact_estimator(config, PERIOD)
+        start = time.process_time()
+        stepped = np.array([est.step(*sample) for sample in zip(x, v, force)])
+        best["step"] = min(best["step"], time.process_time() - start)
+    if not np.array_equal(batch, stepped):
+        raise SystemExit(f"{model}: run and the step loop disagree")
+    return 1e6 * best["run"] / n, 1e6 * best["step"] / n
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short records (≈ 5 s)")
@@ -223,6 +270,14 @@ def main(argv=None):
         )
         if difference > 1e-6:
             raise SystemExit("incremental BLS and the lstsq baseline disagree")
+
+    print(f"\nContact estimators, {n} samples of a Hunt–Crossley record, best of {repeats}")
+    for model in CONTACT_MODELS:
+        run_us, step_us = contact_per_sample(model, n, args.seed, repeats)
+        print(
+            f"  {model:27s} run {run_us:6.1f} µs, step loop {step_us:6.1f} µs, "
+            f"ratio {step_us / run_us:4.2f}"
+        )
 
     long_n = 20_000 if args.quick else 200_000
     long_phi, long_force = kv_record(long_n, args.seed + 1)
