@@ -177,7 +177,11 @@ def hc_record(n, seed):
     """Penetration (m), its rate (m/s) and force (N) of a sinusoidally pressed HC material."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * PERIOD
-    x = 0.004 + 0.003 * np.sin(2 * np.pi * 1.3 * t) + 0.001 * np.sin(2 * np.pi * 4.1 * t)
+    x = (
+        0.004
+        + 0.003 * np.sin(2 * np.pi * 1.3 * t)
+        + 0.001 * np.sin(2 * np.pi * 4.1 * t)
+    )
     v = np.gradient(x, PERIOD)
     force = x**1.4 * (2000.0 + 30.0 * v) + 0.01 * rng.standard_normal(n)
     return x, v, np.maximum(force, 0.0)
@@ -197,7 +201,9 @@ def contact_per_sample(model, n, seed, repeats):
         best["run"] = min(best["run"], time.process_time() - start)
         est = make_contact_estimator(config, PERIOD)
         start = time.process_time()
-        stepped = np.array([est.step(*sample) for sample in zip(x, v, force)])
+        stepped = np.array(
+            [est.step(*sample) for sample in zip(x, v, force, strict=True)]
+        )
         best["step"] = min(best["step"], time.process_time() - start)
     if not np.array_equal(batch, stepped):
         raise SystemExit(f"{model}: run and the step loop disagree")
@@ -271,7 +277,9 @@ def main(argv=None):
         if difference > 1e-6:
             raise SystemExit("incremental BLS and the lstsq baseline disagree")
 
-    print(f"\nContact estimators, {n} samples of a Hunt–Crossley record, best of {repeats}")
+    print(
+        f"\nContact estimators, {n} samples of a Hunt–Crossley record, best of {repeats}"
+    )
     for model in CONTACT_MODELS:
         run_us, step_us = contact_per_sample(model, n, args.seed, repeats)
         print(
