@@ -9,8 +9,9 @@ continuous dynamics), controllers discretised with
 eigenvalues ``z`` solving ``det(z I - P - z^{-N} Q M) = 0``;
 :func:`sampled_roots` counts them by the winding of the determinant on
 circles ``|z| = ρ``, finds them by Newton's method from seeds (the continuous
-loop's roots, then the eigenvalues of ``P + w Q M`` on a grid of ``w``, then
-the dense lifted matrix) and reports them as ``s = ln z / T``. The public
+loop's roots, then the eigenvalues of ``P``, then those of ``P + w Q M`` on a
+grid of ``w``; the eigenvalues of the dense lifted matrix are the last resort)
+and reports them as ``s = ln z / T``. The public
 entry point is :func:`~teleop_drake.twoport.closed_loop.closed_loop_roots`
 with ``time_step``.
 
@@ -203,37 +204,43 @@ class _SampledCharacteristic:
             out[ok] = -1.0 / ((tr - self.k / (z - 1)) * z * self.T)
         return out
 
+    def _phase_and_rate(self, z):
+        """``arg g`` (up to the ``(z - 1)^k`` factor) and ``|Re(z g'/g)|`` on points ``z``."""
+        ph, rate = np.empty(z.size), np.empty(z.size)
+        for i in range(0, z.size, _CHUNK):  # bounded memory for long delays
+            zc = z[i : i + _CHUNK]
+            tm = self.matrix(zc)
+            sign, _ = np.linalg.slogdet(tm)
+            ph[i : i + _CHUNK] = np.angle(sign)
+            dt = np.eye(self.n) + self.N * zc[:, None, None] ** (-self.N - 1) * self.e
+            rate[i : i + _CHUNK] = np.abs(
+                (zc * np.trace(np.linalg.solve(tm, dt), axis1=-2, axis2=-1)).real
+            )
+        return ph, rate
+
     def count_outside(self, rho):
         """Zeros with ``|z| > ρ`` (``ρ < 1``): ``n - k - winding`` on ``|z| = ρ``.
 
         The winding is that of the upper half circle, doubled. The half circle
         is refined until the phase, and its rate ``d arg g / dθ = Re(z g'/g)``
         times the step, change by less than π/4 per step (no aliased turns
-        near a root).
+        near a root); each refinement evaluates the new midpoints only.
         """
         theta = np.linspace(0.0, np.pi, 4 * (self.n + 4 * self.N) + 1)
-        for _ in range(40):
-            ph, rate = np.empty(theta.size), np.empty(theta.size)
-            for i in range(0, theta.size, _CHUNK):  # bounded memory for long delays
-                z = rho * np.exp(1j * theta[i : i + _CHUNK])
-                tm = self.matrix(z)
-                sign, _ = np.linalg.slogdet(tm)
-                ph[i : i + _CHUNK] = np.angle(sign)
-                dt = (
-                    np.eye(self.n) + self.N * z[:, None, None] ** (-self.N - 1) * self.e
-                )
-                rate[i : i + _CHUNK] = np.abs(
-                    (z * np.trace(np.linalg.solve(tm, dt), axis1=-2, axis2=-1)).real
-                )
+        ph, rate = self._phase_and_rate(rho * np.exp(1j * theta))
+        for _ in range(39):
             h = np.diff(theta)
             jump = (np.abs(np.angle(np.exp(1j * np.diff(ph)))) > np.pi / 4) | (
                 np.maximum(rate[1:], rate[:-1]) * h > np.pi / 4
             )
             if not jump.any():
                 break
-            theta = np.sort(
-                np.concatenate([theta, 0.5 * (theta[:-1] + theta[1:])[jump]])
-            )
+            mid = 0.5 * (theta[:-1] + theta[1:])[jump]
+            ph_mid, rate_mid = self._phase_and_rate(rho * np.exp(1j * mid))
+            order = np.argsort(np.concatenate([theta, mid]), kind="stable")
+            theta = np.concatenate([theta, mid])[order]
+            ph = np.concatenate([ph, ph_mid])[order]
+            rate = np.concatenate([rate, rate_mid])[order]
         winding = 2 * (np.unwrap(ph)[-1] - ph[0]) / (2 * np.pi)
         return self.n - self.k - round(winding)
 
@@ -314,9 +321,14 @@ def sampled_roots(
         lambda x: g.count_outside(math.exp(x * T)), -START_FACTOR / (2 * delay), n_roots
     )
     # Seeds: the continuous loop of the same blocks with the delay plus the
-    # sampling latency (held output + ZOH ≈ 1.5 T), then a polar grid.
+    # sampling latency (held output + ZOH ≈ 1.5 T), inside the strip
+    # |Im s| ≤ π/T of the sampled roots (above it a continuous root has no
+    # sampled counterpart); then eigenvalue seeds.
     qp = QuasiPolynomial(a, b, 2 * delay + 1.5 * T)
-    seeds = [qp.branch_seeds(sigma)] + [qp.pade_seeds(m) for m in (8, 16, 24)]
+    seeds = np.concatenate(
+        [qp.branch_seeds(sigma)] + [qp.pade_seeds(m) for m in (8, 16, 24)]
+    )
+    seeds = seeds[np.abs(seeds.imag) <= np.pi / T * (1 + 1e-9)]
 
     def accept(s):
         return s.real > sigma
@@ -325,11 +337,31 @@ def sampled_roots(
         return np.log(np.exp(s * T)) / T
 
     scale, edge = 1.0 / T, np.pi / T
-    found = unique_roots(
-        newton_roots(g.newton_step, np.concatenate(seeds), accept, wrap=wrap),
-        scale,
-        edge,
-    )
+
+    def search(seeds, found=()):
+        """``found`` and the roots Newton reaches from ``seeds``, deduplicated."""
+        new = newton_roots(g.newton_step, np.concatenate(seeds), accept, wrap=wrap)
+        return unique_roots(
+            np.concatenate([np.asarray(found, complex), new]), scale, edge
+        )
+
+    def z_seeds(z):
+        """Seeds ``s = ln z / T`` of eigenvalues ``z`` right of the counting circle.
+
+        Folded to the upper half-plane (the roots come in conjugate pairs):
+        a real negative ``z`` has ``Im s = ±π/T`` by the sign of its
+        round-off imaginary part, and Newton drops lower-half seeds.
+        """
+        z = z[(np.abs(z) > math.exp(sigma * T)) & (np.abs(z - 1) > 1e-6)]
+        s = np.log(z) / T
+        return s.real + 1j * np.abs(s.imag)
+
+    found = search([seeds])
+    if n_counted(found, edge) != count:
+        # A root far outside the unit circle has |z^{-N}| ≈ 0: it is an eigenvalue
+        # of P (w = 0 below), e.g. the real negative z of a mode at the sampling
+        # limit, which the continuous loop has no counterpart of.
+        found = search([z_seeds(np.linalg.eigvals(p).astype(complex))], found)
     if n_counted(found, edge) != count:
         # A root z solves z ∈ eig(P + w E) with w = z^{-N}: seed from the
         # eigenvalues on a grid of w (|w| up to ρ^{-N} = e^{-σ Td}, all phases).
@@ -346,21 +378,14 @@ def sampled_roots(
                 lz <= math.log(1e-8),
                 np.abs(lz - np.log(np.maximum(np.abs(w), 1e-8))[:, None]) < 1.0,
             )
-        z = z[consistent & (np.abs(z) > math.exp(sigma * T)) & (np.abs(z - 1) > 1e-6)]
-        seeds.append(np.log(z) / T)
-        found = unique_roots(
-            newton_roots(g.newton_step, np.concatenate(seeds), accept, wrap=wrap),
-            scale,
-            edge,
-        )
+        found = search([z_seeds(z[consistent])], found)
     if n_counted(found, edge) != count:
         if p.shape[0] + meas.shape[0] * n_delay > _DENSE_LIMIT:
             raise RuntimeError(
                 f"found {n_counted(found, edge)} sampled-data roots right of Re s = {sigma:g} "
                 f"but the argument principle counts {count}"
             )
-        # Newton missed a root (e.g. a real negative z, Im s = π/T, where the
-        # branches meet): the eigenvalues of the whole lifted matrix, exactly.
+        # Newton missed a root: the eigenvalues of the whole lifted matrix.
         z = np.linalg.eigvals(dense_lifted(p, q, meas, n_delay)).astype(complex)
         z = np.delete(z, np.argsort(np.abs(z - 1))[:k])  # the integrator modes, z = 1
         z = z[np.abs(z) > math.exp(sigma * T)]

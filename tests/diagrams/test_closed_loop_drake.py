@@ -147,7 +147,7 @@ def test_ideal_delay_robust_toc_verdict_agrees_with_drake():
     """The ideal preset (5.9)+(5.14) at Td = 0.1 s: the sampled analysis and Drake agree.
 
     With the realisation of today, the continuous filtered loop is stable but the
-    sampled loop has a real negative eigenvalue |z| ≈ 73 (a mode at the sampling
+    sampled loop has a real negative eigenvalue |z| ≈ 13 (a mode at the sampling
     limit, issue 14's artefact) and Drake diverges within 0.05 s; once the
     realisation is fixed both must say stable. Either way the verdicts match.
     """

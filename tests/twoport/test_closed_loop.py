@@ -133,6 +133,54 @@ def test_sampled_roots_are_eigenvalues_of_the_lifted_matrix(n_delay):
     assert r.unstable == int(np.sum(np.abs(z) > 1))
 
 
+def _toc_sampled_roots(monkeypatch, *, newton):
+    """The ideal delay-robust TOC of the diagram at Td = 0.1 s, T = 1 ms.
+
+    Its sampled loop has two real negative ``z`` (``Im s = π/T``), one far
+    outside the unit circle (``|z| ≈ 13``, an eigenvalue of ``P``). With
+    ``newton`` the dense fallback is forbidden; without, Newton finds nothing
+    and only the dense lifted matrix can answer.
+    """
+    from teleop_drake.diagrams.teleoperation import TeleoperationConfig
+    from teleop_drake.diagrams.teleoperation_config import four_channel_architecture
+
+    cfg = TeleoperationConfig(architecture="delay_robust_toc", delay=0.1, intent=None)
+    arch = four_channel_architecture(cfg)
+    with monkeypatch.context() as m:
+        if newton:
+            m.setattr(sampled_loop, "dense_lifted", None)  # any call fails
+        else:
+            m.setattr(
+                sampled_loop, "newton_roots", lambda *a, **k: np.zeros(0, complex)
+            )
+        r = closed_loop_roots(arch, OPERATOR, 0.0, cfg.delay, time_step=cfg.time_step)
+    return r, arch, cfg
+
+
+def test_sampled_toc_newton_finds_the_dense_eigenvalues(monkeypatch):
+    from scipy.linalg import eig, matrix_balance
+
+    fast, arch, cfg = _toc_sampled_roots(monkeypatch, newton=True)
+    dense, _, _ = _toc_sampled_roots(monkeypatch, newton=False)
+    assert fast.unstable == dense.unstable == 2
+    assert fast.z.size == dense.z.size
+    assert np.sum(np.isclose(fast.roots.imag, math.pi / cfg.time_step)) == 2
+    # Tolerance per eigenvalue: the QR algorithm is backward stable on the
+    # balanced matrix B = D⁻¹ L D it works on (backward error ≤ n ε ‖B‖, n the
+    # size), so a simple eigenvalue moves by ≤ n ε ‖B‖ κ (Wilkinson; κ from the
+    # left/right eigenvectors of B); Newton stops at |Δs| ≤ 1e-13 (1 + |s|),
+    # |Δz| = |z| T |Δs|. (Unbalanced, ‖L‖ ≈ 1e10 would give no bound at all.)
+    p, q, meas = sampled_loop.lifted_map(arch, OPERATOR, 0.0, cfg.time_step, "bilinear")
+    b, _ = matrix_balance(sampled_loop.dense_lifted(p, q, meas, 100))
+    w, left, right = eig(b, left=True, right=True)
+    n_eps_b = b.shape[0] * np.finfo(float).eps * np.linalg.norm(b, 2)
+    for z, s in zip(fast.z, fast.roots, strict=True):
+        y, x = left[:, np.argmin(np.abs(w - z))], right[:, np.argmin(np.abs(w - z))]
+        kappa = np.linalg.norm(y) * np.linalg.norm(x) / abs(np.vdot(y, x))
+        tol = n_eps_b * kappa + abs(z) * cfg.time_step * 1e-13 * (1 + abs(s))
+        assert np.min(np.abs(dense.z - z)) <= tol, (z, tol)
+
+
 def test_dominant_mode_recovers_a_known_mode():
     t = np.arange(0.0, 5.0, 0.01)
     y = np.vstack(
