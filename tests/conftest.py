@@ -9,12 +9,47 @@ It also gives the tests the BLAS partitioning the command-line runs use.
 """
 
 import os
+from pathlib import Path
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import numpy as np  # noqa: E402  (after the BLAS thread count)
 import pytest  # noqa: E402
+
+TESTS = Path(__file__).resolve().parent
+
+# The files that build whole experiment runs in module fixtures, and the other
+# long files, longest first (by the CPU time of their tests). With ``--dist
+# loadfile`` a file runs on one worker, so a long file handed out last finishes
+# alone; handing them out first lets the short files fill in around them
+# (longest processing time first). The pytest options keep this order
+# (``--no-loadscope-reorder``: xdist would otherwise hand out the files with the
+# most tests first, which puts these few-test files last).
+LONGEST_FIRST = (
+    "experiments/test_ch7_contact.py",
+    "experiments/test_beyond.py",
+    "test_montecarlo.py",
+    "experiments/test_ch7_appendix_b.py",
+    "experiments/test_ch8.py",
+    "diagrams/test_passivity.py",
+    "experiments/test_ch3.py",
+)
+assert all((TESTS / name).is_file() for name in LONGEST_FIRST), LONGEST_FIRST
+
+
+def pytest_collection_modifyitems(items):
+    """Run the files of ``LONGEST_FIRST`` first, in that order (stable otherwise)."""
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+
+    def key(item):
+        try:
+            name = item.path.relative_to(TESTS).as_posix()
+        except ValueError:  # a test file outside this folder
+            return len(rank)
+        return rank.get(name, len(rank))
+
+    items.sort(key=key)
 
 
 @pytest.fixture

@@ -11,16 +11,18 @@ from teleop_drake.cli import main
 
 
 def test_reproduce_quick_writes_ledger_and_report(tmp_path, capsys):
-    assert main(["reproduce", "--only", "ch3", "--quick", "--out", str(tmp_path)]) == 0
+    # ch4: the registered experiment of the shortest quick run (its claims and
+    # figures are checked in tests/experiments/test_ch4.py)
+    assert main(["reproduce", "--only", "ch4", "--quick", "--out", str(tmp_path)]) == 0
     claims = json.loads((tmp_path / "claims.json").read_text())["claims"]
-    assert {c["id"].split(".")[0] for c in claims} == {"ch3"}
+    assert {c["id"].split(".")[0] for c in claims} == {"ch4"}
     report = (tmp_path / "report.md").read_text()
-    assert "fig3_15_fp_box.png" in report
+    assert "fig4_07_transparency.png" in report
     for c in claims:
         assert f"`{c['id']}`" in report
-    results = json.loads((tmp_path / "ch3" / "results.json").read_text())
-    assert results["experiment"] == "ch3" and results["quick"] is True
-    assert "[1/1] ch3: done" in capsys.readouterr().out  # progress is shown
+    results = json.loads((tmp_path / "ch4" / "results.json").read_text())
+    assert results["experiment"] == "ch4" and results["quick"] is True
+    assert "[1/1] ch4: done" in capsys.readouterr().out  # progress is shown
 
 
 def test_unknown_experiment_is_rejected(capsys):
