@@ -340,7 +340,7 @@ def sampled_roots(
 
     def search(seeds, found=()):
         """``found`` and the roots Newton reaches from ``seeds``, deduplicated."""
-        new = newton_roots(g.newton_step, np.concatenate(seeds), accept, wrap=wrap)
+        new = newton_roots(g.newton_step, seeds, accept, wrap=wrap)
         return unique_roots(
             np.concatenate([np.asarray(found, complex), new]), scale, edge
         )
@@ -356,12 +356,12 @@ def sampled_roots(
         s = np.log(z) / T
         return s.real + 1j * np.abs(s.imag)
 
-    found = search([seeds])
+    found = search(seeds)
     if n_counted(found, edge) != count:
         # A root far outside the unit circle has |z^{-N}| ≈ 0: it is an eigenvalue
         # of P (w = 0 below), e.g. the real negative z of a mode at the sampling
         # limit, which the continuous loop has no counterpart of.
-        found = search([z_seeds(np.linalg.eigvals(p).astype(complex))], found)
+        found = search(z_seeds(np.linalg.eigvals(p).astype(complex)), found)
     if n_counted(found, edge) != count:
         # A root z solves z ∈ eig(P + w E) with w = z^{-N}: seed from the
         # eigenvalues on a grid of w (|w| up to ρ^{-N} = e^{-σ Td}, all phases).
@@ -378,7 +378,7 @@ def sampled_roots(
                 lz <= math.log(1e-8),
                 np.abs(lz - np.log(np.maximum(np.abs(w), 1e-8))[:, None]) < 1.0,
             )
-        found = search([z_seeds(z[consistent])], found)
+        found = search(z_seeds(z[consistent]), found)
     if n_counted(found, edge) != count:
         if p.shape[0] + meas.shape[0] * n_delay > _DENSE_LIMIT:
             raise RuntimeError(
