@@ -88,6 +88,17 @@ def quantize(value, resolution):
     return np.where(r > 0, quantized, z)
 
 
+def _quantize_float(z, r):
+    """:func:`quantize` of one finite float ``z`` with step ``r`` (same operations)."""
+    if not r > 0:
+        return z
+    q = z / r
+    if not math.isfinite(q):
+        return float(quantize(z, r))
+    m = float(math.floor(q))
+    return r * (m + (1.0 if q - m >= 0.5 else 0.0))
+
+
 def draw_sensor_noise(noise_std, n_samples, seed):
     """The noise table of a sampler: ``w[k, i] = σ_i · N(0, 1)``.
 
@@ -237,6 +248,10 @@ class NoisyQuantizingSampler(LeafSystem):
         else:
             self._noise = None
         self._quantized = bool(np.any(self._resolution > 0))
+        # One channel: the measurement in Python floats (IEEE + and / as numpy's).
+        self._scalar = self._size == 1
+        self._noise_list = None if self._noise is None else self._noise[:, 0].tolist()
+        self._resolution_float = float(self._resolution[0])
         self._input = self.DeclareVectorInputPort("u", self._size)
         self._tick_index = self.DeclareDiscreteState(1)
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -300,19 +315,30 @@ class NoisyQuantizingSampler(LeafSystem):
             u = quantize(u, self._resolution)
         return u
 
+    def _measure_float(self, u, k):
+        if self._noise_list is not None:
+            if k >= len(self._noise_list):
+                return self._measure(np.array([u]), k)[0]  # raises past the table
+            u = u + self._noise_list[k]
+        return _quantize_float(u, self._resolution_float) if self._quantized else u
+
     def CalcMeasurement(self, context, output):
         """Feedthrough output ``y = Q(u(t) + w_k)``."""
-        u = self._input.Eval(context)
         k = int(context.get_discrete_state(self._tick_index).GetAtIndex(0))
-        output.SetFromVector(self._measure(u, k))
+        if self._scalar:
+            output.SetAtIndex(0, self._measure_float(self._input.Eval(context)[0], k))
+            return
+        output.SetFromVector(self._measure(self._input.Eval(context), k))
 
     def Update(self, context, discrete_state):
         """Periodic update at ``t_k``: advance the sample index (and hold ``y_k``)."""
         k = int(context.get_discrete_state(self._tick_index).GetAtIndex(0))
         if self._held:
-            discrete_state.get_mutable_vector(self._held_index).SetFromVector(
-                self._measure(self._input.Eval(context), k)
-            )
+            held = discrete_state.get_mutable_vector(self._held_index)
+            if self._scalar:
+                held.SetAtIndex(0, self._measure_float(self._input.Eval(context)[0], k))
+            else:
+                held.SetFromVector(self._measure(self._input.Eval(context), k))
         discrete_state.get_mutable_vector(self._tick_index).SetAtIndex(0, k + 1)
 
 

@@ -145,3 +145,35 @@ def test_add_helper_and_errors():
         NoisyQuantizingSampler(T, 2, held_output=True, initial_output=[1.0])
     with pytest.raises(ValueError, match="n_samples"):
         draw_sensor_noise([1.0], 0, 1)
+
+
+def test_one_channel_sampler_matches_the_array_quantiser_bit_for_bit():
+    """A one-channel sampler computes in Python floats: its output is :func:`quantize` of
+    the noisy input on arrays, bit for bit (ties, huge and tiny values, non-finite)."""
+    rng = np.random.default_rng(7)
+    r = 1e-4
+    z = np.concatenate(
+        [
+            rng.normal(0.0, 0.01, 3000),
+            (np.arange(-50, 50) + 0.5) * r,  # exact ties
+            [0.49999999999999994 * r, -0.0, 1e300, -1e300, 5e-324],
+        ]
+    )
+    for step, std in ((r, 0.0), (0.05, 0.0), (0.0, 0.0), (r, 1e-3)):
+        sampler = NoisyQuantizingSampler(
+            1e-3, 1, noise_std=std, resolution=step, n_samples=1, seed=3
+        )
+        context = sampler.CreateDefaultContext()
+        w = 0.0 if std == 0 else sampler.noise_table()[0, 0]
+        got = []
+        for v in z:
+            sampler.get_u_input_port().FixValue(context, [v])
+            got.append(sampler.get_y_output_port().Eval(context)[0])
+        expected = quantize(z + w if std else z, step)  # (-0.0 + 0.0 is +0.0)
+        assert np.array_equal(np.array(got).view(np.int64), expected.view(np.int64))
+    with np.errstate(invalid="ignore"):
+        for v in (np.inf, -np.inf, np.nan):
+            sampler.get_u_input_port().FixValue(context, [v])
+            np.testing.assert_array_equal(
+                sampler.get_y_output_port().Eval(context), quantize(v + w, r)
+            )
