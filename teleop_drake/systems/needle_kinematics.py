@@ -83,11 +83,13 @@ class NeedleKinematics:
         )
         n_angles = self._angle_cols.size
         self._shape = (self.nq,)
-        self._zero_row = np.zeros((1, 4))
         self._alpha_column = np.zeros((n + 1, 2, 1))
         self._alpha_column[:, 1, 0] = -1.0
         k, a = np.meshgrid(np.arange(n + 1), np.arange(n_angles), indexing="ij")
-        self._below = (a < k).astype(float)  # (n + 1, n_angles)
+        self._below = (a < k).astype(float)[:, None, :]  # (n + 1, 1, n_angles)
+        # [d, n] = [s, −c, c, s] from [s, c] = [sin φ, cos φ]: a gather and signs
+        self._frame_columns = np.array([0, 1, 1, 0])
+        self._frame_signs = np.array([1.0, -1.0, 1.0, 1.0])
 
     def _q(self, q):
         if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._shape:
@@ -116,17 +118,16 @@ class NeedleKinematics:
         q = self._q(q)
         alpha = q[self.i_alpha]
         phis = self.angles(q)
-        s, c = np.sin(phis), np.cos(phis)
-        frames = np.empty((self.n, 4), dtype=q.dtype)
-        frames[:, 0] = s
-        frames[:, 1] = -c
-        frames[:, 2] = c
-        frames[:, 3] = s
-        sums = np.concatenate(
-            (self._zero_row, np.add.accumulate(frames, axis=0) * self.L)
-        )
+        sc = np.empty((self.n, 2), dtype=q.dtype)
+        sc[:, 0] = np.sin(phis)
+        sc[:, 1] = np.cos(phis)
+        frames = sc[:, self._frame_columns] * self._frame_signs
+        sums = np.zeros((self.n + 1, 4), dtype=q.dtype)
+        np.add.accumulate(frames, axis=0, out=sums[1:])
+        sums[1:] *= self.L
         if self._pr:
-            points = sums[:, :2] - np.array([0.0, alpha])  # b = (0, −α)
+            points = sums[:, :2].copy()  # b = (0, −α)
+            points[:, 1] -= alpha
         else:
             theta = q[self.i_theta]
             points = sums[:, :2] + np.array(
@@ -159,7 +160,7 @@ class NeedleKinematics:
             S = self.frames(q)[2]
         na = self._angle_cols.size
         # angle columns: S_k − S_a below the diagonal
-        angles = (S[:, :, None] - S[:na].T[None, :, :]) * self._below[:, None, :]
+        angles = (S[:, :, None] - S[:na].T) * self._below
         if self._pr:  # [α, angles…]; the α column is (0, −1)
             return np.concatenate((self._alpha_column, angles), axis=2)
         J = np.zeros((self.n + 1, 2, self.nq), dtype=q.dtype)

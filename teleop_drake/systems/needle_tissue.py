@@ -392,14 +392,8 @@ class NeedleTissueInteraction(LeafSystem):
             period_sec=time_step, offset_sec=0.0, update=self.Update
         )
         ticket = self.discrete_state_ticket
-        self._structure_cache = self.DeclareCacheEntry(
-            description="cut structure of the nodes state",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make((None, None)),
-                calc=self._CalcStructure,
-            ),
-            prerequisites_of_calc={ticket(self._cut_index), ticket(self._rows_index)},
-        )
+        # (bytes of a nodes state, its CutStructure): _cut_structure
+        self._structure_memo = (None, None)
         eval_deps = {
             self.input_port_ticket(self._state_input.get_index()),
             ticket(self._cut_index),
@@ -563,8 +557,9 @@ class NeedleTissueInteraction(LeafSystem):
     # ---- the evaluation -------------------------------------------------
     def _CalcEvaluation(self, context, value):
         x = self._state_input.Eval(context)
-        front = context.get_discrete_state(self._cut_index).get_value()[0].item()
-        st = self._structure_cache.Eval(context)[1]
+        cut = context.get_discrete_state(self._cut_index).get_value()
+        front = cut[0].item()
+        st = self._cut_structure(cut[1:], context)
         coupling = None
         if self._dynamic:
             start = context.get_discrete_state(self._start_index).get_value()
@@ -577,19 +572,22 @@ class NeedleTissueInteraction(LeafSystem):
             )
         value.set_value(self._eval.evaluate(x, front, st, coupling))
 
-    def _CalcStructure(self, context, value):
-        """The cache entry ``(key, CutStructure)`` of the ``nodes`` and ``rows`` state.
+    def _cut_structure(self, nodes_state, context):
+        """The :class:`CutStructure` of a ``nodes`` state, from the ``rows`` state of ``context``.
 
-        Every discrete update invalidates the entry, but the structure is a
-        function of those two vectors alone and they change only when a node
-        changes status: the entry keeps its value (computed from equal
-        vectors) while their bytes are unchanged.
+        The structure is a function of the ``nodes`` vector alone (the
+        ``rows`` state holds the matrices computed from it, written with it),
+        which changes only when a node changes status, while every event
+        changes the front beside it: the last structure is kept with the
+        bytes of its ``nodes`` vector and returned while they are equal.
         """
-        nodes = context.get_discrete_state(self._cut_index).get_value()[1:]
-        rows = context.get_discrete_state(self._rows_index).get_value()
-        key = (nodes.tobytes(), rows.tobytes())
-        if value.get_value()[0] != key:
-            value.set_value((key, self._structure(nodes, rows)))
+        key = nodes_state.tobytes()
+        memo_key, st = self._structure_memo
+        if memo_key != key:
+            rows = context.get_discrete_state(self._rows_index).get_value()
+            st = self._structure(nodes_state, rows)
+            self._structure_memo = (key, st)
+        return st
 
     def _structure(self, nodes_state, stored=None):
         """The :class:`CutStructure` of the ``nodes`` state.
@@ -714,6 +712,7 @@ class NeedleTissueInteraction(LeafSystem):
             discrete_state.get_mutable_vector(self._rows_index).SetFromVector(
                 self._row_matrices(ev.structure)
             )
+            self._structure_memo = (nodes_state.tobytes(), ev.structure)
         # the affine force model about (q_k, v_k[, t_k])
         nq = self._nq
         F = np.zeros((nq, self._model_inputs))

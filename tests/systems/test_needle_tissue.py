@@ -699,23 +699,31 @@ def test_force_model_is_exact_at_the_event_and_first_order_nearby(tissue, rng):
         assert np.abs(b + F @ (x + dx) - moved).max() < 0.05 * np.abs(moved - tau).max()
 
 
-def test_cut_structure_cache_follows_the_nodes_state(tissue):
-    """The structure entry is reused while the nodes are unchanged, rebuilt when they change."""
+def test_cut_structure_memo_follows_the_nodes_state(tissue):
+    """The structure is reused while the nodes are unchanged, rebuilt when they change."""
     model, path = tissue
     sys_ = _interaction(tissue)
     q, xd, _, _ = _straight_case(tissue)
     ctx = _context(sys_, q, np.zeros(4), xd)
-    first = sys_._structure_cache.Eval(ctx)[1]
+    first = sys_._cache.Eval(ctx).structure
     sys_.set_cut_state(ctx, xd)  # new values, the same numbers
-    assert sys_._structure_cache.Eval(ctx)[1] is first
+    assert sys_._cache.Eval(ctx).structure is first
     moved = xd.copy()
     moved[1] = -1.0  # release the stick node: two rows fewer
     moved[2 + 7 * 2] = NODE_STATUS["intact"]
     sys_.set_cut_state(ctx, moved)
-    st = sys_._structure_cache.Eval(ctx)[1]
+    st = sys_._cache.Eval(ctx).structure
     fresh = sys_._structure(moved[1:])
     assert st.rows_node.tolist() == fresh.rows_node.tolist() == [0, 1]
     np.testing.assert_array_equal(st.S, fresh.S)
+    # a structure written by the event is the one the next evaluation reads
+    values = sys_.EvalUniquePeriodicDiscreteUpdate(ctx)
+    sys_.set_cut_state(ctx, values.get_vector(0).CopyToVector())
+    again = sys_._cache.Eval(ctx).structure
+    recomputed = sys_._structure(values.get_vector(0).CopyToVector()[1:])
+    assert again.rows_node.tolist() == recomputed.rows_node.tolist()
+    np.testing.assert_array_equal(again.S, recomputed.S)
+    np.testing.assert_array_equal(again.A, recomputed.A)
 
 
 def test_dynamic_step_start_equals_the_full_evaluation(tissue, rng):
