@@ -39,9 +39,11 @@ class NeedleKinematics:
 
     Every function of this module and the tissue interaction
     (:mod:`teleop_drake.systems.needle_tissue`) evaluate the needle through
-    this class. It is vectorised over the links (a handful of numpy
-    operations whatever ``n_links``) and accepts ``float`` arrays and
-    object arrays of ``AutoDiffXd`` alike (the dtype of ``q`` is kept).
+    this class. :meth:`chain` gives the per-link closed forms as Python
+    scalars (a few numpy calls whatever ``n_links``: on needles of a few
+    links each numpy call costs more than the arithmetic), :meth:`frames`
+    and :meth:`jacobians` as arrays; all accept ``float`` arrays and object
+    arrays of ``AutoDiffXd`` alike (the dtype of ``q`` is kept).
 
     With ``φ_k = θ + γ_1 + … + γ_{k−1}``, ``d(φ) = (sin φ, −cos φ)``,
     ``n(φ) = (cos φ, sin φ)`` and ``S_k = L Σ_{j≤k} n(φ_j)`` (``S_0 = 0``),
@@ -87,9 +89,6 @@ class NeedleKinematics:
         self._alpha_column[:, 1, 0] = -1.0
         k, a = np.meshgrid(np.arange(n + 1), np.arange(n_angles), indexing="ij")
         self._below = (a < k).astype(float)[:, None, :]  # (n + 1, 1, n_angles)
-        # [d, n] = [s, −c, c, s] from [s, c] = [sin φ, cos φ]: a gather and signs
-        self._frame_columns = np.array([0, 1, 1, 0])
-        self._frame_signs = np.array([1.0, -1.0, 1.0, 1.0])
 
     def _q(self, q):
         if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == self._shape:
@@ -108,32 +107,63 @@ class NeedleKinematics:
         gammas[0] = 0.0
         return np.add.accumulate(gammas) + q[self.i_theta]
 
+    def chain(self, q):
+        """The closed forms at ``q`` as Python scalars, over the links and nodes.
+
+        Returns
+        -------
+        sin_phi, cos_phi : list, n each
+            ``sin φ_k``, ``cos φ_k`` of each link.
+        S_x, S_y : list, n + 1 each
+            ``S_k = L Σ_{j<k} n(φ_j)`` (m), ``S_0 = 0``.
+        p_x, p_y : list, n + 1 each
+            Base and nodes, ``p_k = b + (S_{k,y}, −S_{k,x})`` (m); ``p_n`` is the tip.
+
+        Scalars of the dtype of ``q`` (``float`` or ``AutoDiffXd``); a few
+        numpy calls however many links, so the per-link arithmetic of small
+        needles runs at Python-float speed.
+        """
+        values = self._q(q).tolist()
+        alpha, theta = values[self.i_alpha], values[self.i_theta]
+        n, L = self.n, self.L
+        if self._rigid:
+            phis = [theta] * n
+        else:  # φ_k = θ + γ_1 + … + γ_k
+            acc = 0.0
+            phis = [acc + theta]
+            for gamma in values[2:]:
+                acc = acc + gamma
+                phis.append(acc + theta)
+        sin_phi, cos_phi = np.sin(phis).tolist(), np.cos(phis).tolist()
+        S_x, S_y = [0.0], [0.0]
+        sum_c, sum_s = cos_phi[0], sin_phi[0]
+        S_x.append(sum_c * L)
+        S_y.append(sum_s * L)
+        for k in range(1, n):
+            sum_c = sum_c + cos_phi[k]
+            sum_s = sum_s + sin_phi[k]
+            S_x.append(sum_c * L)
+            S_y.append(sum_s * L)
+        if self._pr:  # b = (0, −α)
+            p_x = S_y
+            p_y = [-sx - alpha for sx in S_x]
+        else:  # b = α d(θ)
+            bx, by = alpha * np.sin(theta), -alpha * np.cos(theta)
+            p_x = [sy + bx for sy in S_y]
+            p_y = [-sx + by for sx in S_x]
+        return sin_phi, cos_phi, S_x, S_y, p_x, p_y
+
     def frames(self, q):
         """``(points, frames, S)`` at ``q``.
 
         ``points`` (n + 1, 2): base, node 1, …, tip (m); ``frames`` (n, 4):
-        ``[d, n]`` of each link; ``S`` (n + 1, 2): ``L Σ_{j≤k} n(φ_j)``.
-        One cumulative sum gives the node positions and ``S``.
+        ``[d, n]`` of each link; ``S`` (n + 1, 2): ``L Σ_{j≤k} n(φ_j)``
+        (:meth:`chain` as arrays).
         """
-        q = self._q(q)
-        alpha = q[self.i_alpha]
-        phis = self.angles(q)
-        sc = np.empty((self.n, 2), dtype=q.dtype)
-        sc[:, 0] = np.sin(phis)
-        sc[:, 1] = np.cos(phis)
-        frames = sc[:, self._frame_columns] * self._frame_signs
-        sums = np.zeros((self.n + 1, 4), dtype=q.dtype)
-        np.add.accumulate(frames, axis=0, out=sums[1:])
-        sums[1:] *= self.L
-        if self._pr:
-            points = sums[:, :2].copy()  # b = (0, −α)
-            points[:, 1] -= alpha
-        else:
-            theta = q[self.i_theta]
-            points = sums[:, :2] + np.array(
-                [alpha * np.sin(theta), -alpha * np.cos(theta)]
-            )
-        return points, frames, sums[:, 2:]
+        sin_phi, cos_phi, S_x, S_y, p_x, p_y = self.chain(q)
+        points = np.array((p_x, p_y)).T.copy()
+        frames = np.array((sin_phi, [-c for c in cos_phi], cos_phi, sin_phi)).T.copy()
+        return points, frames, np.array((S_x, S_y)).T.copy()
 
     def base_xy(self, alpha, theta):
         """The needle base ``b`` (m) from the scalars ``α``, ``θ``: no link kinematics.

@@ -10,6 +10,16 @@ the FE forces ``λ`` along the rows, the bevel-tip forces (8.17)–(8.18), the
 shaft friction (8.15) — their generalized force ``τ = Σ J_iᵀ F_i`` and the
 slopes ``∂τ/∂q``, ``∂τ/∂α̇`` of the affine force model. No Drake here: the
 system holds the state and runs the events.
+
+Every Jacobian is written in "S-space" (thesis §8.5, eqs. (8.2)–(8.4)):
+with ``S_k = L Σ_{j<k} n(φ_j)``, a material point of link ``l`` is
+``p = b + (C_y, −C_x)`` and ``∂p/∂q_a = C − S_a`` for the angles
+``a ≤ l`` (0 for the later ones), so the generalized force of point forces
+``F_p`` is ``Σ_{links ≥ a} Σ_p (C_p·F_p) − S_a·Σ_{links ≥ a} Σ_p F_p`` on angle
+``a``: sums over the links from the tip down, in Python scalars, with numpy
+only where a matrix is built (``G_q``, ``∂τ/∂q``). On needles of a few
+links the evaluation is dominated by the cost of each numpy call, not by
+its arithmetic.
 """
 
 import math
@@ -107,7 +117,11 @@ class InteractionEvaluator:
         nq, n = kinematics.nq, kinematics.n
         self._nq = nq
         self._np = reference.shape[0]
-        self._link_starts = np.arange(n) * kinematics.L  # m, σ of each link's start
+        # (σ at each link's start, at its end) (m)
+        self._link_spans = [
+            (i * kinematics.L, i * kinematics.L + kinematics.L) for i in range(n)
+        ]
+        self._pr = kinematics.i_alpha == 0
         self._X = reference
         # angle columns of q and, for a pair of them, the later joint (the
         # geometric stiffness of the point forces in evaluate)
@@ -115,6 +129,7 @@ class InteractionEvaluator:
             [kinematics.i_theta] + list(range(2, nq)), dtype=np.intp
         )
         na = self._angle_cols.size
+        self._na = na
         self._later_joint = np.maximum.outer(np.arange(na), np.arange(na))
         # (n, na): 1 where angle a turns link i (a ≤ i; θ turns every link)
         self._link_angles = (np.arange(na)[None, :] <= np.arange(n)[:, None]).astype(
@@ -131,15 +146,15 @@ class InteractionEvaluator:
         self._face_length = float(params.tip.edge_b * math.cos(params.tip.bevel_angle))
         self._axis_xy = tuple(self._axis.tolist())
         self._entry_xy = tuple(self._entry.tolist())
-        # constants of the evaluation: j ≤ l masks of the geometric stiffness
-        # (joint j, link l), the angle block of the stiffness, zeros
-        self._joint_index = np.arange(n)
-        self._on_own_link = self._joint_index[None, :] <= self._joint_index[:, None]
+        # the angle columns and block of the stiffness, zeros
         self._angle_index = (
             slice(1, nq) if kinematics.i_alpha == 0 else self._angle_cols
         )
-        self._zero_angle_part = np.zeros((nq, na))
-        self._zero2 = np.zeros(2)
+        self._angle_block = (
+            (self._angle_index, self._angle_index)
+            if kinematics.i_alpha == 0
+            else np.ix_(self._angle_cols, self._angle_cols)
+        )
         self._zero_q = np.zeros(nq)
         self._no_rows = np.zeros((0, nq))
 
@@ -180,38 +195,74 @@ class InteractionEvaluator:
         -------
         InteractionEvaluation
         """
-        nq, n, L = self._nq, self._kin.n, self._kin.L
-        q = x[:nq]
-        pts, frames, S_sum = self._kin.frames(q)
-        jac = self._kin.jacobians(q, S_sum)
-        dirs = frames[:, :2]
-        tip, d_tip, n_tip = pts[-1], dirs[-1], frames[-1, 2:]
-        J_tip = jac[-1]
+        kin = self._kin
+        nq, n, L, ia, na = self._nq, kin.n, kin.L, kin.i_alpha, self._na
+        sin_phi, cos_phi, Sx, Sy, px, py = kin.chain(x[:nq])
+        # every Jacobian in S-space: a material point p = b + (C_y, −C_x) on
+        # link l has ∂p/∂q_a = C − S_a for the angles a ≤ l, the column
+        # ``a_col`` on α and, for "RP", ``α n(θ)`` more on θ
+        if self._pr:
+            a_col, theta_col = (0.0, -1.0), None
+            theta_x = theta_y = 0.0
+        else:
+            theta = x.item(kin.i_theta)
+            alpha = x.item(ia)
+            c0, s0 = math.cos(theta), math.sin(theta)
+            a_col, theta_col = (s0, -c0), (alpha * c0, alpha * s0)
+            theta_x, theta_y = theta_col
+        tx, ty = px[n], py[n]
+        dx, dy, nx, ny = sin_phi[-1], -cos_phi[-1], cos_phi[-1], sin_phi[-1]
+        Sn_x, Sn_y = Sx[n], Sy[n]
+        J_tip = np.array(
+            (
+                self._place([Sn_x - Sx[a] for a in range(na)], a_col[0], theta_x),
+                self._place([Sn_y - Sy[a] for a in range(na)], a_col[1], theta_y),
+            )
+        )
+        S_arr = np.array((Sx[:na], Sy[:na]))  # (2, na): S_a of the angles
         n_stick, cut = st.n_stick, st.cut
-        m = st.rows_node.size
-        # the prescribed components c(q) and G_q = ∂c/∂q, stick rows first
-        if cut.size:
-            dc, nc, s = st.dc, st.nc, st.s
-            proj = dc @ pts.T  # (m_c, n + 1)
-            link = (proj[:, 1:n] < s[:, None]).sum(axis=1)  # 0-based link index
-            d_link = dirs[link]
-            dd = (dc * d_link).sum(axis=1)
-            nd = (nc * d_link).sum(axis=1)
-            ell = (s - proj[st.rng, link]) / dd
-            sigma = link * L + ell
-            w = nc - (nd / dd)[:, None] * dc  # ⟂ to the link
-            # J_c = (1 − r) J_l + r J_{l+1}: the material point of link l at ell
-            J0 = jac[link]  # (m_c, 2, nq)
-            Jc = J0 + (ell / L)[:, None, None] * (jac[link + 1] - J0)
-            Gq = (w[:, :, None] * Jc).sum(axis=1)
-            c = (nc * pts[link]).sum(axis=1) + ell * nd + st.lat0
+        m, m_c = st.rows_node.size, cut.size
+        # the prescribed components c(q) and G_q = ∂c/∂q, stick rows first;
+        # the shaft rows: crossing of link l at ℓ, normal w ⟂ d_l (module docstring)
+        links, Cs, Ws, sigma_list, c_list = [], [], [], [], []
+        if m_c:
+            pts = np.array((px, py))  # (2, n + 1)
+            link_index = (st.dc @ pts[:, 1:n] < st.s_column).sum(axis=1)
+            links = link_index.tolist()
+            for (dcx, dcy, ncx, ncy, s, lat0), j in zip(
+                st.cut_rows, links, strict=True
+            ):
+                dlx, dly, nlx, nly = sin_phi[j], -cos_phi[j], cos_phi[j], sin_phi[j]
+                dd = dcx * dlx + dcy * dly
+                nd = ncx * dlx + ncy * dly
+                ell = (s - (dcx * px[j] + dcy * py[j])) / dd
+                sigma_list.append(j * L + ell)
+                k = nd / dd
+                Ws.append((ncx - k * dcx, ncy - k * dcy))
+                Cs.append((Sx[j] + ell * nlx, Sy[j] + ell * nly))
+                c_list.append(ncx * px[j] + ncy * py[j] + ell * nd + lat0)
+            W = np.array(Ws)  # (m_c, 2)
+            C = np.array(Cs)
+            WC = np.add.reduce(W * C, axis=1)
+            # G_q of the shaft rows: w·(C − S_a) for a ≤ l, w·a_col on α
+            G_rows = np.empty((m_c, nq))
+            G_rows[:, self._angle_index] = (
+                WC[:, None] - W @ S_arr
+            ) * self._link_angles[link_index]
+            G_rows[:, ia] = W @ a_col
+            if theta_col is not None:
+                G_rows[:, kin.i_theta] += W @ theta_col
+            sigma = np.array(sigma_list)
             if n_stick:
-                Gq = np.concatenate((J_tip, Gq))
-                c = np.concatenate((tip + st.stick_offset, c))
+                ox, oy = st.stick_offset.tolist()
+                Gq = np.concatenate((J_tip, G_rows))
+                c = np.array([tx + ox, ty + oy] + c_list)
+            else:
+                Gq, c = G_rows, np.array(c_list)
         else:
             sigma = self._empty
             if n_stick:
-                Gq, c = J_tip, tip + st.stick_offset
+                Gq, c = J_tip, np.array((tx, ty)) + st.stick_offset
             else:
                 Gq, c = self._no_rows, self._empty
         anchor = rate = None
@@ -244,105 +295,172 @@ class InteractionEvaluator:
                 # the tissue's displacement u_b + H f_tissue (f_tissue: path DOFs)
                 f_tissue = (wb + lam + st.Y @ (st.X @ lam)) @ st.T
             f_path = lam @ st.T
-            SG = st.S @ Gq
             # the tissue seen through G_q (the force model's stiffness)
-            stiffness = -(Gq.T @ SG)
-            tau = -(lam @ Gq)
+            stiffness = -(Gq.T @ (st.S @ Gq))
+            tau_fe = -(lam @ Gq)
+            lam_list = lam.tolist()
         else:
-            lam, f_path = self._empty, self._zero_path
+            lam, f_path, lam_list = self._empty, self._zero_path, []
             stiffness = np.zeros((nq, nq))
-            tau = np.zeros(nq)
-        tau_fe = tau
+            tau_fe = self._zero_q
 
-        # tip: FE reaction (stick rows, e_x and e_y) + bevel forces; the
-        # geometric stiffness (below) of all forces at the tip, F_tip
-        F_tip = -lam[:2] if n_stick else self._zero2
-        tip_list, d_list, n_list = tip.tolist(), d_tip.tolist(), n_tip.tolist()
+        # point forces on the needle, by link l: Σ C·F and Σ F (their
+        # generalized force), Σ (F_x C_y − F_y C_x) (the geometric
+        # stiffness), Σ T·C and Σ T of the forces' turning T = ∂F/∂φ_l
+        cf, fxs, fys, cross = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+        tc, txs, tys = [0.0] * n, [0.0] * n, [0.0] * n
+
+        # tip: FE reaction (stick rows, e_x and e_y) + bevel forces
+        fx, fy = (-lam_list[0], -lam_list[1]) if n_stick else (0.0, 0.0)
         (ax, ay), (ex, ey) = self._axis_xy, self._entry_xy
-        depth = ax * (tip_list[0] - ex) + ay * (tip_list[1] - ey)
+        depth = ax * (tx - ex) + ay * (ty - ey)
         embedded = self.embedded_length(depth, max(front, depth))
-        tau_rest = self._zero_q
-        angle_part = self._zero_angle_part
+        bevel = None
         if embedded > 0.0:
-            share = face_share = (embedded / self._face_length) ** 2
-            bx, by = share * self._sideQ * n_list[0], share * self._sideQ * n_list[1]
-            if n_stick:
-                bx -= share * self._P * d_list[0]
-                by -= share * self._P * d_list[1]
-            tau_rest = bx * J_tip[0] + by * J_tip[1]
-            F_tip = F_tip + np.array([bx, by])
+            share = (embedded / self._face_length) ** 2
+            P = self._P if n_stick else 0.0
+            bx = share * (self._sideQ * nx - P * dx)
+            by = share * (self._sideQ * ny - P * dy)
+            bevel = (bx, by)
+            fx, fy = fx + bx, fy + by
             # the turning of the tip forces with the tip heading
-            turn = -face_share * (
-                self._sideQ * d_tip + (self._P * n_tip if n_stick else 0.0)
-            )
-            angle_part = angle_part + (J_tip.T @ turn)[:, None]
+            tnx = -share * (self._sideQ * dx + P * nx)
+            tny = -share * (self._sideQ * dy + P * ny)
+            tc[n - 1] = tnx * Sn_x + tny * Sn_y
+            txs[n - 1], tys[n - 1] = tnx, tny
             if embedded < self._face_length:
                 # the face load grows with the depth, ∂ℓ/∂s = 1 inside the clip
-                unit = self._sideQ * n_tip - (self._P * d_tip if n_stick else 0.0)
+                unit = np.array((self._sideQ * nx - P * dx, self._sideQ * ny - P * dy))
                 slope = 2.0 * embedded / self._face_length**2
                 stiffness += np.outer(J_tip.T @ unit, slope * (self._axis @ J_tip))
-        fx, fy = F_tip.tolist()
-        # geometric stiffness ∂(J_pᵀ F)/∂q at fixed world forces F on
-        # material points: for a point on link l, ∂²p/∂q_a∂q_b = −(p − p_j),
-        # j = max(a, b), for the angles a, b ≤ l (rotations about nested
-        # joints at the base p_0 and the nodes p_j), 0 otherwise and for α;
-        # e_j = Σ_{points on links ≥ j} F·(p − p_j)
-        joints = pts[:n]
-        e = (tip - joints) @ F_tip
+        cross[n - 1] = fx * Sn_y - fy * Sn_x
+        fxs[n - 1], fys[n - 1] = fx, fy
 
-        # friction (8.15) along the links beyond the entry channel
+        # friction (8.15) along the links beyond the entry channel, at each
+        # link's distal node: per length (C_n sat + b_n α̇) share_i (−d_i)
         friction = contact = 0.0
-        ia = self._kin.i_alpha
+        tau_rest = [0.0] * nq
+        if bevel is not None:
+            bx, by = bevel
+            tau_rest = self._generalized_force(
+                [(Sn_x - Sx[a]) * bx + (Sn_y - Sy[a]) * by for a in range(na)],
+                bx,
+                by,
+                a_col,
+                theta_col,
+            )
         gradient = self._zero_q
-        if cut.size:
-            entry = sigma.min().item()
-            speed = x[nq + ia].item()
+        if m_c:
+            entry = min(sigma_list)
+            speed = x.item(nq + ia)
             per_length = karnopp_friction(speed, 1.0, self._cn, self._bn, self._vs)
-            lo = self._link_starts
-            share = np.minimum(L, np.maximum(0.0, lo + L - np.maximum(entry, lo)))
-            contact = sum(share.tolist())
-            friction = per_length * contact
-            g = (share[:, None] * dirs).ravel() @ jac[1:].reshape(2 * n, nq)
-            tau_rest = tau_rest - per_length * g
             slope = self._bn + (self._cn / self._vs if abs(speed) < self._vs else 0.0)
-            gradient = -slope * g
-            # the friction turns with each link: ∂F_i/∂φ_i, φ_i depends on
-            # the angles a ≤ i with unit slope
-            turn = -(per_length * share)[:, None] * frames[:, 2:]
-            per_link = np.matmul(turn[:, None, :], jac[1:])[:, 0]  # (n, nq)
-            angle_part = angle_part + per_link.T @ self._link_angles
+            # g = Σ_i share_i J_{i+1}ᵀ d_i (the friction per unit per_length)
+            gc, gx, gy = [0.0] * n, [0.0] * n, [0.0] * n
+            for i, (lo, hi) in enumerate(self._link_spans):
+                share_i = min(L, max(0.0, hi - max(entry, lo)))
+                if share_i == 0.0:
+                    continue
+                contact += share_i
+                dix, diy = sin_phi[i], -cos_phi[i]
+                Cx, Cy = Sx[i + 1], Sy[i + 1]
+                gx[i], gy[i] = share_i * dix, share_i * diy
+                gc[i] = Cx * gx[i] + Cy * gy[i]
+                w_i = -per_length * share_i
+                Fx, Fy = w_i * dix, w_i * diy
+                cf[i] += Cx * Fx + Cy * Fy
+                cross[i] += Fx * Cy - Fy * Cx
+                fxs[i] += Fx
+                fys[i] += Fy
+                Tx, Ty = w_i * cos_phi[i], w_i * sin_phi[i]
+                tc[i] += Tx * Cx + Ty * Cy
+                txs[i] += Tx
+                tys[i] += Ty
+            friction = per_length * contact
+            g = self._reverse_sums(gc, gx, gy, Sx, Sy, a_col, theta_col)
+            tau_rest = [t - per_length * gk for t, gk in zip(tau_rest, g, strict=True)]
+            gradient = np.array([-slope * gk for gk in g])
             # the contact length grows as the entry crossing σ_r* moves up
             # the needle: ∂σ/∂q = −d_c·J_c/(d_c·d_l) of the top shaft row
             # (only while the entry lies on the needle, where ∂share/∂σ = −1)
             if 0.0 <= entry < n * L:
-                r = int(sigma.argmin())
+                r = sigma_list.index(entry)
                 i = int(entry // L)
-                h_i = jac[i + 1].T @ dirs[i]
-                dsigma = -(dc[r] @ Jc[r]) / dd[r]
-                stiffness += per_length * np.outer(h_i, dsigma)
-            # geometric stiffness of the shaft rows' and the friction forces
-            F_rows = -lam[n_stick:, None] * w
-            p_rows = pts[link] + ell[:, None] * d_link
-            on_link = self._joint_index <= link[:, None]  # (m_c, n): j ≤ l
-            e += (
-                ((p_rows * F_rows).sum(axis=1)[:, None] - F_rows @ joints.T) * on_link
-            ).sum(axis=0)
-            F_fric = -(per_length * share)[:, None] * dirs  # at node i + 1 of link i
-            e += (
-                ((F_fric * pts[1:]).sum(axis=1)[:, None] - F_fric @ joints.T)
-                * self._on_own_link
-            ).sum(axis=0)
-        # the angle columns: tip and friction turning, geometric stiffness
-        geometric = np.zeros((nq, self._angle_cols.size))
-        geometric[self._angle_cols] = e[self._later_joint]
-        stiffness[:, self._angle_index] += angle_part - geometric
-        tau = tau_rest + tau_fe
+                dix, diy = sin_phi[i], -cos_phi[i]
+                Cx, Cy = Sx[i + 1], Sy[i + 1]
+                h_i = self._generalized_force(
+                    [
+                        (Cx - Sx[a]) * dix + (Cy - Sy[a]) * diy if a <= i else 0.0
+                        for a in range(na)
+                    ],
+                    dix,
+                    diy,
+                    a_col,
+                    theta_col,
+                )
+                dcx, dcy, _, _, _, _ = st.cut_rows[r]
+                j = links[r]
+                Cx, Cy = Cs[r]
+                dd = dcx * sin_phi[j] - dcy * cos_phi[j]
+                d_sigma = self._generalized_force(
+                    [
+                        (Cx - Sx[a]) * dcx + (Cy - Sy[a]) * dcy if a <= j else 0.0
+                        for a in range(na)
+                    ],
+                    dcx,
+                    dcy,
+                    a_col,
+                    theta_col,
+                )
+                stiffness += np.multiply.outer(
+                    h_i, [(-per_length / dd) * v for v in d_sigma]
+                )
+            # the shaft rows' forces −λ_r w_r at their crossings
+            for (wx, wy), (Cx, Cy), j, lam_r in zip(
+                Ws, Cs, links, lam_list[n_stick:], strict=True
+            ):
+                Fx, Fy = -lam_r * wx, -lam_r * wy
+                cross[j] += Fx * Cy - Fy * Cx
+                fxs[j] += Fx
+                fys[j] += Fy
+        # the angle block: turning and geometric stiffness. For fixed world
+        # forces F on material points, ∂²p/∂q_a∂q_b = −(p − p_j), j = max(a, b),
+        # for the angles a, b ≤ l (rotations about nested joints at the base
+        # p_0 and the nodes p_j), 0 otherwise and for α:
+        # e_j = Σ_{points on links ≥ j} F·(p − p_j); the turning adds
+        # Σ_{links ≥ j} T·(C − S_b) on row b
+        blocks = []
+        acc_t = acc_x = acc_y = acc_c = acc_fx = acc_fy = 0.0
+        for j in range(n - 1, -1, -1):
+            acc_t += tc[j]
+            acc_x += txs[j]
+            acc_y += tys[j]
+            acc_c += cross[j]
+            acc_fx += fxs[j]
+            acc_fy += fys[j]
+            if j < na:
+                e_j = acc_c - (acc_fx * Sy[j] - acc_fy * Sx[j])
+                blocks.append((acc_t - e_j, acc_x, acc_y))
+        blocks.reverse()
+        R = np.array(blocks).T[:, self._later_joint]  # (3, na, na) at max(a, b)
+        turning = R[0] - (S_arr[0][:, None] * R[1] + S_arr[1][:, None] * R[2])
+        stiffness[self._angle_block] += turning
+        # the α (and "RP" θ) rows of the turning: a_col·Σ_{links ≥ a} T
+        tx_sum, ty_sum = R[1][0], R[2][0]  # row 0: max(a, 0) = a
+        if theta_col is None:  # "PR": a_col = (0, −1)
+            stiffness[ia, self._angle_index] -= ty_sum
+        else:
+            stiffness[ia, self._angle_index] += a_col[0] * tx_sum + a_col[1] * ty_sum
+            stiffness[kin.i_theta, self._angle_index] += (
+                theta_col[0] * tx_sum + theta_col[1] * ty_sum
+            )
+        tau = tau_fe + np.array(tau_rest)
         summary = np.array(
             [
-                -tau[ia],
+                -tau.item(ia),
                 friction,
-                -(fx * d_list[0] + fy * d_list[1]),
-                fx * n_list[0] + fy * n_list[1],
+                -(fx * dx + fy * dy),
+                fx * nx + fy * ny,
                 contact,
                 st.n_cut,
                 st.stick,
@@ -351,15 +469,15 @@ class InteractionEvaluator:
         )
         return InteractionEvaluation(
             tau=tau,
-            tau_rest=tau_rest,
+            tau_rest=np.array(tau_rest),
             c=c,
             Gq=Gq,
             summary=summary,
             structure=st,
             lam=lam,
             sigma=sigma,
-            tip=tip,
-            heading=d_tip,
+            tip=np.array((tx, ty)),
+            heading=np.array((dx, dy)),
             f_path=f_path,
             u_b=None if coupling is None else coupling.step.u_b,
             anchor=anchor,
@@ -370,6 +488,36 @@ class InteractionEvaluator:
             force_gradient=gradient,
             stiffness=stiffness,
         )
+
+    def _place(self, angle_part, alpha_part, theta_part):
+        """A row over ``q`` (list, nq): ``angle_part`` on the angles, ``alpha_part`` on α.
+
+        ``theta_part`` (the "RP" base's ``α n(θ)`` term; ignored for "PR") is
+        added on θ.
+        """
+        if self._pr:
+            return [alpha_part, *angle_part]
+        out = [*angle_part[:1], alpha_part, *angle_part[1:]]
+        out[self._kin.i_theta] += theta_part
+        return out
+
+    def _generalized_force(self, angle_part, Fx, Fy, a_col, theta_col):
+        """``Jᵀ F`` (list, nq) from its angle entries and the force ``F`` (S-space Jacobians)."""
+        theta_part = 0.0 if theta_col is None else theta_col[0] * Fx + theta_col[1] * Fy
+        return self._place(angle_part, a_col[0] * Fx + a_col[1] * Fy, theta_part)
+
+    def _reverse_sums(self, cf, fx, fy, Sx, Sy, a_col, theta_col):
+        """``Σ_p J_pᵀ F_p`` (list, nq) of point forces summed by link (``Σ C·F``, ``Σ F``)."""
+        na = self._na
+        angle = [0.0] * na
+        acc_c = acc_x = acc_y = 0.0
+        for j in range(self._kin.n - 1, -1, -1):
+            acc_c += cf[j]
+            acc_x += fx[j]
+            acc_y += fy[j]
+            if j < na:
+                angle[j] = acc_c - (Sx[j] * acc_x + Sy[j] * acc_y)
+        return self._generalized_force(angle, acc_x, acc_y, a_col, theta_col)
 
     def start_step(self, ev, step):
         """The evaluation ``ev`` continued into the Newmark ``step`` that starts at its state.
