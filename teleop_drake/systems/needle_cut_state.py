@@ -235,28 +235,32 @@ def advance_cut_state(
     nodes = xd[1:].reshape(-1, PER_NODE)  # a view
     front = max(front, ev.depth)  # the cut front
     fresh = final
+    # (a node cut at the tip has σ = n L to round-off: margin 1e-12 m)
+    beyond_station = needle_length + 1e-12
     for _ in range(2 * nodes.shape[0] + 2):
         changed = False
-        stick = round(float(xd[0]))
+        stick = round(xd.item(0))
         d_tip = ev.heading
-        n_tip = np.array([-d_tip[1], d_tip[0]])
+        dx, dy = d_tip.tolist()
+        tx, ty = ev.tip.tolist()
         # release shaft nodes whose station is ahead of a withdrawn tip
         cut = ev.structure.cut
-        # (a node cut at the tip has σ = n L to round-off: margin 1e-12 m)
-        beyond = cut[ev.sigma > needle_length + 1e-12]
-        if beyond.size:
-            nodes[beyond, 0] = _RELEASED
+        if cut.size and max(ev.sigma.tolist()) > beyond_station:
+            nodes[cut[ev.sigma > beyond_station], 0] = _RELEASED
             changed = True
         if stick >= 0:
-            force = ev.lam[:2]  # stick rows: e_x, e_y (on the tissue)
-            tip_speed = d_tip @ (ev.tip_jacobian @ v)
-            if force @ d_tip < 0.0 and tip_speed < 0.0:
-                # the retracting tip pulls on the uncut node: it lets go
-                # (and is not re-engaged in the same event)
-                nodes[stick, 0] = _INTACT
-                xd[0] = -1.0
-                return front, xd, evaluate(front, xd)
-            if force @ d_tip >= cutting_force:
+            fx, fy = ev.lam[:2].tolist()  # stick rows: e_x, e_y (on the tissue)
+            push = fx * dx + fy * dy
+            if push < 0.0:
+                vx, vy = (ev.tip_jacobian @ v).tolist()
+                if vx * dx + vy * dy < 0.0:
+                    # the retracting tip pulls on the uncut node: it lets go
+                    # (and is not re-engaged in the same event)
+                    nodes[stick, 0] = _INTACT
+                    xd[0] = -1.0
+                    return front, xd, evaluate(front, xd)
+            if push >= cutting_force:
+                n_tip = np.array([-dy, dx])
                 a = nodes[stick, 1:3].copy()
                 nodes[stick, 0] = _CUT
                 nodes[stick, 3:5] = d_tip
@@ -265,11 +269,12 @@ def advance_cut_state(
                 xd[0] = -1.0
                 changed = True
         else:
-            intact = (nodes[:, 0] == _INTACT).nonzero()[0]
-            if intact.size:
-                k = intact[0]
+            status = nodes[:, 0].tolist()
+            if _INTACT in status:
+                k = status.index(_INTACT)
                 pos = position(ev, k)
-                if d_tip @ (pos - ev.tip) <= 0.0:
+                px, py = pos.tolist()
+                if dx * (px - tx) + dy * (py - ty) <= 0.0:
                     nodes[k, 0] = _STICK
                     nodes[k, 1:3] = pos - ev.tip
                     xd[0] = float(k)
