@@ -570,7 +570,11 @@ class NeedleTissueInteraction(LeafSystem):
                 start[1 : 1 + st.rows_node.size],
                 None,
             )
-        value.set_value(self._eval.evaluate(x, front, st, coupling))
+        ev = self._eval.evaluate(x, front, st, coupling)
+        # the event reads its inputs from here (each context accessor costs
+        # microseconds); the context's cut vector is a view: copied
+        ev.needle_state, ev.cut_state = x, cut.copy()
+        value.set_value(ev)
 
     def _cut_structure(self, nodes_state, context):
         """The :class:`CutStructure` of a ``nodes`` state, from the ``rows`` state of ``context``.
@@ -652,12 +656,10 @@ class NeedleTissueInteraction(LeafSystem):
     # ---- the event ------------------------------------------------------
     def Update(self, context, discrete_state):
         """The periodic event: tissue step (dynamic), engage/cut/release, force model."""
-        x = self._state_input.Eval(context)
-        t = context.get_time()
-        cut = context.get_discrete_state(self._cut_index).get_value()
-        front, nodes_state = cut[0].item(), cut[1:]
-        old_nodes = nodes_state
         ev = self._cache.Eval(context)
+        x, cut = ev.needle_state, ev.cut_state
+        front, nodes_state = cut.item(0), cut[1:]
+        old_nodes = nodes_state
         if self._dynamic:
             # complete the Newmark step with the configuration at this instant
             old = self._step_cache.Eval(context)
@@ -720,6 +722,7 @@ class NeedleTissueInteraction(LeafSystem):
         F[:, nq + self._kin.i_alpha] = ev.force_gradient
         w = x
         if self._dynamic:
+            t = context.get_time()
             start = np.zeros(3 + self._np)
             start[0] = t
             if ev.anchor is not None:

@@ -56,6 +56,8 @@ class InteractionEvaluation:
     tip_jacobian: np.ndarray  # (2, nq)
     force_gradient: np.ndarray  # (nq,) ∂τ/∂α̇ of the friction
     stiffness: np.ndarray  # (nq, nq) ∂τ/∂q of the force model
+    needle_state: object = None  # (2 nq,) the state evaluated at, set by the system
+    cut_state: object = None  # (2 + 7 N_p,) the cut state evaluated with, likewise
 
 
 @dataclass
