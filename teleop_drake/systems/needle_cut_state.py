@@ -111,7 +111,6 @@ class CutStructure:
     rows_node: np.ndarray  # (m,) path node of each constraint row
     rows_dir: np.ndarray  # (m, 2) direction of each constraint row
     n_cut: int  # nodes cut so far (cut or released)
-    s_column: np.ndarray  # (m_c, 1) the stations as a column
     cut_rows: list  # (d_x, d_y, n_x, n_y, s, lat0) of each cut node, floats
     T: np.ndarray  # (m, 2 N_p) constraint rows on the path DOFs
     A: object = None  # T G_h' Tᵀ (m, m), None without rows
@@ -167,7 +166,6 @@ def cut_structure(nodes_state, reference):
         rows_node=rows_node,
         rows_dir=rows_dir,
         n_cut=int(np.sum((status == _CUT) | (status == _RELEASED))),
-        s_column=nodes[cut, 5][:, None],
         cut_rows=[
             tuple(row)
             for row in np.column_stack(

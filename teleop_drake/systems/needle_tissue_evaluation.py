@@ -133,6 +133,11 @@ class InteractionEvaluator:
         na = self._angle_cols.size
         self._na = na
         self._later_joint = np.maximum.outer(np.arange(na), np.arange(na))
+        # the joint max(a, b) of row q_b, column a of the angle block; a on α
+        self._row_joint = np.empty((nq, na), dtype=np.intp)
+        self._row_joint[self._angle_cols] = self._later_joint
+        self._row_joint[kinematics.i_alpha] = np.arange(na)
+        self._ones = np.ones(na)
         # (n, na): 1 where angle a turns link i (a ≤ i; θ turns every link)
         self._link_angles = (np.arange(na)[None, :] <= np.arange(n)[:, None]).astype(
             float
@@ -221,39 +226,43 @@ class InteractionEvaluator:
                 self._place([Sn_y - Sy[a] for a in range(na)], a_col[1], theta_y),
             )
         )
-        S_arr = np.array((Sx[:na], Sy[:na]))  # (2, na): S_a of the angles
         n_stick, cut = st.n_stick, st.cut
         m, m_c = st.rows_node.size, cut.size
         # the prescribed components c(q) and G_q = ∂c/∂q, stick rows first;
         # the shaft rows: crossing of link l at ℓ, normal w ⟂ d_l (module docstring)
         links, Cs, Ws, sigma_list, c_list = [], [], [], [], []
+        w_rows, w_alpha, w_theta = [], [], []  # [w, w·C], w·a_col, w·α n(θ)
         if m_c:
-            pts = np.array((px, py))  # (2, n + 1)
-            link_index = (st.dc @ pts[:, 1:n] < st.s_column).sum(axis=1)
-            links = link_index.tolist()
-            for (dcx, dcy, ncx, ncy, s, lat0), j in zip(
-                st.cut_rows, links, strict=True
-            ):
+            inner = list(zip(px[1:n], py[1:n], strict=True))  # nodes 1 … n − 1
+            for dcx, dcy, ncx, ncy, s, lat0 in st.cut_rows:
+                # the link crossing the station: the inner nodes before it
+                j = sum(dcx * x_ + dcy * y_ < s for x_, y_ in inner)
+                links.append(j)
                 dlx, dly, nlx, nly = sin_phi[j], -cos_phi[j], cos_phi[j], sin_phi[j]
                 dd = dcx * dlx + dcy * dly
                 nd = ncx * dlx + ncy * dly
                 ell = (s - (dcx * px[j] + dcy * py[j])) / dd
                 sigma_list.append(j * L + ell)
                 k = nd / dd
-                Ws.append((ncx - k * dcx, ncy - k * dcy))
-                Cs.append((Sx[j] + ell * nlx, Sy[j] + ell * nly))
+                wx, wy = ncx - k * dcx, ncy - k * dcy
+                Cx, Cy = Sx[j] + ell * nlx, Sy[j] + ell * nly
+                Ws.append((wx, wy))
+                Cs.append((Cx, Cy))
+                w_rows.append((wx, wy, wx * Cx + wy * Cy))
+                w_alpha.append(wx * a_col[0] + wy * a_col[1])
+                w_theta.append(wx * theta_x + wy * theta_y)
                 c_list.append(ncx * px[j] + ncy * py[j] + ell * nd + lat0)
-            W = np.array(Ws)  # (m_c, 2)
-            C = np.array(Cs)
-            WC = np.add.reduce(W * C, axis=1)
             # G_q of the shaft rows: w·(C − S_a) for a ≤ l, w·a_col on α
             G_rows = np.empty((m_c, nq))
+            minus_S = np.array(
+                ([-v for v in Sx[:na]], [-v for v in Sy[:na]], self._ones)
+            )
             G_rows[:, self._angle_index] = (
-                WC[:, None] - W @ S_arr
-            ) * self._link_angles[link_index]
-            G_rows[:, ia] = W @ a_col
+                np.array(w_rows) @ minus_S
+            ) * self._link_angles[links]
+            G_rows[:, ia] = w_alpha
             if theta_col is not None:
-                G_rows[:, kin.i_theta] += W @ theta_col
+                G_rows[:, kin.i_theta] += w_theta
             sigma = np.array(sigma_list)
             if n_stick:
                 ox, oy = st.stick_offset.tolist()
@@ -414,8 +423,8 @@ class InteractionEvaluator:
                     a_col,
                     theta_col,
                 )
-                stiffness += np.multiply.outer(
-                    h_i, [(-per_length / dd) * v for v in d_sigma]
+                stiffness += np.array(h_i)[:, None] * np.array(
+                    [(-per_length / dd) * v for v in d_sigma]
                 )
             # the shaft rows' forces −λ_r w_r at their crossings
             for (wx, wy), (Cx, Cy), j, lam_r in zip(
@@ -444,18 +453,16 @@ class InteractionEvaluator:
                 e_j = acc_c - (acc_fx * Sy[j] - acc_fy * Sx[j])
                 blocks.append((acc_t - e_j, acc_x, acc_y))
         blocks.reverse()
-        R = np.array(blocks).T[:, self._later_joint]  # (3, na, na) at max(a, b)
-        turning = R[0] - (S_arr[0][:, None] * R[1] + S_arr[1][:, None] * R[2])
-        stiffness[self._angle_block] += turning
-        # the α (and "RP" θ) rows of the turning: a_col·Σ_{links ≥ a} T
-        tx_sum, ty_sum = R[1][0], R[2][0]  # row 0: max(a, 0) = a
-        if theta_col is None:  # "PR": a_col = (0, −1)
-            stiffness[ia, self._angle_index] -= ty_sum
-        else:
-            stiffness[ia, self._angle_index] += a_col[0] * tx_sum + a_col[1] * ty_sum
-            stiffness[kin.i_theta, self._angle_index] += (
-                theta_col[0] * tx_sum + theta_col[1] * ty_sum
-            )
+        # each q row's coefficients of R = (Σ T·C − e, Σ T_x, Σ T_y) at max(a, b):
+        # (1, −S_b) on angle b, (0, a_col) on α (and α n(θ) more on θ, "RP")
+        coefficients = [(1.0, -Sx[b], -Sy[b]) for b in range(na)]
+        if theta_col is not None:
+            coefficients[0] = (1.0, theta_x - Sx[0], theta_y - Sy[0])
+        coefficients.insert(ia, (0.0, *a_col))
+        R = np.array(blocks).T[:, self._row_joint]  # (3, nq, na)
+        stiffness[:, self._angle_index] += np.add.reduce(
+            np.array(coefficients).T[:, :, None] * R, axis=0
+        )
         tau = tau_fe + np.array(tau_rest)
         summary = np.array(
             [
