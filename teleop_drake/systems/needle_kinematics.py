@@ -134,7 +134,11 @@ class NeedleKinematics:
             for gamma in values[2:]:
                 acc = acc + gamma
                 phis.append(acc + theta)
-        sin_phi, cos_phi = np.sin(phis).tolist(), np.cos(phis).tolist()
+        if type(theta) is float:  # Python floats: math (numpy for AutoDiffXd)
+            sin_phi = [math.sin(p) for p in phis]
+            cos_phi = [math.cos(p) for p in phis]
+        else:
+            sin_phi, cos_phi = np.sin(phis).tolist(), np.cos(phis).tolist()
         S_x, S_y = [0.0], [0.0]
         sum_c, sum_s = cos_phi[0], sin_phi[0]
         S_x.append(sum_c * L)

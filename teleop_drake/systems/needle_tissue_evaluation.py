@@ -137,6 +137,7 @@ class InteractionEvaluator:
         self._row_joint = np.empty((nq, na), dtype=np.intp)
         self._row_joint[self._angle_cols] = self._later_joint
         self._row_joint[kinematics.i_alpha] = np.arange(na)
+        self._row_index = np.arange(nq)[:, None]
         self._ones = np.ones(na)
         # (n, na): 1 where angle a turns link i (a ≤ i; θ turns every link)
         self._link_angles = (np.arange(na)[None, :] <= np.arange(n)[:, None]).astype(
@@ -459,10 +460,9 @@ class InteractionEvaluator:
         if theta_col is not None:
             coefficients[0] = (1.0, theta_x - Sx[0], theta_y - Sy[0])
         coefficients.insert(ia, (0.0, *a_col))
-        R = np.array(blocks).T[:, self._row_joint]  # (3, nq, na)
-        stiffness[:, self._angle_index] += np.add.reduce(
-            np.array(coefficients).T[:, :, None] * R, axis=0
-        )
+        # rows × joints, then each entry at its joint max(a, b)
+        at_joints = np.array(coefficients) @ np.array(blocks).T  # (nq, na)
+        stiffness[:, self._angle_index] += at_joints[self._row_index, self._row_joint]
         tau = tau_fe + np.array(tau_rest)
         summary = np.array(
             [
