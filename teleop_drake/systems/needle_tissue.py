@@ -557,8 +557,7 @@ class NeedleTissueInteraction(LeafSystem):
     # ---- the evaluation -------------------------------------------------
     def _CalcEvaluation(self, context, value):
         x = self._state_input.Eval(context)
-        cut = context.get_discrete_state(self._cut_index).get_value()
-        front = cut[0].item()
+        cut = context.get_discrete_state(self._cut_index).CopyToVector()
         st = self._cut_structure(cut[1:], context)
         coupling = None
         if self._dynamic:
@@ -570,10 +569,10 @@ class NeedleTissueInteraction(LeafSystem):
                 start[1 : 1 + st.rows_node.size],
                 None,
             )
-        ev = self._eval.evaluate(x, front, st, coupling)
+        ev = self._eval.evaluate(x, cut.item(0), st, coupling)
         # the event reads its inputs from here (each context accessor costs
-        # microseconds); the context's cut vector is a view: copied
-        ev.needle_state, ev.cut_state = x, cut.copy()
+        # microseconds)
+        ev.needle_state, ev.cut_state = x, cut
         value.set_value(ev)
 
     def _cut_structure(self, nodes_state, context):

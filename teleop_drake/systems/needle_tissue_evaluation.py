@@ -38,7 +38,6 @@ class InteractionEvaluation:
     """Everything the interaction's ports and its event need at one state."""
 
     tau: np.ndarray  # (nq,) generalized force on the plant
-    tau_rest: np.ndarray  # (nq,) its tip and friction part
     c: np.ndarray  # (m,) prescribed components
     Gq: np.ndarray  # (m, nq) ∂c/∂q
     summary: np.ndarray  # (8,) SUMMARY_FIELDS
@@ -138,10 +137,11 @@ class InteractionEvaluator:
         self._row_joint[self._angle_cols] = self._later_joint
         self._row_joint[kinematics.i_alpha] = np.arange(na)
         self._row_index = np.arange(nq)[:, None]
-        self._ones = np.ones(na)
-        # (n, na): 1 where angle a turns link i (a ≤ i; θ turns every link)
-        self._link_angles = (np.arange(na)[None, :] <= np.arange(n)[:, None]).astype(
-            float
+        # (n, nq): 1 where q_a moves a point of link l (α always, the angles
+        # a ≤ l; θ turns every link)
+        self._link_mask = np.ones((n, nq))
+        self._link_mask[:, self._angle_cols] = (
+            np.arange(na)[None, :] <= np.arange(n)[:, None]
         )
         self._empty = np.zeros(0)
         self._zero_path = np.zeros(2 * self._np)
@@ -154,14 +154,9 @@ class InteractionEvaluator:
         self._face_length = float(params.tip.edge_b * math.cos(params.tip.bevel_angle))
         self._axis_xy = tuple(self._axis.tolist())
         self._entry_xy = tuple(self._entry.tolist())
-        # the angle columns and block of the stiffness, zeros
+        # the angle columns of the stiffness, zeros
         self._angle_index = (
             slice(1, nq) if kinematics.i_alpha == 0 else self._angle_cols
-        )
-        self._angle_block = (
-            (self._angle_index, self._angle_index)
-            if kinematics.i_alpha == 0
-            else np.ix_(self._angle_cols, self._angle_cols)
         )
         self._zero_q = np.zeros(nq)
         self._no_rows = np.zeros((0, nq))
@@ -221,18 +216,22 @@ class InteractionEvaluator:
         tx, ty = px[n], py[n]
         dx, dy, nx, ny = sin_phi[-1], -cos_phi[-1], cos_phi[-1], sin_phi[-1]
         Sn_x, Sn_y = Sx[n], Sy[n]
-        J_tip = np.array(
-            (
-                self._place([Sn_x - Sx[a] for a in range(na)], a_col[0], theta_x),
-                self._place([Sn_y - Sy[a] for a in range(na)], a_col[1], theta_y),
-            )
-        )
         n_stick, cut = st.n_stick, st.cut
         m, m_c = st.rows_node.size, cut.size
         # the prescribed components c(q) and G_q = ∂c/∂q, stick rows first;
         # the shaft rows: crossing of link l at ℓ, normal w ⟂ d_l (module docstring)
         links, Cs, Ws, sigma_list, c_list = [], [], [], [], []
-        w_rows, w_alpha, w_theta = [], [], []  # [w, w·C], w·a_col, w·α n(θ)
+        w_rows = []  # (w·C, w_x, w_y) of each shaft row
+        # each q row's coefficients of (w·C, w): (1, −S_b) on angle b, (0,
+        # a_col) on α (and α n(θ) more on θ, "RP"), so that w·(C − S_b) and
+        # w·a_col are their products (G_q's rows; the angle block below)
+        coefficients = [(1.0, -Sx[b], -Sy[b]) for b in range(na)]
+        if theta_col is not None:
+            coefficients[0] = (1.0, theta_x - Sx[0], theta_y - Sy[0])
+        coefficients.insert(ia, (0.0, *a_col))
+        coefficients = np.array(coefficients)  # (nq, 3)
+        # the tip's Jacobian: the rows w = e_x, e_y at C = S_n
+        J_tip = np.array(((Sn_x, 1.0, 0.0), (Sn_y, 0.0, 1.0))) @ coefficients.T
         if m_c:
             inner = list(zip(px[1:n], py[1:n], strict=True))  # nodes 1 … n − 1
             for dcx, dcy, ncx, ncy, s, lat0 in st.cut_rows:
@@ -249,21 +248,10 @@ class InteractionEvaluator:
                 Cx, Cy = Sx[j] + ell * nlx, Sy[j] + ell * nly
                 Ws.append((wx, wy))
                 Cs.append((Cx, Cy))
-                w_rows.append((wx, wy, wx * Cx + wy * Cy))
-                w_alpha.append(wx * a_col[0] + wy * a_col[1])
-                w_theta.append(wx * theta_x + wy * theta_y)
+                w_rows.append((wx * Cx + wy * Cy, wx, wy))
                 c_list.append(ncx * px[j] + ncy * py[j] + ell * nd + lat0)
             # G_q of the shaft rows: w·(C − S_a) for a ≤ l, w·a_col on α
-            G_rows = np.empty((m_c, nq))
-            minus_S = np.array(
-                ([-v for v in Sx[:na]], [-v for v in Sy[:na]], self._ones)
-            )
-            G_rows[:, self._angle_index] = (
-                np.array(w_rows) @ minus_S
-            ) * self._link_angles[links]
-            G_rows[:, ia] = w_alpha
-            if theta_col is not None:
-                G_rows[:, kin.i_theta] += w_theta
+            G_rows = (np.array(w_rows) @ coefficients.T) * self._link_mask[links]
             sigma = np.array(sigma_list)
             if n_stick:
                 ox, oy = st.stick_offset.tolist()
@@ -454,14 +442,9 @@ class InteractionEvaluator:
                 e_j = acc_c - (acc_fx * Sy[j] - acc_fy * Sx[j])
                 blocks.append((acc_t - e_j, acc_x, acc_y))
         blocks.reverse()
-        # each q row's coefficients of R = (Σ T·C − e, Σ T_x, Σ T_y) at max(a, b):
-        # (1, −S_b) on angle b, (0, a_col) on α (and α n(θ) more on θ, "RP")
-        coefficients = [(1.0, -Sx[b], -Sy[b]) for b in range(na)]
-        if theta_col is not None:
-            coefficients[0] = (1.0, theta_x - Sx[0], theta_y - Sy[0])
-        coefficients.insert(ia, (0.0, *a_col))
+        # R = (Σ T·C − e, Σ T_x, Σ T_y) at max(a, b) with the rows' coefficients:
         # rows × joints, then each entry at its joint max(a, b)
-        at_joints = np.array(coefficients) @ np.array(blocks).T  # (nq, na)
+        at_joints = coefficients @ np.array(blocks).T  # (nq, na)
         stiffness[:, self._angle_index] += at_joints[self._row_index, self._row_joint]
         tau = tau_fe + np.array(tau_rest)
         summary = np.array(
@@ -478,7 +461,6 @@ class InteractionEvaluator:
         )
         return InteractionEvaluation(
             tau=tau,
-            tau_rest=np.array(tau_rest),
             c=c,
             Gq=Gq,
             summary=summary,
