@@ -143,6 +143,10 @@ class InteractionEvaluator:
         self._link_mask[:, self._angle_cols] = (
             np.arange(na)[None, :] <= np.arange(n)[:, None]
         )
+        self._masks = {}  # _rows_mask
+        self._ones_on_angles = [
+            0.0 if k == kinematics.i_alpha else 1.0 for k in range(nq)
+        ]
         self._empty = np.zeros(0)
         self._zero_path = np.zeros(2 * self._np)
         self._sideQ = float(params.tip.side) * self._Q
@@ -222,16 +226,18 @@ class InteractionEvaluator:
         # the shaft rows: crossing of link l at ℓ, normal w ⟂ d_l (module docstring)
         links, Cs, Ws, sigma_list, c_list = [], [], [], [], []
         w_rows = []  # (w·C, w_x, w_y) of each shaft row
-        # each q row's coefficients of (w·C, w): (1, −S_b) on angle b, (0,
+        # each q column's coefficients of (w·C, w): (1, −S_b) on angle b, (0,
         # a_col) on α (and α n(θ) more on θ, "RP"), so that w·(C − S_b) and
         # w·a_col are their products (G_q's rows; the angle block below)
-        coefficients = [(1.0, -Sx[b], -Sy[b]) for b in range(na)]
-        if theta_col is not None:
-            coefficients[0] = (1.0, theta_x - Sx[0], theta_y - Sy[0])
-        coefficients.insert(ia, (0.0, *a_col))
-        coefficients = np.array(coefficients)  # (nq, 3)
+        coefficients = np.array(
+            (
+                self._ones_on_angles,
+                self._place([-v for v in Sx[:na]], a_col[0], theta_x),
+                self._place([-v for v in Sy[:na]], a_col[1], theta_y),
+            )
+        )  # (3, nq)
         # the tip's Jacobian: the rows w = e_x, e_y at C = S_n
-        J_tip = np.array(((Sn_x, 1.0, 0.0), (Sn_y, 0.0, 1.0))) @ coefficients.T
+        J_tip = np.array(((Sn_x, 1.0, 0.0), (Sn_y, 0.0, 1.0))) @ coefficients
         if m_c:
             inner = list(zip(px[1:n], py[1:n], strict=True))  # nodes 1 … n − 1
             for dcx, dcy, ncx, ncy, s, lat0 in st.cut_rows:
@@ -251,7 +257,7 @@ class InteractionEvaluator:
                 w_rows.append((wx * Cx + wy * Cy, wx, wy))
                 c_list.append(ncx * px[j] + ncy * py[j] + ell * nd + lat0)
             # G_q of the shaft rows: w·(C − S_a) for a ≤ l, w·a_col on α
-            G_rows = (np.array(w_rows) @ coefficients.T) * self._link_mask[links]
+            G_rows = (np.array(w_rows) @ coefficients) * self._rows_mask(links)
             sigma = np.array(sigma_list)
             if n_stick:
                 ox, oy = st.stick_offset.tolist()
@@ -444,8 +450,8 @@ class InteractionEvaluator:
         blocks.reverse()
         # R = (Σ T·C − e, Σ T_x, Σ T_y) at max(a, b) with the rows' coefficients:
         # rows × joints, then each entry at its joint max(a, b)
-        at_joints = coefficients @ np.array(blocks).T  # (nq, na)
-        stiffness[:, self._angle_index] += at_joints[self._row_index, self._row_joint]
+        at_joints = np.array(blocks) @ coefficients  # (na, nq)
+        stiffness[:, self._angle_index] += at_joints[self._row_joint, self._row_index]
         tau = tau_fe + np.array(tau_rest)
         summary = np.array(
             [
@@ -479,6 +485,20 @@ class InteractionEvaluator:
             force_gradient=gradient,
             stiffness=stiffness,
         )
+
+    def _rows_mask(self, links):
+        """``(m_c, nq)``: 1 where ``q_a`` moves the crossing of each row's link.
+
+        Kept by the tuple of links (it changes when a crossing moves to
+        another link, rarely; a pure function of the tuple).
+        """
+        key = tuple(links)
+        mask = self._masks.get(key)
+        if mask is None:
+            if len(self._masks) > 256:
+                self._masks.clear()
+            mask = self._masks[key] = self._link_mask[links]
+        return mask
 
     def _place(self, angle_part, alpha_part, theta_part):
         """A row over ``q`` (list, nq): ``angle_part`` on the angles, ``alpha_part`` on α.
