@@ -47,6 +47,7 @@ from teleop_drake.systems.needle_kinematics import (
     needle_kinematics,
     node_jacobians,
 )
+from teleop_drake.systems.needle_presets import refine_needle
 from teleop_drake.systems.needle_tissue import (
     SUMMARY_FIELDS,
     InteractionConfig,
@@ -675,6 +676,66 @@ def test_dynamic_step_solves_the_constrained_newmark_equations(tissue, rng):
     np.testing.assert_allclose(a1, a_ref, rtol=1e-6, atol=1e-6 * np.abs(a_ref).max())
     v_ref = v_p + gamma * h * a_ref
     np.testing.assert_allclose(v1, v_ref, rtol=1e-6, atol=1e-6 * np.abs(v_ref).max())
+
+
+@pytest.mark.parametrize("base_order", ["PR", "RP"])
+def test_evaluation_jacobians_are_the_derivatives(tissue, base_order):
+    """The S-space Jacobians of the evaluation: J_tip, G_q = ∂c/∂q, ∂τ/∂α̇.
+
+    A bent flexible needle, a stick node and two shaft rows on tilted
+    channels: the tip Jacobian equals the kinematics' closed form, and the
+    rows' ``G_q`` and the friction's ``∂τ/∂α̇`` equal central differences of
+    ``c`` and ``τ`` (``c`` is smooth in ``q`` and ``τ`` affine in ``α̇``
+    inside the stick band: truncation ~h² |c‴| and rounding ~1e-16 |c| / h
+    at h = 1e-7 m or rad, well below 1e-6 of the entries).
+    """
+    from dataclasses import replace
+
+    # 7.1 mm links: the shaft rows 5 and 10 mm above the tip on two links
+    needle = refine_needle(replace(NeedleConfig(), base_order=base_order), 21)
+    sys_ = _interaction(tissue, kind="bevel", needle=needle)
+    kin = sys_._kin
+    q0, xd, _, _ = _straight_case(tissue)
+    q = np.zeros(kin.nq)
+    q[kin.i_alpha] = q0[0]
+    q[kin.i_theta] = 0.01
+    q[2:] = 0.004 * np.sin(np.arange(2, kin.nq))  # bent
+    nodes = xd[2:].reshape(-1, 7)
+    for k, tilt in ((0, 0.05), (1, -0.04)):  # tilted channels
+        nodes[k, 3:5] = (math.sin(tilt), -math.cos(tilt))
+    v = np.zeros(kin.nq)
+    v[kin.i_alpha] = 1e-4  # inside the stick band
+    x = np.concatenate([q, v])
+    st = sys_._structure(xd[1:])
+    ev = sys_._eval.evaluate(x, xd[0], st)
+    assert st.n_stick == 2 and st.cut.size == 2
+    assert ev.sigma[0] // kin.L != ev.sigma[1] // kin.L  # rows on two links
+    J = node_jacobians(needle, q)[-1]
+    np.testing.assert_allclose(ev.tip_jacobian, J, rtol=0, atol=EXACT * np.abs(J).max())
+    h = 1e-7
+
+    def central(column):
+        dx = np.zeros_like(x)
+        dx[column] = h
+        plus, minus = (sys_._eval.evaluate(x + s * dx, xd[0], st) for s in (1, -1))
+        return plus, minus
+
+    for j in range(kin.nq):
+        plus, minus = central(j)
+        np.testing.assert_allclose(
+            ev.Gq[:, j],
+            (plus.c - minus.c) / (2 * h),
+            rtol=0,
+            atol=1e-6 * np.abs(ev.Gq).max(),
+        )
+    plus, minus = central(kin.nq + kin.i_alpha)
+    assert np.abs(ev.force_gradient).max() > 0.0
+    np.testing.assert_allclose(
+        ev.force_gradient,
+        (plus.tau - minus.tau) / (2 * h),
+        rtol=0,
+        atol=1e-6 * np.abs(ev.force_gradient).max(),
+    )
 
 
 def test_force_model_is_exact_at_the_event_and_first_order_nearby(tissue, rng):
