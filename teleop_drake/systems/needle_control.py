@@ -268,11 +268,12 @@ class TipTargetingController(LeafSystem):
         ndarray, shape (2,)
             ``[F_in (N), τ_in (N·m)]`` (class equations).
         """
+        return np.array(self._command(t, np.asarray(x, dtype=float).tolist()))
+
+    def _command(self, t, values):
+        """:meth:`command` on the state as a list of Python floats (the same IEEE
+        arithmetic as numpy scalars, cheaper); returns ``[F_in, τ_in]``."""
         p, kin = self._p, self._kin
-        x = np.asarray(x, dtype=float)
-        q = x[: kin.nq]
-        # Python floats: the same IEEE arithmetic as numpy scalars, cheaper
-        values = x.tolist()
         alpha, theta = values[kin.i_alpha], values[kin.i_theta]
         alpha_dot, theta_dot = (
             values[kin.nq + kin.i_alpha],
@@ -296,7 +297,7 @@ class TipTargetingController(LeafSystem):
         aim_x, aim_y = target_x - base_x, target_y - base_y
         theta_ref = math.atan2(aim_x, -aim_y) if -aim_y > 0.0 else 0.0
         if p["steering_gain"] != 0.0:  # the tip only for its heading error
-            tip, d, _ = (a.tolist() for a in kin.tip_and_base(q))
+            tip, d, _ = (a.tolist() for a in kin.tip_and_base(values[: kin.nq]))
             delta_x, delta_y = target_x - tip[0], target_y - tip[1]
             if -delta_y > 0.0:
                 err = math.atan2(delta_x, -delta_y) - math.atan2(d[0], -d[1])
@@ -305,10 +306,10 @@ class TipTargetingController(LeafSystem):
         lim = p["max_steering_angle"]
         theta_ref = min(lim, max(-lim, theta_ref))
         tau = p["angle_gain"] * (theta_ref - theta) - p["angle_damping"] * theta_dot
-        return np.array([f_in, tau])
+        return [f_in, tau]
 
     def Update(self, context, discrete_state):
         """The tick at ``t_k``: sample, compute :meth:`command`, hold."""
         discrete_state.get_mutable_vector(self._u).SetFromVector(
-            self.command(context.get_time(), self._input.Eval(context))
+            self._command(context.get_time(), self._input.Eval(context).tolist())
         )
