@@ -22,10 +22,12 @@ Cost split
 ----------
 * **Instrumented**: the interaction system's full evaluation (kinematics, FE
   coupling, tip and friction forces, the force model's stiffness: the cache
-  entry its ports and its event read) is timed inside the run
-  (``perf_counter`` around the calls); the rest — the C++ plant, the
-  integrator, the C++ force model, the controller, sensor and loggers — is
-  "plant + framework".
+  entry its ports and its event read) and the event's engage/cut/release
+  rules are timed inside the run (``time.process_time`` around the calls),
+  and the CPU time of one event period is split into the loop without
+  tissue (below), the evaluation, the cut rules and the rest: the
+  interaction's event and ports (Python, through pybind) and the force
+  model's C++ product at every derivative evaluation.
 * **Baselines in the same process**: (a) the same diagram with the tissue
   replaced by a zero generalized force (the needle moving in air, the
   ``ratio`` column: CPU RTF / CPU RTF of that loop); (b) the same insertion with
@@ -82,6 +84,7 @@ from teleop_drake.diagrams.needle_insertion import (
     make_insertion_tissue,
     simulate_insertion,
 )
+from teleop_drake.systems import needle_tissue
 from teleop_drake.systems.needle import MakeNeedlePlant
 from teleop_drake.systems.needle_control import NeedlePoseSensor, TipTargetingController
 from teleop_drake.systems.needle_tissue import (
@@ -91,28 +94,42 @@ from teleop_drake.systems.needle_tissue import (
 from teleop_drake.tissue import ImplicitTissueStepper
 
 TARGETS = {"static": 3.0, "dynamic": 1.0}  # the issue's aims (CPU RTF, one core)
+PERIOD = 1e-3  # s, the controller and interaction event period of the runs
 REFERENCE_ACCURACY = 1e-9  # RK3 accuracy of the reference run
 
 
 class _Timer:
-    """Accumulates wall time spent inside wrapped methods of one object."""
+    """Accumulates the CPU time (``time.process_time``) spent inside wrapped callables.
 
-    def __init__(self):
+    ``outer``: another timer whose calls may contain this one's; the time
+    spent here while the outer one runs is taken off the outer one's.
+    """
+
+    def __init__(self, outer=None):
         self.seconds = 0.0
         self.calls = 0
+        self.running = False
+        self._outer = outer
 
     def wrap(self, obj, name):
+        """Replace ``obj.name`` by a timed call; returns the original (to restore)."""
         inner = getattr(obj, name)
 
         def timed(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
+            self.running = True
             try:
                 return inner(*args, **kwargs)
             finally:
-                self.seconds += time.perf_counter() - t0
+                self.running = False
+                dt = time.process_time() - t0
+                self.seconds += dt
                 self.calls += 1
+                if self._outer is not None and self._outer.running:
+                    self._outer.seconds -= dt
 
         setattr(obj, name, timed)
+        return inner
 
 
 def insertion_config(coupling, nx, ny, force_model="affine"):
@@ -126,18 +143,27 @@ def insertion_config(coupling, nx, ny, force_model="affine"):
 
 
 def timed_insertion(cfg, duration, accuracy):
-    """One instrumented run: ``(SimulationResult, tissue seconds, tissue calls)``."""
+    """One instrumented run: ``(SimulationResult, evaluation timer, cut-rules timer)``.
+
+    CPU seconds inside the interaction's full evaluation (behind every port,
+    the events and, ``force_model="full"``, the derivatives) and inside the
+    event's engage/cut/release rules (``advance_cut_state``, without the
+    evaluations it asks for when a node changes status).
+    """
     from teleop_drake.diagrams.needle_insertion import MakeNeedleInsertionDiagram
 
     diagram, handles = MakeNeedleInsertionDiagram(cfg)
-    timer = _Timer()
-    inter = handles.interaction
-    # the evaluation behind every port and the derivatives, and the events
-    timer.wrap(inter._eval, "evaluate")
-    run = simulate_insertion(
-        cfg, duration, accuracy=accuracy, diagram=diagram, handles=handles
-    )
-    return run, timer.seconds, timer.calls
+    rules = _Timer()
+    evaluation = _Timer(outer=rules)
+    evaluation.wrap(handles.interaction._eval, "evaluate")
+    inner = rules.wrap(needle_tissue, "advance_cut_state")
+    try:
+        run = simulate_insertion(
+            cfg, duration, accuracy=accuracy, diagram=diagram, handles=handles
+        )
+    finally:
+        needle_tissue.advance_cut_state = inner
+    return run, evaluation, rules
 
 
 def plant_only(cfg, duration, accuracy):
@@ -296,9 +322,9 @@ def main(argv=None):
             cfg = insertion_config(coupling, args.nx, args.ny, model)
             best = None
             for _ in range(args.repeats if model == "affine" else 1):
-                run, tissue_s, calls = timed_insertion(cfg, dur, args.accuracy)
-                if best is None or run.cpu_time < best[0].cpu_time:
-                    best = (run, tissue_s, calls)
+                timed = timed_insertion(cfg, dur, args.accuracy)
+                if best is None or timed[0].cpu_time < best[0].cpu_time:
+                    best = timed
             runs[model] = best
         base = min(plant_only(cfg, dur, args.accuracy)[0] for _ in range(args.repeats))
         rows[coupling] = (dur, runs, base)
@@ -310,18 +336,37 @@ def main(argv=None):
     )
     print(
         f"  {'coupling':8s} {'force':6s} {'sim (s)':>7s} {'wall (s)':>8s} {'CPU RTF':>7s} "
-        f"{'tissue %':>8s} {'µs/eval':>8s} {'evals':>6s} {'steps':>6s} {'cuts':>4s} "
+        f"{'eval %':>8s} {'µs/eval':>8s} {'evals':>6s} {'steps':>6s} {'cuts':>4s} "
         f"{'ratio':>6s} {'x_tip (µm)':>11s}"
     )
     for coupling, (dur, runs, base) in rows.items():
-        for model, (run, tissue_s, calls) in runs.items():
+        for model, (run, evaluation, _) in runs.items():
             print(
                 f"  {coupling:8s} {model:6s} {dur:7.2f} {run.wall_time:8.3f} "
-                f"{dur / run.cpu_time:7.2f} {100 * tissue_s / run.wall_time:7.1f}% "
-                f"{1e6 * tissue_s / max(calls, 1):8.1f} {calls:6d} {run.steps:6d} "
+                f"{dur / run.cpu_time:7.2f} "
+                f"{100 * evaluation.seconds / run.cpu_time:7.1f}% "
+                f"{1e6 * evaluation.seconds / max(evaluation.calls, 1):8.1f} "
+                f"{evaluation.calls:6d} {run.steps:6d} "
                 f"{len(run.cut_sequence):4d} {base / run.cpu_time:5.3f}x "
                 f"{run.tip[0, -1] * 1e6:11.4f}"
             )
+    # where the CPU time of one event period goes (affine force model)
+    print(f"CPU per {1e3 * PERIOD:g} ms event period (µs), affine force model:")
+    for coupling, (dur, runs, base) in rows.items():
+        run, evaluation, rules = runs["affine"]
+        per = 1e6 * PERIOD / dur
+        parts = {
+            "loop without tissue": base * per,
+            "evaluation": evaluation.seconds * per,
+            "cut rules": rules.seconds * per,
+        }
+        total = run.cpu_time * per
+        rest = total - sum(parts.values())
+        print(
+            f"  {coupling}: {total:.0f} = "
+            + " + ".join(f"{name} {value:.0f}" for name, value in parts.items())
+            + f" + the interaction's event, ports and force model {rest:.0f}"
+        )
     for coupling, (dur, runs, base) in rows.items():
         affine, full = runs["affine"][0], runs["full"][0]
         rtf = dur / affine.cpu_time
