@@ -111,6 +111,7 @@ class CutStructure:
     rows_node: np.ndarray  # (m,) path node of each constraint row
     rows_dir: np.ndarray  # (m, 2) direction of each constraint row
     n_cut: int  # nodes cut so far (cut or released)
+    first_intact: int  # the first intact node (path index), −1 if none
     cut_rows: list  # (d_x, d_y, n_x, n_y, s, lat0) of each cut node, floats
     T: np.ndarray  # (m, 2 N_p) constraint rows on the path DOFs
     A: object = None  # T G_h' Tᵀ (m, m), None without rows
@@ -142,6 +143,7 @@ def cut_structure(nodes_state, reference):
     status = nodes[:, 0]
     stick = round(nodes_state[0])
     cut = np.flatnonzero(status == _CUT)
+    intact = np.flatnonzero(status == _INTACT)
     dc = nodes[cut, 3:5].copy()
     nc = np.column_stack([-dc[:, 1], dc[:, 0]])
     rows_node = np.concatenate([[stick, stick] if stick >= 0 else [], cut]).astype(
@@ -166,6 +168,7 @@ def cut_structure(nodes_state, reference):
         rows_node=rows_node,
         rows_dir=rows_dir,
         n_cut=int(np.sum((status == _CUT) | (status == _RELEASED))),
+        first_intact=int(intact[0]) if intact.size else -1,
         cut_rows=[
             tuple(row)
             for row in np.column_stack(
@@ -225,28 +228,32 @@ def advance_cut_state(
     front : float
         The new cut front (m), ``max(front, depth)``.
     nodes_state : ndarray
-        The new ``nodes`` state (a new array).
+        The new ``nodes`` state: a new array, or the ``nodes_state`` passed
+        in (the same object) if nothing changed.
     ev : object
         The evaluation at the new state.
     """
-    xd = nodes_state.copy()
-    nodes = xd[1:].reshape(-1, PER_NODE)  # a view
     front = max(front, ev.depth)  # the cut front
     fresh = final
     # (a node cut at the tip has σ = n L to round-off: margin 1e-12 m)
     beyond_station = needle_length + 1e-12
-    for _ in range(2 * nodes.shape[0] + 2):
+    # the new nodes state: ``nodes_state`` itself until the first change,
+    # then a copy (``nodes``: its per-node view)
+    xd, nodes = nodes_state, None
+    for _ in range(2 * (nodes_state.size // PER_NODE) + 2):
+        st = ev.structure
         changed = False
-        stick = round(xd.item(0))
         d_tip = ev.heading
         dx, dy = d_tip.tolist()
-        tx, ty = ev.tip.tolist()
         # release shaft nodes whose station is ahead of a withdrawn tip
-        cut = ev.structure.cut
-        if cut.size and max(ev.sigma.tolist()) > beyond_station:
-            nodes[cut[ev.sigma > beyond_station], 0] = _RELEASED
+        if st.cut.size and max(ev.sigma.tolist()) > beyond_station:
+            if nodes is None:
+                xd = nodes_state.copy()
+                nodes = xd[1:].reshape(-1, PER_NODE)
+            nodes[st.cut[ev.sigma > beyond_station], 0] = _RELEASED
             changed = True
-        if stick >= 0:
+        if st.stick >= 0:
+            stick = st.stick
             fx, fy = ev.lam[:2].tolist()  # stick rows: e_x, e_y (on the tissue)
             push = fx * dx + fy * dy
             if push < 0.0:
@@ -254,10 +261,16 @@ def advance_cut_state(
                 if vx * dx + vy * dy < 0.0:
                     # the retracting tip pulls on the uncut node: it lets go
                     # (and is not re-engaged in the same event)
+                    if nodes is None:
+                        xd = nodes_state.copy()
+                        nodes = xd[1:].reshape(-1, PER_NODE)
                     nodes[stick, 0] = _INTACT
                     xd[0] = -1.0
                     return front, xd, evaluate(front, xd)
             if push >= cutting_force:
+                if nodes is None:
+                    xd = nodes_state.copy()
+                    nodes = xd[1:].reshape(-1, PER_NODE)
                 n_tip = np.array([-dy, dx])
                 a = nodes[stick, 1:3].copy()
                 nodes[stick, 0] = _CUT
@@ -266,17 +279,18 @@ def advance_cut_state(
                 nodes[stick, 6] = n_tip @ a
                 xd[0] = -1.0
                 changed = True
-        else:
-            status = nodes[:, 0].tolist()
-            if _INTACT in status:
-                k = status.index(_INTACT)
-                pos = position(ev, k)
-                px, py = pos.tolist()
-                if dx * (px - tx) + dy * (py - ty) <= 0.0:
-                    nodes[k, 0] = _STICK
-                    nodes[k, 1:3] = pos - ev.tip
-                    xd[0] = float(k)
-                    changed = True
+        elif st.first_intact >= 0:
+            k = st.first_intact
+            pos = position(ev, k)
+            (px, py), (tx, ty) = pos.tolist(), ev.tip.tolist()
+            if dx * (px - tx) + dy * (py - ty) <= 0.0:
+                if nodes is None:
+                    xd = nodes_state.copy()
+                    nodes = xd[1:].reshape(-1, PER_NODE)
+                nodes[k, 0] = _STICK
+                nodes[k, 1:3] = pos - ev.tip
+                xd[0] = float(k)
+                changed = True
         if not changed:
             break
         ev = evaluate(front, xd)

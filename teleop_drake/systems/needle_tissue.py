@@ -706,7 +706,7 @@ class NeedleTissueInteraction(LeafSystem):
             needle_length=self._kin.n * self._kin.L,
         )
         cut_state = discrete_state.get_mutable_vector(self._cut_index)
-        if nodes_state.tobytes() == old_nodes.tobytes():
+        if nodes_state is old_nodes:
             cut_state.SetAtIndex(0, front)
         else:
             cut_state.SetFromVector(np.concatenate(([front], nodes_state)))
