@@ -714,27 +714,30 @@ class NeedleTissueInteraction(LeafSystem):
                 self._row_matrices(ev.structure)
             )
             self._structure_memo = (nodes_state.tobytes(), ev.structure)
-        # the affine force model about (q_k, v_k[, t_k])
+        # the affine force model about (q_k, v_k[, t_k]): F's columns (F is
+        # stored column-major) written in place, τ_0 = τ_k − F w_k
         nq = self._nq
-        F = np.zeros((nq, self._model_inputs))
-        F[:, :nq] = ev.stiffness
-        F[:, nq + self._kin.i_alpha] = ev.force_gradient
-        w = x
+        columns = (
+            discrete_state.get_mutable_vector(self._matrix_index)
+            .get_mutable_value()
+            .reshape(self._model_inputs, nq)
+        )
+        columns[:] = 0.0
+        columns[:nq] = ev.stiffness.T
+        columns[nq + self._kin.i_alpha] = ev.force_gradient
+        offset = ev.tau - (
+            ev.stiffness @ x[:nq] + ev.force_gradient * x.item(nq + self._kin.i_alpha)
+        )
         if self._dynamic:
             t = context.get_time()
             start = np.zeros(3 + self._np)
             start[0] = t
             if ev.anchor is not None:
                 start[1 : 1 + ev.anchor.size] = ev.anchor
-                F[:, -1] = ev.Gq.T @ (ev.structure.S @ ev.anchor_rate)
+                columns[-1] = ev.Gq.T @ (ev.structure.S @ ev.anchor_rate)
+                offset -= columns[-1] * t
             discrete_state.get_mutable_vector(self._start_index).SetFromVector(start)
-            w = np.append(x, t)
-        discrete_state.get_mutable_vector(self._matrix_index).SetFromVector(
-            F.ravel(order="F")
-        )
-        discrete_state.get_mutable_vector(self._offset_index).SetFromVector(
-            ev.tau - F @ w
-        )
+        discrete_state.get_mutable_vector(self._offset_index).SetFromVector(offset)
 
 
 def AddNeedleTissueForce(builder, interaction, needle_state, generalized_force_input):
