@@ -224,8 +224,7 @@ class InteractionEvaluator:
         m, m_c = st.rows_node.size, cut.size
         # the prescribed components c(q) and G_q = ∂c/∂q, stick rows first;
         # the shaft rows: crossing of link l at ℓ, normal w ⟂ d_l (module docstring)
-        links, Cs, Ws, sigma_list, c_list = [], [], [], [], []
-        w_rows = []  # (w·C, w_x, w_y) of each shaft row
+        Cs, Ws, sigma_list, c_list = [], [], [], []
         # each q column's coefficients of (w·C, w): (1, −S_b) on angle b, (0,
         # a_col) on α (and α n(θ) more on θ, "RP"), so that w·(C − S_b) and
         # w·a_col are their products (G_q's rows; the angle block below)
@@ -236,8 +235,10 @@ class InteractionEvaluator:
                 self._place([-v for v in Sy[:na]], a_col[1], theta_y),
             )
         )  # (3, nq)
-        # the tip's Jacobian: the rows w = e_x, e_y at C = S_n
-        J_tip = np.array(((Sn_x, 1.0, 0.0), (Sn_y, 0.0, 1.0))) @ coefficients
+        # the tip's Jacobian: the rows w = e_x, e_y at C = S_n (on the last
+        # link: every column), then the shaft rows
+        w_rows = [(Sn_x, 1.0, 0.0), (Sn_y, 0.0, 1.0)]
+        links = [n - 1, n - 1]
         if m_c:
             inner = list(zip(px[1:n], py[1:n], strict=True))  # nodes 1 … n − 1
             for dcx, dcy, ncx, ncy, s, lat0 in st.cut_rows:
@@ -256,15 +257,19 @@ class InteractionEvaluator:
                 Cs.append((Cx, Cy))
                 w_rows.append((wx * Cx + wy * Cy, wx, wy))
                 c_list.append(ncx * px[j] + ncy * py[j] + ell * nd + lat0)
-            # G_q of the shaft rows: w·(C − S_a) for a ≤ l, w·a_col on α
-            G_rows = (np.array(w_rows) @ coefficients) * self._rows_mask(links)
+        # (w·C, w) of each row times the coefficients: w·(C − S_a) for a ≤ l,
+        # w·a_col on α; the tip's Jacobian, then G_q of the shaft rows
+        rows = (np.array(w_rows) @ coefficients) * self._rows_mask(links)
+        J_tip = rows[:2]
+        links = links[2:]
+        if m_c:
             sigma = np.array(sigma_list)
             if n_stick:
                 ox, oy = st.stick_offset.tolist()
-                Gq = np.concatenate((J_tip, G_rows))
+                Gq = rows
                 c = np.array([tx + ox, ty + oy] + c_list)
             else:
-                Gq, c = G_rows, np.array(c_list)
+                Gq, c = rows[2:], np.array(c_list)
         else:
             sigma = self._empty
             if n_stick:
@@ -487,7 +492,7 @@ class InteractionEvaluator:
         )
 
     def _rows_mask(self, links):
-        """``(m_c, nq)``: 1 where ``q_a`` moves the crossing of each row's link.
+        """``(len(links), nq)``: 1 where ``q_a`` moves a point of each row's link.
 
         Kept by the tuple of links (it changes when a crossing moves to
         another link, rarely; a pure function of the tuple).
