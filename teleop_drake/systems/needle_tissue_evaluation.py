@@ -259,7 +259,9 @@ class InteractionEvaluator:
                 c_list.append(ncx * px[j] + ncy * py[j] + ell * nd + lat0)
         # (w·C, w) of each row times the coefficients: w·(C − S_a) for a ≤ l,
         # w·a_col on α; the tip's Jacobian, then G_q of the shaft rows
-        rows = (np.array(w_rows) @ coefficients) * self._rows_mask(links)
+        rows = np.array(w_rows) @ coefficients
+        if min(links) < n - 1:  # a row before the last link: not moved by later angles
+            rows *= self._rows_mask(links)
         J_tip = rows[:2]
         links = links[2:]
         if m_c:
