@@ -104,15 +104,13 @@ class CutStructure:
     n_stick: int  # 2 constraint rows if a node sticks to the tip, else 0
     stick_offset: object  # (2,) a_j − X_j of the stick node, or None
     cut: np.ndarray  # (m_c,) path indices of the cut (shaft) nodes
-    dc: np.ndarray  # (m_c, 2) channel axes
-    nc: np.ndarray  # (m_c, 2) channel normals
-    s: np.ndarray  # (m_c,) channel stations (m)
-    lat0: np.ndarray  # (m_c,) lateral offsets minus n·X (m)
     rows_node: np.ndarray  # (m,) path node of each constraint row
     rows_dir: np.ndarray  # (m, 2) direction of each constraint row
     n_cut: int  # nodes cut so far (cut or released)
     first_intact: int  # the first intact node (path index), −1 if none
-    cut_rows: list  # (d_x, d_y, n_x, n_y, s, lat0) of each cut node, floats
+    # each cut node's channel axis d, normal n, station s (m) and lateral
+    # offset minus n·X (m), as Python floats: (d_x, d_y, n_x, n_y, s, e − n·X)
+    cut_rows: list
     T: np.ndarray  # (m, 2 N_p) constraint rows on the path DOFs
     A: object = None  # T G_h' Tᵀ (m, m), None without rows
     S: object = None  # its inverse (m, m)
@@ -161,10 +159,6 @@ def cut_structure(nodes_state, reference):
         n_stick=n_stick,
         stick_offset=(nodes[stick, 1:3] - reference[stick]) if stick >= 0 else None,
         cut=cut,
-        dc=dc,
-        nc=nc,
-        s=nodes[cut, 5].copy(),
-        lat0=nodes[cut, 6] - np.sum(nc * reference[cut], axis=1),
         rows_node=rows_node,
         rows_dir=rows_dir,
         n_cut=int(np.sum((status == _CUT) | (status == _RELEASED))),
