@@ -104,14 +104,13 @@ class CutStructure:
     n_stick: int  # 2 constraint rows if a node sticks to the tip, else 0
     stick_offset: object  # (2,) a_j − X_j of the stick node, or None
     cut: np.ndarray  # (m_c,) path indices of the cut (shaft) nodes
-    dc: np.ndarray  # (m_c, 2) channel axes
-    nc: np.ndarray  # (m_c, 2) channel normals
-    s: np.ndarray  # (m_c,) channel stations (m)
-    lat0: np.ndarray  # (m_c,) lateral offsets minus n·X (m)
     rows_node: np.ndarray  # (m,) path node of each constraint row
     rows_dir: np.ndarray  # (m, 2) direction of each constraint row
     n_cut: int  # nodes cut so far (cut or released)
-    rng: np.ndarray  # arange(m_c)
+    first_intact: int  # the first intact node (path index), −1 if none
+    # each cut node's channel axis d, normal n, station s (m) and lateral
+    # offset minus n·X (m), as Python floats: (d_x, d_y, n_x, n_y, s, e − n·X)
+    cut_rows: list
     T: np.ndarray  # (m, 2 N_p) constraint rows on the path DOFs
     A: object = None  # T G_h' Tᵀ (m, m), None without rows
     S: object = None  # its inverse (m, m)
@@ -142,6 +141,7 @@ def cut_structure(nodes_state, reference):
     status = nodes[:, 0]
     stick = round(nodes_state[0])
     cut = np.flatnonzero(status == _CUT)
+    intact = np.flatnonzero(status == _INTACT)
     dc = nodes[cut, 3:5].copy()
     nc = np.column_stack([-dc[:, 1], dc[:, 0]])
     rows_node = np.concatenate([[stick, stick] if stick >= 0 else [], cut]).astype(
@@ -159,14 +159,21 @@ def cut_structure(nodes_state, reference):
         n_stick=n_stick,
         stick_offset=(nodes[stick, 1:3] - reference[stick]) if stick >= 0 else None,
         cut=cut,
-        dc=dc,
-        nc=nc,
-        s=nodes[cut, 5].copy(),
-        lat0=nodes[cut, 6] - np.sum(nc * reference[cut], axis=1),
         rows_node=rows_node,
         rows_dir=rows_dir,
         n_cut=int(np.sum((status == _CUT) | (status == _RELEASED))),
-        rng=np.arange(cut.size),
+        first_intact=int(intact[0]) if intact.size else -1,
+        cut_rows=[
+            tuple(row)
+            for row in np.column_stack(
+                (
+                    dc,
+                    nc,
+                    nodes[cut, 5],
+                    nodes[cut, 6] - np.sum(nc * reference[cut], axis=1),
+                )
+            ).tolist()
+        ],
         T=T,
     )
 
@@ -215,36 +222,50 @@ def advance_cut_state(
     front : float
         The new cut front (m), ``max(front, depth)``.
     nodes_state : ndarray
-        The new ``nodes`` state (a new array).
+        The new ``nodes`` state: a new array, or the ``nodes_state`` passed
+        in (the same object) if nothing changed.
     ev : object
         The evaluation at the new state.
     """
-    xd = nodes_state.copy()
-    nodes = xd[1:].reshape(-1, PER_NODE)  # a view
     front = max(front, ev.depth)  # the cut front
     fresh = final
-    for _ in range(2 * nodes.shape[0] + 2):
+    # (a node cut at the tip has σ = n L to round-off: margin 1e-12 m)
+    beyond_station = needle_length + 1e-12
+    # the new nodes state: ``nodes_state`` itself until the first change,
+    # then a copy (``nodes``: its per-node view)
+    xd, nodes = nodes_state, None
+    for _ in range(2 * (nodes_state.size // PER_NODE) + 2):
+        st = ev.structure
         changed = False
-        stick = round(float(xd[0]))
         d_tip = ev.heading
-        n_tip = np.array([-d_tip[1], d_tip[0]])
+        dx, dy = d_tip.tolist()
         # release shaft nodes whose station is ahead of a withdrawn tip
-        cut = ev.structure.cut
-        # (a node cut at the tip has σ = n L to round-off: margin 1e-12 m)
-        beyond = cut[ev.sigma > needle_length + 1e-12]
-        if beyond.size:
-            nodes[beyond, 0] = _RELEASED
+        if st.cut.size and max(ev.sigma.tolist()) > beyond_station:
+            if nodes is None:
+                xd = nodes_state.copy()
+                nodes = xd[1:].reshape(-1, PER_NODE)
+            nodes[st.cut[ev.sigma > beyond_station], 0] = _RELEASED
             changed = True
-        if stick >= 0:
-            force = ev.lam[:2]  # stick rows: e_x, e_y (on the tissue)
-            tip_speed = d_tip @ (ev.tip_jacobian @ v)
-            if force @ d_tip < 0.0 and tip_speed < 0.0:
-                # the retracting tip pulls on the uncut node: it lets go
-                # (and is not re-engaged in the same event)
-                nodes[stick, 0] = _INTACT
-                xd[0] = -1.0
-                return front, xd, evaluate(front, xd)
-            if force @ d_tip >= cutting_force:
+        if st.stick >= 0:
+            stick = st.stick
+            fx, fy = ev.lam[:2].tolist()  # stick rows: e_x, e_y (on the tissue)
+            push = fx * dx + fy * dy
+            if push < 0.0:
+                vx, vy = (ev.tip_jacobian @ v).tolist()
+                if vx * dx + vy * dy < 0.0:
+                    # the retracting tip pulls on the uncut node: it lets go
+                    # (and is not re-engaged in the same event)
+                    if nodes is None:
+                        xd = nodes_state.copy()
+                        nodes = xd[1:].reshape(-1, PER_NODE)
+                    nodes[stick, 0] = _INTACT
+                    xd[0] = -1.0
+                    return front, xd, evaluate(front, xd)
+            if push >= cutting_force:
+                if nodes is None:
+                    xd = nodes_state.copy()
+                    nodes = xd[1:].reshape(-1, PER_NODE)
+                n_tip = np.array([-dy, dx])
                 a = nodes[stick, 1:3].copy()
                 nodes[stick, 0] = _CUT
                 nodes[stick, 3:5] = d_tip
@@ -252,16 +273,18 @@ def advance_cut_state(
                 nodes[stick, 6] = n_tip @ a
                 xd[0] = -1.0
                 changed = True
-        else:
-            intact = (nodes[:, 0] == _INTACT).nonzero()[0]
-            if intact.size:
-                k = intact[0]
-                pos = position(ev, k)
-                if d_tip @ (pos - ev.tip) <= 0.0:
-                    nodes[k, 0] = _STICK
-                    nodes[k, 1:3] = pos - ev.tip
-                    xd[0] = float(k)
-                    changed = True
+        elif st.first_intact >= 0:
+            k = st.first_intact
+            pos = position(ev, k)
+            (px, py), (tx, ty) = pos.tolist(), ev.tip.tolist()
+            if dx * (px - tx) + dy * (py - ty) <= 0.0:
+                if nodes is None:
+                    xd = nodes_state.copy()
+                    nodes = xd[1:].reshape(-1, PER_NODE)
+                nodes[k, 0] = _STICK
+                nodes[k, 1:3] = pos - ev.tip
+                xd[0] = float(k)
+                changed = True
         if not changed:
             break
         ev = evaluate(front, xd)

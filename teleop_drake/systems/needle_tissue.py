@@ -392,14 +392,8 @@ class NeedleTissueInteraction(LeafSystem):
             period_sec=time_step, offset_sec=0.0, update=self.Update
         )
         ticket = self.discrete_state_ticket
-        self._structure_cache = self.DeclareCacheEntry(
-            description="cut structure of the nodes state",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make((None, None)),
-                calc=self._CalcStructure,
-            ),
-            prerequisites_of_calc={ticket(self._cut_index), ticket(self._rows_index)},
-        )
+        # (bytes of a nodes state, its CutStructure): _cut_structure
+        self._structure_memo = (None, None)
         eval_deps = {
             self.input_port_ticket(self._state_input.get_index()),
             ticket(self._cut_index),
@@ -563,8 +557,8 @@ class NeedleTissueInteraction(LeafSystem):
     # ---- the evaluation -------------------------------------------------
     def _CalcEvaluation(self, context, value):
         x = self._state_input.Eval(context)
-        front = context.get_discrete_state(self._cut_index).get_value()[0].item()
-        st = self._structure_cache.Eval(context)[1]
+        cut = context.get_discrete_state(self._cut_index).CopyToVector()
+        st = self._cut_structure(cut[1:], context)
         coupling = None
         if self._dynamic:
             start = context.get_discrete_state(self._start_index).get_value()
@@ -575,21 +569,28 @@ class NeedleTissueInteraction(LeafSystem):
                 start[1 : 1 + st.rows_node.size],
                 None,
             )
-        value.set_value(self._eval.evaluate(x, front, st, coupling))
+        ev = self._eval.evaluate(x, cut.item(0), st, coupling)
+        # the event reads its inputs from here (each context accessor costs
+        # microseconds)
+        ev.needle_state, ev.cut_state = x, cut
+        value.set_value(ev)
 
-    def _CalcStructure(self, context, value):
-        """The cache entry ``(key, CutStructure)`` of the ``nodes`` and ``rows`` state.
+    def _cut_structure(self, nodes_state, context):
+        """The :class:`CutStructure` of a ``nodes`` state, from the ``rows`` state of ``context``.
 
-        Every discrete update invalidates the entry, but the structure is a
-        function of those two vectors alone and they change only when a node
-        changes status: the entry keeps its value (computed from equal
-        vectors) while their bytes are unchanged.
+        The structure is a function of the ``nodes`` vector alone (the
+        ``rows`` state holds the matrices computed from it, written with it),
+        which changes only when a node changes status, while every event
+        changes the front beside it: the last structure is kept with the
+        bytes of its ``nodes`` vector and returned while they are equal.
         """
-        nodes = context.get_discrete_state(self._cut_index).get_value()[1:]
-        rows = context.get_discrete_state(self._rows_index).get_value()
-        key = (nodes.tobytes(), rows.tobytes())
-        if value.get_value()[0] != key:
-            value.set_value((key, self._structure(nodes, rows)))
+        key = nodes_state.tobytes()
+        memo_key, st = self._structure_memo
+        if memo_key != key:
+            rows = context.get_discrete_state(self._rows_index).get_value()
+            st = self._structure(nodes_state, rows)
+            self._structure_memo = (key, st)
+        return st
 
     def _structure(self, nodes_state, stored=None):
         """The :class:`CutStructure` of the ``nodes`` state.
@@ -654,12 +655,10 @@ class NeedleTissueInteraction(LeafSystem):
     # ---- the event ------------------------------------------------------
     def Update(self, context, discrete_state):
         """The periodic event: tissue step (dynamic), engage/cut/release, force model."""
-        x = self._state_input.Eval(context)
-        t = context.get_time()
-        cut = context.get_discrete_state(self._cut_index).get_value()
-        front, nodes_state = cut[0].item(), cut[1:]
-        old_nodes = nodes_state
         ev = self._cache.Eval(context)
+        x, cut = ev.needle_state, ev.cut_state
+        front, nodes_state = cut.item(0), cut[1:]
+        old_nodes = nodes_state
         if self._dynamic:
             # complete the Newmark step with the configuration at this instant
             old = self._step_cache.Eval(context)
@@ -707,33 +706,38 @@ class NeedleTissueInteraction(LeafSystem):
             needle_length=self._kin.n * self._kin.L,
         )
         cut_state = discrete_state.get_mutable_vector(self._cut_index)
-        if nodes_state.tobytes() == old_nodes.tobytes():
+        if nodes_state is old_nodes:
             cut_state.SetAtIndex(0, front)
         else:
             cut_state.SetFromVector(np.concatenate(([front], nodes_state)))
             discrete_state.get_mutable_vector(self._rows_index).SetFromVector(
                 self._row_matrices(ev.structure)
             )
-        # the affine force model about (q_k, v_k[, t_k])
+            self._structure_memo = (nodes_state.tobytes(), ev.structure)
+        # the affine force model about (q_k, v_k[, t_k]): F's columns (F is
+        # stored column-major) written in place, τ_0 = τ_k − F w_k
         nq = self._nq
-        F = np.zeros((nq, self._model_inputs))
-        F[:, :nq] = ev.stiffness
-        F[:, nq + self._kin.i_alpha] = ev.force_gradient
-        w = x
+        columns = (
+            discrete_state.get_mutable_vector(self._matrix_index)
+            .get_mutable_value()
+            .reshape(self._model_inputs, nq)
+        )
+        columns[:] = 0.0
+        columns[:nq] = ev.stiffness.T
+        columns[nq + self._kin.i_alpha] = ev.force_gradient
+        offset = ev.tau - (
+            ev.stiffness @ x[:nq] + ev.force_gradient * x.item(nq + self._kin.i_alpha)
+        )
         if self._dynamic:
+            t = context.get_time()
             start = np.zeros(3 + self._np)
             start[0] = t
             if ev.anchor is not None:
                 start[1 : 1 + ev.anchor.size] = ev.anchor
-                F[:, -1] = ev.Gq.T @ (ev.structure.S @ ev.anchor_rate)
+                columns[-1] = ev.Gq.T @ (ev.structure.S @ ev.anchor_rate)
+                offset -= columns[-1] * t
             discrete_state.get_mutable_vector(self._start_index).SetFromVector(start)
-            w = np.append(x, t)
-        discrete_state.get_mutable_vector(self._matrix_index).SetFromVector(
-            F.ravel(order="F")
-        )
-        discrete_state.get_mutable_vector(self._offset_index).SetFromVector(
-            ev.tau - F @ w
-        )
+        discrete_state.get_mutable_vector(self._offset_index).SetFromVector(offset)
 
 
 def AddNeedleTissueForce(builder, interaction, needle_state, generalized_force_input):
