@@ -494,7 +494,9 @@ def test_study_validation():
         needle_controllability_study(NeedleConfig(rigid=True))
 
 
-def test_study_is_deterministic():
-    first = needle_controllability_study(deviations=(), path_samples=2)
-    second = needle_controllability_study(deviations=(), path_samples=2)
-    assert first.table() == second.table()
+def test_study_is_deterministic(study):
+    # A second, independent run (nominal point and the whole simulated path)
+    # equals the shared study's rows bit for bit.
+    again = needle_controllability_study(deviations=())
+    rows = study.table()
+    assert again.table() == rows[:1] + rows[len(study.points) :]
