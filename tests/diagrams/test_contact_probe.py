@@ -171,32 +171,41 @@ def test_logged_force_is_the_environment_law_and_sensors_are_exact():
     np.testing.assert_array_equal(run.measured_force, quantize(run.force + wf, 0.05))
 
 
-def test_determinism_and_seed():
+@pytest.fixture(scope="module")
+def noisy_run():
+    """Noisy, quantised sensors and the (7.18) velocity, seed 3, 3 s: shared by
+    the determinism and the in-loop-equals-offline tests."""
     cfg = ContactProbeConfig(
         position_sensor=SensorConfig(2e-5, 1e-4),
         force_sensor=SensorConfig(0.01, 0.05),
-        duration=2.3,
+        seed=3,
+        duration=3.0,
     )
-    a, b = simulate_contact(cfg), simulate_contact(cfg)
-    c = simulate_contact(cfg, seed=1)
+    return cfg, simulate_contact(cfg)
+
+
+def test_determinism_and_seed(noisy_run):
+    cfg, a = noisy_run
+    b = simulate_contact(cfg)
     for name in ("penetration", "measured_penetration", "measured_force", "command"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     for name in a.estimates:
         np.testing.assert_array_equal(
             a.estimates[name].params, b.estimates[name].params
         )
-    assert not np.array_equal(a.measured_force, c.measured_force)
+    # Another seed, another noise: the first second already differs (the force
+    # noise, σ = 0.01 N, crosses a 0.05 N quantum boundary in ≈ 1 % of the
+    # 1000 samples even before contact).
+    c = simulate_contact(cfg, seed=1, duration=1.0)
+    n = c.measured_force.size
+    assert n > 900
+    assert not np.array_equal(a.measured_force[:n], c.measured_force)
 
 
-def test_in_loop_estimators_equal_offline_runs():
-    # Noisy, quantised sensors and the (7.18) velocity: every in-loop estimate
-    # equals the numpy estimator run offline on the logged samples, bit for bit.
-    cfg = ContactProbeConfig(
-        position_sensor=SensorConfig(2e-5, 1e-4),
-        force_sensor=SensorConfig(0.01, 0.05),
-        seed=3,
-    )
-    run = simulate_contact(cfg, duration=3.0)
+def test_in_loop_estimators_equal_offline_runs(noisy_run):
+    # Every in-loop estimate equals the numpy estimator run offline on the
+    # logged samples, bit for bit.
+    cfg, run = noisy_run
     v = filtered_difference(run.measured_penetration, T, cfg.velocity_cutoff)
     for spec in cfg.estimators:
         offline = make_contact_estimator(spec, T).run(
