@@ -37,17 +37,20 @@ from teleop_drake.twoport.fourchannel import TransferFunction
 BD, TU = "backward_difference", "tustin"
 HAND = OperatorConfig(mass=0.2, damping=0.5, stiffness=500.0)  # a lightly damped grasp
 
-# (m kg, K N/m, B N·s/m, T s, sampling, method, hand); every set has 0 < b* < ∞
+# (m kg, K N/m, B N·s/m, T s, sampling, method, hand); every set has 0 < b* < ∞.
+# The default tier keeps one set of each (sampling, method, hand) combination and
+# the edge cases; the other sets of a combination run in the slow tier.
+_SLOW = pytest.mark.slow
 AGREEMENT_SETS = [
-    (0.1, 1e4, 0.0, 1e-3, "position", BD, None),
-    (0.1, 1e3, 0.0, 1e-3, "position", BD, None),
-    (1.0, 1e4, 2.0, 1e-3, "position", BD, None),
-    (0.1, 1e4, 2.0, 1e-3, "position", BD, HAND),
+    pytest.param((0.1, 1e4, 0.0, 1e-3, "position", BD, None), marks=_SLOW),
+    pytest.param((0.1, 1e3, 0.0, 1e-3, "position", BD, None), marks=_SLOW),
+    pytest.param((1.0, 1e4, 2.0, 1e-3, "position", BD, None), marks=_SLOW),
+    pytest.param((0.1, 1e4, 2.0, 1e-3, "position", BD, HAND), marks=_SLOW),
     (1.0, 1e4, 20.0, 5e-3, "position", BD, None),  # thesis fig. 6.6 wall (T = 5 ms)
     (1.0, 1e4, 20.0, 5e-3, "position", BD, HAND),
     (1.0, 1e4, 0.0, 5e-3, "position", TU, HAND),  # B = 0: the Tustin wall is the gain K
-    (0.1, 1e4, 2.0, 1e-3, "velocity", TU, None),
-    (1.0, 1e4, 0.0, 1e-3, "velocity", TU, HAND),
+    pytest.param((0.1, 1e4, 2.0, 1e-3, "velocity", TU, None), marks=_SLOW),
+    pytest.param((1.0, 1e4, 0.0, 1e-3, "velocity", TU, HAND), marks=_SLOW),
     (1.0, 1e4, 20.0, 5e-3, "velocity", TU, None),
     (0.1, 1e4, 20.0, 5e-3, "velocity", TU, HAND),
     (0.1, 1e4, 20.0, 5e-3, "velocity", BD, None),  # (6.15) says any b > 0; it is not
