@@ -352,8 +352,14 @@ def _shifted(energy, steps):
     return np.concatenate([np.zeros(steps), energy[: energy.size - steps]])
 
 
-def test_teleop_benchmark_pc_keeps_energy_nonnegative_and_motion_bounded():
-    r, handles = teleop_run(delayed_teleoperator(), 10.0)
+@pytest.fixture(scope="module")
+def pc_run():
+    """10 s of the delayed benchmark with both PCs: shared by the tests that read it."""
+    return teleop_run(delayed_teleoperator(), 10.0)
+
+
+def test_teleop_benchmark_pc_keeps_energy_nonnegative_and_motion_bounded(pc_run):
+    r, handles = pc_run
     assert r.status == "completed", r.message
     assert np.all(r.dissipation_coefficient.max(axis=1) > 0), "both PCs must act"
     n = handles.delay_steps
@@ -371,8 +377,8 @@ def test_teleop_benchmark_pc_keeps_energy_nonnegative_and_motion_bounded():
     assert np.max(np.abs(r.master[0])) < 0.05 and np.max(np.abs(r.slave[0])) < 0.05
 
 
-def test_teleop_pc_replay_matches_the_blocks():
-    r, handles = teleop_run(delayed_teleoperator(), 3.0)
+def test_teleop_pc_replay_matches_the_blocks(pc_run):
+    r, handles = pc_run
     n = handles.delay_steps
     params = TwoPortPassivityControllerConfig(time_step=T)
     for side, velocity, other in ((0, r.master[1], 1), (1, r.slave[1], 0)):
@@ -402,10 +408,15 @@ def test_teleop_zoh_exact_accounting_also_stabilises():
     assert np.max(np.abs(r.master[0])) < 0.05
 
 
-def test_teleop_pc_is_deterministic():
-    (a, _), (b, _) = (teleop_run(delayed_teleoperator(), 1.0) for _ in range(2))
-    np.testing.assert_array_equal(a.master, b.master)
-    np.testing.assert_array_equal(a.observed_energy, b.observed_energy)
+def test_teleop_pc_is_deterministic(pc_run):
+    # A second, independent build (1 s) repeats the shared run's first second
+    # bit for bit.
+    a, _ = teleop_run(delayed_teleoperator(), 1.0)
+    b, _ = pc_run
+    n = a.t.size
+    assert n == 1000
+    np.testing.assert_array_equal(a.master, b.master[:, :n])
+    np.testing.assert_array_equal(a.observed_energy, b.observed_energy[:, :n])
 
 
 @pytest.mark.parametrize(
