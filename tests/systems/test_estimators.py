@@ -160,10 +160,13 @@ def test_in_loop_equals_offline_run(name, velocity_source):
     cutoff = 2 * math.pi * 50.0
     diagram, _block, logs = build(estimators()[name], velocity_source, cutoff)
     sim = Simulator(diagram)
-    sim.AdvanceTo(1.5)
+    # 0.6 s: 50 samples out of contact, then 550 in contact over which ẋ takes
+    # both signs (asserted below), so the run passes every branch of the updates.
+    sim.AdvanceTo(0.6)
     ctx = sim.get_context()
     data = {k: lg.FindLog(ctx).data() for k, lg in logs.items()}
     x, v, f = data["x"][0, :-1], data["v"][0, :-1], data["f"][0, :-1]
+    assert (v[50:] < 0).any() and (v[50:] > 0).any()
     if velocity_source == "filtered_difference":
         v = filtered_difference(x, T, cutoff)
     offline = estimators()[name].run(x, v, f)
