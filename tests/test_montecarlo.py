@@ -635,10 +635,19 @@ def test_a_concurrent_run_on_the_same_file_is_refused(tmp_path, capsys, cli):
     assert out.read_bytes() == reference.path.read_bytes()
 
 
+@pytest.fixture(scope="module")
+def sleepy_reference(tmp_path_factory):
+    """The bytes of an uninterrupted 80-sample SLEEPY run (seed 4, 2 workers)."""
+    path = tmp_path_factory.mktemp("sleepy") / "ref.jsonl"
+    return run(SLEEPY, 80, path, seed=4, workers=2).path.read_bytes()
+
+
 @pytest.mark.parametrize(
     "phase", ["workers inside evaluate", "results flowing", "results flowing, again"]
 )
-def test_ctrl_c_with_two_workers_exits_cleanly_and_resumes(tmp_path, cli, phase):
+def test_ctrl_c_with_two_workers_exits_cleanly_and_resumes(
+    tmp_path, cli, phase, request
+):
     """Reproducer 3: Ctrl-C (SIGINT to the whole process group, as a terminal
     sends it) with two workers deadlocked in ~6 % of tries."""
     gate = tmp_path / "gate"
@@ -665,12 +674,14 @@ def test_ctrl_c_with_two_workers_exits_cleanly_and_resumes(tmp_path, cli, phase)
         "workers outlived the run"
     )
     (gate / "open").touch()
-    env_spec = GateSpec(gate=str(gate)) if name == "GATED" else spec
+    if name == "GATED":
+        env_spec = GateSpec(gate=str(gate))
+        reference = run(env_spec, n, tmp_path / "ref.jsonl", seed=4, workers=2)
+        reference = reference.path.read_bytes()
+    else:
+        env_spec, reference = spec, request.getfixturevalue("sleepy_reference")
     run(env_spec, n, out, seed=4, workers=2, resume=True)
-    assert (
-        out.read_bytes()
-        == run(env_spec, n, tmp_path / "ref.jsonl", seed=4, workers=2).path.read_bytes()
-    )
+    assert out.read_bytes() == reference
 
 
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
@@ -722,10 +733,12 @@ def test_a_sample_over_the_timeout_is_recorded_and_the_run_goes_on(tmp_path, wor
     spec = ToySpec(hang_below=0.1)
     out = tmp_path / "t.jsonl"
     # 1 s: toy samples take microseconds, so only the hanging ones can reach it.
-    summary = run(spec, 24, out, workers=workers, timeout=1.0)
+    # 8 samples: seed 7 draws u < 0.1 at 3, 5 and 6 (each costs the 1 s timeout),
+    # with samples before, between and after them.
+    summary = run(spec, 8, out, workers=workers, timeout=1.0)
     records = read_records(out)
     hung = [r["index"] for r in records if r["params"]["u"] < 0.1]
-    assert hung, "seed 7 should draw some u < 0.1"
+    assert hung == [3, 5, 6], "seed 7 should draw u < 0.1 at 3, 5 and 6"
     assert summary.failed_indices == tuple(hung)
     seconds = [
         json.loads(line)["seconds"]
