@@ -291,10 +291,12 @@ def distance_to_uncontrollability(A, B):
     n = A.shape[0]
     norm = np.linalg.norm(np.hstack([A, B]), 2)
     identity = np.eye(n)
-    Bc = B.astype(complex)
+    # [A − λI, B], its A − λI block rewritten in place at every evaluation.
+    pencil = np.hstack([A, B]).astype(complex)
+    block = pencil[:, :n]
 
     def objective(z):
-        pencil = np.hstack([A - (z[0] + 1j * z[1]) * identity, Bc])
+        np.subtract(A, (z[0] + 1j * z[1]) * identity, out=block)
         return np.linalg.svd(pencil, compute_uv=False)[-1] / norm
 
     best = (np.inf, 0j)
