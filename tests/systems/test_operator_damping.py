@@ -310,8 +310,22 @@ OPERATORS = [  # M (kg), B (N·s/m), K (N/m)
 ]
 
 
-@pytest.mark.parametrize("holding_threshold", [0.0, SENSOR_RESOLUTION])
-@pytest.mark.parametrize("mass, damping, stiffness", OPERATORS)
+# At the sensor resolution every operator's estimate is asserted bit-identical to
+# the threshold-0 one, so every threshold-0 assertion below holds on that data; the
+# threshold-0 block itself (in-loop log = offline run) runs for the first operator
+# in the default tier and for the others in the slow tier.
+CLOSED_LOOP_CASES = [
+    (*op, threshold)
+    if threshold > 0 or op == OPERATORS[0]
+    else pytest.param(*op, threshold, marks=pytest.mark.slow)
+    for op in OPERATORS
+    for threshold in (0.0, SENSOR_RESOLUTION)
+]
+
+
+@pytest.mark.parametrize(
+    "mass, damping, stiffness, holding_threshold", CLOSED_LOOP_CASES
+)
 def test_closed_loop_estimate_bounds_and_approaches_damping(
     rng, mass, damping, stiffness, holding_threshold
 ):
