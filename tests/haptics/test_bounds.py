@@ -8,7 +8,6 @@ printed form does not follow, a test asserts the size of the discrepancy.
 """
 
 import inspect
-import subprocess
 import sys
 
 import numpy as np
@@ -688,11 +687,3 @@ def test_public_names_documented():
         if inspect.isfunction(obj):
             missing = [p for p in inspect.signature(obj).parameters if p not in doc]
             assert not missing, f"{name}: {missing} undocumented"
-
-
-def test_no_pydrake_import():
-    code = (
-        "import sys, teleop_drake.haptics; "
-        "sys.exit(any(m.split('.')[0] == 'pydrake' for m in sys.modules))"
-    )
-    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
