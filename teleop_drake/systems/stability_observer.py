@@ -33,6 +33,7 @@ A. Haddadi, PhD thesis, Queen's University, 2011, §3.6 (region γe), §4.4,
 §9.2.1–9.2.2.
 """
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -446,7 +447,7 @@ def _check_nonnegative(law, names):
 
 def _check_gain(gain, what):
     k = float(gain)
-    if not (np.isfinite(k) and k > 0):
+    if not (math.isfinite(k) and k > 0):
         raise ValueError(f"gain must be finite and > 0 ({what}); got {gain!r}")
     return k
 

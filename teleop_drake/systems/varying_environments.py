@@ -112,11 +112,14 @@ class SwitchingContactEnvironment(LeafSystem):
             (hunt_crossley_force if kind is HuntCrossleyConfig else kelvin_voigt_force)(
                 0.0, 0.0, s
             )
-        self._kind = kind
         self._sets = [
             type(s)(**{f.name: getattr(s, f.name) for f in fields(s)}) for s in sets
         ]
-        self._table = np.array([_as_vector(s) for s in sets])
+        # per set, its parameters as Python floats: CalcForce runs at every
+        # derivative evaluation, and float arithmetic is numpy's (IEEE) without
+        # the scalar overhead
+        self._rows = [tuple(_as_vector(s).tolist()) for s in sets]
+        self._hunt_crossley = kind is HuntCrossleyConfig
         self._first = check_real(
             "first_switch_time", first_switch_time, low=0.0, strict=True, unit="s"
         )
@@ -192,10 +195,9 @@ class SwitchingContactEnvironment(LeafSystem):
 
     def CalcForce(self, context, output):
         """The active set's law at ``[x, v]``, as the fixed environment blocks."""
-        x, v = self._state_port.Eval(context)
-        j = int(context.get_discrete_state(self._index).GetAtIndex(0))
-        p = self._table[j]
-        if self._kind is HuntCrossleyConfig:
+        x, v = self._state_port.Eval(context).tolist()
+        p = self._rows[int(context.get_discrete_state(self._index).GetAtIndex(0))]
+        if self._hunt_crossley:
             stiffness, damping, exponent, wall = p
             delta = x - wall
             if delta > 0:
@@ -357,7 +359,7 @@ class DeflatingKelvinVoigtEnvironment(LeafSystem):
 
     def CalcForce(self, context, output):
         """Eq. (7.16) with the current stiffness."""
-        x, v = self._state_port.Eval(context)
+        x, v = self._state_port.Eval(context).tolist()
         stiffness = context.get_discrete_state(self._memory).GetAtIndex(1)
         delta = x - self._wall
         if delta > 0:

@@ -44,6 +44,15 @@ class Circles:
         self.rad2 = radius**2
         self.sign = np.where(d > 0, 1.0, -1.0)
         self.signed_ci = self.sign * self.ci
+        # parts of region_gamma's arc tests that do not depend on the box
+        self.signed_ci_sq = self.signed_ci**2
+        self.cr_m1 = self.cr - 1
+        self.signed_cr_m1 = self.sign * self.cr_m1
+        self.signed_cr_m1_sq = self.signed_cr_m1**2
+        self.power0 = self.cr_m1**2 + self.ci**2
+        self.ci2 = 2 * self.ci
+        self.outside = self.sign > 0
+        self.signed_rad2 = self.sign * self.rad2
         with np.errstate(divide="ignore", invalid="ignore"):
             z = (1 + centre) / (1 - centre)
         finite = np.isfinite(z)
@@ -89,8 +98,13 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
     cr, ci, sign = circ.cr, circ.ci, circ.sign
     best = np.full(cr.shape, np.inf)  # min over candidates of σ|Γ - c|²
 
-    def offer(d2, ok=True):
-        np.minimum(best, sign * d2, out=best, where=ok)
+    def offer(d2, ok=None):
+        # np.where, not minimum(..., where=ok): the same minimum, several times
+        # faster on these array sizes (min(b, inf) = b, NaN included)
+        value = sign * d2
+        if ok is not None:
+            value = np.where(ok, value, np.inf)
+        np.minimum(best, value, out=best)
 
     for r in (r_lo, r_hi):
         for x in (x_lo, x_hi):
@@ -106,7 +120,7 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
             ur = sign * (cr - o)
             mag = np.hypot(ur, ui)
             # t = |u|(1 - Re e) = mag - ur; (mag - ur)(mag + ur) = ui²
-            t = np.where(ur > 0, ui**2 / (mag + ur), mag - ur)
+            t = np.where(ur > 0, circ.signed_ci_sq / (mag + ur), mag - ur)
             aui = a * ui
             ok = (t > 0) & (x_lo * t <= aui) & (aui <= x_hi * t)
             offer((mag - sign * rho) ** 2, ok)
@@ -116,12 +130,12 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
             if np.any(arc):
                 xs = np.where(arc, x, 1.0)
                 ax, rho = np.abs(xs), 1 / np.abs(xs)
-                ur0, ui0 = cr - 1, ci - 1 / xs
+                ur0, ui0 = circ.cr_m1, ci - 1 / xs
                 mag = np.hypot(ur0, ui0)
-                ur = sign * ur0
+                ur = circ.signed_cr_m1
                 sui = np.sign(xs) * sign * ui0
                 # q = |u|(1 + sign(x) Im e); (mag + sui)(mag - sui) = ur²
-                q = np.where(sui >= 0, mag + sui, ur**2 / (mag - sui))
+                q = np.where(sui >= 0, mag + sui, circ.signed_cr_m1_sq / (mag - sui))
                 axur = ax * ur
                 ok = (
                     arc
@@ -131,8 +145,8 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
                 )
                 # nearest: |u| - ρ = (|u|² - ρ²)/(|u| + ρ), with
                 # |u|² - ρ² = |c - 1|² - 2 Im c / x (no cancellation for large ρ)
-                power = ur0**2 + ci**2 - 2 * ci / xs
-                d = np.where(sign > 0, power / (mag + rho), mag + rho)
+                power = circ.power0 - circ.ci2 / xs
+                d = np.where(circ.outside, power / (mag + rho), mag + rho)
                 offer(d**2, ok)
             zero = x == 0
             if np.any(zero):
@@ -144,4 +158,4 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
         (circ.zr >= r_lo) & (circ.zr <= r_hi) & (circ.zi >= x_lo) & (circ.zi <= x_hi)
     )
     offer(0.0, inside)
-    return best - sign * circ.rad2
+    return best - circ.signed_rad2
