@@ -46,13 +46,27 @@ class Circles:
         self.signed_ci = self.sign * self.ci
         # parts of region_gamma's arc tests that do not depend on the box
         self.signed_ci_sq = self.signed_ci**2
-        self.cr_m1 = self.cr - 1
-        self.signed_cr_m1 = self.sign * self.cr_m1
-        self.signed_cr_m1_sq = self.signed_cr_m1**2
-        self.power0 = self.cr_m1**2 + self.ci**2
-        self.ci2 = 2 * self.ci
-        self.outside = self.sign > 0
         self.signed_rad2 = self.sign * self.rad2
+        # a constant-reactance arc can hold the candidate only where
+        # σ Re(c - 1) < 0 (region_gamma): those entries, flattened
+        cr_m1 = self.cr - 1
+        signed_cr_m1 = self.sign * cr_m1
+        self.arc_index = np.flatnonzero(signed_cr_m1 < 0)
+        n_gain = self.cr.shape[1] if self.cr.ndim == 2 else 1
+        self.arc_row = self.arc_index // n_gain
+        self.arc_parts = tuple(
+            v.reshape(-1)[self.arc_index]
+            for v in (
+                cr_m1,
+                self.ci,
+                self.sign,
+                signed_cr_m1,
+                signed_cr_m1**2,
+                cr_m1**2 + self.ci**2,
+                2 * self.ci,
+                self.sign > 0,
+            )
+        )
         with np.errstate(divide="ignore", invalid="ignore"):
             z = (1 + centre) / (1 - centre)
         finite = np.isfinite(z)
@@ -65,6 +79,11 @@ def _corner(r, x):
     finite = np.isfinite(r) & np.isfinite(x)
     z = np.where(finite, r, 0.0) + 1j * np.where(finite, x, 0.0)
     return np.where(finite, (z - 1) / (z + 1), 1.0 + 0j)
+
+
+def _per_row(v, shape):
+    """``v`` (one value per frequency, broadcastable to ``shape``) as shape (n_freq,)."""
+    return np.broadcast_to(v, shape[:1] + (1,) * (len(shape) - 1)).reshape(-1)
 
 
 def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
@@ -125,17 +144,23 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
             ok = (t > 0) & (x_lo * t <= aui) & (aui <= x_hi * t)
             offer((mag - sign * rho) ** 2, ok)
 
+        # q > 0 and (r_lo + 1) q + |x| ur ≤ 0 need ur < 0: the arc terms are
+        # evaluated on those entries only (circ.arc_index), elementwise as on
+        # the full grid
+        index, row = circ.arc_index, circ.arc_row
+        cr_m1, ci_a, sign_a, ur, ur_sq, power0, ci2, outside = circ.arc_parts
+        flat = best.reshape(-1)
         for x in (x_lo, x_hi):
             arc = np.isfinite(x) & (x != 0)
-            if np.any(arc):
-                xs = np.where(arc, x, 1.0)
+            if index.size and np.any(arc):
+                arc = _per_row(arc, cr.shape)[row]
+                xs = np.where(arc, _per_row(x, cr.shape)[row], 1.0)
                 ax, rho = np.abs(xs), 1 / np.abs(xs)
-                ur0, ui0 = circ.cr_m1, ci - 1 / xs
-                mag = np.hypot(ur0, ui0)
-                ur = circ.signed_cr_m1
-                sui = np.sign(xs) * sign * ui0
+                ui0 = ci_a - 1 / xs
+                mag = np.hypot(cr_m1, ui0)
+                sui = np.sign(xs) * sign_a * ui0
                 # q = |u|(1 + sign(x) Im e); (mag + sui)(mag - sui) = ur²
-                q = np.where(sui >= 0, mag + sui, circ.signed_cr_m1_sq / (mag - sui))
+                q = np.where(sui >= 0, mag + sui, ur_sq / (mag - sui))
                 axur = ax * ur
                 ok = (
                     arc
@@ -145,9 +170,10 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
                 )
                 # nearest: |u| - ρ = (|u|² - ρ²)/(|u| + ρ), with
                 # |u|² - ρ² = |c - 1|² - 2 Im c / x (no cancellation for large ρ)
-                power = circ.power0 - circ.ci2 / xs
-                d = np.where(circ.outside, power / (mag + rho), mag + rho)
-                offer(d**2, ok)
+                power = power0 - ci2 / xs
+                d = np.where(outside, power / (mag + rho), mag + rho)
+                value = np.where(ok, sign_a * d**2, np.inf)
+                flat[index] = np.minimum(flat[index], value)
             zero = x == 0
             if np.any(zero):
                 g_lo = (r_lo - 1) / (r_lo + 1)
