@@ -48,12 +48,25 @@ class Circles:
         self.signed_ci_sq = self.signed_ci**2
         self.signed_rad2 = self.sign * self.rad2
         # a constant-reactance arc can hold the candidate only where
-        # σ Re(c - 1) < 0 (region_gamma): those entries, flattened
+        # σ Re(c - 1) < 0 (region_gamma)
+        self.select_arc_entries(np.flatnonzero(self.sign * (self.cr - 1) < 0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            z = (1 + centre) / (1 - centre)
+        finite = np.isfinite(z)
+        self.zr = np.where(finite, z.real, np.nan)
+        self.zi = np.where(finite, z.imag, np.nan)
+
+    def select_arc_entries(self, index):
+        """Evaluate :func:`region_gamma`'s constant-reactance arcs at ``index`` only.
+
+        ``index`` holds flat indices into ``(n_freq, n_gain)``; the default,
+        set by the constructor, is every entry with ``σ Re(c - 1) < 0``, the
+        only ones where an arc can hold the candidate.
+        """
+        self.arc_index = np.asarray(index, dtype=np.intp)
+        self.arc_row = self.arc_index // (self.cr.shape[1] if self.cr.ndim == 2 else 1)
         cr_m1 = self.cr - 1
         signed_cr_m1 = self.sign * cr_m1
-        self.arc_index = np.flatnonzero(signed_cr_m1 < 0)
-        n_gain = self.cr.shape[1] if self.cr.ndim == 2 else 1
-        self.arc_row = self.arc_index // n_gain
         self.arc_parts = tuple(
             v.reshape(-1)[self.arc_index]
             for v in (
@@ -67,11 +80,6 @@ class Circles:
                 self.sign > 0,
             )
         )
-        with np.errstate(divide="ignore", invalid="ignore"):
-            z = (1 + centre) / (1 - centre)
-        finite = np.isfinite(z)
-        self.zr = np.where(finite, z.real, np.nan)
-        self.zi = np.where(finite, z.imag, np.nan)
 
 
 def _corner(r, x):

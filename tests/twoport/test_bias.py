@@ -33,6 +33,7 @@ from teleop_drake.twoport import (
     stability_circle,
     transparency_optimized,
 )
+from teleop_drake.twoport._circles import Circles, region_gamma
 
 S = TransferFunction([1.0, 0.0])  # the Laplace variable s
 
@@ -309,6 +310,37 @@ def test_region_form_is_min_over_box(rng, name, b):
     assert np.all(allowance < 5e-3 * (1 + abs(sc.centre) ** 2 + sc.radius**2))
     # dispatch from the point-form entry point
     np.testing.assert_array_equal(robust_stability_parameter(tp, box), region)  # exact
+
+
+def test_reactance_arcs_are_needed_only_where_sigma_re_c_minus_1_is_negative(rng):
+    """region_gamma skips the constant-reactance arcs where σ Re(c − 1) ≥ 0.
+
+    There their range test cannot pass, so γe with the arcs evaluated at every
+    entry is bit-identical (the arithmetic per entry is the same); with no
+    arc entries at all it is not (the arcs do hold candidates).
+    """
+    n_freq, n_gain = 120, 9
+    omega = np.geomspace(0.1, 100.0, n_freq)
+    centre = 1.5 * complex_normal(rng, (n_freq, n_gain))
+    radius = np.abs(rng.normal(size=(n_freq, n_gain)))
+    d = rng.normal(size=(n_freq, n_gain))
+    circ = Circles(centre, radius, d)
+    every = Circles(centre, radius, d)
+    every.select_arc_entries(np.arange(n_freq * n_gain))
+    none = Circles(centre, radius, d)
+    none.select_arc_entries([])
+    assert 0 < circ.arc_index.size < n_freq * n_gain
+    arcs_matter = False
+    for box in BOXES.values():
+        r_lo, r_hi, x_lo, x_hi = box.rectangle(omega)
+        args = (r_lo, r_hi, x_lo[:, np.newaxis], x_hi[:, np.newaxis])
+        got = region_gamma(circ, *args)
+        full = region_gamma(every, *args)
+        assert np.array_equal(got, full) and np.array_equal(
+            np.signbit(got), np.signbit(full)
+        ), box
+        arcs_matter |= not np.array_equal(region_gamma(none, *args), full)
+    assert arcs_matter
 
 
 @pytest.mark.parametrize("b", [1.0, 2.5])
