@@ -44,11 +44,42 @@ class Circles:
         self.rad2 = radius**2
         self.sign = np.where(d > 0, 1.0, -1.0)
         self.signed_ci = self.sign * self.ci
+        # parts of region_gamma's arc tests that do not depend on the box
+        self.signed_ci_sq = self.signed_ci**2
+        self.signed_rad2 = self.sign * self.rad2
+        # a constant-reactance arc can hold the candidate only where
+        # σ Re(c - 1) < 0 (region_gamma)
+        self.select_arc_entries(np.flatnonzero(self.sign * (self.cr - 1) < 0))
         with np.errstate(divide="ignore", invalid="ignore"):
             z = (1 + centre) / (1 - centre)
         finite = np.isfinite(z)
         self.zr = np.where(finite, z.real, np.nan)
         self.zi = np.where(finite, z.imag, np.nan)
+
+    def select_arc_entries(self, index):
+        """Evaluate :func:`region_gamma`'s constant-reactance arcs at ``index`` only.
+
+        ``index`` holds flat indices into ``(n_freq, n_gain)``; the default,
+        set by the constructor, is every entry with ``σ Re(c - 1) < 0``, the
+        only ones where an arc can hold the candidate.
+        """
+        self.arc_index = np.asarray(index, dtype=np.intp)
+        self.arc_row = self.arc_index // (self.cr.shape[1] if self.cr.ndim == 2 else 1)
+        cr_m1 = self.cr - 1
+        signed_cr_m1 = self.sign * cr_m1
+        self.arc_parts = tuple(
+            v.reshape(-1)[self.arc_index]
+            for v in (
+                cr_m1,
+                self.ci,
+                self.sign,
+                signed_cr_m1,
+                signed_cr_m1**2,
+                cr_m1**2 + self.ci**2,
+                2 * self.ci,
+                self.sign > 0,
+            )
+        )
 
 
 def _corner(r, x):
@@ -56,6 +87,11 @@ def _corner(r, x):
     finite = np.isfinite(r) & np.isfinite(x)
     z = np.where(finite, r, 0.0) + 1j * np.where(finite, x, 0.0)
     return np.where(finite, (z - 1) / (z + 1), 1.0 + 0j)
+
+
+def _per_row(v, shape):
+    """``v`` (one value per frequency, broadcastable to ``shape``) as shape (n_freq,)."""
+    return np.broadcast_to(v, shape[:1] + (1,) * (len(shape) - 1)).reshape(-1)
 
 
 def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
@@ -89,8 +125,13 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
     cr, ci, sign = circ.cr, circ.ci, circ.sign
     best = np.full(cr.shape, np.inf)  # min over candidates of σ|Γ - c|²
 
-    def offer(d2, ok=True):
-        np.minimum(best, sign * d2, out=best, where=ok)
+    def offer(d2, ok=None):
+        # np.where, not minimum(..., where=ok): the same minimum, several times
+        # faster on these array sizes (min(b, inf) = b, NaN included)
+        value = sign * d2
+        if ok is not None:
+            value = np.where(ok, value, np.inf)
+        np.minimum(best, value, out=best)
 
     for r in (r_lo, r_hi):
         for x in (x_lo, x_hi):
@@ -106,22 +147,28 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
             ur = sign * (cr - o)
             mag = np.hypot(ur, ui)
             # t = |u|(1 - Re e) = mag - ur; (mag - ur)(mag + ur) = ui²
-            t = np.where(ur > 0, ui**2 / (mag + ur), mag - ur)
+            t = np.where(ur > 0, circ.signed_ci_sq / (mag + ur), mag - ur)
             aui = a * ui
             ok = (t > 0) & (x_lo * t <= aui) & (aui <= x_hi * t)
             offer((mag - sign * rho) ** 2, ok)
 
+        # q > 0 and (r_lo + 1) q + |x| ur ≤ 0 need ur < 0: the arc terms are
+        # evaluated on those entries only (circ.arc_index), elementwise as on
+        # the full grid
+        index, row = circ.arc_index, circ.arc_row
+        cr_m1, ci_a, sign_a, ur, ur_sq, power0, ci2, outside = circ.arc_parts
+        flat = best.reshape(-1)
         for x in (x_lo, x_hi):
             arc = np.isfinite(x) & (x != 0)
-            if np.any(arc):
-                xs = np.where(arc, x, 1.0)
+            if index.size and np.any(arc):
+                arc = _per_row(arc, cr.shape)[row]
+                xs = np.where(arc, _per_row(x, cr.shape)[row], 1.0)
                 ax, rho = np.abs(xs), 1 / np.abs(xs)
-                ur0, ui0 = cr - 1, ci - 1 / xs
-                mag = np.hypot(ur0, ui0)
-                ur = sign * ur0
-                sui = np.sign(xs) * sign * ui0
+                ui0 = ci_a - 1 / xs
+                mag = np.hypot(cr_m1, ui0)
+                sui = np.sign(xs) * sign_a * ui0
                 # q = |u|(1 + sign(x) Im e); (mag + sui)(mag - sui) = ur²
-                q = np.where(sui >= 0, mag + sui, ur**2 / (mag - sui))
+                q = np.where(sui >= 0, mag + sui, ur_sq / (mag - sui))
                 axur = ax * ur
                 ok = (
                     arc
@@ -131,9 +178,10 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
                 )
                 # nearest: |u| - ρ = (|u|² - ρ²)/(|u| + ρ), with
                 # |u|² - ρ² = |c - 1|² - 2 Im c / x (no cancellation for large ρ)
-                power = ur0**2 + ci**2 - 2 * ci / xs
-                d = np.where(sign > 0, power / (mag + rho), mag + rho)
-                offer(d**2, ok)
+                power = power0 - ci2 / xs
+                d = np.where(outside, power / (mag + rho), mag + rho)
+                value = np.where(ok, sign_a * d**2, np.inf)
+                flat[index] = np.minimum(flat[index], value)
             zero = x == 0
             if np.any(zero):
                 g_lo = (r_lo - 1) / (r_lo + 1)
@@ -144,4 +192,4 @@ def region_gamma(circ, r_lo, r_hi, x_lo, x_hi):
         (circ.zr >= r_lo) & (circ.zr <= r_hi) & (circ.zi >= x_lo) & (circ.zi <= x_hi)
     )
     offer(0.0, inside)
-    return best - sign * circ.rad2
+    return best - circ.signed_rad2
