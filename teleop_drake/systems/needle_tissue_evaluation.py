@@ -355,12 +355,8 @@ class InteractionEvaluator:
         tau_rest = [0.0] * nq
         if bevel is not None:
             bx, by = bevel
-            tau_rest = self._generalized_force(
-                [(Sn_x - Sx[a]) * bx + (Sn_y - Sy[a]) * by for a in range(na)],
-                bx,
-                by,
-                a_col,
-                theta_col,
+            tau_rest = self._point_force(
+                Sn_x, Sn_y, bx, by, na, Sx, Sy, a_col, theta_col
             )
         gradient = self._zero_q
         if m_c:
@@ -401,29 +397,13 @@ class InteractionEvaluator:
                 i = int(entry // L)
                 dix, diy = sin_phi[i], -cos_phi[i]
                 Cx, Cy = Sx[i + 1], Sy[i + 1]
-                h_i = self._generalized_force(
-                    [
-                        (Cx - Sx[a]) * dix + (Cy - Sy[a]) * diy if a <= i else 0.0
-                        for a in range(na)
-                    ],
-                    dix,
-                    diy,
-                    a_col,
-                    theta_col,
-                )
+                h_i = self._point_force(Cx, Cy, dix, diy, i, Sx, Sy, a_col, theta_col)
                 dcx, dcy, _, _, _, _ = st.cut_rows[r]
                 j = links[r]
                 Cx, Cy = Cs[r]
                 dd = dcx * sin_phi[j] - dcy * cos_phi[j]
-                d_sigma = self._generalized_force(
-                    [
-                        (Cx - Sx[a]) * dcx + (Cy - Sy[a]) * dcy if a <= j else 0.0
-                        for a in range(na)
-                    ],
-                    dcx,
-                    dcy,
-                    a_col,
-                    theta_col,
+                d_sigma = self._point_force(
+                    Cx, Cy, dcx, dcy, j, Sx, Sy, a_col, theta_col
                 )
                 stiffness += np.array(h_i)[:, None] * np.array(
                     [(-per_length / dd) * v for v in d_sigma]
@@ -523,6 +503,14 @@ class InteractionEvaluator:
         """``Jᵀ F`` (list, nq) from its angle entries and the force ``F`` (S-space Jacobians)."""
         theta_part = 0.0 if theta_col is None else theta_col[0] * Fx + theta_col[1] * Fy
         return self._place(angle_part, a_col[0] * Fx + a_col[1] * Fy, theta_part)
+
+    def _point_force(self, Cx, Cy, Fx, Fy, link, Sx, Sy, a_col, theta_col):
+        """``Jᵀ F`` (list, nq) of the force ``F`` at ``C`` on link ``link`` (S-space Jacobian)."""
+        angle = [
+            (Cx - Sx[a]) * Fx + (Cy - Sy[a]) * Fy if a <= link else 0.0
+            for a in range(self._na)
+        ]
+        return self._generalized_force(angle, Fx, Fy, a_col, theta_col)
 
     def _reverse_sums(self, cf, fx, fy, Sx, Sy, a_col, theta_col):
         """``Σ_p J_pᵀ F_p`` (list, nq) of point forces summed by link (``Σ C·F``, ``Σ F``)."""
