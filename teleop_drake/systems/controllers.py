@@ -29,6 +29,7 @@ from scipy.signal import cont2discrete, tf2ss
 
 from teleop_drake.systems.ports import MakeNamedPortDiagram
 from teleop_drake.twoport.fourchannel import FourChannel, TransferFunction
+from teleop_drake.twoport.sampled_loop import check_discretisation, check_time_step
 
 __all__ = [
     "CONTROLLER_INPUTS",
@@ -43,7 +44,6 @@ __all__ = [
 SIDES = ("master", "slave")
 _VELOCITY_CHANNELS = ("cm", "cs", "c1", "c4")
 _FORCE_CHANNELS = ("c2", "c3", "c5", "c6")
-_DISCRETISATIONS = ("bilinear", "backward_diff", "zoh", "foh", "euler")
 
 
 def _degree(p):
@@ -209,15 +209,8 @@ def MakeFourChannelController(arch, side, time_step=None, discretisation="biline
     A, B, C, D = controller_state_space(arch, side)
     if time_step is None:
         return LinearSystem(A, B, C, D)
-    T = float(time_step)
-    if not np.isfinite(T) or T <= 0:
-        raise ValueError(
-            f"time_step must be a finite period > 0 s (or None); got {time_step!r}"
-        )
-    if discretisation not in _DISCRETISATIONS:
-        raise ValueError(
-            f"discretisation must be one of {_DISCRETISATIONS}; got {discretisation!r}"
-        )
+    T = check_time_step(time_step)
+    check_discretisation(discretisation)
     n = A.shape[0]
     if n:
         ad, bd, cd, dd, _ = cont2discrete((A, B, C, D), T, method=discretisation)

@@ -41,7 +41,6 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from scipy.signal import cont2discrete
 
 from teleop_drake.systems.controllers import (
-    _DISCRETISATIONS,
     controller_state_space,
     filtered_architecture,
 )
@@ -57,6 +56,7 @@ from teleop_drake.twoport.observer import (
     box_from_estimate,
     box_from_hunt_crossley,
 )
+from teleop_drake.twoport.sampled_loop import check_discretisation
 
 __all__ = [
     "ENVIRONMENT_MODELS",
@@ -430,11 +430,7 @@ def _check_law(law):
             f"filter_tau must be a finite time constant > 0 s; got {law.filter_tau!r}"
         )
     time_step = _check_period("time_step", law.time_step)
-    if law.discretisation not in _DISCRETISATIONS:
-        raise ValueError(
-            f"discretisation must be one of {_DISCRETISATIONS}; "
-            f"got {law.discretisation!r}"
-        )
+    check_discretisation(law.discretisation)
     return tau, time_step
 
 
@@ -690,11 +686,7 @@ class ScheduledMasterController(LeafSystem):
         super().__init__()
         parts = law.master_parts()
         self._period = _check_period("time_step", law.time_step)
-        if law.discretisation not in _DISCRETISATIONS:
-            raise ValueError(
-                f"discretisation must be one of {_DISCRETISATIONS}; "
-                f"got {law.discretisation!r}"
-            )
+        check_discretisation(law.discretisation)
         self._gain_label = f"{law.gain_name}"
         self._parts = []
         for arch, exponent in parts:

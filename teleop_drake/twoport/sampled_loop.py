@@ -40,9 +40,41 @@ from .quasi_polynomial import (
     split_zero_roots,
 )
 
-__all__ = ["sampled_roots"]
+__all__ = [
+    "DISCRETISATIONS",
+    "check_discretisation",
+    "check_time_step",
+    "sampled_roots",
+]
 
-_DISCRETISATIONS = ("bilinear", "backward_diff", "zoh", "foh", "euler")
+DISCRETISATIONS = ("bilinear", "backward_diff", "zoh", "foh", "euler")
+"""``scipy.signal.cont2discrete`` methods of the sampled controllers."""
+
+
+def check_time_step(time_step):
+    """Return the sample period ``T = float(time_step)`` (s), or raise ``ValueError``.
+
+    Parameters
+    ----------
+    time_step : float
+        ``T`` (s), finite and > 0 (callers take ``None`` for continuous control
+        before they call this).
+    """
+    T = float(time_step)
+    if not np.isfinite(T) or T <= 0:
+        raise ValueError(
+            f"time_step must be a finite period > 0 s (or None); got {time_step!r}"
+        )
+    return T
+
+
+def check_discretisation(discretisation):
+    """Return ``discretisation`` if it is one of :data:`DISCRETISATIONS`, else ``ValueError``."""
+    if discretisation not in DISCRETISATIONS:
+        raise ValueError(
+            f"discretisation must be one of {DISCRETISATIONS}; got {discretisation!r}"
+        )
+    return discretisation
 
 
 def _termination(name, tf):
@@ -289,15 +321,8 @@ def sampled_roots(
         roots are complete, the eigenvalues ``z`` and the integrator modes
         at ``z = 1`` left out.
     """
-    T = float(time_step)
-    if not np.isfinite(T) or T <= 0:
-        raise ValueError(
-            f"time_step must be a finite period > 0 s (or None); got {time_step!r}"
-        )
-    if discretisation not in _DISCRETISATIONS:
-        raise ValueError(
-            f"discretisation must be one of {_DISCRETISATIONS}; got {discretisation!r}"
-        )
+    T = check_time_step(time_step)
+    check_discretisation(discretisation)
     n_delay = round(delay / T)
     if abs(delay - n_delay * T) > 1e-9:
         raise ValueError(
