@@ -6,6 +6,7 @@ position leaves ``±limit``.
 """
 
 import math
+import sys
 
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, EventStatus, LeafSystem_
@@ -14,7 +15,9 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 __all__ = ["AddDivergenceMonitor", "DivergenceMonitor", "DivergenceMonitor_"]
 
 
-@TemplateSystem.define("DivergenceMonitor_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define(
+    "DivergenceMonitor_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__]
+)
 def DivergenceMonitor_(T):
     """Scalar types of :class:`DivergenceMonitor` (``float``, ``AutoDiffXd`` for ``Linearize``)."""
 

@@ -26,6 +26,7 @@ A. Haddadi, PhD thesis, Queen's University, 2011, §7.4.1 eq. (7.16) and
 """
 
 import math
+import sys
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -328,7 +329,9 @@ class _ContactMixin:
         return state[0], state[1], values
 
 
-@TemplateSystem.define("KelvinVoigtEnvironment_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define(
+    "KelvinVoigtEnvironment_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__]
+)
 def KelvinVoigtEnvironment_(T):
     """Scalar-type template of :class:`KelvinVoigtEnvironment`."""
 
@@ -410,7 +413,9 @@ def KelvinVoigtEnvironment_(T):
     return Impl
 
 
-@TemplateSystem.define("HuntCrossleyEnvironment_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define(
+    "HuntCrossleyEnvironment_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__]
+)
 def HuntCrossleyEnvironment_(T):
     """Scalar-type template of :class:`HuntCrossleyEnvironment`."""
 

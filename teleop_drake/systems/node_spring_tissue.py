@@ -8,6 +8,8 @@ linearized, which the FE interaction of
 :mod:`teleop_drake.systems.needle_tissue` cannot.
 """
 
+import sys
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -23,7 +25,9 @@ from teleop_drake.systems.needle_kinematics import (
 __all__ = ["NodeSpringTissue", "NodeSpringTissue_"]
 
 
-@TemplateSystem.define("NodeSpringTissue_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define(
+    "NodeSpringTissue_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__]
+)
 def NodeSpringTissue_(T):
     """Scalar-type template of :class:`NodeSpringTissue`."""
 

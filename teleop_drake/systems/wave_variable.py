@@ -106,6 +106,7 @@ time delay", IEEE TAC 34(5), 1989. G. Niemeyer and J.-J. E. Slotine,
 """
 
 import math
+import sys
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -375,7 +376,9 @@ _SLAVE_DOC = """Wave controller, slave side: ``(u_s, Ve, F_env) → (v_s, u_s^cm
     """
 
 
-@TemplateSystem.define("WaveVariableMaster_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define(
+    "WaveVariableMaster_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__]
+)
 def WaveVariableMaster_(T):
     """Scalar-type template of :class:`WaveVariableMaster`."""
 
@@ -445,7 +448,9 @@ def WaveVariableMaster_(T):
     return Impl
 
 
-@TemplateSystem.define("WaveVariableSlave_", T_list=[float, AutoDiffXd])
+@TemplateSystem.define(
+    "WaveVariableSlave_", T_list=[float, AutoDiffXd], scope=sys.modules[__name__]
+)
 def WaveVariableSlave_(T):
     """Scalar-type template of :class:`WaveVariableSlave`."""
 
