@@ -6,9 +6,14 @@ override): the parallelism of the test run is its pytest-xdist workers, and
 OpenBLAS threads beside them only oversubscribe the cores (on a loaded machine
 they spin, and multiply the CPU time of the small solves the tests make many of).
 It also gives the tests the BLAS partitioning the command-line runs use.
+
+Ctrl-C works in the run: a shell without job control (a script's ``pytest &``,
+``nohup``) starts it with ``SIGINT`` ignored, which its subprocesses inherit, and
+the tests that interrupt a Monte Carlo run would then see no interrupt.
 """
 
 import os
+import signal
 from pathlib import Path
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -36,6 +41,12 @@ LONGEST_FIRST = (
     "experiments/test_ch3.py",
 )
 assert all((TESTS / name).is_file() for name in LONGEST_FIRST), LONGEST_FIRST
+
+
+def pytest_configure(config):
+    """Restore Python's ``SIGINT`` handler if the run was started with it ignored."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_collection_modifyitems(items):
