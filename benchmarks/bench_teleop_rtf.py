@@ -73,8 +73,10 @@ contact ≈ 25 % of a 15 s run, |f_env| ≤ 0.26 N).
 Run: ``python benchmarks/bench_teleop_rtf.py [--duration 15 --repeats 3]``;
 ``--ablation`` instead prints where the per-step cost goes: the named-port
 diagram without its divergence monitor and with idle loggers, and the flat
-wiring plus an empty Python ``LeafSystem``, a Python leaf with a periodic
-event, or a one-leaf ``Diagram`` wrapper.
+wiring with idle loggers (its leaves and their discrete events alone: the
+framework's floor for these blocks, since every element stays its own system)
+and plus an empty Python ``LeafSystem``, a Python leaf with a periodic event,
+or a one-leaf ``Diagram`` wrapper.
 """
 
 import argparse
@@ -724,7 +726,7 @@ def AddTeleoperatorLoggers(
     return logs
 
 
-def MakeFlatDiagram(cfg, duration, extra=None):
+def MakeFlatDiagram(cfg, duration, extra=None, log_period=None):
     """The pre-named-port wiring of ``cfg`` (C++ blocks, flat, packed ports; baseline).
 
     The ``MakeTeleoperationDiagram`` of before the named-port rework, rebuilt
@@ -734,7 +736,8 @@ def MakeFlatDiagram(cfg, duration, extra=None):
     size 2 per direction, no in-diagram divergence monitor (``simulate``
     then checks with its Simulator monitor). Hunt–Crossley wall (C++) with
     intent only. ``extra(builder)``, if given, adds a part before ``Build``
-    (:func:`ablation`). Returns ``(diagram, TeleoperationHandles)``.
+    (:func:`ablation`); ``log_period`` (s; default the time step) is the
+    loggers' publish period. Returns ``(diagram, TeleoperationHandles)``.
     """
     env = cfg.environment
     if env.kind != "hunt_crossley" or env.implementation != "cpp" or cfg.intent is None:
@@ -782,7 +785,9 @@ def MakeFlatDiagram(cfg, duration, extra=None):
         intent_trajectory(cfg.intent, duration, T),
         cfg.external_force,
     )
-    logs = AddTeleoperatorLoggers(b, meas, env_out, cmd.get_output_port(), T)
+    logs = AddTeleoperatorLoggers(
+        b, meas, env_out, cmd.get_output_port(), T if log_period is None else log_period
+    )
     if extra is not None:  # the ablation's added part
         extra(b)
     diagram = b.Build()
@@ -894,6 +899,9 @@ def ablation(cfg, duration, repeats):
             cfg, duration, monitor=False, logging=False
         ),
         "flat (before)": MakeFlatDiagram(cfg, duration),
+        "  loggers idle (its leaves and events alone)": MakeFlatDiagram(
+            cfg, duration, log_period=duration
+        ),
         "  + an empty Python LeafSystem": MakeFlatDiagram(
             cfg, duration, lambda b: b.AddSystem(_EmptyLeaf())
         ),
