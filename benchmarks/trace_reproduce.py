@@ -11,7 +11,9 @@ schedule), and the run's wall and CPU time (``os.wait4`` of the run, workers
 included). An experiment's CPU includes the trials its worker ran itself while
 waiting for the others (the pool's nesting rule), so the function rows overlap;
 the tasks are recorded by wrapping ``teleop_drake.montecarlo_pool._run_payload``
-before the pool forks its workers. Run:
+before the pool forks its workers. The wrapper unpickles each task once more to
+name it (a figure's pickle included): that CPU is outside the task's record but
+inside the run's total. Run:
 ``python benchmarks/trace_reproduce.py [--quick] [--jobs N] [--only NAME ...]
 [--trace FILE]``.
 """
